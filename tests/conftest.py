@@ -1,0 +1,51 @@
+"""Shared fixtures: seeded (untrained) models and their reference runtimes; all made here, nothing fetched."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from export.checkpoint import bundle_from_model
+from export.model import SmartPoser, seeded_model
+from runtime_ref import SmartPoserRuntime
+from runtime_ref.synthetic import random_windows
+
+torch.set_num_threads(1)
+
+
+def perturbed_model(seed: int) -> SmartPoser:
+    """A seeded model whose weights are scaled up so that the gates leave their linear range: a parity
+    bug in a nonlinearity shows up, instead of hiding in near-zero activations of a fresh init."""
+    model = seeded_model(seed)
+    gen = torch.Generator().manual_seed(seed + 1000)
+    with torch.no_grad():
+        for p in model.parameters():
+            p.add_(torch.randn(p.shape, generator=gen) * 0.3)
+    return model.eval()
+
+
+@pytest.fixture(scope="session", params=[0, 1])
+def model(request) -> SmartPoser:
+    return perturbed_model(request.param)
+
+
+@pytest.fixture(scope="session")
+def runtime(model) -> SmartPoserRuntime:
+    return SmartPoserRuntime(bundle_from_model(model, "0" * 64))
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(1234)
+
+
+def torch_predict(model: SmartPoser, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    with torch.no_grad():
+        joints, distance = model(torch.as_tensor(windows, dtype=torch.float32))
+    return joints.numpy().reshape(windows.shape[0], windows.shape[1], 3, 3), distance.numpy()
+
+
+@pytest.fixture
+def windows(rng) -> np.ndarray:
+    return random_windows(rng, 6)

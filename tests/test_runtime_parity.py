@@ -1,0 +1,88 @@
+"""runtime_ref against torch: every frame, both outputs, the pruned path and the streaming path."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from runtime_ref import StreamingPoser
+from runtime_ref.synthetic import random_frames
+from conftest import torch_predict
+
+TOL = 1e-5
+
+
+def test_window_parity_every_frame_both_outputs(model, runtime, windows):
+    tj, td = torch_predict(model, windows)
+    for w, j_ref, d_ref in zip(windows, tj, td):
+        joints, distance = runtime.predict_window(w)
+        assert joints.shape == (125, 3, 3) and distance.shape == (125,)
+        per_frame_j = np.abs(joints - j_ref).reshape(125, -1).max(axis=1)
+        per_frame_d = np.abs(distance - d_ref)
+        assert per_frame_j.max() <= TOL, f"joints differ at frame {per_frame_j.argmax()}: {per_frame_j.max():.3g}"
+        assert per_frame_d.max() <= TOL, f"distance differs at frame {per_frame_d.argmax()}: {per_frame_d.max():.3g}"
+    # the outputs are not trivially small, so the bound above means something
+    assert np.abs(tj).max() > 0.05 and np.std(td) > 1e-3
+
+
+def test_batch_equals_single(runtime, windows):
+    bj, bd = runtime.predict_windows(windows)
+    for k, w in enumerate(windows):
+        j, d = runtime.predict_window(w)
+        np.testing.assert_allclose(bj[k], j, atol=1e-12)
+        np.testing.assert_allclose(bd[k], d, atol=1e-12)
+
+
+def test_pruned_path_equals_full_frame_119(runtime, windows):
+    fj, fd = runtime.predict_windows(windows)
+    pj, pd = runtime.predict_at_output(windows)
+    idx = runtime.config.output_index
+    assert idx == 119
+    np.testing.assert_allclose(pj, fj[:, idx], atol=1e-12, rtol=0)
+    np.testing.assert_allclose(pd, fd[:, idx], atol=1e-12, rtol=0)
+
+
+def test_streaming_equals_window_prediction_every_step(runtime, rng):
+    frames = random_frames(rng, 400)
+    span = 1.7
+    stream = StreamingPoser(runtime, span)
+    outs = [stream.push(f, timestamp=0.04 * n) for n, f in enumerate(frames)]
+    assert all(o is None for o in outs[:5])
+    for n in range(5, len(frames)):
+        out = outs[n]
+        start = n - 124
+        if start >= 0:
+            window = frames[start : n + 1]
+        else:  # warm-up: the first frame repeated in front (TransPose's policy)
+            window = np.concatenate([np.repeat(frames[:1], -start, axis=0), frames[: n + 1]])
+        j, d = runtime.predict_window(window)
+        assert out.frame_index == n - 5
+        assert out.timestamp == 0.04 * (n - 5)
+        assert out.ready == (n >= 124)
+        np.testing.assert_allclose(out.joints_span, j[119], atol=1e-12, rtol=0, err_msg=f"step {n}")
+        np.testing.assert_allclose(out.joints_m, j[119] * span, atol=1e-12, rtol=0)
+        np.testing.assert_allclose(out.distance_m, d[119] * span, atol=1e-12, rtol=0)
+
+
+def test_recording_path_equals_streaming(runtime, rng):
+    frames = random_frames(rng, 300)
+    stream = StreamingPoser(runtime, 1.6)
+    outs = [o for o in (stream.push(f) for f in frames) if o is not None]
+    joints, distance = runtime.predict_recording(frames, chunk=64)
+    assert joints.shape == (len(frames) - 5, 3, 3)
+    np.testing.assert_allclose(joints, np.stack([o.joints_span for o in outs]), atol=1e-12, rtol=0)
+    np.testing.assert_allclose(distance * 1.6, [o.distance_m for o in outs], atol=1e-12, rtol=0)
+
+
+def test_reset_starts_a_new_warmup(runtime, rng):
+    frames = random_frames(rng, 20)
+    a = StreamingPoser(runtime, 1.7)
+    for f in frames:
+        a.push(f)
+    a.reset()
+    b = StreamingPoser(runtime, 1.7)
+    for f in frames[10:]:
+        ra, rb = a.push(f), b.push(f)
+        if ra is None:
+            assert rb is None
+        else:
+            np.testing.assert_array_equal(ra.joints_span, rb.joints_span)
