@@ -20,6 +20,24 @@ def sha256_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+def tree_sha256(path: str | os.PathLike) -> str:
+    """sha256 of a file, or of a folder (e.g. an ``.mlpackage``) over its files' relative paths and bytes."""
+    path = Path(path)
+    if path.is_file():
+        return sha256_file(path)
+    h = hashlib.sha256()
+    for f in sorted(p for p in path.rglob("*") if p.is_file()):
+        h.update(f.relative_to(path).as_posix().encode() + b"\0")
+        h.update(sha256_file(f).encode())
+    return h.hexdigest()
+
+
+def tree_size(path: str | os.PathLike) -> int:
+    """Bytes of a file, or of all files below a folder."""
+    path = Path(path)
+    return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
 def _umask_mode(base: int) -> int:
     mask = os.umask(0)
     os.umask(mask)

@@ -1,0 +1,126 @@
+"""Core ML conversion (mlprogram ``.mlpackage``) of the window model and both streaming forms.
+
+Precision, per ``--precision``:
+
+* ``fp32``: every op in float32.
+* ``fp16``: every op in float16 that the target allows. Before the iOS 17 opset the MIL ``lstm`` op is
+  fp32-only, so on the iOS 16 targets (window, stateless streaming) the LSTMs stay fp32 regardless.
+* ``mixed`` (default): float16 everywhere except the ops in ``MIXED_FP32_OPS``, kept in fp32. The choice
+  was made by measurement with ``validation``'s Core ML program interpreter (README, "Mixed precision"):
+  with fp16 LSTMs the streaming model's joint error against fp32 grows several-fold (the recurrent state
+  accumulates rounding over 125 steps), while the fp16 linear heads, slices and concats cost well under a
+  millimetre. So the LSTMs stay fp32 on every target; the rest, and the stateful model's window state
+  (Core ML requires fp16 state), is fp16.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import torch
+
+from .config import AUTHOR, LICENSE, ArtifactSpec, artifact_metadata
+from .model import SmartPoser
+from .onnx_export import ConversionError
+from .wrappers import StatefulStreaming, StatelessStreaming
+
+MIXED_FP32_OPS = frozenset({"lstm"})
+
+
+def _ct():
+    try:
+        import coremltools as ct
+    except ImportError as exc:  # pragma: no cover - coremltools is a core dependency
+        raise ConversionError(f"coremltools is not installed ({exc}); pip install -c constraints.txt coremltools") from None
+    return ct
+
+
+def compute_precision(precision: str) -> object:
+    ct = _ct()
+    if precision == "fp32":
+        return ct.precision.FLOAT32
+    if precision == "fp16":
+        return ct.precision.FLOAT16
+    if precision == "mixed":
+        keep: Callable[[object], bool] = lambda op: op.op_type not in MIXED_FP32_OPS  # noqa: E731
+        return ct.transform.FP16ComputePrecision(op_selector=keep)
+    raise ConversionError(f"unknown precision {precision!r}; choose one of mixed, fp16, fp32")
+
+
+class _Window(torch.nn.Module):
+    def __init__(self, model: SmartPoser) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.model(window)
+
+
+def _module_for(spec: ArtifactSpec, model: SmartPoser) -> torch.nn.Module:
+    return {
+        "window": _Window,
+        "streaming_stateless": StatelessStreaming,
+        "streaming_stateful": StatefulStreaming,
+    }[spec.kind](model).eval()
+
+
+def convert_coreml(model: SmartPoser, spec: ArtifactSpec, precision: str, checkpoint_sha256: str):
+    """Convert ``spec`` and return the in-memory ``ct.models.MLModel`` with all metadata set."""
+    ct = _ct()
+    module = _module_for(spec, model)
+    examples = tuple(torch.zeros(t.shape) for t in spec.inputs)
+    target = getattr(ct.target, spec.target)
+    try:
+        with warnings.catch_warnings(), torch.no_grad():
+            warnings.simplefilter("ignore")
+            traced = torch.jit.trace(module, examples, check_trace=False)
+            kwargs = {}
+            if spec.states:
+                kwargs["states"] = [
+                    ct.StateType(wrapped_type=ct.TensorType(shape=s.shape, dtype=np.float16), name=s.name)
+                    for s in spec.states
+                ]
+            mlmodel = ct.convert(
+                traced,
+                inputs=[ct.TensorType(name=t.name, shape=t.shape, dtype=np.float32) for t in spec.inputs],
+                outputs=[ct.TensorType(name=t.name, dtype=np.float32) for t in spec.outputs],
+                minimum_deployment_target=target,
+                compute_precision=compute_precision(precision),
+                convert_to="mlprogram",
+                skip_model_load=True,
+                **kwargs,
+            )
+    except ConversionError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - coremltools raises many types
+        raise ConversionError(f"{spec.filename}: coremltools conversion failed: {type(exc).__name__}: {exc}") from None
+    mlmodel.author = AUTHOR
+    mlmodel.license = LICENSE
+    from . import __version__
+
+    mlmodel.version = __version__
+    mlmodel.short_description = spec.description
+    for t in spec.inputs:
+        mlmodel.input_description[t.name] = t.description
+    for t in spec.outputs:
+        mlmodel.output_description[t.name] = t.description
+    meta = artifact_metadata() | {
+        "com.smartposer.kind": spec.kind,
+        "com.smartposer.precision": precision,
+        "com.smartposer.fp32_ops": ",".join(sorted(MIXED_FP32_OPS)) if precision == "mixed" else ("all" if precision == "fp32" else "lstm before iOS17"),
+        "com.smartposer.source_checkpoint_sha256": checkpoint_sha256,
+    }
+    for k, v in meta.items():
+        mlmodel.user_defined_metadata[k] = v
+    return mlmodel
+
+
+def save_coreml(mlmodel, out: Path) -> Path:
+    try:
+        mlmodel.save(str(out))
+    except Exception as exc:  # noqa: BLE001
+        raise ConversionError(f"{out.name}: saving the .mlpackage failed: {exc}") from None
+    return out
