@@ -66,9 +66,9 @@ def _torch_load(path: Path, trust_code: bool) -> Any:
         return torch.load(path, map_location="cpu", weights_only=not trust_code)
     except pickle.UnpicklingError as exc:
         text = str(exc)
-        if not trust_code and ("Weights only load failed" in text or "Unsupported global" in text):
-            lines = [ln.strip() for ln in text.splitlines() if "Unsupported global" in ln or "GLOBAL" in ln]
-            why = (lines[0] if lines else text.strip().splitlines()[0])[:200]
+        lines = [ln.strip() for ln in text.splitlines() if "Unsupported global" in ln or "GLOBAL" in ln]
+        if not trust_code and lines:  # the file names a class or function to call: that is running code
+            why = lines[0][:200]
             raise CheckpointError(
                 f"{path}: refused: loading this file would run code from inside it ({why}). "
                 f"If you trust its origin, pass {TRUST_FLAG} (trust_code=True)."

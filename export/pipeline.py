@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-from runtime_ref import SmartPoserRuntime, layout
+from runtime_ref import SmartPoserRuntime
 from runtime_ref.errors import SmartPoserError
 from runtime_ref.files import atomic_dir, tree_sha256, tree_size
 from runtime_ref.manifest import MANIFEST_FORMAT, MANIFEST_VERSION
@@ -161,7 +161,6 @@ def run_export(
             "platform": f"{platform.system()} {platform.machine()}",
             "source_checkpoint": {"file": ckpt_path.name, "sha256": ckpt.sha256, "kind": ckpt.kind, "meta": ckpt.meta},
             "model_config": ckpt.config.to_dict(),
-            "layout": layout.layout_metadata(),
             "metadata": artifact_metadata(),
             "precision": precision,
             "coreml_parity_checked_by": _coreml_checker(),

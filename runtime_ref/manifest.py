@@ -49,7 +49,7 @@ def read_manifest(folder: str | os.PathLike) -> dict[str, Any]:
         raise ManifestError(f"{path}: field 'format' is not {MANIFEST_FORMAT!r}")
     if data.get("format_version") != MANIFEST_VERSION:
         raise ManifestError(f"{path}: manifest version {data.get('format_version')!r}, this toolkit reads {MANIFEST_VERSION}")
-    lv = data.get("layout", {}).get(layout.METADATA_PREFIX + "layout_version")
+    lv = (data.get("metadata") or {}).get(layout.METADATA_PREFIX + "layout_version")
     if lv != str(layout.LAYOUT_VERSION):
         raise ManifestError(f"{path}: feature layout version {lv!r}, this toolkit uses {layout.LAYOUT_VERSION}")
     if not isinstance(data.get("artifacts"), list):

@@ -1,0 +1,185 @@
+"""`smartposer export`: every artifact, its metadata, the manifest, parity as a gate, nothing half-written."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pytest
+
+from export.config import ARTIFACTS, MANIFEST_FILENAME, ONNX_OPSET, WEIGHTS_FILENAME
+from export.pipeline import ExportUsageError, ParityError, run_export
+from runtime_ref import SmartPoserRuntime, layout, load_bundle
+from runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
+from runtime_ref.synthetic import random_windows
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def export_dir(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("export") / "artifacts"
+    run_export(out, log=lambda s: None)
+    return out
+
+
+def test_every_artifact_written_and_listed(export_dir):
+    manifest = read_manifest(export_dir)
+    files = {a["file"] for a in manifest["artifacts"]}
+    assert files == {a.filename for a in ARTIFACTS}
+    for f in files | {WEIGHTS_FILENAME, MANIFEST_FILENAME}:
+        assert (export_dir / f).exists(), f
+    assert verify(export_dir) == []
+    assert not list(export_dir.parent.glob(".tmp-*")), "temporary folder left behind"
+    for a in manifest["artifacts"]:
+        assert a["parity"], f"{a['file']}: no parity figures recorded"
+        assert all(c["passed"] for c in a["parity"])
+        outputs = {c["output"] for c in a["parity"]}
+        assert outputs == {o["name"] for o in a["outputs"]}, f"{a['file']}: not every output was validated"
+    backends = {c["backend"] for a in manifest["artifacts"] for c in a["parity"]}
+    assert {"onnxruntime (onnx)", "onnxruntime (ort)", "onnx.reference", "coreml interpreter"} <= backends
+
+
+def test_onnx_artifacts(export_dir):
+    for name in ("smartposer.onnx", "smartposer_streaming.onnx"):
+        model = onnx.load(export_dir / name)
+        onnx.checker.check_model(model, full_check=True)
+        assert max(o.version for o in model.opset_import if o.domain in ("", "ai.onnx")) >= ONNX_OPSET
+        ops = [n.op_type for n in model.graph.node]
+        assert "LSTM" in ops and "Loop" not in ops and "Scan" not in ops
+        meta = {p.key: p.value for p in model.metadata_props}
+        assert meta["com.smartposer.window"] == "125" and meta["com.smartposer.output_lag"] == "5"
+        assert meta["com.smartposer.rate_hz"] == "25" and meta["com.smartposer.layout_version"] == str(layout.LAYOUT_VERSION)
+        assert meta["author"] and meta["license"]
+        for value in list(model.graph.input) + list(model.graph.output):
+            dims = value.type.tensor_type.shape.dim
+            assert dims[0].dim_param == "batch", f"{name}:{value.name} has no dynamic batch axis"
+
+
+def test_onnx_dynamic_batch_serves_many_wearers(export_dir):
+    from validation.backends import ort_session
+
+    runtime = SmartPoserRuntime(load_bundle(export_dir / WEIGHTS_FILENAME))
+    s = ort_session(export_dir / "smartposer_streaming.onnx")
+    rng = np.random.default_rng(5)
+    frames = random_windows(rng, 1)[0][:30]
+    frames_b = random_windows(rng, 1)[0][:30]
+    win = np.zeros((2, 125, 25), np.float32)
+    from runtime_ref import StreamingPoser
+
+    a, b = StreamingPoser(runtime, 1.7), StreamingPoser(runtime, 1.7)
+    for fa, fb in zip(frames, frames_b):
+        j, d, win = s.run(None, {"frame": np.stack([fa, fb]).astype(np.float32), "window_in": win})
+        ra, rb = a.push(fa), b.push(fb)
+        if ra is not None:
+            assert np.abs(j[0] - ra.joints_span.ravel()).max() < 1e-5
+            assert np.abs(j[1] - rb.joints_span.ravel()).max() < 1e-5
+
+
+def test_coreml_artifacts_metadata_and_targets(export_dir):
+    import coremltools as ct
+
+    want_spec = {"SmartPoser.mlpackage": 7, "SmartPoserStreamingStateless.mlpackage": 7, "SmartPoserStreaming.mlpackage": 9}
+    for name, spec_version in want_spec.items():
+        model = ct.models.MLModel(str(export_dir / name), skip_model_load=True)
+        spec = model.get_spec()
+        assert spec.WhichOneof("Type") == "mlProgram"
+        assert spec.specificationVersion == spec_version, name  # 7 = iOS 16, 9 = iOS 18
+        meta = dict(spec.description.metadata.userDefined)
+        assert meta["com.smartposer.window"] == "125" and meta["com.smartposer.output_index"] == "119"
+        assert meta["com.smartposer.precision"] == "mixed"
+        assert spec.description.metadata.author and spec.description.metadata.license
+        for f in list(spec.description.input) + list(spec.description.output):
+            assert f.shortDescription, f"{name}:{f.name} has no description"
+    stateful = ct.models.MLModel(str(export_dir / "SmartPoserStreaming.mlpackage"), skip_model_load=True).get_spec()
+    (state,) = stateful.description.state
+    assert state.name == "window"
+    assert state.type.stateType.arrayType.dataType == ct.proto.FeatureTypes_pb2.ArrayFeatureType.FLOAT16
+
+
+def test_mixed_precision_keeps_lstms_fp32(export_dir):
+    from validation.coreml_interpreter import CoreMLProgram
+
+    for name in ("SmartPoser.mlpackage", "SmartPoserStreaming.mlpackage", "SmartPoserStreamingStateless.mlpackage"):
+        types = CoreMLProgram(export_dir / name).op_types()
+        assert types["lstm"] == {"float32"}, name
+        assert "float16" in types["linear"], name
+
+
+def test_verify_detects_altered_truncated_missing(export_dir, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(export_dir, copy)
+    data = bytearray((copy / "smartposer.onnx").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (copy / "smartposer.onnx").write_bytes(bytes(data))
+    raw = (copy / "smartposer.ort").read_bytes()
+    (copy / "smartposer.ort").write_bytes(raw[:-10])
+    shutil.rmtree(copy / "SmartPoserStreaming.mlpackage")
+    problems = {p.file: p.problem for p in verify(copy)}
+    assert "altered" in problems["smartposer.onnx"]
+    assert "truncated" in problems["smartposer.ort"]
+    assert problems["SmartPoserStreaming.mlpackage"] == "missing"
+    with pytest.raises(ManifestError, match="does not match"):
+        verified_path(copy, "smartposer.onnx")
+    res = subprocess.run([sys.executable, "-m", "export.cli", "verify", str(copy)], capture_output=True, text=True, cwd=REPO)
+    assert res.returncode == 1 and "3 problem(s)" in res.stdout
+    with pytest.raises(ManifestError, match="no manifest.json"):
+        verify(tmp_path)
+
+
+def test_existing_output_kept_and_failures_write_nothing(export_dir, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    run_export(out, targets=["onnx"], log=lambda s: None)
+    before = (out / MANIFEST_FILENAME).read_text()
+    with pytest.raises(ExportUsageError, match="already exists"):
+        run_export(out, targets=["onnx"], log=lambda s: None)
+    for stage in ("convert", "parity", "manifest"):
+        with pytest.raises(Exception, match="forced"):
+            run_export(out, targets=["onnx"], force=True, log=lambda s: None, fail_stage=stage)
+        assert (out / MANIFEST_FILENAME).read_text() == before, f"previous output changed by failure at {stage}"
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["out"], f"partial folder left after failure at {stage}"
+    # a real parity failure: tighten every tolerance to zero
+    import validation.parity as parity
+
+    monkeypatch.setattr(parity, "tolerance", lambda *a: 0.0)
+    with pytest.raises(ParityError, match="parity check\\(s\\) failed"):
+        run_export(tmp_path / "new", targets=["onnx"], log=lambda s: None)
+    assert not (tmp_path / "new").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def _cli(*args, cwd=REPO):
+    return subprocess.run([sys.executable, "-m", "export.cli", *args], capture_output=True, text=True, cwd=cwd)
+
+
+def test_cli_errors_are_one_line_with_exit_codes(tmp_path):
+    a_file = tmp_path / "file"
+    a_file.write_text("x")
+    cases = [
+        (["export", "--out", str(tmp_path / "o"), "--precision", "int4"], 2, "unknown precision 'int4'"),
+        (["export", "--out", str(tmp_path / "o"), "--targets", "tflite"], 2, "unknown target(s) ['tflite']"),
+        (["export", "--out", str(a_file)], 2, "exists and is not a folder"),
+        (["export", "--out", str(tmp_path / "o"), "--checkpoint", str(tmp_path / "none.pt")], 3, "checkpoint file not found"),
+        (["export", "--out", str(tmp_path / "o"), "--checkpoint", str(a_file)], 3, "not a readable torch checkpoint"),
+        (["verify", str(tmp_path)], 3, "no manifest.json"),
+        (["bundle", str(tmp_path / "none.pt"), str(tmp_path / "w.npz")], 3, "checkpoint file not found"),
+    ]
+    for argv, code, text in cases:
+        res = _cli(*argv)
+        assert res.returncode == code, (argv, res.returncode, res.stderr)
+        err_lines = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
+        assert len(err_lines) == 1 and text in err_lines[0], (argv, res.stderr)
+        assert "Traceback" not in res.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_python_m_export_is_the_export_command(tmp_path):
+    res = subprocess.run([sys.executable, "-m", "export", "--out", str(tmp_path / "o"), "--precision", "x"],
+                         capture_output=True, text=True, cwd=REPO)
+    assert res.returncode == 2 and "unknown precision" in res.stderr
