@@ -34,6 +34,7 @@ CHECKPOINT_FORMAT_VERSION = 1
 TRUST_FLAG = "--trust-checkpoint-code"
 
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "default_checkpoint" / "smartposer_default.pt"
+IMU_ONLY_CHECKPOINT = DEFAULT_CHECKPOINT.with_name("smartposer_imu_only.pt")
 
 
 @dataclass

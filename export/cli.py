@@ -113,7 +113,109 @@ def _cmd_bench(args) -> int:
     return bench_main(argv)
 
 
-COMMANDS: list[Callable] = [_add_export, _add_bundle, _add_verify, _add_bench]
+def _add_simulate(sub) -> None:
+    p = sub.add_parser("simulate", help="write simulated recordings (.npz, the documented recording format)")
+    p.add_argument("--out", type=Path, required=True, help="folder for the recordings")
+    p.add_argument("--wearers", type=int, default=4)
+    p.add_argument("--seconds", type=float, default=120.0, help="length of each session")
+    p.add_argument("--seed", type=int, default=0, help="first wearer's seed (each wearer gets seed + k)")
+    p.set_defaults(func=_cmd_simulate)
+
+
+def _cmd_simulate(args) -> int:
+    import time
+
+    from training.simulator import simulate_session
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0, frames = time.perf_counter(), 0
+    for k in range(args.wearers):
+        rec = simulate_session(args.seed + k, args.seconds)
+        rec.save(args.out / f"wearer_{args.seed + k:05d}.npz")
+        frames += len(rec.phone_t)
+    dt = time.perf_counter() - t0
+    print(f"wrote {args.wearers} recordings to {args.out}: {frames} frames in {dt:.1f} s ({frames / dt:,.0f} frames/s incl. writing)")
+    return EXIT_OK
+
+
+def _add_train(sub) -> None:
+    p = sub.add_parser("train", help="train end to end (corrector MSE + pose MPJPE, Adam 3e-4) with early stopping")
+    p.add_argument("--data", type=Path, default=None, help="folder of recordings (default: the simulated training wearers)")
+    p.add_argument("--out", type=Path, default=Path("smartposer.pt"), help="checkpoint to write")
+    p.add_argument("--epochs", type=int, default=200)
+    p.add_argument("--patience", type=int, default=25, help="early stopping: epochs without validation improvement")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--imu-only", action="store_true", help="the paper's ablation: no distance input, no corrector loss")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    p.set_defaults(func=_cmd_train)
+
+
+def _cmd_train(args) -> int:
+    import time
+
+    import torch
+
+    from training.data import SESSION_S, TRAIN_SEEDS, VAL_SEEDS, load_dir, processed, simulated, split_by_wearer
+    from training.train import save_trained, train
+
+    torch.set_num_threads(args.threads)
+    t0 = time.perf_counter()
+    if args.data:
+        train_recs, val_recs = split_by_wearer(load_dir(args.data), 0.2, args.seed)
+        data_note = f"recordings in {args.data} (validation: 20% of wearers, seed {args.seed})"
+    else:
+        train_recs, val_recs = simulated(TRAIN_SEEDS), simulated(VAL_SEEDS)
+        data_note = (f"simulated wearers seeds {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (train), "
+                     f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation), {SESSION_S:.0f} s each")
+    tr, va = processed(train_recs), processed(val_recs)
+    n_frames = sum(len(r.t) for r in tr)
+    print(f"data: {len(tr)} training and {len(va)} validation sessions, {n_frames} training frames, "
+          f"prepared in {time.perf_counter() - t0:.1f} s")
+    result = train(tr, va, epochs=args.epochs, seed=args.seed, patience=args.patience, imu_only=args.imu_only)
+    command = "smartposer train " + " ".join(
+        x for x in [f"--data {args.data}" if args.data else "", f"--epochs {args.epochs}", f"--patience {args.patience}",
+                    f"--seed {args.seed}", "--imu-only" if args.imu_only else ""] if x)
+    save_trained(result, args.out, {"command": command, "seed": args.seed, "data": data_note,
+                                    "imu_only": bool(args.imu_only), "train_seconds": round(time.perf_counter() - t0, 1)})
+    print(f"{result.epochs} epochs, {result.seconds_per_epoch:.2f} s per epoch; best validation MPJPE "
+          f"{result.best_val_mpjpe_span * 170:.2f} cm (1.7 m span) at epoch {result.best_epoch}; wrote {args.out}")
+    return EXIT_OK
+
+
+def _add_evaluate(sub) -> None:
+    p = sub.add_parser("evaluate", help="the paper's accuracy table on held-out wearers (streaming protocol)")
+    p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
+    p.add_argument("--ablation-checkpoint", type=Path, default=None, help="IMU-only model (default: the shipped one)")
+    p.add_argument("--data", type=Path, default=None, help="folder of recordings (default: the simulated test wearers)")
+    p.add_argument("--plots", type=Path, default=Path("evaluation"), help="folder for the PNG plots and evaluation.json")
+    p.set_defaults(func=_cmd_evaluate)
+
+
+def _cmd_evaluate(args) -> int:
+    import json
+
+    from runtime_ref import SmartPoserRuntime
+    from training.data import TEST_SEEDS, load_dir, processed, simulated
+    from validation.evaluate import evaluate, format_report, plots
+
+    from .checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint, to_bundle
+
+    recs = processed(load_dir(args.data) if args.data else simulated(TEST_SEEDS))
+    full_ck = load_checkpoint(args.checkpoint or DEFAULT_CHECKPOINT)
+    full = evaluate(SmartPoserRuntime(to_bundle(full_ck)), recs, "UWB+IMU")
+    ablation = None
+    abl_path = args.ablation_checkpoint or (IMU_ONLY_CHECKPOINT if IMU_ONLY_CHECKPOINT.exists() else None)
+    if abl_path:
+        ablation = evaluate(SmartPoserRuntime(to_bundle(load_checkpoint(abl_path))), recs, "IMU only", imu_only=True)
+    print(format_report(full, ablation))
+    paths = plots(full, ablation, args.plots)
+    summary = {"full": full.summary(), "imu_only": ablation.summary() if ablation else None}
+    (args.plots / "evaluation.json").write_text(json.dumps(summary, indent=2))
+    print(f"plots: {', '.join(str(p) for p in paths)}")
+    return EXIT_OK
+
+
+COMMANDS: list[Callable] = [_add_export, _add_bundle, _add_verify, _add_bench, _add_simulate, _add_train, _add_evaluate]
 
 
 def build_parser(prog: str = "smartposer") -> argparse.ArgumentParser:
