@@ -215,7 +215,36 @@ def _cmd_evaluate(args) -> int:
     return EXIT_OK
 
 
-COMMANDS: list[Callable] = [_add_export, _add_bundle, _add_verify, _add_bench, _add_simulate, _add_train, _add_evaluate]
+def _add_validate(sub) -> None:
+    p = sub.add_parser("validate", help="every artifact of an export vs runtime_ref on every backend; writes parity.json")
+    p.add_argument("dir", type=Path)
+    p.set_defaults(func=_cmd_validate)
+
+
+def _cmd_validate(args) -> int:
+    from validation.validate import run_validate, summary_table
+
+    rows, out = run_validate(args.dir)
+    print(summary_table(rows))
+    failed = [r for r in rows if not r.passed]
+    print(f"{len(rows)} comparisons, {len(failed)} failed; report: {out} and {out.with_suffix('.md')}")
+    if failed:
+        from validation.parity import format_comparisons
+
+        print(format_comparisons(failed))
+        return EXIT_PARITY
+    return EXIT_OK
+
+
+def _add_fixtures(sub) -> None:
+    p = sub.add_parser("fixtures", help="write the Swift package's golden fixtures (same as python -m ios_bridge.fixtures)")
+    p.add_argument("out", type=Path)
+    p.add_argument("--checkpoint", type=Path, default=None)
+    p.set_defaults(func=lambda a: __import__("ios_bridge.fixtures", fromlist=["main"]).main(
+        [str(a.out)] + (["--checkpoint", str(a.checkpoint)] if a.checkpoint else [])))
+
+
+COMMANDS: list[Callable] = [_add_fixtures, _add_validate, _add_export, _add_bundle, _add_verify, _add_bench, _add_simulate, _add_train, _add_evaluate]
 
 
 def build_parser(prog: str = "smartposer") -> argparse.ArgumentParser:

@@ -93,6 +93,14 @@ def check_feature_frames(frames: Any, field: str, first_index: int | None = None
         shape = (None, window, layout.N_FEATURES) if arr.ndim == 3 else (window, layout.N_FEATURES)
     arr = as_float_array(arr, field, shape, time_axis=arr.ndim == 2, frame_offset=first_index)
     flat = arr.reshape(-1, layout.N_FEATURES)
+    huge = np.abs(flat) > layout.MAX_FEATURE_ABS
+    if huge.any():
+        i, j = (int(v) for v in np.argwhere(huge)[0])
+        frame = (first_index + i) if first_index is not None else i
+        raise InputError(
+            f"{field} at frame {frame}: feature {layout.FEATURE_NAMES[j]!r} = {flat[i, j]:.3g} is beyond the plausible "
+            f"magnitude {layout.MAX_FEATURE_ABS:g}"
+        )
     for name, block in layout.ROTATION_BLOCKS:
         R = flat[:, block].reshape(-1, 3, 3)
         defect = rotation_defect(R)

@@ -56,6 +56,10 @@ ROTATION_TOLERANCE: float = 1e-3
 QUATERNION_NORM_TOLERANCE: float = 1e-2
 """Max | |q| - 1 | for a quaternion to count as a unit quaternion (then it is renormalised)."""
 
+MAX_FEATURE_ABS: float = 100.0
+"""Largest plausible |feature|: 100 arm spans of distance, 3000 m/s^2 (300 g) of acceleration. Anything
+larger is a corrupt sample, refused before it can overflow the network into a non-finite pose."""
+
 GRAVITY_M_S2: float = 9.80665
 """Core Motion reports user acceleration in g; this converts it to m/s^2."""
 

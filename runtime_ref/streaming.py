@@ -5,6 +5,12 @@ as frame ``n - 5`` exists, i.e. from the 6th push on. Pushes 0..4 return ``None`
 be before the stream began). ``ready`` turns true once the window holds 125 real frames (push 124 on):
 before that the window's oldest frames are copies of frame 0 and the pose is a warm-up estimate.
 
+Gaps: when timestamps are given and one is more than ``MAX_GAP_S`` after the previous frame's, the
+window no longer describes recent motion. The stream then restarts its warm-up at that frame (it fills
+the buffer again), so ``ready`` is false until 125 frames after the gap have arrived and the first pose
+after the gap is reported 5 frames after it; ``gaps`` counts such restarts. A timestamp that does not
+increase is refused.
+
 The buffer is stored twice over (2 x 125 rows) so the current window is always one contiguous slice:
 no ``np.roll`` or copy per step.
 """
@@ -43,6 +49,9 @@ class StreamPose:
 class StreamingPoser:
     """Push feature frames one at a time; get the n-5th frame's pose in metres."""
 
+    MAX_GAP_S: float = 0.5
+    """A silence longer than this (12.5 frames at 25 Hz) restarts the warm-up."""
+
     def __init__(self, runtime: SmartPoserRuntime, arm_span: float) -> None:
         self.runtime = runtime
         self.arm_span = check_arm_span(arm_span)
@@ -51,12 +60,15 @@ class StreamingPoser:
         self.lag = cfg.window - 1 - cfg.output_index
         self._buf = np.zeros((2 * self.window, layout.N_FEATURES))
         self._stamps: list[float | None] = [None] * self.window
+        self.gaps = 0
         self.reset()
 
     def reset(self) -> None:
         """Forget the stream; the next push starts a new warm-up."""
         self._count = 0
         self._head = 0  # the current window is self._buf[self._head : self._head + window]
+        self._last_t: float | None = None
+        self._since_start = 0  # frames since the last (re)start of the warm-up
 
     @property
     def frames_pushed(self) -> int:
@@ -86,8 +98,15 @@ class StreamingPoser:
                 raise InputError(f"timestamp at frame {n}: expected a number, got {timestamp!r}") from None
             if not np.isfinite(timestamp):
                 raise InputError(f"timestamp at frame {n}: not finite ({timestamp!r})")
+            if self._last_t is not None and timestamp <= self._last_t:
+                raise InputError(f"timestamp at frame {n}: {timestamp!r} s is not after the previous frame's {self._last_t!r} s")
         W = self.window
-        if n == 0:
+        restart = self._since_start == 0 or (
+            timestamp is not None and self._last_t is not None and timestamp - self._last_t > self.MAX_GAP_S
+        )
+        if restart and self._since_start:
+            self.gaps += 1
+        if restart:
             self._buf[:] = f
             self._stamps = [timestamp] * W
             self._head = 0
@@ -98,7 +117,11 @@ class StreamingPoser:
             self._buf[slot + W] = f
             self._stamps[slot] = timestamp
         self._count = n + 1
-        if n < self.lag:
+        self._since_start = 1 if restart else self._since_start + 1
+        if timestamp is not None:
+            self._last_t = timestamp
+        k = self._since_start - 1  # pushes since the warm-up (re)started
+        if k < self.lag:
             return None
         window = self._buf[self._head : self._head + W][None]
         joints, distance = self.runtime.predict_at_output(window, check=False)
@@ -109,5 +132,5 @@ class StreamingPoser:
             joints_m=joints[0] * self.arm_span,
             joints_span=joints[0],
             distance_m=float(distance[0]) * self.arm_span,
-            ready=n >= W - 1,
+            ready=k >= W - 1,
         )

@@ -183,3 +183,42 @@ def test_python_m_export_is_the_export_command(tmp_path):
     res = subprocess.run([sys.executable, "-m", "export", "--out", str(tmp_path / "o"), "--precision", "x"],
                          capture_output=True, text=True, cwd=REPO)
     assert res.returncode == 2 and "unknown precision" in res.stderr
+
+
+def test_validate_every_backend_on_the_export(export_dir):
+    from validation.validate import run_validate
+
+    rows, report = run_validate(export_dir, log=lambda s: None)
+    assert all(r.passed for r in rows)
+    data = json.loads(report.read_text())
+    assert data["passed"] is True
+    backends = {(r.artifact, r.backend) for r in rows}
+    for a in ARTIFACTS:
+        assert any(art == a.filename for art, _ in backends), f"{a.filename} not validated"
+    assert ("checkpoint (torch)", "torch") in backends
+    inputs = {r.inputs for r in rows}
+    assert {"random windows", "random stream", "simulated stream", "held-out recording"} <= inputs
+    assert verify(export_dir) == [], "validate must not disturb the export"
+
+
+def test_validate_refuses_bad_folders(export_dir, tmp_path):
+    import shutil
+
+    from validation.validate import run_validate
+
+    with pytest.raises(ManifestError, match="no manifest.json"):
+        run_validate(tmp_path)
+    copy = tmp_path / "copy"
+    shutil.copytree(export_dir, copy)
+    m = json.loads((copy / MANIFEST_FILENAME).read_text())
+    m["metadata"]["com.smartposer.layout_version"] = "2"
+    (copy / MANIFEST_FILENAME).write_text(json.dumps(m))
+    with pytest.raises(ManifestError, match="feature layout version '2'"):
+        run_validate(copy)
+    shutil.rmtree(copy)
+    shutil.copytree(export_dir, copy)
+    (copy / "weights.npz").write_bytes((copy / "weights.npz").read_bytes()[:-5] + b"xxxxx")
+    with pytest.raises(ManifestError, match="weights.npz: sha256"):
+        run_validate(copy)
+    res = _cli("validate", str(copy))
+    assert res.returncode == 3 and "do not match the manifest" in res.stderr

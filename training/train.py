@@ -91,7 +91,9 @@ def train(
     t_start = time.perf_counter()
     from tqdm import tqdm
 
-    bar = tqdm(range(epochs), disable=not progress, desc="train", unit="epoch")
+    # tqdm draws a bar on a terminal; in a log (CI) it is off and a line every 10 epochs says the same
+    bar = tqdm(range(epochs), disable=None if progress else True, desc="train", unit="epoch")
+    quiet_log = progress and bar.disable
     epoch = -1
     for epoch in bar:
         data = windows(train_recs, W, offset=int(rng.integers(W)))  # non-overlapping, new phase each epoch
@@ -114,6 +116,8 @@ def train(
             val_mpjpe = float(mpjpe(model(vx)[0], vj))
         history.append({"epoch": epoch, "train_loss": float(np.mean(losses)), "val_mpjpe_span": val_mpjpe})
         bar.set_postfix(loss=f"{np.mean(losses):.4f}", val_mpjpe_cm=f"{val_mpjpe * 170:.1f}")
+        if quiet_log and epoch % 10 == 0:
+            log(f"epoch {epoch}: train loss {np.mean(losses):.4f}, validation MPJPE {val_mpjpe * 170:.2f} cm (1.7 m span)")
         if val_mpjpe < best - 1e-5:
             best, best_epoch, stale = val_mpjpe, epoch, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}

@@ -62,9 +62,17 @@ def check_artifact(
     inputs: ParityInputs,
     slow_ok: bool = True,
     log: Callable[[str], None] = lambda s: None,
+    tolerances: dict[str, float] | None = None,
 ) -> list[Comparison]:
-    """All comparisons of one artifact (each backend x input set x output)."""
+    """All comparisons of one artifact (each backend x input set x output).
+
+    ``tolerances`` (output name -> bound) overrides the config's, e.g. with the bounds a manifest recorded.
+    """
     results: list[Comparison] = []
+
+    def tol(name: str) -> float:
+        return tolerances[name] if tolerances and name in tolerances else tolerance(spec, precision, name)
+
     for backend, reduced in _backends(spec, path, slow_ok):
         log(f"  {spec.filename} on {backend.name}")
         if spec.kind == "window":
@@ -73,7 +81,7 @@ def check_artifact(
                 ref_j, ref_d = B.RuntimeRefWindow(runtime).run(w)
                 got_j, got_d = backend.run(w)
                 for name, ref, got in (("joints", ref_j, got_j), ("distance", ref_d, got_d)):
-                    results.append(compare(spec.filename, backend.name, label, name, ref, got, tolerance(spec, precision, name)))
+                    results.append(compare(spec.filename, backend.name, label, name, ref, got, tol(name)))
         else:
             for label, frames in inputs.streams.items():
                 f = frames[:REDUCED_STEPS] if reduced else frames
@@ -82,7 +90,7 @@ def check_artifact(
                 valid = np.isfinite(ref["distance"])  # the reference has no pose before frame n-5 exists
                 for name in got:
                     r, g = (ref[name][valid], got[name][valid]) if name != "window_out" else (ref[name], got[name])
-                    results.append(compare(spec.filename, backend.name, label, name, r, g, tolerance(spec, precision, name)))
+                    results.append(compare(spec.filename, backend.name, label, name, r, g, tol(name)))
     return results
 
 

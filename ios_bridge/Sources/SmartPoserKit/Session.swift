@@ -1,0 +1,58 @@
+import Foundation
+
+/// The one object an app uses: calibrate once, then feed phone, watch and UWB samples and get poses.
+///
+/// Bad samples (NaN, non-unit quaternions, timestamps going backwards) are thrown as `SmartPoserError` and
+/// leave the session as it was; a frame whose watch or UWB data is stale (FrameAssembler limits) is not
+/// pushed into the window and is reported in `staleFrames`.
+public final class SmartPoserSession {
+    public let model: PoseModel
+    public let encoder: FeatureEncoder
+    public let decoder: PoseDecoder
+    public private(set) var calibration: Calibration?
+    public private(set) var staleFrames = 0
+    private var assembler = FrameAssembler()
+    private var rolling = RollingWindow()
+    private var frameIndex = 0
+
+    public init(model: PoseModel, armSpan: Double, calibration: Calibration? = nil) throws {
+        guard model.window == Layout.window, model.outputIndex == Layout.outputIndex else {
+            throw SmartPoserError.modelMismatch("window \(model.window) / output index \(model.outputIndex); expected \(Layout.window) / \(Layout.outputIndex)")
+        }
+        self.model = model
+        encoder = try FeatureEncoder(armSpan: armSpan)
+        decoder = PoseDecoder(armSpan: armSpan)
+        self.calibration = calibration
+    }
+
+    public func calibrate(stillPhone: [PhoneSample], stillWatch: [WatchSample], tposePhone: [PhoneSample], tposeWatch: [WatchSample]) throws {
+        calibration = try Calibration.calibrate(stillPhone: stillPhone, stillWatch: stillWatch, tposePhone: tposePhone, tposeWatch: tposeWatch)
+    }
+
+    public func feed(phone: PhoneSample) throws -> [Pose] { try handle(try assembler.push(phone: phone)) }
+    public func feed(watch: WatchSample) throws -> [Pose] { try handle(try assembler.push(watch: watch)) }
+    public func feed(uwb: UWBSample) throws -> [Pose] { try handle(try assembler.push(uwb: uwb)) }
+    public func finish() throws -> [Pose] { try handle(assembler.flush()) }
+
+    /// Frames before the first UWB reading are skipped; stale frames are counted and skipped.
+    private func handle(_ frames: [AssembledFrame]) throws -> [Pose] {
+        guard let cal = calibration else {
+            if frames.isEmpty { return [] }
+            throw SmartPoserError.notCalibrated
+        }
+        var poses: [Pose] = []
+        for f in frames {
+            defer { frameIndex += 1 }
+            guard f.distance.isFinite else { continue }
+            guard f.usable else { staleFrames += 1; continue }
+            let c = try cal.apply(phone: f.phone, watch: f.watch, index: frameIndex)
+            let feats = try encoder.encode(phoneRot: c.phoneRot, watchRot: c.watchRot, phoneAcc: c.phoneAcc, watchAcc: c.watchAcc,
+                                           distance: f.distance, index: frameIndex)
+            if let out = try rolling.push(feats, timestamp: f.t) {
+                let (joints, distance) = try model.predict(window: rolling.current)
+                poses.append(decoder.decode(joints: joints, distance: distance, frameIndex: out.index, timestamp: out.timestamp, ready: out.ready))
+            }
+        }
+        return poses
+    }
+}

@@ -1,0 +1,162 @@
+"""The Core ML program interpreter, checked op by op against each op's documented semantics on small
+programs built with coremltools' MIL builder, then on our models against torch (fp32 program)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+ct = pytest.importorskip("coremltools")  # a core dependency; never missing in CI
+from coremltools.converters.mil import Builder as mb  # noqa: E402
+from coremltools.converters.mil.mil import types  # noqa: E402
+
+from validation.coreml_interpreter import CoreMLProgram, UnsupportedOpError  # noqa: E402
+
+
+def _save(prog, tmp_path, name, target=ct.target.iOS16):
+    model = ct.convert(prog, convert_to="mlprogram", minimum_deployment_target=target,
+                       compute_precision=ct.precision.FLOAT32, skip_model_load=True)
+    path = tmp_path / f"{name}.mlpackage"
+    model.save(str(path))
+    return CoreMLProgram(path)
+
+
+def _sigmoid(x):
+    return 1 / (1 + np.exp(-x))
+
+
+def test_elementwise_and_shape_ops(tmp_path):
+    rng = np.random.default_rng(0)
+    xv = rng.standard_normal((2, 3, 4)).astype(np.float32)
+
+    @mb.program(input_specs=[mb.TensorSpec(shape=(2, 3, 4))], opset_version=ct.target.iOS16)
+    def prog(x):
+        t = mb.transpose(x=x, perm=[2, 0, 1], name="t")
+        s = mb.slice_by_index(x=x, begin=[0, 1, 0], end=[2, 3, 4], stride=[1, 1, 2], name="s")
+        sq = mb.slice_by_index(x=x, begin=[1, 0, 0], end=[2, 3, 4], squeeze_mask=[True, False, False], name="sq")
+        c = mb.concat(values=[x, x], axis=-1, name="c")
+        e = mb.expand_dims(x=sq, axes=[0], name="e")
+        ti = mb.tile(x=e, reps=[2, 1, 1], name="ti")
+        m = mb.mul(x=x, y=ti, name="m")
+        r = mb.reduce_sum(x=m, axes=[-1], keep_dims=False, name="r")
+        lt = mb.less(x=r, y=0.0, name="lt")
+        sel = mb.select(cond=mb.expand_dims(x=lt, axes=[-1]), a=x, b=mb.mul(x=x, y=-1.0), name="sel")
+        rev = mb.reverse(x=x, axes=[1], name="rev")
+        lin = mb.linear(x=x, weight=np.arange(8, dtype=np.float32).reshape(2, 4) / 10, bias=np.array([1.0, -1.0], np.float32), name="lin")
+        cast = mb.cast(x=mb.cast(x=x, dtype="fp16"), dtype="fp32", name="cast")
+        return t, s, sq, c, ti, r, sel, rev, lin, cast
+
+    p = _save(prog, tmp_path, "ops")
+    out = p.predict({"x": xv})
+    got = [out[n] for n in p.output_names]
+    sq = xv[1]
+    r = (xv * np.stack([sq, sq])).sum(-1)
+    want = [
+        xv.transpose(2, 0, 1), xv[0:2, 1:3, 0:4:2], xv[1], np.concatenate([xv, xv], -1), np.stack([sq, sq]), r,
+        np.where((r < 0)[..., None], xv, -xv), xv[:, ::-1], xv @ (np.arange(8).reshape(2, 4) / 10).T + [1, -1],
+        xv.astype(np.float16).astype(np.float32),
+    ]
+    for name, g, w in zip(p.output_names, got, want):
+        np.testing.assert_allclose(g, w, rtol=1e-6, atol=1e-6, err_msg=name)
+
+
+@pytest.mark.parametrize("direction", ["forward", "reverse", "bidirectional"])
+def test_lstm_op_semantics(tmp_path, direction):
+    rng = np.random.default_rng(1)
+    T, B, I, H = 7, 2, 5, 3
+    d = 2 if direction == "bidirectional" else 1
+    w = {k: rng.standard_normal(s).astype(np.float32) * 0.5 for k, s in
+         [("wih", (4 * H, I)), ("whh", (4 * H, H)), ("b", (4 * H,)), ("wihb", (4 * H, I)), ("whhb", (4 * H, H)), ("bb", (4 * H,))]}
+    xv = rng.standard_normal((T, B, I)).astype(np.float32)
+    h0 = rng.standard_normal((B, d * H)).astype(np.float32) * 0.1
+    c0 = rng.standard_normal((B, d * H)).astype(np.float32) * 0.1
+
+    @mb.program(input_specs=[mb.TensorSpec(shape=(T, B, I))], opset_version=ct.target.iOS16)
+    def prog(x):
+        kw = dict(weight_ih_back=w["wihb"], weight_hh_back=w["whhb"], bias_back=w["bb"]) if d == 2 else {}
+        return mb.lstm(x=x, initial_h=h0, initial_c=c0, weight_ih=w["wih"], weight_hh=w["whh"], bias=w["b"],
+                       direction=direction, output_sequence=True, **kw)
+
+    p = _save(prog, tmp_path, f"lstm_{direction}")
+    seq, h, c = (p.predict({"x": xv})[n] for n in p.output_names)
+
+    def ref(wih, whh, b, hh, cc, order):  # documented semantics: gates stacked [i, f, o, z]
+        outs = np.zeros((T, B, H))
+        for t in order:
+            g = xv[t] @ wih.T + hh @ whh.T + b
+            i, f, o, z = _sigmoid(g[:, :H]), _sigmoid(g[:, H:2 * H]), _sigmoid(g[:, 2 * H:3 * H]), np.tanh(g[:, 3 * H:])
+            cc = f * cc + i * z
+            hh = o * np.tanh(cc)
+            outs[t] = hh
+        return outs, hh, cc
+
+    fwd = range(T) if direction != "reverse" else range(T - 1, -1, -1)
+    o1, h1, c1 = ref(w["wih"], w["whh"], w["b"], h0[:, :H], c0[:, :H], fwd)
+    if d == 2:
+        o2, h2, c2 = ref(w["wihb"], w["whhb"], w["bb"], h0[:, H:], c0[:, H:], range(T - 1, -1, -1))
+        o1, h1, c1 = np.concatenate([o1, o2], -1), np.concatenate([h1, h2], -1), np.concatenate([c1, c2], -1)
+    np.testing.assert_allclose(seq, o1, atol=1e-5)
+    np.testing.assert_allclose(h, h1, atol=1e-5)
+    np.testing.assert_allclose(c, c1, atol=1e-5)
+
+
+def test_state_ops_replay_a_stream(tmp_path):
+    @mb.program(input_specs=[mb.TensorSpec(shape=(1, 3), dtype=types.fp16),
+                             mb.StateTensorSpec(shape=(1, 4, 3), dtype=types.fp16)], opset_version=ct.target.iOS18)
+    def prog(x, buffer):
+        buf = mb.read_state(input=buffer)
+        shifted = mb.concat(values=[mb.slice_by_index(x=buf, begin=[0, 1, 0], end=[1, 4, 3]), mb.expand_dims(x=x, axes=[1])], axis=1)
+        new = mb.slice_update(x=buf, update=shifted, begin=[0, 0, 0], end=[1, 4, 3])
+        mb.coreml_update_state(state=buffer, value=new)
+        return mb.reduce_sum(x=new, axes=[1], name="total")
+
+    model = ct.convert(prog, convert_to="mlprogram", minimum_deployment_target=ct.target.iOS18, skip_model_load=True)
+    path = tmp_path / "state.mlpackage"
+    model.save(str(path))
+    p = CoreMLProgram(path)
+    state = p.make_state()
+    frames = np.arange(18, dtype=np.float16).reshape(6, 1, 3)
+    for k, f in enumerate(frames):
+        total = p.predict({"x": f}, state)["total"]
+        window = frames[max(0, k - 3): k + 1, 0]
+        np.testing.assert_allclose(total[0], window.sum(0), atol=1e-2)
+    assert state["buffer"].shape == (1, 4, 3)
+    np.testing.assert_array_equal(state["buffer"][0], frames[2:, 0])
+
+
+def test_unknown_op_is_an_error_naming_it(tmp_path):
+    @mb.program(input_specs=[mb.TensorSpec(shape=(2, 2))], opset_version=ct.target.iOS16)
+    def prog(x):
+        return mb.relu(x=mb.mul(x=x, y=2.0))
+
+    model = ct.convert(prog, convert_to="mlprogram", minimum_deployment_target=ct.target.iOS16, skip_model_load=True)
+    model.save(str(tmp_path / "relu.mlpackage"))
+    with pytest.raises(UnsupportedOpError, match=r"\['relu'\]"):
+        CoreMLProgram(tmp_path / "relu.mlpackage")
+
+
+def test_our_models_at_fp32_match_torch(tmp_path, model, windows):
+    from conftest import torch_predict
+    from export.config import COREML_STATELESS, COREML_WINDOW
+    from export.coreml_export import convert_coreml, save_coreml
+    from export.wrappers import StatelessStreaming
+    from runtime_ref.synthetic import random_frames
+
+    p = CoreMLProgram(save_coreml(convert_coreml(model, COREML_WINDOW, "fp32", "x"), tmp_path / "w.mlpackage"))
+    tj, td = torch_predict(model, windows[:3])
+    for k in range(3):
+        out = p.predict({"window": windows[k:k + 1].astype(np.float32)})
+        assert np.abs(out["joints"].reshape(125, 3, 3) - tj[k]).max() < 1e-5
+        assert np.abs(out["distance"][0] - td[k]).max() < 1e-5
+    s = CoreMLProgram(save_coreml(convert_coreml(model, COREML_STATELESS, "fp32", "x"), tmp_path / "s.mlpackage"))
+    ref = StatelessStreaming(model).eval()
+    win_c = np.zeros((1, 125, 25), np.float32)
+    win_t = torch.zeros(1, 125, 25)
+    for f in random_frames(np.random.default_rng(2), 20):
+        out = s.predict({"frame": f[None].astype(np.float32), "window_in": win_c})
+        win_c = out["window_out"]
+        with torch.no_grad():
+            j, d, win_t = ref(torch.as_tensor(f[None], dtype=torch.float32), win_t)
+        assert np.abs(out["joints"] - j.numpy()).max() < 1e-5
+        np.testing.assert_array_equal(win_c, win_t.numpy())

@@ -1,0 +1,45 @@
+"""The shipped default checkpoint: it loads, it was trained, and its accuracy on a small fixed simulated set
+stays within a stated bound (so a regression in features, calibration or the runtime is caught)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from export.checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint, to_bundle
+from runtime_ref import SmartPoserRuntime
+from training.data import processed, simulated
+from validation.evaluate import evaluate
+
+# Two held-out simulated wearers (test seeds, never trained on), 60 s each. Measured with the shipped
+# checkpoints on this machine: elbow+wrist median 7.67 cm full, 9.37 cm IMU-only, UWB 18.6 -> 6.5 cm.
+# The bounds sit ~25 % above, so the platform's float rounding passes and a real regression fails.
+SEEDS = (3000, 3001)
+BOUND_ELBOW_WRIST_MEDIAN_CM = 9.5
+BOUND_CORRECTED_UWB_CM = 8.0
+
+
+@pytest.fixture(scope="module")
+def recs():
+    return processed(simulated(SEEDS, 60.0))
+
+
+def test_shipped_checkpoints_load_and_are_trained():
+    for path in (DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT):
+        ck = load_checkpoint(path)
+        assert ck.kind == "smartposer" and ck.meta["trained"] == "yes", path
+        assert "smartposer train" in ck.meta["command"]
+        assert path.stat().st_size < 300_000
+    assert load_checkpoint(IMU_ONLY_CHECKPOINT).meta["imu_only"] is True
+
+
+def test_shipped_checkpoint_accuracy_within_bound(recs):
+    full = evaluate(SmartPoserRuntime(to_bundle(load_checkpoint(DEFAULT_CHECKPOINT))), recs, "full").summary()["all"]
+    imu = evaluate(SmartPoserRuntime(to_bundle(load_checkpoint(IMU_ONLY_CHECKPOINT))), recs, "imu", imu_only=True).summary()["all"]
+    print(f"elbow+wrist median: full {full['elbow+wrist median']:.2f} cm, IMU-only {imu['elbow+wrist median']:.2f} cm; "
+          f"UWB raw {full['uwb raw mean']:.1f} -> corrected {full['uwb corrected mean']:.1f} cm")
+    assert full["elbow+wrist median"] <= BOUND_ELBOW_WRIST_MEDIAN_CM
+    assert full["uwb corrected mean"] <= BOUND_CORRECTED_UWB_CM
+    assert full["uwb corrected mean"] < 0.5 * full["uwb raw mean"], "the corrector must clearly beat raw UWB"
+    assert full["elbow median"] < imu["elbow median"] and full["wrist median"] < imu["wrist median"], "UWB must help"
+    assert np.isfinite(full["shoulder median"]) and full["shoulder median"] < 1.0
