@@ -140,14 +140,16 @@ def artifact_metadata() -> dict[str, str]:
 #: arm span, accelerations / 30 below 60 m/s^2): half a unit in the last place of 2.0 is 2^-10.
 FP16_STORAGE_TOLERANCE = 2.0**-10
 
-#: Core ML joint / distance tolerance (arm-span units) per precision and artifact kind. Measured with the
-#: Core ML program interpreter on the shipped checkpoint and random windows / streams (README, "Mixed
-#: precision"); each bound sits just above the largest error seen, so a regression trips it.
+#: Core ML joint / distance tolerance (arm-span units) per precision and artifact kind. Measured with
+#: ``python -m validation.precision`` (the Core ML program interpreter, shipped checkpoint, random and
+#: simulated inputs; README "Mixed precision"): max joint error 0.36 mm (mixed, window), 0.33 mm (mixed,
+#: streaming), 0.55 mm (fp16 LSTMs, stateful), 0.08 mm (fp32 program with its fp16 state). Each bound is
+#: about 3x the largest error seen, to hold across checkpoints, while a broken conversion (centimetres) fails.
 COREML_TOLERANCES: dict[str, dict[str, float]] = {
     # fp32 program; the stateful model still holds its window in fp16 (Core ML requires fp16 states)
-    "fp32": {"window": FP32_TOLERANCE, "streaming_stateless": FP32_TOLERANCE, "streaming_stateful": 1.0e-3},
-    "mixed": {"window": 2.5e-3, "streaming_stateless": 2.5e-3, "streaming_stateful": 2.5e-3},
-    "fp16": {"window": 2.5e-3, "streaming_stateless": 2.5e-3, "streaming_stateful": 5.0e-3},
+    "fp32": {"window": FP32_TOLERANCE, "streaming_stateless": FP32_TOLERANCE, "streaming_stateful": 2.0e-4},
+    "mixed": {"window": 6.0e-4, "streaming_stateless": 6.0e-4, "streaming_stateful": 6.0e-4},
+    "fp16": {"window": 6.0e-4, "streaming_stateless": 6.0e-4, "streaming_stateful": 1.0e-3},
 }
 
 

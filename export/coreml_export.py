@@ -5,12 +5,13 @@ Precision, per ``--precision``:
 * ``fp32``: every op in float32.
 * ``fp16``: every op in float16 that the target allows. Before the iOS 17 opset the MIL ``lstm`` op is
   fp32-only, so on the iOS 16 targets (window, stateless streaming) the LSTMs stay fp32 regardless.
-* ``mixed`` (default): float16 everywhere except the ops in ``MIXED_FP32_OPS``, kept in fp32. The choice
-  was made by measurement with ``validation``'s Core ML program interpreter (README, "Mixed precision"):
-  with fp16 LSTMs the streaming model's joint error against fp32 grows several-fold (the recurrent state
-  accumulates rounding over 125 steps), while the fp16 linear heads, slices and concats cost well under a
-  millimetre. So the LSTMs stay fp32 on every target; the rest, and the stateful model's window state
-  (Core ML requires fp16 state), is fp16.
+* ``mixed`` (default): float16 everywhere except the ops in ``MIXED_FP32_OPS``, kept in fp32. Measured
+  with ``python -m validation.precision`` (shipped checkpoint, Core ML program interpreter): on the iOS 18
+  stateful model fp16 LSTMs raise the max joint error from 0.33 mm to 0.55 mm (p99 0.22 -> 0.33 mm), and
+  they buy no speed: Core ML runs LSTMs on the CPU (BNNS), not the Neural Engine. So the LSTMs stay fp32 on
+  every target; the heads, slices, concats and the stateful model's window state (Core ML requires fp16
+  state) are fp16. ``--precision fp16`` gives fp16 LSTMs on iOS 18 and halves that model's weights
+  (89 KiB vs 175 KiB); on the iOS 16 targets the LSTMs are fp32 whatever the precision.
 """
 
 from __future__ import annotations

@@ -69,37 +69,44 @@ struct LSTMDirection {
     /// Run over `frames` (in the order given) of x (T x nIn); writes h of each visited frame into
     /// out[frame * outStride + outOffset ..< + hidden] when out is given; returns the last h.
     func run(_ x: UnsafePointer<Double>, frames: [Int], out: UnsafeMutablePointer<Double>?, outStride: Int, outOffset: Int) -> [Double] {
-        let H = hidden, G = 4 * hidden
-        var h = [Double](repeating: 0, count: H)
-        var c = [Double](repeating: 0, count: H)
-        var g = [Double](repeating: 0, count: G)
-        wih.withUnsafeBufferPointer { wi in
-            whh.withUnsafeBufferPointer { wh in
-                bias.withUnsafeBufferPointer { bb in
+        let H = hidden, G = 4 * hidden, nIn = self.nIn
+        var result = [Double](repeating: 0, count: H)
+        // one scratch buffer: h | c | gates; unchecked pointers in the hot loop
+        let scratch = UnsafeMutablePointer<Double>.allocate(capacity: 2 * H + G)
+        defer { scratch.deallocate() }
+        scratch.initialize(repeating: 0, count: 2 * H + G)
+        let h = scratch, c = scratch + H, g = scratch + 2 * H
+        wih.withUnsafeBufferPointer { wiBuf in
+            whh.withUnsafeBufferPointer { whBuf in
+                bias.withUnsafeBufferPointer { bBuf in
+                    let wi = wiBuf.baseAddress!, wh = whBuf.baseAddress!, bb = bBuf.baseAddress!
                     for t in frames {
                         let xt = x + t * nIn
                         for r in 0..<G {
                             var acc = bb[r]
-                            let wir = wi.baseAddress! + r * nIn
+                            let wir = wi + r * nIn
                             for k in 0..<nIn { acc += wir[k] * xt[k] }
-                            let whr = wh.baseAddress! + r * H
+                            let whr = wh + r * H
                             for k in 0..<H { acc += whr[k] * h[k] }
                             g[r] = acc
                         }
+                        // sigmoid(v) = 1 / (1 + e^-v) and tanh(v) = 2 / (1 + e^-2v) - 1: one exp each (exp is
+                        // several times cheaper than tanh in libm, and this loop is the model's cost)
                         for j in 0..<H {
                             let i = 1 / (1 + exp(-g[j]))
                             let f = 1 / (1 + exp(-g[H + j]))
-                            let z = tanh(g[2 * H + j])
+                            let z = 2 / (1 + exp(-2 * g[2 * H + j])) - 1
                             let o = 1 / (1 + exp(-g[3 * H + j]))
                             c[j] = f * c[j] + i * z
-                            h[j] = o * tanh(c[j])
+                            h[j] = o * (2 / (1 + exp(-2 * c[j])) - 1)
                         }
                         if let out = out { for j in 0..<H { out[t * outStride + outOffset + j] = h[j] } }
                     }
                 }
             }
         }
-        return h
+        for j in 0..<H { result[j] = h[j] }
+        return result
     }
 }
 
