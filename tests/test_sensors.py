@@ -177,3 +177,16 @@ def test_processed_recording_is_calibrated(rec):
     # after calibration, the body-frame vertical of the thigh (phone) is close to vertical while standing
     R_p = pr.features[:, 1:10].reshape(-1, 3, 3)
     assert np.median(R_p[:, 2, 2]) > 0.9
+
+
+def test_training_refuses_too_little_data(tmp_path):
+    from training.data import load_dir, processed, simulated
+    from training.train import DatasetTooSmall, train
+
+    short = processed(simulated([11, 12], 20.0))
+    with pytest.raises(DatasetTooSmall, match=r"training data has \d+ windows of 125 frames; need at least 32 \(about 2.7 minutes"):
+        train(short, short, epochs=1, progress=False)
+    with pytest.raises(RecordingError, match="no .npz recordings"):
+        load_dir(tmp_path)
+    with pytest.raises(RecordingError, match="data folder not found"):
+        load_dir(tmp_path / "none")
