@@ -244,7 +244,76 @@ def _add_fixtures(sub) -> None:
         [str(a.out)] + (["--checkpoint", str(a.checkpoint)] if a.checkpoint else [])))
 
 
-COMMANDS: list[Callable] = [_add_fixtures, _add_validate, _add_export, _add_bundle, _add_verify, _add_bench, _add_simulate, _add_train, _add_evaluate]
+def _add_view(sub) -> None:
+    p = sub.add_parser("view", help="a self-contained HTML page that plays a recording's predicted (and true) arm")
+    p.add_argument("recording", type=Path)
+    p.add_argument("--checkpoint", type=Path, default=None)
+    p.add_argument("--out", type=Path, default=None, help="default: RECORDING with .html")
+    p.set_defaults(func=_cmd_view)
+
+
+def _cmd_view(args) -> int:
+    from runtime_ref import SmartPoserRuntime
+    from validation.viewer import page_data, write_page
+
+    from .checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+
+    runtime = SmartPoserRuntime(to_bundle(load_checkpoint(args.checkpoint or DEFAULT_CHECKPOINT)))
+    out = args.out or args.recording.with_suffix(".html")
+    data = page_data(args.recording, runtime)
+    write_page(data, out)
+    print(f"wrote {out} ({len(data['t'])} frames); open it in a browser (no network needed)")
+    return EXIT_OK
+
+
+def _add_serve(sub) -> None:
+    p = sub.add_parser("serve", help="live receiver: samples in over TCP JSON lines, the arm on a live page")
+    p.add_argument("--port", type=int, default=9000, help="TCP port for samples (the page is on PORT+1)")
+    p.add_argument("--host", default="127.0.0.1")
+    p.add_argument("--checkpoint", type=Path, default=None)
+    p.set_defaults(func=_cmd_serve)
+
+
+def _cmd_serve(args) -> int:
+    import time
+
+    from runtime_ref import SmartPoserRuntime
+    from validation.live import LiveServer
+
+    from .checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+
+    server = LiveServer(SmartPoserRuntime(to_bundle(load_checkpoint(args.checkpoint or DEFAULT_CHECKPOINT))), args.host, args.port).start()
+    print(f"samples: tcp://{args.host}:{server.port} (JSON lines, see validation/live.py); page: http://{args.host}:{server.http_port}/")
+    try:
+        while True:
+            time.sleep(5)
+            print(f"stats: {server.session.stats.__dict__}")
+    finally:
+        server.stop()
+
+
+def _add_replay(sub) -> None:
+    p = sub.add_parser("replay", help="stream a recording to a receiver at real speed, as a phone would")
+    p.add_argument("recording", type=Path)
+    p.add_argument("--to", required=True, help="HOST:PORT of `smartposer serve`")
+    p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1)")
+    p.set_defaults(func=_cmd_replay)
+
+
+def _cmd_replay(args) -> int:
+    from validation.live import replay
+
+    host, _, port = args.to.rpartition(":")
+    if not host or not port.isdigit():
+        from .pipeline import ExportUsageError
+
+        raise ExportUsageError(f"--to {args.to!r}: expected HOST:PORT")
+    n = replay(args.recording, host, int(port), args.speed)
+    print(f"sent {n} lines to {args.to}")
+    return EXIT_OK
+
+
+COMMANDS: list[Callable] = [_add_serve, _add_replay, _add_view, _add_fixtures, _add_validate, _add_export, _add_bundle, _add_verify, _add_bench, _add_simulate, _add_train, _add_evaluate]
 
 
 def build_parser(prog: str = "smartposer") -> argparse.ArgumentParser:

@@ -25,9 +25,8 @@ import numpy as np
 from runtime_ref import SmartPoserRuntime, StreamingPoser, layout
 from runtime_ref.assembler import FrameAssembler, assemble_streams
 from runtime_ref.bundle import WeightsBundle, weights_digest
-from runtime_ref.features import build_frames
 from runtime_ref.files import atomic_write
-from runtime_ref.session import calibration_of, process_recording
+from runtime_ref.session import calibration_of, live_frames, process_recording
 
 TOLERANCES = {"features": 1e-6, "joints_span": 1e-5, "calibration": 1e-9}
 
@@ -150,15 +149,7 @@ def write_fixtures(out: Path, checkpoint: Path | None = None) -> list[Path]:
     # session: the samples after the T-pose, end to end, as the Swift session sees them: assembled from
     # those samples only, frames before the first UWB reading and stale frames skipped
     start = float(rec.calib_tpose[1]) + 1e-9
-    sp, sw, su = rec.phone_t >= start, rec.watch_t >= start, rec.uwb_t >= start
-    frames = assemble_streams(
-        (rec.phone_t[sp], rec.phone_quat[sp], rec.phone_acc_g[sp]), (rec.watch_t[sw], rec.watch_quat[sw], rec.watch_acc_g[sw]),
-        (rec.uwb_t[su], rec.uwb_distance_m[su]), rec.watch_arrival_t[sw], rec.uwb_arrival_t[su],
-    )
-    used = [f for f in frames if np.isfinite(f.distance_m) and f.usable]
-    R_p2, R_w2, a_p2, a_w2 = cal.apply(np.stack([f.phone_quat for f in used]), np.stack([f.phone_acc_g for f in used]),
-                                       np.stack([f.watch_quat for f in used]), np.stack([f.watch_acc_g for f in used]))
-    feats2 = build_frames(R_p2, R_w2, a_p2, a_w2, np.array([f.distance_m for f in used]), rec.arm_span_m)
+    used, feats2 = live_frames(rec, cal, start)
     s2 = StreamingPoser(runtime, rec.arm_span_m)
     poses = []
     for f, fr in zip(feats2, used):

@@ -73,3 +73,25 @@ def process_recording(rec: Recording, assembler: FrameAssembler | None = None) -
         gt_distance_m=None if rec.gt_distance_m is None else rec.gt_distance_m[phone_index],
         family=None if rec.family is None else rec.family[phone_index],
     )
+
+
+def live_frames(rec: Recording, calibration: Calibration, start: float, assembler: FrameAssembler | None = None):
+    """What a live app computes from the samples after ``start`` (the end of the T-pose): frames assembled
+    from those samples only, then those with a UWB reading and fresh streams, calibrated into features.
+
+    Returns the used frames and their (N, 25) features. The Swift ``SmartPoserSession`` and the live
+    receiver follow the same rules; their tests compare against this.
+    """
+    sp, sw, su = rec.phone_t >= start, rec.watch_t >= start, rec.uwb_t >= start
+    frames = assemble_streams(
+        (rec.phone_t[sp], rec.phone_quat[sp], rec.phone_acc_g[sp]), (rec.watch_t[sw], rec.watch_quat[sw], rec.watch_acc_g[sw]),
+        (rec.uwb_t[su], rec.uwb_distance_m[su]),
+        None if rec.watch_arrival_t is None else rec.watch_arrival_t[sw], None if rec.uwb_arrival_t is None else rec.uwb_arrival_t[su],
+        assembler,
+    )
+    used = [f for f in frames if np.isfinite(f.distance_m) and f.usable]
+    if not used:
+        raise RecordingError(f"{rec.source}: no usable frame after t = {start} s")
+    R_p, R_w, a_p, a_w = calibration.apply(np.stack([f.phone_quat for f in used]), np.stack([f.phone_acc_g for f in used]),
+                                           np.stack([f.watch_quat for f in used]), np.stack([f.watch_acc_g for f in used]))
+    return used, build_frames(R_p, R_w, a_p, a_w, np.array([f.distance_m for f in used]), rec.arm_span_m)

@@ -1,0 +1,92 @@
+"""The viewer page in a real headless Chromium, and the live receiver fed over loopback."""
+
+from __future__ import annotations
+
+import re
+import shutil
+import subprocess
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from runtime_ref import SmartPoserRuntime
+from runtime_ref.recording import load_recording
+from runtime_ref.session import calibration_of, live_frames
+from training.simulator import simulate_session
+
+REPO = Path(__file__).resolve().parents[1]
+ARTEFACTS = REPO / ".build" / "test-artifacts"
+
+
+@pytest.fixture(scope="module")
+def shipped_runtime():
+    from export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+
+    return SmartPoserRuntime(to_bundle(load_checkpoint(DEFAULT_CHECKPOINT)))
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    return simulate_session(3004, 30.0).save(tmp_path_factory.mktemp("rec") / "session.npz")
+
+
+def _chromium() -> str:
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert exe, "Debian's chromium package is needed for this test (.ci/run installs it: apt-get install chromium)"
+    return exe
+
+
+def test_viewer_plays_in_headless_chromium(recording, shipped_runtime, tmp_path):
+    from validation.viewer import page_data, write_page
+
+    page = write_page(page_data(recording, shipped_runtime), tmp_path / "view.html")
+    html = page.read_text()
+    assert "http://" not in html and "https://" not in html, "the page must not reach the network"
+    flags = ["--headless=new", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr", "--v=0"]
+    res = subprocess.run([_chromium(), *flags, "--virtual-time-budget=4000", "--dump-dom", f"file://{page}#selftest"],
+                         capture_output=True, text=True, timeout=120)
+    body = re.search(r"<body([^>]*)>", res.stdout)
+    assert body, res.stderr[-2000:]
+    attrs = dict(re.findall(r'data-([a-z-]+)="([^"]*)"', body.group(1)))
+    assert "error" not in attrs, attrs
+    assert attrs.get("status") == "ok", attrs
+    assert int(attrs["played"]) > 0 and float(attrs["wrist-moved-px"]) > 1
+    console_errors = [ln for ln in res.stderr.splitlines() if "CONSOLE" in ln and ("Uncaught" in ln or "Error" in ln)]
+    assert not console_errors, console_errors
+    ARTEFACTS.mkdir(parents=True, exist_ok=True)
+    shot = ARTEFACTS / "viewer.png"
+    subprocess.run([_chromium(), *flags[:3], "--window-size=960,660", "--virtual-time-budget=1500", f"--screenshot={shot}",
+                    f"file://{page}#frame=300"], capture_output=True, timeout=120)
+    assert shot.exists() and shot.stat().st_size > 10_000
+
+
+def test_live_receiver_over_loopback(recording, shipped_runtime):
+    from validation.live import LiveServer, replay
+
+    server = LiveServer(shipped_runtime, "127.0.0.1", 0).start()
+    try:
+        garbage = [b"not json\n", b'{"type": "phone", "t": "soon"}\n', b'{"type": "teleport"}\n', b"[1, 2]\n",
+                   b'{"type": "phone", "t": 0.0, "q": [0, 0, 0, 1], "a": [0, 0, 0], "phase": "live"}\n',  # backwards
+                   b"x" * 10_000 + b"\n"]
+        replay(recording, "127.0.0.1", server.port, speed=200.0, extra_lines=garbage)
+        assert server.session.done.wait(30), "the receiver did not finish the session"
+        stats = server.session.stats
+        page = urllib.request.urlopen(f"http://127.0.0.1:{server.http_port}/", timeout=5).read().decode()
+        pose = urllib.request.urlopen(f"http://127.0.0.1:{server.http_port}/pose", timeout=5).read().decode()
+    finally:
+        server.stop()
+    assert "SmartPoser live" in page and '"joints_m"' in pose
+    assert stats.malformed == 4 and stats.oversized == 1 and stats.refused >= 1, stats
+    # the published poses are runtime_ref's offline result for the same samples
+    rec = load_recording(recording)
+    used, feats = live_frames(rec, calibration_of(rec), float(rec.calib_tpose[1]) + 1e-9)
+    from runtime_ref import StreamingPoser
+
+    ref = StreamingPoser(shipped_runtime, rec.arm_span_m)
+    want = [o for o in (ref.push(f, timestamp=u.t) for f, u in zip(feats, used)) if o is not None]
+    got = server.session.poses
+    assert len(got) == len(want) > 500
+    assert max(np.abs(g.joints_m - w.joints_m).max() for g, w in zip(got, want)) < 1e-9
+    assert [g.timestamp for g in got] == [w.timestamp for w in want]
