@@ -162,3 +162,10 @@ def to_bundle(checkpoint: LoadedCheckpoint) -> WeightsBundle:
 def write_bundle(checkpoint_path: str | os.PathLike, out: str | os.PathLike, trust_code: bool = False) -> Path:
     """One call: checkpoint file -> ``.npz`` weights bundle."""
     return to_bundle(load_checkpoint(checkpoint_path, trust_code=trust_code)).save(out)
+
+
+def load_runtime(path: str | os.PathLike | None = None, trust_code: bool = False):
+    """``runtime_ref.SmartPoserRuntime`` for a checkpoint (default: the shipped one)."""
+    from runtime_ref import SmartPoserRuntime
+
+    return SmartPoserRuntime(to_bundle(load_checkpoint(path or DEFAULT_CHECKPOINT, trust_code=trust_code)))

@@ -194,19 +194,17 @@ def _add_evaluate(sub) -> None:
 def _cmd_evaluate(args) -> int:
     import json
 
-    from runtime_ref import SmartPoserRuntime
     from training.data import TEST_SEEDS, load_dir, processed, simulated
     from validation.evaluate import evaluate, format_report, plots
 
-    from .checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint, to_bundle
+    from .checkpoint import IMU_ONLY_CHECKPOINT, load_runtime
 
     recs = processed(load_dir(args.data) if args.data else simulated(TEST_SEEDS))
-    full_ck = load_checkpoint(args.checkpoint or DEFAULT_CHECKPOINT)
-    full = evaluate(SmartPoserRuntime(to_bundle(full_ck)), recs, "UWB+IMU")
+    full = evaluate(load_runtime(args.checkpoint), recs, "UWB+IMU")
     ablation = None
     abl_path = args.ablation_checkpoint or (IMU_ONLY_CHECKPOINT if IMU_ONLY_CHECKPOINT.exists() else None)
     if abl_path:
-        ablation = evaluate(SmartPoserRuntime(to_bundle(load_checkpoint(abl_path))), recs, "IMU only", imu_only=True)
+        ablation = evaluate(load_runtime(abl_path), recs, "IMU only", imu_only=True)
     print(format_report(full, ablation))
     paths = plots(full, ablation, args.plots)
     summary = {"full": full.summary(), "imu_only": ablation.summary() if ablation else None}
@@ -253,12 +251,11 @@ def _add_view(sub) -> None:
 
 
 def _cmd_view(args) -> int:
-    from runtime_ref import SmartPoserRuntime
     from validation.viewer import page_data, write_page
 
-    from .checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+    from .checkpoint import load_runtime
 
-    runtime = SmartPoserRuntime(to_bundle(load_checkpoint(args.checkpoint or DEFAULT_CHECKPOINT)))
+    runtime = load_runtime(args.checkpoint)
     out = args.out or args.recording.with_suffix(".html")
     data = page_data(args.recording, runtime)
     write_page(data, out)
@@ -277,12 +274,11 @@ def _add_serve(sub) -> None:
 def _cmd_serve(args) -> int:
     import time
 
-    from runtime_ref import SmartPoserRuntime
     from validation.live import LiveServer
 
-    from .checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+    from .checkpoint import load_runtime
 
-    server = LiveServer(SmartPoserRuntime(to_bundle(load_checkpoint(args.checkpoint or DEFAULT_CHECKPOINT))), args.host, args.port).start()
+    server = LiveServer(load_runtime(args.checkpoint), args.host, args.port).start()
     print(f"samples: tcp://{args.host}:{server.port} (JSON lines, see validation/live.py); page: http://{args.host}:{server.http_port}/")
     try:
         while True:

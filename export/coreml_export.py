@@ -26,7 +26,7 @@ import torch
 from .config import AUTHOR, LICENSE, ArtifactSpec, artifact_metadata
 from .model import SmartPoser
 from .onnx_export import ConversionError
-from .wrappers import StatefulStreaming, StatelessStreaming
+from .wrappers import StatefulStreaming, StatelessStreaming, WindowModel
 
 MIXED_FP32_OPS = frozenset({"lstm"})
 
@@ -34,8 +34,8 @@ MIXED_FP32_OPS = frozenset({"lstm"})
 def _ct():
     try:
         import coremltools as ct
-    except ImportError as exc:  # pragma: no cover - coremltools is a core dependency
-        raise ConversionError(f"coremltools is not installed ({exc}); pip install -c constraints.txt coremltools") from None
+    except ImportError as exc:  # the CLI turns this into exit code 5 with the install command
+        raise ModuleNotFoundError(f"coremltools is needed for the coreml target ({exc})", name="coremltools") from None
     return ct
 
 
@@ -51,18 +51,9 @@ def compute_precision(precision: str) -> object:
     raise ConversionError(f"unknown precision {precision!r}; choose one of mixed, fp16, fp32")
 
 
-class _Window(torch.nn.Module):
-    def __init__(self, model: SmartPoser) -> None:
-        super().__init__()
-        self.model = model
-
-    def forward(self, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.model(window)
-
-
 def _module_for(spec: ArtifactSpec, model: SmartPoser) -> torch.nn.Module:
     return {
-        "window": _Window,
+        "window": WindowModel,
         "streaming_stateless": StatelessStreaming,
         "streaming_stateful": StatefulStreaming,
     }[spec.kind](model).eval()

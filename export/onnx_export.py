@@ -21,7 +21,7 @@ from runtime_ref.errors import SmartPoserError
 
 from .config import AUTHOR, LICENSE, ONNX_OPSET, ArtifactSpec, artifact_metadata
 from .model import SmartPoser
-from .wrappers import PrunedSmartPoser, StatelessStreaming
+from .wrappers import StatelessStreaming, WindowModel
 
 
 class ConversionError(SmartPoserError):
@@ -52,15 +52,7 @@ def check_onnx(model: onnx.ModelProto, where: str) -> None:
 
 def _module_for(spec: ArtifactSpec, model: SmartPoser) -> torch.nn.Module:
     if spec.kind == "window":
-        class _Window(torch.nn.Module):
-            def __init__(self, m: SmartPoser) -> None:
-                super().__init__()
-                self.m = m
-
-            def forward(self, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-                return self.m(window)
-
-        return _Window(model).eval()
+        return WindowModel(model).eval()
     if spec.kind == "streaming_stateless":
         return StatelessStreaming(model).eval()
     raise ConversionError(f"{spec.filename}: ONNX has no form for kind {spec.kind!r}")

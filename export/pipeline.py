@@ -11,6 +11,7 @@ import datetime as _dt
 import json
 import os
 import platform
+import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -112,8 +113,11 @@ def run_export(
     if out.exists() and not force:
         raise ExportUsageError(f"--out {out}: already exists; pass --force to replace it")
     parent = out.resolve().parent
-    if parent.exists() and not os.access(parent, os.W_OK):
-        raise ExportUsageError(f"--out {out}: the folder {parent} is not writable")
+    try:  # probe: can the temporary build folder be made beside the output?
+        parent.mkdir(parents=True, exist_ok=True)
+        os.rmdir(tempfile.mkdtemp(prefix=".probe-", dir=parent))
+    except OSError as exc:
+        raise ExportUsageError(f"--out {out}: cannot write in {parent} ({exc.strerror}); choose a writable folder") from None
 
     ckpt_path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
     log(f"[1/5] checkpoint  {ckpt_path}")

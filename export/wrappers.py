@@ -41,6 +41,17 @@ def _lower_layers(src: nn.LSTM, layers: int) -> nn.LSTM:
     return dst
 
 
+class WindowModel(nn.Module):
+    """The window model as exported: ``window`` in, ``(joints, distance)`` out (named for the converters)."""
+
+    def __init__(self, model: SmartPoser) -> None:
+        super().__init__()
+        self.model = model
+
+    def forward(self, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.model(window)
+
+
 class PrunedSmartPoser(nn.Module):
     """window (B, 125, 25) -> joints (B, 9) and corrected distance (B,) of window index 119 only."""
 

@@ -23,8 +23,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("fixtures", type=Path)
     p.add_argument("--steps", type=int, default=2000)
     args = p.parse_args(argv)
-    from export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
-    from runtime_ref import SmartPoserRuntime, StreamingPoser
+    from export.checkpoint import load_runtime
+    from runtime_ref import StreamingPoser
     from validation.timing import time_calls
 
     build = subprocess.run(["swift", "build", "-c", "release", "--product", "smartposer-swift-bench"], cwd=REPO,
@@ -33,7 +33,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: swift build failed: {build.stderr.strip().splitlines()[-1:]}", file=sys.stderr)
         return 4
     frames = np.array(json.loads((args.fixtures / "stream.json").read_text())["frames"])
-    runtime = SmartPoserRuntime(to_bundle(load_checkpoint(DEFAULT_CHECKPOINT)))
+    runtime = load_runtime()
     stream = StreamingPoser(runtime, 1.7)
     seq = [frames[k % len(frames)] for k in range(args.steps + 200)]
     lat = time_calls("runtime_ref", stream.push, seq, warmup=200)

@@ -17,7 +17,6 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Mapping
@@ -25,7 +24,7 @@ from typing import Mapping
 import numpy as np
 
 from . import layout
-from .files import atomic_write
+from .files import atomic_write, read_npz
 from .config import ModelConfig
 from .errors import BundleError, SmartPoserError
 
@@ -117,13 +116,7 @@ class WeightsBundle:
 def load_bundle(path: str | os.PathLike) -> WeightsBundle:
     """Load and check a weights bundle; every problem is a ``BundleError`` naming the file and field."""
     path = Path(path)
-    if not path.is_file():
-        raise BundleError(f"{path}: weights bundle not found")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            data = {k: npz[k] for k in npz.files}
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
-        raise BundleError(f"{path}: not a readable weights bundle (.npz): {exc}") from None
+    data = read_npz(path, BundleError, "weights bundle")
     for key in _META:
         if key not in data:
             raise BundleError(f"{path}: missing field {key!r}; not a SmartPoser weights bundle")

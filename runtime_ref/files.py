@@ -38,6 +38,21 @@ def tree_size(path: str | os.PathLike) -> int:
     return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
 
 
+def read_npz(path: Path, error: type[Exception], what: str) -> dict:
+    """All arrays of an ``.npz`` (no pickles), or ``error`` naming the file: missing, truncated, not a zip."""
+    import zipfile
+
+    import numpy as np
+
+    if not path.is_file():
+        raise error(f"{path}: {what} not found")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+        raise error(f"{path}: not a readable {what} (.npz): {exc}") from None
+
+
 def _umask_mode(base: int) -> int:
     mask = os.umask(0)
     os.umask(mask)

@@ -31,7 +31,6 @@ optional:
 from __future__ import annotations
 
 import os
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,7 +39,7 @@ import numpy as np
 
 from .checks import check_arm_span
 from .errors import InputError, RecordingError
-from .files import atomic_write
+from .files import atomic_write, read_npz
 
 RECORDING_FORMAT = "smartposer-recording"
 RECORDING_VERSION = 1
@@ -161,13 +160,7 @@ def validate(rec: Recording) -> Recording:
 def load_recording(path: str | os.PathLike) -> Recording:
     path = Path(path)
     where = str(path)
-    if not path.is_file():
-        raise RecordingError(f"{where}: recording not found")
-    try:
-        with np.load(path, allow_pickle=False) as npz:
-            data = {k: npz[k] for k in npz.files}
-    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
-        raise RecordingError(f"{where}: not a readable .npz recording: {exc}") from None
+    data = read_npz(path, RecordingError, "recording")
     if str(data.get("format", "")) != RECORDING_FORMAT:
         raise RecordingError(f"{where}: array 'format' missing or not {RECORDING_FORMAT!r}")
     if int(data.get("format_version", -1)) != RECORDING_VERSION:

@@ -222,3 +222,23 @@ def test_validate_refuses_bad_folders(export_dir, tmp_path):
         run_validate(copy)
     res = _cli("validate", str(copy))
     assert res.returncode == 3 and "do not match the manifest" in res.stderr
+
+
+def test_cli_unwritable_output_and_missing_dependency(tmp_path):
+    res = _cli("export", "--out", "/proc/smartposer-out", "--targets", "onnx")
+    assert res.returncode == 2 and "cannot write in /proc" in res.stderr and "Traceback" not in res.stderr
+    # coremltools missing: one line naming the package and how to install it, exit code 5
+    blocker = (
+        "import sys, importlib.abc\n"
+        "class B(importlib.abc.MetaPathFinder):\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] == 'coremltools': raise ModuleNotFoundError(\"No module named 'coremltools'\", name='coremltools')\n"
+        "sys.meta_path.insert(0, B())\n"
+        "from export.cli import main\n"
+        f"raise SystemExit(main(['export', '--out', {str(tmp_path / 'o')!r}, '--targets', 'coreml']))\n"
+    )
+    res = subprocess.run([sys.executable, "-c", blocker], capture_output=True, text=True, cwd=REPO)
+    lines = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
+    assert res.returncode == 5, res.stderr[-1500:]
+    assert len(lines) == 1 and "coremltools" in lines[0] and "pip install" in lines[0] and "Traceback" not in res.stderr
+    assert not (tmp_path / "o").exists()

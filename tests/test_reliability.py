@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from export.checkpoint import bundle_from_model
-from runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+from runtime_ref import SmartPoserRuntime, StreamingPoser
 from runtime_ref.synthetic import random_frames
 from conftest import perturbed_model
 

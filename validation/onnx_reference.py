@@ -26,7 +26,6 @@ class LSTM(_OnnxLSTM):
         B = np.zeros(8 * H, np.float32) if B is None else B
         h0 = np.zeros((batch, H), np.float32) if h0 is None else h0
         c0 = np.zeros((batch, H), np.float32) if c0 is None else c0
-        P = np.zeros(3 * H, np.float32)
         xs = X[::-1] if reverse else X
         # CommonLSTM._step returns Y and Y_h only; we need the cell state too, so step here with its maths
         h, c = h0, c0

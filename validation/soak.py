@@ -55,11 +55,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-growth-mib", type=float, default=20.0)
     p.add_argument("--checkpoint", type=Path, default=None)
     args = p.parse_args(argv)
-    from export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+    from export.checkpoint import load_runtime
     from runtime_ref.session import process_recording
     from training.simulator import simulate_session
 
-    runtime = SmartPoserRuntime(to_bundle(load_checkpoint(args.checkpoint or DEFAULT_CHECKPOINT)))
+    runtime = load_runtime(args.checkpoint)
     frames = process_recording(simulate_session(5000, 120.0)).features
     print(f"soak: {args.frames:,} frames ({args.frames / layout.RATE_HZ / 3600:.2f} h at 25 Hz), checking every {args.sample_every:,}")
     r = soak(runtime, frames, args.frames, args.sample_every)

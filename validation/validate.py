@@ -14,8 +14,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 from export.config import ARTIFACTS, WEIGHTS_FILENAME, tolerance
 from runtime_ref import SmartPoserRuntime, load_bundle
 from runtime_ref.files import atomic_write
@@ -23,7 +21,7 @@ from runtime_ref.manifest import ManifestError, read_manifest, verified_path, ve
 
 from . import backends as B
 from .metrics import Comparison, compare
-from .parity import ParityInputs, check_artifact, format_comparisons, standard_inputs
+from .parity import ParityInputs, check_artifact, standard_inputs
 
 
 def simulated_inputs(seed: int = 3000, seconds: float = 45.0) -> ParityInputs:
@@ -122,5 +120,3 @@ def summary_table(rows: list[Comparison]) -> str:
         lines.append(f"{art:<40} {be:<22} {len(rs):7d} {worst:12.5f} {psnr:9.1f}  {'pass' if ok else 'FAIL'}")
     return "\n".join(lines)
 
-
-__all__ = ["run_validate", "summary_table", "format_comparisons", "np"]

@@ -58,10 +58,7 @@ public struct FrameAssembler {
 
     public mutating func push(watch s: WatchSample) throws -> [AssembledFrame] {
         let i = counts.watch
-        let t = try checkedTime(s.timestamp, stream: "watch", index: i)
-        guard !watch.contains(where: { $0.timestamp == t }) else {
-            throw SmartPoserError.invalidSample(field: "watch.timestamp", index: i, reason: "repeats an earlier sample (\(t) s)")
-        }
+        let t = try Self.lateTime(s.timestamp, stream: "watch", index: i, held: watch.lazy.map { $0.timestamp })
         var v = s
         v.attitude = try s.attitude.validated(field: "watch_quat", index: i)
         _ = try checkedVector(s.userAccelerationG, field: "watch_acc", index: i)
@@ -74,10 +71,7 @@ public struct FrameAssembler {
 
     public mutating func push(uwb s: UWBSample) throws -> [AssembledFrame] {
         let i = counts.uwb
-        let t = try checkedTime(s.timestamp, stream: "uwb", index: i)
-        guard !uwb.contains(where: { $0.t == t }) else {
-            throw SmartPoserError.invalidSample(field: "uwb.timestamp", index: i, reason: "repeats an earlier sample (\(t) s)")
-        }
+        let t = try Self.lateTime(s.timestamp, stream: "uwb", index: i, held: uwb.lazy.map { $0.t })
         if let d = s.distance, !d.isNaN {  // NaN, like nil, is "no reading"
             guard d.isFinite, d >= 0 else { throw SmartPoserError.invalidSample(field: "uwb.distance", index: i, reason: "\(d) m is not a valid range") }
         }
@@ -88,6 +82,15 @@ public struct FrameAssembler {
             if uwb.count > Self.capacity { uwb.removeFirst() }
         }
         return drain(phoneNow: lastPhone)
+    }
+
+    /// A watch or UWB timestamp: finite, and not one already held (these streams may arrive out of order).
+    private static func lateTime<S: Sequence>(_ time: Double, stream: String, index: Int, held: S) throws -> Double where S.Element == Double {
+        let t = try checkedTime(time, stream: stream, index: index)
+        guard !held.contains(t) else {
+            throw SmartPoserError.invalidSample(field: "\(stream).timestamp", index: index, reason: "repeats an earlier sample (\(t) s)")
+        }
+        return t
     }
 
     /// Assemble every waiting frame with what has arrived (end of a stream).
