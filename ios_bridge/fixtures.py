@@ -11,13 +11,14 @@ the same tolerances (``TOLERANCES`` below, also written into every file):
   and age, staleness).
 * ``stream.json``: feature frames and runtime_ref's streaming outputs (None during the first 5 pushes).
 * ``session.json``: raw samples of a whole simulated session and the poses runtime_ref gives end to end.
+* ``SmartPoserStreaming(Stateless).mlpackage``: the streaming Core ML models of the same checkpoint, which
+  the Apple-only Swift test runs on ``stream.json`` (on Linux they are written but not executed by Swift).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -71,7 +72,7 @@ def _events(rec, start: float, end: float) -> list[dict]:
     return [e[2] for e in ev]
 
 
-def write_fixtures(out: Path, checkpoint: Path | None = None) -> list[Path]:
+def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool = True) -> list[Path]:
     from export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
     from training.simulator import simulate_session
 
@@ -166,6 +167,18 @@ def write_fixtures(out: Path, checkpoint: Path | None = None) -> list[Path]:
     written = []
     for name, data in files.items():
         written.append(atomic_write(out / name, lambda tmp, d=data: tmp.write_text(json.dumps(d))))
+    if with_coreml:  # for the Apple-only Swift test (CoreMLPoseModel on the same stream); converts anywhere
+        import shutil
+
+        from export.config import COREML_STATEFUL, COREML_STATELESS
+        from export.coreml_export import convert_coreml, save_coreml
+
+        ck = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
+        for spec in (COREML_STATELESS, COREML_STATEFUL):
+            target = out / spec.filename
+            if target.exists():
+                shutil.rmtree(target)
+            written.append(save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), target))
     return written
 
 
@@ -173,9 +186,10 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m ios_bridge.fixtures", description="write the Swift golden fixtures")
     p.add_argument("out", type=Path)
     p.add_argument("--checkpoint", type=Path, default=None)
+    p.add_argument("--no-coreml", action="store_true", help="skip the Core ML packages (only Apple platforms run them)")
     args = p.parse_args(argv)
-    for path in write_fixtures(args.out, args.checkpoint):
-        print(f"wrote {path} ({os.path.getsize(path) / 1024:.0f} KiB)")
+    for path in write_fixtures(args.out, args.checkpoint, with_coreml=not args.no_coreml):
+        print(f"wrote {path}")
     return 0
 
 
