@@ -50,7 +50,9 @@ def read_npz(path: Path, error: type[Exception], what: str) -> dict:
         with np.load(path, allow_pickle=False) as npz:
             return {k: npz[k] for k in npz.files}
     except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
-        raise error(f"{path}: not a readable {what} (.npz): {exc}") from None
+        if not zipfile.is_zipfile(path):
+            raise error(f"{path}: not a readable {what}: not an .npz archive (wrong kind of file?)") from None
+        raise error(f"{path}: not a readable {what} (.npz, truncated or corrupt?): {exc}") from None
 
 
 def _umask_mode(base: int) -> int:

@@ -169,6 +169,12 @@ def test_cli_errors_are_one_line_with_exit_codes(tmp_path):
         (["export", "--out", str(tmp_path / "o"), "--checkpoint", str(a_file)], 3, "not a readable torch checkpoint"),
         (["verify", str(tmp_path)], 3, "no manifest.json"),
         (["bundle", str(tmp_path / "none.pt"), str(tmp_path / "w.npz")], 3, "checkpoint file not found"),
+        (["view", str(tmp_path / "none.npz")], 3, "recording not found"),
+        (["view", str(a_file)], 3, "not an .npz archive"),
+        (["evaluate", "--data", str(tmp_path / "none")], 3, "data folder not found"),
+        (["train", "--data", str(tmp_path), "--epochs", "1"], 3, "no .npz recordings"),
+        (["replay", str(a_file), "--to", "nowhere"], 2, "expected HOST:PORT"),
+        (["validate", str(a_file)], 3, "not a folder"),
     ]
     for argv, code, text in cases:
         res = _cli(*argv)

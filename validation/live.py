@@ -318,7 +318,11 @@ def replay(recording: Path, host: str, port: int, speed: float = 1.0, extra_line
     msgs = recording_messages(load_recording(recording))
     t0_wall, t0 = time.perf_counter(), msgs[0][0]
     sent = 0
-    with socket.create_connection((host, port), timeout=10) as sock:
+    try:
+        sock = socket.create_connection((host, port), timeout=10)
+    except OSError as exc:
+        raise SmartPoserError(f"--to {host}:{port}: cannot connect ({exc.strerror or exc}); is `smartposer serve` running there?") from None
+    with sock:
         for k, (t, msg) in enumerate(msgs):
             wait = (t - t0) / speed - (time.perf_counter() - t0_wall)
             if wait > 0:
