@@ -44,14 +44,14 @@ class PackedLayer:
     w_h: np.ndarray  # (n_dirs * H, 4 * n_dirs * H), block diagonal over directions
 
 
-def pack(directions: list[DirectionWeights]) -> PackedLayer:
-    """Pack the given directions (forward first) into one stepping layout."""
+def pack(directions: list[DirectionWeights], dtype: np.dtype = np.float64) -> PackedLayer:
+    """Pack the given directions (forward first) into one stepping layout, in ``dtype``."""
     H = directions[0].w_hh.shape[1]
     n = len(directions)
     n_in = directions[0].w_ih.shape[1]
-    w_x = np.zeros((n_in, 4 * n * H))
-    w_h = np.zeros((n * H, 4 * n * H))
-    b = np.zeros(4 * n * H)
+    w_x = np.zeros((n_in, 4 * n * H), dtype)
+    w_h = np.zeros((n * H, 4 * n * H), dtype)
+    b = np.zeros(4 * n * H, dtype)
     for pos, gate in enumerate(_PACKED_ORDER):
         scale = 1.0 if gate == "g" else 0.5
         rows = slice(_TORCH_GATES[gate] * H, (_TORCH_GATES[gate] + 1) * H)
@@ -73,12 +73,13 @@ def _recur(z: np.ndarray, layer: PackedLayer, h0: np.ndarray, c0: np.ndarray, ou
     nH = layer.n_dirs * layer.hidden
     B = z.shape[1]
     w_h = layer.w_h
-    big = np.empty((B, 5 * nH))
+    dt = z.dtype
+    big = np.empty((B, 5 * nH), dt)
     gates, sig = big[:, : 4 * nH], big[:, : 3 * nH]
     go, i_f, g_c, c = big[:, :nH], big[:, nH : 3 * nH], big[:, 3 * nH :], big[:, 4 * nH :]
-    prod = np.empty((B, 2 * nH))
+    prod = np.empty((B, 2 * nH), dt)
     ig, fc = prod[:, :nH], prod[:, nH:]
-    tmp = np.empty((B, nH))
+    tmp = np.empty((B, nH), dt)
     c[:] = c0
     mm = np.dot if B == 1 else np.matmul  # np.dot is the cheaper call for a single row
     h = h0
@@ -114,9 +115,10 @@ def bilstm_layer(x: np.ndarray, layer: PackedLayer) -> np.ndarray:
     H = layer.hidden
     B, T, _ = x.shape
     z = _reverse_backward_half(_project(x, layer), H)
-    out = np.empty((T, B, 2 * H))
-    _recur(z, layer, np.zeros((B, 2 * H)), np.zeros((B, 2 * H)), out)
-    result = np.empty((B, T, 2 * H))
+    dt = z.dtype
+    out = np.empty((T, B, 2 * H), dt)
+    _recur(z, layer, np.zeros((B, 2 * H), dt), np.zeros((B, 2 * H), dt), out)
+    result = np.empty((B, T, 2 * H), dt)
     result[:, :, :H] = out[:, :, :H].transpose(1, 0, 2)
     result[:, :, H:] = out[::-1, :, H:].transpose(1, 0, 2)
     return result
@@ -138,21 +140,22 @@ def bilstm_layer_at(
     xt = x.transpose(1, 0, 2)
     z = np.matmul(np.concatenate([xt[:joint], xt[T - joint :]]), both.w_x) + both.b
     z = _reverse_backward_half(z, H)[:joint]
-    h = np.zeros((B, 2 * H))
-    c = np.zeros((B, 2 * H))
-    out = np.empty((joint, B, 2 * H))
+    dt = z.dtype
+    h = np.zeros((B, 2 * H), dt)
+    c = np.zeros((B, 2 * H), dt)
+    out = np.empty((joint, B, 2 * H), dt)
     _recur(z, both, h, c, out)
-    result = np.empty((B, 2 * H))
+    result = np.empty((B, 2 * H), dt)
     result[:, :H] = out[joint - 1, :, :H]
     result[:, H:] = out[joint - 1, :, H:]
     if n_fwd > joint:
         rest = np.matmul(xt[joint:n_fwd], forward.w_x) + forward.b
-        outf = np.empty((n_fwd - joint, B, H))
+        outf = np.empty((n_fwd - joint, B, H), dt)
         _recur(rest, forward, np.ascontiguousarray(out[joint - 1, :, :H]), np.ascontiguousarray(c[:, :H]), outf)
         result[:, :H] = outf[-1]
     elif n_bwd > joint:
         rest = np.matmul(xt[index : T - joint][::-1], backward.w_x) + backward.b
-        outb = np.empty((n_bwd - joint, B, H))
+        outb = np.empty((n_bwd - joint, B, H), dt)
         _recur(rest, backward, np.ascontiguousarray(out[joint - 1, :, H:]), np.ascontiguousarray(c[:, H:]), outb)
         result[:, H:] = outb[-1]
     return result

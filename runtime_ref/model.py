@@ -1,6 +1,10 @@
 """SmartPoser inference in NumPy: the UWB corrector chained into the pose estimator.
 
-Three entry points, all exact (float64, parity with torch fp32 well under 1e-5):
+Precision: ``dtype`` float64 (the default: the parity reference, ~1e-8 from torch fp32) or float32
+(streaming apps: the same maths, ~1e-6 from torch, and faster because numpy's float32 matrix products on
+these tiny shapes cost a third of float64's; README "Benchmarks").
+
+Three entry points:
 
 * ``predict_window``: one (125, 25) window -> joints (125, 3, 3) and corrected distance (125,).
 * ``predict_windows``: the same, vectorised over a batch of windows (loop over time, never over windows).
@@ -27,7 +31,7 @@ from .lstm import DirectionWeights, PackedLayer, bilstm_layer, bilstm_layer_at, 
 class _Net:
     """One bidirectional LSTM stack plus its linear head, packed for stepping."""
 
-    def __init__(self, arrays: dict[str, np.ndarray], prefix: str, layers: int) -> None:
+    def __init__(self, arrays: dict[str, np.ndarray], prefix: str, layers: int, dtype: np.dtype) -> None:
         f64 = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items() if k.startswith(prefix + ".")}
 
         def direction(k: int, suffix: str) -> DirectionWeights:
@@ -38,12 +42,12 @@ class _Net:
                 b=f64[f"{p}bias_ih_l{k}{suffix}"] + f64[f"{p}bias_hh_l{k}{suffix}"],
             )
 
-        self.layers: list[PackedLayer] = [pack([direction(k, ""), direction(k, "_reverse")]) for k in range(layers)]
+        self.layers: list[PackedLayer] = [pack([direction(k, ""), direction(k, "_reverse")], dtype) for k in range(layers)]
         last = layers - 1
-        self.last_forward = pack([direction(last, "")])
-        self.last_backward = pack([direction(last, "_reverse")])
-        self.head_w = f64[f"{prefix}.head.weight"].T.copy()
-        self.head_b = f64[f"{prefix}.head.bias"]
+        self.last_forward = pack([direction(last, "")], dtype)
+        self.last_backward = pack([direction(last, "_reverse")], dtype)
+        self.head_w = f64[f"{prefix}.head.weight"].T.astype(dtype)
+        self.head_b = f64[f"{prefix}.head.bias"].astype(dtype)
 
     def features(self, x: np.ndarray, upto: int | None = None) -> np.ndarray:
         for layer in self.layers[: upto if upto is not None else len(self.layers)]:
@@ -62,19 +66,23 @@ class _Net:
 class SmartPoserRuntime:
     """The reference runtime of one set of weights (see module docstring)."""
 
-    def __init__(self, bundle: WeightsBundle) -> None:
+    def __init__(self, bundle: WeightsBundle, dtype: str | np.dtype = "float64") -> None:
+        self.dtype = np.dtype(dtype)
+        if self.dtype not in (np.dtype(np.float32), np.dtype(np.float64)):
+            raise InputError(f"dtype: expected float32 or float64, got {self.dtype}")
         self.config: ModelConfig = bundle.config
         self.source_sha256 = bundle.source_sha256
         cfg = bundle.config
-        self._corrector = _Net(bundle.arrays, "corrector", cfg.corrector_layers)
-        self._pose = _Net(bundle.arrays, "pose", cfg.pose_layers)
+        self._corrector = _Net(bundle.arrays, "corrector", cfg.corrector_layers, self.dtype)
+        self._pose = _Net(bundle.arrays, "pose", cfg.pose_layers, self.dtype)
 
     @classmethod
-    def from_bundle(cls, path: str | os.PathLike) -> "SmartPoserRuntime":
-        return cls(load_bundle(path))
+    def from_bundle(cls, path: str | os.PathLike, dtype: str | np.dtype = "float64") -> "SmartPoserRuntime":
+        return cls(load_bundle(path), dtype)
 
     # -- shared front half ---------------------------------------------------------------------------
     def _pose_input(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        windows = windows.astype(self.dtype, copy=False)
         distance = self._corrector.run(windows)[..., 0]  # (B, T)
         x = windows.copy()
         x[..., 0] = distance
@@ -92,7 +100,7 @@ class SmartPoserRuntime:
         w = self._check(windows, "windows", batched=True) if check else np.asarray(windows, dtype=np.float64)
         x, distance = self._pose_input(w)
         joints = self._pose.run(x).reshape(w.shape[0], w.shape[1], layout.N_JOINTS, 3)
-        return joints, distance
+        return joints.astype(np.float64), distance.astype(np.float64)
 
     def predict_window(self, window: Any) -> tuple[np.ndarray, np.ndarray]:
         """(125, 25) -> joints (125, 3, 3) in arm-span units, corrected distance (125,)."""
@@ -108,7 +116,7 @@ class SmartPoserRuntime:
         x, distance = self._pose_input(w)
         idx = self.config.output_index
         joints = self._pose.run_at(x, idx).reshape(w.shape[0], layout.N_JOINTS, 3)
-        return joints, distance[:, idx]
+        return joints.astype(np.float64), distance[:, idx].astype(np.float64)
 
     def predict_recording(self, frames: Any, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
         """Every overlapping window of a recording, as streaming sees it (the paper's test protocol).

@@ -24,6 +24,19 @@ def test_window_parity_every_frame_both_outputs(model, runtime, windows):
     assert np.abs(tj).max() > 0.05 and np.std(td) > 1e-3
 
 
+def test_float32_runtime_parity(model, runtime, windows):
+    """The float32 runtime (for apps: faster) still holds 1e-5 against torch on every frame and output."""
+    from runtime_ref import SmartPoserRuntime
+    from export.checkpoint import bundle_from_model
+
+    rt32 = SmartPoserRuntime(bundle_from_model(model, "0" * 64), dtype="float32")
+    tj, td = torch_predict(model, windows)
+    j, d = rt32.predict_windows(windows)
+    assert np.abs(j - tj).max() <= TOL and np.abs(d - td).max() <= TOL
+    pj, pd = rt32.predict_at_output(windows)
+    assert np.abs(pj - tj[:, 119]).max() <= TOL and np.abs(pd - td[:, 119]).max() <= TOL
+
+
 def test_batch_equals_single(runtime, windows):
     bj, bd = runtime.predict_windows(windows)
     for k, w in enumerate(windows):

@@ -30,7 +30,7 @@ from .timing import BUDGET_MS, Latency, format_table, time_calls
 
 def bench_runtime_ref(runtime: SmartPoserRuntime, frames: np.ndarray, warmup: int) -> Latency:
     stream = StreamingPoser(runtime, 1.7)
-    return time_calls("runtime_ref streaming step", stream.push, list(frames), warmup)
+    return time_calls(f"runtime_ref streaming step ({runtime.dtype})", stream.push, list(frames), warmup)
 
 
 def bench_torch_eager(model, frames: np.ndarray, warmup: int) -> Latency:
@@ -136,7 +136,9 @@ def main(argv: list[str] | None = None) -> int:
     runtime = SmartPoserRuntime(to_bundle(ckpt))
     loads = {"runtime_ref (from checkpoint)": time.perf_counter() - t0}
     frames = random_frames(np.random.default_rng(0), args.steps + args.warmup)
-    rows = [bench_runtime_ref(runtime, frames, args.warmup), bench_torch_eager(ckpt.model, frames, args.warmup)]
+    runtime32 = SmartPoserRuntime(to_bundle(ckpt), dtype="float32")
+    rows = [bench_runtime_ref(runtime, frames, args.warmup), bench_torch_eager(ckpt.model, frames, args.warmup),
+            bench_runtime_ref(runtime32, frames, args.warmup)]
     hashes = {}
     windows = random_windows(np.random.default_rng(1), 512).astype(np.float32)
     tput: dict[str, dict[int, float]] = {
@@ -167,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; budget {BUDGET_MS:.0f} ms per frame")
     print("one streaming step, one thread unless stated:")
     print(format_table(rows))
-    base = rows[1]
+    base = rows[1]  # torch eager
     for r in rows:
         print(f"  {r.name}: p50 {base.p50 / r.p50:.2f}x faster than torch eager full-window (same run)")
     print("model load (s): " + ", ".join(f"{k} {v:.3f}" for k, v in loads.items()))
