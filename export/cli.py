@@ -238,8 +238,13 @@ def _add_fixtures(sub) -> None:
     p = sub.add_parser("fixtures", help="write the Swift package's golden fixtures (same as python -m ios_bridge.fixtures)")
     p.add_argument("out", type=Path)
     p.add_argument("--checkpoint", type=Path, default=None)
-    p.set_defaults(func=lambda a: __import__("ios_bridge.fixtures", fromlist=["main"]).main(
-        [str(a.out)] + (["--checkpoint", str(a.checkpoint)] if a.checkpoint else [])))
+    p.set_defaults(func=_cmd_fixtures)
+
+
+def _cmd_fixtures(args) -> int:
+    from ios_bridge.fixtures import main as fixtures_main
+
+    return fixtures_main([str(args.out)] + (["--checkpoint", str(args.checkpoint)] if args.checkpoint else []))
 
 
 def _add_view(sub) -> None:

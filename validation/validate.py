@@ -84,16 +84,10 @@ def run_validate(folder: Path, log=print) -> tuple[list[Comparison], Path]:
         "passed": all(r.passed for r in rows),
         "comparisons": [r.to_dict() for r in rows],
     }
-    out = folder.parent / f"{folder.name}-parity.json" if not _writable(folder) else folder / "parity.json"
+    out = folder / "parity.json"  # beside the artifacts; not listed in the manifest, so verify ignores it
     atomic_write(out, lambda tmp: tmp.write_text(json.dumps(report, indent=2)))
     atomic_write(out.with_suffix(".md"), lambda tmp: tmp.write_text(markdown(rows)))
     return rows, out
-
-
-def _writable(folder: Path) -> bool:
-    import os
-
-    return os.access(folder, os.W_OK)
 
 
 def markdown(rows: list[Comparison]) -> str:
