@@ -248,3 +248,17 @@ def test_cli_unwritable_output_and_missing_dependency(tmp_path):
     assert res.returncode == 5, res.stderr[-1500:]
     assert len(lines) == 1 and "coremltools" in lines[0] and "pip install" in lines[0] and "Traceback" not in res.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_bench_and_soak_commands_run(export_dir, tmp_path):
+    """The benchmark scripts work end to end (figures printed, JSON and PNG written); no timing is asserted."""
+    res = _cli("bench", str(export_dir), "--steps", "40", "--warmup", "5")
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "onnxruntime smartposer_streaming.onnx, 1 thread" in res.stdout and "p99/40ms" in res.stdout
+    report = json.loads((export_dir / "bench.json").read_text())
+    assert report["artifact_sha256"]["smartposer.onnx"] and (export_dir / "bench.png").stat().st_size > 5_000
+    assert verify(export_dir) == []
+    soak = subprocess.run([sys.executable, "-m", "validation.soak", "--frames", "600", "--sample-every", "100"],
+                          capture_output=True, text=True, cwd=REPO)
+    assert soak.returncode == 0, soak.stderr[-2000:]
+    assert "0 differ from a fresh window prediction" in soak.stdout
