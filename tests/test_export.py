@@ -262,3 +262,19 @@ def test_bench_and_soak_commands_run(export_dir, tmp_path):
                           capture_output=True, text=True, cwd=REPO)
     assert soak.returncode == 0, soak.stderr[-2000:]
     assert "0 differ from a fresh window prediction" in soak.stdout
+
+
+def test_converter_failure_is_one_error_and_writes_nothing(tmp_path, monkeypatch):
+    import coremltools as ct
+
+    from export.cli import EXIT_CONVERSION, _exit_code
+    from export.onnx_export import ConversionError
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("simulated converter crash")
+
+    monkeypatch.setattr(ct, "convert", broken)
+    with pytest.raises(ConversionError, match="SmartPoser.mlpackage: coremltools conversion failed: RuntimeError: simulated converter crash") as err:
+        run_export(tmp_path / "out", targets=["coreml"], log=lambda s: None)
+    assert _exit_code(err.value) == EXIT_CONVERSION
+    assert list(tmp_path.iterdir()) == []
