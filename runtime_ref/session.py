@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .assembler import FrameAssembler, assemble_streams
+from .assembler import AssembledFrame, FrameAssembler, assemble_streams
 from .calibration import Calibration, calibrate
 from .errors import InputError, RecordingError
 from .features import build_frames
@@ -29,6 +29,15 @@ class ProcessedRecording:
     gt_joints_m: np.ndarray | None  # (T, 3, 3)
     gt_distance_m: np.ndarray | None  # (T,)
     family: np.ndarray | None  # (T,)
+
+
+def frame_features(frames: list[AssembledFrame], calibration: Calibration, arm_span: float) -> np.ndarray:
+    """Assembled frames (each with a UWB distance) -> calibrated (N, 25) feature frames."""
+    R_p, R_w, a_p, a_w = calibration.apply(
+        np.stack([f.phone_quat for f in frames]), np.stack([f.phone_acc_g for f in frames]),
+        np.stack([f.watch_quat for f in frames]), np.stack([f.watch_acc_g for f in frames]),
+    )
+    return build_frames(R_p, R_w, a_p, a_w, np.array([f.distance_m for f in frames]), arm_span)
 
 
 def calibration_of(rec: Recording) -> Calibration:
@@ -58,12 +67,8 @@ def process_recording(rec: Recording, assembler: FrameAssembler | None = None) -
     if idx.size == 0:
         raise RecordingError(f"{rec.source}: no frame after the T-pose phase has a UWB reading")
     sel = [frames[i] for i in idx]
-    R_p, R_w, a_p, a_w = cal.apply(
-        np.stack([f.phone_quat for f in sel]), np.stack([f.phone_acc_g for f in sel]),
-        np.stack([f.watch_quat for f in sel]), np.stack([f.watch_acc_g for f in sel]),
-    )
     raw = np.array([f.distance_m for f in sel])
-    feats = build_frames(R_p, R_w, a_p, a_w, raw, rec.arm_span_m)
+    feats = frame_features(sel, cal, rec.arm_span_m)
     # frames are phone samples in order, so frame k is phone sample k
     phone_index = np.searchsorted(rec.phone_t, t[idx])
     return ProcessedRecording(
@@ -92,6 +97,4 @@ def live_frames(rec: Recording, calibration: Calibration, start: float, assemble
     used = [f for f in frames if np.isfinite(f.distance_m) and f.usable]
     if not used:
         raise RecordingError(f"{rec.source}: no usable frame after t = {start} s")
-    R_p, R_w, a_p, a_w = calibration.apply(np.stack([f.phone_quat for f in used]), np.stack([f.phone_acc_g for f in used]),
-                                           np.stack([f.watch_quat for f in used]), np.stack([f.watch_acc_g for f in used]))
-    return used, build_frames(R_p, R_w, a_p, a_w, np.array([f.distance_m for f in used]), rec.arm_span_m)
+    return used, frame_features(used, calibration, rec.arm_span_m)

@@ -49,22 +49,14 @@ def bench_torch_eager(model, frames: np.ndarray, warmup: int) -> Latency:
 
 
 def bench_ort_stream(path: Path, frames: np.ndarray, warmup: int, threads: int) -> tuple[Latency, float]:
-    from .backends import ort_session
+    """One step of the stateless streaming model through the same backend the parity checks use."""
+    from .backends import OrtStream
 
     t0 = time.perf_counter()
-    session = ort_session(path, threads)
+    backend = OrtStream(path, threads)
     load_s = time.perf_counter() - t0
-    window = np.zeros((1, layout.WINDOW, layout.N_FEATURES), np.float32)
-    feed = {"frame": None, "window_in": window}
-    state = {"w": window}
-
-    def step(frame: np.ndarray) -> None:
-        feed["frame"] = frame[None].astype(np.float32)
-        feed["window_in"] = state["w"]
-        state["w"] = session.run(None, feed)[2]
-
     label = f"onnxruntime {path.name}, {'1 thread' if threads == 1 else f'{threads} threads'}"
-    return time_calls(label, step, list(frames), warmup), load_s
+    return time_calls(label, backend.step, list(frames), warmup), load_s
 
 
 def throughput(run, windows: np.ndarray, batch: int, seconds: float = 1.5) -> float:

@@ -37,7 +37,7 @@ import numpy as np
 from runtime_ref import SmartPoserError, SmartPoserRuntime, StreamingPoser
 from runtime_ref.assembler import FrameAssembler
 from runtime_ref.calibration import calibrate
-from runtime_ref.features import build_frames
+from runtime_ref.session import frame_features
 
 MAX_LINE = 4096
 
@@ -167,9 +167,7 @@ class SessionState:
             if not f.usable:
                 self.stats.stale_frames += 1
                 continue
-            R_p, R_w, a_p, a_w = self.calibration.apply(f.phone_quat[None], f.phone_acc_g[None], f.watch_quat[None], f.watch_acc_g[None])
-            feats = build_frames(R_p, R_w, a_p, a_w, np.array([f.distance_m]), self.arm_span)[0]
-            out = self.stream.push(feats, timestamp=f.t)
+            out = self.stream.push(frame_features([f], self.calibration, self.arm_span)[0], timestamp=f.t)
             if out is not None:
                 with self.lock:
                     self.poses.append(out)
