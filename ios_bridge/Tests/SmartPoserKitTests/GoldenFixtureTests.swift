@@ -28,6 +28,20 @@ final class GoldenFixtureTests: XCTestCase {
                             userAccelerationG: Vec3(a["x"]!, a["y"]!, a["z"]!))
     }
 
+    /// Feed a fixture's raw events (in arrival order) to three handlers, collecting what they return.
+    static func replay<T>(_ events: Any?, phone: (DeviceSample) throws -> [T], watch: (DeviceSample) throws -> [T],
+                          uwb: (UWBSample) throws -> [T]) throws -> [T] {
+        var out: [T] = []
+        for e in events as! [[String: Any]] {
+            switch e["kind"] as! String {
+            case "phone": out += try phone(sample(e))
+            case "watch": out += try watch(sample(e))
+            default: out += try uwb(UWBSample(timestamp: e["timestamp"] as! Double, distance: e["distance"] as? Double))
+            }
+        }
+        return out
+    }
+
     func calibrationFromFixture() throws -> (Calibration, [String: Any]) {
         let c = try json("calibration.json")
         func s(_ k: String) -> [DeviceSample] { (c[k] as! [[String: Any]]).map(Self.sample) }
@@ -73,14 +87,8 @@ final class GoldenFixtureTests: XCTestCase {
     func testAssemblerDecisionsAreExact() throws {
         let a = try json("assembler.json")
         var asm = FrameAssembler()
-        var frames: [AssembledFrame] = []
-        for e in a["events"] as! [[String: Any]] {
-            switch e["kind"] as! String {
-            case "phone": frames += try asm.push(phone: Self.sample(e))
-            case "watch": frames += try asm.push(watch: Self.sample(e))
-            default: frames += try asm.push(uwb: UWBSample(timestamp: e["timestamp"] as! Double, distance: e["distance"] as? Double))
-            }
-        }
+        var frames = try Self.replay(a["events"], phone: { try asm.push(phone: $0) }, watch: { try asm.push(watch: $0) },
+                                     uwb: { try asm.push(uwb: $0) })
         frames += asm.flush()
         let want = a["frames"] as! [[String: Any]]
         XCTAssertEqual(frames.count, want.count)
@@ -123,14 +131,8 @@ final class GoldenFixtureTests: XCTestCase {
         let (cal, _) = try calibrationFromFixture()
         let model = try ReferencePoseModel(url: Self.dir.appendingPathComponent("weights.json"))
         let session = try SmartPoserSession(model: model, armSpan: j["arm_span"] as! Double, calibration: cal)
-        var poses: [Pose] = []
-        for e in j["events"] as! [[String: Any]] {
-            switch e["kind"] as! String {
-            case "phone": poses += try session.feed(phone: Self.sample(e))
-            case "watch": poses += try session.feed(watch: Self.sample(e))
-            default: poses += try session.feed(uwb: UWBSample(timestamp: e["timestamp"] as! Double, distance: e["distance"] as? Double))
-            }
-        }
+        var poses = try Self.replay(j["events"], phone: { try session.feed(phone: $0) }, watch: { try session.feed(watch: $0) },
+                                    uwb: { try session.feed(uwb: $0) })
         poses += try session.finish()
         let want = j["poses"] as! [[String: Any]]
         let tol = j["tolerance_joints_m"] as! Double
