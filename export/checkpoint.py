@@ -21,11 +21,11 @@ from typing import Any
 
 import torch
 
-from runtime_ref import layout
-from runtime_ref.files import atomic_write, sha256_file
-from runtime_ref.bundle import WeightsBundle, describe_mismatch
-from runtime_ref.config import ModelConfig
-from runtime_ref.errors import CheckpointError, SmartPoserError
+from smartposer.runtime_ref import layout
+from smartposer.runtime_ref.bundle import WeightsBundle, describe_mismatch
+from smartposer.runtime_ref.config import ModelConfig
+from smartposer.runtime_ref.errors import CheckpointError, SmartPoserError
+from smartposer.runtime_ref.files import atomic_write, sha256_file
 
 from .model import SmartPoser
 
@@ -166,6 +166,6 @@ def write_bundle(checkpoint_path: str | os.PathLike, out: str | os.PathLike, tru
 
 def load_runtime(path: str | os.PathLike | None = None, trust_code: bool = False):
     """``runtime_ref.SmartPoserRuntime`` for a checkpoint (default: the shipped one)."""
-    from runtime_ref import SmartPoserRuntime
+    from smartposer.runtime_ref import SmartPoserRuntime
 
     return SmartPoserRuntime(to_bundle(load_checkpoint(path or DEFAULT_CHECKPOINT, trust_code=trust_code)))

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from runtime_ref import layout
+from smartposer.runtime_ref import layout
 
 from . import __version__
 
@@ -20,7 +20,7 @@ ONNX_OPSET = 17
 FP32_TOLERANCE = 1e-5
 
 #: Reference arm span for reporting errors in millimetres (README, manifest, parity tables).
-REPORT_ARM_SPAN_M = 1.7
+REPORT_ARM_SPAN_M = layout.REPORT_ARM_SPAN_M
 
 
 @dataclass(frozen=True)
@@ -141,7 +141,7 @@ def artifact_metadata() -> dict[str, str]:
 FP16_STORAGE_TOLERANCE = 2.0**-10
 
 #: Core ML joint / distance tolerance (arm-span units) per precision and artifact kind. Measured with
-#: ``python -m validation.precision`` (the Core ML program interpreter, shipped checkpoint, random and
+#: ``python -m smartposer.validation.precision`` (the Core ML program interpreter, shipped checkpoint, random and
 #: simulated inputs; README "Mixed precision"): max joint error 0.36 mm (mixed, window), 0.33 mm (mixed,
 #: streaming), 0.55 mm (fp16 LSTMs, stateful), 0.08 mm (fp32 program with its fp16 state). Each bound is
 #: about 3x the largest error seen, to hold across checkpoints, while a broken conversion (centimetres) fails.

@@ -6,7 +6,7 @@ Precision, per ``--precision``:
 * ``fp16``: every op in float16 that the target allows. Before the iOS 17 opset the MIL ``lstm`` op is
   fp32-only, so on the iOS 16 targets (window, stateless streaming) the LSTMs stay fp32 regardless.
 * ``mixed`` (default): float16 everywhere except the ops in ``MIXED_FP32_OPS``, kept in fp32. Measured
-  with ``python -m validation.precision`` (shipped checkpoint, Core ML program interpreter): on the iOS 18
+  with ``python -m smartposer.validation.precision`` (shipped checkpoint, Core ML program interpreter): on the iOS 18
   stateful model fp16 LSTMs raise the max joint error from 0.33 mm to 0.55 mm (p99 0.22 -> 0.33 mm), and
   they buy no speed: Core ML runs LSTMs on the CPU (BNNS), not the Neural Engine. So the LSTMs stay fp32 on
   every target; the heads, slices, concats and the stateful model's window state (Core ML requires fp16
@@ -17,15 +17,16 @@ Precision, per ``--precision``:
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
 
+from smartposer.runtime_ref.errors import ConversionError
+
 from .config import AUTHOR, LICENSE, ArtifactSpec, artifact_metadata
 from .model import SmartPoser
-from .onnx_export import ConversionError
 from .wrappers import StatefulStreaming, StatelessStreaming, WindowModel
 
 MIXED_FP32_OPS = frozenset({"lstm"})

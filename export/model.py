@@ -10,8 +10,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from runtime_ref import layout
-from runtime_ref.config import ModelConfig
+from smartposer.runtime_ref import layout
+from smartposer.runtime_ref.config import ModelConfig
 
 
 class BiLSTMRegressor(nn.Module):

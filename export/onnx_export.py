@@ -17,15 +17,11 @@ from pathlib import Path
 import onnx
 import torch
 
-from runtime_ref.errors import SmartPoserError
+from smartposer.runtime_ref.errors import ConversionError
 
 from .config import AUTHOR, LICENSE, ONNX_OPSET, ArtifactSpec, artifact_metadata
 from .model import SmartPoser
 from .wrappers import StatelessStreaming, WindowModel
-
-
-class ConversionError(SmartPoserError):
-    """A converter (torch.onnx, coremltools, onnxruntime's tools) failed or produced an invalid file."""
 
 
 def _dynamic_axes(spec: ArtifactSpec) -> dict[str, dict[int, str]]:

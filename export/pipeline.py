@@ -13,26 +13,18 @@ import os
 import platform
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
-from runtime_ref import SmartPoserRuntime
-from runtime_ref.errors import SmartPoserError
-from runtime_ref.files import atomic_dir, tree_sha256, tree_size
-from runtime_ref.manifest import MANIFEST_FORMAT, MANIFEST_VERSION
+from smartposer.runtime_ref import SmartPoserRuntime
+from smartposer.runtime_ref.errors import ParityError, UsageError
+from smartposer.runtime_ref.files import atomic_dir, tree_sha256, tree_size
+from smartposer.runtime_ref.manifest import MANIFEST_FORMAT, MANIFEST_VERSION
 
 from . import __version__
 from .checkpoint import DEFAULT_CHECKPOINT, LoadedCheckpoint, load_checkpoint, to_bundle
 from .config import MANIFEST_FILENAME, PRECISIONS, TARGETS, WEIGHTS_FILENAME, ArtifactSpec, artifact_metadata, tolerance
-
-
-class ParityError(SmartPoserError):
-    """An artifact's outputs differ from runtime_ref beyond its tolerance."""
-
-
-class ExportUsageError(SmartPoserError):
-    """An unknown target or precision, or an output folder that cannot be used."""
 
 
 @dataclass
@@ -61,7 +53,7 @@ def parse_targets(text: str) -> list[str]:
     targets = [t.strip() for t in text.split(",") if t.strip()]
     unknown = [t for t in targets if t not in TARGETS]
     if unknown or not targets:
-        raise ExportUsageError(f"--targets: unknown target(s) {unknown or [text]}; choose from {','.join(TARGETS)}")
+        raise UsageError(f"--targets: unknown target(s) {unknown or [text]}; choose from {','.join(TARGETS)}")
     return targets
 
 
@@ -89,6 +81,80 @@ def _convert(spec: ArtifactSpec, ckpt: LoadedCheckpoint, precision: str, folder:
     return save_coreml(convert_coreml(ckpt.model, spec, precision, ckpt.sha256), path)
 
 
+def check_output(out: Path, force: bool) -> Path:
+    """Stage 0: the output folder can be made (or replaced, with ``force``) and its parent is writable."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    if out.exists() and not force:
+        raise UsageError(f"--out {out}: already exists; pass --force to replace it")
+    parent = out.resolve().parent
+    try:  # probe: can the temporary build folder be made beside the output?
+        parent.mkdir(parents=True, exist_ok=True)
+        os.rmdir(tempfile.mkdtemp(prefix=".probe-", dir=parent))
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot write in {parent} ({exc.strerror}); choose a writable folder") from None
+    return out
+
+
+def convert_all(specs: list[ArtifactSpec], ckpt: LoadedCheckpoint, precision: str, folder: Path,
+                log: Callable[[str], None]) -> list[ArtifactResult]:
+    """Stage 3: every artifact converted into ``folder`` (a scratch folder beside it for intermediates)."""
+    scratch = folder / ".scratch"
+    scratch.mkdir()
+    log(f"[3/5] convert  {', '.join(s.filename for s in specs)}  (precision {precision})")
+    results = []
+    for spec in specs:
+        t0 = time.perf_counter()
+        path = _convert(spec, ckpt, precision, folder, scratch)
+        results.append(ArtifactResult(spec, tree_size(path), tree_sha256(path), seconds=time.perf_counter() - t0))
+        log(f"       {spec.filename}: {results[-1].size_bytes / 1024:.1f} KiB in {results[-1].seconds:.1f} s")
+    for f in scratch.iterdir():
+        f.unlink()
+    scratch.rmdir()
+    return results
+
+
+def check_parity(results: list[ArtifactResult], folder: Path, runtime: SmartPoserRuntime, precision: str,
+                 log: Callable[[str], None]) -> None:
+    """Stage 4: every artifact against runtime_ref on every backend here; any failure is fatal."""
+    from .parity import check_artifact, format_comparisons, standard_inputs
+
+    log("[4/5] parity vs runtime_ref")
+    inputs = standard_inputs()
+    for res in results:
+        res.comparisons = check_artifact(res.spec, folder / res.spec.filename, runtime, precision, inputs, log=log)
+    failed = [c for r in results for c in r.comparisons if not c.passed]
+    if failed:
+        raise ParityError(f"{len(failed)} parity check(s) failed; nothing was written:\n{format_comparisons(failed)}")
+
+
+def write_manifest(folder: Path, ckpt_path: Path, ckpt: LoadedCheckpoint, precision: str,
+                   results: list[ArtifactResult], log: Callable[[str], None]) -> None:
+    """Stage 5: the manifest (hashes, sizes, I/O, tolerances, every parity figure) beside the artifacts."""
+    log(f"[5/5] manifest  {MANIFEST_FILENAME}")
+    manifest = {
+        "format": MANIFEST_FORMAT,
+        "format_version": MANIFEST_VERSION,
+        "toolkit_version": __version__,
+        "created_utc": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
+        "platform": f"{platform.system()} {platform.machine()}",
+        "source_checkpoint": {"file": ckpt_path.name, "sha256": ckpt.sha256, "kind": ckpt.kind, "meta": ckpt.meta},
+        "model_config": ckpt.config.to_dict(),
+        "metadata": artifact_metadata(),
+        "precision": precision,
+        "coreml_parity_checked_by": _coreml_checker(),
+        "weights": {
+            "file": WEIGHTS_FILENAME,
+            "format": "npz",
+            "sha256": tree_sha256(folder / WEIGHTS_FILENAME),
+            "size_bytes": tree_size(folder / WEIGHTS_FILENAME),
+        },
+        "artifacts": [_entry(r, precision) for r in results],
+    }
+    (folder / MANIFEST_FILENAME).write_text(json.dumps(manifest, indent=2, sort_keys=False) + "\n")
+
+
 def run_export(
     out: Path,
     checkpoint: Path | None = None,
@@ -97,100 +163,43 @@ def run_export(
     force: bool = False,
     trust_code: bool = False,
     log: Callable[[str], None] = print,
-    fail_stage: str | None = None,
 ) -> ExportResult:
-    """Run every stage; raise on the first failure with nothing written.
+    """Run every stage in a temporary folder; raise on the first failure with nothing written.
 
-    ``fail_stage`` names a stage at which to raise (tests of the no-half-written guarantee only).
+    Stages: check the output, load the checkpoint [1/5], write the weights bundle [2/5], convert [3/5],
+    parity [4/5], manifest [5/5]; the folder is renamed into place only after all passed.
     """
     t_start = time.perf_counter()
     if precision not in PRECISIONS:
-        raise ExportUsageError(f"--precision: unknown precision {precision!r}; choose from {','.join(PRECISIONS)}")
+        raise UsageError(f"--precision: unknown precision {precision!r}; choose from {','.join(PRECISIONS)}")
     targets = targets or list(TARGETS)
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ExportUsageError(f"--out {out}: exists and is not a folder")
-    if out.exists() and not force:
-        raise ExportUsageError(f"--out {out}: already exists; pass --force to replace it")
-    parent = out.resolve().parent
-    try:  # probe: can the temporary build folder be made beside the output?
-        parent.mkdir(parents=True, exist_ok=True)
-        os.rmdir(tempfile.mkdtemp(prefix=".probe-", dir=parent))
-    except OSError as exc:
-        raise ExportUsageError(f"--out {out}: cannot write in {parent} ({exc.strerror}); choose a writable folder") from None
-
+    out = check_output(out, force)
     ckpt_path = Path(checkpoint) if checkpoint else DEFAULT_CHECKPOINT
     log(f"[1/5] checkpoint  {ckpt_path}")
     ckpt = load_checkpoint(ckpt_path, trust_code=trust_code)
-    trained = str(ckpt.meta.get("trained", "unknown"))
-    log(f"       kind {ckpt.kind}, sha256 {ckpt.sha256[:12]}..., trained: {trained}")
+    log(f"       kind {ckpt.kind}, sha256 {ckpt.sha256[:12]}..., trained: {ckpt.meta.get('trained', 'unknown')}")
     bundle = to_bundle(ckpt)
     runtime = SmartPoserRuntime(bundle)
     specs = [s for t in targets for s in TARGETS[t]]
     results: list[ArtifactResult] = []
 
-    from validation.parity import check_artifact, standard_inputs
-
-    inputs = standard_inputs()
-
     def build(folder: Path) -> None:
-        scratch = folder / ".scratch"
-        scratch.mkdir()
         log(f"[2/5] weights bundle  {WEIGHTS_FILENAME}")
         bundle.save(folder / WEIGHTS_FILENAME)
-        log(f"[3/5] convert  {', '.join(s.filename for s in specs)}  (precision {precision})")
-        for spec in specs:
-            t0 = time.perf_counter()
-            path = _convert(spec, ckpt, precision, folder, scratch)
-            results.append(ArtifactResult(spec, tree_size(path), tree_sha256(path), seconds=time.perf_counter() - t0))
-            log(f"       {spec.filename}: {results[-1].size_bytes / 1024:.1f} KiB in {results[-1].seconds:.1f} s")
-        if fail_stage == "convert":
-            raise SmartPoserError("forced failure after conversion (test hook)")
-        log("[4/5] parity vs runtime_ref")
-        for res in results:
-            res.comparisons = check_artifact(res.spec, folder / res.spec.filename, runtime, precision, inputs, log=log)
-        failed = [c for r in results for c in r.comparisons if not c.passed]
-        if fail_stage == "parity":
-            raise ParityError("forced parity failure (test hook)")
-        if failed:
-            from validation.parity import format_comparisons
-
-            raise ParityError(f"{len(failed)} parity check(s) failed; nothing was written:\n{format_comparisons(failed)}")
-        log(f"[5/5] manifest  {MANIFEST_FILENAME}")
-        manifest = {
-            "format": MANIFEST_FORMAT,
-            "format_version": MANIFEST_VERSION,
-            "toolkit_version": __version__,
-            "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "platform": f"{platform.system()} {platform.machine()}",
-            "source_checkpoint": {"file": ckpt_path.name, "sha256": ckpt.sha256, "kind": ckpt.kind, "meta": ckpt.meta},
-            "model_config": ckpt.config.to_dict(),
-            "metadata": artifact_metadata(),
-            "precision": precision,
-            "coreml_parity_checked_by": _coreml_checker(),
-            "weights": {
-                "file": WEIGHTS_FILENAME,
-                "format": "npz",
-                "sha256": tree_sha256(folder / WEIGHTS_FILENAME),
-                "size_bytes": tree_size(folder / WEIGHTS_FILENAME),
-            },
-            "artifacts": [_entry(r, precision) for r in results],
-        }
-        (folder / MANIFEST_FILENAME).write_text(json.dumps(manifest, indent=2, sort_keys=False) + "\n")
-        for f in scratch.iterdir():
-            f.unlink()
-        scratch.rmdir()
-        if fail_stage == "manifest":
-            raise SmartPoserError("forced failure after the manifest (test hook)")
+        results.extend(convert_all(specs, ckpt, precision, folder, log))
+        check_parity(results, folder, runtime, precision, log)
+        write_manifest(folder, ckpt_path, ckpt, precision, results, log)
 
     atomic_dir(out, build, force=force)
     return ExportResult(out, ckpt, results, time.perf_counter() - t_start, _coreml_checker())
 
 
 def _coreml_checker() -> str:
-    from validation.backends import coreml_native_available
+    from .backends import coreml_native_available
 
-    return "Core ML program interpreter + MLModel.predict (macOS)" if coreml_native_available() else "Core ML program interpreter (MLModel.predict needs macOS: not run on this platform)"
+    if coreml_native_available():
+        return "Core ML program interpreter + MLModel.predict (macOS)"
+    return "Core ML program interpreter (MLModel.predict needs macOS: not run on this platform)"
 
 
 def _entry(r: ArtifactResult, precision: str) -> dict:

@@ -18,7 +18,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from runtime_ref import layout
+from smartposer.runtime_ref import layout
 
 from .model import SmartPoser
 

@@ -1,4 +1,4 @@
-"""Golden fixtures for the Swift package, written by the Python side (``python -m ios_bridge.fixtures OUT``).
+"""Golden fixtures for the Swift package, written by the Python side (``python -m smartposer.ios_bridge.fixtures OUT``).
 
 Each file holds inputs and the outputs runtime_ref computed from them; ``swift test`` replays them with
 the same tolerances (``TOLERANCES`` below, also written into every file):
@@ -23,11 +23,11 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime_ref import SmartPoserRuntime, StreamingPoser, layout
-from runtime_ref.assembler import FrameAssembler, assemble_streams
-from runtime_ref.bundle import WeightsBundle, weights_digest
-from runtime_ref.files import atomic_write
-from runtime_ref.session import calibration_of, live_frames, process_recording
+from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+from smartposer.runtime_ref.assembler import FrameAssembler, assemble_streams
+from smartposer.runtime_ref.bundle import WeightsBundle, weights_digest
+from smartposer.runtime_ref.files import atomic_write
+from smartposer.runtime_ref.session import calibration_of, live_frames, process_recording
 
 TOLERANCES = {"features": 1e-6, "joints_span": 1e-5, "calibration": 1e-9}
 
@@ -73,8 +73,8 @@ def _events(rec, start: float, end: float) -> list[dict]:
 
 
 def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool = True) -> list[Path]:
-    from export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
-    from training.simulator import simulate_session
+    from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+    from smartposer.training.simulator import simulate_session
 
     out.mkdir(parents=True, exist_ok=True)
     bundle = to_bundle(load_checkpoint(checkpoint or DEFAULT_CHECKPOINT))
@@ -170,8 +170,8 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     if with_coreml:  # for the Apple-only Swift test (CoreMLPoseModel on the same stream); converts anywhere
         import shutil
 
-        from export.config import COREML_STATEFUL, COREML_STATELESS
-        from export.coreml_export import convert_coreml, save_coreml
+        from smartposer.export.config import COREML_STATEFUL, COREML_STATELESS
+        from smartposer.export.coreml_export import convert_coreml, save_coreml
 
         ck = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
         for spec in (COREML_STATELESS, COREML_STATEFUL):
@@ -183,7 +183,7 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m ios_bridge.fixtures", description="write the Swift golden fixtures")
+    p = argparse.ArgumentParser(prog="python -m smartposer.ios_bridge.fixtures", description="write the Swift golden fixtures")
     p.add_argument("out", type=Path)
     p.add_argument("--checkpoint", type=Path, default=None)
     p.add_argument("--no-coreml", action="store_true", help="skip the Core ML packages (only Apple platforms run them)")

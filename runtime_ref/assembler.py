@@ -67,7 +67,7 @@ class FrameAssembler:
         self._last = {"phone": -np.inf, "watch": -np.inf, "uwb": -np.inf}
         self.count = {"phone": 0, "watch": 0, "uwb": 0}
 
-    def _time(self, stream: str, t: Any, held: "deque | None" = None) -> float:
+    def _time(self, stream: str, t: Any, held: deque | None = None) -> float:
         try:
             value = float(t)
         except (TypeError, ValueError):

@@ -17,16 +17,16 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping
 
 import numpy as np
 
 from . import layout
-from .files import atomic_write, read_npz
 from .config import ModelConfig
 from .errors import BundleError, SmartPoserError
+from .files import atomic_write, read_npz
 
 BUNDLE_FORMAT = "smartposer-weights"
 BUNDLE_FORMAT_VERSION = 1

@@ -83,7 +83,7 @@ class Calibration:
         return json.dumps(self.to_dict())
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Calibration":
+    def from_dict(cls, data: dict[str, Any]) -> Calibration:
         try:
             return cls(**{k: np.asarray(data[k], np.float64) for k in cls.__dataclass_fields__})
         except KeyError as exc:

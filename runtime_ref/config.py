@@ -41,7 +41,7 @@ class ModelConfig:
         return json.dumps(self.to_dict(), sort_keys=True)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], where: str = "config") -> "ModelConfig":
+    def from_dict(cls, data: dict[str, Any], where: str = "config") -> ModelConfig:
         if not isinstance(data, dict):
             raise SmartPoserError(f"{where}: expected a mapping of config fields, got {type(data).__name__}")
         known = {f.name for f in dataclasses.fields(cls)}

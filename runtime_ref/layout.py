@@ -48,6 +48,8 @@ ACC_SCALE: float = 1.0 / 30.0
 """Accelerations in m/s^2 are multiplied by this (TransPose, IMUPoser, MobilePoser all divide by 30)."""
 
 ARM_SPAN_RANGE_M: tuple[float, float] = (1.0, 2.5)
+#: the arm span every mm / cm figure is reported at (outputs are in arm-span units)
+REPORT_ARM_SPAN_M = 1.7
 """Arm spans outside this range (metres) are refused as absurd."""
 
 ROTATION_TOLERANCE: float = 1e-3

@@ -13,16 +13,12 @@ from pathlib import Path
 from typing import Any
 
 from . import layout
-from .errors import SmartPoserError
+from .errors import ManifestError
 from .files import tree_sha256, tree_size
 
 MANIFEST_FILENAME = "manifest.json"
 MANIFEST_FORMAT = "smartposer-export-manifest"
 MANIFEST_VERSION = 1
-
-
-class ManifestError(SmartPoserError):
-    """A missing or unreadable manifest, or files that do not match it."""
 
 
 @dataclass(frozen=True)

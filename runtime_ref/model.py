@@ -77,7 +77,7 @@ class SmartPoserRuntime:
         self._pose = _Net(bundle.arrays, "pose", cfg.pose_layers, self.dtype)
 
     @classmethod
-    def from_bundle(cls, path: str | os.PathLike, dtype: str | np.dtype = "float64") -> "SmartPoserRuntime":
+    def from_bundle(cls, path: str | os.PathLike, dtype: str | np.dtype = "float64") -> SmartPoserRuntime:
         return cls(load_bundle(path), dtype)
 
     # -- shared front half ---------------------------------------------------------------------------

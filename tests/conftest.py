@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 import torch
 
-from export.checkpoint import bundle_from_model
-from export.model import SmartPoser, seeded_model
-from runtime_ref import SmartPoserRuntime
-from runtime_ref.synthetic import random_windows
+from smartposer.export.checkpoint import bundle_from_model
+from smartposer.export.model import SmartPoser, seeded_model
+from smartposer.runtime_ref import SmartPoserRuntime
+from smartposer.runtime_ref.synthetic import random_windows
 
 torch.set_num_threads(1)
 

@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 import torch
 
-from export.checkpoint import TRUST_FLAG, load_checkpoint, save_checkpoint, to_bundle, write_bundle
-from export.model import SmartPoser
-from runtime_ref import BundleError, CheckpointError, ModelConfig, SmartPoserRuntime, load_bundle
+from smartposer.export.checkpoint import TRUST_FLAG, load_checkpoint, save_checkpoint, to_bundle, write_bundle
+from smartposer.export.model import SmartPoser
+from smartposer.runtime_ref import BundleError, CheckpointError, ModelConfig, SmartPoserRuntime, load_bundle
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -168,8 +168,8 @@ def test_runtime_ref_imports_and_runs_without_torch(model, tmp_path):
                     raise ImportError('blocked: ' + name)
         sys.meta_path.insert(0, Block())
         import numpy as np
-        import runtime_ref
-        from runtime_ref.synthetic import random_frames
+        from smartposer import runtime_ref
+        from smartposer.runtime_ref.synthetic import random_frames
         rt = runtime_ref.SmartPoserRuntime.from_bundle({str(bundle)!r})
         s = runtime_ref.StreamingPoser(rt, 1.7)
         outs = [s.push(f) for f in random_frames(np.random.default_rng(0), 130)]

@@ -11,7 +11,7 @@ ct = pytest.importorskip("coremltools")  # a core dependency; never missing in C
 from coremltools.converters.mil import Builder as mb  # noqa: E402
 from coremltools.converters.mil.mil import types  # noqa: E402
 
-from validation.coreml_interpreter import CoreMLProgram, UnsupportedOpError  # noqa: E402
+from smartposer.export.coreml_interpreter import CoreMLProgram, UnsupportedOpError  # noqa: E402
 
 
 def _save(prog, tmp_path, name, target=ct.target.iOS16):
@@ -64,7 +64,7 @@ def test_elementwise_and_shape_ops(tmp_path):
 @pytest.mark.parametrize("direction", ["forward", "reverse", "bidirectional"])
 def test_lstm_op_semantics(tmp_path, direction):
     rng = np.random.default_rng(1)
-    T, B, I, H = 7, 2, 5, 3
+    T, B, I, H = 7, 2, 5, 3  # noqa: E741 - the LSTM literature's names
     d = 2 if direction == "bidirectional" else 1
     w = {k: rng.standard_normal(s).astype(np.float32) * 0.5 for k, s in
          [("wih", (4 * H, I)), ("whh", (4 * H, H)), ("b", (4 * H,)), ("wihb", (4 * H, I)), ("whhb", (4 * H, H)), ("bb", (4 * H,))]}
@@ -138,10 +138,11 @@ def test_unknown_op_is_an_error_naming_it(tmp_path):
 
 def test_our_models_at_fp32_match_torch(tmp_path, model, windows):
     from conftest import torch_predict
-    from export.config import COREML_STATELESS, COREML_WINDOW
-    from export.coreml_export import convert_coreml, save_coreml
-    from export.wrappers import StatelessStreaming
-    from runtime_ref.synthetic import random_frames
+
+    from smartposer.export.config import COREML_STATELESS, COREML_WINDOW
+    from smartposer.export.coreml_export import convert_coreml, save_coreml
+    from smartposer.export.wrappers import StatelessStreaming
+    from smartposer.runtime_ref.synthetic import random_frames
 
     p = CoreMLProgram(save_coreml(convert_coreml(model, COREML_WINDOW, "fp32", "x"), tmp_path / "w.mlpackage"))
     tj, td = torch_predict(model, windows[:3])

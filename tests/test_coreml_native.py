@@ -17,8 +17,8 @@ pytestmark = [
 
 
 def test_native_coreml_matches_runtime_ref(tmp_path):
-    from export.pipeline import run_export
-    from runtime_ref.manifest import read_manifest
+    from smartposer.export.pipeline import run_export
+    from smartposer.runtime_ref.manifest import read_manifest
 
     run_export(tmp_path / "out", targets=["coreml"], log=lambda s: None)
     rows = [c for a in read_manifest(tmp_path / "out")["artifacts"] for c in a["parity"]]

@@ -11,11 +11,12 @@ import numpy as np
 import onnx
 import pytest
 
-from export.config import ARTIFACTS, MANIFEST_FILENAME, ONNX_OPSET, WEIGHTS_FILENAME
-from export.pipeline import ExportUsageError, ParityError, run_export
-from runtime_ref import SmartPoserRuntime, layout, load_bundle
-from runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
-from runtime_ref.synthetic import random_windows
+from smartposer.export.config import ARTIFACTS, MANIFEST_FILENAME, ONNX_OPSET, WEIGHTS_FILENAME
+from smartposer.export.pipeline import run_export
+from smartposer.runtime_ref import SmartPoserRuntime, layout, load_bundle
+from smartposer.runtime_ref.errors import ParityError, UsageError
+from smartposer.runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
+from smartposer.runtime_ref.synthetic import random_windows
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -61,7 +62,7 @@ def test_onnx_artifacts(export_dir):
 
 
 def test_onnx_dynamic_batch_serves_many_wearers(export_dir):
-    from validation.backends import ort_session
+    from smartposer.export.backends import ort_session
 
     runtime = SmartPoserRuntime(load_bundle(export_dir / WEIGHTS_FILENAME))
     s = ort_session(export_dir / "smartposer_streaming.onnx")
@@ -69,7 +70,7 @@ def test_onnx_dynamic_batch_serves_many_wearers(export_dir):
     frames = random_windows(rng, 1)[0][:30]
     frames_b = random_windows(rng, 1)[0][:30]
     win = np.zeros((2, 125, 25), np.float32)
-    from runtime_ref import StreamingPoser
+    from smartposer.runtime_ref import StreamingPoser
 
     a, b = StreamingPoser(runtime, 1.7), StreamingPoser(runtime, 1.7)
     for fa, fb in zip(frames, frames_b):
@@ -102,7 +103,7 @@ def test_coreml_artifacts_metadata_and_targets(export_dir):
 
 
 def test_mixed_precision_keeps_lstms_fp32(export_dir):
-    from validation.coreml_interpreter import CoreMLProgram
+    from smartposer.export.coreml_interpreter import CoreMLProgram
 
     for name in ("SmartPoser.mlpackage", "SmartPoserStreaming.mlpackage", "SmartPoserStreamingStateless.mlpackage"):
         types = CoreMLProgram(export_dir / name).op_types()
@@ -127,7 +128,7 @@ def test_verify_detects_altered_truncated_missing(export_dir, tmp_path):
     assert problems["SmartPoserStreaming.mlpackage"] == "missing"
     with pytest.raises(ManifestError, match="does not match"):
         verified_path(copy, "smartposer.onnx")
-    res = subprocess.run([sys.executable, "-m", "export.cli", "verify", str(copy)], capture_output=True, text=True, cwd=REPO)
+    res = subprocess.run([sys.executable, "-m", "smartposer.cli", "verify", str(copy)], capture_output=True, text=True, cwd=REPO)
     assert res.returncode == 1 and "3 problem(s)" in res.stdout
     with pytest.raises(ManifestError, match="no manifest.json"):
         verify(tmp_path)
@@ -137,15 +138,28 @@ def test_existing_output_kept_and_failures_write_nothing(export_dir, tmp_path, m
     out = tmp_path / "out"
     run_export(out, targets=["onnx"], log=lambda s: None)
     before = (out / MANIFEST_FILENAME).read_text()
-    with pytest.raises(ExportUsageError, match="already exists"):
+    with pytest.raises(UsageError, match="already exists"):
         run_export(out, targets=["onnx"], log=lambda s: None)
-    for stage in ("convert", "parity", "manifest"):
-        with pytest.raises(Exception, match="forced"):
-            run_export(out, targets=["onnx"], force=True, log=lambda s: None, fail_stage=stage)
+    from smartposer.export import pipeline
+
+    def failing(name):
+        real = getattr(pipeline, name)
+
+        def stage(*args, **kwargs):
+            real(*args, **kwargs)
+            raise RuntimeError(f"forced failure after {name}")
+
+        return stage
+
+    for stage in ("convert_all", "check_parity", "write_manifest"):
+        with monkeypatch.context() as m:
+            m.setattr(pipeline, stage, failing(stage))
+            with pytest.raises(RuntimeError, match="forced"):
+                run_export(out, targets=["onnx"], force=True, log=lambda s: None)
         assert (out / MANIFEST_FILENAME).read_text() == before, f"previous output changed by failure at {stage}"
         assert sorted(p.name for p in tmp_path.iterdir()) == ["out"], f"partial folder left after failure at {stage}"
     # a real parity failure: tighten every tolerance to zero
-    import validation.parity as parity
+    import smartposer.export.parity as parity
 
     monkeypatch.setattr(parity, "tolerance", lambda *a: 0.0)
     with pytest.raises(ParityError, match="parity check\\(s\\) failed"):
@@ -155,7 +169,7 @@ def test_existing_output_kept_and_failures_write_nothing(export_dir, tmp_path, m
 
 
 def _cli(*args, cwd=REPO):
-    return subprocess.run([sys.executable, "-m", "export.cli", *args], capture_output=True, text=True, cwd=cwd)
+    return subprocess.run([sys.executable, "-m", "smartposer.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
 def test_cli_errors_are_one_line_with_exit_codes(tmp_path):
@@ -186,13 +200,13 @@ def test_cli_errors_are_one_line_with_exit_codes(tmp_path):
 
 
 def test_python_m_export_is_the_export_command(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "export", "--out", str(tmp_path / "o"), "--precision", "x"],
+    res = subprocess.run([sys.executable, "-m", "smartposer.export", "--out", str(tmp_path / "o"), "--precision", "x"],
                          capture_output=True, text=True, cwd=REPO)
     assert res.returncode == 2 and "unknown precision" in res.stderr
 
 
 def test_validate_every_backend_on_the_export(export_dir):
-    from validation.validate import run_validate
+    from smartposer.validation.validate import run_validate
 
     rows, report = run_validate(export_dir, log=lambda s: None)
     assert all(r.passed for r in rows)
@@ -210,7 +224,7 @@ def test_validate_every_backend_on_the_export(export_dir):
 def test_validate_refuses_bad_folders(export_dir, tmp_path):
     import shutil
 
-    from validation.validate import run_validate
+    from smartposer.validation.validate import run_validate
 
     with pytest.raises(ManifestError, match="no manifest.json"):
         run_validate(tmp_path)
@@ -240,7 +254,7 @@ def test_cli_unwritable_output_and_missing_dependency(tmp_path):
         "    def find_spec(self, name, path=None, target=None):\n"
         "        if name.split('.')[0] == 'coremltools': raise ModuleNotFoundError(\"No module named 'coremltools'\", name='coremltools')\n"
         "sys.meta_path.insert(0, B())\n"
-        "from export.cli import main\n"
+        "from smartposer.cli import main\n"
         f"raise SystemExit(main(['export', '--out', {str(tmp_path / 'o')!r}, '--targets', 'coreml']))\n"
     )
     res = subprocess.run([sys.executable, "-c", blocker], capture_output=True, text=True, cwd=REPO)
@@ -252,13 +266,13 @@ def test_cli_unwritable_output_and_missing_dependency(tmp_path):
 
 def test_bench_and_soak_commands_run(export_dir, tmp_path):
     """The benchmark scripts work end to end (figures printed, JSON and PNG written); no timing is asserted."""
-    res = _cli("bench", str(export_dir), "--steps", "40", "--warmup", "5")
+    res = _cli("bench", str(export_dir), "--steps", "40", "--warmup", "5", "--out", str(tmp_path / "bench"))
     assert res.returncode == 0, res.stderr[-2000:]
     assert "onnxruntime smartposer_streaming.onnx, 1 thread" in res.stdout and "p99/40ms" in res.stdout
-    report = json.loads((export_dir / "bench.json").read_text())
-    assert report["artifact_sha256"]["smartposer.onnx"] and (export_dir / "bench.png").stat().st_size > 5_000
-    assert verify(export_dir) == []
-    soak = subprocess.run([sys.executable, "-m", "validation.soak", "--frames", "600", "--sample-every", "100"],
+    report = json.loads((tmp_path / "bench" / "bench.json").read_text())
+    assert report["artifact_sha256"]["smartposer.onnx"] and (tmp_path / "bench" / "bench.png").stat().st_size > 5_000
+    assert verify(export_dir) == [] and not (export_dir / "bench.json").exists()  # never written into the export
+    soak = subprocess.run([sys.executable, "-m", "smartposer.validation.soak", "--frames", "600", "--sample-every", "100"],
                           capture_output=True, text=True, cwd=REPO)
     assert soak.returncode == 0, soak.stderr[-2000:]
     assert "0 differ from a fresh window prediction" in soak.stdout
@@ -267,8 +281,8 @@ def test_bench_and_soak_commands_run(export_dir, tmp_path):
 def test_converter_failure_is_one_error_and_writes_nothing(tmp_path, monkeypatch):
     import coremltools as ct
 
-    from export.cli import EXIT_CONVERSION, _exit_code
-    from export.onnx_export import ConversionError
+    from smartposer.runtime_ref.errors import EXIT_CONVERSION, ConversionError
+    from smartposer.runtime_ref.errors import exit_code_of as _exit_code
 
     def broken(*args, **kwargs):
         raise RuntimeError("simulated converter crash")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from runtime_ref import InputError, build_frame, build_frames, layout
+from smartposer.runtime_ref import InputError, build_frame, build_frames, layout
 
 
 def _sample(rng, T):

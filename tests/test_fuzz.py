@@ -7,10 +7,10 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from runtime_ref import InputError, SmartPoserError, StreamingPoser
-from runtime_ref.assembler import FrameAssembler
-from runtime_ref.calibration import calibrate
-from runtime_ref.synthetic import random_frames
+from smartposer.runtime_ref import InputError, SmartPoserError, StreamingPoser
+from smartposer.runtime_ref.assembler import FrameAssembler
+from smartposer.runtime_ref.calibration import calibrate
+from smartposer.runtime_ref.synthetic import random_frames
 
 CASES = {"stream": 0, "assembler": 0, "calibration": 0}
 SPECIALS = [np.nan, np.inf, -np.inf, 1e308, -1e308, 1e6, 0.0, -0.0, 1e-320]

@@ -5,13 +5,12 @@ from __future__ import annotations
 import tracemalloc
 
 import numpy as np
-
 import pytest
-
-from export.checkpoint import bundle_from_model
-from runtime_ref import SmartPoserRuntime, StreamingPoser
-from runtime_ref.synthetic import random_frames
 from conftest import perturbed_model
+
+from smartposer.export.checkpoint import bundle_from_model
+from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser
+from smartposer.runtime_ref.synthetic import random_frames
 
 
 @pytest.fixture(scope="module")

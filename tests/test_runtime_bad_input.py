@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from runtime_ref import InputError, StreamingPoser
-from runtime_ref.synthetic import random_frames
+from smartposer.runtime_ref import InputError, StreamingPoser
+from smartposer.runtime_ref.synthetic import random_frames
 
 
 def test_window_shape_dtype_and_values(runtime, windows):

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-
-from runtime_ref import StreamingPoser
-from runtime_ref.synthetic import random_frames
 from conftest import torch_predict
+
+from smartposer.runtime_ref import StreamingPoser
+from smartposer.runtime_ref.synthetic import random_frames
 
 TOL = 1e-5
 
@@ -26,8 +26,8 @@ def test_window_parity_every_frame_both_outputs(model, runtime, windows):
 
 def test_float32_runtime_parity(model, runtime, windows):
     """The float32 runtime (for apps: faster) still holds 1e-5 against torch on every frame and output."""
-    from runtime_ref import SmartPoserRuntime
-    from export.checkpoint import bundle_from_model
+    from smartposer.export.checkpoint import bundle_from_model
+    from smartposer.runtime_ref import SmartPoserRuntime
 
     rt32 = SmartPoserRuntime(bundle_from_model(model, "0" * 64), dtype="float32")
     tj, td = torch_predict(model, windows)

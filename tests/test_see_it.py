@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from runtime_ref import SmartPoserRuntime
-from runtime_ref.recording import load_recording
-from runtime_ref.session import calibration_of, live_frames
-from training.simulator import simulate_session
+from smartposer.runtime_ref import SmartPoserRuntime
+from smartposer.runtime_ref.recording import load_recording
+from smartposer.runtime_ref.session import calibration_of, live_frames
+from smartposer.training.simulator import simulate_session
 
 REPO = Path(__file__).resolve().parents[1]
 ARTEFACTS = REPO / ".build" / "test-artifacts"
@@ -22,7 +22,7 @@ ARTEFACTS = REPO / ".build" / "test-artifacts"
 
 @pytest.fixture(scope="module")
 def shipped_runtime():
-    from export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+    from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
 
     return SmartPoserRuntime(to_bundle(load_checkpoint(DEFAULT_CHECKPOINT)))
 
@@ -39,7 +39,7 @@ def _chromium() -> str:
 
 
 def test_viewer_plays_in_headless_chromium(recording, shipped_runtime, tmp_path):
-    from validation.viewer import page_data, write_page
+    from smartposer.live.viewer import page_data, write_page
 
     page = write_page(page_data(recording, shipped_runtime), tmp_path / "view.html")
     html = page.read_text()
@@ -63,7 +63,7 @@ def test_viewer_plays_in_headless_chromium(recording, shipped_runtime, tmp_path)
 
 
 def test_live_receiver_over_loopback(recording, shipped_runtime):
-    from validation.live import LiveServer, replay
+    from smartposer.live.receiver import LiveServer, replay
 
     server = LiveServer(shipped_runtime, "127.0.0.1", 0).start()
     try:
@@ -82,7 +82,7 @@ def test_live_receiver_over_loopback(recording, shipped_runtime):
     # the published poses are runtime_ref's offline result for the same samples
     rec = load_recording(recording)
     used, feats = live_frames(rec, calibration_of(rec), float(rec.calib_tpose[1]) + 1e-9)
-    from runtime_ref import StreamingPoser
+    from smartposer.runtime_ref import StreamingPoser
 
     ref = StreamingPoser(shipped_runtime, rec.arm_span_m)
     want = [o for o in (ref.push(f, timestamp=u.t) for f, u in zip(feats, used)) if o is not None]

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from runtime_ref import InputError, RecordingError
-from runtime_ref.assembler import FrameAssembler
-from runtime_ref.calibration import TPOSE_FOREARM, calibrate
-from runtime_ref.recording import load_recording
-from runtime_ref.session import process_recording
-from training.simulator import simulate_session
+from smartposer.runtime_ref import InputError, RecordingError
+from smartposer.runtime_ref.assembler import FrameAssembler
+from smartposer.runtime_ref.calibration import TPOSE_FOREARM, calibrate
+from smartposer.runtime_ref.recording import load_recording
+from smartposer.runtime_ref.session import process_recording
+from smartposer.training.simulator import simulate_session
 
 Q_ID = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -180,8 +180,8 @@ def test_processed_recording_is_calibrated(rec):
 
 
 def test_training_refuses_too_little_data(tmp_path):
-    from training.data import load_dir, processed, simulated
-    from training.train import DatasetTooSmall, train
+    from smartposer.training.data import load_dir, processed, simulated
+    from smartposer.training.train import DatasetTooSmall, train
 
     short = processed(simulated([11, 12], 20.0))
     with pytest.raises(DatasetTooSmall, match=r"training data has \d+ windows of 125 frames; need at least 32 \(about 2.7 minutes"):

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from export.checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint, to_bundle
-from runtime_ref import SmartPoserRuntime
-from training.data import processed, simulated
-from validation.evaluate import evaluate
+from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint, to_bundle
+from smartposer.runtime_ref import SmartPoserRuntime
+from smartposer.training.data import processed, simulated
+from smartposer.training.evaluate import evaluate
 
 # Two held-out simulated wearers (test seeds, never trained on), 60 s each. Measured with the shipped
 # checkpoints on this machine: elbow+wrist median 7.67 cm full, 9.37 cm IMU-only, UWB 18.6 -> 6.5 cm.

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime_ref import layout
-from runtime_ref.errors import RecordingError
-from runtime_ref.recording import Recording, load_recording
-from runtime_ref.session import ProcessedRecording, process_recording
+from smartposer.runtime_ref import layout
+from smartposer.runtime_ref.errors import RecordingError
+from smartposer.runtime_ref.recording import Recording, load_recording
+from smartposer.runtime_ref.session import ProcessedRecording, process_recording
 
 from .simulator import simulate_session
 
@@ -83,3 +83,31 @@ def windows(recs: list[ProcessedRecording], window: int, offset: int = 0) -> dic
     if not feats:
         return {"features": np.zeros((0, window, layout.N_FEATURES)), "joints": np.zeros((0, window, 9)), "distance": np.zeros((0, window))}
     return {"features": np.stack(feats), "joints": np.stack(joints), "distance": np.stack(dist)}
+
+
+def write_simulated(out: Path, wearers: int, seconds: float, seed: int = 0, force: bool = False,
+                    log=print) -> tuple[list[Path], int, float]:
+    """``smartposer simulate``: ``wearers`` simulated sessions as recordings in ``out`` (one line each).
+
+    An existing recording is replaced only with ``force``, and only a file we name ``wearer_*.npz``.
+    Returns the paths, the number of phone frames and the seconds taken.
+    """
+    import time
+
+    from smartposer.runtime_ref.errors import UsageError
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    names = [out / f"wearer_{seed + k:05d}.npz" for k in range(wearers)]
+    clash = [p for p in names if p.exists()]
+    if clash and not force:
+        raise UsageError(f"--out {out}: {clash[0].name} already exists ({len(clash)} of {wearers}); pass --force to replace")
+    out.mkdir(parents=True, exist_ok=True)
+    t0, frames = time.perf_counter(), 0
+    for k, path in enumerate(names):
+        rec = simulate_session(seed + k, seconds)
+        rec.save(path)
+        frames += len(rec.phone_t)
+        log(f"  [{k + 1}/{wearers}] {path} ({len(rec.phone_t)} frames)")
+    return names, frames, time.perf_counter() - t0

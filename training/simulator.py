@@ -25,8 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from runtime_ref.layout import GRAVITY_M_S2, RATE_HZ
-from runtime_ref.recording import Recording
+from smartposer.runtime_ref.layout import GRAVITY_M_S2, RATE_HZ
+from smartposer.runtime_ref.recording import Recording
 
 from .motions import ACTIVITIES, IDLE, TERMINAL_POSES, TPOSE, clip_angles, min_jerk
 
@@ -67,7 +67,7 @@ class Wearer:
     pose_jitter: np.ndarray  # per-wearer style offsets of the activity base poses, deg
 
     @classmethod
-    def random(cls, rng: np.random.Generator) -> "Wearer":
+    def random(cls, rng: np.random.Generator) -> Wearer:
         H = float(rng.uniform(1.5, 1.95))  # arm span ~ height
         prop = rng.normal(1.0, 0.03, 5)
         top_up = rng.random() < 0.5

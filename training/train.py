@@ -7,19 +7,19 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
 
-from export.checkpoint import save_checkpoint
-from export.model import SmartPoser
-from runtime_ref import layout
-from runtime_ref.config import ModelConfig
-from runtime_ref.errors import SmartPoserError
-from runtime_ref.session import ProcessedRecording
+from smartposer.export.checkpoint import save_checkpoint
+from smartposer.export.model import SmartPoser
+from smartposer.runtime_ref import layout
+from smartposer.runtime_ref.config import ModelConfig
+from smartposer.runtime_ref.errors import SmartPoserError
+from smartposer.runtime_ref.session import ProcessedRecording
 
 from .data import windows
 
@@ -115,9 +115,9 @@ def train(
         with torch.no_grad():
             val_mpjpe = float(mpjpe(model(vx)[0], vj))
         history.append({"epoch": epoch, "train_loss": float(np.mean(losses)), "val_mpjpe_span": val_mpjpe})
-        bar.set_postfix(loss=f"{np.mean(losses):.4f}", val_mpjpe_cm=f"{val_mpjpe * 170:.1f}")
+        bar.set_postfix(loss=f"{np.mean(losses):.4f}", val_mpjpe_cm=f"{val_mpjpe * layout.REPORT_ARM_SPAN_M * 100:.1f}")
         if quiet_log and epoch % 10 == 0:
-            log(f"epoch {epoch}: train loss {np.mean(losses):.4f}, validation MPJPE {val_mpjpe * 170:.2f} cm (1.7 m span)")
+            log(f"epoch {epoch}: train loss {np.mean(losses):.4f}, validation MPJPE {val_mpjpe * layout.REPORT_ARM_SPAN_M * 100:.2f} cm (1.7 m span)")
         if val_mpjpe < best - 1e-5:
             best, best_epoch, stale = val_mpjpe, epoch, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
@@ -136,6 +136,38 @@ def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
         "trained": "yes",
         "epochs_run": result.epochs,
         "best_epoch": result.best_epoch,
-        "best_val_mpjpe_cm_at_1p7m": round(result.best_val_mpjpe_span * 170, 2),
+        "best_val_mpjpe_cm_at_1p7m": round(result.best_val_mpjpe_span * layout.REPORT_ARM_SPAN_M * 100, 2),
         "seconds_per_epoch": round(result.seconds_per_epoch, 2),
     })
+
+
+def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int = 25, seed: int = 0,
+                 imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print) -> TrainResult:
+    """The ``smartposer train`` pipeline: split by wearer, prepare, train, save with the data's provenance.
+
+    ``data`` is a folder of recordings (20 % of its wearers held out for validation) or None for the
+    simulated training and validation wearers.
+    """
+    import time
+
+    from .data import SESSION_S, TRAIN_SEEDS, VAL_SEEDS, load_dir, processed, simulated, split_by_wearer
+
+    torch.set_num_threads(threads)
+    t0 = time.perf_counter()
+    if data:
+        train_recs, val_recs = split_by_wearer(load_dir(data), 0.2, seed)
+        data_note = f"recordings in {data} (validation: 20% of wearers, seed {seed})"
+    else:
+        train_recs, val_recs = simulated(TRAIN_SEEDS), simulated(VAL_SEEDS)
+        data_note = (f"simulated wearers seeds {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (train), "
+                     f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation), {SESSION_S:.0f} s each")
+    tr, va = processed(train_recs), processed(val_recs)
+    log(f"data: {len(tr)} training and {len(va)} validation sessions, {sum(len(r.t) for r in tr)} training frames, "
+        f"prepared in {time.perf_counter() - t0:.1f} s")
+    result = train(tr, va, epochs=epochs, seed=seed, patience=patience, imu_only=imu_only, log=log)
+    command = "smartposer train " + " ".join(
+        x for x in [f"--data {data}" if data else "", f"--epochs {epochs}", f"--patience {patience}",
+                    f"--seed {seed}", "--imu-only" if imu_only else ""] if x)
+    save_trained(result, out, {"command": command, "seed": seed, "data": data_note, "imu_only": bool(imu_only),
+                               "train_seconds": round(time.perf_counter() - t0, 1)})
+    return result

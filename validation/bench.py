@@ -1,7 +1,7 @@
 """The latency benchmark: one streaming step per backend, p50/p99/max against the 40 ms budget.
 
 A benchmark, never a test: it prints figures and never fails because a machine is slow. Run it as
-``python -m validation.bench`` (runtime_ref and torch on the shipped checkpoint) or
+``python -m smartposer.validation.bench`` (runtime_ref and torch on the shipped checkpoint) or
 ``smartposer bench DIR`` (adds every artifact of an export). It measures, per backend:
 
 * one streaming step over ``--steps`` steps after ``--warmup`` (one thread; ONNX Runtime also all threads),
@@ -22,14 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime_ref import SmartPoserRuntime, StreamingPoser, layout
-from runtime_ref.synthetic import random_frames, random_windows
+from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+from smartposer.runtime_ref.synthetic import random_frames, random_windows
 
 from .timing import BUDGET_MS, Latency, format_table, time_calls
 
 
 def bench_runtime_ref(runtime: SmartPoserRuntime, frames: np.ndarray, warmup: int) -> Latency:
-    stream = StreamingPoser(runtime, 1.7)
+    stream = StreamingPoser(runtime, layout.REPORT_ARM_SPAN_M)
     return time_calls(f"runtime_ref streaming step ({runtime.dtype})", stream.push, list(frames), warmup)
 
 
@@ -50,7 +50,7 @@ def bench_torch_eager(model, frames: np.ndarray, warmup: int) -> Latency:
 
 def bench_ort_stream(path: Path, frames: np.ndarray, warmup: int, threads: int) -> tuple[Latency, float]:
     """One step of the stateless streaming model through the same backend the parity checks use."""
-    from .backends import OrtStream
+    from smartposer.export.backends import OrtStream
 
     t0 = time.perf_counter()
     backend = OrtStream(path, threads)
@@ -109,53 +109,52 @@ def _plot(rows: list[Latency], out: Path) -> None:
     plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m validation.bench", description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoint", type=Path, default=None, help="checkpoint (default: the shipped one)")
-    parser.add_argument("--dir", type=Path, default=None, help="an export folder: adds its ONNX / .ort artifacts")
-    parser.add_argument("--steps", type=int, default=2000, help="timed steps per backend (default 2000)")
-    parser.add_argument("--warmup", type=int, default=200)
-    parser.add_argument("--out", type=Path, default=None, help="where bench.json / bench.png go (default: DIR or .)")
-    args = parser.parse_args(argv)
+DEFAULT_OUT = Path("smartposer-bench")  # ignored by git: benchmark outputs are never tracked
 
+
+def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: int = 2000, warmup: int = 200,
+        out: Path | None = None) -> dict:
+    """Benchmark every backend here; print the tables, write ``bench.json`` and ``bench.png`` to ``out``.
+
+    ``export_dir`` adds its ONNX / .ort artifacts; ``out`` defaults to ``./smartposer-bench``.
+    """
     import torch
 
-    from export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+    from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
 
     torch.set_num_threads(1)
-    ckpt = load_checkpoint(args.checkpoint or DEFAULT_CHECKPOINT)
+    ckpt = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
     t0 = time.perf_counter()
     runtime = SmartPoserRuntime(to_bundle(ckpt))
     loads = {"runtime_ref (from checkpoint)": time.perf_counter() - t0}
-    frames = random_frames(np.random.default_rng(0), args.steps + args.warmup)
+    frames = random_frames(np.random.default_rng(0), steps + warmup)
     runtime32 = SmartPoserRuntime(to_bundle(ckpt), dtype="float32")
-    rows = [bench_runtime_ref(runtime, frames, args.warmup), bench_torch_eager(ckpt.model, frames, args.warmup),
-            bench_runtime_ref(runtime32, frames, args.warmup)]
+    rows = [bench_runtime_ref(runtime, frames, warmup), bench_torch_eager(ckpt.model, frames, warmup),
+            bench_runtime_ref(runtime32, frames, warmup)]
     hashes = {}
     windows = random_windows(np.random.default_rng(1), 512).astype(np.float32)
     tput: dict[str, dict[int, float]] = {
         "runtime_ref": {b: throughput(lambda x: runtime.predict_at_output(x, check=False), windows, b) for b in (1, 64, 512)},
     }
-    if args.dir:
-        from runtime_ref.manifest import read_manifest, verified_path
+    if export_dir:
+        from smartposer.export.backends import ort_session
+        from smartposer.runtime_ref.manifest import read_manifest, verified_path
 
-        from .backends import ort_session
-
-        manifest = read_manifest(args.dir)
+        manifest = read_manifest(export_dir)
         for entry in manifest["artifacts"]:
             hashes[entry["file"]] = entry["sha256"]
             if entry["format"] not in ("onnx", "ort"):
                 continue
-            path = verified_path(args.dir, entry["file"])
+            path = verified_path(export_dir, entry["file"])
             if entry["kind"] == "streaming_stateless":
                 for threads in (1, os.cpu_count() or 1):
-                    lat, load_s = bench_ort_stream(path, frames, args.warmup, threads)
+                    lat, load_s = bench_ort_stream(path, frames, warmup, threads)
                     rows.append(lat)
                     loads[f"onnxruntime {entry['file']}"] = load_s
             else:
                 s = ort_session(path, 1)
                 tput[f"onnxruntime {entry['file']}"] = {
-                    b: throughput(lambda x: s.run(None, {"window": x}), windows, b) for b in (1, 64, 512)
+                    b: throughput(lambda x, s=s: s.run(None, {"window": x}), windows, b) for b in (1, 64, 512)
                 }
     info = machine()
     print(f"machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; budget {BUDGET_MS:.0f} ms per frame")
@@ -168,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     print("window-model throughput, one thread (windows/s; runtime_ref computes frame 119 only):")
     for name, by_batch in tput.items():
         print(f"  {name}: " + ", ".join(f"batch {b}: {v:,.0f}" for b, v in by_batch.items()))
-    out_dir = args.out or args.dir or Path(".")
+    out_dir = Path(out) if out else DEFAULT_OUT
     out_dir.mkdir(parents=True, exist_ok=True)
     report = {
         "machine": info,
@@ -182,6 +181,18 @@ def main(argv: list[str] | None = None) -> int:
     (out_dir / "bench.json").write_text(json.dumps(report, indent=2))
     _plot(rows, out_dir / "bench.png")
     print(f"wrote {out_dir / 'bench.json'} and {out_dir / 'bench.png'}")
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m smartposer.validation.bench", description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", type=Path, default=None, help="checkpoint (default: the shipped one)")
+    parser.add_argument("--dir", type=Path, default=None, help="an export folder: adds its ONNX / .ort artifacts")
+    parser.add_argument("--steps", type=int, default=2000, help="timed steps per backend (default 2000)")
+    parser.add_argument("--warmup", type=int, default=200, help="untimed steps before timing (default 200)")
+    parser.add_argument("--out", type=Path, default=None, help=f"where bench.json / bench.png go (default: ./{DEFAULT_OUT})")
+    args = parser.parse_args(argv)
+    run(args.dir, args.checkpoint, args.steps, args.warmup, args.out)
     return 0
 
 

@@ -1,6 +1,6 @@
 """The mixed-precision study behind ``export.coreml_export.MIXED_FP32_OPS`` and the Core ML tolerances.
 
-``python -m validation.precision [--checkpoint CKPT]`` converts every Core ML variant at fp32, mixed and fp16,
+``python -m smartposer.validation.precision [--checkpoint CKPT]`` converts every Core ML variant at fp32, mixed and fp16,
 runs each through the Core ML program interpreter on random windows, a random stream and a simulated stream,
 and prints the distribution (max, p99) of the joint error in mm (1.7 m arm span) against runtime_ref (fp64),
 with the weight size of each package.
@@ -14,21 +14,21 @@ from pathlib import Path
 
 import numpy as np
 
-from export.config import REPORT_ARM_SPAN_M, TARGETS
-from runtime_ref import SmartPoserRuntime
+from smartposer.export import backends as B
+from smartposer.export.config import REPORT_ARM_SPAN_M, TARGETS
+from smartposer.export.parity import standard_inputs
+from smartposer.runtime_ref import SmartPoserRuntime
 
-from . import backends as B
-from .parity import standard_inputs
 from .validate import simulated_inputs
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m validation.precision", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m smartposer.validation.precision", description=__doc__.splitlines()[0])
     p.add_argument("--checkpoint", type=Path, default=None)
     args = p.parse_args(argv)
-    from export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
-    from export.coreml_export import convert_coreml, save_coreml
-    from runtime_ref.files import tree_size
+    from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+    from smartposer.export.coreml_export import convert_coreml, save_coreml
+    from smartposer.runtime_ref.files import tree_size
 
     ck = load_checkpoint(args.checkpoint or DEFAULT_CHECKPOINT)
     runtime = SmartPoserRuntime(to_bundle(ck))

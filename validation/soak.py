@@ -1,6 +1,6 @@
 """A day at 25 Hz through runtime_ref's streaming path (a benchmark script, not a test).
 
-``python -m validation.soak [--frames 2160000]`` pushes frames from a repeating simulated recording (so
+``python -m smartposer.validation.soak [--frames 2160000]`` pushes frames from a repeating simulated recording (so
 the stream looks like motion) and reports resident memory at the start and the end, the wall time, and
 whether the pose at every sampled step is identical to a fresh prediction of the same 125-frame window
 (no state drift). Exits non-zero on a mismatch or on memory growth beyond ``--max-growth-mib``.
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
 
 
 def rss_mib() -> float:
@@ -28,7 +28,7 @@ def rss_mib() -> float:
 
 
 def soak(runtime: SmartPoserRuntime, frames: np.ndarray, n: int, sample_every: int, log=print) -> dict:
-    stream = StreamingPoser(runtime, 1.7)
+    stream = StreamingPoser(runtime, layout.REPORT_ARM_SPAN_M)
     W = layout.WINDOW
     mismatches, checked = 0, 0
     start_rss = rss_mib()
@@ -49,15 +49,15 @@ def soak(runtime: SmartPoserRuntime, frames: np.ndarray, n: int, sample_every: i
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m validation.soak", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python -m smartposer.validation.soak", description=__doc__.splitlines()[0])
     p.add_argument("--frames", type=int, default=int(24 * 3600 * layout.RATE_HZ))
     p.add_argument("--sample-every", type=int, default=10_000)
     p.add_argument("--max-growth-mib", type=float, default=20.0)
     p.add_argument("--checkpoint", type=Path, default=None)
     args = p.parse_args(argv)
-    from export.checkpoint import load_runtime
-    from runtime_ref.session import process_recording
-    from training.simulator import simulate_session
+    from smartposer.export.checkpoint import load_runtime
+    from smartposer.runtime_ref.session import process_recording
+    from smartposer.training.simulator import simulate_session
 
     runtime = load_runtime(args.checkpoint)
     frames = process_recording(simulate_session(5000, 120.0)).features

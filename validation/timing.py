@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
-from runtime_ref import layout
+from smartposer.runtime_ref import layout
 
 BUDGET_MS: float = 1000.0 / layout.RATE_HZ
 """One frame's time at the system rate: 40 ms."""

@@ -14,20 +14,19 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from export.config import ARTIFACTS, WEIGHTS_FILENAME, tolerance
-from runtime_ref import SmartPoserRuntime, load_bundle
-from runtime_ref.files import atomic_write
-from runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
-
-from . import backends as B
-from .metrics import Comparison, compare
-from .parity import ParityInputs, check_artifact, standard_inputs
+from smartposer.export import backends as B
+from smartposer.export.config import ARTIFACTS, WEIGHTS_FILENAME, tolerance
+from smartposer.export.metrics import Comparison, compare
+from smartposer.export.parity import ParityInputs, check_artifact, standard_inputs
+from smartposer.runtime_ref import SmartPoserRuntime, load_bundle
+from smartposer.runtime_ref.files import atomic_write
+from smartposer.runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
 
 
 def simulated_inputs(seed: int = 3000, seconds: float = 45.0) -> ParityInputs:
     """A held-out simulated wearer (test seeds): its stream from the first frame, and its windows."""
-    from runtime_ref.session import process_recording
-    from training.simulator import simulate_session
+    from smartposer.runtime_ref.session import process_recording
+    from smartposer.training.simulator import simulate_session
 
     feats = process_recording(simulate_session(seed, seconds)).features
     n = len(feats) // 125
@@ -40,7 +39,7 @@ def simulated_inputs(seed: int = 3000, seconds: float = 45.0) -> ParityInputs:
 def _torch_from_bundle(bundle):
     import torch
 
-    from export.model import SmartPoser
+    from smartposer.export.model import SmartPoser
 
     model = SmartPoser(bundle.config)
     model.load_state_dict({k: torch.as_tensor(v) for k, v in bundle.arrays.items()})

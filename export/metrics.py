@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from export.config import REPORT_ARM_SPAN_M
+from smartposer.export.config import REPORT_ARM_SPAN_M
 
 
 def psnr(reference: np.ndarray, other: np.ndarray) -> float:

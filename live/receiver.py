@@ -34,10 +34,10 @@ from typing import Any
 
 import numpy as np
 
-from runtime_ref import SmartPoserError, SmartPoserRuntime, StreamingPoser
-from runtime_ref.assembler import FrameAssembler
-from runtime_ref.calibration import calibrate
-from runtime_ref.session import frame_features
+from smartposer.runtime_ref import SmartPoserError, SmartPoserRuntime, StreamingPoser
+from smartposer.runtime_ref.assembler import FrameAssembler
+from smartposer.runtime_ref.calibration import calibrate
+from smartposer.runtime_ref.session import frame_features
 
 MAX_LINE = 4096
 
@@ -248,7 +248,7 @@ class LiveServer:
 
         return Http
 
-    def start(self) -> "LiveServer":
+    def start(self) -> LiveServer:
         for srv in (self.tcp, self.http):
             t = threading.Thread(target=srv.serve_forever, daemon=True)
             t.start()
@@ -311,7 +311,7 @@ def recording_messages(rec) -> list[tuple[float, dict]]:
 
 def replay(recording: Path, host: str, port: int, speed: float = 1.0, extra_lines: list[bytes] | None = None) -> int:
     """Stream a recording at ``speed`` x real time to a receiver; returns the number of lines sent."""
-    from runtime_ref.recording import load_recording
+    from smartposer.runtime_ref.recording import load_recording
 
     msgs = recording_messages(load_recording(recording))
     t0_wall, t0 = time.perf_counter(), msgs[0][0]

@@ -14,7 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
-from runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
 
 N9 = layout.N_OUTPUTS
 
@@ -58,7 +58,7 @@ class RuntimeRefStream:
         self.reset()
 
     def reset(self) -> None:
-        self.stream = StreamingPoser(self.runtime, 1.7)
+        self.stream = StreamingPoser(self.runtime, layout.REPORT_ARM_SPAN_M)
 
     def step(self, frame):
         out = self.stream.push(frame)
@@ -83,7 +83,7 @@ class TorchWindow:
 
 class TorchStream:
     def __init__(self, model) -> None:
-        from export.wrappers import StatelessStreaming
+        from smartposer.export.wrappers import StatelessStreaming
 
         self.name, self.module = "torch", StatelessStreaming(model).eval()
         self.reset()

@@ -7,15 +7,15 @@ warm-up and 125+ steps beyond it; ``validate`` adds simulated motion. Tolerances
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
-from export.config import ArtifactSpec, tolerance
-from runtime_ref import SmartPoserRuntime
-from runtime_ref.synthetic import random_frames, random_windows
+from smartposer.export.config import ArtifactSpec, tolerance
+from smartposer.runtime_ref import SmartPoserRuntime
+from smartposer.runtime_ref.synthetic import random_frames, random_windows
 
 from . import backends as B
 from .metrics import Comparison, compare

@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime_ref import SmartPoserRuntime
-from runtime_ref.files import atomic_write
-from runtime_ref.recording import load_recording
-from runtime_ref.session import process_recording
+from smartposer.runtime_ref import SmartPoserRuntime
+from smartposer.runtime_ref.files import atomic_write
+from smartposer.runtime_ref.recording import load_recording
+from smartposer.runtime_ref.session import process_recording
 
 _PAGE = r"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8"><title>SmartPoser viewer: __TITLE__</title>

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from runtime_ref import SmartPoserRuntime, layout
-from runtime_ref.recording import FAMILIES
-from runtime_ref.session import ProcessedRecording
+from smartposer.runtime_ref import SmartPoserRuntime, layout
+from smartposer.runtime_ref.recording import FAMILIES
+from smartposer.runtime_ref.session import ProcessedRecording
 
 PAPER = {  # SmartPoser (UIST '23), median errors in cm
     "shoulder": 0.17, "elbow": 8.7, "wrist": 13.3, "elbow+wrist": 11.0,
@@ -173,3 +173,37 @@ def plots(full: Evaluation, ablation: Evaluation | None, out: Path) -> list[Path
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
     return paths
+
+
+@dataclass
+class EvaluationRun:
+    """What ``smartposer evaluate`` reports: the text table, the plots and the JSON it wrote."""
+
+    report: str
+    plots: list[Path]
+    json_path: Path
+    summary: dict
+
+
+def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | None = None, data: Path | None = None,
+                   out: Path = Path("evaluation")) -> EvaluationRun:
+    """Evaluate the model (and the IMU-only ablation, when one is available) on ``data`` or the simulated
+    test wearers; write the plots and ``evaluation.json`` (through a temporary file) into ``out``."""
+    import json
+
+    from smartposer.export.checkpoint import IMU_ONLY_CHECKPOINT, load_runtime
+    from smartposer.runtime_ref.files import atomic_write
+
+    from .data import TEST_SEEDS, load_dir, processed, simulated
+
+    recs = processed(load_dir(data) if data else simulated(TEST_SEEDS))
+    full = evaluate(load_runtime(checkpoint), recs, "UWB+IMU")
+    ablation = None
+    abl_path = ablation_checkpoint or (IMU_ONLY_CHECKPOINT if IMU_ONLY_CHECKPOINT.exists() else None)
+    if abl_path:
+        ablation = evaluate(load_runtime(abl_path), recs, "IMU only", imu_only=True)
+    paths = plots(full, ablation, out)
+    summary = {"full": full.summary(), "imu_only": ablation.summary() if ablation else None}
+    json_path = out / "evaluation.json"
+    atomic_write(json_path, lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
+    return EvaluationRun(format_report(full, ablation), paths, json_path, summary)

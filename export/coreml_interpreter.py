@@ -21,12 +21,13 @@ An op this module does not know raises ``UnsupportedOpError`` naming it: never a
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
-from runtime_ref.errors import SmartPoserError
+from smartposer.runtime_ref.errors import SmartPoserError
 
 
 class UnsupportedOpError(SmartPoserError):
