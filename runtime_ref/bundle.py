@@ -30,6 +30,10 @@ from .files import atomic_write, read_npz
 
 BUNDLE_FORMAT = "smartposer-weights"
 BUNDLE_FORMAT_VERSION = 1
+#: the shipped default model's weights, package data of the core install (numpy only; no torch needed).
+#: Made from ``export/default_checkpoint/smartposer_default.pt`` by ``smartposer bundle``; a test regenerates
+#: it and fails if the two differ, so it cannot go stale.
+DEFAULT_BUNDLE = Path(__file__).resolve().parent / "default_weights" / "smartposer_default.npz"
 _META = ("__format__", "__format_version__", "__config__", "__source_sha256__", "__weights_digest__")
 
 

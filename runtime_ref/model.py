@@ -77,8 +77,11 @@ class SmartPoserRuntime:
         self._pose = _Net(bundle.arrays, "pose", cfg.pose_layers, self.dtype)
 
     @classmethod
-    def from_bundle(cls, path: str | os.PathLike, dtype: str | np.dtype = "float64") -> SmartPoserRuntime:
-        return cls(load_bundle(path), dtype)
+    def from_bundle(cls, path: str | os.PathLike | None = None, dtype: str | np.dtype = "float64") -> SmartPoserRuntime:
+        """A runtime from a weights bundle; with no path, the shipped default model (package data)."""
+        from .bundle import DEFAULT_BUNDLE
+
+        return cls(load_bundle(DEFAULT_BUNDLE if path is None else path), dtype)
 
     # -- shared front half ---------------------------------------------------------------------------
     def _pose_input(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

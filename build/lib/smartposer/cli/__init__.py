@@ -1,0 +1,63 @@
+"""The ``smartposer`` command: the top floor. It parses arguments, calls one typed function of the package
+that owns the work, and prints; exit codes come from the error classes (``runtime_ref.errors``).
+
+One module per command group: ``export_cmds`` (export, bundle, verify), ``validation_cmds`` (validate,
+bench), ``training_cmds`` (simulate, train, evaluate), ``live_cmds`` (view, serve, replay), ``ios_cmds``
+(fixtures). ``--debug`` (anywhere on the line) shows the traceback of an error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+
+from smartposer.runtime_ref.errors import EXIT_INTERRUPTED, exit_code_of, install_hint
+
+from . import export_cmds, ios_cmds, live_cmds, training_cmds, validation_cmds
+
+GROUPS = (export_cmds, validation_cmds, training_cmds, live_cmds, ios_cmds)
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("smartposer-deploy")
+    except Exception:  # noqa: BLE001 - not installed as a distribution (run from a checkout)
+        from smartposer.export import __version__
+
+        return __version__
+
+
+def build_parser(prog: str = "smartposer") -> argparse.ArgumentParser:
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks of errors")
+    parser = argparse.ArgumentParser(prog=prog, parents=[common],
+                                     description="SmartPoser Deploy: export, validate, benchmark and try SmartPoser models")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for group in GROUPS:
+        group.register(sub, common)
+    return parser
+
+
+def main(argv: list[str] | None = None, prog: str = "smartposer") -> int:
+    parser = build_parser(prog)
+    args = parser.parse_args(argv)
+    debug = getattr(args, "debug", False)
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("interrupted; nothing was written", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except Exception as exc:  # noqa: BLE001 - the one place that turns errors into a line and an exit code
+        code = exit_code_of(exc)
+        if debug or code is None:
+            traceback.print_exc()
+        if code is None:
+            print(f"error: unexpected {type(exc).__name__}: {exc} (a bug: please report it with --debug output)", file=sys.stderr)
+            return 70
+        hint = f"; install it: {install_hint(exc)}" if isinstance(exc, ModuleNotFoundError) else ""
+        print(f"error: {exc}{hint}", file=sys.stderr)
+        return code

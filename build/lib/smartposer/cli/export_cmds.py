@@ -1,0 +1,75 @@
+"""``smartposer export``, ``bundle`` and ``verify``: parse, call ``smartposer.export``, print."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from smartposer.runtime_ref.errors import EXIT_OK, EXIT_PARITY
+from smartposer.runtime_ref.layout import REPORT_ARM_SPAN_M
+
+TRUST_HELP = "allow a checkpoint that needs full unpickling; this RUNS CODE from the file"
+
+
+def register(sub, common: argparse.ArgumentParser) -> None:
+    p = sub.add_parser("export", parents=[common], help="checkpoint -> Core ML, ONNX, .ort artifacts, parity-checked, with a manifest",
+                       description="Convert a checkpoint to every artifact, check each against runtime_ref, and write "
+                                   "the folder only once all pass.")
+    p.add_argument("--checkpoint", type=Path, default=None, help="checkpoint (default: the shipped one)")
+    p.add_argument("--out", type=Path, default=Path("artifacts"), help="output folder (default: ./artifacts)")
+    p.add_argument("--targets", default="coreml,onnx,ort", help="comma-separated: coreml,onnx,ort (default: all)")
+    p.add_argument("--precision", default="mixed", help="Core ML precision: mixed (default), fp16 or fp32")
+    p.add_argument("--force", action="store_true", help="replace an existing output folder (only once all checks pass)")
+    p.add_argument("--trust-checkpoint-code", action="store_true", help=TRUST_HELP)
+    p.set_defaults(func=run_export_cmd)
+
+    p = sub.add_parser("bundle", parents=[common], help="checkpoint -> .npz weights bundle for runtime_ref (no torch needed to load it)")
+    p.add_argument("checkpoint", type=Path, help="the checkpoint to read")
+    p.add_argument("out", type=Path, help="the .npz bundle to write")
+    p.add_argument("--trust-checkpoint-code", action="store_true", help=TRUST_HELP)
+    p.set_defaults(func=run_bundle_cmd)
+
+    p = sub.add_parser("verify", parents=[common], help="check an export folder's files against its manifest (sizes, sha256)")
+    p.add_argument("dir", type=Path, help="an export folder (the output of `smartposer export`)")
+    p.set_defaults(func=run_verify_cmd)
+
+
+def run_export_cmd(args) -> int:
+    from smartposer.export.pipeline import parse_targets, run_export
+
+    result = run_export(
+        out=args.out, checkpoint=args.checkpoint, targets=parse_targets(args.targets), precision=args.precision,
+        force=args.force, trust_code=args.trust_checkpoint_code,
+    )
+    print()
+    print(f"{'artifact':<40} {'size KiB':>9} {'max err mm':>11} {'PSNR dB':>8}  result")
+    for r in result.artifacts:
+        joints = [c for c in r.comparisons if c.output == "joints"]
+        worst = max(joints, key=lambda c: c.max_mm)
+        psnr = min(c.psnr_db for c in joints)
+        print(f"{r.spec.filename:<40} {r.size_bytes / 1024:9.1f} {worst.max_mm:11.5f} {psnr:8.1f}  {'pass' if r.passed else 'FAIL'}")
+    print(f"(max joint error vs runtime_ref in mm on a {REPORT_ARM_SPAN_M} m arm span, over every backend and input; "
+          f"Core ML checked by: {result.coreml_checked_by})")
+    print(f"wrote {result.out} in {result.seconds:.1f} s")
+    return EXIT_OK
+
+
+def run_bundle_cmd(args) -> int:
+    from smartposer.export.checkpoint import write_bundle
+
+    print(f"wrote {write_bundle(args.checkpoint, args.out, trust_code=args.trust_checkpoint_code)}")
+    return EXIT_OK
+
+
+def run_verify_cmd(args) -> int:
+    from smartposer.runtime_ref.manifest import read_manifest, verify
+
+    problems = verify(args.dir)
+    n = len(read_manifest(args.dir)["artifacts"]) + 1
+    for p in problems:
+        print(f"FAIL {p}")
+    if problems:
+        print(f"{args.dir}: {len(problems)} problem(s) in {n} files; re-run `smartposer export --force` to rebuild")
+        return EXIT_PARITY
+    print(f"{args.dir}: all {n} files match the manifest")
+    return EXIT_OK

@@ -1,0 +1,81 @@
+"""``smartposer view``, ``serve`` and ``replay``: parse, call ``smartposer.live``, print."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from smartposer.runtime_ref.errors import EXIT_OK, UsageError
+
+
+def register(sub, common: argparse.ArgumentParser) -> None:
+    p = sub.add_parser("view", parents=[common], help="a self-contained HTML page that plays a recording's predicted (and true) arm")
+    p.add_argument("recording", type=Path, help="a recording (.npz, the documented format)")
+    p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
+    p.add_argument("--out", type=Path, default=None, help="the page to write (default: RECORDING with .html)")
+    p.set_defaults(func=run_view_cmd)
+
+    p = sub.add_parser("serve", parents=[common], help="live receiver: samples in over TCP JSON lines, the arm on a live page")
+    p.add_argument("--port", type=int, default=9000, help="TCP port for samples (the page is on PORT+1; default 9000)")
+    p.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback; 0.0.0.0 for a phone on the same Wi-Fi)")
+    p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
+    p.set_defaults(func=run_serve_cmd)
+
+    p = sub.add_parser("replay", parents=[common], help="stream a recording to a receiver at real speed, as a phone would")
+    p.add_argument("recording", type=Path, help="a recording (.npz)")
+    p.add_argument("--to", required=True, help="HOST:PORT of `smartposer serve`")
+    p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1; > 0)")
+    p.set_defaults(func=run_replay_cmd)
+
+
+def parse_host_port(text: str, option: str = "--to") -> tuple[str, int]:
+    """``HOST:PORT`` with a port in 1-65535 (a usage error otherwise)."""
+    host, _, port = text.rpartition(":")
+    if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise UsageError(f"{option} {text!r}: expected HOST:PORT with a port in 1-65535")
+    return host, int(port)
+
+
+def run_view_cmd(args) -> int:
+    from smartposer.export.checkpoint import load_runtime
+    from smartposer.live.viewer import page_data, write_page
+
+    runtime = load_runtime(args.checkpoint)
+    out = args.out or args.recording.with_suffix(".html")
+    data = page_data(args.recording, runtime)
+    write_page(data, out)
+    print(f"wrote {out} ({len(data['t'])} frames); open it in a browser (no network needed)")
+    return EXIT_OK
+
+
+def run_serve_cmd(args) -> int:
+    from smartposer.export.checkpoint import load_runtime
+    from smartposer.live.receiver import LiveServer
+
+    if not 1 <= args.port <= 65534:
+        raise UsageError(f"--port {args.port}: expected 1-65534 (the page takes PORT+1)")
+    try:
+        server = LiveServer(load_runtime(args.checkpoint), args.host, args.port).start()
+    except OSError as exc:
+        raise UsageError(f"--host {args.host} --port {args.port}: cannot listen ({exc.strerror or exc})") from None
+    print(f"samples: tcp://{args.host}:{server.port} (JSON lines, see smartposer/live/receiver.py); page: http://{args.host}:{server.http_port}/")
+    try:
+        while True:
+            time.sleep(5)
+            print(f"stats: {server.session.stats.__dict__}")
+    finally:
+        server.stop()
+
+
+def run_replay_cmd(args) -> int:
+    import math
+
+    from smartposer.live.receiver import replay
+
+    host, port = parse_host_port(args.to)
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        raise UsageError(f"--speed {args.speed}: expected a positive number")
+    n = replay(args.recording, host, port, args.speed)
+    print(f"sent {n} lines to {args.to}")
+    return EXIT_OK

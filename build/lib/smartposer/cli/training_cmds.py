@@ -1,0 +1,66 @@
+"""``smartposer simulate``, ``train`` and ``evaluate``: parse, call ``smartposer.training``, print."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from smartposer.runtime_ref.errors import EXIT_OK, UsageError
+from smartposer.runtime_ref.layout import REPORT_ARM_SPAN_M
+
+
+def register(sub, common: argparse.ArgumentParser) -> None:
+    p = sub.add_parser("simulate", parents=[common], help="write simulated recordings (.npz, the documented recording format)")
+    p.add_argument("--out", type=Path, required=True, help="folder for the recordings")
+    p.add_argument("--wearers", type=int, default=4, help="how many simulated wearers (one session each; default 4)")
+    p.add_argument("--seconds", type=float, default=120.0, help="length of each session in seconds (default 120)")
+    p.add_argument("--seed", type=int, default=0, help="first wearer's seed (each wearer gets seed + k)")
+    p.add_argument("--force", action="store_true", help="replace recordings of the same names in --out")
+    p.set_defaults(func=run_simulate_cmd)
+
+    p = sub.add_parser("train", parents=[common], help="train end to end (corrector MSE + pose MPJPE, Adam 3e-4) with early stopping")
+    p.add_argument("--data", type=Path, default=None, help="folder of recordings (default: the simulated training wearers)")
+    p.add_argument("--out", type=Path, default=Path("smartposer.pt"), help="checkpoint to write (default: ./smartposer.pt)")
+    p.add_argument("--epochs", type=int, default=200, help="maximum epochs (default 200)")
+    p.add_argument("--patience", type=int, default=25, help="early stopping: epochs without validation improvement")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial weights, batch order and validation split")
+    p.add_argument("--imu-only", action="store_true", help="the paper's ablation: no distance input, no corrector loss")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.set_defaults(func=run_train_cmd)
+
+    p = sub.add_parser("evaluate", parents=[common], help="the paper's accuracy table on held-out wearers (streaming protocol)")
+    p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
+    p.add_argument("--ablation-checkpoint", type=Path, default=None, help="IMU-only model (default: the shipped one)")
+    p.add_argument("--data", type=Path, default=None, help="folder of recordings (default: the simulated test wearers)")
+    p.add_argument("--out", "--plots", dest="out", type=Path, default=Path("evaluation"),
+                   help="folder for the PNG plots and evaluation.json (default: ./evaluation)")
+    p.set_defaults(func=run_evaluate_cmd)
+
+
+def run_simulate_cmd(args) -> int:
+    from smartposer.training.data import write_simulated
+
+    if args.wearers < 1 or not args.seconds > 10:
+        raise UsageError(f"--wearers {args.wearers} --seconds {args.seconds}: need at least 1 wearer and more than 10 s")
+    paths, frames, dt = write_simulated(args.out, args.wearers, args.seconds, args.seed, args.force)
+    print(f"wrote {len(paths)} recordings to {args.out}: {frames} frames in {dt:.1f} s ({frames / dt:,.0f} frames/s incl. writing)")
+    return EXIT_OK
+
+
+def run_train_cmd(args) -> int:
+    from smartposer.training.train import run_training
+
+    result = run_training(args.data, args.out, args.epochs, args.patience, args.seed, args.imu_only, args.threads)
+    print(f"{result.epochs} epochs, {result.seconds_per_epoch:.2f} s per epoch; best validation MPJPE "
+          f"{result.best_val_mpjpe_span * REPORT_ARM_SPAN_M * 100:.2f} cm ({REPORT_ARM_SPAN_M} m span) at epoch "
+          f"{result.best_epoch}; wrote {args.out}")
+    return EXIT_OK
+
+
+def run_evaluate_cmd(args) -> int:
+    from smartposer.training.evaluate import run_evaluation
+
+    run = run_evaluation(args.checkpoint, args.ablation_checkpoint, args.data, args.out)
+    print(run.report)
+    print(f"plots: {', '.join(str(p) for p in run.plots)}; summary: {run.json_path}")
+    return EXIT_OK

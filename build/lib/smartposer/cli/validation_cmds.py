@@ -1,0 +1,48 @@
+"""``smartposer validate`` and ``bench``: parse, call ``smartposer.validation``, print."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from smartposer.runtime_ref.errors import EXIT_OK, EXIT_PARITY
+
+
+def register(sub, common: argparse.ArgumentParser) -> None:
+    p = sub.add_parser("validate", parents=[common], help="every artifact of an export vs runtime_ref on every backend; writes parity.json",
+                       description="Check an export folder: hashes first, then every artifact on every backend that can "
+                                   "run it, against runtime_ref; parity.json and parity.md go beside the artifacts.")
+    p.add_argument("dir", type=Path, help="an export folder (the output of `smartposer export`)")
+    p.set_defaults(func=run_validate_cmd)
+
+    p = sub.add_parser("bench", parents=[common], help="latency benchmark per backend vs the 40 ms budget (prints figures; never fails for a slow machine)")
+    p.add_argument("dir", type=Path, nargs="?", default=None, help="an export folder whose ONNX / .ort artifacts to time (default: only runtime_ref and torch)")
+    p.add_argument("--checkpoint", type=Path, default=None, help="checkpoint for runtime_ref and torch (default: the shipped one)")
+    p.add_argument("--steps", type=int, default=2000, help="timed streaming steps per backend (default 2000)")
+    p.add_argument("--warmup", type=int, default=200, help="untimed steps before timing starts (default 200)")
+    p.add_argument("--out", type=Path, default=None, help="folder for bench.json and bench.png (default: ./smartposer-bench)")
+    p.set_defaults(func=run_bench_cmd)
+
+
+def run_validate_cmd(args) -> int:
+    from smartposer.export.parity import format_comparisons
+    from smartposer.validation.validate import run_validate, summary_table
+
+    rows, out = run_validate(args.dir)
+    print(summary_table(rows))
+    failed = [r for r in rows if not r.passed]
+    print(f"{len(rows)} comparisons, {len(failed)} failed; report: {out} and {out.with_suffix('.md')}")
+    if failed:
+        print(format_comparisons(failed))
+        return EXIT_PARITY
+    return EXIT_OK
+
+
+def run_bench_cmd(args) -> int:
+    from smartposer.runtime_ref.errors import UsageError
+    from smartposer.validation.bench import run
+
+    if args.steps < 1 or args.warmup < 0:
+        raise UsageError(f"--steps {args.steps} --warmup {args.warmup}: need steps >= 1 and warmup >= 0")
+    run(args.dir, args.checkpoint, args.steps, args.warmup, args.out)
+    return EXIT_OK

@@ -1,0 +1,235 @@
+"""Every backend behind two small interfaces, so parity and latency treat them alike.
+
+* window backends: ``run(windows (N, 125, 25)) -> joints (N, 125, 9), distance (N, 125)``
+* stream backends: ``reset()`` then ``step(frame (25,)) -> {"joints": (9,), "distance": (), "window_out":
+  (125, 25)}`` per pushed frame (``window_out`` where the artifact returns its window); a fresh stream
+  starts from the empty (zero) window, whose first frame fills it.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+
+N9 = layout.N_OUTPUTS
+
+
+class WindowBackend(Protocol):
+    name: str
+
+    def run(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+
+class StreamBackend(Protocol):
+    name: str
+
+    def reset(self) -> None: ...
+
+    def step(self, frame: np.ndarray) -> dict[str, np.ndarray]: ...
+
+
+def run_stream(backend: StreamBackend, frames: np.ndarray) -> dict[str, np.ndarray]:
+    """Every output of every step, stacked: {"joints": (T, 9), "distance": (T,), ["window_out": (T, 125, 25)]}."""
+    backend.reset()
+    outs = [backend.step(f) for f in frames]
+    return {k: np.stack([np.asarray(o[k]) for o in outs]) for k in outs[0]}
+
+
+# -- runtime_ref (the reference) -----------------------------------------------------------------------
+class RuntimeRefWindow:
+    def __init__(self, runtime: SmartPoserRuntime) -> None:
+        self.name, self.runtime = "runtime_ref", runtime
+
+    def run(self, windows):
+        j, d = self.runtime.predict_windows(windows)
+        return j.reshape(len(windows), -1, N9), d
+
+
+class RuntimeRefStream:
+    """Reference stream; during the first pushes (no n-5 frame yet) it reports NaN, which parity skips."""
+
+    def __init__(self, runtime: SmartPoserRuntime) -> None:
+        self.name, self.runtime = "runtime_ref", runtime
+        self.reset()
+
+    def reset(self) -> None:
+        self.stream = StreamingPoser(self.runtime, layout.REPORT_ARM_SPAN_M)
+
+    def step(self, frame):
+        out = self.stream.push(frame)
+        window = self.stream.current_window()
+        if out is None:
+            return {"joints": np.full(N9, np.nan), "distance": np.nan, "window_out": window}
+        return {"joints": out.joints_span.reshape(N9), "distance": out.distance_m / self.stream.arm_span, "window_out": window}
+
+
+# -- torch ---------------------------------------------------------------------------------------------
+class TorchWindow:
+    def __init__(self, model) -> None:
+        self.name, self.model = "torch", model
+
+    def run(self, windows):
+        import torch
+
+        with torch.no_grad():
+            j, d = self.model(torch.as_tensor(windows, dtype=torch.float32))
+        return j.numpy(), d.numpy()
+
+
+class TorchStream:
+    def __init__(self, model) -> None:
+        from smartposer.export.wrappers import StatelessStreaming
+
+        self.name, self.module = "torch", StatelessStreaming(model).eval()
+        self.reset()
+
+    def reset(self) -> None:
+        import torch
+
+        self.window = torch.zeros(1, layout.WINDOW, layout.N_FEATURES)
+
+    def step(self, frame):
+        import torch
+
+        with torch.no_grad():
+            j, d, self.window = self.module(torch.as_tensor(frame, dtype=torch.float32)[None], self.window)
+        return {"joints": j.numpy()[0], "distance": float(d[0]), "window_out": self.window.numpy()[0]}
+
+
+# -- onnxruntime ---------------------------------------------------------------------------------------
+def ort_session(path: Path, threads: int = 1):
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.intra_op_num_threads = threads
+    opts.inter_op_num_threads = 1
+    opts.log_severity_level = 3
+    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+
+
+class OrtWindow:
+    def __init__(self, path: Path, threads: int = 1) -> None:
+        self.name = f"onnxruntime ({Path(path).suffix[1:]})"
+        self.session = ort_session(path, threads)
+
+    def run(self, windows):
+        j, d = self.session.run(["joints", "distance"], {"window": windows.astype(np.float32)})
+        return j, d
+
+
+class OrtStream:
+    def __init__(self, path: Path, threads: int = 1) -> None:
+        self.name = f"onnxruntime ({Path(path).suffix[1:]})"
+        self.session = ort_session(path, threads)
+        self.reset()
+
+    def reset(self) -> None:
+        self.window = np.zeros((1, layout.WINDOW, layout.N_FEATURES), np.float32)
+
+    def step(self, frame):
+        j, d, self.window = self.session.run(
+            ["joints", "distance", "window_out"], {"frame": frame[None].astype(np.float32), "window_in": self.window}
+        )
+        return {"joints": j[0], "distance": float(d[0]), "window_out": self.window[0]}
+
+
+# -- ONNX reference evaluator (an independent implementation of the ONNX ops) -------------------------
+class OnnxReferenceWindow:
+    def __init__(self, path: Path) -> None:
+        from .onnx_reference import reference_evaluator
+
+        self.name, self.ev = "onnx.reference", reference_evaluator(str(path))
+
+    def run(self, windows):
+        j, d = self.ev.run(["joints", "distance"], {"window": windows.astype(np.float32)})
+        return j, d
+
+
+class OnnxReferenceStream(OrtStream):
+    def __init__(self, path: Path) -> None:
+        from .onnx_reference import reference_evaluator
+
+        self.name, self.session = "onnx.reference", reference_evaluator(str(path))
+        self.reset()
+
+
+# -- Core ML: the program interpreter (every platform) and real Core ML (macOS) --------------------------
+class CoreMLInterpreterWindow:
+    def __init__(self, path: Path) -> None:
+        from .coreml_interpreter import CoreMLProgram
+
+        self.name, self.program = "coreml interpreter", CoreMLProgram(path)
+
+    def run(self, windows):
+        outs = [self.program.predict({"window": w[None].astype(np.float32)}) for w in windows]
+        return np.concatenate([o["joints"] for o in outs]), np.concatenate([o["distance"] for o in outs])
+
+
+class CoreMLInterpreterStream:
+    def __init__(self, path: Path) -> None:
+        from .coreml_interpreter import CoreMLProgram
+
+        self.name, self.program = "coreml interpreter", CoreMLProgram(path)
+        self.stateful = bool(self.program.state_names)
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = self.program.make_state() if self.stateful else None
+        self.window = np.zeros((1, layout.WINDOW, layout.N_FEATURES), np.float32)
+
+    def step(self, frame):
+        inputs = {"frame": frame[None].astype(np.float32)}
+        if not self.stateful:
+            inputs["window_in"] = self.window
+        out = self.program.predict(inputs, self.state)
+        result = {"joints": out["joints"][0], "distance": float(out["distance"][0])}
+        if not self.stateful:
+            self.window = out["window_out"]
+            result["window_out"] = self.window[0]
+        return result
+
+
+def coreml_native_available() -> bool:
+    return sys.platform == "darwin"
+
+
+class CoreMLNativeWindow:
+    def __init__(self, path: Path) -> None:
+        import coremltools as ct
+
+        self.name, self.model = "coreml (native)", ct.models.MLModel(str(path), compute_units=ct.ComputeUnit.CPU_ONLY)
+
+    def run(self, windows):
+        outs = [self.model.predict({"window": w[None].astype(np.float32)}) for w in windows]
+        return np.concatenate([o["joints"] for o in outs]), np.concatenate([o["distance"] for o in outs])
+
+
+class CoreMLNativeStream:
+    def __init__(self, path: Path) -> None:
+        import coremltools as ct
+
+        self.name, self.model = "coreml (native)", ct.models.MLModel(str(path), compute_units=ct.ComputeUnit.CPU_ONLY)
+        self.stateful = bool(self.model.get_spec().description.state)
+        self.reset()
+
+    def reset(self) -> None:
+        self.state = self.model.make_state() if self.stateful else None
+        self.window = np.zeros((1, layout.WINDOW, layout.N_FEATURES), np.float32)
+
+    def step(self, frame):
+        inputs = {"frame": frame[None].astype(np.float32)}
+        if self.stateful:
+            out = self.model.predict(inputs, state=self.state)
+        else:
+            inputs["window_in"] = self.window
+            out = self.model.predict(inputs)
+            self.window = np.asarray(out["window_out"], np.float32)
+        result = {"joints": np.asarray(out["joints"])[0], "distance": float(np.asarray(out["distance"])[0])}
+        if not self.stateful:
+            result["window_out"] = self.window[0]
+        return result

@@ -1,0 +1,171 @@
+"""Checkpoint I/O: our own format, a plain ``state_dict`` and a PyTorch Lightning ``.ckpt``.
+
+Checkpoints are untrusted files. Loading always uses ``torch.load(weights_only=True)``, which unpickles
+only tensors and plain containers. A file that needs arbitrary classes is refused with ``CheckpointError``
+unless the caller passes ``trust_code=True`` (the CLI's ``--trust-checkpoint-code``), which runs whatever
+code the file carries.
+
+Our format (``format_version`` 1) is a dict::
+
+    {"format": "smartposer-checkpoint", "format_version": 1, "config": {ModelConfig fields},
+     "state_dict": {name: tensor}, "meta": {free-form str -> str/int/float}}
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from smartposer.runtime_ref import layout
+from smartposer.runtime_ref.bundle import WeightsBundle, describe_mismatch
+from smartposer.runtime_ref.config import ModelConfig
+from smartposer.runtime_ref.errors import CheckpointError, SmartPoserError
+from smartposer.runtime_ref.files import atomic_write, sha256_file
+
+from .model import SmartPoser
+
+CHECKPOINT_FORMAT = "smartposer-checkpoint"
+CHECKPOINT_FORMAT_VERSION = 1
+TRUST_FLAG = "--trust-checkpoint-code"
+
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "default_checkpoint" / "smartposer_default.pt"
+IMU_ONLY_CHECKPOINT = DEFAULT_CHECKPOINT.with_name("smartposer_imu_only.pt")
+
+
+@dataclass
+class LoadedCheckpoint:
+    """A checkpoint read and checked against its config."""
+
+    model: SmartPoser
+    config: ModelConfig
+    kind: str  # "smartposer", "state_dict" or "lightning"
+    sha256: str
+    path: Path
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def save_checkpoint(model: SmartPoser, path: str | os.PathLike, meta: dict[str, Any] | None = None) -> Path:
+    """Write our format atomically (temporary file in the same folder, renamed when complete)."""
+    path = Path(path)
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "format_version": CHECKPOINT_FORMAT_VERSION,
+        "config": model.config.to_dict(),
+        "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
+        "meta": dict(meta or {}),
+    }
+    return atomic_write(path, lambda tmp: torch.save(payload, tmp), check=load_checkpoint)
+
+
+def _torch_load(path: Path, trust_code: bool) -> Any:
+    try:
+        return torch.load(path, map_location="cpu", weights_only=not trust_code)
+    except pickle.UnpicklingError as exc:
+        text = str(exc)
+        lines = [ln.strip() for ln in text.splitlines() if "Unsupported global" in ln or "GLOBAL" in ln]
+        if not trust_code and lines:  # the file names a class or function to call: that is running code
+            why = lines[0][:200]
+            raise CheckpointError(
+                f"{path}: refused: loading this file would run code from inside it ({why}). "
+                f"If you trust its origin, pass {TRUST_FLAG} (trust_code=True)."
+            ) from None
+        raise CheckpointError(f"{path}: not a readable torch checkpoint (truncated or corrupt?): {text[:200]}") from None
+    except Exception as exc:  # noqa: BLE001 - an untrusted file can break the unpickler in any way
+        raise CheckpointError(f"{path}: not a readable torch checkpoint (truncated or corrupt?): {str(exc)[:200]}") from None
+
+
+def _strip_prefix(state: dict[str, Any], expected: set[str]) -> dict[str, Any]:
+    """Lightning keys carry the LightningModule's attribute name(s) in front: drop leading components
+    until the keys match the model's (``model.corrector.lstm...`` -> ``corrector.lstm...``). Entries
+    outside our two networks (losses, metrics) are not ours to check and are dropped."""
+    for depth in range(4):
+        stripped = {".".join(k.split(".")[depth:]): v for k, v in state.items() if k.count(".") >= depth}
+        ours = {k: v for k, v in stripped.items() if k.startswith(("corrector.", "pose."))}
+        if expected <= set(ours):
+            return ours
+    return state
+
+
+def _is_tensor_dict(obj: Any) -> bool:
+    return isinstance(obj, dict) and bool(obj) and all(isinstance(v, torch.Tensor) for v in obj.values())
+
+
+def load_checkpoint(
+    path: str | os.PathLike, config: ModelConfig | None = None, trust_code: bool = False
+) -> LoadedCheckpoint:
+    """Read any of the three kinds and return the model in eval mode; problems are ``CheckpointError``."""
+    path = Path(path)
+    if not path.exists():
+        raise CheckpointError(f"{path}: checkpoint file not found")
+    if not path.is_file():
+        raise CheckpointError(f"{path}: not a file")
+    obj = _torch_load(path, trust_code)
+    meta: dict[str, Any] = {}
+    if isinstance(obj, dict) and obj.get("format") == CHECKPOINT_FORMAT:
+        version = obj.get("format_version")
+        if version != CHECKPOINT_FORMAT_VERSION:
+            raise CheckpointError(f"{path}: checkpoint format version {version!r}, this toolkit reads {CHECKPOINT_FORMAT_VERSION}")
+        try:
+            file_config = ModelConfig.from_dict(obj.get("config"), where=f"{path}: field 'config'")
+        except SmartPoserError as exc:
+            raise CheckpointError(str(exc)) from None
+        if file_config.layout_version != layout.LAYOUT_VERSION:
+            raise CheckpointError(
+                f"{path}: feature layout version {file_config.layout_version}, this toolkit uses {layout.LAYOUT_VERSION}; "
+                "re-train or convert it for the current layout"
+            )
+        state, kind, meta = obj.get("state_dict"), "smartposer", dict(obj.get("meta") or {})
+        config = file_config
+    elif isinstance(obj, dict) and isinstance(obj.get("state_dict"), dict):
+        state, kind = obj["state_dict"], "lightning"
+    elif _is_tensor_dict(obj):
+        state, kind = obj, "state_dict"
+    else:
+        raise CheckpointError(
+            f"{path}: not a SmartPoser checkpoint, a state_dict or a Lightning .ckpt (top level is {type(obj).__name__}"
+            + (f" with keys {sorted(map(str, obj))[:8]}" if isinstance(obj, dict) else "")
+            + ")"
+        )
+    config = config or ModelConfig()
+    if not _is_tensor_dict(state):
+        raise CheckpointError(f"{path}: field 'state_dict' does not hold tensors")
+    model = SmartPoser(config)
+    expected = set(model.state_dict())
+    if kind == "lightning":
+        state = _strip_prefix(state, expected)
+    problem = describe_mismatch(config, {k: tuple(v.shape) for k, v in state.items()})
+    if problem:
+        raise CheckpointError(f"{path}: {problem}")
+    model.load_state_dict(state)
+    for name, p in model.state_dict().items():
+        if not torch.isfinite(p).all():
+            raise CheckpointError(f"{path}: weight {name!r} contains NaN or inf")
+    return LoadedCheckpoint(model=model.eval(), config=config, kind=kind, sha256=sha256_file(path), path=path, meta=meta)
+
+
+def bundle_from_model(model: SmartPoser, source_sha256: str) -> WeightsBundle:
+    """A model's weights as a numpy bundle for ``runtime_ref`` (float32, torch's names)."""
+    arrays = {k: v.detach().cpu().numpy().astype("float32") for k, v in model.state_dict().items()}
+    return WeightsBundle(config=model.config, arrays=arrays, source_sha256=source_sha256)
+
+
+def to_bundle(checkpoint: LoadedCheckpoint) -> WeightsBundle:
+    """The checkpoint's weights as a numpy bundle, recording the checkpoint file's sha256."""
+    return bundle_from_model(checkpoint.model, checkpoint.sha256)
+
+
+def write_bundle(checkpoint_path: str | os.PathLike, out: str | os.PathLike, trust_code: bool = False) -> Path:
+    """One call: checkpoint file -> ``.npz`` weights bundle."""
+    return to_bundle(load_checkpoint(checkpoint_path, trust_code=trust_code)).save(out)
+
+
+def load_runtime(path: str | os.PathLike | None = None, trust_code: bool = False):
+    """``runtime_ref.SmartPoserRuntime`` for a checkpoint (default: the shipped one)."""
+    from smartposer.runtime_ref import SmartPoserRuntime
+
+    return SmartPoserRuntime(to_bundle(load_checkpoint(path or DEFAULT_CHECKPOINT, trust_code=trust_code)))

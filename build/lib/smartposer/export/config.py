@@ -1,0 +1,162 @@
+"""The export config: one object holding every artifact's file name, I/O names and shapes, target, opset and
+parity tolerance (as the Hugging Face exporters' ``CoreMLConfig`` and optimum's ``OnnxConfig`` do).
+
+Converters, the manifest, validation and the Swift fixtures all read this; nothing else spells an I/O name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from smartposer.runtime_ref import layout
+
+from . import __version__
+
+AUTHOR = "SmartPoser Deploy"
+LICENSE = "MIT"
+ONNX_OPSET = 17
+
+#: Parity of fp32 artifacts (ONNX, .ort, Core ML at fp32) against runtime_ref, arm-span units.
+FP32_TOLERANCE = 1e-5
+
+#: Reference arm span for reporting errors in millimetres (README, manifest, parity tables).
+REPORT_ARM_SPAN_M = layout.REPORT_ARM_SPAN_M
+
+
+@dataclass(frozen=True)
+class TensorSpec:
+    name: str
+    shape: tuple[int | str, ...]  # a str is a dynamic axis ("batch")
+    dtype: str
+    description: str
+
+
+WINDOW_IN = TensorSpec(
+    "window",
+    (1, layout.WINDOW, layout.N_FEATURES),
+    "float32",
+    f"{layout.WINDOW} feature frames at {layout.RATE_HZ:g} Hz, oldest first; layout v{layout.LAYOUT_VERSION} "
+    "(docs/frame_layout.md): distance/arm span, phone rotation, watch rotation in phone frame, accelerations / 30",
+)
+JOINTS_ALL = TensorSpec(
+    "joints",
+    (1, layout.WINDOW, layout.N_OUTPUTS),
+    "float32",
+    "per frame shoulder, elbow, wrist XYZ in the shoulder-origin body frame, arm-span units (x arm span = metres)",
+)
+DISTANCE_ALL = TensorSpec("distance", (1, layout.WINDOW), "float32", "per frame corrected phone-watch distance, arm-span units")
+FRAME_IN = TensorSpec("frame", (1, layout.N_FEATURES), "float32", "the newest feature frame (layout as `window`)")
+JOINTS_ONE = TensorSpec(
+    "joints",
+    (1, layout.N_OUTPUTS),
+    "float32",
+    f"pose of frame n-{layout.OUTPUT_LAG} (window index {layout.OUTPUT_INDEX}): shoulder, elbow, wrist XYZ, arm-span units",
+)
+DISTANCE_ONE = TensorSpec("distance", (1,), "float32", f"corrected distance of frame n-{layout.OUTPUT_LAG}, arm-span units")
+WINDOW_STATE_IN = TensorSpec(
+    "window_in",
+    (1, layout.WINDOW, layout.N_FEATURES),
+    "float32",
+    "the rolling window returned by the previous call (all zeros to start or reset: the first frame then fills it)",
+)
+WINDOW_STATE_OUT = TensorSpec("window_out", (1, layout.WINDOW, layout.N_FEATURES), "float32", "the rolling window to pass to the next call")
+
+
+def _batch(spec: TensorSpec) -> TensorSpec:
+    return TensorSpec(spec.name, ("batch",) + spec.shape[1:], spec.dtype, spec.description)
+
+
+@dataclass(frozen=True)
+class ArtifactSpec:
+    """One artifact of an export."""
+
+    key: str
+    filename: str
+    format: str  # "coreml", "onnx", "ort"
+    kind: str  # "window", "streaming_stateful", "streaming_stateless"
+    inputs: tuple[TensorSpec, ...]
+    outputs: tuple[TensorSpec, ...]
+    target: str
+    description: str
+    states: tuple[TensorSpec, ...] = field(default_factory=tuple)
+
+
+COREML_WINDOW = ArtifactSpec(
+    "coreml_window", "SmartPoser.mlpackage", "coreml", "window", (WINDOW_IN,), (JOINTS_ALL, DISTANCE_ALL), "iOS16",
+    "SmartPoser arm pose: a 125-frame window in, every frame's joints and corrected UWB distance out",
+)
+COREML_STATEFUL = ArtifactSpec(
+    "coreml_streaming", "SmartPoserStreaming.mlpackage", "coreml", "streaming_stateful", (FRAME_IN,),
+    (JOINTS_ONE, DISTANCE_ONE), "iOS18",
+    "SmartPoser streaming: one 25 Hz frame in, the pose of frame n-5 out; the 125-frame window is a Core ML state",
+    states=(TensorSpec("window", (1, layout.WINDOW, layout.N_FEATURES), "float16",
+                       "rolling window (fp16 state); zeros (a new state) start a stream: the first frame fills it"),),
+)
+COREML_STATELESS = ArtifactSpec(
+    "coreml_streaming_stateless", "SmartPoserStreamingStateless.mlpackage", "coreml", "streaming_stateless",
+    (FRAME_IN, WINDOW_STATE_IN), (JOINTS_ONE, DISTANCE_ONE, WINDOW_STATE_OUT), "iOS16",
+    "SmartPoser streaming for iOS 16/17: one frame and the previous window in, the pose of frame n-5 and the new window out",
+)
+ONNX_WINDOW = ArtifactSpec(
+    "onnx_window", "smartposer.onnx", "onnx", "window", (_batch(WINDOW_IN),), (_batch(JOINTS_ALL), _batch(DISTANCE_ALL)),
+    f"opset{ONNX_OPSET}", COREML_WINDOW.description,
+)
+ONNX_STREAMING = ArtifactSpec(
+    "onnx_streaming", "smartposer_streaming.onnx", "onnx", "streaming_stateless",
+    (_batch(FRAME_IN), _batch(WINDOW_STATE_IN)), (_batch(JOINTS_ONE), _batch(DISTANCE_ONE), _batch(WINDOW_STATE_OUT)),
+    f"opset{ONNX_OPSET}", COREML_STATELESS.description,
+)
+ORT_WINDOW = ArtifactSpec(
+    "ort_window", "smartposer.ort", "ort", "window", ONNX_WINDOW.inputs, ONNX_WINDOW.outputs, ONNX_WINDOW.target,
+    ONNX_WINDOW.description,
+)
+ORT_STREAMING = ArtifactSpec(
+    "ort_streaming", "smartposer_streaming.ort", "ort", "streaming_stateless", ONNX_STREAMING.inputs, ONNX_STREAMING.outputs,
+    ONNX_STREAMING.target, ONNX_STREAMING.description,
+)
+
+ARTIFACTS: tuple[ArtifactSpec, ...] = (
+    COREML_WINDOW, COREML_STATEFUL, COREML_STATELESS, ONNX_WINDOW, ONNX_STREAMING, ORT_WINDOW, ORT_STREAMING,
+)
+TARGETS: dict[str, tuple[ArtifactSpec, ...]] = {
+    "coreml": (COREML_WINDOW, COREML_STATEFUL, COREML_STATELESS),
+    "onnx": (ONNX_WINDOW, ONNX_STREAMING),
+    "ort": (ORT_WINDOW, ORT_STREAMING),
+}
+PRECISIONS = ("mixed", "fp16", "fp32")
+
+WEIGHTS_FILENAME = "weights.npz"
+MANIFEST_FILENAME = "manifest.json"
+
+
+def artifact_metadata() -> dict[str, str]:
+    """The reverse-DNS keys every artifact carries (layout facts plus the toolkit version)."""
+    meta = layout.layout_metadata()
+    meta[layout.METADATA_PREFIX + "toolkit_version"] = __version__
+    return meta
+
+
+#: fp16 spacing bound for values stored in float16 that lie within [-2, 2] (rotation entries, distance /
+#: arm span, accelerations / 30 below 60 m/s^2): half a unit in the last place of 2.0 is 2^-10.
+FP16_STORAGE_TOLERANCE = 2.0**-10
+
+#: Core ML joint / distance tolerance (arm-span units) per precision and artifact kind. Measured with
+#: ``python -m smartposer.validation.precision`` (the Core ML program interpreter, shipped checkpoint, random and
+#: simulated inputs; README "Mixed precision"): max joint error 0.36 mm (mixed, window), 0.33 mm (mixed,
+#: streaming), 0.55 mm (fp16 LSTMs, stateful), 0.08 mm (fp32 program with its fp16 state). Each bound is
+#: about 3x the largest error seen, to hold across checkpoints, while a broken conversion (centimetres) fails.
+COREML_TOLERANCES: dict[str, dict[str, float]] = {
+    # fp32 program; the stateful model still holds its window in fp16 (Core ML requires fp16 states)
+    "fp32": {"window": FP32_TOLERANCE, "streaming_stateless": FP32_TOLERANCE, "streaming_stateful": 2.0e-4},
+    "mixed": {"window": 6.0e-4, "streaming_stateless": 6.0e-4, "streaming_stateful": 6.0e-4},
+    "fp16": {"window": 6.0e-4, "streaming_stateless": 6.0e-4, "streaming_stateful": 1.0e-3},
+}
+
+
+def tolerance(spec: ArtifactSpec, precision: str, output: str) -> float:
+    """The parity bound for one output of one artifact, arm-span units (window_out: feature units)."""
+    if spec.format != "coreml":
+        return FP32_TOLERANCE
+    if output == "window_out":
+        return FP32_TOLERANCE if precision == "fp32" else FP16_STORAGE_TOLERANCE
+    return COREML_TOLERANCES[precision][spec.kind]

@@ -1,0 +1,113 @@
+"""ONNX and ONNX Runtime mobile (``.ort``) conversion.
+
+``torch.onnx.export(..., dynamo=False)``: the TorchScript exporter emits the ONNX ``LSTM`` op (the dynamo
+exporter has had RNN failures). Every file is checked (``onnx.checker`` with full checks, strict shape
+inference, an ``LSTM`` op present, no ``Loop``/``Scan``) before it counts as written.
+"""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import onnx
+import torch
+
+from smartposer.runtime_ref.errors import ConversionError
+
+from .config import AUTHOR, LICENSE, ONNX_OPSET, ArtifactSpec, artifact_metadata
+from .model import SmartPoser
+from .wrappers import StatelessStreaming, WindowModel
+
+
+def _dynamic_axes(spec: ArtifactSpec) -> dict[str, dict[int, str]]:
+    return {t.name: {i: d for i, d in enumerate(t.shape) if isinstance(d, str)} for t in spec.inputs + spec.outputs}
+
+
+def _example_inputs(spec: ArtifactSpec) -> tuple[torch.Tensor, ...]:
+    return tuple(torch.zeros(*[2 if isinstance(d, str) else d for d in t.shape]) for t in spec.inputs)
+
+
+def check_onnx(model: onnx.ModelProto, where: str) -> None:
+    """Checker, strict shape inference, and the ONNX LSTM op (not an unrolled loop)."""
+    try:
+        onnx.checker.check_model(model, full_check=True)
+        onnx.shape_inference.infer_shapes(model, check_type=True, strict_mode=True)
+    except Exception as exc:  # noqa: BLE001 - onnx raises several unrelated types
+        raise ConversionError(f"{where}: ONNX check failed: {exc}") from None
+    ops = {n.op_type for n in model.graph.node}
+    if "LSTM" not in ops:
+        raise ConversionError(f"{where}: no ONNX LSTM op in the graph (ops: {sorted(ops)})")
+    if ops & {"Loop", "Scan"}:
+        raise ConversionError(f"{where}: graph contains {sorted(ops & {'Loop', 'Scan'})}; expected LSTM ops only")
+
+
+def _module_for(spec: ArtifactSpec, model: SmartPoser) -> torch.nn.Module:
+    if spec.kind == "window":
+        return WindowModel(model).eval()
+    if spec.kind == "streaming_stateless":
+        return StatelessStreaming(model).eval()
+    raise ConversionError(f"{spec.filename}: ONNX has no form for kind {spec.kind!r}")
+
+
+def export_onnx(model: SmartPoser, spec: ArtifactSpec, out: Path, checkpoint_sha256: str) -> Path:
+    """Write ``spec`` as ONNX to ``out`` (a file path inside the export's temporary folder)."""
+    module = _module_for(spec, model)
+    buf = io.BytesIO()
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            torch.onnx.export(
+                module,
+                _example_inputs(spec),
+                buf,
+                input_names=[t.name for t in spec.inputs],
+                output_names=[t.name for t in spec.outputs],
+                dynamic_axes=_dynamic_axes(spec),
+                opset_version=ONNX_OPSET,
+                do_constant_folding=True,
+                dynamo=False,
+            )
+    except Exception as exc:  # noqa: BLE001
+        raise ConversionError(f"{spec.filename}: torch.onnx.export failed: {exc}") from None
+    proto = onnx.load_from_string(buf.getvalue())
+    proto.producer_name = "smartposer-deploy"
+    proto.doc_string = spec.description
+    meta = artifact_metadata() | {
+        "author": AUTHOR,
+        "license": LICENSE,
+        "com.smartposer.kind": spec.kind,
+        "com.smartposer.source_checkpoint_sha256": checkpoint_sha256,
+    }
+    for t in spec.inputs + spec.outputs:
+        meta[f"com.smartposer.io.{t.name}"] = t.description
+    del proto.metadata_props[:]
+    for k, v in sorted(meta.items()):
+        proto.metadata_props.add(key=k, value=v)
+    for value in list(proto.graph.input) + list(proto.graph.output):
+        for t in spec.inputs + spec.outputs:
+            if t.name == value.name:
+                value.doc_string = t.description
+    check_onnx(proto, spec.filename)
+    onnx.save(proto, out)
+    return out
+
+
+def convert_to_ort(onnx_path: Path, out: Path) -> Path:
+    """onnxruntime's own converter (``python -m onnxruntime.tools.convert_onnx_models_to_ort``)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cmd = [
+            sys.executable, "-m", "onnxruntime.tools.convert_onnx_models_to_ort", str(onnx_path),
+            "--output_dir", tmp, "--optimization_style", "Fixed",
+        ]
+        res = subprocess.run(cmd, capture_output=True, text=True)
+        made = list(Path(tmp).glob("*.ort"))
+        if res.returncode != 0 or len(made) != 1:
+            tail = (res.stderr or res.stdout).strip().splitlines()[-3:]
+            raise ConversionError(f"{out.name}: onnxruntime's .ort converter failed: {' | '.join(tail)}")
+        made[0].replace(out)
+    return out

@@ -1,0 +1,197 @@
+"""Golden fixtures for the Swift package, written by the Python side (``python -m smartposer.ios_bridge.fixtures OUT``).
+
+Each file holds inputs and the outputs runtime_ref computed from them; ``swift test`` replays them with
+the same tolerances (``TOLERANCES`` below, also written into every file):
+
+* ``weights.json``: the weights bundle as JSON (the arrays of weights.npz, torch's names, float32 values).
+* ``calibration.json``: a simulated session's raw side-by-side and T-pose samples and the calibration.
+* ``features.json``: calibrated inputs and their 25-feature frames.
+* ``assembler.json``: raw phone / watch / UWB samples in arrival order (with a watch gap, UWB dropouts
+  and out-of-order watch samples) and every assembled frame's decisions (nearest watch sample, UWB hold
+  and age, staleness).
+* ``stream.json``: feature frames and runtime_ref's streaming outputs (None during the first 5 pushes).
+* ``session.json``: raw samples of a whole simulated session and the poses runtime_ref gives end to end.
+* ``SmartPoserStreaming(Stateless).mlpackage``: the streaming Core ML models of the same checkpoint, which
+  the Apple-only Swift test runs on ``stream.json`` (on Linux they are written but not executed by Swift).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+from smartposer.runtime_ref.assembler import FrameAssembler, assemble_streams
+from smartposer.runtime_ref.bundle import WeightsBundle, weights_digest
+from smartposer.runtime_ref.files import atomic_write
+from smartposer.runtime_ref.session import calibration_of, live_frames, process_recording
+
+TOLERANCES = {"features": 1e-6, "joints_span": 1e-5, "calibration": 1e-9}
+
+
+def weights_json(bundle: WeightsBundle) -> dict:
+    arrays = {k: np.asarray(v, np.float32) for k, v in bundle.arrays.items()}
+    return {
+        "format": "smartposer-weights-json",
+        "format_version": 1,
+        "config": bundle.config.to_dict(),
+        "source_sha256": bundle.source_sha256,
+        "weights_digest": weights_digest(arrays),
+        "arrays": {k: {"shape": list(v.shape), "data": v.astype(np.float64).ravel().tolist()} for k, v in sorted(arrays.items())},
+    }
+
+
+def _m(R) -> list:
+    return np.asarray(R, np.float64).reshape(-1).tolist()
+
+
+def _samples(t, q, a) -> list[dict]:
+    return [{"timestamp": float(ti), "attitude": dict(zip("xyzw", map(float, qi))), "userAccelerationG": dict(zip("xyz", map(float, ai)))}
+            for ti, qi, ai in zip(t, q, a)]
+
+
+def _events(rec, start: float, end: float) -> list[dict]:
+    """Samples with timestamps in [start, end), in arrival order, as the phone receives them."""
+    ev = []
+    for k, t in enumerate(rec.phone_t):
+        if start <= t < end:
+            ev.append((float(t), 0, {"kind": "phone", **_samples([t], [rec.phone_quat[k]], [rec.phone_acc_g[k]])[0]}))
+    arr_w = rec.watch_arrival_t if rec.watch_arrival_t is not None else rec.watch_t
+    for k, t in enumerate(rec.watch_t):
+        if start <= t < end:
+            ev.append((float(arr_w[k]), 1, {"kind": "watch", **_samples([t], [rec.watch_quat[k]], [rec.watch_acc_g[k]])[0]}))
+    arr_u = rec.uwb_arrival_t if rec.uwb_arrival_t is not None else rec.uwb_t
+    for k, t in enumerate(rec.uwb_t):
+        if start <= t < end:
+            d = rec.uwb_distance_m[k]
+            ev.append((float(arr_u[k]), 2, {"kind": "uwb", "timestamp": float(t), "distance": None if np.isnan(d) else float(d)}))
+    ev.sort(key=lambda e: (e[0], e[1]))
+    return [e[2] for e in ev]
+
+
+def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool = True) -> list[Path]:
+    from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+    from smartposer.training.simulator import simulate_session
+
+    out.mkdir(parents=True, exist_ok=True)
+    bundle = to_bundle(load_checkpoint(checkpoint or DEFAULT_CHECKPOINT))
+    runtime = SmartPoserRuntime(bundle)
+    rec = simulate_session(4242, 40.0)
+    cal = calibration_of(rec)
+    files: dict[str, dict] = {"weights.json": weights_json(bundle)}
+
+    def within(t, span):
+        return (t >= span[0]) & (t <= span[1])
+
+    ps, ws = within(rec.phone_t, rec.calib_still), within(rec.watch_t, rec.calib_still)
+    pt, wt = within(rec.phone_t, rec.calib_tpose), within(rec.watch_t, rec.calib_tpose)
+    files["calibration.json"] = {
+        "still_phone": _samples(rec.phone_t[ps], rec.phone_quat[ps], rec.phone_acc_g[ps]),
+        "still_watch": _samples(rec.watch_t[ws], rec.watch_quat[ws], rec.watch_acc_g[ws]),
+        "tpose_phone": _samples(rec.phone_t[pt], rec.phone_quat[pt], rec.phone_acc_g[pt]),
+        "tpose_watch": _samples(rec.watch_t[wt], rec.watch_quat[wt], rec.watch_acc_g[wt]),
+        "expected": {"watchAlignment": _m(cal.watch_alignment), "globalFromPhoneRef": _m(cal.global_from_phone_ref),
+                     "phoneOffset": _m(cal.phone_offset), "watchOffset": _m(cal.watch_offset),
+                     "phoneAccBias": cal.phone_acc_bias.tolist(), "watchAccBias": cal.watch_acc_bias.tolist()},
+        "tolerance": TOLERANCES["calibration"],
+    }
+    proc = process_recording(rec)
+    R_p = proc.features[:, layout.PHONE_ROT].reshape(-1, 3, 3)
+    R_w = R_p @ proc.features[:, layout.WATCH_REL_ROT].reshape(-1, 3, 3)
+    k = np.arange(0, len(proc.features), 37)[:20]
+    a_p = proc.features[:, layout.PHONE_ACC] / layout.ACC_SCALE
+    a_w = a_p + np.einsum("tij,tj->ti", R_p, proc.features[:, layout.WATCH_REL_ACC] / layout.ACC_SCALE)
+    files["features.json"] = {
+        "arm_span": rec.arm_span_m,
+        "cases": [{"phone_rot": _m(R_p[i]), "watch_rot": _m(R_w[i]), "phone_acc": a_p[i].tolist(), "watch_acc": a_w[i].tolist(),
+                   "distance": float(proc.raw_distance_m[i]), "features": proc.features[i].tolist()} for i in k],
+        "tolerance": TOLERANCES["features"],
+    }
+    # assembler: 12 s with a 0.5 s watch gap, the UWB silent for 1.6 s, and two watch samples swapped
+    arec = simulate_session(777, 24.0)
+    keep_w = ~((arec.watch_t > 15.0) & (arec.watch_t < 15.5))
+    keep_u = ~((arec.uwb_t > 18.0) & (arec.uwb_t < 19.6))
+    arrival = arec.watch_arrival_t.copy()
+    i = int(np.searchsorted(arec.watch_t, 13.0))
+    arrival[i], arrival[i + 1] = arrival[i + 1], arrival[i]
+    arec.watch_t, arec.watch_quat, arec.watch_acc_g = arec.watch_t[keep_w], arec.watch_quat[keep_w], arec.watch_acc_g[keep_w]
+    arec.watch_arrival_t = arrival[keep_w]
+    arec.uwb_t, arec.uwb_distance_m, arec.uwb_arrival_t = arec.uwb_t[keep_u], arec.uwb_distance_m[keep_u], arec.uwb_arrival_t[keep_u]
+    window = (10.0, 22.0)
+    events = _events(arec, *window)
+    sel_p = (arec.phone_t >= window[0]) & (arec.phone_t < window[1])
+    sel_w = (arec.watch_t >= window[0]) & (arec.watch_t < window[1])
+    sel_u = (arec.uwb_t >= window[0]) & (arec.uwb_t < window[1])
+    frames = assemble_streams(
+        (arec.phone_t[sel_p], arec.phone_quat[sel_p], arec.phone_acc_g[sel_p]),
+        (arec.watch_t[sel_w], arec.watch_quat[sel_w], arec.watch_acc_g[sel_w]),
+        (arec.uwb_t[sel_u], arec.uwb_distance_m[sel_u]), arec.watch_arrival_t[sel_w], arec.uwb_arrival_t[sel_u],
+    )
+    files["assembler.json"] = {
+        "limits": {"watch_stale_s": FrameAssembler.WATCH_STALE_S, "uwb_stale_s": FrameAssembler.UWB_STALE_S, "watch_wait_s": FrameAssembler.WATCH_WAIT_S},
+        "events": events,
+        "frames": [{"t": f.t, "watch_dt": None if np.isnan(f.watch_dt) else f.watch_dt,
+                    "distance": None if np.isnan(f.distance_m) else f.distance_m,
+                    "uwb_age": None if not np.isfinite(f.uwb_age_s) else f.uwb_age_s,
+                    "watch_stale": f.watch_stale, "uwb_stale": f.uwb_stale} for f in frames],
+    }
+    # stream: 200 frames of the processed session through runtime_ref's streaming
+    feats = proc.features[:200]
+    stream = StreamingPoser(runtime, rec.arm_span_m)
+    outs = []
+    for f in feats:
+        o = stream.push(f)
+        outs.append(None if o is None else {"frame_index": o.frame_index, "joints_span": o.joints_span.ravel().tolist(),
+                                            "distance_span": o.distance_m / rec.arm_span_m, "ready": o.ready})
+    files["stream.json"] = {"frames": feats.tolist(), "outputs": outs, "tolerance_joints": TOLERANCES["joints_span"]}
+    # session: the samples after the T-pose, end to end, as the Swift session sees them: assembled from
+    # those samples only, frames before the first UWB reading and stale frames skipped
+    start = float(rec.calib_tpose[1]) + 1e-9
+    used, feats2 = live_frames(rec, cal, start)
+    s2 = StreamingPoser(runtime, rec.arm_span_m)
+    poses = []
+    for f, fr in zip(feats2, used):
+        o = s2.push(f, timestamp=fr.t)
+        if o is not None:
+            poses.append({"frame_timestamp": o.timestamp, "joints_m": o.joints_m.ravel().tolist(), "distance_m": o.distance_m, "ready": o.ready})
+    files["session.json"] = {
+        "arm_span": rec.arm_span_m,
+        "calibration_file": "calibration.json",
+        "events": _events(rec, start, float(rec.phone_t[-1]) + 1.0),
+        "poses": poses,
+        "tolerance_joints_m": TOLERANCES["joints_span"] * rec.arm_span_m,
+    }
+    written = []
+    for name, data in files.items():
+        written.append(atomic_write(out / name, lambda tmp, d=data: tmp.write_text(json.dumps(d))))
+    if with_coreml:  # for the Apple-only Swift test (CoreMLPoseModel on the same stream); converts anywhere
+        import shutil
+
+        from smartposer.export.config import COREML_STATEFUL, COREML_STATELESS
+        from smartposer.export.coreml_export import convert_coreml, save_coreml
+
+        ck = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
+        for spec in (COREML_STATELESS, COREML_STATEFUL):
+            target = out / spec.filename
+            if target.exists():
+                shutil.rmtree(target)
+            written.append(save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), target))
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m smartposer.ios_bridge.fixtures", description="write the Swift golden fixtures")
+    p.add_argument("out", type=Path)
+    p.add_argument("--checkpoint", type=Path, default=None)
+    p.add_argument("--no-coreml", action="store_true", help="skip the Core ML packages (only Apple platforms run them)")
+    args = p.parse_args(argv)
+    for path in write_fixtures(args.out, args.checkpoint, with_coreml=not args.no_coreml):
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,1 @@
+"""The live receiver and the viewer: what a person watches (above export: wire format, server, page)."""

@@ -1,0 +1,149 @@
+"""``smartposer view RECORDING``: one self-contained HTML page that plays a recording's predicted arm.
+
+No network at run time: the data is embedded as JSON and the drawing is plain JavaScript on canvases
+(nothing vendored). The page shows the predicted arm (solid) and, when the recording has ground truth, the
+true arm (dashed) from the front, side and top of the body frame; a time slider and play/pause; the
+per-frame joint errors; and the raw, corrected and true UWB distance over time with a cursor.
+
+The page reports its own state in ``document.body.dataset`` (``status``, ``frames``, ``error``) so a
+headless browser test can read it from the DOM; with ``#selftest`` in the URL it also moves the slider and
+checks that the drawn wrist moves.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from smartposer.runtime_ref import SmartPoserRuntime
+from smartposer.runtime_ref.files import atomic_write
+from smartposer.runtime_ref.recording import load_recording
+from smartposer.runtime_ref.session import process_recording
+
+_PAGE = r"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>SmartPoser viewer: __TITLE__</title>
+<style>
+body{font:14px system-ui,sans-serif;margin:16px;background:#fafafa;color:#222}
+.views{display:flex;gap:12px}.view{background:#fff;border:1px solid #ccc}
+#dist{background:#fff;border:1px solid #ccc;margin-top:12px}
+.row{margin:8px 0;display:flex;gap:12px;align-items:center}
+#slider{width:600px}.legend span{margin-right:14px}
+</style></head><body>
+<h2>SmartPoser: __TITLE__</h2>
+<div class="legend"><span style="color:#1f77b4">&#9644; predicted arm</span><span style="color:#d62728">&#9476; true arm</span>
+<span>shoulder-origin body frame; x forward, y left, z up; metres</span></div>
+<div class="views"><canvas class="view" id="front" width="300" height="300"></canvas>
+<canvas class="view" id="side" width="300" height="300"></canvas><canvas class="view" id="top" width="300" height="300"></canvas></div>
+<div class="row"><button id="play">play</button><input id="slider" type="range" min="0" value="0">
+<span id="time"></span></div>
+<div class="row" id="err"></div>
+<canvas id="dist" width="924" height="180"></canvas>
+<script>
+"use strict";
+window.onerror = function (msg, src, line) { document.body.dataset.error = msg + " (line " + line + ")"; };
+const D = __DATA__;
+const N = D.t.length;
+const views = [["front", 1, 2, "y (left)", "z (up)", true], ["side", 0, 2, "x (forward)", "z (up)", false], ["top", 0, 1, "x (forward)", "y (left)", false]];
+const slider = document.getElementById("slider");
+slider.max = N - 1;
+let frame = 0, playing = false, timer = null;
+const scale = 200;  // pixels per metre
+function project(p, a, b, mirror) { return [150 + (mirror ? -1 : 1) * p[a] * scale, 150 - p[b] * scale]; }
+function arm(ctx, joints, a, b, mirror, colour, dashed) {
+  ctx.strokeStyle = colour; ctx.fillStyle = colour; ctx.lineWidth = 4; ctx.setLineDash(dashed ? [6, 5] : []);
+  ctx.beginPath();
+  joints.forEach((j, k) => { const q = project(j, a, b, mirror); if (k === 0) ctx.moveTo(q[0], q[1]); else ctx.lineTo(q[0], q[1]); });
+  ctx.stroke(); ctx.setLineDash([]);
+  joints.forEach(j => { const q = project(j, a, b, mirror); ctx.beginPath(); ctx.arc(q[0], q[1], 5, 0, 7); ctx.fill(); });
+}
+function wristPixel(name) { const v = views.find(x => x[0] === name); return project(D.pred[frame][2], v[1], v[2], v[5]); }
+function draw() {
+  for (const [name, a, b, xl, yl, mirror] of views) {
+    const c = document.getElementById(name), ctx = c.getContext("2d");
+    ctx.clearRect(0, 0, c.width, c.height);
+    ctx.strokeStyle = "#ddd"; ctx.lineWidth = 1; ctx.beginPath(); ctx.moveTo(0, 150); ctx.lineTo(300, 150); ctx.moveTo(150, 0); ctx.lineTo(150, 300); ctx.stroke();
+    ctx.fillStyle = "#555"; ctx.fillText(name + ": " + xl + " / " + yl, 8, 16);
+    if (D.truth) arm(ctx, D.truth[frame], a, b, mirror, "#d62728", true);
+    arm(ctx, D.pred[frame], a, b, mirror, "#1f77b4", false);
+  }
+  document.getElementById("time").textContent = "t = " + (D.t[frame] - D.t[0]).toFixed(2) + " s, frame " + frame + " / " + (N - 1);
+  let text = "";
+  if (D.err) text = "error (cm): elbow " + D.err[frame][1].toFixed(1) + ", wrist " + D.err[frame][2].toFixed(1);
+  document.getElementById("err").textContent = text;
+  drawDistance();
+  slider.value = frame;
+  document.body.dataset.frame = frame;
+}
+function drawDistance() {
+  const c = document.getElementById("dist"), ctx = c.getContext("2d"), W = c.width, H = c.height;
+  ctx.clearRect(0, 0, W, H);
+  const series = [["raw", "#999"], ["corrected", "#1f77b4"], ["true", "#d62728"]].filter(s => D.dist[s[0]]);
+  const hi = Math.min(3.0, Math.max(...series.map(s => Math.max(...D.dist[s[0]])))) * 1.05;
+  for (const [key, colour] of series) {
+    ctx.strokeStyle = colour; ctx.lineWidth = key === "raw" ? 1 : 2; ctx.beginPath();
+    D.dist[key].forEach((v, k) => { const x = k / (N - 1) * W, y = H - 18 - Math.min(v, hi) / hi * (H - 30); if (k === 0) ctx.moveTo(x, y); else ctx.lineTo(x, y); });
+    ctx.stroke();
+  }
+  ctx.fillStyle = "#333"; ctx.fillText("UWB distance (m, 0 - " + hi.toFixed(2) + "): grey raw, blue corrected, red true", 8, H - 4);
+  const x = frame / (N - 1) * W; ctx.strokeStyle = "#000"; ctx.beginPath(); ctx.moveTo(x, 0); ctx.lineTo(x, H - 16); ctx.stroke();
+}
+function step() { frame = (frame + 1) % N; draw(); }
+document.getElementById("play").onclick = function () {
+  playing = !playing; this.textContent = playing ? "pause" : "play";
+  if (playing) timer = setInterval(step, 1000 / D.rate); else clearInterval(timer);
+};
+slider.oninput = function () { frame = +this.value; draw(); };
+const start = /^#frame=(\d+)$/.exec(location.hash);
+if (start) frame = Math.min(N - 1, +start[1]);
+draw();
+document.body.dataset.frames = N;
+if (location.hash === "#selftest") {
+  const before = wristPixel("front").concat(wristPixel("side"));
+  document.getElementById("play").click();
+  setTimeout(function () {
+    const played = frame;
+    document.getElementById("play").click();
+    slider.value = Math.floor(N / 2); slider.dispatchEvent(new Event("input"));
+    const after = wristPixel("front").concat(wristPixel("side"));
+    const moved = Math.hypot(after[0] - before[0], after[1] - before[1], after[2] - before[2], after[3] - before[3]);
+    document.body.dataset.played = played;
+    document.body.dataset.sliderFrame = frame;
+    document.body.dataset.wristMovedPx = moved.toFixed(1);
+    document.body.dataset.status = (played > 0 && frame === Math.floor(N / 2) && moved > 1) ? "ok" : "fail";
+  }, 400);
+} else {
+  document.body.dataset.status = "ok";
+}
+</script></body></html>
+"""
+
+
+def page_data(recording: Path, runtime: SmartPoserRuntime, max_frames: int = 3000) -> dict:
+    rec = load_recording(recording)
+    proc = process_recording(rec)
+    joints, distance = runtime.predict_recording(proc.features)
+    n = min(len(joints), max_frames)
+    span = proc.arm_span_m
+    data = {
+        "title": Path(recording).name,
+        "rate": 25,
+        "arm_span": span,
+        "t": proc.t[:n].round(3).tolist(),
+        "pred": (joints[:n] * span).round(4).tolist(),
+        "dist": {"raw": proc.raw_distance_m[:n].round(4).tolist(), "corrected": (distance[:n] * span).round(4).tolist()},
+        "truth": None,
+        "err": None,
+    }
+    if proc.gt_joints_m is not None:
+        data["truth"] = proc.gt_joints_m[:n].round(4).tolist()
+        data["err"] = (np.linalg.norm(joints[:n] * span - proc.gt_joints_m[:n], axis=-1) * 100).round(2).tolist()
+    if proc.gt_distance_m is not None:
+        data["dist"]["true"] = proc.gt_distance_m[:n].round(4).tolist()
+    return data
+
+
+def write_page(data: dict, out: Path) -> Path:
+    html = _PAGE.replace("__TITLE__", data["title"]).replace("__DATA__", json.dumps(data))
+    return atomic_write(out, lambda tmp: tmp.write_text(html))

@@ -1,0 +1,30 @@
+"""SmartPoser reference runtime: NumPy only.
+
+The one source of truth for the frame layout (``layout``), and the runtime that Python apps embed and
+that every exported artifact is checked against.
+"""
+
+from . import layout
+from .bundle import WeightsBundle, load_bundle
+from .config import ModelConfig
+from .errors import BundleError, CheckpointError, InputError, RecordingError, SmartPoserError
+from .features import build_frame, build_frames
+from .model import SmartPoserRuntime
+from .streaming import StreamingPoser, StreamPose
+
+__all__ = [
+    "layout",
+    "ModelConfig",
+    "WeightsBundle",
+    "load_bundle",
+    "SmartPoserRuntime",
+    "StreamingPoser",
+    "StreamPose",
+    "build_frame",
+    "build_frames",
+    "SmartPoserError",
+    "InputError",
+    "BundleError",
+    "CheckpointError",
+    "RecordingError",
+]

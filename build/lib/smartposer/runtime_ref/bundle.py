@@ -1,0 +1,154 @@
+"""The weights bundle: a checkpoint's weights as a plain ``.npz`` that numpy loads without torch or pickle.
+
+Contents (all entries are plain arrays, ``allow_pickle=False``; the file is written uncompressed so other
+languages can read it with a zip reader and an ``.npy`` header parser):
+
+* one float32 array per torch ``state_dict`` entry, under the same name
+  (``corrector.lstm.weight_ih_l0``, ``pose.head.bias``, ...),
+* ``__format__``: the string ``smartposer-weights``; ``__format_version__``: int,
+* ``__config__``: the ``ModelConfig`` as JSON,
+* ``__source_sha256__``: sha256 of the checkpoint file the bundle was made from,
+* ``__weights_digest__``: sha256 over every weight's name, dtype, shape and bytes, so an altered
+  weight is detected on load (``BundleError``), not computed with.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import layout
+from .config import ModelConfig
+from .errors import BundleError, SmartPoserError
+from .files import atomic_write, read_npz
+
+BUNDLE_FORMAT = "smartposer-weights"
+BUNDLE_FORMAT_VERSION = 1
+#: the shipped default model's weights, package data of the core install (numpy only; no torch needed).
+#: Made from ``export/default_checkpoint/smartposer_default.pt`` by ``smartposer bundle``; a test regenerates
+#: it and fails if the two differ, so it cannot go stale.
+DEFAULT_BUNDLE = Path(__file__).resolve().parent / "default_weights" / "smartposer_default.npz"
+_META = ("__format__", "__format_version__", "__config__", "__source_sha256__", "__weights_digest__")
+
+
+def weights_digest(arrays: Mapping[str, np.ndarray]) -> str:
+    """sha256 over the weights in name order (name, dtype, shape, raw bytes)."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(name.encode())
+        h.update(str(a.dtype).encode())
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def expected_shapes(config: ModelConfig) -> dict[str, tuple[int, ...]]:
+    """Every weight the SmartPoser model has, with its shape (torch ``nn.LSTM`` / ``nn.Linear`` names)."""
+    shapes: dict[str, tuple[int, ...]] = {}
+    for net, hidden, layers, n_out in (
+        ("corrector", config.corrector_hidden, config.corrector_layers, 1),
+        ("pose", config.pose_hidden, config.pose_layers, config.n_outputs),
+    ):
+        for k in range(layers):
+            n_in = config.n_features if k == 0 else 2 * hidden
+            for suffix in ("", "_reverse"):
+                shapes[f"{net}.lstm.weight_ih_l{k}{suffix}"] = (4 * hidden, n_in)
+                shapes[f"{net}.lstm.weight_hh_l{k}{suffix}"] = (4 * hidden, hidden)
+                shapes[f"{net}.lstm.bias_ih_l{k}{suffix}"] = (4 * hidden,)
+                shapes[f"{net}.lstm.bias_hh_l{k}{suffix}"] = (4 * hidden,)
+        shapes[f"{net}.head.weight"] = (n_out, 2 * hidden)
+        shapes[f"{net}.head.bias"] = (n_out,)
+    return shapes
+
+
+def describe_mismatch(config: ModelConfig, arrays: Mapping[str, tuple[int, ...]]) -> str | None:
+    """A message listing missing, unexpected and mis-shaped keys, or None when everything fits."""
+    want = expected_shapes(config)
+    missing = sorted(set(want) - set(arrays))
+    unexpected = sorted(set(arrays) - set(want))
+    misshaped = sorted(
+        f"{k}: expected {want[k]}, got {tuple(arrays[k])}" for k in set(want) & set(arrays) if tuple(arrays[k]) != want[k]
+    )
+    if not (missing or unexpected or misshaped):
+        return None
+    parts = []
+    if missing:
+        parts.append(f"missing keys {missing}")
+    if unexpected:
+        parts.append(f"unexpected keys {unexpected}")
+    if misshaped:
+        parts.append(f"mis-shaped keys [{'; '.join(misshaped)}]")
+    return "weights do not fit the model config: " + "; ".join(parts)
+
+
+@dataclass(frozen=True)
+class WeightsBundle:
+    """Weights plus the config they belong to, as numpy arrays."""
+
+    config: ModelConfig
+    arrays: dict[str, np.ndarray]
+    source_sha256: str
+
+    def __post_init__(self) -> None:
+        problem = describe_mismatch(self.config, {k: v.shape for k, v in self.arrays.items()})
+        if problem:
+            raise BundleError(problem)
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write atomically: a temporary file in the target folder, renamed into place when complete."""
+        path = Path(path)
+        payload: dict[str, np.ndarray] = {k: np.asarray(v, dtype=np.float32) for k, v in self.arrays.items()}
+        payload["__format__"] = np.array(BUNDLE_FORMAT)
+        payload["__format_version__"] = np.array(BUNDLE_FORMAT_VERSION)
+        payload["__config__"] = np.array(self.config.to_json())
+        payload["__source_sha256__"] = np.array(self.source_sha256)
+        payload["__weights_digest__"] = np.array(weights_digest({k: payload[k] for k in self.arrays}))
+        def write(tmp: Path) -> None:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **payload)
+
+        return atomic_write(path, write, check=load_bundle)  # what we wrote must load back
+
+
+def load_bundle(path: str | os.PathLike) -> WeightsBundle:
+    """Load and check a weights bundle; every problem is a ``BundleError`` naming the file and field."""
+    path = Path(path)
+    data = read_npz(path, BundleError, "weights bundle")
+    for key in _META:
+        if key not in data:
+            raise BundleError(f"{path}: missing field {key!r}; not a SmartPoser weights bundle")
+    if str(data["__format__"]) != BUNDLE_FORMAT:
+        raise BundleError(f"{path}: field '__format__' is {str(data['__format__'])!r}, expected {BUNDLE_FORMAT!r}")
+    if int(data["__format_version__"]) != BUNDLE_FORMAT_VERSION:
+        raise BundleError(
+            f"{path}: bundle format version {int(data['__format_version__'])}, this toolkit reads {BUNDLE_FORMAT_VERSION}"
+        )
+    try:
+        config = ModelConfig.from_dict(json.loads(str(data["__config__"])), where=f"{path}: field '__config__'")
+    except json.JSONDecodeError as exc:
+        raise BundleError(f"{path}: field '__config__' is not JSON: {exc}") from None
+    except SmartPoserError as exc:
+        raise BundleError(str(exc)) from None
+    if config.layout_version != layout.LAYOUT_VERSION:
+        raise BundleError(
+            f"{path}: feature layout version {config.layout_version}, this toolkit uses {layout.LAYOUT_VERSION}"
+        )
+    arrays = {k: v for k, v in data.items() if k not in _META}
+    digest = weights_digest(arrays)
+    if digest != str(data["__weights_digest__"]):
+        raise BundleError(f"{path}: weights digest mismatch (file altered or corrupted): stored "
+                          f"{str(data['__weights_digest__'])[:12]}..., computed {digest[:12]}...")
+    for name, a in arrays.items():
+        if not np.isfinite(a).all():
+            raise BundleError(f"{path}: weight {name!r} contains NaN or inf")
+    try:
+        return WeightsBundle(config=config, arrays=arrays, source_sha256=str(data["__source_sha256__"]))
+    except BundleError as exc:
+        raise BundleError(f"{path}: {exc}") from None

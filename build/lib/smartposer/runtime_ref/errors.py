@@ -1,0 +1,96 @@
+"""The project's one errors module: every error raised on purpose is one of these, and knows its exit code.
+
+They subclass ``ValueError`` so callers that only know the standard library can still catch them. The CLI
+turns any of them into one line and ``exit_code`` (a single lookup; the table is in the README):
+
+====  ===========================================================================
+0     success
+1     a parity check failed (nothing written), or ``verify`` found a problem
+2     usage: unknown option, target or precision; output folder exists / is a file / not writable
+3     bad input: checkpoint, bundle, recording or manifest missing, corrupt or unsafe
+4     a converter failed (coremltools, torch.onnx, onnxruntime's .ort tool)
+5     a dependency is missing (e.g. coremltools not installed)
+====  ===========================================================================
+"""
+
+from __future__ import annotations
+
+EXIT_OK, EXIT_PARITY, EXIT_USAGE, EXIT_INPUT, EXIT_CONVERSION, EXIT_DEPENDENCY = 0, 1, 2, 3, 4, 5
+EXIT_INTERRUPTED = 130
+
+
+class SmartPoserError(ValueError):
+    """Base class of every error this toolkit raises on purpose (bad input unless a subclass says otherwise)."""
+
+    exit_code: int = EXIT_INPUT
+
+
+class InputError(SmartPoserError):
+    """A frame, window, sample or argument that is malformed (shape, dtype, NaN, not a rotation...)."""
+
+
+class BundleError(SmartPoserError):
+    """A weights bundle that is missing, truncated, altered or of another layout version."""
+
+
+class CheckpointError(SmartPoserError):
+    """A checkpoint that is missing, corrupt, unsafe to load or does not fit the model config."""
+
+
+class RecordingError(SmartPoserError):
+    """A recording file with missing arrays, wrong lengths, bad timestamps or bad values."""
+
+
+class ManifestError(SmartPoserError):
+    """An export folder whose manifest is missing, malformed, or does not match the files."""
+
+
+class UsageError(SmartPoserError):
+    """A command used wrongly: unknown target or precision, an output that exists or cannot be written."""
+
+    exit_code = EXIT_USAGE
+
+
+class ParityError(SmartPoserError):
+    """An artifact disagrees with runtime_ref beyond its tolerance (nothing was written)."""
+
+    exit_code = EXIT_PARITY
+
+
+class ConversionError(SmartPoserError):
+    """A converter (torch.onnx, coremltools, onnxruntime's .ort tool) failed or produced something unexpected."""
+
+    exit_code = EXIT_CONVERSION
+
+
+class DependencyError(SmartPoserError):
+    """An optional dependency is missing; the message names the extra to install."""
+
+    exit_code = EXIT_DEPENDENCY
+
+
+#: which ``pip install "smartposer-deploy[...]"`` brings a missing module
+EXTRA_OF_MODULE = {
+    "torch": "export", "coremltools": "export", "onnx": "export", "onnxruntime": "export",
+    "scipy": "train", "matplotlib": "train", "tqdm": "train", "pybullet": "train",
+}
+
+
+def exit_code_of(exc: BaseException) -> int | None:
+    """The documented exit code of an exception, or None for one that is a bug."""
+    if isinstance(exc, SmartPoserError):
+        return exc.exit_code
+    if isinstance(exc, ModuleNotFoundError):
+        return EXIT_DEPENDENCY
+    if isinstance(exc, (FileExistsError, PermissionError)):
+        return EXIT_USAGE
+    if isinstance(exc, (FileNotFoundError, IsADirectoryError, NotADirectoryError)):
+        return EXIT_INPUT
+    return None
+
+
+def install_hint(exc: ModuleNotFoundError) -> str:
+    """The pip line that brings a missing module, by the extra that holds it."""
+    top = (exc.name or "").split(".")[0]
+    extra = EXTRA_OF_MODULE.get(top, "all")
+    return f'pip install "smartposer-deploy[{extra}]" (from a checkout: python3 -m pip install -c constraints.txt -e ".[{extra}]")'

@@ -1,0 +1,115 @@
+"""File helpers: hashes, and nothing half-written: outputs go to a temporary path beside the target and
+are renamed into place only after the caller's check of the finished file passed."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """Hex sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def tree_sha256(path: str | os.PathLike) -> str:
+    """sha256 of a file, or of a folder (e.g. an ``.mlpackage``) over its files' relative paths and bytes."""
+    path = Path(path)
+    if path.is_file():
+        return sha256_file(path)
+    h = hashlib.sha256()
+    for f in sorted(p for p in path.rglob("*") if p.is_file()):
+        h.update(f.relative_to(path).as_posix().encode() + b"\0")
+        h.update(sha256_file(f).encode())
+    return h.hexdigest()
+
+
+def tree_size(path: str | os.PathLike) -> int:
+    """Bytes of a file, or of all files below a folder."""
+    path = Path(path)
+    return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
+
+
+def read_npz(path: Path, error: type[Exception], what: str) -> dict:
+    """All arrays of an ``.npz`` (no pickles), or ``error`` naming the file: missing, truncated, not a zip."""
+    import zipfile
+
+    import numpy as np
+
+    if not path.is_file():
+        raise error(f"{path}: {what} not found")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            return {k: npz[k] for k in npz.files}
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+        if not zipfile.is_zipfile(path):
+            raise error(f"{path}: not a readable {what}: not an .npz archive (wrong kind of file?)") from None
+        raise error(f"{path}: not a readable {what} (.npz, truncated or corrupt?): {exc}") from None
+
+
+def _umask_mode(base: int) -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return base & ~mask
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[Path], None], check: Callable[[Path], object] | None = None) -> Path:
+    """``write(tmp)`` then ``check(tmp)`` then rename to ``path``; on any failure the temporary is removed
+    and an existing ``path`` is untouched."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(prefix=".tmp-", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        write(tmp)
+        if check is not None:
+            check(tmp)
+        os.chmod(tmp, _umask_mode(0o666))
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def atomic_dir(path: str | os.PathLike, build: Callable[[Path], None], force: bool = False) -> Path:
+    """Build a whole folder in a temporary sibling and move it into place when ``build`` returned.
+
+    An existing ``path`` is kept unless ``force``; with ``force`` it is replaced only after the new one is
+    complete, so a failure at any stage leaves the previous output intact and no partial folder.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise FileExistsError(f"{path}: exists and is not a folder")
+    if path.exists() and not force:
+        raise FileExistsError(f"{path}: already exists (pass --force to replace it)")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{path.name}-", dir=path.parent))
+    try:
+        build(tmp)
+        os.chmod(tmp, _umask_mode(0o777))
+        if path.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".old-{path.name}-", dir=path.parent))
+            os.rmdir(old)
+            os.replace(path, old)
+            try:
+                os.replace(tmp, path)
+            except BaseException:
+                os.replace(old, path)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return path

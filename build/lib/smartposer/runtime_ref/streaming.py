@@ -1,0 +1,136 @@
+"""Streaming inference: a rolling 125-frame buffer; every new 25 Hz frame yields the pose of frame n-5.
+
+Warm-up policy (TransPose's): the first frame pushed fills the whole buffer, so a pose is available as soon
+as frame ``n - 5`` exists, i.e. from the 6th push on. Pushes 0..4 return ``None`` (the reported frame would
+be before the stream began). ``ready`` turns true once the window holds 125 real frames (push 124 on):
+before that the window's oldest frames are copies of frame 0 and the pose is a warm-up estimate.
+
+Gaps: when timestamps are given and one is more than ``MAX_GAP_S`` after the previous frame's, the
+window no longer describes recent motion. The stream then restarts its warm-up at that frame (it fills
+the buffer again), so ``ready`` is false until 125 frames after the gap have arrived and the first pose
+after the gap is reported 5 frames after it; ``gaps`` counts such restarts. A timestamp that does not
+increase is refused.
+
+The buffer is stored twice over (2 x 125 rows) so the current window is always one contiguous slice:
+no ``np.roll`` or copy per step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import layout
+from .checks import check_arm_span, check_feature_frames
+from .errors import InputError
+from .model import SmartPoserRuntime
+
+
+@dataclass(frozen=True)
+class StreamPose:
+    """The pose of one frame, reported ``lag`` frames after it arrived."""
+
+    frame_index: int
+    """Index (0-based, in push order) of the frame this pose belongs to: newest index - 5."""
+    timestamp: float | None
+    """That frame's timestamp, as given to ``push`` (None when none was given)."""
+    joints_m: np.ndarray
+    """(3, 3): shoulder, elbow, wrist XYZ in metres, shoulder-origin body frame."""
+    joints_span: np.ndarray
+    """(3, 3): the same in arm-span units (the model's raw output)."""
+    distance_m: float
+    """The corrected phone-watch distance of that frame, metres."""
+    ready: bool
+    """True once the window holds 125 real frames (no warm-up padding left)."""
+
+
+class StreamingPoser:
+    """Push feature frames one at a time; get the n-5th frame's pose in metres."""
+
+    MAX_GAP_S: float = 0.5
+    """A silence longer than this (12.5 frames at 25 Hz) restarts the warm-up."""
+
+    def __init__(self, runtime: SmartPoserRuntime, arm_span: float) -> None:
+        self.runtime = runtime
+        self.arm_span = check_arm_span(arm_span)
+        cfg = runtime.config
+        self.window = cfg.window
+        self.lag = cfg.window - 1 - cfg.output_index
+        self._buf = np.zeros((2 * self.window, layout.N_FEATURES))
+        self._stamps: list[float | None] = [None] * self.window
+        self.gaps = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stream; the next push starts a new warm-up."""
+        self._count = 0
+        self._head = 0  # the current window is self._buf[self._head : self._head + window]
+        self._last_t: float | None = None
+        self._since_start = 0  # frames since the last (re)start of the warm-up
+
+    @property
+    def frames_pushed(self) -> int:
+        return self._count
+
+    def current_window(self) -> np.ndarray:
+        """A copy of the (125, 25) window the next prediction runs on (after at least one push)."""
+        if self._count == 0:
+            raise InputError("current_window: no frame has been pushed yet")
+        return self._buf[self._head : self._head + self.window].copy()
+
+    def push(self, frame: Any, timestamp: float | None = None) -> StreamPose | None:
+        """Add one (25,) feature frame. Returns the pose of frame n-5, or None during the first 5 pushes.
+
+        A bad frame raises ``InputError`` naming the field and frame index and leaves the stream as it was,
+        so the caller can drop it and push the next one.
+        """
+        n = self._count
+        arr = np.asarray(frame)
+        if arr.shape != (layout.N_FEATURES,):
+            raise InputError(f"frame at frame {n}: expected shape ({layout.N_FEATURES},), got {arr.shape}")
+        f = check_feature_frames(arr[None], "frame", first_index=n)[0]
+        if timestamp is not None:
+            try:
+                timestamp = float(timestamp)
+            except (TypeError, ValueError):
+                raise InputError(f"timestamp at frame {n}: expected a number, got {timestamp!r}") from None
+            if not np.isfinite(timestamp):
+                raise InputError(f"timestamp at frame {n}: not finite ({timestamp!r})")
+            if self._last_t is not None and timestamp <= self._last_t:
+                raise InputError(f"timestamp at frame {n}: {timestamp!r} s is not after the previous frame's {self._last_t!r} s")
+        W = self.window
+        restart = self._since_start == 0 or (
+            timestamp is not None and self._last_t is not None and timestamp - self._last_t > self.MAX_GAP_S
+        )
+        if restart and self._since_start:
+            self.gaps += 1
+        if restart:
+            self._buf[:] = f
+            self._stamps = [timestamp] * W
+            self._head = 0
+        else:
+            self._head = (self._head + 1) % W
+            slot = (self._head + W - 1) % W  # the newest position, in both copies
+            self._buf[slot] = f
+            self._buf[slot + W] = f
+            self._stamps[slot] = timestamp
+        self._count = n + 1
+        self._since_start = 1 if restart else self._since_start + 1
+        if timestamp is not None:
+            self._last_t = timestamp
+        k = self._since_start - 1  # pushes since the warm-up (re)started
+        if k < self.lag:
+            return None
+        window = self._buf[self._head : self._head + W][None]
+        joints, distance = self.runtime.predict_at_output(window, check=False)
+        out_slot = (self._head + self.runtime.config.output_index) % W
+        return StreamPose(
+            frame_index=n - self.lag,
+            timestamp=self._stamps[out_slot],
+            joints_m=joints[0] * self.arm_span,
+            joints_span=joints[0],
+            distance_m=float(distance[0]) * self.arm_span,
+            ready=k >= W - 1,
+        )

@@ -1,0 +1,113 @@
+"""Training data: recordings (simulated or a team's own) -> processed frames -> non-overlapping windows.
+
+Wearers are split, never frames: a wearer's sessions are all in one split (the paper's
+leave-one-participant-out spirit: no test wearer in training).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from smartposer.runtime_ref import layout
+from smartposer.runtime_ref.errors import RecordingError
+from smartposer.runtime_ref.recording import Recording, load_recording
+from smartposer.runtime_ref.session import ProcessedRecording, process_recording
+
+from .simulator import simulate_session
+
+#: Default simulated sets: disjoint seed ranges, so no simulated wearer is in two splits.
+TRAIN_SEEDS = range(1000, 1036)
+VAL_SEEDS = range(2000, 2006)
+TEST_SEEDS = range(3000, 3008)
+SESSION_S = 150.0
+
+
+@dataclass
+class Split:
+    name: str
+    recordings: list[ProcessedRecording]
+
+    @property
+    def frames(self) -> int:
+        return sum(len(r.t) for r in self.recordings)
+
+
+def processed(recs: list[Recording]) -> list[ProcessedRecording]:
+    out = []
+    for rec in recs:
+        if rec.gt_joints_m is None or rec.gt_distance_m is None:
+            raise RecordingError(f"{rec.source}: training and evaluation need 'gt_joints_m' and 'gt_distance_m'")
+        out.append(process_recording(rec))
+    return out
+
+
+def simulated(seeds, duration_s: float = SESSION_S) -> list[Recording]:
+    return [simulate_session(int(s), duration_s) for s in seeds]
+
+
+def load_dir(folder: str | os.PathLike) -> list[Recording]:
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise RecordingError(f"{folder}: data folder not found")
+    files = sorted(folder.glob("*.npz"))
+    if not files:
+        raise RecordingError(f"{folder}: no .npz recordings in the folder")
+    return [load_recording(f) for f in files]
+
+
+def split_by_wearer(recs: list[Recording], val_fraction: float, seed: int) -> tuple[list[Recording], list[Recording]]:
+    wearers = sorted({r.wearer or r.source for r in recs})
+    if len(wearers) < 2:
+        raise RecordingError(f"need recordings of at least 2 wearers to hold one out for validation, got {len(wearers)}")
+    rng = np.random.default_rng(seed)
+    rng.shuffle(wearers)
+    n_val = max(1, int(round(val_fraction * len(wearers))))
+    val = set(wearers[:n_val])
+    return [r for r in recs if (r.wearer or r.source) not in val], [r for r in recs if (r.wearer or r.source) in val]
+
+
+def windows(recs: list[ProcessedRecording], window: int, offset: int = 0) -> dict[str, np.ndarray]:
+    """Non-overlapping windows (starting ``offset`` frames into each recording), with targets in arm-span units."""
+    feats, joints, dist = [], [], []
+    for r in recs:
+        T = len(r.t)
+        for start in range(offset, T - window + 1, window):
+            sl = slice(start, start + window)
+            feats.append(r.features[sl])
+            joints.append(r.gt_joints_m[sl].reshape(window, layout.N_OUTPUTS) / r.arm_span_m)
+            dist.append(r.gt_distance_m[sl] / r.arm_span_m)
+    if not feats:
+        return {"features": np.zeros((0, window, layout.N_FEATURES)), "joints": np.zeros((0, window, 9)), "distance": np.zeros((0, window))}
+    return {"features": np.stack(feats), "joints": np.stack(joints), "distance": np.stack(dist)}
+
+
+def write_simulated(out: Path, wearers: int, seconds: float, seed: int = 0, force: bool = False,
+                    log=print) -> tuple[list[Path], int, float]:
+    """``smartposer simulate``: ``wearers`` simulated sessions as recordings in ``out`` (one line each).
+
+    An existing recording is replaced only with ``force``, and only a file we name ``wearer_*.npz``.
+    Returns the paths, the number of phone frames and the seconds taken.
+    """
+    import time
+
+    from smartposer.runtime_ref.errors import UsageError
+
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    names = [out / f"wearer_{seed + k:05d}.npz" for k in range(wearers)]
+    clash = [p for p in names if p.exists()]
+    if clash and not force:
+        raise UsageError(f"--out {out}: {clash[0].name} already exists ({len(clash)} of {wearers}); pass --force to replace")
+    out.mkdir(parents=True, exist_ok=True)
+    t0, frames = time.perf_counter(), 0
+    for k, path in enumerate(names):
+        rec = simulate_session(seed + k, seconds)
+        rec.save(path)
+        frames += len(rec.phone_t)
+        log(f"  [{k + 1}/{wearers}] {path} ({len(rec.phone_t)} frames)")
+    return names, frames, time.perf_counter() - t0

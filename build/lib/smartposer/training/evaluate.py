@@ -1,0 +1,209 @@
+"""Accuracy as the paper reports it, with its streaming protocol: every overlapping window, the n-5th frame's
+prediction against the n-5th frame's ground truth (``runtime_ref.SmartPoserRuntime.predict_recording``).
+
+Frames are scored once the window holds 125 real frames (no warm-up padding). Errors are Euclidean, in
+centimetres, per joint; "elbow+wrist" pools both joints' errors. SD is across wearers (of each wearer's
+median). On simulated data the figures are the simulator's, not the paper's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from smartposer.runtime_ref import SmartPoserRuntime, layout
+from smartposer.runtime_ref.recording import FAMILIES
+from smartposer.runtime_ref.session import ProcessedRecording
+
+PAPER = {  # SmartPoser (UIST '23), median errors in cm
+    "shoulder": 0.17, "elbow": 8.7, "wrist": 13.3, "elbow+wrist": 11.0,
+    "imu_only elbow": 11.7, "imu_only wrist": 16.7, "imu_only elbow+wrist": 14.2,
+    "uwb raw mean": 21.0, "uwb corrected mean": 8.6,
+}
+CAVEAT = "simulated wearers: these are the simulator's figures, not the paper's (which are from real people)"
+
+
+@dataclass
+class WearerErrors:
+    wearer: str
+    joint_cm: np.ndarray  # (N, 3) per scored frame
+    family: np.ndarray  # (N,)
+    raw_cm: np.ndarray  # (N,) |raw UWB - true|
+    corrected_cm: np.ndarray  # (N,) |corrected - true|
+    t: np.ndarray
+    raw_m: np.ndarray
+    corrected_m: np.ndarray
+    true_m: np.ndarray
+
+
+@dataclass
+class Evaluation:
+    label: str
+    wearers: list[WearerErrors] = field(default_factory=list)
+
+    def pooled(self, family: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        sel = [w.family == FAMILIES.index(family) if family else np.ones(len(w.family), bool) for w in self.wearers]
+        joints = np.concatenate([w.joint_cm[s] for w, s in zip(self.wearers, sel)])
+        raw = np.concatenate([w.raw_cm[s] for w, s in zip(self.wearers, sel)])
+        cor = np.concatenate([w.corrected_cm[s] for w, s in zip(self.wearers, sel)])
+        return joints, raw, cor
+
+    def summary(self) -> dict:
+        out: dict = {"label": self.label, "frames": int(sum(len(w.family) for w in self.wearers)), "wearers": len(self.wearers)}
+        for fam in (None, "daily", "gross"):
+            joints, raw, cor = self.pooled(fam)
+            if len(joints) == 0:
+                continue
+            key = fam or "all"
+            ew = joints[:, 1:].ravel()
+            per_wearer = [np.median(w.joint_cm[(w.family == FAMILIES.index(fam)) if fam else slice(None)][:, 1:]) for w in self.wearers]
+            per_wearer = [p for p in per_wearer if np.isfinite(p)]
+            out[key] = {
+                **{f"{j} median": float(np.median(joints[:, k])) for k, j in enumerate(layout.JOINTS)},
+                **{f"{j} mean": float(np.mean(joints[:, k])) for k, j in enumerate(layout.JOINTS)},
+                "elbow+wrist median": float(np.median(ew)),
+                "elbow+wrist mean": float(np.mean(ew)),
+                "elbow+wrist SD across wearers": float(np.std(per_wearer)) if len(per_wearer) > 1 else 0.0,
+                "uwb raw mean": float(np.mean(raw)),
+                "uwb corrected mean": float(np.mean(cor)),
+                "frames": int(len(joints)),
+            }
+        return out
+
+
+def evaluate(runtime: SmartPoserRuntime, recs: list[ProcessedRecording], label: str, imu_only: bool = False) -> Evaluation:
+    ev = Evaluation(label)
+    W, idx = runtime.config.window, runtime.config.output_index
+    lag = W - 1 - idx
+    for r in recs:
+        feats = r.features.copy()
+        if imu_only:
+            feats[:, 0] = 0.0
+        joints, distance = runtime.predict_recording(feats)
+        k = np.arange(len(joints))
+        scored = k + lag >= W - 1  # window full of real frames
+        k = k[scored]
+        pred = joints[scored] * r.arm_span_m
+        err = np.linalg.norm(pred - r.gt_joints_m[k], axis=-1) * 100
+        corrected = distance[scored] * r.arm_span_m
+        ev.wearers.append(WearerErrors(
+            wearer=r.wearer, joint_cm=err, family=r.family[k] if r.family is not None else np.full(len(k), 1),
+            raw_cm=np.abs(r.raw_distance_m[k] - r.gt_distance_m[k]) * 100,
+            corrected_cm=np.abs(corrected - r.gt_distance_m[k]) * 100,
+            t=r.t[k], raw_m=r.raw_distance_m[k], corrected_m=corrected, true_m=r.gt_distance_m[k],
+        ))
+    return ev
+
+
+def format_report(full: Evaluation, ablation: Evaluation | None) -> str:
+    s = full.summary()
+    lines = [f"SmartPoser evaluation, streaming protocol (n-5th frame), {s['wearers']} held-out wearers, {s['frames']} frames",
+             f"NOTE: {CAVEAT}", ""]
+    head = f"{'':<26}{'shoulder':>10}{'elbow':>10}{'wrist':>10}{'elb+wri':>10}{'SD':>8}"
+    lines.append("median error (cm)")
+    lines.append(head)
+    for fam in ("all", "daily", "gross"):
+        if fam in s:
+            r = s[fam]
+            lines.append(f"{'UWB+IMU, ' + fam:<26}{r['shoulder median']:10.2f}{r['elbow median']:10.2f}{r['wrist median']:10.2f}"
+                         f"{r['elbow+wrist median']:10.2f}{r['elbow+wrist SD across wearers']:8.2f}")
+    if ablation is not None:
+        a = ablation.summary()
+        for fam in ("all", "daily", "gross"):
+            if fam in a:
+                r = a[fam]
+                lines.append(f"{'IMU only, ' + fam:<26}{r['shoulder median']:10.2f}{r['elbow median']:10.2f}{r['wrist median']:10.2f}"
+                             f"{r['elbow+wrist median']:10.2f}{r['elbow+wrist SD across wearers']:8.2f}")
+    lines.append(f"{'paper (real people), all':<26}{PAPER['shoulder']:10.2f}{PAPER['elbow']:10.2f}{PAPER['wrist']:10.2f}{PAPER['elbow+wrist']:10.2f}{0.9:8.2f}")
+    lines.append(f"{'paper IMU only':<26}{'':>10}{PAPER['imu_only elbow']:10.2f}{PAPER['imu_only wrist']:10.2f}{PAPER['imu_only elbow+wrist']:10.2f}")
+    lines.append("")
+    lines.append("mean error (cm)")
+    lines.append(head[:-8])
+    r = s["all"]
+    lines.append(f"{'UWB+IMU, all':<26}{r['shoulder mean']:10.2f}{r['elbow mean']:10.2f}{r['wrist mean']:10.2f}{r['elbow+wrist mean']:10.2f}")
+    lines.append("")
+    lines.append(f"UWB distance, mean abs error: raw {r['uwb raw mean']:.1f} cm -> corrected {r['uwb corrected mean']:.1f} cm "
+                 f"(paper: {PAPER['uwb raw mean']} -> {PAPER['uwb corrected mean']} cm)")
+    return "\n".join(lines)
+
+
+def plots(full: Evaluation, ablation: Evaluation | None, out: Path) -> list[Path]:
+    """The paper's Figure 9 (error CDF of elbow and wrist) and Figure 3 (one minute of raw, corrected and
+    true distance), as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for ev, style in ((full, "-"), (ablation, "--")):
+        if ev is None:
+            continue
+        joints, _, _ = ev.pooled()
+        for k, name in ((1, "elbow"), (2, "wrist")):
+            x = np.sort(joints[:, k])
+            ax.plot(x, np.arange(1, len(x) + 1) / len(x), style, label=f"{name} ({ev.label})")
+    ax.set_xlabel("error (cm)")
+    ax.set_ylabel("fraction of frames")
+    ax.set_xlim(0, 40)
+    ax.grid(alpha=0.3)
+    ax.legend()
+    ax.set_title("Joint error CDF (simulated wearers)")
+    fig.tight_layout()
+    paths.append(out / "error_cdf.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    w = full.wearers[0]
+    sel = w.t - w.t[0] < 60
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    ax.plot(w.t[sel] - w.t[0], w.raw_m[sel] * 100, lw=0.8, label="raw UWB")
+    ax.plot(w.t[sel] - w.t[0], w.corrected_m[sel] * 100, lw=1.2, label="corrected")
+    ax.plot(w.t[sel] - w.t[0], w.true_m[sel] * 100, lw=1.2, label="true")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("phone-watch distance (cm)")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    ax.set_title(f"One minute of UWB distance, wearer {w.wearer} (simulated)")
+    fig.tight_layout()
+    paths.append(out / "uwb_distance.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    return paths
+
+
+@dataclass
+class EvaluationRun:
+    """What ``smartposer evaluate`` reports: the text table, the plots and the JSON it wrote."""
+
+    report: str
+    plots: list[Path]
+    json_path: Path
+    summary: dict
+
+
+def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | None = None, data: Path | None = None,
+                   out: Path = Path("evaluation")) -> EvaluationRun:
+    """Evaluate the model (and the IMU-only ablation, when one is available) on ``data`` or the simulated
+    test wearers; write the plots and ``evaluation.json`` (through a temporary file) into ``out``."""
+    import json
+
+    from smartposer.export.checkpoint import IMU_ONLY_CHECKPOINT, load_runtime
+    from smartposer.runtime_ref.files import atomic_write
+
+    from .data import TEST_SEEDS, load_dir, processed, simulated
+
+    recs = processed(load_dir(data) if data else simulated(TEST_SEEDS))
+    full = evaluate(load_runtime(checkpoint), recs, "UWB+IMU")
+    ablation = None
+    abl_path = ablation_checkpoint or (IMU_ONLY_CHECKPOINT if IMU_ONLY_CHECKPOINT.exists() else None)
+    if abl_path:
+        ablation = evaluate(load_runtime(abl_path), recs, "IMU only", imu_only=True)
+    paths = plots(full, ablation, out)
+    summary = {"full": full.summary(), "imu_only": ablation.summary() if ablation else None}
+    json_path = out / "evaluation.json"
+    atomic_write(json_path, lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
+    return EvaluationRun(format_report(full, ablation), paths, json_path, summary)

@@ -1,0 +1,200 @@
+"""The latency benchmark: one streaming step per backend, p50/p99/max against the 40 ms budget.
+
+A benchmark, never a test: it prints figures and never fails because a machine is slow. Run it as
+``python -m smartposer.validation.bench`` (runtime_ref and torch on the shipped checkpoint) or
+``smartposer bench DIR`` (adds every artifact of an export). It measures, per backend:
+
+* one streaming step over ``--steps`` steps after ``--warmup`` (one thread; ONNX Runtime also all threads),
+* the model load time,
+* the window model's offline throughput (windows per second) at a few batch sizes,
+
+records machine, versions and artifact hashes in ``bench.json`` and saves ``bench.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+from smartposer.runtime_ref.synthetic import random_frames, random_windows
+
+from .timing import BUDGET_MS, Latency, format_table, time_calls
+
+
+def bench_runtime_ref(runtime: SmartPoserRuntime, frames: np.ndarray, warmup: int) -> Latency:
+    stream = StreamingPoser(runtime, layout.REPORT_ARM_SPAN_M)
+    return time_calls(f"runtime_ref streaming step ({runtime.dtype})", stream.push, list(frames), warmup)
+
+
+def bench_torch_eager(model, frames: np.ndarray, warmup: int) -> Latency:
+    """torch eager re-running the whole 125-frame window per frame (what a plain PyTorch app does)."""
+    import torch
+
+    buf = torch.as_tensor(np.repeat(frames[:1], layout.WINDOW, axis=0), dtype=torch.float32)[None].clone()
+
+    def step(frame: np.ndarray) -> None:
+        buf[0, :-1] = buf[0, 1:].clone()
+        buf[0, -1] = torch.as_tensor(frame, dtype=torch.float32)
+        with torch.no_grad():
+            model(buf)
+
+    return time_calls("torch eager, full window per step", step, list(frames), warmup)
+
+
+def bench_ort_stream(path: Path, frames: np.ndarray, warmup: int, threads: int) -> tuple[Latency, float]:
+    """One step of the stateless streaming model through the same backend the parity checks use."""
+    from smartposer.export.backends import OrtStream
+
+    t0 = time.perf_counter()
+    backend = OrtStream(path, threads)
+    load_s = time.perf_counter() - t0
+    label = f"onnxruntime {path.name}, {'1 thread' if threads == 1 else f'{threads} threads'}"
+    return time_calls(label, backend.step, list(frames), warmup), load_s
+
+
+def throughput(run, windows: np.ndarray, batch: int, seconds: float = 1.5) -> float:
+    """Windows per second for ``run(batch of windows)``, over at least ``seconds``."""
+    x = windows[:batch]
+    run(x)
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        run(x)
+        n += len(x)
+    return n / (time.perf_counter() - t0)
+
+
+def machine() -> dict:
+    import importlib.metadata as md
+
+    versions = {}
+    for pkg in ("numpy", "torch", "onnxruntime", "onnx", "coremltools"):
+        try:
+            versions[pkg] = md.version(pkg)
+        except md.PackageNotFoundError:
+            versions[pkg] = None
+    cpu = platform.processor()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"platform": platform.platform(), "machine": platform.machine(), "cpu": cpu, "cores": os.cpu_count(),
+            "python": platform.python_version(), "versions": versions}
+
+
+def _plot(rows: list[Latency], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 0.6 * len(rows) + 1.5))
+    ax.boxplot([r.samples_ms for r in rows], vert=False, labels=[r.name for r in rows], showfliers=False, whis=(1, 99))
+    ax.set_xscale("log")
+    ax.axvline(BUDGET_MS, color="r", ls="--", label="40 ms budget (25 Hz)")
+    ax.axvline(BUDGET_MS / 10, color="orange", ls=":", label="1/10 of the budget")
+    ax.set_xlabel("one streaming step (ms, log scale; whiskers p1-p99)")
+    ax.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
+DEFAULT_OUT = Path("smartposer-bench")  # ignored by git: benchmark outputs are never tracked
+
+
+def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: int = 2000, warmup: int = 200,
+        out: Path | None = None) -> dict:
+    """Benchmark every backend here; print the tables, write ``bench.json`` and ``bench.png`` to ``out``.
+
+    ``export_dir`` adds its ONNX / .ort artifacts; ``out`` defaults to ``./smartposer-bench``.
+    """
+    import torch
+
+    from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
+
+    torch.set_num_threads(1)
+    ckpt = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
+    t0 = time.perf_counter()
+    runtime = SmartPoserRuntime(to_bundle(ckpt))
+    loads = {"runtime_ref (from checkpoint)": time.perf_counter() - t0}
+    frames = random_frames(np.random.default_rng(0), steps + warmup)
+    runtime32 = SmartPoserRuntime(to_bundle(ckpt), dtype="float32")
+    rows = [bench_runtime_ref(runtime, frames, warmup), bench_torch_eager(ckpt.model, frames, warmup),
+            bench_runtime_ref(runtime32, frames, warmup)]
+    hashes = {}
+    windows = random_windows(np.random.default_rng(1), 512).astype(np.float32)
+    tput: dict[str, dict[int, float]] = {
+        "runtime_ref": {b: throughput(lambda x: runtime.predict_at_output(x, check=False), windows, b) for b in (1, 64, 512)},
+    }
+    if export_dir:
+        from smartposer.export.backends import ort_session
+        from smartposer.runtime_ref.manifest import read_manifest, verified_path
+
+        manifest = read_manifest(export_dir)
+        for entry in manifest["artifacts"]:
+            hashes[entry["file"]] = entry["sha256"]
+            if entry["format"] not in ("onnx", "ort"):
+                continue
+            path = verified_path(export_dir, entry["file"])
+            if entry["kind"] == "streaming_stateless":
+                for threads in (1, os.cpu_count() or 1):
+                    lat, load_s = bench_ort_stream(path, frames, warmup, threads)
+                    rows.append(lat)
+                    loads[f"onnxruntime {entry['file']}"] = load_s
+            else:
+                s = ort_session(path, 1)
+                tput[f"onnxruntime {entry['file']}"] = {
+                    b: throughput(lambda x, s=s: s.run(None, {"window": x}), windows, b) for b in (1, 64, 512)
+                }
+    info = machine()
+    print(f"machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; budget {BUDGET_MS:.0f} ms per frame")
+    print("one streaming step, one thread unless stated:")
+    print(format_table(rows))
+    base = rows[1]  # torch eager
+    for r in rows:
+        print(f"  {r.name}: p50 {base.p50 / r.p50:.2f}x faster than torch eager full-window (same run)")
+    print("model load (s): " + ", ".join(f"{k} {v:.3f}" for k, v in loads.items()))
+    print("window-model throughput, one thread (windows/s; runtime_ref computes frame 119 only):")
+    for name, by_batch in tput.items():
+        print(f"  {name}: " + ", ".join(f"batch {b}: {v:,.0f}" for b, v in by_batch.items()))
+    out_dir = Path(out) if out else DEFAULT_OUT
+    out_dir.mkdir(parents=True, exist_ok=True)
+    report = {
+        "machine": info,
+        "checkpoint_sha256": ckpt.sha256,
+        "artifact_sha256": hashes,
+        "budget_ms": BUDGET_MS,
+        "streaming_step": {r.name: r.summary() for r in rows},
+        "load_seconds": loads,
+        "throughput_windows_per_s": {k: {str(b): v for b, v in d.items()} for k, d in tput.items()},
+    }
+    (out_dir / "bench.json").write_text(json.dumps(report, indent=2))
+    _plot(rows, out_dir / "bench.png")
+    print(f"wrote {out_dir / 'bench.json'} and {out_dir / 'bench.png'}")
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m smartposer.validation.bench", description=__doc__.splitlines()[0])
+    parser.add_argument("--checkpoint", type=Path, default=None, help="checkpoint (default: the shipped one)")
+    parser.add_argument("--dir", type=Path, default=None, help="an export folder: adds its ONNX / .ort artifacts")
+    parser.add_argument("--steps", type=int, default=2000, help="timed steps per backend (default 2000)")
+    parser.add_argument("--warmup", type=int, default=200, help="untimed steps before timing (default 200)")
+    parser.add_argument("--out", type=Path, default=None, help=f"where bench.json / bench.png go (default: ./{DEFAULT_OUT})")
+    args = parser.parse_args(argv)
+    run(args.dir, args.checkpoint, args.steps, args.warmup, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,115 @@
+"""``smartposer validate DIR``: every artifact of an export against runtime_ref, one report.
+
+Order: the manifest is read and every file verified against its hashes first (a mismatch is fatal before
+anything runs); the reference runtime loads the export's own ``weights.npz``; then each artifact runs on
+every backend that can execute it (onnxruntime for ``.onnx``/``.ort``, the ONNX reference evaluator, the
+Core ML program interpreter for all three Core ML variants, real Core ML on macOS) plus torch rebuilt from
+the same weights, on random windows, a long simulated stream (warm-up included) and windows of a held-out
+simulated recording. Tolerances are the ones recorded in the manifest. Writes ``parity.json`` and
+``parity.md``; any failure makes the command exit non-zero.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from smartposer.export import backends as B
+from smartposer.export.config import ARTIFACTS, WEIGHTS_FILENAME, tolerance
+from smartposer.export.metrics import Comparison, compare
+from smartposer.export.parity import ParityInputs, check_artifact, standard_inputs
+from smartposer.runtime_ref import SmartPoserRuntime, load_bundle
+from smartposer.runtime_ref.files import atomic_write
+from smartposer.runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
+
+
+def simulated_inputs(seed: int = 3000, seconds: float = 45.0) -> ParityInputs:
+    """A held-out simulated wearer (test seeds): its stream from the first frame, and its windows."""
+    from smartposer.runtime_ref.session import process_recording
+    from smartposer.training.simulator import simulate_session
+
+    feats = process_recording(simulate_session(seed, seconds)).features
+    n = len(feats) // 125
+    return ParityInputs(
+        windows={"held-out recording": feats[: n * 125].reshape(n, 125, -1)},
+        streams={"simulated stream": feats},
+    )
+
+
+def _torch_from_bundle(bundle):
+    import torch
+
+    from smartposer.export.model import SmartPoser
+
+    model = SmartPoser(bundle.config)
+    model.load_state_dict({k: torch.as_tensor(v) for k, v in bundle.arrays.items()})
+    return model.eval()
+
+
+def run_validate(folder: Path, log=print) -> tuple[list[Comparison], Path]:
+    folder = Path(folder)
+    manifest = read_manifest(folder)
+    problems = verify(folder)
+    if problems:
+        raise ManifestError(f"{folder}: files do not match the manifest: " + "; ".join(map(str, problems)))
+    bundle = load_bundle(verified_path(folder, WEIGHTS_FILENAME))
+    runtime = SmartPoserRuntime(bundle)
+    std = standard_inputs(seed=11)
+    sim = simulated_inputs()
+    inputs = ParityInputs(windows={**std.windows, **sim.windows}, streams={**std.streams, **sim.streams})
+    by_file = {a.filename: a for a in ARTIFACTS}
+    rows: list[Comparison] = []
+    # torch, rebuilt from the export's weights, is a backend too
+    model = _torch_from_bundle(bundle)
+    for label, w in inputs.windows.items():
+        rj, rd = B.RuntimeRefWindow(runtime).run(w)
+        tj, td = B.TorchWindow(model).run(w)
+        rows += [compare("checkpoint (torch)", "torch", label, "joints", rj, tj, 1e-5),
+                 compare("checkpoint (torch)", "torch", label, "distance", rd, td, 1e-5)]
+    for entry in manifest["artifacts"]:
+        spec = by_file.get(entry["file"])
+        if spec is None:
+            raise ManifestError(f"{folder}: manifest lists {entry['file']!r}, which this toolkit does not know")
+        path = verified_path(folder, entry["file"])
+        recorded = entry.get("tolerance") or {}
+        precision = entry.get("precision", "fp32")
+        tol = {o["name"]: float(recorded.get(o["name"], tolerance(spec, precision, o["name"]))) for o in entry["outputs"]}
+        log(f"validating {entry['file']}")
+        rows += check_artifact(spec, path, runtime, precision, inputs, log=log, tolerances=tol)
+    report = {
+        "folder": str(folder),
+        "source_checkpoint_sha256": manifest["source_checkpoint"]["sha256"],
+        "coreml_native": B.coreml_native_available(),
+        "passed": all(r.passed for r in rows),
+        "comparisons": [r.to_dict() for r in rows],
+    }
+    out = folder / "parity.json"  # beside the artifacts; not listed in the manifest, so verify ignores it
+    atomic_write(out, lambda tmp: tmp.write_text(json.dumps(report, indent=2)))
+    atomic_write(out.with_suffix(".md"), lambda tmp: tmp.write_text(markdown(rows)))
+    return rows, out
+
+
+def markdown(rows: list[Comparison]) -> str:
+    lines = ["| artifact | backend | inputs | output | max abs | p99 | max mm (1.7 m) | PSNR dB | tolerance | result |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        psnr = "inf" if r.psnr_db == float("inf") else f"{r.psnr_db:.1f}"
+        lines.append(f"| {r.artifact} | {r.backend} | {r.inputs} | {r.output} | {r.max_abs:.2e} | {r.p99_abs:.2e} | "
+                     f"{r.max_mm:.4f} | {psnr} | {r.tolerance:.1e} | {'pass' if r.passed else '**FAIL**'} |")
+    return "\n".join(lines) + "\n"
+
+
+def summary_table(rows: list[Comparison]) -> str:
+    """One line per artifact x backend: the worst joints error over all inputs."""
+    seen: dict[tuple[str, str], list[Comparison]] = {}
+    for r in rows:
+        seen.setdefault((r.artifact, r.backend), []).append(r)
+    lines = [f"{'artifact':<40} {'backend':<22} {'outputs':>7} {'max joint mm':>12} {'min PSNR':>9}  result"]
+    for (art, be), rs in seen.items():
+        joints = [r for r in rs if r.output == "joints"]
+        worst = max(r.max_mm for r in joints)
+        psnr = min(r.psnr_db for r in joints)
+        ok = all(r.passed for r in rs)
+        lines.append(f"{art:<40} {be:<22} {len(rs):7d} {worst:12.5f} {psnr:9.1f}  {'pass' if ok else 'FAIL'}")
+    return "\n".join(lines)
+

@@ -1,0 +1,34 @@
+"""The README is what users run: CI runs its set-up and test lines verbatim, and its Python snippets run."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _fenced(lang: str) -> list[str]:
+    return re.findall(rf"```{lang}\n(.*?)```", (REPO / "README.md").read_text(), flags=re.S)
+
+
+def _section_block(title: str) -> str:
+    text = (REPO / "README.md").read_text()
+    section = text.split(f"## {title}\n", 1)[1]
+    return re.search(r"```bash\n(.*?)\n```", section, flags=re.S).group(1).strip()
+
+
+def test_ci_runs_the_readme_set_up_and_test_lines_verbatim():
+    ci = (REPO / ".ci" / "run").read_text().splitlines()
+    for title in ("Set up", "Test"):
+        line = _section_block(title)
+        assert "\n" not in line, f"the README's {title} block must be one line"
+        assert line in ci, f"README {title} line is not in .ci/run verbatim:\n{line}"
+
+
+def test_readme_python_snippets_run_as_written(tmp_path, monkeypatch):
+    blocks = _fenced("python")
+    assert blocks, "the README has Python snippets"
+    monkeypatch.chdir(tmp_path)
+    for k, code in enumerate(blocks):
+        exec(compile(code, f"README.md python block {k}", "exec"), {"__name__": f"readme_block_{k}"})
