@@ -34,6 +34,10 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--data", type=Path, default=None, help="folder of recordings (default: the simulated test wearers)")
     p.add_argument("--out", "--plots", dest="out", type=Path, default=Path("evaluation"),
                    help="folder for the PNG plots and evaluation.json (default: ./evaluation)")
+    p.add_argument("--source", choices=["procedural", "mocap", "real"], default=None,
+                   help="where --data comes from, named in every figure: procedural simulation, motion capture with simulated sensors, real sensors")
+    p.add_argument("--measured-bones", action="store_true",
+                   help="decode on each wearer's true bone lengths (as a user who measured their arm) instead of the arm span's proportions")
     p.set_defaults(func=run_evaluate_cmd)
 
 
@@ -60,7 +64,7 @@ def run_train_cmd(args) -> int:
 def run_evaluate_cmd(args) -> int:
     from smartposer.training.evaluate import run_evaluation
 
-    run = run_evaluation(args.checkpoint, args.ablation_checkpoint, args.data, args.out)
+    run = run_evaluation(args.checkpoint, args.ablation_checkpoint, args.data, args.out, args.source, args.measured_bones)
     print(run.report)
     print(f"plots: {', '.join(str(p) for p in run.plots)}; summary: {run.json_path}")
     return EXIT_OK

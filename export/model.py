@@ -40,6 +40,22 @@ class PoseEstimator(BiLSTMRegressor):
         super().__init__(config.n_features, config.pose_hidden, config.pose_layers, config.n_outputs)
 
 
+def project_bones(joints: torch.Tensor) -> torch.Tensor:
+    """(..., 9) shoulder, elbow, wrist XYZ in arm-span units -> the same on the anthropometric bone lengths.
+
+    Part of the model, so torch, ONNX and Core ML all run it (runtime_ref.model.project_bones is its numpy
+    twin): the elbow is moved along shoulder->elbow to ``UPPER_ARM_PER_SPAN`` from the shoulder, the wrist
+    along the network's elbow->wrist direction to ``FOREARM_PER_SPAN`` from the new elbow. Trained through,
+    the network is in effect a kinematic head: only its segment directions (and the shoulder) matter.
+    """
+    s, e, w = joints[..., 0:3], joints[..., 3:6], joints[..., 6:9]
+    u, f = e - s, w - e
+    eps2 = layout.BONE_EPS**2
+    e2 = s + layout.UPPER_ARM_PER_SPAN * u / torch.sqrt((u * u).sum(-1, keepdim=True) + eps2)
+    w2 = e2 + layout.FOREARM_PER_SPAN * f / torch.sqrt((f * f).sum(-1, keepdim=True) + eps2)
+    return torch.cat([s, e2, w2], dim=-1)
+
+
 class SmartPoser(nn.Module):
     """window (B, T, 25) -> (joints (B, T, 9), corrected distance (B, T)).
 
@@ -55,7 +71,8 @@ class SmartPoser(nn.Module):
     def forward(self, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         distance = self.corrector(window)  # (B, T, 1)
         pose_in = torch.cat([distance, window[..., layout.DISTANCE.stop :]], dim=-1)
-        return self.pose(pose_in), distance[..., 0]
+        joints = self.pose(pose_in)
+        return (project_bones(joints) if self.config.project_bones else joints), distance[..., 0]
 
 
 def parameter_counts(model: SmartPoser) -> dict[str, int]:

@@ -20,7 +20,7 @@ from torch import nn
 
 from smartposer.runtime_ref import layout
 
-from .model import SmartPoser
+from .model import SmartPoser, project_bones
 
 
 def _one_direction(src: nn.LSTM, layer: int, reverse: bool) -> nn.LSTM:
@@ -67,6 +67,7 @@ class PrunedSmartPoser(nn.Module):
         self.pose_last_fwd = _one_direction(pose_lstm, last, reverse=False)
         self.pose_last_bwd = _one_direction(pose_lstm, last, reverse=True)
         self.pose_head = model.pose.head
+        self.project = bool(cfg.project_bones)
 
     def forward(self, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         distance = self.corrector(window)  # (B, T, 1)
@@ -77,7 +78,7 @@ class PrunedSmartPoser(nn.Module):
         bwd_in = torch.flip(hidden[:, i:], dims=[1])  # frames T-1 .. i
         bwd = self.pose_last_bwd(bwd_in)[0][:, -1]
         joints = self.pose_head(torch.cat([fwd, bwd], dim=-1))
-        return joints, distance[:, i, 0]
+        return (project_bones(joints) if self.project else joints), distance[:, i, 0]
 
 
 def roll_in(window: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:

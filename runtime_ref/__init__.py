@@ -5,6 +5,7 @@ that every exported artifact is checked against.
 """
 
 from . import layout
+from .bones import BoneLengths
 from .bundle import WeightsBundle, load_bundle
 from .config import ModelConfig
 from .errors import BundleError, CheckpointError, InputError, RecordingError, SmartPoserError
@@ -20,6 +21,7 @@ __all__ = [
     "SmartPoserRuntime",
     "StreamingPoser",
     "StreamPose",
+    "BoneLengths",
     "build_frame",
     "build_frames",
     "SmartPoserError",

@@ -9,6 +9,14 @@ from typing import Any
 from . import layout
 from .errors import SmartPoserError
 
+#: Documented ranges of every field, checked before anything is allocated: a small file claiming a
+#: 4000-unit LSTM is refused here, not after gigabytes (hidden 256 is ~8x the paper's pose network).
+BOUNDS: dict[str, tuple[int, int]] = {
+    "n_features": (1, 64), "corrector_hidden": (1, 256), "corrector_layers": (1, 4), "pose_hidden": (1, 256),
+    "pose_layers": (2, 4), "n_outputs": (1, 64), "window": (2, 1000), "output_index": (0, 999),
+    "layout_version": (1, 1000), "project_bones": (0, 1),
+}
+
 
 @dataclasses.dataclass(frozen=True)
 class ModelConfig:
@@ -23,12 +31,21 @@ class ModelConfig:
     window: int = layout.WINDOW
     output_index: int = layout.OUTPUT_INDEX
     layout_version: int = layout.LAYOUT_VERSION
+    #: 1: the pose network's joints are projected onto the wearer's bone lengths (``layout.UPPER_ARM_PER_SPAN``,
+    #: ``FOREARM_PER_SPAN``) inside the model, so every backend outputs a valid arm; 0: raw joints (the
+    #: behaviour of checkpoints before bone projection, for comparison only). A config without the field
+    #: (every older checkpoint and bundle) gets 1: the projection adds no weights.
+    project_bones: int = 1
 
     def __post_init__(self) -> None:
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
-            if not isinstance(value, int) or isinstance(value, bool) or value <= 0:
-                raise SmartPoserError(f"model config field {field.name!r} must be a positive integer, got {value!r}")
+            lo, hi = BOUNDS[field.name]
+            if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:
+                raise SmartPoserError(f"model config field {field.name!r} must be an integer in {lo}..{hi}, got {value!r}")
+        if self.n_features != layout.N_FEATURES or self.n_outputs != layout.N_OUTPUTS:
+            raise SmartPoserError(f"model config: n_features {self.n_features} / n_outputs {self.n_outputs} must be "
+                                  f"{layout.N_FEATURES} / {layout.N_OUTPUTS} (the frame layout)")
         if self.pose_layers < 2:
             raise SmartPoserError("model config field 'pose_layers' must be >= 2 (the pruned path needs two layers)")
         if not self.output_index < self.window:

@@ -48,6 +48,15 @@ ACC_SCALE: float = 1.0 / 30.0
 """Accelerations in m/s^2 are multiplied by this (TransPose, IMUPoser, MobilePoser all divide by 30)."""
 
 ARM_SPAN_RANGE_M: tuple[float, float] = (1.0, 2.5)
+#: Segment lengths as fractions of height, which arm span matches closely (Drillis & Contini 1966, as tabled in
+#: D. A. Winter, "Biomechanics and Motor Control of Human Movement", Fig. 3.1): upper arm 0.186 H, forearm
+#: 0.146 H (elbow to wrist). The model's bone projection uses them in arm-span units; a wearer's measured
+#: lengths (``StreamingPoser(upper_arm_m=..., forearm_m=...)``) rescale the output exactly afterwards.
+UPPER_ARM_PER_SPAN = 0.186
+FOREARM_PER_SPAN = 0.146
+#: keeps the projection finite for a zero-length segment; sqrt(|v|^2 + eps^2) changes a real segment's
+#: length by under 2e-5 relative, and eps^2 = 1e-6 stays representable in fp16 (Core ML's mixed precision)
+BONE_EPS = 1e-3
 #: the arm span every mm / cm figure is reported at (outputs are in arm-span units)
 REPORT_ARM_SPAN_M = 1.7
 """Arm spans outside this range (metres) are refused as absurd."""

@@ -28,6 +28,21 @@ from .errors import InputError
 from .lstm import DirectionWeights, PackedLayer, bilstm_layer, bilstm_layer_at, pack
 
 
+def project_bones(joints: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) shoulder, elbow, wrist in arm-span units -> the same with the upper arm and forearm at the
+    anthropometric lengths (``layout.UPPER_ARM_PER_SPAN``, ``FOREARM_PER_SPAN``), directions kept.
+
+    The same maths as the torch model's ``project_bones`` (so as every exported artifact): the elbow moves
+    along shoulder->elbow, then the wrist along the network's elbow->wrist direction from the new elbow.
+    """
+    s, e, w = joints[..., 0, :], joints[..., 1, :], joints[..., 2, :]
+    eps2 = joints.dtype.type(layout.BONE_EPS**2)
+    u, f = e - s, w - e
+    e2 = s + layout.UPPER_ARM_PER_SPAN * u / np.sqrt((u * u).sum(-1, keepdims=True) + eps2)
+    w2 = e2 + layout.FOREARM_PER_SPAN * f / np.sqrt((f * f).sum(-1, keepdims=True) + eps2)
+    return np.stack([s, e2, w2], axis=-2)
+
+
 class _Net:
     """One bidirectional LSTM stack plus its linear head, packed for stepping."""
 
@@ -84,6 +99,9 @@ class SmartPoserRuntime:
         return cls(load_bundle(DEFAULT_BUNDLE if path is None else path), dtype)
 
     # -- shared front half ---------------------------------------------------------------------------
+    def _joints(self, raw: np.ndarray) -> np.ndarray:
+        return project_bones(raw) if self.config.project_bones else raw
+
     def _pose_input(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         windows = windows.astype(self.dtype, copy=False)
         distance = self._corrector.run(windows)[..., 0]  # (B, T)
@@ -102,7 +120,7 @@ class SmartPoserRuntime:
         """(N, 125, 25) -> joints (N, 125, 3, 3) in arm-span units, corrected distance (N, 125)."""
         w = self._check(windows, "windows", batched=True) if check else np.asarray(windows, dtype=np.float64)
         x, distance = self._pose_input(w)
-        joints = self._pose.run(x).reshape(w.shape[0], w.shape[1], layout.N_JOINTS, 3)
+        joints = self._joints(self._pose.run(x).reshape(w.shape[0], w.shape[1], layout.N_JOINTS, 3))
         return joints.astype(np.float64), distance.astype(np.float64)
 
     def predict_window(self, window: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -118,7 +136,7 @@ class SmartPoserRuntime:
         w = self._check(windows, "windows", batched=True) if check else np.asarray(windows, dtype=np.float64)
         x, distance = self._pose_input(w)
         idx = self.config.output_index
-        joints = self._pose.run_at(x, idx).reshape(w.shape[0], layout.N_JOINTS, 3)
+        joints = self._joints(self._pose.run_at(x, idx).reshape(w.shape[0], layout.N_JOINTS, 3))
         return joints.astype(np.float64), distance[:, idx].astype(np.float64)
 
     def predict_recording(self, frames: Any, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from . import layout
+from .bones import BoneLengths, joints_in_metres
 from .checks import check_arm_span, check_feature_frames
 from .errors import InputError
 from .model import SmartPoserRuntime
@@ -37,7 +38,7 @@ class StreamPose:
     timestamp: float | None
     """That frame's timestamp, as given to ``push`` (None when none was given)."""
     joints_m: np.ndarray
-    """(3, 3): shoulder, elbow, wrist XYZ in metres, shoulder-origin body frame."""
+    """(3, 3): shoulder, elbow, wrist XYZ in metres, shoulder-origin body frame, on the wearer's bone lengths."""
     joints_span: np.ndarray
     """(3, 3): the same in arm-span units (the model's raw output)."""
     distance_m: float
@@ -52,9 +53,12 @@ class StreamingPoser:
     MAX_GAP_S: float = 0.5
     """A silence longer than this (12.5 frames at 25 Hz) restarts the warm-up."""
 
-    def __init__(self, runtime: SmartPoserRuntime, arm_span: float) -> None:
+    def __init__(self, runtime: SmartPoserRuntime, arm_span: float, upper_arm_m: float | None = None,
+                 forearm_m: float | None = None) -> None:
+        """``upper_arm_m`` / ``forearm_m``: the wearer's measured bone lengths (default: from the arm span)."""
         self.runtime = runtime
         self.arm_span = check_arm_span(arm_span)
+        self.bones = BoneLengths.for_wearer(self.arm_span, upper_arm_m, forearm_m)
         cfg = runtime.config
         self.window = cfg.window
         self.lag = cfg.window - 1 - cfg.output_index
@@ -129,7 +133,7 @@ class StreamingPoser:
         return StreamPose(
             frame_index=n - self.lag,
             timestamp=self._stamps[out_slot],
-            joints_m=joints[0] * self.arm_span,
+            joints_m=joints_in_metres(joints[0], self.arm_span, self.bones, bool(self.runtime.config.project_bones)),
             joints_span=joints[0],
             distance_m=float(distance[0]) * self.arm_span,
             ready=k >= W - 1,

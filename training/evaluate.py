@@ -3,7 +3,12 @@ prediction against the n-5th frame's ground truth (``runtime_ref.SmartPoserRunti
 
 Frames are scored once the window holds 125 real frames (no warm-up padding). Errors are Euclidean, in
 centimetres, per joint; "elbow+wrist" pools both joints' errors. SD is across wearers (of each wearer's
-median). On simulated data the figures are the simulator's, not the paper's.
+median). On simulated data the figures are the simulator's, not the paper's: every report names its data's
+source (``SOURCES``), and never calls a figure "real" unless the sensors were.
+
+Joints are decoded as an app decodes them (``runtime_ref.bones.joints_in_metres``): on the bone lengths of
+the arm span's proportions, unless ``measured_bones`` gives each wearer's true lengths (as a user who
+measured their arm would). Bone-length error is |predicted length - true length| / true length per frame.
 """
 
 from __future__ import annotations
@@ -14,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from smartposer.runtime_ref import SmartPoserRuntime, layout
+from smartposer.runtime_ref.bones import BoneLengths, joints_in_metres
 from smartposer.runtime_ref.recording import FAMILIES
 from smartposer.runtime_ref.session import ProcessedRecording
 
@@ -22,7 +28,13 @@ PAPER = {  # SmartPoser (UIST '23), median errors in cm
     "imu_only elbow": 11.7, "imu_only wrist": 16.7, "imu_only elbow+wrist": 14.2,
     "uwb raw mean": 21.0, "uwb corrected mean": 8.6,
 }
-CAVEAT = "simulated wearers: these are the simulator's figures, not the paper's (which are from real people)"
+#: where a data set's figures come from; every report carries one of these
+SOURCES = {
+    "procedural": "procedural simulation (simulated wearers and sensors)",
+    "mocap": "motion capture with simulated sensors",
+    "real": "real sensors",
+}
+CAVEAT = "these are not the paper's figures (which are from 10 real people with real sensors)"
 
 
 @dataclass
@@ -36,12 +48,32 @@ class WearerErrors:
     raw_m: np.ndarray
     corrected_m: np.ndarray
     true_m: np.ndarray
+    upper_rel: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (N,) |pred - true| / true upper-arm length
+    fore_rel: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass
 class Evaluation:
     label: str
     wearers: list[WearerErrors] = field(default_factory=list)
+    source: str = SOURCES["procedural"]
+
+    def bone_length(self) -> dict[str, float]:
+        """Median and p99 relative bone-length error (fractions), pooled over every scored frame."""
+        up = np.concatenate([w.upper_rel for w in self.wearers])
+        fo = np.concatenate([w.fore_rel for w in self.wearers])
+        return {"upper_arm_median": float(np.median(up)), "upper_arm_p99": float(np.percentile(up, 99)),
+                "forearm_median": float(np.median(fo)), "forearm_p99": float(np.percentile(fo, 99))}
+
+    def per_recording(self) -> list[dict]:
+        rows = []
+        for w in self.wearers:
+            rows.append({"recording": w.wearer, "frames": int(len(w.family)),
+                         "elbow median": float(np.median(w.joint_cm[:, 1])), "wrist median": float(np.median(w.joint_cm[:, 2])),
+                         "elbow+wrist median": float(np.median(w.joint_cm[:, 1:])),
+                         "uwb raw mean": float(np.mean(w.raw_cm)), "uwb corrected mean": float(np.mean(w.corrected_cm)),
+                         "upper_arm_p99": float(np.percentile(w.upper_rel, 99)), "forearm_p99": float(np.percentile(w.fore_rel, 99))})
+        return rows
 
     def pooled(self, family: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         sel = [w.family == FAMILIES.index(family) if family else np.ones(len(w.family), bool) for w in self.wearers]
@@ -51,7 +83,8 @@ class Evaluation:
         return joints, raw, cor
 
     def summary(self) -> dict:
-        out: dict = {"label": self.label, "frames": int(sum(len(w.family) for w in self.wearers)), "wearers": len(self.wearers)}
+        out: dict = {"label": self.label, "source": self.source, "frames": int(sum(len(w.family) for w in self.wearers)),
+                     "wearers": len(self.wearers), "bone_length": self.bone_length(), "per_recording": self.per_recording()}
         for fam in (None, "daily", "gross"):
             joints, raw, cor = self.pooled(fam)
             if len(joints) == 0:
@@ -73,8 +106,13 @@ class Evaluation:
         return out
 
 
-def evaluate(runtime: SmartPoserRuntime, recs: list[ProcessedRecording], label: str, imu_only: bool = False) -> Evaluation:
-    ev = Evaluation(label)
+def _segment_lengths(j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    return np.linalg.norm(j[:, 1] - j[:, 0], axis=-1), np.linalg.norm(j[:, 2] - j[:, 1], axis=-1)
+
+
+def evaluate(runtime: SmartPoserRuntime, recs: list[ProcessedRecording], label: str, imu_only: bool = False,
+             source: str = SOURCES["procedural"], measured_bones: bool = False) -> Evaluation:
+    ev = Evaluation(label, source=source)
     W, idx = runtime.config.window, runtime.config.output_index
     lag = W - 1 - idx
     for r in recs:
@@ -85,22 +123,27 @@ def evaluate(runtime: SmartPoserRuntime, recs: list[ProcessedRecording], label: 
         k = np.arange(len(joints))
         scored = k + lag >= W - 1  # window full of real frames
         k = k[scored]
-        pred = joints[scored] * r.arm_span_m
+        true_up, true_fo = _segment_lengths(r.gt_joints_m[k])
+        bones = (BoneLengths(float(np.median(true_up)), float(np.median(true_fo))) if measured_bones
+                 else BoneLengths.for_wearer(r.arm_span_m))
+        pred = joints_in_metres(joints[scored], r.arm_span_m, bones, bool(runtime.config.project_bones))
         err = np.linalg.norm(pred - r.gt_joints_m[k], axis=-1) * 100
+        pred_up, pred_fo = _segment_lengths(pred)
         corrected = distance[scored] * r.arm_span_m
         ev.wearers.append(WearerErrors(
             wearer=r.wearer, joint_cm=err, family=r.family[k] if r.family is not None else np.full(len(k), 1),
             raw_cm=np.abs(r.raw_distance_m[k] - r.gt_distance_m[k]) * 100,
             corrected_cm=np.abs(corrected - r.gt_distance_m[k]) * 100,
             t=r.t[k], raw_m=r.raw_distance_m[k], corrected_m=corrected, true_m=r.gt_distance_m[k],
+            upper_rel=np.abs(pred_up - true_up) / true_up, fore_rel=np.abs(pred_fo - true_fo) / true_fo,
         ))
     return ev
 
 
 def format_report(full: Evaluation, ablation: Evaluation | None) -> str:
     s = full.summary()
-    lines = [f"SmartPoser evaluation, streaming protocol (n-5th frame), {s['wearers']} held-out wearers, {s['frames']} frames",
-             f"NOTE: {CAVEAT}", ""]
+    lines = [f"SmartPoser evaluation, streaming protocol (n-5th frame), {s['wearers']} recordings, {s['frames']} frames",
+             f"data: {full.source}; {CAVEAT}", ""]
     head = f"{'':<26}{'shoulder':>10}{'elbow':>10}{'wrist':>10}{'elb+wri':>10}{'SD':>8}"
     lines.append("median error (cm)")
     lines.append(head)
@@ -126,6 +169,16 @@ def format_report(full: Evaluation, ablation: Evaluation | None) -> str:
     lines.append("")
     lines.append(f"UWB distance, mean abs error: raw {r['uwb raw mean']:.1f} cm -> corrected {r['uwb corrected mean']:.1f} cm "
                  f"(paper: {PAPER['uwb raw mean']} -> {PAPER['uwb corrected mean']} cm)")
+    b = s["bone_length"]
+    lines.append(f"bone length error (|pred - true| / true): upper arm median {b['upper_arm_median']:.1%}, p99 {b['upper_arm_p99']:.1%}; "
+                 f"forearm median {b['forearm_median']:.1%}, p99 {b['forearm_p99']:.1%}")
+    lines.append("")
+    lines.append("per recording (UWB+IMU; cm, bone p99 as a fraction)")
+    lines.append(f"{'recording':<28}{'frames':>8}{'elbow':>8}{'wrist':>8}{'elb+wri':>9}{'UWB raw':>9}{'corr.':>7}{'upper p99':>10}{'fore p99':>10}")
+    for row in s["per_recording"]:
+        lines.append(f"{row['recording'][:27]:<28}{row['frames']:>8}{row['elbow median']:8.2f}{row['wrist median']:8.2f}"
+                     f"{row['elbow+wrist median']:9.2f}{row['uwb raw mean']:9.1f}{row['uwb corrected mean']:7.1f}"
+                     f"{row['upper_arm_p99']:10.3f}{row['forearm_p99']:10.3f}")
     return "\n".join(lines)
 
 
@@ -152,7 +205,7 @@ def plots(full: Evaluation, ablation: Evaluation | None, out: Path) -> list[Path
     ax.set_xlim(0, 40)
     ax.grid(alpha=0.3)
     ax.legend()
-    ax.set_title("Joint error CDF (simulated wearers)")
+    ax.set_title(f"Joint error CDF ({full.source})", fontsize=9)
     fig.tight_layout()
     paths.append(out / "error_cdf.png")
     fig.savefig(paths[-1], dpi=120)
@@ -167,7 +220,7 @@ def plots(full: Evaluation, ablation: Evaluation | None, out: Path) -> list[Path
     ax.set_ylabel("phone-watch distance (cm)")
     ax.legend()
     ax.grid(alpha=0.3)
-    ax.set_title(f"One minute of UWB distance, wearer {w.wearer} (simulated)")
+    ax.set_title(f"One minute of UWB distance, {w.wearer} ({full.source})", fontsize=9)
     fig.tight_layout()
     paths.append(out / "uwb_distance.png")
     fig.savefig(paths[-1], dpi=120)
@@ -186,7 +239,7 @@ class EvaluationRun:
 
 
 def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | None = None, data: Path | None = None,
-                   out: Path = Path("evaluation")) -> EvaluationRun:
+                   out: Path = Path("evaluation"), source: str | None = None, measured_bones: bool = False) -> EvaluationRun:
     """Evaluate the model (and the IMU-only ablation, when one is available) on ``data`` or the simulated
     test wearers; write the plots and ``evaluation.json`` (through a temporary file) into ``out``."""
     import json
@@ -196,14 +249,21 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
 
     from .data import TEST_SEEDS, load_dir, processed, simulated
 
+    if source is not None and source not in SOURCES:
+        from smartposer.runtime_ref.errors import UsageError
+
+        raise UsageError(f"--source {source!r}: choose one of {', '.join(SOURCES)}")
+    label = SOURCES[source or "procedural"] if (source or not data) else f"recordings in {data} (source not stated: pass --source)"
     recs = processed(load_dir(data) if data else simulated(TEST_SEEDS))
-    full = evaluate(load_runtime(checkpoint), recs, "UWB+IMU")
+    full = evaluate(load_runtime(checkpoint), recs, "UWB+IMU", source=label, measured_bones=measured_bones)
     ablation = None
     abl_path = ablation_checkpoint or (IMU_ONLY_CHECKPOINT if IMU_ONLY_CHECKPOINT.exists() else None)
     if abl_path:
-        ablation = evaluate(load_runtime(abl_path), recs, "IMU only", imu_only=True)
+        ablation = evaluate(load_runtime(abl_path), recs, "IMU only", imu_only=True, source=label, measured_bones=measured_bones)
     paths = plots(full, ablation, out)
-    summary = {"full": full.summary(), "imu_only": ablation.summary() if ablation else None}
+    summary = {"source": label, "bones": "measured (true lengths)" if measured_bones else "from the arm span",
+               "full": full.summary(), "imu_only": ablation.summary() if ablation else None,
+               "bone_length": full.bone_length()}
     json_path = out / "evaluation.json"
     atomic_write(json_path, lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
     return EvaluationRun(format_report(full, ablation), paths, json_path, summary)
