@@ -1,20 +1,16 @@
 """A sensor simulator for SmartPoser: a kinematic wearer with a phone in the left front pocket and a watch on
-the left wrist, doing the study's motions, reported as Core Motion and Nearby Interaction report them.
+the left wrist, reported as Core Motion and Nearby Interaction report them.
 
-Figures used (SPEC, "UWB and IMU error figures"; none is Apple's own):
+Three stages, so that motion capture can drive it as well as the procedural program here:
 
-* UWB line-of-sight noise sigma 0.03 m rising linearly to 0.25 m as the line-of-sight fraction falls
-  (umotion's synthesiser); under occlusion a *positive*, heavy-tailed bias (log-normal, median 0.8 m
-  times the occluded fraction; the paper's raw readings reach far beyond an arm) and dropouts (NaN).
-  Rate ~5 Hz with jitter.
-* Core Motion: attitude in each device's own reference frame (z vertical, x at an arbitrary yaw per
-  device), a slow per-device yaw drift (0.05 deg/s typical, random walk on top) and 0.3 deg noise; user
-  acceleration in the device frame in g with a per-session bias of order 30 mg (SPEC: 20-95 mg) and noise.
-* Two devices and a radio: the phone at 25 Hz with 2 ms jitter, the watch at 25 Hz with its own phase and
-  jitter, reaching the phone 50-80 ms late (WatchConnectivity), UWB at ~5 Hz.
+1. a motion source -> ``motion.Motion`` (joint positions in the world): ``procedural_motion`` (the study's
+   motions as arm-angle programs, ``motions``) or a mocap reader (``mocap``);
+2. ``trajectories.device_trajectories``: the wearer's phone and watch poses, ground truth, line of sight;
+3. ``sensors.sensor_streams``: sensor noise, drift, timestamps and radio -> ``Recording``.
 
-The session begins as a user's does: both devices side by side on a table (still), put on, then a T-pose,
-then daily activities and gross-motor transitions with standing, walking and turning.
+``simulate_session`` chains them for the procedural source, ``simulate_motion`` for any ``Motion``. The
+session begins as a user's does: both devices side by side on a table (still), put on, then a T-pose
+(``phases``), then daily activities and gross-motor transitions with standing, walking and turning.
 """
 
 from __future__ import annotations
@@ -25,15 +21,17 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from runtime_ref.layout import GRAVITY_M_S2, RATE_HZ
 from runtime_ref.recording import Recording
 
+from .motion import Motion, resample, retarget
 from .motions import ACTIVITIES, IDLE, TERMINAL_POSES, TPOSE, clip_angles, min_jerk
+from .phases import FS, MOTION_START, STILL, TPOSE_PHASE, with_calibration_prefix
+from .sensors import sensor_streams
+from .trajectories import complete_orientations, device_trajectories
 
-FS = 200.0  # internal simulation rate, Hz
-STILL = (0.0, 2.0)
-TPOSE_PHASE = (4.3, 7.0)
-MOTION_START = 8.0
+__all__ = ["FS", "MOTION_START", "STILL", "TPOSE_PHASE", "Wearer", "procedural_motion", "simulate_dataset",
+           "simulate_motion", "simulate_session"]
+
 
 
 def _rx(a):
@@ -156,13 +154,15 @@ def _program(rng: np.random.Generator, duration: float, wearer: Wearer):
     return t, q, heading, walk, family
 
 
-def _kinematics(wearer: Wearer, q_deg: np.ndarray, heading: np.ndarray, walk: np.ndarray, t: np.ndarray):
+def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer) -> tuple[Motion, np.ndarray]:
+    """The procedural source: the study's motions as a ``Motion`` at ``FS`` fitted to ``wearer``, with its
+    thigh and forearm orientations (so the forearm's pronation survives), and the family (N,) per frame."""
+    t, q_deg, heading, walk, family = _program(rng, duration, wearer)
     q = np.radians(q_deg)
     R_upper = _rz(q[:, 0]) @ _ry(-q[:, 1]) @ _rx(q[:, 2])
     R_fore = R_upper @ _rz(-q[:, 3]) @ _rx(q[:, 4])
     elbow = wearer.upper_arm * R_upper[:, :, 0]
     wrist = elbow + wearer.forearm * R_fore[:, :, 0]
-    joints = np.stack([np.zeros_like(elbow), elbow, wrist], axis=1)  # shoulder origin, body frame
     # body in the world: walking along the heading with a vertical bob; the thigh swings with the stride
     step_hz = 0.9
     dx = np.stack([np.cos(heading), np.sin(heading), np.zeros_like(heading)], -1) * walk[:, None] / FS
@@ -171,103 +171,46 @@ def _kinematics(wearer: Wearer, q_deg: np.ndarray, heading: np.ndarray, walk: np
     R_body = _rz(heading)
     theta = np.radians(22.0) * (walk / 1.2) * np.sin(2 * np.pi * step_hz * t) + np.radians(2.0) * np.sin(2 * np.pi * 0.13 * t)
     R_thigh = _ry(-theta)
-    phone_b = wearer.hip + np.einsum("tij,j->ti", R_thigh, np.array([0.075, 0.0, -0.4 * wearer.thigh]))
-    watch_b = wearer.shoulder + wrist + np.einsum("tij,j->ti", R_fore, np.array([0.0, 0.0, 0.025]))
-    phone_w = pos + np.einsum("tij,tj->ti", R_body, phone_b)
-    watch_w = pos + np.einsum("tij,tj->ti", R_body, watch_b)
-    R_phone = R_body @ R_thigh @ wearer.pocket
-    R_watch = R_body @ R_fore @ wearer.strap
-    return joints, phone_b, watch_b, phone_w, watch_w, R_phone, R_watch, R_thigh
+    flip = np.array([1.0, -1.0, 1.0])
 
+    def world(p_body):
+        return pos + np.einsum("tij,tj->ti", R_body, np.broadcast_to(p_body, pos.shape))
 
-def _line_of_sight(wearer: Wearer, phone_b: np.ndarray, watch_b: np.ndarray, R_thigh: np.ndarray) -> np.ndarray:
-    """Fraction of the phone-watch segment outside the torso (elliptic cylinder) and the left thigh."""
-    H = wearer.arm_span
-    s = np.linspace(0.15, 1.0, 18)
-    pts = phone_b[:, None] + s[None, :, None] * (watch_b - phone_b)[:, None]
-    ax, ay = 0.11 * H / 1.75, 0.19 * H / 1.75
-    torso = ((pts[..., 0] / ax) ** 2 + (pts[..., 1] / ay) ** 2 < 1) & (pts[..., 2] > -0.05) & (pts[..., 2] < wearer.shoulder[2] + 0.05)
-    axis = -R_thigh[:, :, 2]  # thigh axis, hip -> knee
-    rel = pts - wearer.hip
-    along = np.clip(np.einsum("tpi,ti->tp", rel, axis), 0, wearer.thigh)
-    radial = np.linalg.norm(rel - along[..., None] * axis[:, None], axis=-1)
-    thigh = radial < 0.075
-    geometric = (torso | thigh).mean(axis=1)
-    # the phone's antenna lies against the thigh: a path that leaves it backwards or to the right
-    # goes through the leg and pelvis even when the straight line misses the torso
-    d = watch_b - phone_b
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    outward = np.array([1.0, 0.6, 0.0]) / np.hypot(1.0, 0.6)
-    antenna = np.clip(0.35 - d @ outward, 0.0, 1.0) / 1.35
-    return 1.0 - np.maximum(geometric, antenna)
-
-
-def _stamps(rng, duration, rate, jitter, phase=0.0):
-    n = int((duration - phase) * rate) - 1
-    t = phase + np.arange(n) / rate + rng.normal(0, jitter, n)
-    t = np.maximum.accumulate(t)
-    t[1:] = np.maximum(t[1:], t[:-1] + 1e-4)
-    return t[(t > 0) & (t < duration - 1.0 / FS)]
+    knee_b = wearer.hip + wearer.thigh * -R_thigh[:, :, 2]
+    joints = {
+        "pelvis": pos.copy(), "left_hip": world(wearer.hip), "right_hip": world(wearer.hip * flip),
+        "left_knee": world(knee_b), "left_shoulder": world(wearer.shoulder),
+        "right_shoulder": world(wearer.shoulder * flip), "left_elbow": world(wearer.shoulder + elbow),
+        "left_wrist": world(wearer.shoulder + wrist), "neck": world(np.array([0.0, 0.0, 0.33 * wearer.arm_span])),
+    }
+    orient = {"left_thigh": R_body @ R_thigh, "left_forearm": R_body @ R_fore}
+    return Motion(joints=joints, rate_hz=FS, name="procedural", source="procedural", orientations=orient), family
 
 
 def simulate_session(seed: int, duration_s: float = 120.0, wearer: Wearer | None = None, wearer_id: str = "") -> Recording:
     """One simulated session: calibration phases, then motion; returned as a ``Recording``."""
     rng = np.random.default_rng(seed)
     wearer = wearer or Wearer.random(rng)
-    t, q, heading, walk, family = _program(rng, duration_s, wearer)
-    joints, phone_b, watch_b, phone_w, watch_w, R_phone, R_watch, R_thigh = _kinematics(wearer, q, heading, walk, t)
-    # calibration phase 1: both devices flat side by side on a table, same physical orientation
-    still = t < 2.0
-    R_table = _rz(np.full(still.sum(), rng.uniform(-np.pi, np.pi)))
-    R_phone[still] = R_table
-    R_watch[still] = R_table
-    phone_w[still] = [0.5, 0.0, 0.8]
-    watch_w[still] = [0.5, 0.12, 0.8]
-    los = _line_of_sight(wearer, phone_b, watch_b, R_thigh)
-    los[still] = 1.0
-    true_d = np.linalg.norm(watch_w - phone_w, axis=1)
+    motion, family = procedural_motion(rng, duration_s, wearer)
+    return sensor_streams(device_trajectories(motion, wearer), rng, family, wearer_id or f"sim-{seed}")
 
-    def acc(p):
-        return np.gradient(np.gradient(p, 1 / FS, axis=0), 1 / FS, axis=0)
 
-    acc_phone_w, acc_watch_w = acc(phone_w), acc(watch_w)
-    acc_phone_w[still] = 0.0
-    acc_watch_w[still] = 0.0
+MOCAP_FAMILY = 2
+"""Family label of mocap-driven frames after the calibration prefix: 2, "gross" (``FAMILIES``); mocap
+clips are whole-body motions, closest to the gross-motor set. The prefix frames are 0, calibration."""
 
-    def device(R_world, a_world, stamps, yaw0, drift_rate):
-        idx = np.clip(np.round(stamps * FS).astype(int), 0, len(t) - 1)
-        walk_noise = np.cumsum(rng.normal(0, np.radians(0.05) / np.sqrt(RATE_HZ), len(idx)))
-        yaw = yaw0 + drift_rate * stamps + walk_noise
-        R_ref = _rz(-yaw) @ R_world[idx]
-        noise = Rotation.from_rotvec(rng.normal(0, np.radians(0.3), (len(idx), 3))).as_matrix()
-        quat = Rotation.from_matrix(R_ref @ noise).as_quat()
-        a_dev = np.einsum("tji,tj->ti", R_world[idx], a_world[idx]) / GRAVITY_M_S2
-        a_dev += rng.normal(0, 0.03, 3) + rng.normal(0, 0.01, (len(idx), 3))
-        return quat, a_dev, idx
 
-    phone_t = _stamps(rng, duration_s, RATE_HZ, 0.002)
-    watch_t = _stamps(rng, duration_s, RATE_HZ, 0.003, phase=float(rng.uniform(0, 1 / RATE_HZ)))
-    uwb_t = _stamps(rng, duration_s, 5.0, 0.01, phase=float(rng.uniform(0, 0.2)))
-    pq, pa, p_idx = device(R_phone, acc_phone_w, phone_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, 0.05)))
-    wq, wa, _ = device(R_watch, acc_watch_w, watch_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, 0.05)))
-    u_idx = np.clip(np.round(uwb_t * FS).astype(int), 0, len(t) - 1)
-    occ = 1.0 - los[u_idx]
-    sigma = 0.03 + (0.25 - 0.03) * occ
-    bias = occ * np.exp(rng.normal(np.log(0.8), 0.8, len(u_idx)))
-    meas = true_d[u_idx] + rng.normal(0, 1, len(u_idx)) * sigma + bias
-    drop = rng.random(len(u_idx)) < 0.02 + 0.3 * occ
-    meas = np.where(drop, np.nan, np.maximum(meas, 0.0))
-    return Recording(
-        arm_span_m=wearer.arm_span,
-        phone_t=phone_t, phone_quat=pq, phone_acc_g=pa,
-        watch_t=watch_t, watch_quat=wq, watch_acc_g=wa,
-        uwb_t=uwb_t, uwb_distance_m=meas,
-        calib_still=np.array([0.3, 1.9]), calib_tpose=np.array(TPOSE_PHASE),
-        watch_arrival_t=watch_t + 0.05 + rng.uniform(0, 0.03, len(watch_t)),
-        uwb_arrival_t=uwb_t + 0.01,
-        gt_joints_m=joints[p_idx], gt_distance_m=true_d[p_idx], family=family[p_idx],
-        wearer=wearer_id or f"sim-{seed}",
-    )
+def simulate_motion(motion: Motion, seed: int, wearer: Wearer | None = None, wearer_id: str = "") -> Recording:
+    """A recording driven by any ``Motion`` (mocap): fitted to the wearer (``retarget`` to their arm span
+    and exact arm bones), put behind the calibration prefix (``phases.with_calibration_prefix``), then the
+    same device and sensor stages as ``simulate_session``."""
+    rng = np.random.default_rng(seed)
+    wearer = wearer or Wearer.random(rng)
+    fitted = complete_orientations(retarget(motion, wearer.arm_span, wearer.upper_arm, wearer.forearm))
+    session, start = with_calibration_prefix(fitted)
+    traj = device_trajectories(resample(session, FS), wearer)
+    family = np.where(traj.t < start - 1e-9, 0, MOCAP_FAMILY)
+    return sensor_streams(traj, rng, family, wearer_id or f"{motion.name or 'motion'}-{seed}")
 
 
 def simulate_dataset(seeds: list[int], duration_s: float) -> tuple[list[Recording], float]:

@@ -1,0 +1,216 @@
+"""A ``Motion``: a body's joint positions over time, the one input of the device-trajectory stage.
+
+Why a separate type: the simulator used to generate arm angles and sensors in one function, so only its
+own procedural motions could drive it. With the body described as joint positions (what every motion
+capture format can be reduced to), a DeepMimic clip, a BVH file or an AMASS export drives the same
+device and sensor models as the procedural generator (``trajectories``, ``sensors``).
+
+Frame and units (``docs/motion_format.md``): metres; world frame z up, x forward of the body at rest,
+y to the body's left (right-handed). Required joints: ``REQUIRED_JOINTS``. Optional: ``left_hand``,
+``neck`` and any others (carried along, scaled and mirrored, otherwise unused). Optional per-joint
+orientations (``orientations[name]``, (T, 3, 3) rotation matrices, body-part frame -> world), used in
+preference to frames derived from positions:
+
+* ``left_forearm``: x along elbow -> wrist, z out of the back of the hand (palm down at T-pose, so at
+  T-pose the frame is ``runtime_ref.calibration.TPOSE_FOREARM``), y = z x x.
+* ``left_thigh``: z along knee -> hip, y to the body's left (the hip's flexion axis), x = y x z (forward
+  when standing).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation, RotationSpline
+
+from runtime_ref.errors import InputError
+
+REQUIRED_JOINTS: tuple[str, ...] = (
+    "pelvis", "left_hip", "right_hip", "left_knee", "left_shoulder", "right_shoulder", "left_elbow", "left_wrist",
+)
+OPTIONAL_JOINTS: tuple[str, ...] = ("left_hand", "neck")
+ORIENTATIONS: tuple[str, ...] = ("left_forearm", "left_thigh")
+
+#: the arm proportions of ``simulator.Wearer.random`` (fractions of the arm span)
+UPPER_ARM_PER_SPAN = 0.186
+FOREARM_PER_SPAN = 0.146
+
+
+@dataclass
+class Motion:
+    joints: dict[str, np.ndarray]  # name -> (T, 3) metres, world frame z up
+    rate_hz: float
+    name: str = ""
+    source: str = "<memory>"
+    orientations: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (T, 3, 3)
+
+    def __post_init__(self) -> None:
+        check_motion(self)
+
+    @property
+    def n_frames(self) -> int:
+        return len(self.joints["pelvis"])
+
+    @property
+    def duration_s(self) -> float:
+        return (self.n_frames - 1) / self.rate_hz
+
+    def replace(self, joints=None, rate_hz=None, name=None, orientations=None) -> "Motion":
+        return Motion(
+            joints=self.joints if joints is None else joints, rate_hz=self.rate_hz if rate_hz is None else rate_hz,
+            name=self.name if name is None else name, source=self.source,
+            orientations=self.orientations if orientations is None else orientations,
+        )
+
+
+def check_motion(m: Motion) -> None:
+    """Required joints present, every array (T, 3) / (T, 3, 3) with one T, finite; ``InputError`` otherwise."""
+    where = m.source if not m.name else f"{m.source} ({m.name})"
+    if not (np.isfinite(m.rate_hz) and m.rate_hz > 0):
+        raise InputError(f"{where}: rate_hz must be a positive number, got {m.rate_hz!r}")
+    missing = [j for j in REQUIRED_JOINTS if j not in m.joints]
+    if missing:
+        raise InputError(f"{where}: missing joint(s) {', '.join(missing)} (required: {', '.join(REQUIRED_JOINTS)})")
+    n = len(np.asarray(m.joints["pelvis"]))
+    if n < 2:
+        raise InputError(f"{where}: a motion needs at least 2 frames, got {n}")
+    for name, a in list(m.joints.items()):
+        a = np.asarray(a, dtype=np.float64)
+        if a.shape != (n, 3):
+            raise InputError(f"{where}: joint {name!r} has shape {a.shape}, expected ({n}, 3)")
+        if not np.isfinite(a).all():
+            raise InputError(f"{where}: joint {name!r} has NaN/inf at frame {int(np.argwhere(~np.isfinite(a))[0][0])}")
+        m.joints[name] = a
+    for name, R in list(m.orientations.items()):
+        R = np.asarray(R, dtype=np.float64)
+        if R.shape != (n, 3, 3) or not np.isfinite(R).all():
+            raise InputError(f"{where}: orientation {name!r} must be finite ({n}, 3, 3), got {R.shape}")
+        err = np.abs(np.einsum("tji,tjk->tik", R, R) - np.eye(3)).max()
+        if err > 1e-3 or (np.linalg.det(R) < 0).any():
+            raise InputError(f"{where}: orientation {name!r} is not a rotation (|R^T R - I| {err:.2g})")
+        m.orientations[name] = R
+
+
+def _times(m: Motion) -> np.ndarray:
+    return np.arange(m.n_frames) / m.rate_hz
+
+
+def sample(m: Motion, t: np.ndarray) -> Motion:
+    """The motion at times ``t`` (s, from its first frame; clipped to its span), at rate ``1/dt`` of ``t``.
+
+    Positions by a cubic spline and orientations by a rotation spline, so the second derivative (the
+    simulated IMU's acceleration) has no spikes at the original frames, as linear interpolation would."""
+    src = _times(m)
+    t = np.clip(np.asarray(t, float), 0.0, src[-1])
+    rate = 1.0 / float(np.median(np.diff(t))) if len(t) > 1 else m.rate_hz
+    joints = {k: CubicSpline(src, v, axis=0)(t) for k, v in m.joints.items()}
+    orient = {k: RotationSpline(src, Rotation.from_matrix(v))(t).as_matrix() for k, v in m.orientations.items()}
+    return m.replace(joints=joints, rate_hz=rate, orientations=orient)
+
+
+def resample(m: Motion, rate_hz: float) -> Motion:
+    """The same motion at another frame rate (its duration rounded down to whole frames)."""
+    n = int(np.floor(m.duration_s * rate_hz + 1e-9)) + 1
+    out = sample(m, np.arange(n) / rate_hz)
+    out.rate_hz = float(rate_hz)
+    return out
+
+
+def time_warp(m: Motion, factor: float) -> Motion:
+    """Played ``factor`` times as fast (2: half the duration), at the same frame rate: speed augmentation."""
+    if not factor > 0:
+        raise InputError(f"time_warp factor must be > 0, got {factor}")
+    n = int(np.floor(m.duration_s / factor * m.rate_hz + 1e-9)) + 1
+    out = sample(m, np.arange(n) * factor / m.rate_hz)
+    out.rate_hz = m.rate_hz
+    return out
+
+
+def _rz(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def rotate_heading(m: Motion, yaw: float) -> Motion:
+    """Turned by ``yaw`` (rad) about the vertical through the first frame's pelvis: heading augmentation.
+    The shoulder-origin body-frame joints (the model's targets) do not change."""
+    R = _rz(yaw)
+    c = m.joints["pelvis"][0] * np.array([1.0, 1.0, 0.0])
+    joints = {k: (v - c) @ R.T + c for k, v in m.joints.items()}
+    return m.replace(joints=joints, orientations={k: R @ v for k, v in m.orientations.items()})
+
+
+def _swap(name: str) -> str:
+    if name.startswith("left_"):
+        return "right_" + name[5:]
+    if name.startswith("right_"):
+        return "left_" + name[6:]
+    return name
+
+
+_MIRROR = np.diag([1.0, -1.0, 1.0])
+
+
+def mirror(m: Motion) -> Motion:
+    """Reflected in the body's sagittal plane (y -> -y) with left_/right_ names swapped: the right arm's
+    motion becomes a left-arm motion (augmentation). Orientation frames ``R -> M R M`` with
+    ``M = diag(1, -1, 1)``: a frame whose axes are defined by the same anatomical rule on both sides (see
+    the module docstring) maps onto its mirror-side counterpart and stays right-handed. Twice: identity."""
+    joints = {_swap(k): v * np.array([1.0, -1.0, 1.0]) for k, v in m.joints.items()}
+    orient = {_swap(k): _MIRROR @ v @ _MIRROR for k, v in m.orientations.items()}
+    return m.replace(joints=joints, orientations=orient, name=m.name + " (mirrored)" if m.name else "")
+
+
+def arm_lengths(m: Motion) -> tuple[float, float]:
+    """Median left upper-arm and forearm lengths over the frames, metres."""
+    j = m.joints
+    upper = np.linalg.norm(j["left_elbow"] - j["left_shoulder"], axis=1)
+    fore = np.linalg.norm(j["left_wrist"] - j["left_elbow"], axis=1)
+    return float(np.median(upper)), float(np.median(fore))
+
+
+def retarget(m: Motion, arm_span: float, upper_arm: float | None = None, forearm: float | None = None) -> Motion:
+    """Fitted to a wearer of ``arm_span`` metres: left upper arm ``upper_arm`` (default 0.186 span) and
+    forearm ``forearm`` (default 0.146 span), exactly, in every frame.
+
+    First the whole skeleton is scaled uniformly about the world origin (the ground stays at its height)
+    so that the median left-arm length matches; then the elbow and wrist are moved along the measured
+    bone directions so that each frame's bone lengths are exact (mocap bones vary by a few mm between
+    frames); ``left_hand`` moves with the wrist. The rest of the body keeps the uniform scale."""
+    upper_arm = UPPER_ARM_PER_SPAN * arm_span if upper_arm is None else upper_arm
+    forearm = FOREARM_PER_SPAN * arm_span if forearm is None else forearm
+    mu, mf = arm_lengths(m)
+    if mu <= 1e-6 or mf <= 1e-6:
+        raise InputError(f"{m.source}: left arm segments of zero length; cannot retarget")
+    s = (upper_arm + forearm) / (mu + mf)
+    j = {k: v * s for k, v in m.joints.items()}
+    sh, el, wr = j["left_shoulder"], j["left_elbow"], j["left_wrist"]
+
+    def unit(v):
+        n = np.linalg.norm(v, axis=1, keepdims=True)
+        if (n < 1e-9).any():
+            raise InputError(f"{m.source}: a left arm bone has zero length in some frame; cannot retarget")
+        return v / n
+
+    new_el = sh + unit(el - sh) * upper_arm
+    new_wr = new_el + unit(wr - el) * forearm
+    if "left_hand" in j:
+        j["left_hand"] = j["left_hand"] - wr + new_wr
+    j["left_elbow"], j["left_wrist"] = new_el, new_wr
+    return m.replace(joints=j)
+
+
+def concat(parts: list[Motion], name: str = "") -> Motion:
+    """Motions at one rate, back to back (the joints and orientations all parts have)."""
+    rate = parts[0].rate_hz
+    if any(abs(p.rate_hz - rate) > 1e-9 for p in parts):
+        raise InputError("concat: motions must share one frame rate")
+    keys = set.intersection(*(set(p.joints) for p in parts))
+    okeys = set.intersection(*(set(p.orientations) for p in parts))
+    return Motion(
+        joints={k: np.concatenate([p.joints[k] for p in parts]) for k in keys}, rate_hz=rate,
+        name=name or parts[-1].name, source=parts[-1].source,
+        orientations={k: np.concatenate([p.orientations[k] for p in parts]) for k in okeys},
+    )

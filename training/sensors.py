@@ -1,0 +1,104 @@
+"""Stage 3 of the simulator: device trajectories -> what Core Motion and Nearby Interaction report.
+
+Figures used (SPEC, "UWB and IMU error figures"; none is Apple's own):
+
+* UWB line-of-sight noise sigma 0.03 m rising linearly to 0.25 m as the line-of-sight fraction falls
+  (umotion's synthesiser); under occlusion a *positive*, heavy-tailed bias (log-normal, median 0.8 m
+  times the occluded fraction; the paper's raw readings reach far beyond an arm) and dropouts (NaN).
+  Rate ~5 Hz with jitter.
+* Core Motion: attitude in each device's own reference frame (z vertical, x at an arbitrary yaw per
+  device), a slow per-device yaw drift (0.05 deg/s typical, random walk on top) and 0.3 deg noise; user
+  acceleration in the device frame in g with a per-session bias of order 30 mg (SPEC: 20-95 mg) and noise.
+* Two devices and a radio: the phone at 25 Hz with 2 ms jitter, the watch at 25 Hz with its own phase and
+  jitter, reaching the phone 50-80 ms late (WatchConnectivity), UWB at ~5 Hz.
+* Calibration phase 1 (``STILL``): both devices flat side by side on a table, same physical orientation,
+  whatever the body does meanwhile.
+
+The random draws come in a fixed order from the caller's generator, so one seed gives one recording.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from runtime_ref.layout import GRAVITY_M_S2, RATE_HZ
+from runtime_ref.recording import Recording
+
+from .phases import FS, STILL, TPOSE_PHASE
+from .trajectories import DeviceTrajectories
+
+
+def _rz(a):
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
+
+
+def _stamps(rng, duration, rate, jitter, phase=0.0):
+    n = int((duration - phase) * rate) - 1
+    t = phase + np.arange(n) / rate + rng.normal(0, jitter, n)
+    t = np.maximum.accumulate(t)
+    t[1:] = np.maximum(t[1:], t[:-1] + 1e-4)
+    return t[(t > 0) & (t < duration - 1.0 / FS)]
+
+
+def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: np.ndarray, wearer_id: str) -> Recording:
+    """A ``Recording`` of the trajectories: table phase, sensor noise, drift, timestamps, radio.
+
+    ``family`` (N,) labels each ``FS`` frame (``runtime_ref.recording.FAMILIES``)."""
+    t = traj.t
+    duration_s = len(t) / FS
+    phone_w, watch_w = traj.phone_w.copy(), traj.watch_w.copy()
+    R_phone, R_watch = traj.R_phone.copy(), traj.R_watch.copy()
+    still = t < STILL[1]
+    R_table = _rz(np.full(still.sum(), rng.uniform(-np.pi, np.pi)))
+    R_phone[still] = R_table
+    R_watch[still] = R_table
+    phone_w[still] = [0.5, 0.0, 0.8]
+    watch_w[still] = [0.5, 0.12, 0.8]
+    los = traj.line_of_sight.copy()
+    los[still] = 1.0
+    true_d = np.linalg.norm(watch_w - phone_w, axis=1)
+
+    def acc(p):
+        return np.gradient(np.gradient(p, 1 / FS, axis=0), 1 / FS, axis=0)
+
+    acc_phone_w, acc_watch_w = acc(phone_w), acc(watch_w)
+    acc_phone_w[still] = 0.0
+    acc_watch_w[still] = 0.0
+
+    def device(R_world, a_world, stamps, yaw0, drift_rate):
+        idx = np.clip(np.round(stamps * FS).astype(int), 0, len(t) - 1)
+        walk_noise = np.cumsum(rng.normal(0, np.radians(0.05) / np.sqrt(RATE_HZ), len(idx)))
+        yaw = yaw0 + drift_rate * stamps + walk_noise
+        R_ref = _rz(-yaw) @ R_world[idx]
+        noise = Rotation.from_rotvec(rng.normal(0, np.radians(0.3), (len(idx), 3))).as_matrix()
+        quat = Rotation.from_matrix(R_ref @ noise).as_quat()
+        a_dev = np.einsum("tji,tj->ti", R_world[idx], a_world[idx]) / GRAVITY_M_S2
+        a_dev += rng.normal(0, 0.03, 3) + rng.normal(0, 0.01, (len(idx), 3))
+        return quat, a_dev, idx
+
+    phone_t = _stamps(rng, duration_s, RATE_HZ, 0.002)
+    watch_t = _stamps(rng, duration_s, RATE_HZ, 0.003, phase=float(rng.uniform(0, 1 / RATE_HZ)))
+    uwb_t = _stamps(rng, duration_s, 5.0, 0.01, phase=float(rng.uniform(0, 0.2)))
+    pq, pa, p_idx = device(R_phone, acc_phone_w, phone_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, 0.05)))
+    wq, wa, _ = device(R_watch, acc_watch_w, watch_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, 0.05)))
+    u_idx = np.clip(np.round(uwb_t * FS).astype(int), 0, len(t) - 1)
+    occ = 1.0 - los[u_idx]
+    sigma = 0.03 + (0.25 - 0.03) * occ
+    bias = occ * np.exp(rng.normal(np.log(0.8), 0.8, len(u_idx)))
+    meas = true_d[u_idx] + rng.normal(0, 1, len(u_idx)) * sigma + bias
+    drop = rng.random(len(u_idx)) < 0.02 + 0.3 * occ
+    meas = np.where(drop, np.nan, np.maximum(meas, 0.0))
+    return Recording(
+        arm_span_m=traj.arm_span,
+        phone_t=phone_t, phone_quat=pq, phone_acc_g=pa,
+        watch_t=watch_t, watch_quat=wq, watch_acc_g=wa,
+        uwb_t=uwb_t, uwb_distance_m=meas,
+        calib_still=np.array([0.3, 1.9]), calib_tpose=np.array(TPOSE_PHASE),
+        watch_arrival_t=watch_t + 0.05 + rng.uniform(0, 0.03, len(watch_t)),
+        uwb_arrival_t=uwb_t + 0.01,
+        gt_joints_m=traj.joints_b[p_idx], gt_distance_m=true_d[p_idx], family=np.asarray(family)[p_idx],
+        wearer=wearer_id,
+    )
