@@ -1,0 +1,354 @@
+"""Motion capture readers: DeepMimic clips (shipped with pybullet), BVH files and ``.npz`` joint exports,
+each to ``motion.Motion`` (metres, z up, x forward, y left; ``docs/motion_format.md``).
+
+Why these three: DeepMimic's clips are real human mocap that installs with one wheel (``pybullet``, the
+``train`` extra) and needs no account; BVH is what most mocap archives (CMU, Mixamo, LAFAN) publish; a
+plain ``.npz`` of named joint positions is the easiest thing to export from AMASS/SMPL with the team's
+own body model. Nothing here is copied into the repository: clips are read from the installed package.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation, RotationSpline
+
+from runtime_ref.errors import InputError, RecordingError
+
+from .motion import REQUIRED_JOINTS, Motion
+
+#: DeepMimic's Y-up frame (x forward, y up, z to the body's right) -> ours (x forward, y left, z up).
+DEEPMIMIC_TO_OURS = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+#: The BVH / SMPL Y-up frame (y up, the body faces +z, +x is its left) -> ours.
+Y_UP_FACING_Z_TO_OURS = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
+#: A Z-up frame facing +y (+x to the body's right) -> ours.
+Z_UP_FACING_Y_TO_OURS = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+
+# ------------------------------------------------------------------------------------------- DeepMimic
+
+#: Layout of a DeepMimic frame (pybullet_envs/deep_mimic/env/humanoid_pose_interpolator.py, Slerp):
+#: [duration, root pos 3, root quat 4 (w,x,y,z), chest 4, neck 4, right hip 4, right knee 1,
+#:  right ankle 4, right shoulder 4, right elbow 1, left hip 4, left knee 1, left ankle 4,
+#:  left shoulder 4, left elbow 1] = 44 values. (joint index in humanoid.urdf, first value's offset)
+DEEPMIMIC_JOINTS: tuple[tuple[int, int, int], ...] = (
+    # (urdf joint index, offset in the frame, dofs)
+    (1, 8, 4), (2, 12, 4), (3, 16, 4), (4, 20, 1), (5, 21, 4), (6, 25, 4), (7, 29, 1),
+    (9, 30, 4), (10, 34, 1), (11, 35, 4), (12, 39, 4), (13, 43, 1),
+)
+DEEPMIMIC_FRAME_LEN = 44
+#: Our joint name -> humanoid.urdf link index (-1: the base, the root/pelvis). Link frames sit at the joints.
+DEEPMIMIC_LINKS = {
+    "pelvis": -1, "chest": 1, "neck": 2, "right_hip": 3, "right_knee": 4, "right_ankle": 5, "right_shoulder": 6,
+    "right_elbow": 7, "right_wrist": 8, "left_hip": 9, "left_knee": 10, "left_ankle": 11, "left_shoulder": 12,
+    "left_elbow": 13, "left_wrist": 14,
+}
+DEEPMIMIC_SCALING = 0.25
+"""pybullet's DeepMimic env loads ``humanoid/humanoid.urdf`` with ``globalScaling=0.25``; the clips' root
+positions are in that scaled model's units."""
+DEEPMIMIC_METRES_PER_UNIT = 1.0
+"""The scaled model measures 1.62 units from sole to crown (``deepmimic_height``) and the env sets gravity
+to 9.8 units/s^2: its units are metres (a 1.62 m person)."""
+# our forearm frame (x elbow -> wrist, z back of the hand) in the elbow link's frame at rest (arm hanging,
+# palm to the thigh); ours at rest: x down, y back, z left (the elbow's bend axis, ``trajectories``)
+_FOREARM_AT_REST = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
+
+
+def _pybullet():
+    try:
+        import pybullet
+        import pybullet_data
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        raise RecordingError("DeepMimic clips need pybullet: pip install 'smartposer-deploy[train]'") from exc
+    return pybullet, pybullet_data
+
+
+def deepmimic_clips() -> list[Path]:
+    """The ``humanoid3d_*.txt`` clips of the installed ``pybullet_data``."""
+    _, pybullet_data = _pybullet()
+    return sorted((Path(pybullet_data.getDataPath()) / "data" / "motions").glob("humanoid3d_*.txt"))
+
+
+def _load_humanoid(pb, client):
+    _, pybullet_data = _pybullet()
+    urdf = os.path.join(pybullet_data.getDataPath(), "humanoid", "humanoid.urdf")
+    return pb.loadURDF(urdf, [0, 0, 0], globalScaling=DEEPMIMIC_SCALING, flags=pb.URDF_MAINTAIN_LINK_ORDER,
+                       physicsClientId=client)
+
+
+def deepmimic_height() -> float:
+    """Sole to crown of the scaled DeepMimic humanoid at rest (all links' bounding boxes), model units."""
+    pb, _ = _pybullet()
+    client = pb.connect(pb.DIRECT)
+    try:
+        h = _load_humanoid(pb, client)
+        boxes = [pb.getAABB(h, j, physicsClientId=client) for j in range(-1, pb.getNumJoints(h, physicsClientId=client))]
+        return float(max(b[1][1] for b in boxes) - min(b[0][1] for b in boxes))
+    finally:
+        pb.disconnect(client)
+
+
+def _quat_xyzw(frame: list[float], offset: int) -> list[float]:
+    w, x, y, z = frame[offset:offset + 4]
+    return [x, y, z, w]
+
+
+def read_deepmimic(path: str | os.PathLike, rate_hz: float | None = None) -> Motion:
+    """One DeepMimic clip -> ``Motion`` named after the clip (``humanoid3d_walk.txt`` -> ``walk``).
+
+    Joint positions and link orientations come from pybullet's own forward kinematics (DIRECT mode: reset
+    the base and each joint, read the link states), converted from the model's Y-up frame. Frames have
+    their own durations (some clips mix two), so the key frames are splined onto a uniform clock at
+    ``rate_hz`` (default: 1 / the most common frame duration). Orientations: ``left_forearm`` from the
+    elbow link, ``left_thigh`` from the hip link, in the conventions of ``motion``."""
+    path = Path(path)
+    where = str(path)
+    try:
+        data = json.loads(path.read_text())
+        frames = [list(map(float, f)) for f in data["Frames"]]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise RecordingError(f"{where}: not a readable DeepMimic clip: {exc}") from None
+    if len(frames) < 2 or any(len(f) != DEEPMIMIC_FRAME_LEN for f in frames):
+        raise RecordingError(f"{where}: DeepMimic frames must be {DEEPMIMIC_FRAME_LEN} numbers each, at least 2 frames")
+    durations = np.array([f[0] for f in frames[:-1]])
+    if (durations <= 0).any():
+        raise RecordingError(f"{where}: a DeepMimic frame has a non-positive duration")
+    times = np.concatenate([[0.0], np.cumsum(durations)])
+    pb, _ = _pybullet()
+    client = pb.connect(pb.DIRECT)
+    try:
+        h = _load_humanoid(pb, client)
+        pos = {k: np.empty((len(frames), 3)) for k in DEEPMIMIC_LINKS}
+        rot = {k: np.empty((len(frames), 4)) for k in ("left_elbow", "left_hip")}
+        for i, f in enumerate(frames):
+            pb.resetBasePositionAndOrientation(h, f[1:4], _quat_xyzw(f, 4), physicsClientId=client)
+            for joint, off, dofs in DEEPMIMIC_JOINTS:
+                target = _quat_xyzw(f, off) if dofs == 4 else [f[off]]
+                pb.resetJointStateMultiDof(h, joint, target, physicsClientId=client)
+            for name, link in DEEPMIMIC_LINKS.items():
+                if link < 0:
+                    p, q = pb.getBasePositionAndOrientation(h, physicsClientId=client)
+                else:
+                    state = pb.getLinkState(h, link, computeForwardKinematics=True, physicsClientId=client)
+                    p, q = state[4], state[5]
+                pos[name][i] = p
+                if name in rot:
+                    rot[name][i] = q
+    finally:
+        pb.disconnect(client)
+    M = DEEPMIMIC_TO_OURS
+    joints = {k: DEEPMIMIC_METRES_PER_UNIT * v @ M.T for k, v in pos.items()}
+    R = {k: M @ Rotation.from_quat(v).as_matrix() @ M.T for k, v in rot.items()}  # link -> world, in ours
+    orient = {"left_forearm": R["left_elbow"] @ _FOREARM_AT_REST, "left_thigh": R["left_hip"]}
+    step = float(np.median(durations)) if rate_hz is None else 1.0 / rate_hz
+    t = np.arange(int(np.floor(times[-1] / step + 1e-9)) + 1) * step
+    name = path.stem.removeprefix("humanoid3d_")
+    return Motion(
+        joints={k: CubicSpline(times, v, axis=0)(t) for k, v in joints.items()}, rate_hz=1.0 / step, name=name,
+        source=where, orientations={k: RotationSpline(times, Rotation.from_matrix(v))(t).as_matrix() for k, v in orient.items()},
+    )
+
+
+def deepmimic_motions() -> list[Motion]:
+    """Every DeepMimic clip of the installed pybullet, one ``Motion`` each."""
+    return [read_deepmimic(p) for p in deepmimic_clips()]
+
+
+# ------------------------------------------------------------------------------------------------- BVH
+
+#: Our joint name -> BVH joint name, CMU/Mixamo style (a ``mixamorig:`` prefix is stripped when matching).
+BVH_JOINT_MAP: dict[str, str] = {
+    "pelvis": "Hips", "left_hip": "LeftUpLeg", "right_hip": "RightUpLeg", "left_knee": "LeftLeg",
+    "left_shoulder": "LeftArm", "right_shoulder": "RightArm", "left_elbow": "LeftForeArm", "left_wrist": "LeftHand",
+    "neck": "Neck", "right_knee": "RightLeg", "right_elbow": "RightForeArm", "right_wrist": "RightHand",
+}
+_UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
+
+
+def _euler_matrix(order: str, angles_deg: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) for BVH rotation channels in file order: intrinsic rotations (scipy upper-case), the
+    standard BVH reading ``R = R_c1 R_c2 R_c3`` applied to the child's local coordinates."""
+    return Rotation.from_euler(order.upper(), angles_deg, degrees=True).as_matrix()
+
+
+def bvh_forward_kinematics(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], float]:
+    """Global joint positions (T, 3) and rotations (T, 3, 3) of every joint of a BVH file, in the file's
+    own axes and units, and its frame time. Parsing by the ``bvh`` package (it has no kinematics), forward
+    kinematics here: ``R = R_parent R_local``, ``p = p_parent + R_parent offset`` (+ the root's position
+    channels), rotation channels in their file order as intrinsic rotations."""
+    try:
+        from bvh import Bvh
+    except ImportError as exc:  # pragma: no cover
+        raise RecordingError("BVH files need the bvh package: pip install 'smartposer-deploy[train]'") from exc
+    where = str(path)
+    try:
+        doc = Bvh(Path(path).read_text())
+        names = doc.get_joints_names()
+        n, dt = doc.nframes, doc.frame_time
+        table = np.array(doc.frames, dtype=float)
+    except (OSError, ValueError, IndexError, LookupError) as exc:
+        raise RecordingError(f"{where}: not a readable BVH file: {exc}") from None
+    if n < 2 or table.shape[0] != n or not np.isfinite(table).all() or not dt > 0:
+        raise RecordingError(f"{where}: BVH needs >= 2 frames of finite numbers and a positive Frame Time")
+    col = 0
+    pos: dict[str, np.ndarray] = {}
+    rot: dict[str, np.ndarray] = {}
+    for name in names:  # depth-first file order: parents before children, channels in this order
+        channels = doc.joint_channels(name)
+        values = table[:, col:col + len(channels)]
+        col += len(channels)
+        offset = np.array(doc.joint_offset(name), dtype=float)
+        local_p = np.broadcast_to(offset, (n, 3)).copy()
+        order, angles = "", []
+        for c, v in zip(channels, values.T):
+            axis = c[0].lower()
+            if c.lower().endswith("position"):
+                local_p["xyz".index(axis)] += v
+            else:
+                order += axis
+                angles.append(v)
+        R_local = _euler_matrix(order, np.stack(angles, -1)) if order else np.broadcast_to(np.eye(3), (n, 3, 3))
+        parent = doc.joint_parent(name)
+        if parent is None:
+            pos[name], rot[name] = local_p, np.array(R_local)
+        else:
+            pp, pr = pos[parent.name], rot[parent.name]
+            pos[name] = pp + np.einsum("tij,tj->ti", pr, local_p)
+            rot[name] = pr @ R_local
+    return pos, rot, float(dt)
+
+
+def read_bvh(path: str | os.PathLike, joint_map: dict[str, str] | None = None, units: str = "cm",
+             up_axis: str = "y") -> Motion:
+    """A BVH file -> ``Motion``.
+
+    ``joint_map``: our name -> BVH joint name (default ``BVH_JOINT_MAP``; a ``prefix:`` such as Mixamo's
+    ``mixamorig:`` is ignored on both sides). ``units``: of the file's offsets and root positions (m, cm,
+    mm, in; CMU and Mixamo files are in cm). ``up_axis``: 'y' (most BVH: y up, the character faces +z, +x
+    is its left) or 'z' (z up, faces +y). Orientations are not exported (rigs differ in their bones' local
+    axes); ``trajectories`` derives the thigh and forearm frames from the positions."""
+    where = str(path)
+    if units not in _UNITS:
+        raise RecordingError(f"{where}: units must be one of {', '.join(_UNITS)}, got {units!r}")
+    A = _bvh_axes(up_axis, where)
+    pos, _, dt = bvh_forward_kinematics(path)
+    by_name = {k.split(":")[-1]: v for k, v in pos.items()}
+    joint_map = BVH_JOINT_MAP if joint_map is None else joint_map
+    joints = {}
+    for ours, theirs in joint_map.items():
+        key = theirs.split(":")[-1]
+        if key in by_name:
+            joints[ours] = _UNITS[units] * by_name[key] @ A.T
+        elif ours in REQUIRED_JOINTS:
+            raise RecordingError(f"{where}: BVH has no joint {theirs!r} (for {ours!r}); pass joint_map=")
+    try:
+        return Motion(joints=joints, rate_hz=1.0 / dt, name=Path(path).stem, source=where)
+    except InputError as exc:
+        raise RecordingError(str(exc)) from None
+
+
+def _bvh_axes(up_axis: str, where: str) -> np.ndarray:
+    if up_axis == "y":
+        return Y_UP_FACING_Z_TO_OURS
+    if up_axis == "z":
+        return Z_UP_FACING_Y_TO_OURS
+    raise RecordingError(f"{where}: up_axis must be 'y' or 'z', got {up_axis!r}")
+
+
+# ------------------------------------------------------------------------------------------------- npz
+
+MAX_NPZ_BYTES = 1 << 30
+"""Largest uncompressed size an ``.npz`` motion may declare (1 GiB: hours of 100 joints at 120 Hz)."""
+
+
+def read_npz_motion(path: str | os.PathLike) -> Motion:
+    """An ``.npz`` of named joint positions -> ``Motion``; strict (``docs/motion_format.md``).
+
+    Keys: one (T, 3) float array per joint (names as in ``motion``), ``rate_hz`` (scalar), optional
+    ``up_axis`` ('z' default: ours; or 'y': SMPL's y up, body facing +z, +x its left) and
+    ``units`` ('m' default, 'cm', 'mm'). Checked before loading: a regular file, a zip whose directory
+    declares no more than ``MAX_NPZ_BYTES``, ``.npy`` members only; then no pickles, finite numbers, one T,
+    the required joints. Every failure is a ``RecordingError`` naming the file and the key."""
+    path = Path(path)
+    where = str(path)
+    if not path.is_file():
+        raise RecordingError(f"{where}: motion file not found or not a regular file")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            infos = zf.infolist()
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise RecordingError(f"{where}: not an .npz archive: {exc}") from None
+    total = sum(i.file_size for i in infos)
+    if total > MAX_NPZ_BYTES:
+        raise RecordingError(f"{where}: declares {total} bytes uncompressed (> {MAX_NPZ_BYTES}); refused")
+    bad = [i.filename for i in infos if not i.filename.endswith(".npy")]
+    if bad:
+        raise RecordingError(f"{where}: member {bad[0]!r} is not an .npy array")
+    try:
+        with np.load(path, allow_pickle=False) as npz:
+            data = {k: npz[k] for k in npz.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise RecordingError(f"{where}: not a readable .npz (truncated, corrupt or pickled?): {exc}") from None
+
+    def text(key, default, allowed):
+        if key not in data:
+            return default
+        v = data.pop(key)
+        if v.shape != () or v.dtype.kind not in "US" or str(v) not in allowed:
+            raise RecordingError(f"{where}: key {key!r} must be one of {', '.join(allowed)}, got {v!r}")
+        return str(v)
+
+    if "rate_hz" not in data:
+        raise RecordingError(f"{where}: missing key 'rate_hz'")
+    rate = data.pop("rate_hz")
+    if rate.shape != () or rate.dtype.kind not in "fiu" or not np.isfinite(rate) or not float(rate) > 0:
+        raise RecordingError(f"{where}: key 'rate_hz' must be a positive finite scalar, got {rate!r}")
+    up = text("up_axis", "z", ("z", "y"))
+    units = text("units", "m", ("m", "cm", "mm"))
+    missing = [j for j in REQUIRED_JOINTS if j not in data]
+    if missing:
+        raise RecordingError(f"{where}: missing key {missing[0]!r} (required joints: {', '.join(REQUIRED_JOINTS)})")
+    n = None
+    joints = {}
+    for key, a in data.items():
+        if a.dtype.kind not in "fiu" or a.ndim != 2 or a.shape[1] != 3:
+            raise RecordingError(f"{where}: key {key!r} has shape {a.shape} dtype {a.dtype}, expected (T, 3) numbers")
+        if n is None:
+            n = a.shape[0]
+        if a.shape[0] != n:
+            raise RecordingError(f"{where}: key {key!r} has {a.shape[0]} frames, other joints {n}")
+        if not np.isfinite(a).all():
+            raise RecordingError(f"{where}: key {key!r} has NaN/inf at frame {int(np.argwhere(~np.isfinite(a))[0][0])}")
+        joints[key] = a.astype(np.float64) * _UNITS[units]
+        if up == "y":
+            joints[key] = joints[key] @ Y_UP_FACING_Z_TO_OURS.T
+    try:
+        return Motion(joints=joints, rate_hz=float(rate), name=path.stem, source=where)
+    except InputError as exc:
+        raise RecordingError(str(exc)) from None
+
+
+def load_motions(path: str | os.PathLike, **bvh_options) -> list[Motion]:
+    """A ``.bvh`` or ``.npz`` file, or every such file of a folder (sorted), as ``Motion`` objects."""
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".bvh", ".npz") and p.is_file())
+        if not files:
+            raise RecordingError(f"{path}: no .bvh or .npz motion files")
+    elif path.exists():
+        files = [path]
+    else:
+        raise RecordingError(f"{path}: not found")
+    out = []
+    for f in files:
+        if f.suffix.lower() == ".bvh":
+            out.append(read_bvh(f, **bvh_options))
+        elif f.suffix.lower() == ".npz":
+            out.append(read_npz_motion(f))
+        else:
+            raise RecordingError(f"{f}: unknown motion file type (want .bvh or .npz)")
+    return out
