@@ -11,8 +11,9 @@ Figures used (SPEC, "UWB and IMU error figures"; none is Apple's own):
   acceleration in the device frame in g with a per-session bias of order 30 mg (SPEC: 20-95 mg) and noise.
 * Two devices and a radio: the phone at 25 Hz with 2 ms jitter, the watch at 25 Hz with its own phase and
   jitter, reaching the phone 50-80 ms late (WatchConnectivity), UWB at ~5 Hz.
-* Calibration phase 1 (``STILL``): both devices flat side by side on a table, same physical orientation,
-  whatever the body does meanwhile.
+* Calibration phase 1 (``STILL``): both devices flat side by side on a table half a metre in front of the
+  wearer, same physical orientation, whatever the body does meanwhile; then put on (``PUT_ON``: a smooth
+  move from the table to the pocket and the wrist, so no acceleration spike of hundreds of g).
 
 The random draws come in a fixed order from the caller's generator, so one seed gives one recording.
 """
@@ -25,7 +26,12 @@ from scipy.spatial.transform import Rotation
 from runtime_ref.layout import GRAVITY_M_S2, RATE_HZ
 from runtime_ref.recording import Recording
 
+from .motions import min_jerk
 from .phases import FS, STILL, TPOSE_PHASE
+
+PUT_ON = (STILL[1], 3.2)  # table -> body, before the T-pose blend
+TABLE_PHONE_B = np.array([0.5, 0.0, -0.15])  # table spots in the body frame at the end of STILL, m
+TABLE_WATCH_B = np.array([0.5, 0.12, -0.15])
 from .trajectories import DeviceTrajectories
 
 
@@ -52,11 +58,22 @@ def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: n
     phone_w, watch_w = traj.phone_w.copy(), traj.watch_w.copy()
     R_phone, R_watch = traj.R_phone.copy(), traj.R_watch.copy()
     still = t < STILL[1]
+    k_end = min(int(np.searchsorted(t, STILL[1])), len(t) - 1)
     R_table = _rz(np.full(still.sum(), rng.uniform(-np.pi, np.pi)))
+    table_p = traj.pelvis_w[k_end] + traj.R_body[k_end] @ TABLE_PHONE_B
+    table_w = traj.pelvis_w[k_end] + traj.R_body[k_end] @ TABLE_WATCH_B
+    put_on = (t >= PUT_ON[0]) & (t < PUT_ON[1])
+    if still.any() and put_on.any():
+        s = min_jerk((t[put_on] - PUT_ON[0]) / (PUT_ON[1] - PUT_ON[0]))
+        R0 = Rotation.from_matrix(R_table[-1])
+        for p, R, start in ((phone_w, R_phone, table_p), (watch_w, R_watch, table_w)):
+            p[put_on] = start + s[:, None] * (p[put_on] - start)
+            rel = (R0.inv() * Rotation.from_matrix(R[put_on])).as_rotvec()
+            R[put_on] = (R0 * Rotation.from_rotvec(s[:, None] * rel)).as_matrix()
     R_phone[still] = R_table
     R_watch[still] = R_table
-    phone_w[still] = [0.5, 0.0, 0.8]
-    watch_w[still] = [0.5, 0.12, 0.8]
+    phone_w[still] = table_p
+    watch_w[still] = table_w
     los = traj.line_of_sight.copy()
     los[still] = 1.0
     true_d = np.linalg.norm(watch_w - phone_w, axis=1)

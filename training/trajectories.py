@@ -50,6 +50,7 @@ class DeviceTrajectories:
     t: np.ndarray  # (N,)
     joints_b: np.ndarray  # (N, 3, 3) shoulder, elbow, wrist; shoulder origin, body frame; m
     R_body: np.ndarray  # (N, 3, 3)
+    pelvis_w: np.ndarray  # (N, 3) world, m (where the calibration table stands)
     phone_w: np.ndarray  # (N, 3) world positions, m
     watch_w: np.ndarray
     R_phone: np.ndarray  # (N, 3, 3) device -> world
@@ -164,7 +165,7 @@ def line_of_sight(arm_span: float, phone_b, watch_b, hip_b, thigh_axis_b, thigh_
     return 1.0 - np.maximum(geometric, antenna)
 
 
-def device_trajectories(m: Motion, wearer: "Wearer") -> DeviceTrajectories:
+def device_trajectories(m: Motion, wearer: Wearer) -> DeviceTrajectories:
     """Phone, watch, ground truth and line of sight at ``FS`` for a motion already fitted to the wearer
     (``motion.retarget``); a motion at another rate is resampled first."""
     if abs(m.rate_hz - FS) > 1e-9:
@@ -188,7 +189,7 @@ def device_trajectories(m: Motion, wearer: "Wearer") -> DeviceTrajectories:
         np.einsum("tji,tj->ti", R_body, -R_thigh[:, :, 2]), thigh_len, to_body(mid_sh),
     )
     return DeviceTrajectories(
-        t=np.arange(m.n_frames) / FS, joints_b=body_joints(m, R_body), R_body=R_body,
+        t=np.arange(m.n_frames) / FS, joints_b=body_joints(m, R_body), R_body=R_body, pelvis_w=j["pelvis"],
         phone_w=phone_w, watch_w=watch_w, R_phone=R_thigh @ wearer.pocket, R_watch=R_fore @ wearer.strap,
         line_of_sight=los, arm_span=wearer.arm_span,
     )
