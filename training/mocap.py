@@ -207,7 +207,7 @@ def bvh_forward_kinematics(path: str | os.PathLike) -> tuple[dict[str, np.ndarra
         for c, v in zip(channels, values.T):
             axis = c[0].lower()
             if c.lower().endswith("position"):
-                local_p["xyz".index(axis)] += v
+                local_p[:, "xyz".index(axis)] += v
             else:
                 order += axis
                 angles.append(v)

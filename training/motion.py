@@ -57,7 +57,7 @@ class Motion:
     def duration_s(self) -> float:
         return (self.n_frames - 1) / self.rate_hz
 
-    def replace(self, joints=None, rate_hz=None, name=None, orientations=None) -> "Motion":
+    def replace(self, joints=None, rate_hz=None, name=None, orientations=None) -> Motion:
         return Motion(
             joints=self.joints if joints is None else joints, rate_hz=self.rate_hz if rate_hz is None else rate_hz,
             name=self.name if name is None else name, source=self.source,

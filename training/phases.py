@@ -54,7 +54,7 @@ def with_calibration_prefix(m: Motion) -> tuple[Motion, float]:
     body's left (first-frame heading), palm down: bones are turned, never stretched (lengths kept)."""
     from .trajectories import body_frame  # a cycle otherwise: trajectories imports FS from here
 
-    n = int(round(MOTION_START * m.rate_hz))
+    n = round(MOTION_START * m.rate_hz)
     t = np.arange(n) / m.rate_hz
     s = tpose_weight(t)
     R0 = body_frame(m)[1][0]

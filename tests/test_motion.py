@@ -1,0 +1,297 @@
+"""The simulator's stages (Motion -> device trajectories -> sensor streams) and the mocap readers."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from runtime_ref import RecordingError
+from runtime_ref.session import process_recording
+from training.coverage import coverage, plot_coverage
+from training.mocap import (
+    bvh_forward_kinematics,
+    deepmimic_clips,
+    load_motions,
+    read_bvh,
+    read_deepmimic,
+    read_npz_motion,
+)
+from training.motion import REQUIRED_JOINTS, Motion, mirror, resample, retarget, rotate_heading, sample, time_warp
+from training.phases import FS, TPOSE_PHASE
+from training.simulator import Wearer, procedural_motion, simulate_motion
+from training.trajectories import body_frame, body_joints, device_trajectories
+
+
+@pytest.fixture(scope="module")
+def wearer():
+    return Wearer.random(np.random.default_rng(21))
+
+
+@pytest.fixture(scope="module")
+def proc(wearer):
+    motion, _ = procedural_motion(np.random.default_rng(5), 30.0, wearer)
+    return motion
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return read_deepmimic(next(p for p in deepmimic_clips() if p.stem == "humanoid3d_walk"))
+
+
+def _angle_deg(Ra, Rb):
+    return np.degrees(Rotation.from_matrix(np.swapaxes(Ra, -1, -2) @ Rb).magnitude())
+
+
+def test_deepmimic_clips_are_read_with_pybullets_kinematics(walk):
+    clips = deepmimic_clips()
+    assert len(clips) == 15
+    assert walk.name == "walk" and walk.rate_hz == pytest.approx(30.0, abs=0.05) and walk.n_frames == 39
+    j = walk.joints
+    _, R = body_frame(walk)
+    # z up, x forward, y left: the walker moves forward, the left shoulder is on +y, the head is up
+    assert (R[0].T @ (j["pelvis"][-1] - j["pelvis"][0]))[0] > 1.0
+    assert (R[0].T @ (j["left_shoulder"][0] - j["pelvis"][0]))[1] > 0.1
+    assert j["neck"][:, 2].min() > j["pelvis"][:, 2].max()
+    # link orientations agree with the positions: forearm x along elbow -> wrist, thigh z along knee -> hip
+    fore = j["left_wrist"] - j["left_elbow"]
+    np.testing.assert_allclose(np.einsum("ti,ti->t", walk.orientations["left_forearm"][:, :, 0], fore),
+                               np.linalg.norm(fore, axis=1), rtol=1e-5)
+    thigh = j["left_hip"] - j["left_knee"]
+    np.testing.assert_allclose(np.einsum("ti,ti->t", walk.orientations["left_thigh"][:, :, 2], thigh),
+                               np.linalg.norm(thigh, axis=1), rtol=1e-5)
+
+
+@pytest.mark.parametrize("source", ["proc", "walk"])
+def test_retarget_makes_the_arm_bones_exact(source, request, wearer):
+    m = request.getfixturevalue(source)
+    r = retarget(m, wearer.arm_span, wearer.upper_arm, wearer.forearm)
+    j = r.joints
+    np.testing.assert_allclose(np.linalg.norm(j["left_elbow"] - j["left_shoulder"], axis=1), wearer.upper_arm, rtol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(j["left_wrist"] - j["left_elbow"], axis=1), wearer.forearm, rtol=1e-12)
+    default = retarget(m, 1.7)
+    np.testing.assert_allclose(np.linalg.norm(default.joints["left_elbow"] - default.joints["left_shoulder"], axis=1), 0.186 * 1.7)
+
+
+def test_mirror_twice_is_identity_and_swaps_sides(walk):
+    mm = mirror(walk)
+    np.testing.assert_allclose(mm.joints["right_shoulder"], walk.joints["left_shoulder"] * [1, -1, 1])
+    assert "right_forearm" in mm.orientations and np.allclose(np.linalg.det(mm.orientations["right_forearm"]), 1)
+    back = mirror(mm)
+    assert back.joints.keys() == walk.joints.keys()
+    for k in walk.joints:
+        np.testing.assert_array_equal(back.joints[k], walk.joints[k])
+    for k in walk.orientations:
+        np.testing.assert_allclose(back.orientations[k], walk.orientations[k], atol=1e-15)
+
+
+def test_resample_and_time_warp(walk):
+    r = resample(walk, 4 * walk.rate_hz)
+    assert r.rate_hz == 4 * walk.rate_hz and r.duration_s == pytest.approx(walk.duration_s, abs=1 / 120)
+    np.testing.assert_allclose(r.joints["left_wrist"][::4], walk.joints["left_wrist"][: len(r.joints["left_wrist"][::4])], atol=1e-12)
+    fast = time_warp(walk, 2.0)
+    assert fast.rate_hz == walk.rate_hz and fast.n_frames == 20
+    np.testing.assert_allclose(fast.joints["pelvis"][5], walk.joints["pelvis"][10], atol=1e-12)
+
+
+def test_ground_truth_is_shoulder_origin_heading_frame_and_heading_invariant(proc, wearer):
+    traj = device_trajectories(proc, wearer)
+    j = proc.joints
+    _, R = body_frame(proc)
+    assert np.all(traj.joints_b[:, 0] == 0)
+    np.testing.assert_allclose(traj.joints_b[:, 2], np.einsum("tji,tj->ti", R, j["left_wrist"] - j["left_shoulder"]), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(traj.joints_b[:, 1], axis=1), wearer.upper_arm, rtol=1e-9)
+    turned = device_trajectories(rotate_heading(proc, 1.1), wearer)
+    np.testing.assert_allclose(turned.joints_b, traj.joints_b, atol=1e-9)
+    np.testing.assert_allclose(turned.line_of_sight, traj.line_of_sight, atol=1e-9)
+    assert _angle_deg(turned.R_phone, traj.R_phone).max() == pytest.approx(np.degrees(1.1), abs=1e-6)
+
+
+def _standing(n: int, knee_pitch_deg: np.ndarray, yaw: float = 0.3) -> Motion:
+    """A still body whose left thigh swings forward (knee lifted) by ``knee_pitch_deg`` (n,)."""
+    R = Rotation.from_euler("z", yaw).as_matrix()
+    pose = {"pelvis": [0, 0, 0.95], "left_hip": [0, 0.09, 0.95], "right_hip": [0, -0.09, 0.95],
+            "left_shoulder": [0, 0.18, 1.45], "right_shoulder": [0, -0.18, 1.45], "left_elbow": [0.05, 0.2, 1.17],
+            "left_wrist": [0.3, 0.22, 1.1], "neck": [0, 0, 1.5]}
+    joints = {k: np.tile(R @ np.array(v, float), (n, 1)) for k, v in pose.items()}
+    a = np.radians(knee_pitch_deg)
+    joints["left_knee"] = joints["left_hip"] + 0.42 * np.stack([np.sin(a), np.zeros(n), -np.cos(a)], -1) @ R.T
+    return Motion(joints=joints, rate_hz=FS, name="knee lift")
+
+
+def test_phone_follows_the_thigh_when_the_knee_is_lifted(wearer):
+    pitch = np.linspace(0, 90, 200)
+    traj = device_trajectories(_standing(200, pitch), wearer)
+    turn = _angle_deg(traj.R_phone[0], traj.R_phone)
+    np.testing.assert_allclose(turn, pitch, atol=1e-6)
+    axis = Rotation.from_matrix(traj.R_phone[-1] @ traj.R_phone[0].T).as_rotvec()
+    np.testing.assert_allclose(axis / np.linalg.norm(axis), traj.R_body[0][:, 1] * -1, atol=1e-9)  # about the hip axis
+    rise = traj.phone_w[-1, 2] - traj.phone_w[0, 2]
+    assert 0.15 < rise < 0.3  # the pocket comes up and forward with the thigh
+
+
+def test_deepmimic_recording_processes_and_keeps_the_retargeted_joints(walk, wearer):
+    rec = simulate_motion(walk, seed=3, wearer=wearer)
+    pr = process_recording(rec)
+    assert len(pr.t) > 20 and pr.usable.mean() > 0.9
+    assert set(np.unique(rec.family)) == {0, 2}
+    start = 8.0
+    fitted = retarget(walk, wearer.arm_span, wearer.upper_arm, wearer.forearm)
+    idx = np.round(rec.phone_t * FS).astype(int)
+    sel = (idx / FS > start + 0.3) & (idx / FS < start + walk.duration_s - 0.2)
+    want = body_joints(sample(fitted, idx[sel] / FS - start))
+    np.testing.assert_allclose(rec.gt_joints_m[sel], want, atol=2e-3)
+    # the T-pose phase: the arm straight out to the left, at shoulder height
+    tp = (rec.phone_t > TPOSE_PHASE[0]) & (rec.phone_t < TPOSE_PHASE[1])
+    wrist = rec.gt_joints_m[tp, 2]
+    np.testing.assert_allclose(wrist, np.tile([0, wearer.upper_arm + wearer.forearm, 0], (tp.sum(), 1)), atol=1e-4)
+
+
+BVH_CHAIN = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT A
+  {
+    OFFSET 0 10 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    JOINT B
+    {
+      OFFSET 0 0 10
+      CHANNELS 3 Zrotation Xrotation Yrotation
+      End Site
+      {
+        OFFSET 0 0 5
+      }
+    }
+  }
+}
+MOTION
+Frames: 3
+Frame Time: 0.04
+0 0 0 0 0 0 0 0 0 0 0 0
+1 2 3 90 0 0 0 90 0 0 0 0
+0 0 0 0 0 0 30 45 0 0 0 0
+"""
+
+
+def test_bvh_forward_kinematics_on_a_hand_computed_chain(tmp_path):
+    path = tmp_path / "chain.bvh"
+    path.write_text(BVH_CHAIN)
+    pos, _, dt = bvh_forward_kinematics(path)
+    assert dt == 0.04
+    np.testing.assert_allclose(pos["A"][0], [0, 10, 0], atol=1e-12)
+    np.testing.assert_allclose(pos["B"][0], [0, 10, 10], atol=1e-12)
+    # frame 1: root at (1,2,3) turned 90 deg about z: A = root + Rz90 (0,10,0) = (-9,2,3);
+    # A turned 90 deg about its x: B = A + Rz90 Rx90 (0,0,10) = A + Rz90 (0,-10,0) = A + (10,0,0)
+    np.testing.assert_allclose(pos["A"][1], [-9, 2, 3], atol=1e-12)
+    np.testing.assert_allclose(pos["B"][1], [1, 2, 3], atol=1e-12)
+    # frame 2: A's channels Z=30 then X=45 (intrinsic, file order): B = A + Rz30 Rx45 (0,0,10)
+    c, s = np.cos(np.radians(30)), np.sin(np.radians(30))
+    d = 10 * np.sqrt(0.5) * np.array([-s * -1, c * -1, 1.0])  # Rx45 (0,0,10) = (0,-7.07,7.07); then Rz30
+    np.testing.assert_allclose(pos["B"][2], [0, 10, 0] + d, atol=1e-9)
+
+
+def _bvh_body(frames: str, n: int) -> str:
+    def joint(name, off, inner=""):
+        leaf = inner or "End Site\n{\nOFFSET 0 -1 0\n}\n"
+        return f"JOINT {name}\n{{\nOFFSET {off}\nCHANNELS 3 Zrotation Xrotation Yrotation\n{leaf}}}\n"
+
+    arm = joint("LeftArm", "18 50 0", joint("LeftForeArm", "28 0 0", joint("LeftHand", "25 0 0")))
+    legs = joint("LeftUpLeg", "9 0 0", joint("LeftLeg", "0 -42 0")) + joint("RightUpLeg", "-9 0 0")
+    body = f"ROOT Hips\n{{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n{legs}{arm}{joint('RightArm', '-18 50 0')}}}\n"
+    return f"HIERARCHY\n{body}MOTION\nFrames: {n}\nFrame Time: 0.0333333\n{frames}"
+
+
+def test_read_bvh_units_axes_and_names(tmp_path):
+    # 6 root channels + 3 for each of 7 joints = 27 values a frame
+    rows = ["0 95 0 " + " ".join(["0"] * 21), "0 95 10 " + " ".join(["0"] * 21)]
+    path = tmp_path / "body.bvh"
+    path.write_text(_bvh_body("\n".join(rows) + "\n", 2))
+    m = read_bvh(path)
+    assert m.rate_hz == pytest.approx(30.0, rel=1e-5) and set(REQUIRED_JOINTS) <= set(m.joints)
+    np.testing.assert_allclose(m.joints["pelvis"][0], [0, 0, 0.95])  # y up -> z up, cm -> m
+    np.testing.assert_allclose(m.joints["left_shoulder"][0] - m.joints["pelvis"][0], [0, 0.18, 0.5])  # +x is the left
+    np.testing.assert_allclose(m.joints["pelvis"][1] - m.joints["pelvis"][0], [0.1, 0, 0])  # +z is forward
+    _, R = body_frame(m)
+    np.testing.assert_allclose(R[0], np.eye(3), atol=1e-12)
+    with pytest.raises(RecordingError, match="no joint 'Spine'"):
+        read_bvh(path, joint_map={"pelvis": "Hips", "left_hip": "Spine"})
+    with pytest.raises(RecordingError, match="units must be"):
+        read_bvh(path, units="furlong")
+
+
+def _npz_joints(n=30):
+    m, _ = procedural_motion(np.random.default_rng(1), 2.0, Wearer.random(np.random.default_rng(2)))
+    return {k: v[:n] for k, v in m.joints.items()}
+
+
+def test_npz_motion_and_folder_loading(tmp_path):
+    joints = _npz_joints()
+    np.savez(tmp_path / "a.npz", rate_hz=np.array(200.0), **joints)
+    cm_y = {k: (v @ np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])) * 100 for k, v in joints.items()}  # ours -> y-up
+    np.savez(tmp_path / "b.npz", rate_hz=np.array(200.0), up_axis=np.array("y"), units=np.array("cm"), **cm_y)
+    (tmp_path / "chain.bvh").write_text(_bvh_body("0 95 0 " + " ".join(["0"] * 21) + "\n0 95 1 " + " ".join(["0"] * 21) + "\n", 2))
+    motions = load_motions(tmp_path)
+    assert [m.name for m in motions] == ["a", "b", "chain"]
+    np.testing.assert_allclose(motions[1].joints["left_wrist"], joints["left_wrist"], atol=1e-12)
+    assert len(load_motions(tmp_path / "a.npz")) == 1
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(RecordingError, match="empty: no .bvh or .npz motion files"):
+        load_motions(tmp_path / "empty")
+    with pytest.raises(RecordingError, match="none: not found"):
+        load_motions(tmp_path / "none")
+
+
+def test_npz_motion_refuses_bad_inputs(tmp_path, monkeypatch):
+    good = {"rate_hz": np.array(100.0), **_npz_joints()}
+
+    def write(**changes):
+        d = dict(good)
+        for k, v in changes.items():
+            if v is None:
+                d.pop(k)
+            else:
+                d[k] = v
+        p = tmp_path / "bad.npz"
+        np.savez(p, **d)
+        return p
+
+    cases = [
+        ({"rate_hz": None}, "bad.npz: missing key 'rate_hz'"),
+        ({"rate_hz": np.array(-5.0)}, "key 'rate_hz' must be a positive"),
+        ({"left_wrist": None}, "bad.npz: missing key 'left_wrist'"),
+        ({"left_elbow": np.full((30, 3), np.nan)}, "key 'left_elbow' has NaN/inf at frame 0"),
+        ({"left_knee": good["left_knee"][:-2]}, "key 'left_knee' has 28 frames"),
+        ({"neck": np.zeros((30, 2))}, "key 'neck' has shape"),
+        ({"up_axis": np.array("x")}, "key 'up_axis' must be one of"),
+        ({"units": np.array("ft")}, "key 'units' must be one of"),
+    ]
+    for change, message in cases:
+        with pytest.raises(RecordingError, match=message):
+            read_npz_motion(write(**change))
+    np.savez(tmp_path / "obj.npz", rate_hz=np.array(100.0), pelvis=np.array([{"a": 1}], dtype=object))
+    with pytest.raises(RecordingError, match="obj.npz: not a readable .npz"):
+        read_npz_motion(tmp_path / "obj.npz")
+    (tmp_path / "text.npz").write_text("hello")
+    with pytest.raises(RecordingError, match="text.npz: not an .npz archive"):
+        read_npz_motion(tmp_path / "text.npz")
+    with pytest.raises(RecordingError, match="not a regular file"):
+        read_npz_motion(tmp_path)
+    monkeypatch.setattr("training.mocap.MAX_NPZ_BYTES", 1000)
+    with pytest.raises(RecordingError, match="declares .* bytes uncompressed"):
+        read_npz_motion(write())
+
+
+def test_coverage_histograms(proc, tmp_path):
+    pitch = np.linspace(0, 90, 100)
+    cov = coverage([_standing(100, pitch)])
+    assert cov.frames == 100 and cov.arm_fraction.sum() == pytest.approx(1.0)
+    assert cov.thigh_fraction[(cov.thigh_edges[:-1] >= 0) & (cov.thigh_edges[:-1] < 90)].sum() == pytest.approx(1.0, abs=0.02)
+    elev = np.degrees(np.arccos(-(np.array([0.05, 0.02, -0.28]) / np.linalg.norm([0.05, 0.02, -0.28]))[2]))
+    assert cov.arm_fraction[int(elev // 10)] == 1.0
+    rec_cov = coverage([simulate_motion(_standing(400, np.zeros(400)), seed=1)])
+    assert rec_cov.thigh_fraction is None and rec_cov.arm_fraction.sum() == pytest.approx(1.0)
+    plot_coverage(cov, tmp_path / "cov.png")
+    assert (tmp_path / "cov.png").stat().st_size > 1000

@@ -1,0 +1,106 @@
+"""How much of the arm's and the thigh's range a training set covers: histograms of upper-arm elevation and
+thigh pitch, from ``Motion`` objects or ``Recording`` objects.
+
+Why: a model trained on arms that never go above the shoulder, or on a phone whose thigh never leaves the
+vertical, fails silently on raised arms or sitting wearers. The two angles are the ones that matter most
+for this sensing setup (the watch's reach around the body; the pocket phone's orientation).
+
+* upper-arm elevation: angle of shoulder -> elbow from straight down, degrees (0 hanging, 90 horizontal,
+  180 straight up); from joints or from a recording's ``gt_joints_m``.
+* thigh pitch: angle of hip -> knee from straight down in the body's sagittal plane, degrees, positive
+  with the knee forward (0 standing, 90 sitting, negative with the leg behind); from a ``Motion`` only (a
+  recording has no thigh ground truth).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from runtime_ref.recording import Recording
+
+from .motion import Motion
+from .trajectories import body_frame
+
+ARM_BINS = np.arange(0.0, 181.0, 10.0)
+THIGH_BINS = np.arange(-60.0, 131.0, 10.0)
+
+
+def upper_arm_elevation_deg(shoulder: np.ndarray, elbow: np.ndarray) -> np.ndarray:
+    """(N,) degrees from straight down (z up)."""
+    d = elbow - shoulder
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    return np.degrees(np.arccos(np.clip(-d[:, 2], -1.0, 1.0)))
+
+
+def thigh_pitch_deg(m: Motion) -> np.ndarray:
+    """(N,) degrees, knee forward positive (module docstring)."""
+    _, R = body_frame(m)
+    d = np.einsum("tji,tj->ti", R, m.joints["left_knee"] - m.joints["left_hip"])
+    return np.degrees(np.arctan2(d[:, 0], -d[:, 2]))
+
+
+@dataclass
+class Coverage:
+    arm_edges: np.ndarray
+    arm_fraction: np.ndarray  # share of frames per elevation bin
+    thigh_edges: np.ndarray
+    thigh_fraction: np.ndarray | None  # None when only recordings were given
+    frames: int
+
+    def table(self) -> str:
+        rows = [f"upper-arm elevation ({self.frames} frames)"]
+        rows += [f"  {a:5.0f}-{b:<5.0f} {f * 100:5.1f} %" for a, b, f in zip(self.arm_edges, self.arm_edges[1:], self.arm_fraction)]
+        if self.thigh_fraction is not None:
+            rows.append("thigh pitch")
+            rows += [f"  {a:5.0f}-{b:<5.0f} {f * 100:5.1f} %"
+                     for a, b, f in zip(self.thigh_edges, self.thigh_edges[1:], self.thigh_fraction)]
+        return "\n".join(rows)
+
+
+def coverage(items: list[Motion | Recording], arm_bins: np.ndarray = ARM_BINS, thigh_bins: np.ndarray = THIGH_BINS) -> Coverage:
+    """Histograms over all frames of ``items`` (a recording's calibration frames, family 0, left out).
+    Values outside the bins are counted in the end bins."""
+    arm, thigh, have_thigh = [], [], True
+    for it in items:
+        if isinstance(it, Motion):
+            arm.append(upper_arm_elevation_deg(it.joints["left_shoulder"], it.joints["left_elbow"]))
+            thigh.append(thigh_pitch_deg(it))
+        else:
+            if it.gt_joints_m is None:
+                raise ValueError(f"{it.source}: recording has no gt_joints_m")
+            keep = slice(None) if it.family is None else it.family != 0
+            g = it.gt_joints_m[keep]
+            arm.append(upper_arm_elevation_deg(g[:, 0], g[:, 1]))
+            have_thigh = False
+    a = np.concatenate(arm) if arm else np.zeros(0)
+
+    def hist(v, bins):
+        counts = np.histogram(np.clip(v, bins[0], bins[-1]), bins)[0].astype(float)
+        return counts / max(len(v), 1)
+
+    th = hist(np.concatenate(thigh), thigh_bins) if have_thigh and thigh else None
+    return Coverage(np.asarray(arm_bins), hist(a, arm_bins), np.asarray(thigh_bins), th, len(a))
+
+
+def plot_coverage(cov: Coverage, path, title: str = "") -> None:
+    """Two bar charts (arm elevation, thigh pitch) into an image file."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = 2 if cov.thigh_fraction is not None else 1
+    fig, axes = plt.subplots(1, n, figsize=(5 * n, 3.2), squeeze=False)
+    panels = [("upper-arm elevation from straight down (deg)", cov.arm_edges, cov.arm_fraction)]
+    if cov.thigh_fraction is not None:
+        panels.append(("thigh pitch, knee forward + (deg)", cov.thigh_edges, cov.thigh_fraction))
+    for ax, (label, edges, frac) in zip(axes[0], panels):
+        ax.bar(edges[:-1], frac * 100, width=np.diff(edges), align="edge", edgecolor="k")
+        ax.set_xlabel(label)
+        ax.set_ylabel("% of frames")
+    fig.suptitle(title or f"coverage over {cov.frames} frames")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
