@@ -20,7 +20,7 @@ from training.mocap import (
 from training.motion import REQUIRED_JOINTS, Motion, mirror, resample, retarget, rotate_heading, sample, time_warp
 from training.phases import FS, TPOSE_PHASE
 from training.simulator import Wearer, procedural_motion, simulate_motion
-from training.trajectories import body_frame, body_joints, device_trajectories
+from training.trajectories import body_frame, body_joints, device_trajectories, forearm_frames
 
 
 @pytest.fixture(scope="module")
@@ -60,6 +60,12 @@ def test_deepmimic_clips_are_read_with_pybullets_kinematics(walk):
     thigh = j["left_hip"] - j["left_knee"]
     np.testing.assert_allclose(np.einsum("ti,ti->t", walk.orientations["left_thigh"][:, :, 2], thigh),
                                np.linalg.norm(thigh, axis=1), rtol=1e-5)
+    # the convention of frames derived from positions (bend axis = z) is the elbow link's, where bent
+    upper = j["left_elbow"] - j["left_shoulder"]
+    bend = np.degrees(np.arccos(np.einsum("ti,ti->t", upper, fore) / np.linalg.norm(upper, axis=1) / np.linalg.norm(fore, axis=1)))
+    derived = forearm_frames(walk, R)
+    assert (bend > 20).sum() > 10
+    assert _angle_deg(derived, walk.orientations["left_forearm"])[bend > 20].max() < 0.01
 
 
 @pytest.mark.parametrize("source", ["proc", "walk"])
@@ -295,3 +301,17 @@ def test_coverage_histograms(proc, tmp_path):
     assert rec_cov.thigh_fraction is None and rec_cov.arm_fraction.sum() == pytest.approx(1.0)
     plot_coverage(cov, tmp_path / "cov.png")
     assert (tmp_path / "cov.png").stat().st_size > 1000
+
+
+def test_extended_procedural_source_covers_postures_and_raised_arms(wearer):
+    plain, _ = procedural_motion(np.random.default_rng(9), 90.0, wearer)
+    wide, _ = procedural_motion(np.random.default_rng(9), 90.0, wearer, extended=True)
+    np.testing.assert_allclose(wide.joints["left_wrist"][:1600], plain.joints["left_wrist"][:1600])  # same calibration
+    c_plain, c_wide = coverage([plain]), coverage([wide])
+    sitting = c_wide.thigh_edges[:-1] >= 60
+    assert c_plain.thigh_fraction[sitting].sum() == 0 and c_wide.thigh_fraction[sitting].sum() > 0.05
+    traj = device_trajectories(wide, wearer)
+    thigh_up = wide.joints["left_hip"] - wide.joints["left_knee"]
+    # the phone turns with the thigh: its rotation is the thigh frame (z along knee -> hip) times the pocket
+    z = (traj.R_phone @ wearer.pocket.T)[:, :, 2]
+    np.testing.assert_allclose(np.einsum("ti,ti->t", z, thigh_up / np.linalg.norm(thigh_up, axis=1, keepdims=True)), 1, atol=1e-9)

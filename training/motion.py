@@ -47,6 +47,7 @@ class Motion:
     orientations: dict[str, np.ndarray] = field(default_factory=dict)  # name -> (T, 3, 3)
 
     def __post_init__(self) -> None:
+        self.joints, self.orientations = dict(self.joints), dict(self.orientations)  # never the caller's dicts
         check_motion(self)
 
     @property

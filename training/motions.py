@@ -40,6 +40,23 @@ TERMINAL_POSES: dict[str, tuple[float, ...]] = {
     "wave up": (80, 30, -60, 100, 20),
 }
 
+#: Beyond the study's poses, for ``procedural_motion(extended=True)``: the shoulder's and elbow's range
+#: (arm raised, reaching across and far forward, held away, behind the back), within ``LIMITS``
+EXTRA_POSES: dict[str, tuple[float, ...]] = {
+    "arm raised overhead": (80, 86, 0, 10, 40),
+    "arm raised forward high": (20, 75, 0, 20, 20),
+    "reach across high": (-45, 40, 20, 30, 20),
+    "reach across low": (-45, -50, 30, 20, 60),
+    "reach far forward": (10, 10, 0, 0, 60),
+    "reach down to the floor": (10, -85, 0, 0, 70),
+    "held away sideways": (100, 30, 0, 40, -30),
+    "held away behind": (140, -30, 0, 20, 20),
+    "hand behind head": (80, 60, -60, 145, 0),
+    "hand on lower back": (150, -75, 70, 110, 70),
+    "elbow raised, hand down": (90, 20, 80, 90, 0),
+    "fully bent at the side": (80, -80, 0, 145, 60),
+}
+
 #: 20 daily activities: base pose, per-angle oscillation amplitude (deg), frequency (Hz), walking speed (m/s)
 ACTIVITIES: dict[str, dict] = {
     "ironing": dict(base=(20, -45, 0, 60, 10), amp=(15, 5, 0, 15, 0), hz=0.8, walk=0.0),

@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation
 from runtime_ref.recording import Recording
 
 from .motion import Motion, resample, retarget
-from .motions import ACTIVITIES, IDLE, TERMINAL_POSES, TPOSE, clip_angles, min_jerk
+from .motions import ACTIVITIES, EXTRA_POSES, IDLE, TERMINAL_POSES, TPOSE, clip_angles, min_jerk
 from .phases import FS, MOTION_START, STILL, TPOSE_PHASE, with_calibration_prefix
 from .sensors import sensor_streams
 from .trajectories import complete_orientations, device_trajectories
@@ -88,8 +88,9 @@ class Wearer:
         )
 
 
-def _program(rng: np.random.Generator, duration: float, wearer: Wearer):
-    """Arm angles (N, 5) deg, heading (N,) rad, walking speed (N,) m/s and family (N,) at FS."""
+def _program(rng: np.random.Generator, duration: float, wearer: Wearer, poses: list | None = None):
+    """Arm angles (N, 5) deg, heading (N,) rad, walking speed (N,) m/s and family (N,) at FS; the
+    gross-motor transitions go between ``poses`` (default: the study's 20 terminal poses)."""
     n = int(round(duration * FS))
     t = np.arange(n) / FS
     keys_t = [0.0, 2.0, 3.2, 4.0, 7.0]
@@ -122,7 +123,7 @@ def _program(rng: np.random.Generator, duration: float, wearer: Wearer):
             family[seg] = 1
             clock += length
         else:  # gross motor: transitions between terminal poses
-            poses = list(TERMINAL_POSES.values())
+            poses = poses or list(TERMINAL_POSES.values())
             for _ in range(int(rng.integers(3, 6))):
                 q = clip_angles(np.array(poses[int(rng.integers(len(poses)))], float) + rng.normal(0, 6, 5))
                 move = float(rng.uniform(0.8, 1.8))
@@ -154,44 +155,100 @@ def _program(rng: np.random.Generator, duration: float, wearer: Wearer):
     return t, q, heading, walk, family
 
 
-def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer) -> tuple[Motion, np.ndarray]:
+def _postures(rng: np.random.Generator, t: np.ndarray, walk: np.ndarray, wearer: Wearer):
+    """Body postures that move the pocket phone, as time courses at FS: left-thigh pitch (rad, knee
+    forward +), pelvis drop (m) and torso pitch (rad, forward +). One posture every 10-25 s after
+    ``MOTION_START``, blended in and out over ~1 s; no walking meanwhile (``walk`` is zeroed there).
+
+    Sitting and squatting keep the shin vertical, so the pelvis drops by ``thigh (1 - cos pitch)``;
+    kneeling drops it by the shin (0.25 span) with the thigh vertical or, half-kneeling, forward."""
+    n = len(t)
+    pitch, drop, torso = np.zeros(n), np.zeros(n), np.zeros(n)
+    shin = 0.25 * wearer.arm_span
+    clock = MOTION_START + float(rng.uniform(2, 10))
+    duration = t[-1]
+    while clock + 4 < duration:
+        kind = POSTURES[int(rng.integers(len(POSTURES)))]
+        hold = float(rng.uniform(2, 6))
+        move = float(rng.uniform(0.8, 1.5))
+        th = np.radians(rng.uniform(*kind["thigh"]))
+        tor = np.radians(rng.uniform(*kind["torso"]))
+        dz = wearer.thigh * (1 - np.cos(th)) if kind["drop"] == "thigh" else shin if kind["drop"] == "shin" else 0.0
+        seg = (t >= clock) & (t < clock + 2 * move + hold)
+        ramp = min_jerk((t[seg] - clock) / move) * min_jerk((clock + 2 * move + hold - t[seg]) / move)
+        pitch[seg] += th * ramp
+        drop[seg] += dz * ramp
+        torso[seg] += tor * ramp
+        walk[seg] = 0.0
+        clock += 2 * move + hold + float(rng.uniform(10, 25))
+    return pitch, drop, torso
+
+
+#: thigh pitch (deg, knee forward +), torso pitch (deg, forward +) ranges, and what lowers the pelvis
+POSTURES: tuple[dict, ...] = (
+    {"name": "sitting", "thigh": (80, 100), "torso": (-10, 20), "drop": "thigh"},
+    {"name": "bending", "thigh": (-10, 10), "torso": (45, 90), "drop": "none"},
+    {"name": "squat / lift from floor", "thigh": (90, 120), "torso": (30, 60), "drop": "thigh"},
+    {"name": "kneeling", "thigh": (-5, 10), "torso": (0, 20), "drop": "shin"},
+    {"name": "half-kneeling, left knee up", "thigh": (75, 95), "torso": (0, 25), "drop": "shin"},
+)
+
+
+def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
+                      extended: bool = False) -> tuple[Motion, np.ndarray]:
     """The procedural source: the study's motions as a ``Motion`` at ``FS`` fitted to ``wearer``, with its
-    thigh and forearm orientations (so the forearm's pronation survives), and the family (N,) per frame."""
-    t, q_deg, heading, walk, family = _program(rng, duration, wearer)
+    thigh and forearm orientations (so the forearm's pronation survives), and the family (N,) per frame.
+
+    ``extended``: also the arm poses of ``motions.EXTRA_POSES`` (raised, reaching, held away, behind the
+    back) among the gross-motor transitions, and body postures (``POSTURES``: sitting, bending, squatting
+    to lift, kneeling) that turn the thigh, lower the pelvis and pitch the torso (the shoulder and the arm
+    turn with it; the targets stay in the heading frame). Off by default: the shipped checkpoints and
+    their accuracy bounds were made with the plain program."""
+    poses = list(TERMINAL_POSES.values()) + list(EXTRA_POSES.values()) if extended else None
+    t, q_deg, heading, walk, family = _program(rng, duration, wearer, poses)
+    post_pitch, post_drop, torso = _postures(rng, t, walk, wearer) if extended else (0.0, 0.0, None)
     q = np.radians(q_deg)
     R_upper = _rz(q[:, 0]) @ _ry(-q[:, 1]) @ _rx(q[:, 2])
     R_fore = R_upper @ _rz(-q[:, 3]) @ _rx(q[:, 4])
+    if torso is not None:  # the shoulder girdle and the arm turn with the torso, about the pelvis
+        R_torso = _ry(torso)
+        R_upper, R_fore = R_torso @ R_upper, R_torso @ R_fore
     elbow = wearer.upper_arm * R_upper[:, :, 0]
     wrist = elbow + wearer.forearm * R_fore[:, :, 0]
     # body in the world: walking along the heading with a vertical bob; the thigh swings with the stride
     step_hz = 0.9
     dx = np.stack([np.cos(heading), np.sin(heading), np.zeros_like(heading)], -1) * walk[:, None] / FS
     pos = np.cumsum(dx, axis=0)
-    pos[:, 2] = 0.025 * np.sin(2 * np.pi * 2 * step_hz * t) * (walk / 1.2) + 0.95
+    pos[:, 2] = 0.025 * np.sin(2 * np.pi * 2 * step_hz * t) * (walk / 1.2) + 0.95 - post_drop
     R_body = _rz(heading)
     theta = np.radians(22.0) * (walk / 1.2) * np.sin(2 * np.pi * step_hz * t) + np.radians(2.0) * np.sin(2 * np.pi * 0.13 * t)
-    R_thigh = _ry(-theta)
+    R_thigh = _ry(-(theta + post_pitch))
     flip = np.array([1.0, -1.0, 1.0])
 
     def world(p_body):
         return pos + np.einsum("tij,tj->ti", R_body, np.broadcast_to(p_body, pos.shape))
 
+    shoulder_b = np.broadcast_to(wearer.shoulder, pos.shape) if torso is None else np.einsum("tij,j->ti", R_torso, wearer.shoulder)
+    neck_b = np.array([0.0, 0.0, 0.33 * wearer.arm_span])
     knee_b = wearer.hip + wearer.thigh * -R_thigh[:, :, 2]
     joints = {
         "pelvis": pos.copy(), "left_hip": world(wearer.hip), "right_hip": world(wearer.hip * flip),
-        "left_knee": world(knee_b), "left_shoulder": world(wearer.shoulder),
-        "right_shoulder": world(wearer.shoulder * flip), "left_elbow": world(wearer.shoulder + elbow),
-        "left_wrist": world(wearer.shoulder + wrist), "neck": world(np.array([0.0, 0.0, 0.33 * wearer.arm_span])),
+        "left_knee": world(knee_b), "left_shoulder": world(shoulder_b),
+        "right_shoulder": world(shoulder_b * flip), "left_elbow": world(shoulder_b + elbow),
+        "left_wrist": world(shoulder_b + wrist),
+        "neck": world(neck_b if torso is None else np.einsum("tij,j->ti", R_torso, neck_b)),
     }
     orient = {"left_thigh": R_body @ R_thigh, "left_forearm": R_body @ R_fore}
     return Motion(joints=joints, rate_hz=FS, name="procedural", source="procedural", orientations=orient), family
 
 
-def simulate_session(seed: int, duration_s: float = 120.0, wearer: Wearer | None = None, wearer_id: str = "") -> Recording:
-    """One simulated session: calibration phases, then motion; returned as a ``Recording``."""
+def simulate_session(seed: int, duration_s: float = 120.0, wearer: Wearer | None = None, wearer_id: str = "",
+                     extended: bool = False) -> Recording:
+    """One simulated session: calibration phases, then motion; returned as a ``Recording``.
+    ``extended``: the wider arm and body range of ``procedural_motion`` (off: the study's program)."""
     rng = np.random.default_rng(seed)
     wearer = wearer or Wearer.random(rng)
-    motion, family = procedural_motion(rng, duration_s, wearer)
+    motion, family = procedural_motion(rng, duration_s, wearer, extended)
     return sensor_streams(device_trajectories(motion, wearer), rng, family, wearer_id or f"sim-{seed}")
 
 
