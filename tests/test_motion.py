@@ -17,8 +17,18 @@ from training.mocap import (
     read_deepmimic,
     read_npz_motion,
 )
-from training.motion import REQUIRED_JOINTS, Motion, mirror, resample, retarget, rotate_heading, sample, time_warp
-from training.phases import FS, TPOSE_PHASE
+from training.motion import (
+    REQUIRED_JOINTS,
+    Motion,
+    lowpass,
+    mirror,
+    resample,
+    retarget,
+    rotate_heading,
+    sample,
+    time_warp,
+)
+from training.phases import FS, TPOSE_PHASE, clip_time
 from training.simulator import Wearer, procedural_motion, simulate_motion
 from training.trajectories import body_frame, body_joints, device_trajectories, forearm_frames
 
@@ -95,6 +105,11 @@ def test_resample_and_time_warp(walk):
     r = resample(walk, 4 * walk.rate_hz)
     assert r.rate_hz == 4 * walk.rate_hz and r.duration_s == pytest.approx(walk.duration_s, abs=1 / 120)
     np.testing.assert_allclose(r.joints["left_wrist"][::4], walk.joints["left_wrist"][: len(r.joints["left_wrist"][::4])], atol=1e-12)
+    smooth = lowpass(walk, 6.0)
+    assert np.abs(smooth.joints["pelvis"] - walk.joints["pelvis"]).max() < 0.01
+    assert np.allclose(np.linalg.det(smooth.orientations["left_forearm"]), 1)
+    acc = np.diff(walk.joints["left_wrist"], 2, axis=0)
+    assert np.abs(np.diff(smooth.joints["left_wrist"], 2, axis=0)).max() < 0.5 * np.abs(acc).max()
     fast = time_warp(walk, 2.0)
     assert fast.rate_hz == walk.rate_hz and fast.n_frames == 20
     np.testing.assert_allclose(fast.joints["pelvis"][5], walk.joints["pelvis"][10], atol=1e-12)
@@ -144,8 +159,8 @@ def test_deepmimic_recording_processes_and_keeps_the_retargeted_joints(walk, wea
     start = 8.0
     fitted = retarget(walk, wearer.arm_span, wearer.upper_arm, wearer.forearm)
     idx = np.round(rec.phone_t * FS).astype(int)
-    sel = (idx / FS > start + 0.3) & (idx / FS < start + walk.duration_s - 0.2)
-    want = body_joints(sample(fitted, idx[sel] / FS - start))
+    sel = (idx / FS > start + 0.3) & (idx / FS < start + walk.duration_s)
+    want = body_joints(sample(fitted, clip_time(idx[sel] / FS - start)))
     np.testing.assert_allclose(rec.gt_joints_m[sel], want, atol=2e-3)
     # the T-pose phase: the arm straight out to the left, at shoulder height
     tp = (rec.phone_t > TPOSE_PHASE[0]) & (rec.phone_t < TPOSE_PHASE[1])

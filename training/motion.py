@@ -164,6 +164,31 @@ def mirror(m: Motion) -> Motion:
     return m.replace(joints=joints, orientations=orient, name=m.name + " (mirrored)" if m.name else "")
 
 
+def lowpass(m: Motion, cutoff_hz: float = 6.0) -> Motion:
+    """Zero-phase low-pass (2nd-order Butterworth, forwards and backwards) of the joint positions, and of
+    the orientation matrices' entries re-orthonormalised (nearest rotation, by SVD).
+
+    Why: a one-frame marker glitch of 2 cm at 30 Hz becomes a 10 g spike in a simulated accelerometer. 6 Hz
+    is the customary cut-off for human movement data. Not applied by default: it is a choice about the
+    data, and it bends the motion slightly (the arm bones are then no longer exactly rigid; ``retarget``
+    after it restores them)."""
+    from scipy.signal import butter, filtfilt
+
+    if not 0 < cutoff_hz < m.rate_hz / 2:
+        raise InputError(f"lowpass cut-off must be in (0, {m.rate_hz / 2:g}) Hz, got {cutoff_hz}")
+    b, a = butter(2, cutoff_hz / (m.rate_hz / 2))
+    if m.n_frames <= 3 * max(len(a), len(b)):
+        raise InputError(f"{m.source}: {m.n_frames} frames are too few to low-pass")
+    joints = {k: filtfilt(b, a, v, axis=0) for k, v in m.joints.items()}
+    orient = {}
+    for k, R in m.orientations.items():
+        u, _, vt = np.linalg.svd(filtfilt(b, a, R, axis=0))
+        d = np.sign(np.linalg.det(u @ vt))
+        u[:, :, 2] *= d[:, None]
+        orient[k] = u @ vt
+    return m.replace(joints=joints, orientations=orient)
+
+
 def arm_lengths(m: Motion) -> tuple[float, float]:
     """Median left upper-arm and forearm lengths over the frames, metres."""
     j = m.joints

@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from runtime_ref.calibration import TPOSE_FOREARM
 
-from .motion import Motion, concat
+from .motion import Motion, concat, sample
 from .motions import min_jerk
 
 FS = 200.0  # internal simulation rate, Hz
@@ -22,6 +22,7 @@ TPOSE_PHASE = (4.3, 7.0)
 MOTION_START = 8.0
 TPOSE_BLEND = (3.2, 4.0)  # first pose -> T-pose (the procedural program's keys)
 RETURN_BLEND = (7.0, MOTION_START)  # T-pose -> the motion's first frame
+EASE_IN_S = 1.0  # a clip's clock speeds up from 0 to 1 over this long after MOTION_START
 
 _PARENT = {"left_knee": "left_hip", "left_elbow": "left_shoulder", "left_wrist": "left_elbow", "left_hand": "left_wrist"}
 
@@ -31,6 +32,16 @@ def tpose_weight(t: np.ndarray) -> np.ndarray:
     a = min_jerk((t - TPOSE_BLEND[0]) / (TPOSE_BLEND[1] - TPOSE_BLEND[0]))
     b = min_jerk((t - RETURN_BLEND[0]) / (RETURN_BLEND[1] - RETURN_BLEND[0]))
     return a * (1 - b)
+
+
+def clip_time(t: np.ndarray) -> np.ndarray:
+    """A clip's own time at ``t`` seconds after it started playing in a session: its clock accelerates
+    uniformly from standstill to normal speed over ``EASE_IN_S`` (``t^2 / 2E``), then runs at 1 (``t - E/2``).
+
+    Why: the calibration prefix ends at rest, and a clip that starts mid-stride would otherwise jump to
+    walking speed in one frame, an acceleration spike of several g in the simulated IMUs."""
+    t = np.asarray(t, float)
+    return np.where(t < EASE_IN_S, t * t / (2 * EASE_IN_S), t - EASE_IN_S / 2)
 
 
 def _turn(a: np.ndarray, b: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -49,7 +60,8 @@ def with_calibration_prefix(m: Motion) -> tuple[Motion, float]:
     session motion (time 0 = its first frame) and the time at which the clip's first frame plays.
 
     The prefix holds the clip's first frame, blends into a T-pose, holds it, and blends back into the
-    first frame by ``MOTION_START``. The T-pose is the first frame's body (pelvis, hips, shoulders, right
+    first frame by ``MOTION_START``; the clip then plays on ``clip_time`` (eased in from rest), resampled
+    onto the session's frame clock. The T-pose is the first frame's body (pelvis, hips, shoulders, right
     side unchanged) with the left thigh vertical below the hip and the left arm straight out along the
     body's left (first-frame heading), palm down: bones are turned, never stretched (lengths kept)."""
     from .trajectories import body_frame  # a cycle otherwise: trajectories imports FS from here
@@ -77,4 +89,7 @@ def with_calibration_prefix(m: Motion) -> tuple[Motion, float]:
         rel = (R_a.inv() * Rotation.from_matrix(targets.get(k, v[0]))).as_rotvec()
         orient[k] = (R_a * Rotation.from_rotvec(np.outer(s, rel))).as_matrix()
     prefix = Motion(joints=joints, rate_hz=m.rate_hz, name=m.name, source=m.source, orientations=orient)
-    return concat([prefix, m], name=m.name), n / m.rate_hz
+    played = np.arange(int(np.floor((m.duration_s + EASE_IN_S / 2) * m.rate_hz + 1e-9)) + 1) / m.rate_hz
+    clip = sample(m, clip_time(played))
+    clip.rate_hz = m.rate_hz
+    return concat([prefix, clip], name=m.name), n / m.rate_hz
