@@ -20,6 +20,7 @@ from training.mocap import (
 from training.motion import (
     REQUIRED_JOINTS,
     Motion,
+    chain,
     lowpass,
     mirror,
     resample,
@@ -330,3 +331,18 @@ def test_extended_procedural_source_covers_postures_and_raised_arms(wearer):
     # the phone turns with the thigh: its rotation is the thigh frame (z along knee -> hip) times the pocket
     z = (traj.R_phone @ wearer.pocket.T)[:, :, 2]
     np.testing.assert_allclose(np.einsum("ti,ti->t", z, thigh_up / np.linalg.norm(thigh_up, axis=1, keepdims=True)), 1, atol=1e-9)
+
+
+def test_chained_clips_make_a_long_smooth_session(walk, wearer):
+    punch = read_deepmimic(next(p for p in deepmimic_clips() if p.stem == "humanoid3d_punch"))
+    long = chain([walk, punch, walk, walk], blend_s=1.0)
+    assert long.rate_hz == walk.rate_hz
+    played = [d + min(0.5, d / 3) for d in (walk.duration_s, punch.duration_s)]  # eased in and out
+    assert long.duration_s == pytest.approx(3 * played[0] + played[1] + 3 * 1.0, abs=0.15)
+    # no jumps at the seams: the largest frame-to-frame second difference is the clips' own
+    own = max(np.abs(np.diff(m.joints["left_wrist"], 2, axis=0)).max() for m in (walk, punch))
+    assert np.abs(np.diff(long.joints["left_wrist"], 2, axis=0)).max() < 1.5 * own
+    upper = np.linalg.norm(long.joints["left_elbow"] - long.joints["left_shoulder"], axis=1)
+    assert np.ptp(upper) < 3e-3  # bones turned, not stretched, in the blends (spline resampling: ~1 mm)
+    pr = process_recording(simulate_motion(long, seed=4, wearer=wearer))
+    assert len(pr.t) > 2 * 125

@@ -27,6 +27,8 @@ from scipy.spatial.transform import Rotation, RotationSpline
 
 from runtime_ref.errors import InputError
 
+from .motions import min_jerk
+
 REQUIRED_JOINTS: tuple[str, ...] = (
     "pelvis", "left_hip", "right_hip", "left_knee", "left_shoulder", "right_shoulder", "left_elbow", "left_wrist",
 )
@@ -240,3 +242,94 @@ def concat(parts: list[Motion], name: str = "") -> Motion:
         name=name or parts[-1].name, source=parts[-1].source,
         orientations={k: np.concatenate([p.orientations[k] for p in parts]) for k in okeys},
     )
+
+
+#: Parent of each known joint (root: the pelvis), for blends that turn bones instead of stretching them.
+PARENTS: dict[str, str] = {
+    "left_hip": "pelvis", "right_hip": "pelvis", "neck": "pelvis", "chest": "pelvis",
+    "left_shoulder": "pelvis", "right_shoulder": "pelvis",
+    "left_knee": "left_hip", "right_knee": "right_hip", "left_ankle": "left_knee", "right_ankle": "right_knee",
+    "left_elbow": "left_shoulder", "right_elbow": "right_shoulder", "left_wrist": "left_elbow",
+    "right_wrist": "right_elbow", "left_hand": "left_wrist", "right_hand": "right_wrist",
+}
+
+
+def _depth(name: str) -> int:
+    return 0 if name not in PARENTS else 1 + _depth(PARENTS[name])
+
+
+def blend_poses(a: dict[str, np.ndarray], b: dict[str, np.ndarray], s: np.ndarray) -> dict[str, np.ndarray]:
+    """Joint positions (n, 3) going from pose ``a`` to pose ``b`` (name -> (3,)) by fractions ``s`` (n,):
+    the pelvis (and any joint without a known parent) moves in a straight line, every other bone turns
+    about its parent joint (slerp of its direction) with its length interpolated, so an arm swinging from
+    down to up goes round, not through the chest."""
+    s = np.asarray(s, float)
+    out: dict[str, np.ndarray] = {}
+    for k in sorted(a, key=_depth):
+        parent = PARENTS.get(k)
+        if parent is None or parent not in a:
+            out[k] = a[k] + s[:, None] * (b[k] - a[k])
+            continue
+        da, db = a[k] - a[parent], b[k] - b[parent]
+        la, lb = np.linalg.norm(da), np.linalg.norm(db)
+        ua, ub = da / max(la, 1e-12), db / max(lb, 1e-12)
+        axis = np.cross(ua, ub)
+        if np.linalg.norm(axis) < 1e-9:
+            axis = np.cross(ua, [1.0, 0.0, 0.0] if abs(ua[0]) < 0.9 else [0.0, 0.0, 1.0])
+        angle = np.arctan2(np.linalg.norm(np.cross(ua, ub)), ua @ ub)
+        d = Rotation.from_rotvec(np.outer(s * angle, axis / np.linalg.norm(axis))).apply(ua)
+        out[k] = out[parent] + (la + s[:, None] * (lb - la)) * d
+    return out
+
+
+def heading(m: Motion) -> np.ndarray:
+    """(T,) body heading, rad: the hip line (left hip - right hip) is the body's y axis."""
+    y = m.joints["left_hip"] - m.joints["right_hip"]
+    return np.arctan2(-y[:, 0], y[:, 1])
+
+
+def eased(m: Motion, ease_s: float = 0.5) -> Motion:
+    """The clip played on a clock that starts and ends at rest (speed ramps 0 -> 1 over ``ease_s`` at the
+    start and 1 -> 0 at the end; at most a third of the clip), at the same frame rate: it then begins and
+    ends without a velocity step, so clips can be joined and held."""
+    D = m.duration_s
+    E = min(ease_s, D / 3)
+    P = D + E
+    p = np.arange(int(np.floor(P * m.rate_hz + 1e-9)) + 1) / m.rate_hz
+    tau = np.where(p < E, p * p / (2 * E), np.where(p > P - E, D - (P - p) ** 2 / (2 * E), p - E / 2))
+    out = sample(m, np.clip(tau, 0, D))
+    out.rate_hz = m.rate_hz
+    return out
+
+
+def chain(motions: list[Motion], blend_s: float = 1.0, ease_s: float = 0.5, name: str = "") -> Motion:
+    """Clips one after another, as one longer motion at the first clip's rate: each eased in and out
+    (``eased``), turned and moved so that it starts where and facing how the previous one ended (its
+    height kept), with a ``blend_s`` min-jerk transition (``blend_poses``; orientations slerped) between.
+
+    Why: DeepMimic's clips last 0.8-4.4 s, shorter than one 125-frame training window after a calibration
+    prefix; chained (the same clip repeated, or several) they make sessions of any length."""
+    rate = motions[0].rate_hz
+    parts: list[Motion] = []
+    prev: Motion | None = None
+    nb = max(round(blend_s * rate), 1)
+    s = min_jerk((np.arange(1, nb + 1)) / (nb + 1))
+    for m in motions:
+        m = eased(m if abs(m.rate_hz - rate) < 1e-9 else resample(m, rate), ease_s)
+        if prev is not None:
+            yaw = heading(prev)[-1] - heading(m)[0]
+            m = rotate_heading(m, yaw)
+            shift = (prev.joints["pelvis"][-1] - m.joints["pelvis"][0]) * np.array([1.0, 1.0, 0.0])
+            m = m.replace(joints={k: v + shift for k, v in m.joints.items()})
+            keys = [k for k in prev.joints if k in m.joints]
+            a = {k: prev.joints[k][-1] for k in keys}
+            b = {k: m.joints[k][0] for k in keys}
+            orient = {}
+            for k in set(prev.orientations) & set(m.orientations):
+                Ra = Rotation.from_matrix(prev.orientations[k][-1])
+                rel = (Ra.inv() * Rotation.from_matrix(m.orientations[k][0])).as_rotvec()
+                orient[k] = (Ra * Rotation.from_rotvec(np.outer(s, rel))).as_matrix()
+            parts.append(Motion(joints=blend_poses(a, b, s), rate_hz=rate, orientations=orient))
+        parts.append(m)
+        prev = m
+    return concat(parts, name=name or "+".join(m.name for m in motions))

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .motion import Motion, resample
+from .motion import Motion, heading, resample
 from .phases import FS
 
 if TYPE_CHECKING:
@@ -65,12 +65,11 @@ def _unit(v: np.ndarray) -> np.ndarray:
 
 def body_frame(m: Motion) -> tuple[np.ndarray, np.ndarray]:
     """Heading (N,) rad and ``R_body = Rz(heading)`` (N, 3, 3) from the hip line."""
-    y = m.joints["left_hip"] - m.joints["right_hip"]
-    heading = np.arctan2(-y[:, 0], y[:, 1])
-    c, s = np.cos(heading), np.sin(heading)
+    yaw = heading(m)
+    c, s = np.cos(yaw), np.sin(yaw)
     o, z = np.ones_like(c), np.zeros_like(c)
     R = np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
-    return heading, R
+    return yaw, R
 
 
 def body_joints(m: Motion, R_body: np.ndarray | None = None) -> np.ndarray:
