@@ -33,7 +33,6 @@ __all__ = ["FS", "MOTION_START", "STILL", "TPOSE_PHASE", "Wearer", "procedural_m
            "simulate_motion", "simulate_session"]
 
 
-
 def _rx(a):
     c, s = np.cos(a), np.sin(a)
     o, z = np.ones_like(a), np.zeros_like(a)

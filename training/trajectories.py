@@ -148,6 +148,8 @@ def line_of_sight(arm_span: float, phone_b, watch_b, hip_b, thigh_axis_b, thigh_
     top = np.linalg.norm(torso_axis_b, axis=1)
     tz = torso_axis_b / top[:, None]
     ty = np.array([0.0, 1.0, 0.0]) - tz[:, 1:2] * tz
+    sideways = np.linalg.norm(ty, axis=1) < 1e-3  # torso along the body's y (a cartwheel): any section axis
+    ty[sideways] = np.cross(tz[sideways], [1.0, 0.0, 0.0])
     ty /= np.linalg.norm(ty, axis=1, keepdims=True)
     tx = np.cross(ty, tz)
     px, py, pz = (np.einsum("tpi,ti->tp", pts, a) for a in (tx, ty, tz))
