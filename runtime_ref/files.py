@@ -38,21 +38,50 @@ def tree_size(path: str | os.PathLike) -> int:
     return path.stat().st_size if path.is_file() else sum(p.stat().st_size for p in path.rglob("*") if p.is_file())
 
 
-def read_npz(path: Path, error: type[Exception], what: str) -> dict:
-    """All arrays of an ``.npz`` (no pickles), or ``error`` naming the file: missing, truncated, not a zip."""
+#: the most an ``.npz`` we read may declare uncompressed, unless a reader says otherwise (a day-long
+#: recording at 25 Hz is ~0.45 GiB); checked from the zip directory before anything is allocated
+MAX_NPZ_BYTES = 1 << 30
+MAX_NPZ_MEMBERS = 256
+
+
+def read_npz(path: Path, error: type[Exception], what: str, max_bytes: int | None = None) -> dict:
+    """All arrays of an ``.npz`` (no pickles), or ``error`` naming the file and what is wrong.
+
+    Refused before loading: a missing file, a symlink or anything but a regular file, a file that is not
+    a zip, more than ``MAX_NPZ_MEMBERS`` members, a member that is not ``.npy``, and a directory that
+    declares more than ``max_bytes`` (default ``MAX_NPZ_BYTES``) uncompressed, so a small file holding
+    a huge zero array costs nothing. Then no pickles, and truncation or corruption is reported.
+    """
     import zipfile
 
     import numpy as np
 
-    if not path.is_file():
+    path = Path(path)
+    limit = MAX_NPZ_BYTES if max_bytes is None else max_bytes
+    if path.is_symlink():
+        raise error(f"{path}: {what} is a symbolic link; give the file itself")
+    if not path.exists():
         raise error(f"{path}: {what} not found")
+    if not path.is_file():
+        raise error(f"{path}: {what} is not a regular file")
+    try:
+        with zipfile.ZipFile(path) as zf:
+            infos = zf.infolist()
+    except (zipfile.BadZipFile, OSError, ValueError):
+        raise error(f"{path}: not a readable {what}: not an .npz archive (wrong kind of file?)") from None
+    if len(infos) > MAX_NPZ_MEMBERS:
+        raise error(f"{path}: {what} has {len(infos)} members (at most {MAX_NPZ_MEMBERS}); refused")
+    bad = [i.filename for i in infos if not i.filename.endswith(".npy")]
+    if bad:
+        raise error(f"{path}: member {bad[0]!r} of the {what} is not an .npy array")
+    total = sum(i.file_size for i in infos)
+    if total > limit:
+        raise error(f"{path}: {what} declares {total} bytes uncompressed (> {limit}); refused before loading")
     try:
         with np.load(path, allow_pickle=False) as npz:
             return {k: npz[k] for k in npz.files}
     except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
-        if not zipfile.is_zipfile(path):
-            raise error(f"{path}: not a readable {what}: not an .npz archive (wrong kind of file?)") from None
-        raise error(f"{path}: not a readable {what} (.npz, truncated or corrupt?): {exc}") from None
+        raise error(f"{path}: not a readable {what} (.npz, truncated, corrupt or pickled?): {exc}") from None
 
 
 def _umask_mode(base: int) -> int:
