@@ -65,7 +65,7 @@ def run_verify_cmd(args) -> int:
     from smartposer.runtime_ref.manifest import read_manifest, verify
 
     problems = verify(args.dir)
-    n = len(read_manifest(args.dir)["artifacts"]) + 1
+    n = len(read_manifest(args.dir).entries)
     for p in problems:
         print(f"FAIL {p}")
     if problems:

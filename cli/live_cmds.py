@@ -20,12 +20,14 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--port", type=int, default=9000, help="TCP port for samples (the page is on PORT+1; default 9000)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback; 0.0.0.0 for a phone on the same Wi-Fi)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
+    p.add_argument("--token", default=None, help="the token senders and the page must present (default: a random one, printed)")
     p.set_defaults(func=run_serve_cmd)
 
     p = sub.add_parser("replay", parents=[common], help="stream a recording to a receiver at real speed, as a phone would")
     p.add_argument("recording", type=Path, help="a recording (.npz)")
     p.add_argument("--to", required=True, help="HOST:PORT of `smartposer serve`")
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1; > 0)")
+    p.add_argument("--token", default=None, help="the receiver's token (default: $SMARTPOSER_TOKEN)")
     p.set_defaults(func=run_replay_cmd)
 
 
@@ -59,11 +61,14 @@ def run_serve_cmd(args) -> int:
         server = LiveServer(load_runtime(args.checkpoint), args.host, args.port).start()
     except OSError as exc:
         raise UsageError(f"--host {args.host} --port {args.port}: cannot listen ({exc.strerror or exc})") from None
-    print(f"samples: tcp://{args.host}:{server.port} (JSON lines, see smartposer/live/receiver.py); page: http://{args.host}:{server.http_port}/")
+    print(f"samples: tcp://{args.host}:{server.port} (JSON lines: smartposer/live/wire.py)")
+    print(f"token:   {server.token}   (senders: smartposer replay --token ..., or SMARTPOSER_TOKEN)")
+    print(f"page:    {server.page_url}")
     try:
         while True:
             time.sleep(5)
-            print(f"stats: {server.session.stats.__dict__}")
+            conn = server.current
+            print(f"stats: {conn.stats() if conn else 'no session yet'}; refused: {dict(server.refused)}", flush=True)
     finally:
         server.stop()
 
@@ -71,11 +76,16 @@ def run_serve_cmd(args) -> int:
 def run_replay_cmd(args) -> int:
     import math
 
-    from smartposer.live.receiver import replay
+    from smartposer.live.replay import replay
 
     host, port = parse_host_port(args.to)
     if not (math.isfinite(args.speed) and args.speed > 0):
         raise UsageError(f"--speed {args.speed}: expected a positive number")
-    n = replay(args.recording, host, port, args.speed)
+    import os
+
+    token = args.token if args.token is not None else os.environ.get("SMARTPOSER_TOKEN", "")
+    if not token:
+        raise UsageError("replay: no token; pass --token (printed by `smartposer serve`) or set SMARTPOSER_TOKEN")
+    n = replay(args.recording, host, port, args.speed, token=token)
     print(f"sent {n} lines to {args.to}")
     return EXIT_OK

@@ -8,7 +8,6 @@ beside the output, which is moved into place only when every stage passed (``run
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import os
 import platform
 import tempfile
@@ -20,7 +19,7 @@ from pathlib import Path
 from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.runtime_ref.errors import ParityError, UsageError
 from smartposer.runtime_ref.files import atomic_dir, tree_sha256, tree_size
-from smartposer.runtime_ref.manifest import MANIFEST_FORMAT, MANIFEST_VERSION
+from smartposer.runtime_ref.manifest import MANIFEST_FORMAT, MANIFEST_VERSION, Manifest
 
 from . import __version__
 from .checkpoint import DEFAULT_CHECKPOINT, LoadedCheckpoint, load_checkpoint, to_bundle
@@ -81,6 +80,20 @@ def _convert(spec: ArtifactSpec, ckpt: LoadedCheckpoint, precision: str, folder:
     return save_coreml(convert_coreml(ckpt.model, spec, precision, ckpt.sha256), path)
 
 
+def check_replaceable(out: Path) -> None:
+    """``--force`` replaces only what we made: an empty folder or one holding an export (its manifest), and
+    never the working directory or a folder above it. Anything else is a usage error; nothing is touched."""
+    resolved, cwd = out.resolve(), Path.cwd().resolve()
+    if resolved == cwd or resolved in cwd.parents:
+        raise UsageError(f"--out {out}: is the working directory or holds it; choose a folder of its own")
+    if out.is_symlink():
+        raise UsageError(f"--out {out}: is a symbolic link; give the folder itself")
+    entries = list(out.iterdir())
+    if entries and not (out / MANIFEST_FILENAME).is_file():
+        raise UsageError(f"--out {out}: holds files that are not a SmartPoser export (no {MANIFEST_FILENAME}); "
+                         "--force replaces only an empty folder or an earlier export: choose another --out")
+
+
 def check_output(out: Path, force: bool) -> Path:
     """Stage 0: the output folder can be made (or replaced, with ``force``) and its parent is writable."""
     out = Path(out)
@@ -88,6 +101,8 @@ def check_output(out: Path, force: bool) -> Path:
         raise UsageError(f"--out {out}: exists and is not a folder")
     if out.exists() and not force:
         raise UsageError(f"--out {out}: already exists; pass --force to replace it")
+    if out.exists():
+        check_replaceable(out)
     parent = out.resolve().parent
     try:  # probe: can the temporary build folder be made beside the output?
         parent.mkdir(parents=True, exist_ok=True)
@@ -152,7 +167,7 @@ def write_manifest(folder: Path, ckpt_path: Path, ckpt: LoadedCheckpoint, precis
         },
         "artifacts": [_entry(r, precision) for r in results],
     }
-    (folder / MANIFEST_FILENAME).write_text(json.dumps(manifest, indent=2, sort_keys=False) + "\n")
+    Manifest.from_dict(manifest, f"{folder / MANIFEST_FILENAME} (being written)").write(folder)  # what we write must read back
 
 
 def run_export(

@@ -27,7 +27,7 @@ from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
 from smartposer.runtime_ref.assembler import FrameAssembler, assemble_streams
 from smartposer.runtime_ref.bundle import WeightsBundle, weights_digest
 from smartposer.runtime_ref.files import atomic_write
-from smartposer.runtime_ref.session import calibration_of, live_frames, process_recording
+from smartposer.runtime_ref.session import calibration_of, live_frames, process_recording, recording_events
 
 TOLERANCES = {"features": 1e-6, "joints_span": 1e-5, "calibration": 1e-9}
 
@@ -54,22 +54,14 @@ def _samples(t, q, a) -> list[dict]:
 
 
 def _events(rec, start: float, end: float) -> list[dict]:
-    """Samples with timestamps in [start, end), in arrival order, as the phone receives them."""
-    ev = []
-    for k, t in enumerate(rec.phone_t):
-        if start <= t < end:
-            ev.append((float(t), 0, {"kind": "phone", **_samples([t], [rec.phone_quat[k]], [rec.phone_acc_g[k]])[0]}))
-    arr_w = rec.watch_arrival_t if rec.watch_arrival_t is not None else rec.watch_t
-    for k, t in enumerate(rec.watch_t):
-        if start <= t < end:
-            ev.append((float(arr_w[k]), 1, {"kind": "watch", **_samples([t], [rec.watch_quat[k]], [rec.watch_acc_g[k]])[0]}))
-    arr_u = rec.uwb_arrival_t if rec.uwb_arrival_t is not None else rec.uwb_t
-    for k, t in enumerate(rec.uwb_t):
-        if start <= t < end:
-            d = rec.uwb_distance_m[k]
-            ev.append((float(arr_u[k]), 2, {"kind": "uwb", "timestamp": float(t), "distance": None if np.isnan(d) else float(d)}))
-    ev.sort(key=lambda e: (e[0], e[1]))
-    return [e[2] for e in ev]
+    """Samples with timestamps in [start, end), in arrival order, as the Swift fixtures spell them."""
+    out = []
+    for e in recording_events(rec, start, end):
+        if e.kind == "uwb":
+            out.append({"kind": "uwb", "timestamp": e.t, "distance": e.distance_m})
+        else:
+            out.append({"kind": e.kind, **_samples([e.t], [e.quat], [e.acc_g])[0]})
+    return out
 
 
 def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool = True) -> list[Path]:

@@ -1,214 +1,183 @@
-"""The paper's laptop receiver: phone, watch and UWB samples in over TCP, the arm out on a live page.
+"""The paper's laptop receiver: phone, watch and UWB samples in over TCP (``live.wire``'s JSON lines), the arm
+out on a live page.
 
-Wire format (what an iOS app sends; ``smartposer replay`` sends the same): TCP, UTF-8 **JSON lines**, one
-object per line, at most ``MAX_LINE`` bytes, on one connection per session::
+Security and bounds (a phone on the same Wi-Fi reaches it with ``--host 0.0.0.0``, so does anyone else):
 
-    {"type": "hello", "arm_span": 1.72}                                     once, first
-    {"type": "phone", "t": 12.345, "q": [x, y, z, w], "a": [x, y, z], "phase": "live"}
-    {"type": "watch", "t": 12.351, "q": [x, y, z, w], "a": [x, y, z], "phase": "live"}
-    {"type": "uwb",   "t": 12.300, "d": 0.62, "phase": "live"}             d: metres or null
-
-``t``: seconds on one clock for all three streams; ``q``: Core Motion attitude quaternion (x, y, z, w);
-``a``: Core Motion user acceleration in g, device frame. ``phase``: ``"still"`` (side by side),
-``"tpose"``, ``"live"``, or ``"idle"`` (ignored, e.g. while putting the devices on). The receiver collects
-the still and T-pose samples, calibrates when the first live sample arrives, then runs the frame
-assembler and runtime_ref's streaming, exactly as ``runtime_ref.session.live_frames`` describes.
-
-Malformed lines (not JSON, missing or mistyped fields), oversized lines and samples the assembler refuses
-(timestamps repeated or going backwards, bad quaternions) are counted and dropped; the session goes on.
-The live page (``http://HOST:HTTP_PORT/``) polls ``/pose`` at 25 Hz and draws the arm; ``/stats`` gives the
-counters.
+* A random token is made at start (or given); ``hello`` must carry it, and the page, ``/pose`` and
+  ``/stats`` need it as ``?token=`` (the URL ``smartposer serve`` prints carries it) or an
+  ``Authorization: Bearer`` header. A wrong or missing token is refused and counted.
+* HTTP requests whose ``Host`` is neither the bound address nor ``localhost`` / ``127.0.0.1`` are refused
+  (DNS rebinding: a web page cannot talk to the receiver through a name it controls).
+* One session at a time: a second authenticated sender is refused while the first is active, unless the
+  first has sent nothing for ``SESSION_IDLE_S``. ``/stats`` shows the current session's counters, or the
+  last one's once it ended.
+* At most ``MAX_CONNECTIONS`` connections (TCP and HTTP each); a connection idle for ``IDLE_TIMEOUT_S`` is
+  closed; the listen backlog is ``BACKLOG``. Lines are bounded (``wire.MAX_LINE``), parsed with a depth
+  limit, and every one is counted; the session (``runtime_ref.live_session``) bounds its own memory.
 """
 
 from __future__ import annotations
 
+import hmac
 import json
-import socket
+import secrets
 import socketserver
 import threading
 import time
-from dataclasses import dataclass, field
+from collections import Counter
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-from pathlib import Path
-from typing import Any
+from urllib.parse import parse_qs, urlsplit
 
-import numpy as np
+from smartposer.runtime_ref import SmartPoserError, SmartPoserRuntime
+from smartposer.runtime_ref.live_session import SmartPoserSession
 
-from smartposer.runtime_ref import SmartPoserError, SmartPoserRuntime, StreamingPoser
-from smartposer.runtime_ref.assembler import FrameAssembler
-from smartposer.runtime_ref.calibration import calibrate
-from smartposer.runtime_ref.session import frame_features
+from .wire import MAX_LINE, Hello, WireError, parse_line
 
-MAX_LINE = 4096
-
-
-@dataclass
-class Stats:
-    lines: int = 0
-    samples: int = 0
-    malformed: int = 0
-    oversized: int = 0
-    refused: int = 0
-    stale_frames: int = 0
-    poses: int = 0
+MAX_CONNECTIONS = 8
+IDLE_TIMEOUT_S = 30.0
+SESSION_IDLE_S = 10.0
+BACKLOG = 64
 
 
-@dataclass
-class SessionState:
-    runtime: SmartPoserRuntime
-    arm_span: float | None = None
-    still: dict = field(default_factory=lambda: {"phone": [], "watch": []})
-    tpose: dict = field(default_factory=lambda: {"phone": [], "watch": []})
-    calibration: Any = None
-    assembler: FrameAssembler = field(default_factory=FrameAssembler)
-    stream: StreamingPoser | None = None
-    stats: Stats = field(default_factory=Stats)
-    poses: list = field(default_factory=list)
-    waiting: list = field(default_factory=list)
-    live_seen: set = field(default_factory=set)
-    done: threading.Event = field(default_factory=threading.Event)  # set when the sender's connection closed
-    lock: threading.Lock = field(default_factory=threading.Lock)
+class Connection:
+    """One sender's connection: its counters (every line once) and, after a valid hello, its session."""
 
-    def _vec(self, msg, key, n):
-        v = msg.get(key)
-        if not isinstance(v, list) or len(v) != n or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-            raise ValueError(f"field {key!r} must be a list of {n} numbers")
-        return np.array(v, float)
+    def __init__(self) -> None:
+        self.lines = 0
+        self.hello = 0
+        self.dropped: Counter = Counter()  # line-level: malformed, oversized, unauthenticated, ...
+        self.session: SmartPoserSession | None = None
+        self.last_seen = time.monotonic()
+        self.done = threading.Event()
 
-    def handle(self, line: bytes) -> None:
-        self.stats.lines += 1
-        if len(line) > MAX_LINE:
-            self.stats.oversized += 1
-            return
-        try:
-            msg = json.loads(line)
-            if not isinstance(msg, dict):
-                raise ValueError("not an object")
-            kind = msg.get("type")
-            if kind == "hello":
-                span = msg.get("arm_span")
-                if not isinstance(span, (int, float)) or not 1.0 <= span <= 2.5:
-                    raise ValueError("hello needs arm_span in metres (1.0-2.5)")
-                self.arm_span = float(span)
-                return
-            if kind not in ("phone", "watch", "uwb"):
-                raise ValueError(f"unknown type {kind!r}")
-            t = msg.get("t")
-            phase = msg.get("phase", "live")
-            if not isinstance(t, (int, float)) or phase not in ("still", "tpose", "live", "idle"):
-                raise ValueError("bad t or phase")
-            if kind == "uwb":
-                d = msg.get("d")
-                if d is not None and not isinstance(d, (int, float)):
-                    raise ValueError("d must be a number or null")
-                sample = (float(t), d)
-            else:
-                sample = (float(t), self._vec(msg, "q", 4), self._vec(msg, "a", 3))
-        except (ValueError, TypeError, UnicodeDecodeError):
-            self.stats.malformed += 1
-            return
-        self.stats.samples += 1
-        if phase == "idle" or self.arm_span is None:
-            return
-        if phase in ("still", "tpose"):
-            if kind != "uwb":
-                (self.still if phase == "still" else self.tpose)[kind].append(sample)
-            return
-        if self.calibration is None:
-            # watch samples arrive late: calibrate once a live sample of both devices is in, so that every
-            # T-pose sample of the watch has arrived; live samples wait in order until then
-            self.waiting.append((kind, sample))
-            self.live_seen.add(kind)
-            if not {"phone", "watch"} <= self.live_seen:
-                return
-            try:
-                self._calibrate()
-            except SmartPoserError:
-                self.stats.refused += len(self.waiting)
-                self.waiting.clear()
-                self.live_seen.clear()
-                return
-            for k, smp in self.waiting:
-                self._push(k, smp)
-            self.waiting.clear()
-            return
-        self._push(kind, sample)
-
-    def _push(self, kind: str, sample: tuple) -> None:
-        try:
-            if kind == "phone":
-                frames = self.assembler.push_phone(*sample)
-            elif kind == "watch":
-                frames = self.assembler.push_watch(*sample)
-            else:
-                frames = self.assembler.push_uwb(*sample)
-        except SmartPoserError:
-            self.stats.refused += 1
-            return
-        self._frames(frames)
-
-    def finish(self) -> None:
-        """The sender closed the connection: assemble the frames still waiting for watch samples."""
-        if self.calibration is not None:
-            self._frames(self.assembler.flush())
-
-    def _calibrate(self) -> None:
-        def stack(samples: list, k: int, width: int) -> np.ndarray:
-            return np.array([s[k] for s in samples], float).reshape(-1, width)
-
-        sp, sw, tp, tw = self.still["phone"], self.still["watch"], self.tpose["phone"], self.tpose["watch"]
-        self.calibration = calibrate(stack(sp, 1, 4), stack(sp, 2, 3), stack(sw, 1, 4), stack(sw, 2, 3), stack(tp, 1, 4), stack(tw, 1, 4))
-        self.stream = StreamingPoser(self.runtime, self.arm_span)
-
-    def _frames(self, frames) -> None:
-        for f in frames:
-            if not np.isfinite(f.distance_m):
-                continue
-            if not f.usable:
-                self.stats.stale_frames += 1
-                continue
-            out = self.stream.push(frame_features([f], self.calibration, self.arm_span)[0], timestamp=f.t)
-            if out is not None:
-                with self.lock:
-                    self.poses.append(out)
-                    self.stats.poses += 1
+    def stats(self) -> dict:
+        s = self.session.stats.to_dict() if self.session else {"accepted": 0, "dropped": {}, "poses": 0}
+        dropped = Counter(self.dropped)
+        dropped.update(s.get("dropped", {}))
+        return {**s, "lines": self.lines, "hello": self.hello, "dropped": dict(dropped), "dropped_total": sum(dropped.values()),
+                "active": not self.done.is_set()}
 
 
 class LiveServer:
-    """A TCP sample receiver and an HTTP page, on loopback by default. One session (the latest connection)."""
+    """A TCP sample receiver and an HTTP page, on loopback by default, behind one token."""
 
-    def __init__(self, runtime: SmartPoserRuntime, host: str = "127.0.0.1", port: int = 9000, http_port: int | None = None) -> None:
+    def __init__(self, runtime: SmartPoserRuntime, host: str = "127.0.0.1", port: int = 9000, http_port: int | None = None,
+                 token: str | None = None) -> None:
         self.runtime = runtime
-        self.session = SessionState(runtime)
+        self.host = host
+        self.token = token or secrets.token_urlsafe(16)
+        self.current: Connection | None = None  # the session being shown: the active one, or the last one
+        self.refused: Counter = Counter()  # connections and requests refused (bad token, busy, host, too many)
+        self._lock = threading.Lock()
+        self._slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
+        self._http_slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
         server = self
 
         class Handler(socketserver.StreamRequestHandler):
+            timeout = IDLE_TIMEOUT_S
+
             def handle(self) -> None:
-                state = SessionState(server.runtime)
-                server.session = state
-                while True:
-                    line = self.rfile.readline(MAX_LINE + 2)
-                    if not line:
-                        break
-                    if len(line) > MAX_LINE and not line.endswith(b"\n"):
-                        state.stats.lines += 1
-                        state.stats.oversized += 1
-                        while line and not line.endswith(b"\n"):  # skip the rest of the long line
-                            line = self.rfile.readline(MAX_LINE + 2)
-                        continue
-                    if line.strip():
-                        state.handle(line.strip())
-                state.finish()
-                state.done.set()
+                if not server._slots.acquire(blocking=False):
+                    server.refused["too_many_connections"] += 1
+                    return
+                try:
+                    server._serve(self.rfile, self.wfile)
+                except (OSError, TimeoutError):
+                    pass  # the sender went away or fell silent: its session ends below
+                finally:
+                    server._slots.release()
 
         class Threaded(socketserver.ThreadingMixIn, socketserver.TCPServer):
             allow_reuse_address = True
             daemon_threads = True
+            request_queue_size = BACKLOG
+
+        class HttpThreaded(ThreadingHTTPServer):
+            request_queue_size = BACKLOG
 
         self.tcp = Threaded((host, port), Handler)
-        self.http = ThreadingHTTPServer((host, self.tcp.server_address[1] + 1 if http_port is None else http_port), self._http_handler())
+        try:
+            self.http = HttpThreaded((host, self.tcp.server_address[1] + 1 if http_port is None else http_port), self._http_handler())
+        except OSError:
+            self.tcp.server_close()
+            raise
         self.threads: list[threading.Thread] = []
 
+    # -- samples -------------------------------------------------------------------------------------
+    @property
+    def session(self) -> Connection | None:
+        return self.current
+
+    def _claim(self, conn: Connection) -> bool:
+        """Make ``conn`` the active session unless another one is active and not idle."""
+        with self._lock:
+            cur = self.current
+            if cur is not None and not cur.done.is_set() and time.monotonic() - cur.last_seen < SESSION_IDLE_S:
+                return False
+            if cur is not None and not cur.done.is_set():
+                cur.done.set()  # the idle one is superseded
+            self.current = conn
+            return True
+
+    def _serve(self, rfile, wfile) -> None:
+        conn = Connection()
+        try:
+            while True:
+                line = rfile.readline(MAX_LINE + 2)
+                if not line:
+                    break
+                if len(line) > MAX_LINE and not line.endswith(b"\n"):
+                    conn.lines += 1
+                    conn.dropped["oversized"] += 1
+                    while line and not line.endswith(b"\n"):  # skip the rest of the long line
+                        line = rfile.readline(MAX_LINE + 2)
+                    continue
+                line = line.strip()
+                if not line:
+                    continue
+                conn.lines += 1
+                conn.last_seen = time.monotonic()
+                if not self._line(conn, line):
+                    break
+        finally:
+            if conn.session is not None:
+                conn.session.finish()
+            conn.done.set()
+
+    def _line(self, conn: Connection, line: bytes) -> bool:
+        """Handle one line; False ends the connection (no valid hello first, or the session is taken)."""
+        try:
+            msg = parse_line(line)
+        except WireError as exc:
+            conn.dropped[exc.reason] += 1
+            return conn.session is not None  # before a hello, garbage ends the connection
+        if isinstance(msg, Hello):
+            if conn.session is not None:
+                conn.dropped["second_hello"] += 1
+                return True
+            if not hmac.compare_digest(msg.token.encode(), self.token.encode()):
+                conn.dropped["unauthenticated"] += 1
+                self.refused["bad_token"] += 1
+                return False
+            try:
+                session = SmartPoserSession(self.runtime, msg.arm_span, msg.upper_arm, msg.forearm)
+            except SmartPoserError:
+                conn.dropped["bad_hello"] += 1
+                return False
+            if not self._claim(conn):
+                conn.dropped["busy"] += 1
+                self.refused["busy"] += 1
+                return False
+            conn.session = session
+            conn.hello += 1
+            return True
+        if conn.session is None:
+            conn.dropped["no_hello"] += 1
+            return False
+        conn.session.push(msg.kind, msg.t, msg.q, msg.a, msg.d, msg.phase)
+        return True
+
+    # -- the page --------------------------------------------------------------------------------------
     @property
     def port(self) -> int:
         return self.tcp.server_address[1]
@@ -217,34 +186,71 @@ class LiveServer:
     def http_port(self) -> int:
         return self.http.server_address[1]
 
+    @property
+    def page_url(self) -> str:
+        return f"http://{self.host}:{self.http_port}/?token={self.token}"
+
+    def _allowed_hosts(self) -> set[str]:
+        names = {self.host, "localhost", "127.0.0.1", "[::1]"}
+        return {f"{n}:{self.http_port}" for n in names} | names
+
     def _http_handler(self):
         server = self
 
         class Http(BaseHTTPRequestHandler):
+            timeout = IDLE_TIMEOUT_S
+
             def log_message(self, *args) -> None:  # quiet
                 pass
 
-            def _send(self, body: bytes, kind: str) -> None:
-                self.send_response(200)
+            def _send(self, code: int, body: bytes, kind: str) -> None:
+                self.send_response(code)
                 self.send_header("Content-Type", kind)
                 self.send_header("Content-Length", str(len(body)))
+                self.send_header("Cache-Control", "no-store")
+                self.send_header("Content-Security-Policy", "default-src 'none'; script-src 'unsafe-inline'; connect-src 'self'; style-src 'unsafe-inline'")
                 self.end_headers()
                 self.wfile.write(body)
 
+            def _authorised(self, query: dict) -> bool:
+                given = (query.get("token") or [""])[0]
+                auth = self.headers.get("Authorization", "")
+                if auth.startswith("Bearer "):
+                    given = auth[7:]
+                return hmac.compare_digest(given.encode(), server.token.encode())
+
             def do_GET(self) -> None:
-                s = server.session
-                if self.path == "/pose":
-                    with s.lock:
-                        p = s.poses[-1] if s.poses else None
+                if not server._http_slots.acquire(blocking=False):
+                    server.refused["too_many_requests"] += 1
+                    return
+                try:
+                    self._get()
+                finally:
+                    server._http_slots.release()
+
+            def _get(self) -> None:
+                if self.headers.get("Host", "") not in server._allowed_hosts():
+                    server.refused["bad_host"] += 1
+                    self._send(403, b"forbidden host\n", "text/plain")
+                    return
+                url = urlsplit(self.path)
+                if not self._authorised(parse_qs(url.query)):
+                    server.refused["bad_token"] += 1
+                    self._send(401, b"token required: use the URL smartposer serve printed\n", "text/plain")
+                    return
+                conn = server.current
+                if url.path == "/pose":
+                    p = conn.session.poses[-1] if conn and conn.session and conn.session.poses else None
                     body = {"pose": None} if p is None else {"pose": {"t": p.timestamp, "frame": p.frame_index, "ready": p.ready,
                                                                        "joints_m": p.joints_m.tolist(), "distance_m": p.distance_m}}
-                    self._send(json.dumps(body).encode(), "application/json")
-                elif self.path == "/stats":
-                    self._send(json.dumps(s.stats.__dict__).encode(), "application/json")
-                elif self.path == "/":
-                    self._send(LIVE_PAGE.encode(), "text/html; charset=utf-8")
+                    self._send(200, json.dumps(body).encode(), "application/json")
+                elif url.path == "/stats":
+                    body = {"session": conn.stats() if conn else None, "refused": dict(server.refused)}
+                    self._send(200, json.dumps(body).encode(), "application/json")
+                elif url.path == "/":
+                    self._send(200, LIVE_PAGE.encode(), "text/html; charset=utf-8")
                 else:
-                    self.send_error(404)
+                    self._send(404, b"not found\n", "text/plain")
 
         return Http
 
@@ -272,7 +278,7 @@ function drawView(j, ox, a, b, m, label) {
 }
 async function tick() {
   try {
-    const r = await (await fetch("/pose")).json();
+    const r = await (await fetch("/pose" + location.search)).json();
     if (r.pose) {
       ctx.clearRect(0, 0, 600, 300); drawView(r.pose.joints_m, 0, 1, 2, true, "front"); drawView(r.pose.joints_m, 300, 0, 2, false, "side");
       document.getElementById("s").textContent = "frame " + r.pose.frame + (r.pose.ready ? "" : " (warming up)") +
@@ -283,52 +289,3 @@ async function tick() {
 setInterval(tick, 40);
 </script></body></html>
 """
-
-
-def recording_messages(rec) -> list[tuple[float, dict]]:
-    """A recording as the phone would send it: (send time, message), in arrival order, phases tagged."""
-
-    def phase(t: float) -> str:
-        if rec.calib_still[0] <= t <= rec.calib_still[1]:
-            return "still"
-        if rec.calib_tpose[0] <= t <= rec.calib_tpose[1]:
-            return "tpose"
-        return "live" if t > rec.calib_tpose[1] else "idle"
-
-    msgs = [(float(rec.phone_t[0]) - 1e-3, {"type": "hello", "arm_span": rec.arm_span_m})]
-    for k, t in enumerate(rec.phone_t):
-        msgs.append((float(t), {"type": "phone", "t": float(t), "q": rec.phone_quat[k].tolist(), "a": rec.phone_acc_g[k].tolist(), "phase": phase(t)}))
-    arr_w = rec.watch_arrival_t if rec.watch_arrival_t is not None else rec.watch_t
-    for k, t in enumerate(rec.watch_t):
-        msgs.append((float(arr_w[k]), {"type": "watch", "t": float(t), "q": rec.watch_quat[k].tolist(), "a": rec.watch_acc_g[k].tolist(), "phase": phase(t)}))
-    arr_u = rec.uwb_arrival_t if rec.uwb_arrival_t is not None else rec.uwb_t
-    for k, t in enumerate(rec.uwb_t):
-        d = rec.uwb_distance_m[k]
-        msgs.append((float(arr_u[k]), {"type": "uwb", "t": float(t), "d": None if np.isnan(d) else float(d), "phase": phase(t)}))
-    msgs.sort(key=lambda m: m[0])
-    return msgs
-
-
-def replay(recording: Path, host: str, port: int, speed: float = 1.0, extra_lines: list[bytes] | None = None) -> int:
-    """Stream a recording at ``speed`` x real time to a receiver; returns the number of lines sent."""
-    from smartposer.runtime_ref.recording import load_recording
-
-    msgs = recording_messages(load_recording(recording))
-    t0_wall, t0 = time.perf_counter(), msgs[0][0]
-    sent = 0
-    try:
-        sock = socket.create_connection((host, port), timeout=10)
-    except OSError as exc:
-        raise SmartPoserError(f"--to {host}:{port}: cannot connect ({exc.strerror or exc}); is `smartposer serve` running there?") from None
-    with sock:
-        for k, (t, msg) in enumerate(msgs):
-            wait = (t - t0) / speed - (time.perf_counter() - t0_wall)
-            if wait > 0:
-                time.sleep(wait)
-            sock.sendall(json.dumps(msg).encode() + b"\n")
-            sent += 1
-            if extra_lines and k == len(msgs) // 2:
-                for line in extra_lines:
-                    sock.sendall(line)
-                    sent += 1
-    return sent

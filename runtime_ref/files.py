@@ -110,21 +110,63 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None], check: 
     return path
 
 
+OWNER_FILE = ".smartposer-build"  # in a temporary build folder: the pid that is building it
+
+
+def _stale_builds(path: Path) -> list[Path]:
+    """Temporary build folders of ``path`` left by a run that was killed (its pid is gone)."""
+    stale = []
+    for tmp in path.parent.glob(f".tmp-{path.name}-*"):
+        owner = tmp / OWNER_FILE
+        if tmp.is_symlink() or not tmp.is_dir() or not owner.is_file():
+            continue  # not one of ours: never touched
+        try:
+            pid = int(owner.read_text().strip())
+        except (OSError, ValueError):
+            continue
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            stale.append(tmp)
+        except PermissionError:
+            pass  # alive, someone else's
+    return stale
+
+
+class _Terminated(BaseException):
+    """SIGTERM during a build: unwinds like KeyboardInterrupt so the temporary folder is removed."""
+
+
 def atomic_dir(path: str | os.PathLike, build: Callable[[Path], None], force: bool = False) -> Path:
     """Build a whole folder in a temporary sibling and move it into place when ``build`` returned.
 
     An existing ``path`` is kept unless ``force``; with ``force`` it is replaced only after the new one is
-    complete, so a failure at any stage leaves the previous output intact and no partial folder.
+    complete, so a failure at any stage leaves the previous output intact and no partial folder. SIGINT
+    and SIGTERM remove the temporary folder; one left by a killed run (SIGKILL) carries its pid in
+    ``OWNER_FILE`` and is removed by the next build of the same ``path``.
     """
+    import signal
+    import threading
+
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise FileExistsError(f"{path}: exists and is not a folder")
     if path.exists() and not force:
         raise FileExistsError(f"{path}: already exists (pass --force to replace it)")
     path.parent.mkdir(parents=True, exist_ok=True)
+    for stale in _stale_builds(path):
+        shutil.rmtree(stale, ignore_errors=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".tmp-{path.name}-", dir=path.parent))
+    (tmp / OWNER_FILE).write_text(str(os.getpid()))
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        def on_term(signum, frame):
+            raise _Terminated()
+
+        previous = signal.signal(signal.SIGTERM, on_term)
     try:
         build(tmp)
+        (tmp / OWNER_FILE).unlink()
         os.chmod(tmp, _umask_mode(0o777))
         if path.exists():
             old = Path(tempfile.mkdtemp(prefix=f".old-{path.name}-", dir=path.parent))
@@ -138,7 +180,13 @@ def atomic_dir(path: str | os.PathLike, build: Callable[[Path], None], force: bo
             shutil.rmtree(old, ignore_errors=True)
         else:
             os.replace(tmp, path)
+    except _Terminated:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise KeyboardInterrupt("terminated (SIGTERM)") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return path

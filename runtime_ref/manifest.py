@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +21,13 @@ MANIFEST_FORMAT = "smartposer-export-manifest"
 MANIFEST_VERSION = 1
 
 
+#: manifest.json is a few KiB; anything near this is not ours (checked before parsing)
+MAX_MANIFEST_BYTES = 1 << 20
+MAX_JSON_DEPTH = 32
+#: files ``smartposer validate`` writes beside the artifacts; not listed in the manifest, not reported
+REPORT_FILES = ("parity.json", "parity.md")
+
+
 @dataclass(frozen=True)
 class VerifyProblem:
     file: str
@@ -30,65 +37,199 @@ class VerifyProblem:
         return f"{self.file}: {self.problem}"
 
 
-def read_manifest(folder: str | os.PathLike) -> dict[str, Any]:
-    folder = Path(folder)
-    path = folder / MANIFEST_FILENAME
-    if not folder.is_dir():
-        raise ManifestError(f"{folder}: not a folder (expected the output of `smartposer export`)")
-    if not path.is_file():
-        raise ManifestError(f"{folder}: no {MANIFEST_FILENAME}; not an export folder (run `smartposer export` first)")
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ManifestError(f"{path}: not readable JSON: {exc}") from None
-    if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
-        raise ManifestError(f"{path}: field 'format' is not {MANIFEST_FORMAT!r}")
-    if data.get("format_version") != MANIFEST_VERSION:
-        raise ManifestError(f"{path}: manifest version {data.get('format_version')!r}, this toolkit reads {MANIFEST_VERSION}")
-    lv = (data.get("metadata") or {}).get(layout.METADATA_PREFIX + "layout_version")
-    if lv != str(layout.LAYOUT_VERSION):
-        raise ManifestError(f"{path}: feature layout version {lv!r}, this toolkit uses {layout.LAYOUT_VERSION}")
-    if not isinstance(data.get("artifacts"), list):
-        raise ManifestError(f"{path}: field 'artifacts' missing or not a list")
-    return data
+def _depth(text: str) -> int:
+    """Deepest bracket nesting of a JSON text, counted outside strings (before ``json.loads`` recurses)."""
+    depth = deepest = 0
+    in_str = esc = False
+    for ch in text:
+        if in_str:
+            if esc:
+                esc = False
+            elif ch == "\\":
+                esc = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+        elif ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth -= 1
+    return deepest
+
+
+def check_member(folder: Path, name: object, where: str) -> Path:
+    """The one check every reader of an export folder applies to a file the manifest names: a plain name
+    (no path separators, no ``..``, not absolute, not hidden) of a regular file, or of a folder (an
+    ``.mlpackage``) holding only regular files and folders, inside ``folder``; never a symbolic link."""
+    if not isinstance(name, str) or not name or "/" in name or "\\" in name or name.startswith(".") or os.path.isabs(name):
+        raise ManifestError(f"{where}: file name {name!r} is not a plain file name inside the export folder")
+    path = folder / name
+    if path.is_symlink():
+        raise ManifestError(f"{where}: {name} is a symbolic link; an export holds only its own files")
+    if not path.exists():
+        raise ManifestError(f"{where}: {name} is missing")
+    if path.is_dir():
+        for sub in path.rglob("*"):
+            if sub.is_symlink() or not (sub.is_file() or sub.is_dir()):
+                raise ManifestError(f"{where}: {sub.relative_to(folder)} is a symbolic link or not a regular file")
+    elif not path.is_file():
+        raise ManifestError(f"{where}: {name} is not a regular file")
+    return path
+
+
+@dataclass(frozen=True)
+class ManifestEntry:
+    """One file of an export: its name, size and sha256 (and, for artifacts, what it is)."""
+
+    file: str
+    sha256: str
+    size_bytes: int
+    format: str = ""
+    kind: str = ""
+    fields: dict[str, Any] = field(default_factory=dict, compare=False)  # everything else the pipeline records
+
+    @classmethod
+    def from_dict(cls, data: object, where: str) -> ManifestEntry:
+        if not isinstance(data, dict):
+            raise ManifestError(f"{where}: expected an object, got {type(data).__name__}")
+        name, digest, size = data.get("file"), data.get("sha256"), data.get("size_bytes")
+        if not isinstance(name, str) or not isinstance(digest, str) or not isinstance(size, int) or isinstance(size, bool) or size < 0:
+            raise ManifestError(f"{where}: needs 'file' (text), 'sha256' (text) and 'size_bytes' (a whole number)")
+        fmt, kind = data.get("format", ""), data.get("kind", "")
+        if not isinstance(fmt, str) or not isinstance(kind, str):
+            raise ManifestError(f"{where}: 'format' and 'kind' must be text")
+        rest = {k: v for k, v in data.items() if k not in ("file", "sha256", "size_bytes", "format", "kind")}
+        return cls(name, digest, size, fmt, kind, rest)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"file": self.file}
+        if self.format:
+            out["format"] = self.format
+        if self.kind:
+            out["kind"] = self.kind
+        out.update({"sha256": self.sha256, "size_bytes": self.size_bytes})
+        out.update(self.fields)
+        return out
+
+
+@dataclass(frozen=True)
+class Manifest:
+    """``manifest.json`` as data: the model artifacts, the weights bundle, and the rest of its fields.
+
+    Used by the pipeline (writes it), ``verify``, ``validate`` and ``bench`` (read it). A manifest that
+    names no model (no artifact, or no weights) is invalid.
+    """
+
+    artifacts: tuple[ManifestEntry, ...]
+    weights: ManifestEntry
+    fields: dict[str, Any] = field(default_factory=dict, compare=False)
+
+    @property
+    def entries(self) -> tuple[ManifestEntry, ...]:
+        return (*self.artifacts, self.weights)
+
+    def entry(self, file: str) -> ManifestEntry | None:
+        return next((e for e in self.entries if e.file == file), None)
+
+    def __getitem__(self, key: str) -> Any:  # the recorded fields, e.g. manifest["source_checkpoint"]
+        return self.fields[key]
+
+    @classmethod
+    def from_dict(cls, data: object, where: str) -> Manifest:
+        if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
+            raise ManifestError(f"{where}: field 'format' is not {MANIFEST_FORMAT!r}")
+        if data.get("format_version") != MANIFEST_VERSION:
+            raise ManifestError(f"{where}: manifest version {data.get('format_version')!r}, this toolkit reads {MANIFEST_VERSION}")
+        meta = data.get("metadata")
+        lv = meta.get(layout.METADATA_PREFIX + "layout_version") if isinstance(meta, dict) else None
+        if lv != str(layout.LAYOUT_VERSION):
+            raise ManifestError(f"{where}: feature layout version {lv!r}, this toolkit uses {layout.LAYOUT_VERSION}")
+        arts = data.get("artifacts")
+        if not isinstance(arts, list) or not arts:
+            raise ManifestError(f"{where}: field 'artifacts' must list at least one model file")
+        artifacts = tuple(ManifestEntry.from_dict(a, f"{where}: artifacts[{k}]") for k, a in enumerate(arts))
+        if data.get("weights") is None:
+            raise ManifestError(f"{where}: field 'weights' is missing; an export always carries its weights bundle")
+        weights = ManifestEntry.from_dict(data["weights"], f"{where}: weights")
+        names = [e.file for e in (*artifacts, weights)]
+        if len(set(names)) != len(names):
+            raise ManifestError(f"{where}: a file is listed twice")
+        rest = {k: v for k, v in data.items() if k not in ("artifacts", "weights")}
+        return cls(artifacts, weights, rest)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**self.fields, "weights": self.weights.to_dict(), "artifacts": [a.to_dict() for a in self.artifacts]}
+
+    @classmethod
+    def read(cls, folder: str | os.PathLike) -> Manifest:
+        """The manifest of an export folder, checked for form (size, depth, fields) before use."""
+        folder = Path(folder)
+        path = folder / MANIFEST_FILENAME
+        if not folder.is_dir():
+            raise ManifestError(f"{folder}: not a folder (expected the output of `smartposer export`)")
+        if path.is_symlink() or (path.exists() and not path.is_file()):
+            raise ManifestError(f"{path}: not a regular file")
+        if not path.is_file():
+            raise ManifestError(f"{folder}: no {MANIFEST_FILENAME}; not an export folder (run `smartposer export` first)")
+        if path.stat().st_size > MAX_MANIFEST_BYTES:
+            raise ManifestError(f"{path}: {path.stat().st_size} bytes, larger than any manifest we write ({MAX_MANIFEST_BYTES})")
+        try:
+            text = path.read_text(encoding="utf-8")
+            if _depth(text) > MAX_JSON_DEPTH:
+                raise ManifestError(f"{path}: nested deeper than {MAX_JSON_DEPTH} levels; not a manifest we wrote")
+            data = json.loads(text)
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+            raise ManifestError(f"{path}: not readable JSON: {exc}") from None
+        return cls.from_dict(data, str(path))
+
+    def write(self, folder: str | os.PathLike) -> Path:
+        path = Path(folder) / MANIFEST_FILENAME
+        path.write_text(json.dumps(self.to_dict(), indent=2, sort_keys=False) + "\n")
+        return path
+
+
+def read_manifest(folder: str | os.PathLike) -> Manifest:
+    return Manifest.read(folder)
 
 
 def verify(folder: str | os.PathLike) -> list[VerifyProblem]:
-    """Every listed file present with its recorded size and sha256; nothing listed missing."""
+    """Every listed file a regular file inside the folder with its recorded size and sha256; files in the
+    folder that the manifest does not list are reported too (``validate``'s reports excepted)."""
     folder = Path(folder)
-    data = read_manifest(folder)
+    manifest = Manifest.read(folder)
+    where = str(folder / MANIFEST_FILENAME)
     problems: list[VerifyProblem] = []
-    entries = list(data["artifacts"]) + ([data["weights"]] if isinstance(data.get("weights"), dict) else [])
-    for entry in entries:
-        name = entry.get("file")
-        if not isinstance(name, str) or "/" in name or name.startswith("."):
-            problems.append(VerifyProblem(str(name), "invalid file name in manifest"))
-            continue
-        path = folder / name
-        if not path.exists():
-            problems.append(VerifyProblem(name, "missing"))
+    for entry in manifest.entries:
+        try:
+            path = check_member(folder, entry.file, where)
+        except ManifestError as exc:
+            problems.append(VerifyProblem(entry.file, str(exc).removeprefix(where + ": ")))
             continue
         size = tree_size(path)
-        if size != entry.get("size_bytes"):
-            problems.append(VerifyProblem(name, f"size {size} bytes, manifest says {entry.get('size_bytes')} (truncated or altered)"))
+        if size != entry.size_bytes:
+            problems.append(VerifyProblem(entry.file, f"size {size} bytes, manifest says {entry.size_bytes} (truncated or altered)"))
             continue
         digest = tree_sha256(path)
-        if digest != entry.get("sha256"):
-            problems.append(VerifyProblem(name, f"sha256 {digest[:12]}..., manifest says {str(entry.get('sha256'))[:12]}... (altered)"))
+        if digest != entry.sha256:
+            problems.append(VerifyProblem(entry.file, f"sha256 {digest[:12]}..., manifest says {entry.sha256[:12]}... (altered)"))
+    listed = {e.file for e in manifest.entries} | {MANIFEST_FILENAME, *REPORT_FILES}
+    for extra in sorted(p.name for p in folder.iterdir() if p.name not in listed):
+        problems.append(VerifyProblem(extra, "in the folder but not listed in the manifest"))
     return problems
 
 
-def verified_path(folder: str | os.PathLike, file: str) -> Path:
-    """The path of ``file`` in an export folder, after checking it against the manifest (else ManifestError)."""
+def verified_path(folder: str | os.PathLike, file: str, manifest: Manifest | None = None) -> Path:
+    """The path of ``file`` in an export folder, after the shared member check and its size and sha256
+    against the manifest (else ``ManifestError``): what validate, bench and the runtime's loaders open."""
     folder = Path(folder)
-    data = read_manifest(folder)
-    entries = list(data["artifacts"]) + ([data["weights"]] if isinstance(data.get("weights"), dict) else [])
-    entry = next((e for e in entries if e.get("file") == file), None)
+    manifest = manifest or Manifest.read(folder)
+    where = str(folder / MANIFEST_FILENAME)
+    entry = manifest.entry(file)
     if entry is None:
         raise ManifestError(f"{folder}: {file} is not listed in {MANIFEST_FILENAME}")
-    path = folder / file
-    if not path.exists():
-        raise ManifestError(f"{path}: missing (listed in {MANIFEST_FILENAME})")
-    if tree_size(path) != entry.get("size_bytes") or tree_sha256(path) != entry.get("sha256"):
+    path = check_member(folder, entry.file, where)
+    if tree_size(path) != entry.size_bytes or tree_sha256(path) != entry.sha256:
         raise ManifestError(f"{path}: does not match {MANIFEST_FILENAME} (truncated or altered); run `smartposer verify {folder}`")
     return path

@@ -163,7 +163,8 @@ def load_recording(path: str | os.PathLike) -> Recording:
     data = read_npz(path, RecordingError, "recording")
     if str(data.get("format", "")) != RECORDING_FORMAT:
         raise RecordingError(f"{where}: array 'format' missing or not {RECORDING_FORMAT!r}")
-    if int(data.get("format_version", -1)) != RECORDING_VERSION:
+    version = data.get("format_version", -1)
+    if not (isinstance(version, np.ndarray) and version.shape == () and version.dtype.kind in "iu") or int(version) != RECORDING_VERSION:
         raise RecordingError(f"{where}: recording format version {data.get('format_version')}, this toolkit reads {RECORDING_VERSION}")
     for name in _REQUIRED:
         if name not in data:

@@ -63,22 +63,25 @@ def test_viewer_plays_in_headless_chromium(recording, shipped_runtime, tmp_path)
 
 
 def test_live_receiver_over_loopback(recording, shipped_runtime):
-    from smartposer.live.receiver import LiveServer, replay
+    from smartposer.live.receiver import LiveServer
+    from smartposer.live.replay import replay
 
     server = LiveServer(shipped_runtime, "127.0.0.1", 0).start()
     try:
         garbage = [b"not json\n", b'{"type": "phone", "t": "soon"}\n', b'{"type": "teleport"}\n', b"[1, 2]\n",
                    b'{"type": "phone", "t": 0.0, "q": [0, 0, 0, 1], "a": [0, 0, 0], "phase": "live"}\n',  # backwards
                    b"x" * 10_000 + b"\n"]
-        replay(recording, "127.0.0.1", server.port, speed=200.0, extra_lines=garbage)
+        sent = replay(recording, "127.0.0.1", server.port, speed=200.0, token=server.token, extra_lines=garbage)
         assert server.session.done.wait(30), "the receiver did not finish the session"
-        stats = server.session.stats
-        page = urllib.request.urlopen(f"http://127.0.0.1:{server.http_port}/", timeout=5).read().decode()
-        pose = urllib.request.urlopen(f"http://127.0.0.1:{server.http_port}/pose", timeout=5).read().decode()
+        stats = server.session.stats()
+        q = f"?token={server.token}"
+        page = urllib.request.urlopen(f"http://127.0.0.1:{server.http_port}/{q}", timeout=5).read().decode()
+        pose = urllib.request.urlopen(f"http://127.0.0.1:{server.http_port}/pose{q}", timeout=5).read().decode()
     finally:
         server.stop()
     assert "SmartPoser live" in page and '"joints_m"' in pose
-    assert stats.malformed == 4 and stats.oversized == 1 and stats.refused >= 1, stats
+    assert stats["dropped"]["malformed"] == 4 and stats["dropped"]["oversized"] == 1 and stats["dropped"]["refused"] >= 1, stats
+    assert stats["lines"] == sent == stats["hello"] + stats["accepted"] + stats["dropped_total"], stats
     # the published poses are runtime_ref's offline result for the same samples
     rec = load_recording(recording)
     used, feats = live_frames(rec, calibration_of(rec), float(rec.calib_tpose[1]) + 1e-9)
@@ -86,7 +89,8 @@ def test_live_receiver_over_loopback(recording, shipped_runtime):
 
     ref = StreamingPoser(shipped_runtime, rec.arm_span_m)
     want = [o for o in (ref.push(f, timestamp=u.t) for f, u in zip(feats, used)) if o is not None]
-    got = server.session.poses
-    assert len(got) == len(want) > 500
+    got = list(server.session.session.poses)
+    assert stats["poses"] == len(want) > 500 and len(got) == min(len(want), server.session.session.poses.maxlen)
+    want = want[-len(got):]  # the session keeps a ring of the latest poses
     assert max(np.abs(g.joints_m - w.joints_m).max() for g, w in zip(got, want)) < 1e-9
     assert [g.timestamp for g in got] == [w.timestamp for w in want]

@@ -45,8 +45,31 @@ def processed(recs: list[Recording]) -> list[ProcessedRecording]:
     return out
 
 
-def simulated(seeds, duration_s: float = SESSION_S) -> list[Recording]:
-    return [simulate_session(int(s), duration_s) for s in seeds]
+def simulated(seeds, duration_s: float = SESSION_S, extended: bool = False) -> list[Recording]:
+    return [simulate_session(int(s), duration_s, extended=extended) for s in seeds]
+
+
+def default_training_sets(mocap: bool = True) -> tuple[list[Recording], list[Recording], str]:
+    """What the shipped checkpoint trains on: (training, validation recordings, a note of their provenance).
+
+    The mix: procedural wearers with the extended arm and posture range, plus motion-capture sessions
+    made from the training clips only (``mocap_sets``; the held-out test clips never appear, mirrored or
+    not). Validation: other procedural wearers and other mocap sessions of the training clips.
+    """
+    train, val = simulated(TRAIN_SEEDS, extended=True), simulated(VAL_SEEDS, extended=True)
+    note = (f"procedural simulation (extended range), wearers {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (train), "
+            f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation), {SESSION_S:.0f} s each")
+    if mocap:
+        from . import mocap_sets as ms
+
+        train_clips, _ = ms.split(ms.clips())
+        train += ms.training_sessions(ms.MOCAP_TRAIN_SEEDS, train_clips=train_clips)
+        val += ms.training_sessions(ms.MOCAP_VAL_SEEDS, train_clips=train_clips)
+        note += (f"; motion capture with simulated sensors: DeepMimic clips {sorted(train_clips)} (held out: "
+                 f"{list(ms.TEST_CLIPS)}), sessions {ms.MOCAP_TRAIN_SEEDS.start}-{ms.MOCAP_TRAIN_SEEDS.stop - 1} (train), "
+                 f"{ms.MOCAP_VAL_SEEDS.start}-{ms.MOCAP_VAL_SEEDS.stop - 1} (validation), {ms.SESSION_S:.0f} s each, "
+                 "time warp 0.8-1.25x, random heading, mirrored clips")
+    return train, val, note
 
 
 def load_dir(folder: str | os.PathLike) -> list[Recording]:

@@ -142,15 +142,16 @@ def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
 
 
 def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int = 25, seed: int = 0,
-                 imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print) -> TrainResult:
+                 imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print, mocap: bool = True) -> TrainResult:
     """The ``smartposer train`` pipeline: split by wearer, prepare, train, save with the data's provenance.
 
     ``data`` is a folder of recordings (20 % of its wearers held out for validation) or None for the
-    simulated training and validation wearers.
+    default mix (``data.default_training_sets``: procedural wearers and motion-capture sessions; ``mocap``
+    False for the procedural wearers alone).
     """
     import time
 
-    from .data import SESSION_S, TRAIN_SEEDS, VAL_SEEDS, load_dir, processed, simulated, split_by_wearer
+    from .data import default_training_sets, load_dir, processed, split_by_wearer
 
     torch.set_num_threads(threads)
     t0 = time.perf_counter()
@@ -158,16 +159,14 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
         train_recs, val_recs = split_by_wearer(load_dir(data), 0.2, seed)
         data_note = f"recordings in {data} (validation: 20% of wearers, seed {seed})"
     else:
-        train_recs, val_recs = simulated(TRAIN_SEEDS), simulated(VAL_SEEDS)
-        data_note = (f"simulated wearers seeds {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (train), "
-                     f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation), {SESSION_S:.0f} s each")
+        train_recs, val_recs, data_note = default_training_sets(mocap=mocap)
     tr, va = processed(train_recs), processed(val_recs)
     log(f"data: {len(tr)} training and {len(va)} validation sessions, {sum(len(r.t) for r in tr)} training frames, "
         f"prepared in {time.perf_counter() - t0:.1f} s")
     result = train(tr, va, epochs=epochs, seed=seed, patience=patience, imu_only=imu_only, log=log)
     command = "smartposer train " + " ".join(
         x for x in [f"--data {data}" if data else "", f"--epochs {epochs}", f"--patience {patience}",
-                    f"--seed {seed}", "--imu-only" if imu_only else ""] if x)
+                    f"--seed {seed}", "--imu-only" if imu_only else "", "" if mocap or data else "--procedural-only"] if x)
     save_trained(result, out, {"command": command, "seed": seed, "data": data_note, "imu_only": bool(imu_only),
                                "train_seconds": round(time.perf_counter() - t0, 1)})
     return result

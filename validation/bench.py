@@ -141,19 +141,19 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
         from smartposer.runtime_ref.manifest import read_manifest, verified_path
 
         manifest = read_manifest(export_dir)
-        for entry in manifest["artifacts"]:
-            hashes[entry["file"]] = entry["sha256"]
-            if entry["format"] not in ("onnx", "ort"):
+        for entry in manifest.artifacts:
+            hashes[entry.file] = entry.sha256
+            if entry.format not in ("onnx", "ort"):
                 continue
-            path = verified_path(export_dir, entry["file"])
-            if entry["kind"] == "streaming_stateless":
+            path = verified_path(export_dir, entry.file, manifest)
+            if entry.kind == "streaming_stateless":
                 for threads in (1, os.cpu_count() or 1):
                     lat, load_s = bench_ort_stream(path, frames, warmup, threads)
                     rows.append(lat)
-                    loads[f"onnxruntime {entry['file']}"] = load_s
+                    loads[f"onnxruntime {entry.file}"] = load_s
             else:
                 s = ort_session(path, 1)
-                tput[f"onnxruntime {entry['file']}"] = {
+                tput[f"onnxruntime {entry.file}"] = {
                     b: throughput(lambda x, s=s: s.run(None, {"window": x}), windows, b) for b in (1, 64, 512)
                 }
     info = machine()

@@ -52,7 +52,7 @@ def run_validate(folder: Path, log=print) -> tuple[list[Comparison], Path]:
     problems = verify(folder)
     if problems:
         raise ManifestError(f"{folder}: files do not match the manifest: " + "; ".join(map(str, problems)))
-    bundle = load_bundle(verified_path(folder, WEIGHTS_FILENAME))
+    bundle = load_bundle(verified_path(folder, WEIGHTS_FILENAME, manifest))
     runtime = SmartPoserRuntime(bundle)
     std = standard_inputs(seed=11)
     sim = simulated_inputs()
@@ -66,19 +66,24 @@ def run_validate(folder: Path, log=print) -> tuple[list[Comparison], Path]:
         tj, td = B.TorchWindow(model).run(w)
         rows += [compare("checkpoint (torch)", "torch", label, "joints", rj, tj, 1e-5),
                  compare("checkpoint (torch)", "torch", label, "distance", rd, td, 1e-5)]
-    for entry in manifest["artifacts"]:
-        spec = by_file.get(entry["file"])
+    for entry in manifest.artifacts:
+        spec = by_file.get(entry.file)
         if spec is None:
-            raise ManifestError(f"{folder}: manifest lists {entry['file']!r}, which this toolkit does not know")
-        path = verified_path(folder, entry["file"])
-        recorded = entry.get("tolerance") or {}
-        precision = entry.get("precision", "fp32")
-        tol = {o["name"]: float(recorded.get(o["name"], tolerance(spec, precision, o["name"]))) for o in entry["outputs"]}
-        log(f"validating {entry['file']}")
+            raise ManifestError(f"{folder}: manifest lists {entry.file!r}, which this toolkit does not know")
+        path = verified_path(folder, entry.file, manifest)
+        recorded = entry.fields.get("tolerance") if isinstance(entry.fields.get("tolerance"), dict) else {}
+        precision = entry.fields.get("precision", "fp32")
+        if precision not in ("fp32", "fp16", "mixed"):
+            raise ManifestError(f"{folder}: {entry.file}: precision {precision!r} is not one this toolkit writes")
+        try:
+            tol = {o.name: float(recorded.get(o.name, tolerance(spec, precision, o.name))) for o in spec.outputs}
+        except (TypeError, ValueError):
+            raise ManifestError(f"{folder}: {entry.file}: a recorded tolerance is not a number") from None
+        log(f"validating {entry.file}")
         rows += check_artifact(spec, path, runtime, precision, inputs, log=log, tolerances=tol)
     report = {
         "folder": str(folder),
-        "source_checkpoint_sha256": manifest["source_checkpoint"]["sha256"],
+        "source_checkpoint_sha256": (manifest.fields.get("source_checkpoint") or {}).get("sha256"),
         "coreml_native": B.coreml_native_available(),
         "passed": all(r.passed for r in rows),
         "comparisons": [r.to_dict() for r in rows],

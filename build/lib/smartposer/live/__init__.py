@@ -1,1 +1,0 @@
-"""The live receiver and the viewer: what a person watches (above export: wire format, server, page)."""

@@ -1,0 +1,216 @@
+"""A live session, the Python twin of Swift's ``SmartPoserSession``: raw phone, watch and UWB samples in, tagged
+with their calibration phase; poses out. The live receiver (``smartposer.live``) parses its wire format into
+calls of ``push``; an app embedding runtime_ref can call it directly.
+
+Everything is bounded and nothing one sample does can stop the session:
+
+* Each sample is either accepted or dropped and counted by reason (``SessionStats.dropped``); a dropped
+  sample leaves the session as it was. Values are checked before they are kept: a quaternion must be
+  finite with a norm within ``QUAT_NORM_RANGE`` (it is normalised), an acceleration finite and within
+  ``MAX_ACC_G``, a distance finite and within ``MAX_DISTANCE_M`` (or None: no reading).
+* Calibration keeps at most ``MAX_PHASE_SAMPLES`` per device and phase (the latest), uses only good
+  samples, and runs once live samples of both devices are in (the watch's arrive late); live samples wait
+  for it in a queue of at most ``MAX_WAITING``.
+* A timestamp more than ``MAX_LEAD_S`` ahead of every stream's latest is refused alone (``future``),
+  unless a second stream confirms the new time (a real pause of the whole session): one bad clock value
+  cannot move the session's clock and lock the other samples out.
+* Poses are kept in a ring of ``HISTORY`` (a day at 25 Hz would be ~1.5 GiB).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .assembler import FrameAssembler
+from .calibration import Calibration, calibrate
+from .errors import SmartPoserError
+from .model import SmartPoserRuntime
+from .session import frame_features
+from .streaming import StreamingPoser, StreamPose
+
+PHASES = ("still", "tpose", "live", "idle")
+KINDS = ("phone", "watch", "uwb")
+QUAT_NORM_RANGE = (0.9, 1.1)
+MAX_ACC_G = 16.0  # a watch's accelerometer range; beyond it a value is not a measurement
+MAX_DISTANCE_M = 20.0  # Nearby Interaction's useful range is ~9 m; a reading beyond this is not a distance
+MAX_PHASE_SAMPLES = 1500  # 60 s at 25 Hz per device and calibration phase
+MAX_WAITING = 500  # live samples waiting for calibration (~7 s of all three streams)
+MAX_LEAD_S = 5.0
+HISTORY = 1500  # poses kept: the last minute
+
+
+@dataclass
+class SessionStats:
+    """Counters of one session. Every pushed sample is counted once: ``accepted`` or ``dropped[reason]``."""
+
+    accepted: int = 0
+    dropped: Counter = field(default_factory=Counter)
+    stale_frames: int = 0  # assembled frames whose watch or UWB data was stale (not pushed into the window)
+    refused_frames: int = 0  # frames whose features the runtime refused (e.g. a distance far beyond the arm)
+    calibrations_failed: int = 0
+    poses: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"accepted": self.accepted, "dropped": dict(self.dropped), "dropped_total": sum(self.dropped.values()),
+                "stale_frames": self.stale_frames, "refused_frames": self.refused_frames,
+                "calibrations_failed": self.calibrations_failed, "poses": self.poses}
+
+
+def _finite_vec(v: Any, n: int) -> np.ndarray | None:
+    try:
+        arr = np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    if arr.shape != (n,) or not np.isfinite(arr).all():
+        return None
+    return arr
+
+
+class SmartPoserSession:
+    """One wearer's live session: calibrate from the tagged phases, then stream poses (metres, n-5th frame)."""
+
+    def __init__(self, runtime: SmartPoserRuntime, arm_span: float, upper_arm_m: float | None = None,
+                 forearm_m: float | None = None, history: int = HISTORY) -> None:
+        self.runtime = runtime
+        self.stream = StreamingPoser(runtime, arm_span, upper_arm_m, forearm_m)  # checks the span and bones
+        self.arm_span = self.stream.arm_span
+        self.stats = SessionStats()
+        self.poses: deque[StreamPose] = deque(maxlen=history)
+        self.calibration: Calibration | None = None
+        self._phase = {p: {"phone": deque(maxlen=MAX_PHASE_SAMPLES), "watch": deque(maxlen=MAX_PHASE_SAMPLES)} for p in ("still", "tpose")}
+        self._assembler = FrameAssembler()
+        self._waiting: deque[tuple[str, tuple]] = deque()
+        self._live_seen: set[str] = set()
+        self._latest: dict[str, float] = {}
+        self._jump: tuple[str, float] | None = None
+
+    # -- input ---------------------------------------------------------------------------------------
+    def _drop(self, reason: str) -> list[StreamPose]:
+        self.stats.dropped[reason] += 1
+        return []
+
+    def _clock_ok(self, kind: str, t: float) -> bool:
+        """False for a timestamp far ahead of every stream, unless another stream confirms it."""
+        if not self._latest:
+            return True
+        newest = max(self._latest.values())
+        if t <= newest + MAX_LEAD_S:
+            return True
+        if self._jump is not None and self._jump[0] != kind and abs(self._jump[1] - t) < MAX_LEAD_S:
+            self._jump = None
+            return True
+        self._jump = (kind, t)
+        return False
+
+    def push(self, kind: str, t: Any, q: Any = None, a: Any = None, d: Any = None, phase: str = "live") -> list[StreamPose]:
+        """One sample; returns the poses it completed (often none). Never raises for a bad sample."""
+        if kind not in KINDS:
+            return self._drop("unknown_kind")
+        if phase not in PHASES:
+            return self._drop("unknown_phase")
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or abs(t) > 1e12:
+            return self._drop("bad_timestamp")
+        t = float(t)
+        if kind == "uwb":
+            if d is not None and (isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d)
+                                  or not 0.0 <= d <= MAX_DISTANCE_M):
+                return self._drop("bad_distance")
+            sample: tuple = (t, None if d is None else float(d))
+        else:
+            qv, av = _finite_vec(q, 4), _finite_vec(a, 3)
+            if qv is None or not QUAT_NORM_RANGE[0] <= float(np.linalg.norm(qv)) <= QUAT_NORM_RANGE[1]:
+                return self._drop("bad_quaternion")
+            if av is None or float(np.abs(av).max()) > MAX_ACC_G:
+                return self._drop("bad_acceleration")
+            sample = (t, qv / np.linalg.norm(qv), av)
+        if phase == "idle":
+            self.stats.accepted += 1
+            return []
+        if phase in ("still", "tpose"):
+            if kind != "uwb":
+                self._phase[phase][kind].append(sample)
+            self.stats.accepted += 1
+            return []
+        if not self._clock_ok(kind, t):
+            return self._drop("future_timestamp")
+        if self.calibration is None:
+            if len(self._waiting) >= MAX_WAITING:
+                self._waiting.popleft()
+                self.stats.dropped["waiting_overflow"] += 1
+                self.stats.accepted -= 1  # that sample, counted accepted on arrival, is now dropped
+            self._waiting.append((kind, sample))
+            self._live_seen.add(kind)
+            self._latest[kind] = max(t, self._latest.get(kind, -math.inf))
+            self.stats.accepted += 1
+            if not {"phone", "watch"} <= self._live_seen:
+                return []
+            return self._calibrate_and_replay()
+        return self._feed(kind, sample, counted=False)
+
+    def _calibrate_and_replay(self) -> list[StreamPose]:
+        def stack(samples, k: int, width: int) -> np.ndarray:
+            return np.array([s[k] for s in samples], float).reshape(-1, width)
+
+        sp, sw = self._phase["still"]["phone"], self._phase["still"]["watch"]
+        tp, tw = self._phase["tpose"]["phone"], self._phase["tpose"]["watch"]
+        try:
+            self.calibration = calibrate(stack(sp, 1, 4), stack(sp, 2, 3), stack(sw, 1, 4), stack(sw, 2, 3),
+                                         stack(tp, 1, 4), stack(tw, 1, 4))
+        except SmartPoserError:
+            self.stats.calibrations_failed += 1
+            self.stats.dropped["calibration_failed"] += len(self._waiting)
+            self.stats.accepted -= len(self._waiting)
+            self._waiting.clear()
+            self._live_seen.clear()
+            return []
+        out: list[StreamPose] = []
+        while self._waiting:
+            kind, sample = self._waiting.popleft()
+            out += self._feed(kind, sample, counted=True)
+        return out
+
+    def _feed(self, kind: str, sample: tuple, counted: bool) -> list[StreamPose]:
+        try:
+            if kind == "phone":
+                frames = self._assembler.push_phone(*sample)
+            elif kind == "watch":
+                frames = self._assembler.push_watch(*sample)
+            else:
+                frames = self._assembler.push_uwb(*sample)
+        except SmartPoserError:
+            if counted:
+                self.stats.accepted -= 1
+            return self._drop("refused")
+        if not counted:
+            self.stats.accepted += 1
+        self._latest[kind] = max(sample[0], self._latest.get(kind, -math.inf))
+        return self._frames(frames)
+
+    def finish(self) -> list[StreamPose]:
+        """The sender is done: assemble the frames still waiting for watch samples."""
+        return self._frames(self._assembler.flush()) if self.calibration is not None else []
+
+    def _frames(self, frames) -> list[StreamPose]:
+        out = []
+        for f in frames:
+            if not np.isfinite(f.distance_m):
+                continue
+            if not f.usable:
+                self.stats.stale_frames += 1
+                continue
+            try:
+                feats = frame_features([f], self.calibration, self.arm_span)[0]
+                pose = self.stream.push(feats, timestamp=f.t)
+            except SmartPoserError:
+                self.stats.refused_frames += 1
+                continue
+            if pose is not None:
+                self.poses.append(pose)
+                self.stats.poses += 1
+                out.append(pose)
+        return out

@@ -1,0 +1,89 @@
+"""Motion-capture-driven data sets: real human motion (the DeepMimic clips pybullet ships, derived from
+CMU/SFU motion capture) with phone, watch and UWB synthesised by our sensor stages.
+
+Split by clip, never by frame: ``TEST_CLIPS`` are held out of training entirely (neither as they are nor
+mirrored), and the test sessions are made only from them; training and validation sessions chain the other
+clips. Label every figure from these sets "motion capture with simulated sensors".
+
+Augmentation (training only): time warping 0.8-1.25x, random heading, the wearer's arm span 1.5-1.95 m
+(``Wearer.random``), and mirrored clips (a right-arm motion becomes a left-arm one). Clips are low-passed
+at 6 Hz first: DeepMimic's raw clips have one-frame glitches that would read as 11-50 g on the watch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from smartposer.runtime_ref.recording import Recording
+
+from .mocap import deepmimic_motions
+from .motion import Motion, chain, lowpass, mirror, rotate_heading, time_warp
+from .simulator import simulate_motion
+
+#: held out of training: one clip each of walking, reaching (punch), a dance, kicking and getting up
+TEST_CLIPS = ("walk", "punch", "dance_a", "kick", "getup_faceup")
+MOCAP_TRAIN_SEEDS = range(6000, 6030)
+MOCAP_VAL_SEEDS = range(6500, 6504)
+MOCAP_TEST_SEEDS = range(7000, 7002)  # test wearers per held-out clip
+SESSION_S = 60.0
+TEST_SESSION_S = 40.0
+
+
+def clips(lowpass_hz: float = 6.0) -> dict[str, Motion]:
+    """Every DeepMimic clip by name (``humanoid3d_walk`` -> ``walk``), low-passed."""
+    out = {}
+    for m in deepmimic_motions():
+        name = m.name.removeprefix("humanoid3d_")
+        out[name] = lowpass(m, lowpass_hz).replace(name=name)
+    return out
+
+
+def split(all_clips: dict[str, Motion]) -> tuple[dict[str, Motion], dict[str, Motion]]:
+    """(training clips, held-out test clips), by name."""
+    missing = [c for c in TEST_CLIPS if c not in all_clips]
+    if missing:
+        raise ValueError(f"held-out clips {missing} are not in this pybullet's DeepMimic set")
+    train = {k: v for k, v in all_clips.items() if k not in TEST_CLIPS}
+    return train, {k: all_clips[k] for k in TEST_CLIPS}
+
+
+def _session(parts: list[Motion], rng: np.random.Generator, duration_s: float, augment: bool, name: str) -> Motion:
+    chosen: list[Motion] = []
+    total = 0.0
+    while total < duration_s:
+        m = parts[int(rng.integers(len(parts)))]
+        if augment:
+            m = time_warp(m, float(rng.uniform(0.8, 1.25)))
+            if rng.random() < 0.5:
+                m = mirror(m)
+        chosen.append(m)
+        total += m.duration_s + 1.0
+    motion = chain(chosen, name=name)
+    return rotate_heading(motion, float(rng.uniform(-np.pi, np.pi))) if augment else motion
+
+
+def training_sessions(seeds=MOCAP_TRAIN_SEEDS, duration_s: float = SESSION_S,
+                      train_clips: dict[str, Motion] | None = None) -> list[Recording]:
+    """Sessions chaining random training clips (augmented), one simulated wearer each."""
+    train_clips = train_clips if train_clips is not None else split(clips())[0]
+    parts = list(train_clips.values())
+    recs = []
+    for seed in seeds:
+        rng = np.random.default_rng(int(seed))
+        motion = _session(parts, rng, duration_s, augment=True, name=f"mocap-train-{seed}")
+        recs.append(simulate_motion(motion, int(seed), wearer_id=f"mocap-{seed}"))
+    return recs
+
+
+def test_sessions(seeds=MOCAP_TEST_SEEDS, duration_s: float = TEST_SESSION_S,
+                  test_clips: dict[str, Motion] | None = None) -> list[Recording]:
+    """Per held-out clip and test wearer: that clip repeated (as recorded: no warp, no mirror), chained to
+    ``duration_s``. Recording ids name the clip, so the per-recording table is per clip."""
+    test_clips = test_clips if test_clips is not None else split(clips())[1]
+    recs = []
+    for name, m in test_clips.items():
+        for seed in seeds:
+            rng = np.random.default_rng(int(seed))
+            motion = _session([m], rng, duration_s, augment=False, name=name)
+            recs.append(simulate_motion(motion, int(seed), wearer_id=f"{name}-{seed}"))
+    return recs
