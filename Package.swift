@@ -1,5 +1,7 @@
 // swift-tools-version:5.9
 // SmartPoserKit: sensor frames -> features -> model -> joints, for iOS apps (added by URL) and tested on Linux.
+// No dependencies. The one product is the library; SmartPoserBench is an executable target only (SwiftPM
+// still builds it: `swift run SmartPoserBench FIXTURES_DIR`, `python -m smartposer.ios_bridge.bench`).
 import PackageDescription
 
 let package = Package(
@@ -7,7 +9,6 @@ let package = Package(
     platforms: [.iOS(.v16), .macOS(.v13), .watchOS(.v9)],
     products: [
         .library(name: "SmartPoserKit", targets: ["SmartPoserKit"]),
-        .executable(name: "smartposer-swift-bench", targets: ["SmartPoserBench"]),
     ],
     targets: [
         .target(name: "SmartPoserKit", path: "ios_bridge/Sources/SmartPoserKit"),

@@ -1,7 +1,7 @@
 """The Swift reference model next to runtime_ref, in the same run, on the same fixture frames.
 
 ``python -m smartposer.ios_bridge.bench FIXTURES_DIR`` builds the release benchmark (``swift build -c release``), times
-runtime_ref's streaming step on ``stream.json``'s frames, then runs ``smartposer-swift-bench`` on the same
+runtime_ref's streaming step on ``stream.json``'s frames, then runs the ``SmartPoserBench`` executable on the same
 fixtures and prints both p50/p99 and their ratio. A benchmark: it prints figures and never fails for speed.
 """
 
@@ -27,7 +27,7 @@ def main(argv: list[str] | None = None) -> int:
     from smartposer.runtime_ref import StreamingPoser, layout
     from smartposer.validation.timing import time_calls
 
-    build = subprocess.run(["swift", "build", "-c", "release", "--product", "smartposer-swift-bench"], cwd=REPO,
+    build = subprocess.run(["swift", "build", "-c", "release", "--product", "SmartPoserBench"], cwd=REPO,
                            capture_output=True, text=True)
     if build.returncode != 0:
         print(f"error: swift build failed: {build.stderr.strip().splitlines()[-1:]}", file=sys.stderr)
@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     seq = [frames[k % len(frames)] for k in range(args.steps + 200)]
     lat = time_calls("runtime_ref", stream.push, seq, warmup=200)
     print(f"runtime_ref streaming step: p50 {lat.p50:.3f} ms, p99 {lat.p99:.3f} ms over {lat.samples_ms.size} steps")
-    res = subprocess.run([str(REPO / ".build" / "release" / "smartposer-swift-bench"), str(args.fixtures), str(args.steps)],
+    res = subprocess.run([str(REPO / ".build" / "release" / "SmartPoserBench"), str(args.fixtures), str(args.steps)],
                          capture_output=True, text=True)
     print(res.stdout.strip() or res.stderr.strip())
     try:

@@ -1,18 +1,19 @@
 // Release-build benchmark: the pure-Swift reference model's streaming step, p50/p99, on fixtures written by
-// `python -m ios_bridge.fixtures OUT`. Usage: smartposer-swift-bench FIXTURES_DIR [steps]
+// `python -m smartposer.ios_bridge.fixtures OUT`. Usage: SmartPoserBench FIXTURES_DIR [steps]
+// (`swift run -c release SmartPoserBench DIR`; `python -m smartposer.ios_bridge.bench DIR` builds and runs it).
 import Foundation
 import SmartPoserKit
 
 let args = CommandLine.arguments
 guard args.count >= 2 else {
-    FileHandle.standardError.write("usage: smartposer-swift-bench FIXTURES_DIR [steps]\n".data(using: .utf8)!)
+    FileHandle.standardError.write("usage: SmartPoserBench FIXTURES_DIR [steps]\n".data(using: .utf8)!)
     exit(2)
 }
 let dir = URL(fileURLWithPath: args[1])
 let steps = args.count > 2 ? Int(args[2]) ?? 2000 : 2000
 do {
     let model = try ReferencePoseModel(url: dir.appendingPathComponent("weights.json"))
-    let stream = try StreamFixture.load(dir.appendingPathComponent("stream.json"))
+    let stream = try BenchStream.load(dir.appendingPathComponent("stream.json"))
     var rolling = RollingWindow()
     var times: [Double] = []
     let warmup = 200

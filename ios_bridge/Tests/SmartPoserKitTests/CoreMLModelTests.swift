@@ -18,7 +18,7 @@ final class CoreMLModelTests: XCTestCase {
             _ = try rolling.push(frame, timestamp: Double(n))
             let (joints, _) = try model.predict(window: rolling.current)  // every frame, in order: the model keeps its window
             guard let w = want else { continue }
-            worst = max(worst, zip(joints, w.joints_span).map { abs($0 - $1) }.max()!)
+            worst = max(worst, zip(joints, w.jointsSpan).map { abs($0 - $1) }.max()!)
         }
         // the mixed-precision tolerance of export/config.py (6e-4 arm spans)
         XCTAssertLessThanOrEqual(worst, 6e-4, "\(name) vs runtime_ref: \(worst)")

@@ -3,7 +3,7 @@ import XCTest
 
 @testable import SmartPoserKit
 
-/// Replays the golden fixtures that `python3 -m ios_bridge.fixtures DIR` writes (CI writes them to
+/// Replays the golden fixtures that `python3 -m smartposer.ios_bridge.fixtures DIR` writes (CI writes them to
 /// .build/smartposer-fixtures; SMARTPOSER_FIXTURES overrides). Missing fixtures fail, never skip.
 final class GoldenFixtureTests: XCTestCase {
     static var dir: URL {
@@ -16,7 +16,7 @@ final class GoldenFixtureTests: XCTestCase {
     func json(_ name: String) throws -> [String: Any] {
         let url = Self.dir.appendingPathComponent(name)
         guard FileManager.default.fileExists(atPath: url.path) else {
-            XCTFail("missing fixture \(url.path): run `python3 -m ios_bridge.fixtures \(Self.dir.path)` first")
+            XCTFail("missing fixture \(url.path): run `python3 -m smartposer.ios_bridge.fixtures \(Self.dir.path)` first")
             throw SmartPoserError.fixture("missing \(name)")
         }
         return try JSONSerialization.jsonObject(with: try Data(contentsOf: url)) as! [String: Any]
@@ -116,13 +116,13 @@ final class GoldenFixtureTests: XCTestCase {
             let out = try rolling.push(frame, timestamp: Double(n))
             XCTAssertEqual(out == nil, want == nil, "push \(n): warm-up differs")
             guard let o = out, let w = want else { continue }
-            XCTAssertEqual(o.index, w.frame_index)
+            XCTAssertEqual(o.index, w.frameIndex)
             XCTAssertEqual(o.ready, w.ready, "push \(n)")
-            XCTAssertEqual(o.timestamp, Double(w.frame_index))
+            XCTAssertEqual(o.timestamp, Double(w.frameIndex))
             let (joints, distance) = try model.predict(window: rolling.current)
-            worst = max(worst, zip(joints, w.joints_span).map { abs($0 - $1) }.max()!, abs(distance - w.distance_span))
+            worst = max(worst, zip(joints, w.jointsSpan).map { abs($0 - $1) }.max()!, abs(distance - w.distanceSpan))
         }
-        XCTAssertLessThanOrEqual(worst, s.tolerance_joints, "Swift reference model vs runtime_ref: \(worst) arm spans")
+        XCTAssertLessThanOrEqual(worst, s.toleranceJoints, "Swift reference model vs runtime_ref: \(worst) arm spans")
         XCTAssertEqual(s.outputs.compactMap { $0 }.count, s.frames.count - Layout.outputLag)
     }
 

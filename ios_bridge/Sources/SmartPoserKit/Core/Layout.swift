@@ -1,22 +1,38 @@
 // The frame layout, copied one to one from runtime_ref/layout.py and docs/frame_layout.md (layout v1).
 // A model whose metadata disagrees with these numbers is refused (see PoseModel / ModelMetadata).
 
+/// The numbers of the frame layout (layout version 1): window, rate, lag, feature offsets, tolerances.
 public enum Layout {
+    /// Layout version a model must carry in `com.smartposer.layout_version`.
     public static let version = 1
+    /// Frames per model window (5 s).
     public static let window = 125
+    /// The system's frame rate (the IMU rate).
     public static let rateHz = 25.0
+    /// The reported pose is of the frame this many before the newest (200 ms).
     public static let outputLag = 5
-    public static let outputIndex = window - 1 - outputLag  // 119
+    /// Window index of the reported frame (119).
+    public static let outputIndex = window - 1 - outputLag
+    /// Accelerations in m/s^2 are multiplied by this.
     public static let accScale = 1.0 / 30.0
+    /// Plausible arm spans in metres; anything else is refused.
     public static let armSpanRange: ClosedRange<Double> = 1.0...2.5
+    /// Max abs entry of R^T R - I and |det R - 1| for a rotation.
     public static let rotationTolerance = 1e-3
+    /// Max | |q| - 1 | before a quaternion is refused (else renormalised).
     public static let quaternionNormTolerance = 1e-2
-    public static let gravity = 9.80665  // m/s^2 per g: Core Motion user acceleration is in g
+    /// m/s^2 per g: Core Motion user acceleration is in g.
+    public static let gravity = 9.80665
+    /// Features per frame.
     public static let nFeatures = 25
+    /// Joints per pose (shoulder, elbow, wrist).
     public static let nJoints = 3
+    /// Model outputs per frame (3 joints x XYZ).
     public static let nOutputs = 9
+    /// Joint order of the output.
     public static let joints = ["shoulder", "elbow", "wrist"]
 
+    /// Feature offsets (docs/frame_layout.md).
     public static let distance = 0..<1
     public static let phoneRot = 1..<10
     public static let watchRelRot = 10..<19
@@ -30,4 +46,5 @@ public enum Layout {
     public static let metadataKeyRate = metadataPrefix + "rate_hz"
     public static let metadataKeyOutputLag = metadataPrefix + "output_lag"
     public static let metadataKeyOutputIndex = metadataPrefix + "output_index"
+    public static let metadataKeyToolkitVersion = metadataPrefix + "toolkit_version"
 }

@@ -19,25 +19,7 @@ public struct DeviceSample: Equatable, Codable, Sendable {
     public var userAcceleration: Vec3 { userAccelerationG * Layout.gravity }
 }
 
+/// A phone sample (the pocket device).
 public typealias PhoneSample = DeviceSample
+/// A watch sample (the wrist device).
 public typealias WatchSample = DeviceSample
-
-/// One Nearby Interaction reading: the phone-watch distance in metres, or nil when none was reported.
-public struct UWBSample: Equatable, Codable, Sendable {
-    public var timestamp: Double
-    public var distance: Double?
-    public init(timestamp: Double, distance: Double?) {
-        self.timestamp = timestamp
-        self.distance = distance
-    }
-}
-
-func checkedTime(_ t: Double, stream: String, index: Int) throws -> Double {
-    guard t.isFinite else { throw SmartPoserError.invalidSample(field: "\(stream).timestamp", index: index, reason: "not finite") }
-    return t
-}
-
-func checkedVector(_ v: Vec3, field: String, index: Int?) throws -> Vec3 {
-    guard v.isFinite else { throw SmartPoserError.invalidSample(field: field, index: index, reason: "contains NaN or inf") }
-    return v
-}

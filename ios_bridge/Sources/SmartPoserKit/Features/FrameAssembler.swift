@@ -1,21 +1,5 @@
 import Foundation
 
-/// One 25 Hz frame: a phone sample with the watch sample nearest in time and the held UWB distance.
-public struct AssembledFrame: Equatable, Sendable {
-    public var t: Double
-    public var phone: DeviceSample
-    public var watch: DeviceSample
-    /// watch sample time - frame time (NaN when no watch sample has arrived yet).
-    public var watchDt: Double
-    /// The held UWB distance in metres (NaN before the first reading).
-    public var distance: Double
-    /// Frame time - time of that reading (infinity before the first reading).
-    public var uwbAge: Double
-    public var watchStale: Bool
-    public var uwbStale: Bool
-    public var usable: Bool { !(watchStale || uwbStale) }
-}
-
 /// Merges the phone's 25 Hz stream, the watch's late and jittered stream and the ~5 Hz UWB stream onto the
 /// 25 Hz clock, with the rules of runtime_ref/assembler.py:
 /// - every phone sample makes one frame at its timestamp;
@@ -25,7 +9,7 @@ public struct AssembledFrame: Equatable, Sendable {
 ///   value); `uwbStale` when the hold is older than `uwbStaleLimit` or no reading arrived yet;
 /// - phone timestamps must increase; watch and UWB samples may arrive out of order (kept sorted), a repeated
 ///   timestamp is an error. After any error the assembler is unchanged.
-public struct FrameAssembler {
+public struct FrameAssembler: FrameAssembling {
     public static let watchStaleLimit = 0.2
     public static let uwbStaleLimit = 1.0
     public static let watchWait = 0.12

@@ -2,10 +2,13 @@ import Foundation
 
 /// The one object an app uses: calibrate once, then feed phone, watch and UWB samples and get poses.
 ///
+/// Pipeline: `FrameAssembler` (three streams -> 25 Hz frames) -> `Calibration.apply` -> `FeatureEncoder`
+/// -> `RollingWindow` -> `PoseModel` -> `PoseDecoder` (metres, 200 ms behind).
+///
 /// Bad samples (NaN, non-unit quaternions, timestamps going backwards) are thrown as `SmartPoserError` and
 /// leave the session as it was; a frame whose watch or UWB data is stale (FrameAssembler limits) is not
-/// pushed into the window and is reported in `staleFrames`.
-public final class SmartPoserSession {
+/// pushed into the window and is counted in `staleFrames`. Not thread-safe: feed it from one serial queue.
+public final class SmartPoserSession: SampleSink {
     public let model: PoseModel
     public let encoder: FeatureEncoder
     public let decoder: PoseDecoder
@@ -15,6 +18,10 @@ public final class SmartPoserSession {
     private var rolling = RollingWindow()
     private var frameIndex = 0
 
+    /// - Parameters:
+    ///   - model: `SmartPoserKit.defaultModel()`, a `CoreMLPoseModel` or a `ReferencePoseModel`.
+    ///   - armSpan: the wearer's arm span in metres (1.0 - 2.5).
+    ///   - calibration: a stored calibration, or nil to `calibrate` first.
     public init(model: PoseModel, armSpan: Double, calibration: Calibration? = nil) throws {
         guard model.window == Layout.window, model.outputIndex == Layout.outputIndex else {
             throw SmartPoserError.modelMismatch("window \(model.window) / output index \(model.outputIndex); expected \(Layout.window) / \(Layout.outputIndex)")
@@ -25,6 +32,7 @@ public final class SmartPoserSession {
         self.calibration = calibration
     }
 
+    /// Calibrate from the side-by-side and T-pose phases' raw samples (see `Calibration.calibrate`).
     public func calibrate(stillPhone: [PhoneSample], stillWatch: [WatchSample], tposePhone: [PhoneSample], tposeWatch: [WatchSample]) throws {
         calibration = try Calibration.calibrate(stillPhone: stillPhone, stillWatch: stillWatch, tposePhone: tposePhone, tposeWatch: tposeWatch)
     }
@@ -32,7 +40,17 @@ public final class SmartPoserSession {
     public func feed(phone: PhoneSample) throws -> [Pose] { try handle(try assembler.push(phone: phone)) }
     public func feed(watch: WatchSample) throws -> [Pose] { try handle(try assembler.push(watch: watch)) }
     public func feed(uwb: UWBSample) throws -> [Pose] { try handle(try assembler.push(uwb: uwb)) }
+    /// The poses of every waiting frame (end of the session).
     public func finish() throws -> [Pose] { try handle(assembler.flush()) }
+
+    /// Start a new stream with the same calibration: empty assembler and window, the model's state reset.
+    public func reset() {
+        assembler = FrameAssembler()
+        rolling.reset()
+        model.reset()
+        frameIndex = 0
+        staleFrames = 0
+    }
 
     /// Frames before the first UWB reading are skipped; stale frames are counted and skipped.
     private func handle(_ frames: [AssembledFrame]) throws -> [Pose] {

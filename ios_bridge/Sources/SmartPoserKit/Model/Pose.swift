@@ -1,0 +1,14 @@
+import Foundation
+
+/// A pose: shoulder, elbow, wrist in metres in the shoulder-origin body frame, for one frame.
+public struct Pose: Equatable, Sendable {
+    public var frameIndex: Int
+    public var timestamp: Double
+    public var shoulder: Vec3
+    public var elbow: Vec3
+    public var wrist: Vec3
+    /// Corrected phone-watch distance, metres.
+    public var distance: Double
+    /// False while the window still holds warm-up copies of the first frame.
+    public var ready: Bool
+}
