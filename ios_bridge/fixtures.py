@@ -11,6 +11,8 @@ the same tolerances (``TOLERANCES`` below, also written into every file):
   and age, staleness).
 * ``stream.json``: feature frames and runtime_ref's streaming outputs (None during the first 5 pushes).
 * ``session.json``: raw samples of a whole simulated session and the poses runtime_ref gives end to end.
+* ``io_spec.json``: every export artifact's I/O (names, shapes, row-major strides, dtypes) from
+  ``smartposer.export.config``, which the Swift Core ML adapter's tests compare with what it sends and reads.
 * ``SmartPoserStreaming(Stateless).mlpackage``: the streaming Core ML models of the same checkpoint, which
   the Apple-only Swift test runs on ``stream.json`` (on Linux they are written but not executed by Swift).
 """
@@ -41,6 +43,28 @@ def weights_json(bundle: WeightsBundle) -> dict:
         "source_sha256": bundle.source_sha256,
         "weights_digest": weights_digest(arrays),
         "arrays": {k: {"shape": list(v.shape), "data": v.astype(np.float64).ravel().tolist()} for k, v in sorted(arrays.items())},
+    }
+
+
+def io_spec_json() -> dict:
+    """The export's I/O description (the ArtifactSpecs of ``smartposer.export.config``) as JSON: per artifact its
+    file, format, kind, target and every input, output and state with name, shape, row-major strides (elements;
+    None when an axis is dynamic), dtype and description."""
+    from smartposer.export.config import ARTIFACTS
+
+    def tensor(t) -> dict:
+        shape = list(t.shape)
+        strides = None
+        if all(isinstance(d, int) for d in shape):
+            strides = [int(np.prod(shape[k + 1:], dtype=np.int64)) for k in range(len(shape))]
+        return {"name": t.name, "shape": shape, "strides": strides, "dtype": t.dtype, "description": t.description}
+
+    return {
+        "format": "smartposer-io-spec",
+        "format_version": 1,
+        "artifacts": {a.key: {"filename": a.filename, "format": a.format, "kind": a.kind, "target": a.target,
+                              "inputs": [tensor(t) for t in a.inputs], "outputs": [tensor(t) for t in a.outputs],
+                              "states": [tensor(t) for t in a.states]} for a in ARTIFACTS},
     }
 
 
@@ -81,7 +105,7 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     runtime = SmartPoserRuntime(bundle)
     rec = simulate_session(4242, 40.0)
     cal = calibration_of(rec)
-    files: dict[str, dict] = {"weights.json": weights_json(bundle)}
+    files: dict[str, dict] = {"weights.json": weights_json(bundle), "io_spec.json": io_spec_json()}
 
     def within(t, span):
         return (t >= span[0]) & (t <= span[1])

@@ -1,83 +1,133 @@
+import Foundation
 #if canImport(CoreML)
 import CoreML
-import Foundation
+#endif
 
-/// The metadata an exported model carries (reverse-DNS keys of `smartposer export`), checked on load.
-public struct ModelMetadata: Equatable {
-    public var layoutVersion: Int, window: Int, rateHz: Double, outputLag: Int, outputIndex: Int
-
-    public init(_ model: MLModel) throws {
-        let user = model.modelDescription.metadata[MLModelMetadataKey.creatorDefinedKey] as? [String: String] ?? [:]
-        func value(_ key: String) throws -> String {
-            guard let v = user[key] else { throw SmartPoserError.modelMismatch("metadata key \(key) missing: not a SmartPoser export") }
-            return v
-        }
-        layoutVersion = Int(try value(Layout.metadataKeyLayoutVersion)) ?? -1
-        window = Int(try value(Layout.metadataKeyWindow)) ?? -1
-        rateHz = Double(try value(Layout.metadataKeyRate)) ?? -1
-        outputLag = Int(try value(Layout.metadataKeyOutputLag)) ?? -1
-        outputIndex = Int(try value(Layout.metadataKeyOutputIndex)) ?? -1
-    }
-
-    /// Refuse a model whose window, rate, lag or layout differs from this package's.
-    public func check() throws {
-        guard layoutVersion == Layout.version, window == Layout.window, rateHz == Layout.rateHz,
-              outputLag == Layout.outputLag, outputIndex == Layout.outputIndex else {
-            throw SmartPoserError.modelMismatch("model has layout v\(layoutVersion), window \(window), \(rateHz) Hz, lag \(outputLag); "
-                + "this package expects v\(Layout.version), \(Layout.window), \(Layout.rateHz) Hz, lag \(Layout.outputLag)")
-        }
-    }
-}
-
-/// Runs an exported streaming model: SmartPoserStreaming (stateful, iOS 18+) or
-/// SmartPoserStreamingStateless (iOS 16/17, the window travels in and out). Each call consumes the newest
-/// frame of the window it is given; the model keeps its own rolling window, so the app must call it once
-/// per frame, in order (SmartPoserSession does).
+/// Runs an exported streaming Core ML model: `SmartPoserStreaming` (stateful, iOS 18+ / macOS 15+) or
+/// `SmartPoserStreamingStateless` (iOS 16/17: the 125-frame window travels in and out).
+///
+/// Each call consumes the newest frame of the window it is given; the model keeps its own rolling window,
+/// so call it once per frame, in order (SmartPoserSession does), and `reset()` before a new stream.
+///
+/// On load the model's `com.smartposer.*` metadata must match this package's layout (window, rate, lag,
+/// layout version) and its inputs and outputs must be the names and shapes of `ExportIO`; otherwise
+/// `SmartPoserError.modelMismatch` is thrown. On Linux the same code compiles against a stand-in of
+/// Core ML (Apple/StandIns) and is tested with fake models.
 public final class CoreMLPoseModel: PoseModel {
     public let window = Layout.window
     public let outputIndex = Layout.outputIndex
+    /// The checked `com.smartposer.*` metadata.
     public let metadata: ModelMetadata
-    private let model: MLModel
-    private let stateful: Bool
-    private var state: AnyObject?  // MLState on iOS 18+
+    /// True for the stateful model (its window is a Core ML state).
+    public let isStateful: Bool
+    /// The underlying Core ML model.
+    public let model: MLModel
+    private var state: AnyObject?  // MLState (iOS 18+)
     private var windowIn: MLMultiArray
 
-    /// `url`: a compiled `.mlmodelc` (or an `.mlpackage`, compiled here).
-    public init(url: URL, configuration: MLModelConfiguration = MLModelConfiguration()) throws {
-        let compiled = url.pathExtension == "mlpackage" ? try MLModel.compileModel(at: url) : url
-        configuration.computeUnits = .cpuOnly  // LSTMs run on the CPU (BNNS) in Core ML anyway
-        model = try MLModel(contentsOf: compiled, configuration: configuration)
-        metadata = try ModelMetadata(model)
-        try metadata.check()
-        windowIn = try MLMultiArray(shape: [1, NSNumber(value: Layout.window), NSNumber(value: Layout.nFeatures)], dataType: .float32)
-        for i in 0..<windowIn.count { windowIn[i] = 0 }  // zeros: the first frame fills the window
-        if #available(iOS 18.0, macOS 15.0, watchOS 11.0, *), !model.modelDescription.stateDescriptionsByName.isEmpty {
-            stateful = true
-            state = model.makeState()
+    /// A fresh configuration with `computeUnits = .cpuOnly`: Core ML runs LSTMs on the CPU (BNNS) anyway,
+    /// and CPU-only avoids a GPU / Neural Engine hand-off per 25 Hz frame. Pass your own to choose otherwise.
+    public static func defaultConfiguration() -> MLModelConfiguration {
+        let c = MLModelConfiguration()
+        c.computeUnits = .cpuOnly
+        return c
+    }
+
+    /// Load an exported model.
+    ///
+    /// - Parameters:
+    ///   - url: a compiled `.mlmodelc`, or an `.mlpackage` / `.mlmodel`, which is compiled once per model
+    ///     version into `cache` (the app's caches directory by default) and reused on later starts.
+    ///   - configuration: copied, never modified; later changes to it do not affect this model.
+    ///   - cache: where compiled models are kept; nil compiles into a temporary location every time.
+    public convenience init(url: URL, configuration: MLModelConfiguration = CoreMLPoseModel.defaultConfiguration(),
+                            cache: CompiledModelCache? = CompiledModelCache.standard) throws {
+        let compiled: URL
+        if url.pathExtension == "mlmodelc" {
+            compiled = url
+        } else if let cache {
+            compiled = try cache.compiledModel(for: url)
         } else {
-            stateful = false
+            compiled = try MLModel.compileModel(at: url)
         }
+        guard let own = configuration.copy() as? MLModelConfiguration else {
+            throw SmartPoserError.modelMismatch("could not copy the model configuration")
+        }
+        try self.init(model: try MLModel(contentsOf: compiled, configuration: own))
+    }
+
+    /// Wrap a model the app loaded itself; checks its metadata and I/O like `init(url:)`.
+    public init(model: MLModel) throws {
+        self.model = model
+        let user = model.modelDescription.metadata[MLModelMetadataKey.creatorDefinedKey] as? [String: String] ?? [:]
+        metadata = try ModelMetadata(creatorDefined: user)
+        try metadata.check()
+        var stateful = false
+        if #available(iOS 18.0, macOS 15.0, watchOS 11.0, tvOS 18.0, *) {
+            stateful = !model.modelDescription.stateDescriptionsByName.isEmpty
+        }
+        isStateful = stateful
+        try Self.checkIO(model.modelDescription.inputDescriptionsByName, ExportIO.inputs(stateful: stateful), "input")
+        try Self.checkIO(model.modelDescription.outputDescriptionsByName, ExportIO.outputs(stateful: stateful), "output")
+        windowIn = try Self.zeroWindow()
+        if stateful, #available(iOS 18.0, macOS 15.0, watchOS 11.0, tvOS 18.0, *) { state = model.makeState() }
+    }
+
+    private static func checkIO(_ have: [String: MLFeatureDescription], _ want: [String: [Int]], _ kind: String) throws {
+        for (name, shape) in want {
+            guard let d = have[name] else {
+                throw SmartPoserError.modelMismatch("no \(kind) '\(name)' (has \(have.keys.sorted())): not a SmartPoser streaming export")
+            }
+            if let c = d.multiArrayConstraint, !c.shape.isEmpty, c.shape.map({ $0.intValue }) != shape {
+                throw SmartPoserError.modelMismatch("\(kind) '\(name)' has shape \(c.shape.map { $0.intValue }), expected \(shape)")
+            }
+        }
+    }
+
+    private static func zeroWindow() throws -> MLMultiArray {
+        let a = try MLMultiArray(shape: ExportIO.windowShape.map { NSNumber(value: $0) }, dataType: .float32)
+        for i in 0..<a.count { a[i] = 0 }  // zeros: the first frame then fills the window
+        return a
+    }
+
+    /// Start a new stream: a fresh state (stateful) or an all-zero window (stateless).
+    public func reset() {
+        if isStateful, #available(iOS 18.0, macOS 15.0, watchOS 11.0, tvOS 18.0, *) { state = model.makeState() }
+        if let w = try? Self.zeroWindow() { windowIn = w }
     }
 
     public func predict(window w: ArraySlice<Double>) throws -> (joints: [Double], distance: Double) {
         let n = Layout.nFeatures
-        let frame = try MLMultiArray(shape: [1, NSNumber(value: n)], dataType: .float32)
+        guard w.count >= n else {
+            throw SmartPoserError.invalidSample(field: "window", index: nil, reason: "expected at least \(n) values, got \(w.count)")
+        }
+        let frame = try MLMultiArray(shape: ExportIO.frameShape.map { NSNumber(value: $0) }, dataType: .float32)
         let newest = w.index(w.endIndex, offsetBy: -n)
-        for k in 0..<n { frame[k] = NSNumber(value: w[newest + k]) }
-        var inputs: [String: MLFeatureValue] = ["frame": MLFeatureValue(multiArray: frame)]
-        if !stateful { inputs["window_in"] = MLFeatureValue(multiArray: windowIn) }
+        for k in 0..<n { frame[[0, NSNumber(value: k)]] = NSNumber(value: w[newest + k]) }
+        var inputs: [String: Any] = [ExportIO.frame: MLFeatureValue(multiArray: frame)]
+        if !isStateful { inputs[ExportIO.windowIn] = MLFeatureValue(multiArray: windowIn) }
         let provider = try MLDictionaryFeatureProvider(dictionary: inputs)
-        let out: MLFeatureProvider
-        if #available(iOS 18.0, macOS 15.0, watchOS 11.0, *), stateful, let s = state as? MLState {
+        var out: MLFeatureProvider?
+        if isStateful, #available(iOS 18.0, macOS 15.0, watchOS 11.0, tvOS 18.0, *), let s = state as? MLState {
             out = try model.prediction(from: provider, using: s)
-        } else {
-            out = try model.prediction(from: provider)
-            if let next = out.featureValue(for: "window_out")?.multiArrayValue { windowIn = next }
         }
-        guard let j = out.featureValue(for: "joints")?.multiArrayValue, let d = out.featureValue(for: "distance")?.multiArrayValue else {
-            throw SmartPoserError.modelMismatch("model has no 'joints' / 'distance' outputs")
+        if out == nil {
+            let o = try model.prediction(from: provider)
+            guard let next = o.featureValue(for: ExportIO.windowOut)?.multiArrayValue else {
+                throw SmartPoserError.modelMismatch("stateless model returned no '\(ExportIO.windowOut)'")
+            }
+            windowIn = next
+            out = o
         }
-        return ((0..<Layout.nOutputs).map { j[$0].doubleValue }, d[0].doubleValue)
+        guard let j = out?.featureValue(for: ExportIO.joints)?.multiArrayValue,
+              let d = out?.featureValue(for: ExportIO.distance)?.multiArrayValue else {
+            throw SmartPoserError.modelMismatch("model has no '\(ExportIO.joints)' / '\(ExportIO.distance)' outputs")
+        }
+        guard j.shape.map({ $0.intValue }) == ExportIO.jointsShape, d.shape.map({ $0.intValue }) == ExportIO.distanceShape else {
+            throw SmartPoserError.modelMismatch("outputs have shapes \(j.shape) / \(d.shape), expected \(ExportIO.jointsShape) / \(ExportIO.distanceShape)")
+        }
+        // read through the arrays' strides: Core ML may return non-contiguous outputs
+        let joints = (0..<Layout.nOutputs).map { j[[0, NSNumber(value: $0)]].doubleValue }
+        return (joints, d[[0]].doubleValue)
     }
 }
-#endif
