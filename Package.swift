@@ -11,7 +11,12 @@ let package = Package(
         .library(name: "SmartPoserKit", targets: ["SmartPoserKit"]),
     ],
     targets: [
-        .target(name: "SmartPoserKit", path: "ios_bridge/Sources/SmartPoserKit"),
+        .target(
+            name: "SmartPoserKit", path: "ios_bridge/Sources/SmartPoserKit",
+            // the shipped checkpoint's weights (and, when bundled, its Core ML model):
+            // regenerate with `python -m smartposer.ios_bridge.resources`
+            resources: [.copy("Resources/DefaultModel")]
+        ),
         .executableTarget(name: "SmartPoserBench", dependencies: ["SmartPoserKit"], path: "ios_bridge/Sources/SmartPoserBench"),
         .testTarget(
             name: "SmartPoserKitTests", dependencies: ["SmartPoserKit"], path: "ios_bridge/Tests/SmartPoserKitTests"

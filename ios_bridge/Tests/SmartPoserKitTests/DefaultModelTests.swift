@@ -1,0 +1,46 @@
+import Foundation
+import XCTest
+
+@testable import SmartPoserKit
+
+/// The model bundled in the package (Resources/DefaultModel), without any Python fixture.
+final class DefaultModelTests: XCTestCase {
+    func testBundledDefaultModelGivesAPlausibleArm() throws {
+        let model = try SmartPoserKit.defaultModel()
+        #if !canImport(CoreML)
+        XCTAssertTrue(model is ReferencePoseModel, "off Apple platforms the default is the pure-Swift model")
+        #endif
+        XCTAssertEqual(model.window, Layout.window)
+        XCTAssertEqual(model.outputIndex, Layout.outputIndex)
+        // a wearer standing still: phone and watch level, no acceleration, the wrist 0.6 m from the pocket
+        let enc = try FeatureEncoder(armSpan: 1.7)
+        let frame = try enc.encode(phoneRot: .identity, watchRot: .identity, phoneAcc: .zero, watchAcc: .zero, distance: 0.6, index: nil)
+        var rolling = RollingWindow()
+        var last: (joints: [Double], distance: Double) = ([], 0)
+        for n in 0..<Layout.window {
+            _ = try rolling.push(frame, timestamp: Double(n) / 25)
+            last = try model.predict(window: rolling.current)  // every frame: a Core ML model keeps its window
+        }
+        let j = last.joints
+        XCTAssertEqual(j.count, 9)
+        XCTAssertTrue(j.allSatisfy { $0.isFinite } && last.distance.isFinite, "\(j)")
+        let shoulder = Vec3(j[0], j[1], j[2]), elbow = Vec3(j[3], j[4], j[5]), wrist = Vec3(j[6], j[7], j[8])
+        XCTAssertLessThan(shoulder.norm, 0.05, "shoulder at the origin (arm spans): \(shoulder)")
+        for (name, bone) in [("upper arm", (elbow - shoulder).norm), ("forearm", (wrist - elbow).norm)] {
+            XCTAssertTrue((0.08...0.3).contains(bone), "\(name) \(bone) arm spans")
+        }
+        XCTAssertTrue((0.15...0.55).contains((wrist - shoulder).norm), "shoulder-wrist \((wrist - shoulder).norm) arm spans")
+        XCTAssertEqual(last.distance, 0.6 / 1.7, accuracy: 0.25, "corrected distance near the raw one")
+    }
+
+    func testBundledWeightsAreTheShippedCheckpoints() throws {
+        let bundle = try WeightsBundle.load(DefaultModelResources.weights)
+        XCTAssertEqual(bundle.config.window, Layout.window)
+        XCTAssertEqual(bundle.sourceSha256.count, 64, "names the checkpoint it came from")
+        let fixture = GoldenFixtureTests.dir.appendingPathComponent("weights.json")
+        if FileManager.default.fileExists(atPath: fixture.path) {  // when fixtures exist, they are the same checkpoint
+            XCTAssertEqual(try WeightsBundle.load(fixture).sourceSha256, bundle.sourceSha256,
+                           "rerun `python -m smartposer.ios_bridge.resources` after changing the shipped checkpoint")
+        }
+    }
+}
