@@ -4,7 +4,7 @@ import XCTest
 
 @testable import SmartPoserKit
 
-#if !(canImport(CoreMotion) && (os(iOS) || os(watchOS)))
+#if !canImport(Darwin)
 final class CoreMotionStandInTests: XCTestCase {
     func testDeviceMotionBecomesADeviceSampleInTheLayoutsUnitsAndFrames() throws {
         let s = 0.5.squareRoot()
@@ -39,7 +39,7 @@ final class CoreMotionStandInTests: XCTestCase {
 }
 #endif
 
-#if !(canImport(NearbyInteraction) && (os(iOS) || os(watchOS)))
+#if !canImport(Darwin)
 final class NearbyInteractionStandInTests: XCTestCase {
     func testNearbyObjectBecomesAUWBSampleInMetres() throws {
         let d = try XCTUnwrap(UWBSample(object: NINearbyObject(distance: 0.62), timestamp: 3).distance)

@@ -1,5 +1,7 @@
-// Apple platforms only: the exported Core ML streaming models through CoreMLPoseModel, on the same stream
-// as the pure-Swift model. Linux counterpart (runs everywhere): GoldenFixtureTests.testReferenceModelStreamsLikeRuntimeRef.
+// Apple platforms only: the exported Core ML streaming models through CoreMLPoseModel (real Core ML: metadata
+// and I/O checked on load, compiled once into the caches directory, state kept and reset), on the same
+// stream as the pure-Swift model. Linux counterparts: CoreMLStandInTests (the adapter's logic with a fake
+// model) and GoldenFixtureTests.testReferenceModelStreamsLikeRuntimeRef.
 #if canImport(CoreML)
 import CoreML
 import Foundation
@@ -12,13 +14,20 @@ final class CoreMLModelTests: XCTestCase {
         let dir = GoldenFixtureTests.dir
         let model = try CoreMLPoseModel(url: dir.appendingPathComponent(name))
         let s = try StreamFixture.load(dir.appendingPathComponent("stream.json"))
-        var rolling = RollingWindow()
+        XCTAssertEqual(model.isStateful, name == "SmartPoserStreaming.mlpackage")
         var worst = 0.0
-        for (n, (frame, want)) in zip(s.frames, s.outputs).enumerated() {
-            _ = try rolling.push(frame, timestamp: Double(n))
-            let (joints, _) = try model.predict(window: rolling.current)  // every frame, in order: the model keeps its window
-            guard let w = want else { continue }
-            worst = max(worst, zip(joints, w.jointsSpan).map { abs($0 - $1) }.max()!)
+        var firstRun: [[Double]] = []
+        for pass in 0..<2 {  // the second pass after reset() must start from an empty window again
+            var rolling = RollingWindow()
+            for (n, (frame, want)) in zip(s.frames, s.outputs).enumerated() {
+                _ = try rolling.push(frame, timestamp: Double(n))
+                let (joints, _) = try model.predict(window: rolling.current)  // every frame, in order: the model keeps its window
+                if pass == 0 { firstRun.append(joints) } else if n < 20 { XCTAssertEqual(joints, firstRun[n], "push \(n) after reset") }
+                guard let w = want, pass == 0 else { continue }
+                worst = max(worst, zip(joints, w.jointsSpan).map { abs($0 - $1) }.max()!)
+            }
+            if pass == 1 { break }
+            model.reset()
         }
         // the mixed-precision tolerance of export/config.py (6e-4 arm spans)
         XCTAssertLessThanOrEqual(worst, 6e-4, "\(name) vs runtime_ref: \(worst)")

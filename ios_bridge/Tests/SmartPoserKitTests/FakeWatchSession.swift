@@ -1,4 +1,4 @@
-#if !(canImport(WatchConnectivity) && (os(iOS) || os(watchOS)))
+#if !canImport(Darwin)
 import Foundation
 
 @testable import SmartPoserKit

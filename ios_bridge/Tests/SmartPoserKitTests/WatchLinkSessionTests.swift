@@ -1,6 +1,6 @@
 // Linux: the watch link's WatchConnectivity sender and receiver against the WCSession stand-in, with a
 // fake session pair standing in for a paired watch and phone.
-#if !(canImport(WatchConnectivity) && (os(iOS) || os(watchOS)))
+#if !canImport(Darwin)
 import Foundation
 import XCTest
 

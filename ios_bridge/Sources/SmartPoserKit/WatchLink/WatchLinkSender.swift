@@ -1,3 +1,4 @@
+#if (canImport(WatchConnectivity) && (os(iOS) || os(watchOS))) || !canImport(Darwin)
 import Foundation
 #if canImport(WatchConnectivity) && (os(iOS) || os(watchOS))
 import WatchConnectivity
@@ -68,8 +69,9 @@ public final class WatchLinkSender: NSObject, WCSessionDelegate {
 
     public func session(_ session: WCSession, activationDidCompleteWith activationState: WCSessionActivationState, error: Error?) {}
 
-    #if os(iOS) || !(canImport(WatchConnectivity) && (os(iOS) || os(watchOS)))
+    #if os(iOS) || !canImport(Darwin)
     public func sessionDidBecomeInactive(_ session: WCSession) {}
     public func sessionDidDeactivate(_ session: WCSession) { session.activate() }
     #endif
 }
+#endif

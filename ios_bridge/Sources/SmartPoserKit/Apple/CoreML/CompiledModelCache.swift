@@ -21,9 +21,18 @@ public final class CompiledModelCache {
     ///   - directory: where entries live (created when needed).
     ///   - compile: the compiler; Core ML's `MLModel.compileModel(at:)` by default (its output is a
     ///     temporary `.mlmodelc`, moved into the cache).
-    public init(directory: URL, compile: @escaping (URL) throws -> URL = { try MLModel.compileModel(at: $0) }) {
+    public init(directory: URL, compile: @escaping (URL) throws -> URL = CompiledModelCache.coreMLCompile) {
         self.directory = directory
         self.compile = compile
+    }
+
+    /// Core ML's compiler (`MLModel.compileModel(at:)`); watchOS cannot compile on device: bundle a `.mlmodelc`.
+    public static func coreMLCompile(_ url: URL) throws -> URL {
+        #if os(watchOS)
+        throw SmartPoserError.platformUnavailable("Core ML model compilation on watchOS (bundle a compiled .mlmodelc)")
+        #else
+        return try MLModel.compileModel(at: url)
+        #endif
     }
 
     /// `<caches>/SmartPoserKit/CompiledModels` in the app's caches directory.

@@ -48,7 +48,7 @@ public final class CoreMLPoseModel: PoseModel {
         } else if let cache {
             compiled = try cache.compiledModel(for: url)
         } else {
-            compiled = try MLModel.compileModel(at: url)
+            compiled = try CompiledModelCache.coreMLCompile(url)
         }
         guard let own = configuration.copy() as? MLModelConfiguration else {
             throw SmartPoserError.modelMismatch("could not copy the model configuration")

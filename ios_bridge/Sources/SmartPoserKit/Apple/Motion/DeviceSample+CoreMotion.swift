@@ -1,3 +1,4 @@
+#if (canImport(CoreMotion) && (os(iOS) || os(watchOS))) || !canImport(Darwin)
 import Foundation
 #if canImport(CoreMotion) && (os(iOS) || os(watchOS))
 import CoreMotion
@@ -14,3 +15,4 @@ extension DeviceSample {
         self.init(timestamp: m.timestamp, attitude: Quaternion(x: q.x, y: q.y, z: q.z, w: q.w), userAccelerationG: Vec3(a.x, a.y, a.z))
     }
 }
+#endif

@@ -1,3 +1,4 @@
+#if (canImport(CoreMotion) && (os(iOS) || os(watchOS))) || !canImport(Darwin)
 import Foundation
 #if canImport(CoreMotion) && (os(iOS) || os(watchOS))
 import CoreMotion
@@ -5,9 +6,9 @@ import CoreMotion
 
 /// Core Motion at 25 Hz -> `DeviceSample` (attitude quaternion, user acceleration in g), on phone or watch.
 ///
-/// Uses the `.xArbitraryZVertical` reference frame on both devices: calibration aligns the two. On Linux
-/// (and macOS, which has no device motion) it compiles against a stand-in of Core Motion and is tested by
-/// delivering stand-in `CMDeviceMotion`s.
+/// Uses the `.xArbitraryZVertical` reference frame on both devices: calibration aligns the two. Built on
+/// iOS and watchOS; on Linux it compiles against a stand-in of Core Motion and is tested by delivering
+/// stand-in `CMDeviceMotion`s (not built on macOS, which has no device motion).
 public final class MotionSource {
     /// The motion manager (one per app, as Apple recommends; pass yours to share it).
     public let manager: CMMotionManager
@@ -30,3 +31,4 @@ public final class MotionSource {
     /// Stop the updates.
     public func stop() { manager.stopDeviceMotionUpdates() }
 }
+#endif

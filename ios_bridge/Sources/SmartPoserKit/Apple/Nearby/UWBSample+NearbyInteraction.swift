@@ -1,3 +1,4 @@
+#if (canImport(NearbyInteraction) && (os(iOS) || os(watchOS))) || !canImport(Darwin)
 import Foundation
 #if canImport(NearbyInteraction) && (os(iOS) || os(watchOS))
 import NearbyInteraction
@@ -10,3 +11,4 @@ extension UWBSample {
         self.init(timestamp: timestamp, distance: object.distance.map(Double.init))
     }
 }
+#endif

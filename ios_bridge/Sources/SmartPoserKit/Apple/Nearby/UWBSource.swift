@@ -1,3 +1,4 @@
+#if (canImport(NearbyInteraction) && (os(iOS) || os(watchOS))) || !canImport(Darwin)
 import Foundation
 #if canImport(NearbyInteraction) && (os(iOS) || os(watchOS))
 import NearbyInteraction
@@ -6,7 +7,7 @@ import NearbyInteraction
 /// Nearby Interaction (UWB) distance updates -> `UWBSample`s, on the phone with the watch as peer.
 ///
 /// Exchange `NIDiscoveryToken`s over WatchConnectivity, then `run(peer:)`. `distance` is nil when the
-/// framework reports none. On Linux it compiles against a stand-in of Nearby Interaction and is tested by
+/// framework reports none. Built on iOS and watchOS; on Linux it compiles against a stand-in of Nearby Interaction and is tested by
 /// calling the delegate method with stand-in `NINearbyObject`s.
 public final class UWBSource: NSObject, NISessionDelegate {
     /// The Nearby Interaction session (its `discoveryToken` goes to the watch).
@@ -37,3 +38,4 @@ public final class UWBSource: NSObject, NISessionDelegate {
         for object in nearbyObjects { handler(UWBSample(object: object, timestamp: t)) }
     }
 }
+#endif

@@ -1,0 +1,14 @@
+// Linux stand-in for the part of Core ML that CoreMLPoseModel and CompiledModelCache use. Compiled only
+// where `import CoreML` is impossible, so an app on an Apple platform never sees it: there these names are
+// Apple's. Signatures transcribed from developer.apple.com/documentation/coreml (each declaration quotes the
+// signature it stands in for); behaviour is supplied by tests (`MLModel.standInLoader`,
+// `MLModel(standIn:configuration:)`), never by real inference.
+#if !canImport(CoreML)
+import Foundation
+
+/// Stand-in of `MLState` (iOS 18+): an opaque handle to the model's state buffers.
+public final class MLState {
+    var buffers: [String: MLMultiArray]
+    init(buffers: [String: MLMultiArray]) { self.buffers = buffers }
+}
+#endif

@@ -1,0 +1,14 @@
+// Linux stand-in for the part of Nearby Interaction that UWBSource uses. Compiled only where
+// the framework is missing, so an app on iOS or watchOS never sees it. Signatures transcribed from
+// developer.apple.com/documentation/nearbyinteraction; the internal initialisers exist for tests only.
+#if !canImport(Darwin)  // Linux and other non-Apple systems only: never beside the real framework
+import Foundation
+
+/// Stand-in of `NISession`: `init()`, `weak var delegate`, `run(_:)`, `configuration`.
+public final class NISession: NSObject {
+    public weak var delegate: NISessionDelegate?
+    public private(set) var configuration: NIConfiguration?
+    public override init() { super.init() }
+    public func run(_ configuration: NIConfiguration) { self.configuration = configuration }
+}
+#endif

@@ -1,0 +1,15 @@
+// Linux stand-in for the part of Nearby Interaction that UWBSource uses. Compiled only where
+// the framework is missing, so an app on iOS or watchOS never sees it. Signatures transcribed from
+// developer.apple.com/documentation/nearbyinteraction; the internal initialisers exist for tests only.
+#if !canImport(Darwin)  // Linux and other non-Apple systems only: never beside the real framework
+import Foundation
+
+/// Stand-in of `NISessionDelegate`: `session(_:didUpdate:)` (optional in Apple's protocol).
+public protocol NISessionDelegate: AnyObject {
+    func session(_ session: NISession, didUpdate nearbyObjects: [NINearbyObject])
+}
+
+extension NISessionDelegate {
+    public func session(_ session: NISession, didUpdate nearbyObjects: [NINearbyObject]) {}
+}
+#endif
