@@ -126,6 +126,16 @@ final class CoreMLStandInTests: XCTestCase {
         return pkg
     }
 
+    func testCacheKeyOfTheRealExportCarriesItsToolkitVersion() throws {
+        let pkg = GoldenFixtureTests.dir.appendingPathComponent("SmartPoserStreamingStateless.mlpackage")
+        guard FileManager.default.fileExists(atPath: pkg.path) else { return XCTFail("missing fixture \(pkg.path)") }
+        let cache = CompiledModelCache(directory: FileManager.default.temporaryDirectory.appendingPathComponent("unused"))
+        let key = try cache.key(for: pkg)
+        XCTAssertTrue(key.hasPrefix("SmartPoserStreamingStateless-v"), key)
+        XCTAssertFalse(key.contains("-vunknown-"), "com.smartposer.toolkit_version not found in the spec: \(key)")
+        XCTAssertEqual(try cache.key(for: pkg), key, "stable")
+    }
+
     func testCallersConfigurationIsCopiedAndEachModelVersionCompilesOnce() throws {
         let tmp = FileManager.default.temporaryDirectory.appendingPathComponent("smartposer-cache-\(UUID().uuidString)")
         defer { try? FileManager.default.removeItem(at: tmp) }
