@@ -3,11 +3,11 @@ import XCTest
 
 @testable import SmartPoserKit
 
-/// LiveForwarder writes exactly the JSON lines of live/receiver.py (`smartposer serve`).
+/// LiveForwarder writes exactly the JSON lines of live/wire.py (`smartposer serve`).
 final class LiveForwarderTests: XCTestCase {
     func testLinesMatchTheReceiversWireFormat() throws {
         var lines: [String] = []
-        let f = try LiveForwarder(armSpan: 1.72) { lines.append(String(decoding: $0, as: UTF8.self)) }
+        let f = try LiveForwarder(armSpan: 1.72, token: "a\"b\\c") { lines.append(String(decoding: $0, as: UTF8.self)) }
         let phone = PhoneSample(timestamp: 12.345, attitude: Quaternion(x: 0.1, y: -0.2, z: 0.3, w: 0.9273618495495703),
                                 userAccelerationG: Vec3(0.01, -0.02, 1e-05))
         try f.forward(phone: phone, phase: .still)
@@ -15,7 +15,7 @@ final class LiveForwarderTests: XCTestCase {
         try f.forward(uwb: UWBSample(timestamp: 12.3, distance: 0.62))
         try f.forward(uwb: UWBSample(timestamp: 12.5, distance: nil), phase: .idle)
         XCTAssertEqual(lines.count, 5)
-        XCTAssertEqual(lines[0], "{\"type\":\"hello\",\"arm_span\":1.72}\n", "hello once, first")
+        XCTAssertEqual(lines[0], "{\"type\":\"hello\",\"arm_span\":1.72,\"token\":\"a\\\"b\\\\c\"}\n", "hello once, first, token escaped")
         XCTAssertEqual(lines[3], "{\"type\":\"uwb\",\"t\":12.3,\"d\":0.62,\"phase\":\"live\"}\n")
         for l in lines {
             XCTAssertTrue(l.hasSuffix("\n") && !l.dropLast().contains("\n"), "one object per line")

@@ -29,6 +29,12 @@ public enum Layout {
     public static let nJoints = 3
     /// Model outputs per frame (3 joints x XYZ).
     public static let nOutputs = 9
+    /// Upper arm and forearm as fractions of the arm span (Drillis & Contini 1966; runtime_ref/layout.py):
+    /// the model projects its joints onto these lengths; a wearer's measured lengths rescale them exactly.
+    public static let upperArmPerSpan = 0.186
+    public static let forearmPerSpan = 0.146
+    /// Keeps the bone projection finite for a zero-length segment (sqrt(|v|^2 + eps^2)).
+    public static let boneEps = 1e-3
     /// Joint order of the output.
     public static let joints = ["shoulder", "elbow", "wrist"]
 

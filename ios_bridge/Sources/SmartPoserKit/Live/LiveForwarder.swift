@@ -1,10 +1,10 @@
 import Foundation
 
-/// Forwards samples to a laptop running `smartposer serve` (live/receiver.py), in its wire format:
+/// Forwards samples to a laptop running `smartposer serve` (live/wire.py), in its wire format:
 /// UTF-8 JSON lines, one object per line, at most `maxLineBytes` bytes, first a hello:
 ///
 /// ```
-/// {"type":"hello","arm_span":1.72}
+/// {"type":"hello","arm_span":1.72,"token":"..."}     token: printed by `smartposer serve`
 /// {"type":"phone","t":12.345,"q":[x,y,z,w],"a":[x,y,z],"phase":"live"}
 /// {"type":"watch","t":12.351,"q":[x,y,z,w],"a":[x,y,z],"phase":"live"}
 /// {"type":"uwb","t":12.3,"d":0.62,"phase":"live"}          d: metres or null
@@ -16,14 +16,17 @@ public final class LiveForwarder {
     /// The receiver's `MAX_LINE`.
     public static let maxLineBytes = 4096
     public let armSpan: Double
+    /// The receiver's token (`smartposer serve` prints it); the receiver refuses a session without it.
+    public let token: String
     private let write: (Data) -> Void
     private var helloSent = false
 
-    public init(armSpan: Double, write: @escaping (Data) -> Void) throws {
+    public init(armSpan: Double, token: String = "", write: @escaping (Data) -> Void) throws {
         guard armSpan.isFinite, Layout.armSpanRange.contains(armSpan) else {
             throw SmartPoserError.invalidSample(field: "arm_span", index: nil, reason: "\(armSpan) m is outside the plausible range \(Layout.armSpanRange)")
         }
         self.armSpan = armSpan
+        self.token = token
         self.write = write
     }
 
@@ -31,7 +34,21 @@ public final class LiveForwarder {
     public func hello() {
         guard !helloSent else { return }
         helloSent = true
-        emit("{\"type\":\"hello\",\"arm_span\":\(Self.number(armSpan))}")
+        emit("{\"type\":\"hello\",\"arm_span\":\(Self.number(armSpan)),\"token\":\(Self.jsonString(token))}")
+    }
+
+    /// A JSON string literal (quotes, backslashes and control characters escaped).
+    static func jsonString(_ s: String) -> String {
+        var out = "\""
+        for u in s.unicodeScalars {
+            switch u {
+            case "\"": out += "\\\""
+            case "\\": out += "\\\\"
+            case _ where u.value < 0x20: out += String(format: "\\u%04x", u.value)
+            default: out.unicodeScalars.append(u)
+            }
+        }
+        return out + "\""
     }
 
     public func forward(phone: PhoneSample, phase: LivePhase = .live) throws { try forward(device: "phone", phone, phase) }

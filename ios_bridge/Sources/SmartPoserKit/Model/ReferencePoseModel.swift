@@ -73,6 +73,6 @@ public final class ReferencePoseModel: PoseModel {
         let feat = fwd + bwd
         var joints = poseBias
         for r in 0..<config.nOutputs { for k in 0..<feat.count { joints[r] += poseHead[r * feat.count + k] * feat[k] } }
-        return (joints, distance[i])
+        return ((config.projectBones ?? 1) == 1 ? BoneProjection.project(joints) : joints, distance[i])
     }
 }

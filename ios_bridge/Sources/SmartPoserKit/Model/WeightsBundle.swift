@@ -8,11 +8,13 @@ public struct WeightsBundle: Decodable {
     public struct Config: Decodable, Equatable {
         public var nFeatures: Int, correctorHidden: Int, correctorLayers: Int, poseHidden: Int, poseLayers: Int
         public var nOutputs: Int, window: Int, outputIndex: Int, layoutVersion: Int
+        /// 1 (or absent, as in bundles from before bone projection): joints are projected onto the bone lengths.
+        public var projectBones: Int?
 
         enum CodingKeys: String, CodingKey {
             case nFeatures = "n_features", correctorHidden = "corrector_hidden", correctorLayers = "corrector_layers"
             case poseHidden = "pose_hidden", poseLayers = "pose_layers", nOutputs = "n_outputs", window
-            case outputIndex = "output_index", layoutVersion = "layout_version"
+            case outputIndex = "output_index", layoutVersion = "layout_version", projectBones = "project_bones"
         }
     }
 

@@ -21,14 +21,15 @@ public final class SmartPoserSession: SampleSink {
     /// - Parameters:
     ///   - model: `SmartPoserKit.defaultModel()`, a `CoreMLPoseModel` or a `ReferencePoseModel`.
     ///   - armSpan: the wearer's arm span in metres (1.0 - 2.5).
+    ///   - upperArm / forearm: the wearer's measured bone lengths in metres (default: the arm span's proportions).
     ///   - calibration: a stored calibration, or nil to `calibrate` first.
-    public init(model: PoseModel, armSpan: Double, calibration: Calibration? = nil) throws {
+    public init(model: PoseModel, armSpan: Double, upperArm: Double? = nil, forearm: Double? = nil, calibration: Calibration? = nil) throws {
         guard model.window == Layout.window, model.outputIndex == Layout.outputIndex else {
             throw SmartPoserError.modelMismatch("window \(model.window) / output index \(model.outputIndex); expected \(Layout.window) / \(Layout.outputIndex)")
         }
         self.model = model
         encoder = try FeatureEncoder(armSpan: armSpan)
-        decoder = PoseDecoder(armSpan: armSpan)
+        decoder = try PoseDecoder(armSpan: armSpan, upperArm: upperArm, forearm: forearm)
         self.calibration = calibration
     }
 
