@@ -12,7 +12,11 @@ checks that the drawn wrist moves.
 
 from __future__ import annotations
 
+import base64
+import hashlib
+import html
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +27,9 @@ from smartposer.runtime_ref.recording import load_recording
 from smartposer.runtime_ref.session import process_recording
 
 _PAGE = r"""<!doctype html>
-<html lang="en"><head><meta charset="utf-8"><title>SmartPoser viewer: __TITLE__</title>
+<html lang="en"><head><meta charset="utf-8">
+<meta http-equiv="Content-Security-Policy" content="default-src 'none'; script-src '__SCRIPT_HASH__'; style-src 'unsafe-inline'; img-src data:">
+<title>SmartPoser viewer: __TITLE__</title>
 <style>
 body{font:14px system-ui,sans-serif;margin:16px;background:#fafafa;color:#222}
 .views{display:flex;gap:12px}.view{background:#fff;border:1px solid #ccc}
@@ -40,10 +46,14 @@ body{font:14px system-ui,sans-serif;margin:16px;background:#fafafa;color:#222}
 <span id="time"></span></div>
 <div class="row" id="err"></div>
 <canvas id="dist" width="924" height="180"></canvas>
-<script>
+<script type="application/json" id="data">__DATA__</script>
+<script>__SCRIPT__</script></body></html>
+"""
+
+_SCRIPT = r"""
 "use strict";
 window.onerror = function (msg, src, line) { document.body.dataset.error = msg + " (line " + line + ")"; };
-const D = __DATA__;
+const D = JSON.parse(document.getElementById("data").textContent);
 const N = D.t.length;
 const views = [["front", 1, 2, "y (left)", "z (up)", true], ["side", 0, 2, "x (forward)", "z (up)", false], ["top", 0, 1, "x (forward)", "y (left)", false]];
 const slider = document.getElementById("slider");
@@ -116,7 +126,6 @@ if (location.hash === "#selftest") {
 } else {
   document.body.dataset.status = "ok";
 }
-</script></body></html>
 """
 
 
@@ -144,6 +153,18 @@ def page_data(recording: Path, runtime: SmartPoserRuntime, max_frames: int = 300
     return data
 
 
+def render_page(data: dict) -> str:
+    """The page for ``data``. Every string that reaches it is escaped: the title as HTML text, the data as JSON
+    inside a ``<script type="application/json">`` (``<``, ``>``, ``&`` as ``\\u`` escapes, so no name can
+    close the element), read with ``JSON.parse``. One pass over the template, so a file name holding a
+    placeholder is text, not a placeholder. The Content-Security-Policy allows only the page's own script
+    (by hash): no network access, no inline event handlers."""
+    payload = json.dumps(data).replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+    digest = base64.b64encode(hashlib.sha256(_SCRIPT.encode()).digest()).decode()
+    values = {"TITLE": html.escape(str(data["title"])), "DATA": payload, "SCRIPT": _SCRIPT, "SCRIPT_HASH": f"sha256-{digest}"}
+    return re.sub(r"__(TITLE|DATA|SCRIPT|SCRIPT_HASH)__", lambda m: values[m.group(1)], _PAGE)
+
+
 def write_page(data: dict, out: Path) -> Path:
-    html = _PAGE.replace("__TITLE__", data["title"]).replace("__DATA__", json.dumps(data))
-    return atomic_write(out, lambda tmp: tmp.write_text(html))
+    page = render_page(data)
+    return atomic_write(out, lambda tmp: tmp.write_text(page))

@@ -59,11 +59,15 @@ def _depth(text: str) -> int:
     return deepest
 
 
+def _plain(name: object) -> bool:
+    return isinstance(name, str) and bool(name) and "/" not in name and "\\" not in name and not name.startswith(".") and not os.path.isabs(name)
+
+
 def check_member(folder: Path, name: object, where: str) -> Path:
     """The one check every reader of an export folder applies to a file the manifest names: a plain name
     (no path separators, no ``..``, not absolute, not hidden) of a regular file, or of a folder (an
     ``.mlpackage``) holding only regular files and folders, inside ``folder``; never a symbolic link."""
-    if not isinstance(name, str) or not name or "/" in name or "\\" in name or name.startswith(".") or os.path.isabs(name):
+    if not _plain(name):
         raise ManifestError(f"{where}: file name {name!r} is not a plain file name inside the export folder")
     path = folder / name
     if path.is_symlink():
@@ -202,6 +206,9 @@ def verify(folder: str | os.PathLike) -> list[VerifyProblem]:
     where = str(folder / MANIFEST_FILENAME)
     problems: list[VerifyProblem] = []
     for entry in manifest.entries:
+        if _plain(entry.file) and not (folder / entry.file).exists() and not (folder / entry.file).is_symlink():
+            problems.append(VerifyProblem(entry.file, "missing"))
+            continue
         try:
             path = check_member(folder, entry.file, where)
         except ManifestError as exc:

@@ -29,7 +29,7 @@ def export_dir(tmp_path_factory) -> Path:
 
 
 def test_every_artifact_written_and_listed(export_dir):
-    manifest = read_manifest(export_dir)
+    manifest = read_manifest(export_dir).to_dict()
     files = {a["file"] for a in manifest["artifacts"]}
     assert files == {a.filename for a in ARTIFACTS}
     for f in files | {WEIGHTS_FILENAME, MANIFEST_FILENAME}:

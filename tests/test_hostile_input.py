@@ -1,0 +1,387 @@
+"""Hostile and careless input: nothing lost, nothing read outside an export, no exit 70, a live session no one
+can crash or take over. Each test names the finding it guards (the hostile-input issue's numbering)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from smartposer.runtime_ref import SmartPoserRuntime
+from smartposer.runtime_ref.bundle import DEFAULT_BUNDLE
+from smartposer.runtime_ref.errors import ManifestError, RecordingError, UsageError
+from smartposer.runtime_ref.files import OWNER_FILE, atomic_dir
+from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, verified_path, verify
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _cli(*args: str, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "smartposer.cli", *args], capture_output=True, text=True, cwd=cwd or REPO, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def runtime() -> SmartPoserRuntime:
+    return SmartPoserRuntime.from_bundle()
+
+
+@pytest.fixture
+def tiny_export(tmp_path) -> Path:
+    """An export folder (weights + one artifact + manifest) made without torch, as the layout test does."""
+    from test_layout import _tiny_export
+
+    folder = tmp_path / "exp"
+    folder.mkdir()
+    _tiny_export(folder, DEFAULT_BUNDLE)
+    return folder
+
+
+def _rewrite(folder: Path, change) -> None:
+    data = json.loads((folder / MANIFEST_FILENAME).read_text())
+    change(data)
+    (folder / MANIFEST_FILENAME).write_text(json.dumps(data))
+
+
+# -- 1, 2: --force and interrupted exports --------------------------------------------------------------
+def test_force_replaces_only_an_empty_folder_or_an_export(tmp_path, monkeypatch):
+    from smartposer.export.pipeline import check_output
+
+    mine = tmp_path / "u"
+    (mine / "sub").mkdir(parents=True)
+    (mine / "thesis.txt").write_text("x")
+    with pytest.raises(UsageError, match="not a SmartPoser export"):
+        check_output(mine, force=True)
+    assert (mine / "thesis.txt").read_text() == "x" and (mine / "sub").is_dir()
+    monkeypatch.chdir(mine)
+    with pytest.raises(UsageError, match="working directory"):
+        check_output(Path("."), force=True)
+    with pytest.raises(UsageError, match="working directory"):
+        check_output(Path(".."), force=True)
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert check_output(empty, force=True) == empty
+    res = _cli("export", "--out", str(mine), "--targets", "onnx", "--force", cwd=tmp_path)
+    assert res.returncode == 2 and "not a SmartPoser export" in res.stderr and "Traceback" not in res.stderr
+    assert (mine / "thesis.txt").exists()
+
+
+def test_sigterm_cleans_up_and_a_killed_runs_leftovers_are_removed(tmp_path):
+    out = tmp_path / "out"
+    code = ("import time, sys; from pathlib import Path; from smartposer.runtime_ref.files import atomic_dir\n"
+            "def build(folder):\n    (folder / 'part').write_text('x'); print('building', flush=True); time.sleep(60)\n"
+            f"atomic_dir(Path({str(out)!r}), build)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "building"
+    assert list(tmp_path.glob(".tmp-out-*")), "the build folder exists while building"
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(30)
+    assert proc.returncode != 0 and not list(tmp_path.glob(".tmp-out-*")) and not out.exists()
+    # a SIGKILLed run's folder carries its (dead) pid: the next build to the same place removes it
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    stale = tmp_path / ".tmp-out-stale"
+    stale.mkdir()
+    (stale / OWNER_FILE).write_text(str(dead.pid))
+    foreign = tmp_path / ".tmp-out-notours"  # no owner file: never touched
+    foreign.mkdir()
+    atomic_dir(out, lambda f: (f / "a").write_text("ok"))
+    assert (out / "a").read_text() == "ok" and not stale.exists() and foreign.exists()
+
+
+# -- 3, 4: reads outside the export, emptied manifests ----------------------------------------------------
+def test_manifest_entries_must_be_regular_files_inside_the_folder(tiny_export, tmp_path):
+    outside = tmp_path / "outside.bin"
+    outside.write_bytes(b"secret")
+    from smartposer.runtime_ref.files import tree_sha256
+
+    for name in (str(outside), "../outside.bin", "sub/x", ".hidden"):
+        _rewrite(tiny_export, lambda d, n=name: d["artifacts"][0].update(file=n, sha256=tree_sha256(outside), size_bytes=6))
+        assert any("plain file name" in p.problem for p in verify(tiny_export)), name
+        with pytest.raises(ManifestError, match="plain file name"):
+            verified_path(tiny_export, name)
+    # weights.npz replaced by a symlink to another file, size and hash "fixed" in the manifest
+    other = tmp_path / "other.npz"
+    other.write_bytes((tiny_export / "weights.npz").read_bytes())
+    (tiny_export / "weights.npz").unlink()
+    (tiny_export / "weights.npz").symlink_to(other)
+    problems = {p.file: p.problem for p in verify(tiny_export)}
+    assert "symbolic link" in problems["weights.npz"]
+    with pytest.raises(ManifestError, match="symbolic link"):
+        verified_path(tiny_export, "weights.npz")
+
+
+def test_a_manifest_that_names_no_model_is_invalid_and_unlisted_files_are_reported(tiny_export):
+    (tiny_export / "notes.txt").write_text("left here")
+    assert {p.file: p.problem for p in verify(tiny_export)}["notes.txt"] == "in the folder but not listed in the manifest"
+    _rewrite(tiny_export, lambda d: d.update(artifacts=[], weights=None))
+    with pytest.raises(ManifestError, match="at least one model file"):
+        verify(tiny_export)
+    res = _cli("verify", str(tiny_export))
+    assert res.returncode == 3 and "at least one model file" in res.stderr
+
+
+# -- 5, 6: small files that force huge memory; exit 70 from user input -----------------------------------
+def test_a_small_npz_declaring_a_huge_array_is_refused_before_loading(tmp_path):
+    path = tmp_path / "bomb.npz"
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        with zf.open("phone_t.npy", "w", force_zip64=True) as fh:
+            np.lib.format.write_array_header_1_0(fh, {"descr": "<f8", "fortran_order": False, "shape": (1100 * 2**17,)})
+            chunk = bytes(1 << 20)
+            for _ in range(1100):  # 1.1 GiB of zeros, ~1 MB compressed
+                fh.write(chunk)
+    assert path.stat().st_size < 20_000_000
+    from smartposer.runtime_ref.recording import load_recording
+
+    t0 = time.perf_counter()
+    with pytest.raises(RecordingError, match="declares .* bytes uncompressed"):
+        load_recording(path)
+    assert time.perf_counter() - t0 < 2.0
+    res = _cli("view", str(path))
+    assert res.returncode == 3 and "declares" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_checkpoint_configs_outside_their_documented_ranges_are_refused_before_allocating(tmp_path):
+    import torch
+
+    for hidden in (4000, 10**6):
+        path = tmp_path / f"big{hidden}.pt"
+        from smartposer.export.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_FORMAT_VERSION
+
+        torch.save({"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_FORMAT_VERSION, "config": {"pose_hidden": hidden},
+                    "state_dict": {}}, path)
+        t0 = time.perf_counter()
+        res = _cli("bundle", str(path), str(tmp_path / "b.npz"))
+        assert res.returncode == 3 and "pose_hidden" in res.stderr and "1..256" in res.stderr, res.stderr
+        assert time.perf_counter() - t0 < 30
+
+
+def test_malformed_user_input_is_one_line_with_its_exit_code(tiny_export, tmp_path):
+    cases = []
+    _rewrite(tiny_export, lambda d: d.update(artifacts=[1]))
+    cases.append((("verify", str(tiny_export)), 3, "expected an object"))
+    deep = tmp_path / "deep"
+    deep.mkdir()
+    (deep / MANIFEST_FILENAME).write_text("[" * 100_000 + "]" * 100_000)
+    cases.append((("verify", str(deep)), 3, "nested deeper"))
+    from smartposer.training.simulator import simulate_session
+
+    rec = simulate_session(5, 12.0)
+    path = rec.save(tmp_path / "r.npz")
+    data = dict(np.load(path))
+    data["format_version"] = np.array("x")
+    np.savez(tmp_path / "badver.npz", **data)
+    cases.append((("view", str(tmp_path / "badver.npz")), 3, "format version"))
+    for speed in ("0", "-1", "nan"):
+        cases.append((("replay", str(path), "--to", "127.0.0.1:9", "--speed", speed, "--token", "x"), 2, "--speed"))
+    cases.append((("replay", str(path), "--to", "127.0.0.1:99999", "--token", "x"), 2, "1-65535"))
+    cases.append((("serve", "--port", "70000"), 2, "--port"))
+    busy = socket.socket()
+    busy.bind(("127.0.0.1", 0))
+    busy.listen()
+    cases.append((("serve", "--port", str(busy.getsockname()[1])), 2, "cannot listen"))
+    try:
+        for args, code, text in cases:
+            res = _cli(*args)
+            assert res.returncode == code, (args, res.returncode, res.stderr[-500:])
+            assert text in res.stderr and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1, (args, res.stderr)
+    finally:
+        busy.close()
+
+
+# -- 7: the viewer ----------------------------------------------------------------------------------------
+def test_viewer_escapes_a_hostile_file_name_in_chromium(runtime, tmp_path):
+    from test_see_it import _chromium
+
+    from smartposer.live.viewer import page_data, write_page
+    from smartposer.training.simulator import simulate_session
+
+    name = 'a<img src=x onerror="document.body.dataset.pwned=1">__DATA__.npz'
+    path = simulate_session(8, 14.0).save(tmp_path / name)
+    page = write_page(page_data(path, runtime), tmp_path / "hostile.html")
+    text = page.read_text()
+    assert "<img" not in text and "Content-Security-Policy" in text and "connect-src" not in text
+    res = subprocess.run([_chromium(), "--headless=new", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=3000", "--dump-dom",
+                          page.as_uri() + "#selftest"], capture_output=True, text=True, timeout=120)
+    assert 'data-status="ok"' in res.stdout and "data-pwned" not in res.stdout, res.stdout[-2000:]
+    assert "&lt;img" in res.stdout  # shown as text
+
+
+# -- 8-13: the live receiver --------------------------------------------------------------------------------
+@pytest.fixture
+def server(runtime):
+    from smartposer.live.receiver import LiveServer
+
+    srv = LiveServer(runtime, "127.0.0.1", 0, http_port=0).start()
+    yield srv
+    srv.stop()
+
+
+def _get(srv, path: str, token: str | None, host: str | None = None) -> tuple[int, bytes]:
+    url = f"http://127.0.0.1:{srv.http_port}{path}" + (f"?token={token}" if token is not None else "")
+    req = urllib.request.Request(url, headers={"Host": host} if host else {})
+    try:
+        with urllib.request.urlopen(req, timeout=5) as r:
+            return r.status, r.read()
+    except urllib.error.HTTPError as e:
+        return e.code, e.read()
+
+
+def _send(srv, lines: list[bytes], wait: float = 0.3) -> socket.socket:
+    s = socket.create_connection(("127.0.0.1", srv.port), timeout=5)
+    for line in lines:
+        s.sendall(line)
+    time.sleep(wait)
+    return s
+
+
+def _hello(token: str, span: float = 1.7) -> bytes:
+    return json.dumps({"type": "hello", "arm_span": span, "token": token}).encode() + b"\n"
+
+
+def test_receiver_needs_the_token_and_a_local_host_and_keeps_one_session(server):
+    assert _get(server, "/stats", None)[0] == 401 and _get(server, "/pose", "wrong")[0] == 401 and _get(server, "/", None)[0] == 401
+    assert _get(server, "/stats", server.token, host="evil.example:80")[0] == 403  # DNS rebinding
+    code, body = _get(server, "/", server.token)
+    assert code == 200 and b"SmartPoser live" in body
+    intruder = _send(server, [_hello("guess"), b'{"type": "phone", "t": 1, "q": [0,0,0,1], "a": [0,0,0]}\n'])
+    assert intruder.recv(10) == b""  # closed on the bad token
+    assert server.current is None and server.refused["bad_token"] >= 1
+    post = _send(server, [b"POST / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"])  # a web page's form post to the sample port
+    assert post.recv(10) == b"" and server.current is None
+    first = _send(server, [_hello(server.token)])
+    second = _send(server, [_hello(server.token)])
+    assert second.recv(10) == b"" and server.refused["busy"] == 1  # one session at a time
+    stats = json.loads(_get(server, "/stats", server.token)[1])
+    assert stats["session"]["hello"] == 1 and stats["session"]["active"]
+    first.close()
+    time.sleep(0.3)
+    stats = json.loads(_get(server, "/stats", server.token)[1])
+    assert stats["session"]["active"] is False and stats["session"]["lines"] == 1  # the last session's counters stay
+
+
+def test_one_line_never_ends_the_session_and_every_line_is_counted(server):
+    lines = [_hello(server.token),
+             b'{"type": "phone", "t": ' + b"9" * 401 + b', "q": [0,0,0,1], "a": [0,0,0], "phase": "still"}\n',
+             b'{"type": "uwb", "t": 1.0, "d": ' + b"[" * 2000 + b"]" * 2000 + b"}\n",
+             b'{"type": "uwb", "t": 1.0, "d": 200, "phase": "live"}\n',
+             b'{"type": "uwb", "t": 1.1, "d": true, "phase": "live"}\n',
+             b'{"type": "hello", "arm_span": 1.2, "token": "' + server.token.encode() + b'"}\n',
+             b'{"type": "phone", "t": NaN, "q": [0,0,0,1], "a": [0,0,0]}\n',
+             b'{"type": "watch", "t": 2.0, "q": [0,0,0,0], "a": [0,0,0], "phase": "tpose"}\n',
+             b'{"type": "phone", "t": 2.0, "q": [0,0,0,1], "a": [0,0,0], "phase": "still"}\n']
+    s = _send(server, lines)
+    s.sendall(b'{"type": "phone", "t": 2.04, "q": [0,0,0,1], "a": [0,0,0], "phase": "still"}\n')
+    time.sleep(0.3)
+    stats = server.current.stats()
+    s.close()
+    assert stats["lines"] == 10 == stats["hello"] + stats["accepted"] + stats["dropped_total"], stats
+    d = stats["dropped"]
+    assert d["malformed"] == 4 and d["second_hello"] == 1 and d["bad_distance"] == 1 and d["bad_quaternion"] == 1, d
+    assert stats["accepted"] == 2 and server.current.session.arm_span == 1.7  # the second hello changed nothing
+
+
+def test_bad_samples_are_dropped_alone_calibration_uses_the_good_ones_and_a_clock_jump_is_refused(runtime):
+    from smartposer.runtime_ref.live_session import SmartPoserSession
+    from smartposer.runtime_ref.session import recording_events
+    from smartposer.training.simulator import simulate_session
+
+    rec = simulate_session(21, 30.0)
+    events = recording_events(rec)
+
+    def run(inject):
+        sess = SmartPoserSession(runtime, rec.arm_span_m)
+        for k, e in enumerate(events):
+            inject(sess, k, e)
+            sess.push(e.kind, e.t, e.quat, e.acc_g, e.distance_m, e.phase)
+        sess.finish()
+        return sess
+
+    clean = run(lambda s, k, e: None)
+    assert clean.stats.poses > 300
+
+    def bad_tpose(sess, k, e):
+        if e.phase == "tpose" and e.kind == "watch" and k % 7 == 0:
+            for q in ([0, 0, 0, 0], [0, 0, 0, 2], [np.nan, 0, 0, 1]):
+                sess.push("watch", e.t + 1e-4, q, [0, 0, 0], phase="tpose")
+
+    dirty = run(bad_tpose)
+    assert dirty.stats.calibrations_failed == 0 and dirty.stats.dropped["bad_quaternion"] > 0
+    assert dirty.stats.poses == clean.stats.poses
+
+    first_live = next(k for k, e in enumerate(events) if e.phase == "live" and e.kind == "phone")
+
+    def jump(sess, k, e):
+        if k == first_live + 200:
+            sess.push("phone", 1e9, [0, 0, 0, 1], [0, 0, 0])
+
+    jumped = run(jump)
+    assert jumped.stats.dropped["future_timestamp"] == 1
+    assert jumped.stats.poses == clean.stats.poses, "later phone samples are not locked out"
+
+
+def test_session_memory_is_bounded(runtime):
+    from smartposer.runtime_ref.live_session import MAX_PHASE_SAMPLES, MAX_WAITING, SmartPoserSession
+
+    sess = SmartPoserSession(runtime, 1.7)
+    for k in range(20_000):
+        sess.push("phone", k * 0.04, [0, 0, 0, 1], [0, 0, 0], phase="still")
+    assert len(sess._phase["still"]["phone"]) == MAX_PHASE_SAMPLES
+    for k in range(5_000):
+        sess.push("phone", 1000 + k * 0.04, [0, 0, 0, 1], [0, 0, 0])  # phone only: waits for the watch
+    assert len(sess._waiting) <= MAX_WAITING
+    s = sess.stats
+    assert s.accepted + sum(s.dropped.values()) == 25_000
+
+
+def test_connections_are_capped_and_idle_ones_closed(server, monkeypatch):
+    from smartposer.live import receiver
+
+    idle = [socket.create_connection(("127.0.0.1", server.port), timeout=5) for _ in range(receiver.MAX_CONNECTIONS + 3)]
+    time.sleep(0.5)
+    assert server.refused["too_many_connections"] >= 3
+    for s in idle:
+        s.close()
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(st.lists(st.one_of(
+    st.binary(max_size=200),
+    st.recursive(st.none() | st.booleans() | st.floats() | st.integers() | st.text(max_size=10),
+                 lambda c: st.lists(c, max_size=4) | st.dictionaries(st.sampled_from(["type", "t", "q", "a", "d", "phase", "arm_span", "x"]), c, max_size=6),
+                 max_leaves=20).map(lambda v: json.dumps(v).encode()),
+    st.fixed_dictionaries({"type": st.sampled_from(["phone", "watch", "uwb"]), "t": st.floats(-1e3, 1e12) | st.integers(),
+                           "q": st.lists(st.floats(allow_nan=True), min_size=3, max_size=5), "a": st.lists(st.floats(), min_size=3, max_size=3),
+                           "d": st.none() | st.floats(), "phase": st.sampled_from(["still", "tpose", "live", "idle", "x"])}).map(lambda v: json.dumps(v).encode()),
+), max_size=40))
+def test_fuzzed_wire_lines_never_escape_and_always_add_up(runtime, lines):
+    from smartposer.live.receiver import Connection, LiveServer
+
+    srv = LiveServer.__new__(LiveServer)  # the line handler alone; no sockets
+    srv.runtime, srv.token, srv.current = runtime, "tok", None
+    import threading
+    from collections import Counter
+
+    srv.refused, srv._lock = Counter(), threading.Lock()
+    conn = Connection()
+    conn.lines += 1
+    assert srv._line(conn, _hello("tok").strip())
+    for line in lines:
+        if b"\n" in line or not line.strip():
+            continue
+        conn.lines += 1
+        srv._line(conn, line.strip())
+    stats = conn.stats()
+    assert stats["lines"] == stats["hello"] + stats["accepted"] + stats["dropped_total"], stats
+    assert len(conn.session.poses) <= conn.session.poses.maxlen
