@@ -33,6 +33,9 @@ def _version() -> str:
 def build_parser(prog: str = "smartposer") -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks of errors")
+    common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                        help="show the converters' own logs and progress bars (hidden by default)")
+    common.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help="print only errors")
     parser = argparse.ArgumentParser(prog=prog, parents=[common],
                                      description="SmartPoser Deploy: export, validate, benchmark and try SmartPoser models")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -46,7 +49,17 @@ def main(argv: list[str] | None = None, prog: str = "smartposer") -> int:
     parser = build_parser(prog)
     args = parser.parse_args(argv)
     debug = getattr(args, "debug", False)
+    args.verbose, args.quiet = getattr(args, "verbose", False), getattr(args, "quiet", False)
+    from smartposer.export.quiet import configure
+
+    configure(verbose=args.verbose)
     try:
+        if args.quiet:
+            import contextlib
+            import io
+
+            with contextlib.redirect_stdout(io.StringIO()):
+                return args.func(args)
         return args.func(args)
     except KeyboardInterrupt:
         print("interrupted; nothing was written", file=sys.stderr)

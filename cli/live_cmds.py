@@ -10,6 +10,12 @@ from smartposer.runtime_ref.errors import EXIT_OK, UsageError
 
 
 def register(sub, common: argparse.ArgumentParser) -> None:
+    p = sub.add_parser("demo", parents=[common], help="the first run: a simulated session, the shipped model, the viewer page (opened)")
+    p.add_argument("--out", type=Path, default=Path("smartposer-demo"), help="folder for the session and the page (default: ./smartposer-demo)")
+    p.add_argument("--seconds", type=float, default=30.0, help="length of the simulated session (default 30)")
+    p.add_argument("--no-open", action="store_true", help="do not open a browser; just print the page's path")
+    p.set_defaults(func=run_demo_cmd)
+
     p = sub.add_parser("view", parents=[common], help="a self-contained HTML page that plays a recording's predicted (and true) arm")
     p.add_argument("recording", type=Path, help="a recording (.npz, the documented format)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
@@ -37,6 +43,13 @@ def parse_host_port(text: str, option: str = "--to") -> tuple[str, int]:
     if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
         raise UsageError(f"{option} {text!r}: expected HOST:PORT with a port in 1-65535")
     return host, int(port)
+
+
+def run_demo_cmd(args) -> int:
+    from smartposer.live.demo import run_demo
+
+    run_demo(args.out, args.seconds, open_browser=not args.no_open)
+    return EXIT_OK
 
 
 def run_view_cmd(args) -> int:

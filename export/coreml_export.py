@@ -9,8 +9,9 @@ Precision, per ``--precision``:
   with ``python -m smartposer.validation.precision`` (shipped checkpoint, Core ML program interpreter): on the iOS 18
   stateful model fp16 LSTMs raise the max joint error from 0.33 mm to 0.55 mm (p99 0.22 -> 0.33 mm), and
   they buy no speed: Core ML runs LSTMs on the CPU (BNNS), not the Neural Engine. So the LSTMs stay fp32 on
-  every target; the heads, slices, concats and the stateful model's window state (Core ML requires fp16
-  state) are fp16. ``--precision fp16`` gives fp16 LSTMs on iOS 18 and halves that model's weights
+  every target, and so do the linear heads and the bone projection (``MIXED_FP32_OPS``); the slices,
+  concats, selects and the stateful model's window state (Core ML requires fp16 state) are fp16.
+  ``--precision fp16`` gives fp16 LSTMs on iOS 18 and halves that model's weights
   (89 KiB vs 175 KiB); on the iOS 16 targets the LSTMs are fp32 whatever the precision.
 """
 
@@ -29,7 +30,11 @@ from .config import AUTHOR, LICENSE, ArtifactSpec, artifact_metadata
 from .model import SmartPoser
 from .wrappers import StatefulStreaming, StatelessStreaming, WindowModel
 
-MIXED_FP32_OPS = frozenset({"lstm"})
+#: kept in fp32 under ``mixed``: the LSTMs, the linear heads and the bone projection's arithmetic. The projection
+#: normalises each segment, so a head output rounded to fp16 would be amplified where the network's raw
+#: segment is short (measured on random windows: 1.6 mm max joint error with fp16 heads and projection,
+#: against a 1.0 mm tolerance). What stays fp16 is the window plumbing: slices, concats, selects, the state.
+MIXED_FP32_OPS = frozenset({"lstm", "linear", "sub", "mul", "add", "reduce_sum", "sqrt", "rsqrt", "real_div"})
 
 
 def _ct():

@@ -172,6 +172,9 @@ _OPS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "sigmoid": lambda a: 1.0 / (1.0 + np.exp(-a["x"])),
     "tanh": lambda a: np.tanh(a["x"]),
     "identity": lambda a: a["x"],
+    "sqrt": lambda a: np.sqrt(a["x"]),
+    "rsqrt": lambda a: 1.0 / np.sqrt(a["x"] + (1e-12 if a.get("epsilon") is None else a["epsilon"])),
+    "square": lambda a: a["x"] * a["x"],
 }
 
 

@@ -45,7 +45,10 @@ def test_elementwise_and_shape_ops(tmp_path):
         rev = mb.reverse(x=x, axes=[1], name="rev")
         lin = mb.linear(x=x, weight=np.arange(8, dtype=np.float32).reshape(2, 4) / 10, bias=np.array([1.0, -1.0], np.float32), name="lin")
         cast = mb.cast(x=mb.cast(x=x, dtype="fp16"), dtype="fp32", name="cast")
-        return t, s, sq, c, ti, r, sel, rev, lin, cast
+        sqrt = mb.sqrt(x=mb.add(x=mb.mul(x=x, y=x), y=1e-6), name="sqrt")  # the bone projection's norm
+        rsqrt = mb.rsqrt(x=mb.mul(x=x, y=x), epsilon=1e-3, name="rsqrt")
+        div = mb.real_div(x=x, y=sqrt, name="div")
+        return t, s, sq, c, ti, r, sel, rev, lin, cast, sqrt, rsqrt, div
 
     p = _save(prog, tmp_path, "ops")
     out = p.predict({"x": xv})
@@ -55,7 +58,7 @@ def test_elementwise_and_shape_ops(tmp_path):
     want = [
         xv.transpose(2, 0, 1), xv[0:2, 1:3, 0:4:2], xv[1], np.concatenate([xv, xv], -1), np.stack([sq, sq]), r,
         np.where((r < 0)[..., None], xv, -xv), xv[:, ::-1], xv @ (np.arange(8).reshape(2, 4) / 10).T + [1, -1],
-        xv.astype(np.float16).astype(np.float32),
+        xv.astype(np.float16).astype(np.float32), np.sqrt(xv * xv + 1e-6), 1 / np.sqrt(xv * xv + 1e-3), xv / np.sqrt(xv * xv + 1e-6),
     ]
     for name, g, w in zip(p.output_names, got, want):
         np.testing.assert_allclose(g, w, rtol=1e-6, atol=1e-6, err_msg=name)

@@ -107,8 +107,8 @@ def test_mixed_precision_keeps_lstms_fp32(export_dir):
 
     for name in ("SmartPoser.mlpackage", "SmartPoserStreaming.mlpackage", "SmartPoserStreamingStateless.mlpackage"):
         types = CoreMLProgram(export_dir / name).op_types()
-        assert types["lstm"] == {"float32"}, name
-        assert "float16" in types["linear"], name
+        assert types["lstm"] == {"float32"} and types["linear"] == {"float32"} and types["sqrt"] == {"float32"}, name
+        assert "float16" in types["slice_by_index"] or "float16" in types.get("concat", set()), name
 
 
 def test_verify_detects_altered_truncated_missing(export_dir, tmp_path):
