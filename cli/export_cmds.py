@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from smartposer.runtime_ref.errors import EXIT_OK, EXIT_PARITY
@@ -21,6 +22,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--precision", default="mixed", help="Core ML precision: mixed (default), fp16 or fp32")
     p.add_argument("--force", action="store_true", help="replace an existing output folder (only once all checks pass)")
     p.add_argument("--trust-checkpoint-code", action="store_true", help=TRUST_HELP)
+    p.add_argument("--json", action="store_true", help="print one machine-readable summary on stdout instead of the tables")
     p.set_defaults(func=run_export_cmd)
 
     p = sub.add_parser("bundle", parents=[common], help="checkpoint -> .npz weights bundle for runtime_ref (no torch needed to load it)")
@@ -31,6 +33,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
 
     p = sub.add_parser("verify", parents=[common], help="check an export folder's files against its manifest (sizes, sha256)")
     p.add_argument("dir", type=Path, help="an export folder (the output of `smartposer export`)")
+    p.add_argument("--json", action="store_true", help="print one machine-readable summary on stdout")
     p.set_defaults(func=run_verify_cmd)
 
 
@@ -39,8 +42,17 @@ def run_export_cmd(args) -> int:
 
     result = run_export(
         out=args.out, checkpoint=args.checkpoint, targets=parse_targets(args.targets), precision=args.precision,
-        force=args.force, trust_code=args.trust_checkpoint_code,
+        force=args.force, trust_code=args.trust_checkpoint_code, log=(lambda s: None) if args.json else print,
     )
+    if args.json:
+        arts = []
+        for r in result.artifacts:
+            joints = [c for c in r.comparisons if c.output == "joints"]
+            arts.append({"file": r.spec.filename, "size_bytes": r.size_bytes, "passed": r.passed,
+                         "max_joint_error_mm": max(c.max_mm for c in joints), "min_psnr_db": min(c.psnr_db for c in joints)})
+        print(json.dumps({"out": str(result.out), "seconds": round(result.seconds, 1), "coreml_checked_by": result.coreml_checked_by,
+                          "artifacts": arts}))
+        return EXIT_OK
     print()
     print(f"{'artifact':<40} {'size KiB':>9} {'max err mm':>11} {'PSNR dB':>8}  result")
     for r in result.artifacts:
@@ -66,6 +78,10 @@ def run_verify_cmd(args) -> int:
 
     problems = verify(args.dir)
     n = len(read_manifest(args.dir).entries)
+    if args.json:
+        print(json.dumps({"dir": str(args.dir), "files": n, "ok": not problems,
+                          "problems": [{"file": p.file, "problem": p.problem} for p in problems]}))
+        return EXIT_PARITY if problems else EXIT_OK
     for p in problems:
         print(f"FAIL {p}")
     if problems:

@@ -16,6 +16,9 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--seconds", type=float, default=120.0, help="length of each session in seconds (default 120)")
     p.add_argument("--seed", type=int, default=0, help="first wearer's seed (each wearer gets seed + k)")
     p.add_argument("--force", action="store_true", help="replace recordings of the same names in --out")
+    p.add_argument("--motion", type=Path, default=None,
+                   help="drive the wearer with motion capture: a .bvh or .npz file, a folder of them, or 'deepmimic' "
+                        "(pybullet's clips); docs/motion_format.md says which joints, units and axes")
     p.set_defaults(func=run_simulate_cmd)
 
     p = sub.add_parser("train", parents=[common], help="train end to end (corrector MSE + pose MPJPE, Adam 3e-4) with early stopping")
@@ -36,6 +39,8 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--data", type=Path, default=None, help="folder of recordings (default: the simulated test wearers)")
     p.add_argument("--out", "--plots", dest="out", type=Path, default=Path("evaluation"),
                    help="folder for the PNG plots and evaluation.json (default: ./evaluation)")
+    p.add_argument("--set", dest="data_set", choices=["procedural", "mocap"], default="procedural",
+                   help="without --data: the held-out simulated wearers (procedural) or the held-out motion-capture clips (mocap)")
     p.add_argument("--source", choices=["procedural", "mocap", "real"], default=None,
                    help="where --data comes from, named in every figure: procedural simulation, motion capture with simulated sensors, real sensors")
     p.add_argument("--measured-bones", action="store_true",
@@ -48,7 +53,12 @@ def run_simulate_cmd(args) -> int:
 
     if args.wearers < 1 or not args.seconds > 10:
         raise UsageError(f"--wearers {args.wearers} --seconds {args.seconds}: need at least 1 wearer and more than 10 s")
-    paths, frames, dt = write_simulated(args.out, args.wearers, args.seconds, args.seed, args.force)
+    if args.motion is not None:
+        from smartposer.training.data import write_from_motions
+
+        paths, frames, dt = write_from_motions(args.out, args.motion, args.wearers, args.seed, args.force)
+    else:
+        paths, frames, dt = write_simulated(args.out, args.wearers, args.seconds, args.seed, args.force)
     print(f"wrote {len(paths)} recordings to {args.out}: {frames} frames in {dt:.1f} s ({frames / dt:,.0f} frames/s incl. writing)")
     return EXIT_OK
 
@@ -67,7 +77,8 @@ def run_train_cmd(args) -> int:
 def run_evaluate_cmd(args) -> int:
     from smartposer.training.evaluate import run_evaluation
 
-    run = run_evaluation(args.checkpoint, args.ablation_checkpoint, args.data, args.out, args.source, args.measured_bones)
+    run = run_evaluation(args.checkpoint, args.ablation_checkpoint, args.data, args.out, args.source, args.measured_bones,
+                         data_set=args.data_set)
     print(run.report)
     print(f"plots: {', '.join(str(p) for p in run.plots)}; summary: {run.json_path}")
     return EXIT_OK

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 from pathlib import Path
 
 from smartposer.runtime_ref.errors import EXIT_OK, EXIT_PARITY
@@ -13,6 +14,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
                        description="Check an export folder: hashes first, then every artifact on every backend that can "
                                    "run it, against runtime_ref; parity.json and parity.md go beside the artifacts.")
     p.add_argument("dir", type=Path, help="an export folder (the output of `smartposer export`)")
+    p.add_argument("--json", action="store_true", help="print one machine-readable summary on stdout")
     p.set_defaults(func=run_validate_cmd)
 
     p = sub.add_parser("bench", parents=[common], help="latency benchmark per backend vs the 40 ms budget (prints figures; never fails for a slow machine)")
@@ -21,6 +23,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=2000, help="timed streaming steps per backend (default 2000)")
     p.add_argument("--warmup", type=int, default=200, help="untimed steps before timing starts (default 200)")
     p.add_argument("--out", type=Path, default=None, help="folder for bench.json and bench.png (default: ./smartposer-bench)")
+    p.add_argument("--json", action="store_true", help="print the bench.json report on stdout instead of the tables")
     p.set_defaults(func=run_bench_cmd)
 
 
@@ -28,9 +31,13 @@ def run_validate_cmd(args) -> int:
     from smartposer.export.parity import format_comparisons
     from smartposer.validation.validate import run_validate, summary_table
 
-    rows, out = run_validate(args.dir)
-    print(summary_table(rows))
+    rows, out = run_validate(args.dir, log=(lambda s: None) if args.json else print)
     failed = [r for r in rows if not r.passed]
+    if args.json:
+        print(json.dumps({"dir": str(args.dir), "comparisons": len(rows), "failed": len(failed), "report": str(out),
+                          "failures": [r.to_dict() for r in failed]}))
+        return EXIT_PARITY if failed else EXIT_OK
+    print(summary_table(rows))
     print(f"{len(rows)} comparisons, {len(failed)} failed; report: {out} and {out.with_suffix('.md')}")
     if failed:
         print(format_comparisons(failed))
@@ -44,5 +51,13 @@ def run_bench_cmd(args) -> int:
 
     if args.steps < 1 or args.warmup < 0:
         raise UsageError(f"--steps {args.steps} --warmup {args.warmup}: need steps >= 1 and warmup >= 0")
+    if args.json:
+        import contextlib
+        import io
+
+        with contextlib.redirect_stdout(io.StringIO()):
+            report = run(args.dir, args.checkpoint, args.steps, args.warmup, args.out)
+        print(json.dumps(report))
+        return EXIT_OK
     run(args.dir, args.checkpoint, args.steps, args.warmup, args.out)
     return EXIT_OK

@@ -346,3 +346,33 @@ def test_chained_clips_make_a_long_smooth_session(walk, wearer):
     assert np.ptp(upper) < 3e-3  # bones turned, not stretched, in the blends (spline resampling: ~1 mm)
     pr = process_recording(simulate_motion(long, seed=4, wearer=wearer))
     assert len(pr.t) > 2 * 125
+
+
+def test_mocap_split_holds_test_clips_out_of_training_entirely():
+    from smartposer.training import mocap_sets as ms
+
+    train, test = ms.split(ms.clips())
+    assert set(test) == set(ms.TEST_CLIPS) and not set(train) & set(test) and len(train) + len(test) == 15
+    recs = ms.training_sessions(seeds=[6000], duration_s=20.0, train_clips=train)
+    assert recs[0].gt_joints_m is not None and recs[0].wearer == "mocap-6000"
+    held = ms.test_sessions(seeds=[7000], duration_s=15.0, test_clips={"walk": test["walk"]})
+    assert [r.wearer for r in held] == ["walk-7000"]
+
+
+def test_simulate_motion_cli_writes_recordings_from_a_motion_file(tmp_path):
+    import subprocess
+    import sys
+
+    m = _standing(60, np.zeros(60))
+    np.savez(tmp_path / "stand.npz", rate_hz=np.array(m.rate_hz), **m.joints)
+    res = subprocess.run([sys.executable, "-m", "smartposer.cli", "simulate", "--motion", str(tmp_path / "stand.npz"), "--wearers", "1",
+                          "--out", str(tmp_path / "recs")], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-2000:]
+    from smartposer.runtime_ref.recording import load_recording
+
+    (path,) = sorted((tmp_path / "recs").glob("*.npz"))
+    rec = load_recording(path)
+    assert rec.gt_joints_m is not None and rec.phone_t[-1] > 30
+    again = subprocess.run([sys.executable, "-m", "smartposer.cli", "simulate", "--motion", str(tmp_path / "stand.npz"), "--wearers", "1",
+                            "--out", str(tmp_path / "recs")], capture_output=True, text=True)
+    assert again.returncode == 2 and "--force" in again.stderr

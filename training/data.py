@@ -134,3 +134,43 @@ def write_simulated(out: Path, wearers: int, seconds: float, seed: int = 0, forc
         frames += len(rec.phone_t)
         log(f"  [{k + 1}/{wearers}] {path} ({len(rec.phone_t)} frames)")
     return names, frames, time.perf_counter() - t0
+
+
+def write_from_motions(out: Path, motion_path: Path, wearers: int = 1, seed: int = 0, force: bool = False,
+                       min_seconds: float = 30.0, log=print) -> tuple[list[Path], int, float]:
+    """``smartposer simulate --motion``: recordings from motion files (``.bvh``, ``.npz``; a file or a folder),
+    or from ``deepmimic`` (every clip pybullet ships). Each motion, for each of ``wearers`` simulated
+    wearers: repeated (chained) to at least ``min_seconds``, retargeted to the wearer, behind the calibration
+    phases, through the sensor stages. Files are named ``<motion>_<seed>.npz``; existing ones need ``force``."""
+    import time
+
+    from smartposer.runtime_ref.errors import UsageError
+
+    from .mocap import load_motions
+    from .motion import chain, lowpass
+    from .simulator import simulate_motion
+
+    if str(motion_path) == "deepmimic":
+        from . import mocap_sets
+
+        motions = list(mocap_sets.clips().values())
+    else:
+        motions = [lowpass(m, 6.0) for m in load_motions(motion_path)]
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    jobs = [(m, seed + k) for m in motions for k in range(wearers)]
+    names = [out / f"{(m.name or 'motion').replace('/', '_').replace(' ', '_')}_{s:05d}.npz" for m, s in jobs]
+    clash = [p for p in names if p.exists()]
+    if clash and not force:
+        raise UsageError(f"--out {out}: {clash[0].name} already exists ({len(clash)} of {len(names)}); pass --force to replace")
+    out.mkdir(parents=True, exist_ok=True)
+    t0, frames = time.perf_counter(), 0
+    for k, ((m, s), path) in enumerate(zip(jobs, names)):
+        reps = max(1, int(np.ceil(min_seconds / max(m.duration_s + 1.0, 0.5))))
+        motion = chain([m] * reps, name=m.name) if reps > 1 else m
+        rec = simulate_motion(motion, s, wearer_id=f"{m.name}-{s}")
+        rec.save(path)
+        frames += len(rec.phone_t)
+        log(f"  [{k + 1}/{len(jobs)}] {path} ({len(rec.phone_t)} frames, motion capture with simulated sensors)")
+    return names, frames, time.perf_counter() - t0

@@ -239,7 +239,8 @@ class EvaluationRun:
 
 
 def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | None = None, data: Path | None = None,
-                   out: Path = Path("evaluation"), source: str | None = None, measured_bones: bool = False) -> EvaluationRun:
+                   out: Path = Path("evaluation"), source: str | None = None, measured_bones: bool = False,
+                   data_set: str = "procedural") -> EvaluationRun:
     """Evaluate the model (and the IMU-only ablation, when one is available) on ``data`` or the simulated
     test wearers; write the plots and ``evaluation.json`` (through a temporary file) into ``out``."""
     import json
@@ -253,17 +254,44 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
         from smartposer.runtime_ref.errors import UsageError
 
         raise UsageError(f"--source {source!r}: choose one of {', '.join(SOURCES)}")
-    label = SOURCES[source or "procedural"] if (source or not data) else f"recordings in {data} (source not stated: pass --source)"
-    recs = processed(load_dir(data) if data else simulated(TEST_SEEDS))
+    if data:
+        label = SOURCES[source] if source else f"recordings in {data} (source not stated: pass --source)"
+        recs = processed(load_dir(data))
+    elif data_set == "mocap":
+        from . import mocap_sets
+
+        label = SOURCES["mocap"] + f": held-out DeepMimic clips {', '.join(mocap_sets.TEST_CLIPS)}"
+        recs = processed(mocap_sets.test_sessions())
+    else:
+        label = SOURCES["procedural"] + f": held-out wearers {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1}"
+        recs = processed(simulated(TEST_SEEDS))
     full = evaluate(load_runtime(checkpoint), recs, "UWB+IMU", source=label, measured_bones=measured_bones)
     ablation = None
     abl_path = ablation_checkpoint or (IMU_ONLY_CHECKPOINT if IMU_ONLY_CHECKPOINT.exists() else None)
     if abl_path:
         ablation = evaluate(load_runtime(abl_path), recs, "IMU only", imu_only=True, source=label, measured_bones=measured_bones)
     paths = plots(full, ablation, out)
+    baseline = constant_pose_baseline(full, recs)
     summary = {"source": label, "bones": "measured (true lengths)" if measured_bones else "from the arm span",
+               "constant_pose_elbow_wrist_median_cm": baseline,
                "full": full.summary(), "imu_only": ablation.summary() if ablation else None,
                "bone_length": full.bone_length()}
     json_path = out / "evaluation.json"
     atomic_write(json_path, lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
-    return EvaluationRun(format_report(full, ablation), paths, json_path, summary)
+    report = format_report(full, ablation) + (f"\nconstant pose (the mean pose of the procedural training wearers, every frame): "
+                                              f"elbow+wrist median {baseline:.2f} cm")
+    return EvaluationRun(report, paths, json_path, summary)
+
+
+def constant_pose_baseline(ev: Evaluation, recs: list[ProcessedRecording]) -> float:
+    """Median elbow+wrist error (cm) of predicting one arm pose for every scored frame: the mean pose (arm-span
+    units) of 8 procedural training wearers, scaled by each wearer's span. A model must beat this to be of use."""
+    from .data import TRAIN_SEEDS, processed, simulated
+
+    train = processed(simulated(TRAIN_SEEDS[:8]))
+    mean = np.concatenate([r.gt_joints_m / r.arm_span_m for r in train]).mean(0)
+    errs = []
+    for r, w in zip(recs, ev.wearers):
+        k = np.searchsorted(r.t, w.t)
+        errs.append(np.linalg.norm(mean * r.arm_span_m - r.gt_joints_m[k], axis=-1)[:, 1:].ravel() * 100)
+    return float(np.median(np.concatenate(errs)))
