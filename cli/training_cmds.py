@@ -29,6 +29,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the initial weights, batch order and validation split")
     p.add_argument("--imu-only", action="store_true", help="the paper's ablation: no distance input, no corrector loss")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    p.add_argument("--init", type=Path, default=None, help="start from this checkpoint's weights (continue training)")
     p.add_argument("--procedural-only", action="store_true",
                    help="without --data: train on the procedural wearers alone (default: procedural + motion-capture sessions)")
     p.set_defaults(func=run_train_cmd)
@@ -67,7 +68,7 @@ def run_train_cmd(args) -> int:
     from smartposer.training.train import run_training
 
     result = run_training(args.data, args.out, args.epochs, args.patience, args.seed, args.imu_only, args.threads,
-                          mocap=not args.procedural_only)
+                          mocap=not args.procedural_only, init=args.init)
     print(f"{result.epochs} epochs, {result.seconds_per_epoch:.2f} s per epoch; best validation MPJPE "
           f"{result.best_val_mpjpe_span * REPORT_ARM_SPAN_M * 100:.2f} cm ({REPORT_ARM_SPAN_M} m span) at epoch "
           f"{result.best_epoch}; wrote {args.out}")

@@ -4,8 +4,9 @@
 
 * ``weights.json``: the reference model's weights, the same JSON as the fixtures' ``weights.json``
   (``fixtures.weights_json``), which ``ReferencePoseModel`` reads on every platform;
-* with ``--coreml``: ``SmartPoserStreamingStateless.mlpackage`` (mixed precision), which Apple platforms run
-  through ``CoreMLPoseModel`` (compiled once into the app's caches directory).
+* ``SmartPoserStreaming.mlpackage`` (stateful, iOS 18+) and ``SmartPoserStreamingStateless.mlpackage`` (iOS 16+),
+  mixed precision, which Apple platforms run through ``CoreMLPoseModel`` (compiled once into the app's caches
+  directory); ``--no-coreml`` skips them.
 
 Rerun it whenever the shipped checkpoint or the model's output changes, then commit the folder.
 """
@@ -20,7 +21,7 @@ from pathlib import Path
 DEFAULT_FOLDER = Path(__file__).resolve().parent / "Sources" / "SmartPoserKit" / "Resources" / "DefaultModel"
 
 
-def write_package_resources(folder: Path | None = None, checkpoint: Path | None = None, with_coreml: bool = False) -> list[Path]:
+def write_package_resources(folder: Path | None = None, checkpoint: Path | None = None, with_coreml: bool = True) -> list[Path]:
     """Write the bundled default model into ``folder`` (the package's resource folder by default)."""
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
     from smartposer.ios_bridge.fixtures import weights_json
@@ -32,13 +33,14 @@ def write_package_resources(folder: Path | None = None, checkpoint: Path | None 
     data = json.dumps(weights_json(to_bundle(ck)), separators=(",", ":"))
     written = [atomic_write(folder / "weights.json", lambda tmp: tmp.write_text(data))]
     if with_coreml:
-        from smartposer.export.config import COREML_STATELESS
+        from smartposer.export.config import COREML_STATEFUL, COREML_STATELESS
         from smartposer.export.coreml_export import convert_coreml, save_coreml
 
-        target = folder / COREML_STATELESS.filename
-        if target.exists():
-            shutil.rmtree(target)
-        written.append(save_coreml(convert_coreml(ck.model, COREML_STATELESS, "mixed", ck.sha256), target))
+        for spec in (COREML_STATEFUL, COREML_STATELESS):
+            target = folder / spec.filename
+            if target.exists():
+                shutil.rmtree(target)
+            written.append(save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), target))
     return written
 
 
@@ -46,9 +48,9 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m smartposer.ios_bridge.resources", description=__doc__.splitlines()[0])
     p.add_argument("folder", type=Path, nargs="?", default=None, help=f"default: {DEFAULT_FOLDER}")
     p.add_argument("--checkpoint", type=Path, default=None)
-    p.add_argument("--coreml", action="store_true", help="also bundle the stateless streaming .mlpackage (Apple platforms)")
+    p.add_argument("--no-coreml", action="store_true", help="only weights.json (skip the streaming .mlpackages)")
     args = p.parse_args(argv)
-    for path in write_package_resources(args.folder, args.checkpoint, with_coreml=args.coreml):
+    for path in write_package_resources(args.folder, args.checkpoint, with_coreml=not args.no_coreml):
         print(f"wrote {path}")
     return 0
 

@@ -28,6 +28,19 @@ from .errors import InputError
 from .lstm import DirectionWeights, PackedLayer, bilstm_layer, bilstm_layer_at, pack
 
 
+def recording_windows(frames: Any, config: ModelConfig) -> np.ndarray:
+    """Every window streaming sees over a recording, as strided views: (T - lag, W, 25); row k ends at frame
+    k + lag, with the start padded by repeating frame 0 exactly as ``StreamingPoser`` does."""
+    f = check_feature_frames(frames, "frames")
+    W, idx = config.window, config.output_index
+    lag = W - 1 - idx
+    if f.shape[0] <= lag:
+        raise InputError(f"frames: a recording needs more than {lag} frames, got {f.shape[0]}")
+    padded = np.concatenate([np.repeat(f[:1], W - 1, axis=0), f])
+    views = np.lib.stride_tricks.sliding_window_view(padded, W, axis=0).transpose(0, 2, 1)  # (T, W, 25)
+    return views[lag:]
+
+
 def project_bones(joints: np.ndarray) -> np.ndarray:
     """(..., 3, 3) shoulder, elbow, wrist in arm-span units -> the same with the upper arm and forearm at the
     anthropometric lengths (``layout.UPPER_ARM_PER_SPAN``, ``FOREARM_PER_SPAN``), directions kept.
@@ -98,6 +111,22 @@ class SmartPoserRuntime:
 
         return cls(load_bundle(DEFAULT_BUNDLE if path is None else path), dtype)
 
+    @classmethod
+    def from_export(cls, folder: str | os.PathLike, backend: str = "numpy", dtype: str | np.dtype = "float64", threads: int = 1):
+        """A runtime for an export folder (verified against its manifest): ``backend="numpy"`` (the reference)
+        runs its ``weights.npz``; ``backend="onnxruntime"`` its ONNX models behind the same API
+        (``runtime_ref.ort_backend``; onnxruntime optional), for ~10x faster streaming steps."""
+        from .manifest import Manifest, verified_path
+
+        if backend == "numpy":
+            manifest = Manifest.read(folder)
+            return cls(load_bundle(verified_path(folder, manifest.weights.file, manifest)), dtype)
+        if backend == "onnxruntime":
+            from .ort_backend import OrtRuntime
+
+            return OrtRuntime(folder, threads=threads)
+        raise InputError(f"backend {backend!r}: choose numpy or onnxruntime")
+
     # -- shared front half ---------------------------------------------------------------------------
     def _joints(self, raw: np.ndarray) -> np.ndarray:
         return project_bones(raw) if self.config.project_bones else raw
@@ -146,15 +175,7 @@ class SmartPoserRuntime:
         when frame k + lag arrived, with the window padded at the start by repeating frame 0 exactly as
         ``StreamingPoser`` does. Windows are built as strided views and processed ``chunk`` at a time.
         """
-        f = check_feature_frames(frames, "frames")
-        W, idx = self.config.window, self.config.output_index
-        lag = W - 1 - idx
-        T = f.shape[0]
-        if T <= lag:
-            raise InputError(f"frames: a recording needs more than {lag} frames, got {T}")
-        padded = np.concatenate([np.repeat(f[:1], W - 1, axis=0), f])
-        views = np.lib.stride_tricks.sliding_window_view(padded, W, axis=0).transpose(0, 2, 1)  # (T, W, 25)
-        views = views[lag:]  # views[n] is the window ending at frame n; keep n = lag..T-1
+        views = recording_windows(frames, self.config)
         joints = np.empty((views.shape[0], layout.N_JOINTS, 3))
         distance = np.empty(views.shape[0])
         for start in range(0, views.shape[0], chunk):

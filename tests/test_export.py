@@ -292,3 +292,29 @@ def test_converter_failure_is_one_error_and_writes_nothing(tmp_path, monkeypatch
         run_export(tmp_path / "out", targets=["coreml"], log=lambda s: None)
     assert _exit_code(err.value) == EXIT_CONVERSION
     assert list(tmp_path.iterdir()) == []
+
+
+def test_onnxruntime_backend_behind_runtime_ref_api_matches_numpy_on_every_path(export_dir):
+    """SmartPoserRuntime.from_export(DIR, backend="onnxruntime") serves the same calls, StreamingPoser included."""
+    from smartposer.runtime_ref import StreamingPoser
+    from smartposer.runtime_ref.session import process_recording
+    from smartposer.runtime_ref.synthetic import random_frames
+    from smartposer.training.simulator import simulate_session
+
+    ref = SmartPoserRuntime.from_export(export_dir)
+    ort_rt = SmartPoserRuntime.from_export(export_dir, backend="onnxruntime")
+    rng = np.random.default_rng(9)
+    w = random_windows(rng, 4)
+    for a, b in zip(ref.predict_windows(w), ort_rt.predict_windows(w)):
+        assert np.abs(a - b).max() < 1e-5
+    for a, b in zip(ref.predict_at_output(w), ort_rt.predict_at_output(w)):
+        assert np.abs(a - b).max() < 1e-5
+    feats = process_recording(simulate_session(3, 20.0)).features
+    for a, b in zip(ref.predict_recording(feats), ort_rt.predict_recording(feats)):
+        assert a.shape == b.shape and np.abs(a - b).max() < 1e-5
+    s_ref, s_ort = StreamingPoser(ref, 1.7), StreamingPoser(ort_rt, 1.7)
+    outs = [(s_ref.push(f, timestamp=k / 25), s_ort.push(f, timestamp=k / 25)) for k, f in enumerate(random_frames(rng, 140))]
+    pairs = [(a, b) for a, b in outs if a is not None]
+    assert len(pairs) == 135 and all((b is not None) and np.abs(a.joints_m - b.joints_m).max() < 2e-5 for a, b in pairs)
+    with pytest.raises(Exception, match="backend"):
+        SmartPoserRuntime.from_export(export_dir, backend="tpu")

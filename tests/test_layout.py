@@ -60,7 +60,8 @@ def test_no_import_runs_up_a_floor_and_every_import_uses_the_namespace():
 
 
 def test_runtime_ref_needs_numpy_only():
-    allowed = {"numpy", "smartposer"} | set(sys.stdlib_module_names)
+    # onnxruntime: the optional backend (runtime_ref/ort_backend.py), imported only when asked for
+    allowed = {"numpy", "smartposer", "onnxruntime"} | set(sys.stdlib_module_names)
     bad = [f"{p.name}:{line}: {name}" for p in (REPO / "runtime_ref").glob("*.py") for line, name in _imports(p)
            if name.split(".")[0] not in allowed or (name.startswith("smartposer.") and not name.startswith("smartposer.runtime_ref"))]
     assert not bad, bad

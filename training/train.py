@@ -65,7 +65,11 @@ def train(
     config: ModelConfig | None = None,
     progress: bool = True,
     log: Callable[[str], None] = print,
+    init: SmartPoser | None = None,
 ) -> TrainResult:
+    """Adam at the paper's learning rate on non-overlapping windows (a new phase each epoch), early stopping on
+    validation MPJPE; the best epoch's weights are returned. ``init``: start from these weights (continue a
+    run whose validation error was still falling) instead of a fresh initialisation."""
     config = config or ModelConfig()
     W = config.window
     val = windows(val_recs, W)
@@ -83,6 +87,8 @@ def train(
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     model = SmartPoser(config)
+    if init is not None:
+        model.load_state_dict(init.state_dict())
     opt = torch.optim.Adam(model.parameters(), lr=LEARNING_RATE)
     vx = _inputs(torch.as_tensor(val["features"], dtype=torch.float32), imu_only)
     vj = torch.as_tensor(val["joints"], dtype=torch.float32)
@@ -142,7 +148,8 @@ def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
 
 
 def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int = 25, seed: int = 0,
-                 imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print, mocap: bool = True) -> TrainResult:
+                 imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print, mocap: bool = True,
+                 init: Path | None = None) -> TrainResult:
     """The ``smartposer train`` pipeline: split by wearer, prepare, train, save with the data's provenance.
 
     ``data`` is a folder of recordings (20 % of its wearers held out for validation) or None for the
@@ -163,10 +170,16 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
     tr, va = processed(train_recs), processed(val_recs)
     log(f"data: {len(tr)} training and {len(va)} validation sessions, {sum(len(r.t) for r in tr)} training frames, "
         f"prepared in {time.perf_counter() - t0:.1f} s")
-    result = train(tr, va, epochs=epochs, seed=seed, patience=patience, imu_only=imu_only, log=log)
+    init_model = None
+    if init is not None:
+        from smartposer.export.checkpoint import load_checkpoint
+
+        init_model = load_checkpoint(init).model
+    result = train(tr, va, epochs=epochs, seed=seed, patience=patience, imu_only=imu_only, log=log, init=init_model)
     command = "smartposer train " + " ".join(
         x for x in [f"--data {data}" if data else "", f"--epochs {epochs}", f"--patience {patience}",
-                    f"--seed {seed}", "--imu-only" if imu_only else "", "" if mocap or data else "--procedural-only"] if x)
+                    f"--seed {seed}", "--imu-only" if imu_only else "", "" if mocap or data else "--procedural-only",
+                    f"--init {init}" if init else ""] if x)
     save_trained(result, out, {"command": command, "seed": seed, "data": data_note, "imu_only": bool(imu_only),
                                "train_seconds": round(time.perf_counter() - t0, 1)})
     return result

@@ -28,9 +28,11 @@ from smartposer.runtime_ref.synthetic import random_frames, random_windows
 from .timing import BUDGET_MS, Latency, format_table, time_calls
 
 
-def bench_runtime_ref(runtime: SmartPoserRuntime, frames: np.ndarray, warmup: int) -> Latency:
+def bench_runtime_ref(runtime, frames: np.ndarray, warmup: int) -> Latency:
+    """runtime_ref's StreamingPoser over a runtime: numpy (float64 or float32) or the onnxruntime backend."""
     stream = StreamingPoser(runtime, layout.REPORT_ARM_SPAN_M)
-    return time_calls(f"runtime_ref streaming step ({runtime.dtype})", stream.push, list(frames), warmup)
+    kind = getattr(runtime, "dtype", None) or f"{runtime.backend} backend"
+    return time_calls(f"runtime_ref streaming step ({kind})", stream.push, list(frames), warmup)
 
 
 def bench_torch_eager(model, frames: np.ndarray, warmup: int) -> Latency:
@@ -141,6 +143,8 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
         from smartposer.runtime_ref.manifest import read_manifest, verified_path
 
         manifest = read_manifest(export_dir)
+        if manifest.entry("smartposer_streaming.onnx") and manifest.entry("smartposer.onnx"):
+            rows.append(bench_runtime_ref(SmartPoserRuntime.from_export(export_dir, backend="onnxruntime"), frames, warmup))
         for entry in manifest.artifacts:
             hashes[entry.file] = entry.sha256
             if entry.format not in ("onnx", "ort"):

@@ -6,14 +6,19 @@ import CoreML
 /// The shipped checkpoint, bundled with the package (`Resources/DefaultModel`, written by
 /// `python -m smartposer.ios_bridge.resources`): call it as `SmartPoserKit.defaultModel()`.
 ///
-/// On Apple platforms, when the bundle holds `SmartPoserStreamingStateless.mlmodelc` or `.mlpackage`
-/// (the latter compiled once into the caches directory), a `CoreMLPoseModel` on the CPU; otherwise, and
-/// on Linux, the pure-Swift `ReferencePoseModel` from the bundled `weights.json`.
+/// On Apple platforms, a `CoreMLPoseModel` on the CPU from the bundled `.mlmodelc` or `.mlpackage` (the
+/// latter compiled once into the caches directory): `SmartPoserStreaming` (stateful) on iOS 18 / macOS 15 /
+/// watchOS 11 and later, `SmartPoserStreamingStateless` before; otherwise, and on Linux, the pure-Swift
+/// `ReferencePoseModel` from the bundled `weights.json`.
 public func defaultModel() throws -> PoseModel {
     #if canImport(CoreML)
-    for ext in ["mlmodelc", "mlpackage"] {
-        let url = DefaultModelResources.folder.appendingPathComponent("SmartPoserStreamingStateless." + ext)
-        if FileManager.default.fileExists(atPath: url.path) { return try CoreMLPoseModel(url: url) }
+    var names = ["SmartPoserStreamingStateless"]
+    if #available(iOS 18.0, macOS 15.0, watchOS 11.0, tvOS 18.0, *) { names.insert("SmartPoserStreaming", at: 0) }
+    for name in names {
+        for ext in ["mlmodelc", "mlpackage"] {
+            let url = DefaultModelResources.folder.appendingPathComponent(name + "." + ext)
+            if FileManager.default.fileExists(atPath: url.path) { return try CoreMLPoseModel(url: url) }
+        }
     }
     #endif
     return try ReferencePoseModel.bundled()
