@@ -184,17 +184,24 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     for name, data in files.items():
         written.append(atomic_write(out / name, lambda tmp, d=data: tmp.write_text(json.dumps(d))))
     if with_coreml:  # for the Apple-only Swift test (CoreMLPoseModel on the same stream); converts anywhere
-        import shutil
+        written += write_streaming_coreml(load_checkpoint(checkpoint or DEFAULT_CHECKPOINT), out)
+    return written
 
-        from smartposer.export.config import COREML_STATEFUL, COREML_STATELESS
-        from smartposer.export.coreml_export import convert_coreml, save_coreml
 
-        ck = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
-        for spec in (COREML_STATELESS, COREML_STATEFUL):
-            target = out / spec.filename
-            if target.exists():
-                shutil.rmtree(target)
-            written.append(save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), target))
+def write_streaming_coreml(ck, folder: Path) -> list[Path]:
+    """Both streaming Core ML models (stateful and stateless, mixed precision) of a loaded checkpoint into
+    ``folder``, replacing earlier ones: for the fixtures and for the package's bundled default model."""
+    import shutil
+
+    from smartposer.export.config import COREML_STATEFUL, COREML_STATELESS
+    from smartposer.export.coreml_export import convert_coreml, save_coreml
+
+    written = []
+    for spec in (COREML_STATEFUL, COREML_STATELESS):
+        target = Path(folder) / spec.filename
+        if target.exists():
+            shutil.rmtree(target)
+        written.append(save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), target))
     return written
 
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 from pathlib import Path
 
 DEFAULT_FOLDER = Path(__file__).resolve().parent / "Sources" / "SmartPoserKit" / "Resources" / "DefaultModel"
@@ -33,14 +32,9 @@ def write_package_resources(folder: Path | None = None, checkpoint: Path | None 
     data = json.dumps(weights_json(to_bundle(ck)), separators=(",", ":"))
     written = [atomic_write(folder / "weights.json", lambda tmp: tmp.write_text(data))]
     if with_coreml:
-        from smartposer.export.config import COREML_STATEFUL, COREML_STATELESS
-        from smartposer.export.coreml_export import convert_coreml, save_coreml
+        from smartposer.ios_bridge.fixtures import write_streaming_coreml
 
-        for spec in (COREML_STATEFUL, COREML_STATELESS):
-            target = folder / spec.filename
-            if target.exists():
-                shutil.rmtree(target)
-            written.append(save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), target))
+        written += write_streaming_coreml(ck, folder)
     return written
 
 

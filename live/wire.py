@@ -27,6 +27,8 @@ from typing import Any
 
 import numpy as np
 
+from smartposer.runtime_ref.checks import json_depth
+
 MAX_LINE = 4096
 MAX_DEPTH = 4
 MAX_INT_DIGITS = 20
@@ -56,27 +58,6 @@ class Sample:
     a: list[float] | None = None
     d: float | None = None
     phase: str = "live"
-
-
-def _depth(text: str) -> int:
-    depth = deepest = 0
-    in_str = esc = False
-    for ch in text:
-        if in_str:
-            if esc:
-                esc = False
-            elif ch == "\\":
-                esc = True
-            elif ch == '"':
-                in_str = False
-        elif ch == '"':
-            in_str = True
-        elif ch in "[{":
-            depth += 1
-            deepest = max(deepest, depth)
-        elif ch in "]}":
-            depth -= 1
-    return deepest
 
 
 def _int(text: str) -> int:
@@ -110,7 +91,7 @@ def parse_line(line: bytes) -> Hello | Sample:
         text = line.decode("utf-8")
     except UnicodeDecodeError:
         raise WireError("malformed", "not UTF-8") from None
-    if _depth(text) > MAX_DEPTH:
+    if json_depth(text) > MAX_DEPTH:
         raise WireError("malformed", f"nested deeper than {MAX_DEPTH}")
     try:
         msg = json.loads(text, parse_int=_int, parse_constant=_constant)

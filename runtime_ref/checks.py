@@ -115,3 +115,26 @@ def check_feature_frames(frames: Any, field: str, first_index: int | None = None
                 where = f"{field} {name} at frame {i}"
             raise InputError(f"{where}: not a rotation matrix (defect {float(defect[i]):.3g} > {layout.ROTATION_TOLERANCE:g})")
     return arr
+
+
+def json_depth(text: str) -> int:
+    """Deepest bracket nesting of a JSON text, counted outside strings: checked before ``json.loads``, which
+    recurses and would hit Python's recursion limit on hostile nesting (manifests, the live wire format)."""
+    depth = deepest = 0
+    in_str = esc = False
+    for ch in text:
+        if in_str:
+            if esc:
+                esc = False
+            elif ch == "\\":
+                esc = True
+            elif ch == '"':
+                in_str = False
+        elif ch == '"':
+            in_str = True
+        elif ch in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif ch in "]}":
+            depth -= 1
+    return deepest

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from . import layout
+from .checks import json_depth
 from .errors import ManifestError
 from .files import tree_sha256, tree_size
 
@@ -35,28 +36,6 @@ class VerifyProblem:
 
     def __str__(self) -> str:
         return f"{self.file}: {self.problem}"
-
-
-def _depth(text: str) -> int:
-    """Deepest bracket nesting of a JSON text, counted outside strings (before ``json.loads`` recurses)."""
-    depth = deepest = 0
-    in_str = esc = False
-    for ch in text:
-        if in_str:
-            if esc:
-                esc = False
-            elif ch == "\\":
-                esc = True
-            elif ch == '"':
-                in_str = False
-        elif ch == '"':
-            in_str = True
-        elif ch in "[{":
-            depth += 1
-            deepest = max(deepest, depth)
-        elif ch in "]}":
-            depth -= 1
-    return deepest
 
 
 def _plain(name: object) -> bool:
@@ -181,7 +160,7 @@ class Manifest:
             raise ManifestError(f"{path}: {path.stat().st_size} bytes, larger than any manifest we write ({MAX_MANIFEST_BYTES})")
         try:
             text = path.read_text(encoding="utf-8")
-            if _depth(text) > MAX_JSON_DEPTH:
+            if json_depth(text) > MAX_JSON_DEPTH:
                 raise ManifestError(f"{path}: nested deeper than {MAX_JSON_DEPTH} levels; not a manifest we wrote")
             data = json.loads(text)
         except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:

@@ -35,6 +35,18 @@ def runtime(model) -> SmartPoserRuntime:
     return SmartPoserRuntime(bundle_from_model(model, "0" * 64))
 
 
+def npz_with_changes(path, data: dict, **changes):
+    """``data`` saved as an .npz at ``path`` with arrays replaced (or removed, for None): bad-input tests."""
+    d = dict(data)
+    for k, v in changes.items():
+        if v is None:
+            d.pop(k)
+        else:
+            d[k] = v
+    np.savez(path, **d)
+    return path
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)

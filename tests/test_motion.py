@@ -270,15 +270,9 @@ def test_npz_motion_refuses_bad_inputs(tmp_path, monkeypatch):
     good = {"rate_hz": np.array(100.0), **_npz_joints()}
 
     def write(**changes):
-        d = dict(good)
-        for k, v in changes.items():
-            if v is None:
-                d.pop(k)
-            else:
-                d[k] = v
-        p = tmp_path / "bad.npz"
-        np.savez(p, **d)
-        return p
+        from conftest import npz_with_changes
+
+        return npz_with_changes(tmp_path / "bad.npz", good, **changes)
 
     cases = [
         ({"rate_hz": None}, "bad.npz: missing key 'rate_hz'"),

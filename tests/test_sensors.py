@@ -42,15 +42,9 @@ def test_recording_roundtrip_and_errors(rec, tmp_path):
     data = dict(np.load(path))
 
     def bad(**changes):
-        d = dict(data)
-        for k, v in changes.items():
-            if v is None:
-                d.pop(k)
-            else:
-                d[k] = v
-        p = tmp_path / "bad.npz"
-        np.savez(p, **d)
-        return p
+        from conftest import npz_with_changes
+
+        return npz_with_changes(tmp_path / "bad.npz", data, **changes)
 
     with pytest.raises(RecordingError, match="bad.npz: missing array 'watch_quat'"):
         load_recording(bad(watch_quat=None))
