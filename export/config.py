@@ -141,15 +141,19 @@ def artifact_metadata() -> dict[str, str]:
 FP16_STORAGE_TOLERANCE = 2.0**-10
 
 #: Core ML joint / distance tolerance (arm-span units) per precision and artifact kind. Measured with
-#: ``python -m smartposer.validation.precision`` (the Core ML program interpreter, shipped checkpoint, random and
-#: simulated inputs; README "Mixed precision"): max joint error 0.36 mm (mixed, window), 0.33 mm (mixed,
-#: streaming), 0.55 mm (fp16 LSTMs, stateful), 0.08 mm (fp32 program with its fp16 state). Each bound is
-#: about 3x the largest error seen, to hold across checkpoints, while a broken conversion (centimetres) fails.
+#: ``python -m smartposer.validation.precision`` (the Core ML program interpreter against runtime_ref, random and
+#: simulated inputs, the mocap-trained checkpoint), max joint error in mm at a 1.7 m span (p99 in brackets):
+#: window fp32 0.001, mixed 1.75 (0.26), fp16 1.19 (0.41); stateless fp32 0.002, mixed 3.57 (0.31), fp16 1.65
+#: (0.44); stateful fp32 1.09 (0.12: its fp16 state), mixed 3.57 (0.31), fp16 2.97 (0.76). The maxima come from
+#: the bone projection: it normalises each segment, so fp16 rounding of the inputs is amplified by
+#: L / |segment| where the network's raw segment is short, which random windows provoke; p99 stays under
+#: 0.8 mm. Each bound is about 3x the largest error seen, so it holds across checkpoints while a broken
+#: conversion (centimetres) fails.
 COREML_TOLERANCES: dict[str, dict[str, float]] = {
     # fp32 program; the stateful model still holds its window in fp16 (Core ML requires fp16 states)
-    "fp32": {"window": FP32_TOLERANCE, "streaming_stateless": FP32_TOLERANCE, "streaming_stateful": 2.0e-4},
-    "mixed": {"window": 6.0e-4, "streaming_stateless": 6.0e-4, "streaming_stateful": 6.0e-4},
-    "fp16": {"window": 6.0e-4, "streaming_stateless": 6.0e-4, "streaming_stateful": 1.0e-3},
+    "fp32": {"window": FP32_TOLERANCE, "streaming_stateless": FP32_TOLERANCE, "streaming_stateful": 2.0e-3},
+    "mixed": {"window": 3.0e-3, "streaming_stateless": 6.3e-3, "streaming_stateful": 6.3e-3},
+    "fp16": {"window": 2.1e-3, "streaming_stateless": 2.9e-3, "streaming_stateful": 5.2e-3},
 }
 
 

@@ -12,8 +12,22 @@ def test_bundled_weights_are_the_shipped_checkpoints(tmp_path):
     """Fails when the checkpoint (or the weights JSON) changed without `python -m smartposer.ios_bridge.resources`."""
     committed = resources.DEFAULT_FOLDER / "weights.json"
     assert committed.exists(), "run python -m smartposer.ios_bridge.resources"
-    (written,) = resources.write_package_resources(tmp_path)
-    assert written.read_bytes() == committed.read_bytes(), "stale: rerun python -m smartposer.ios_bridge.resources and commit"
+    written = resources.write_package_resources(tmp_path)
+    assert written[0].read_bytes() == committed.read_bytes(), "stale: rerun python -m smartposer.ios_bridge.resources and commit"
+    # the bundled Core ML models: the same weights, and numerically the same outputs on a stream
+    import numpy as np
+
+    from smartposer.export.backends import CoreMLInterpreterStream, run_stream
+    from smartposer.runtime_ref.synthetic import random_frames
+
+    frames = random_frames(np.random.default_rng(4), 12)
+    for spec in (COREML_STATEFUL, COREML_STATELESS):
+        fresh, shipped = tmp_path / spec.filename, resources.DEFAULT_FOLDER / spec.filename
+        weights = "Data/com.apple.CoreML/weights/weight.bin"
+        assert (fresh / weights).read_bytes() == (shipped / weights).read_bytes(), f"{spec.filename}: stale weights"
+        a, b = run_stream(CoreMLInterpreterStream(fresh), frames), run_stream(CoreMLInterpreterStream(shipped), frames)
+        for k in a:
+            assert np.array_equal(np.nan_to_num(a[k]), np.nan_to_num(b[k])), f"{spec.filename}: {k} differs; rerun resources"
 
 
 def test_io_spec_describes_the_streaming_models():
