@@ -44,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", type=Path, default=None)
     p.add_argument("--no-coreml", action="store_true", help="only weights.json (skip the streaming .mlpackages)")
     args = p.parse_args(argv)
+    from smartposer.export.quiet import configure
+
+    configure(verbose=False)  # converter logs and progress bars off, as in the CLI
     for path in write_package_resources(args.folder, args.checkpoint, with_coreml=not args.no_coreml):
         print(f"wrote {path}")
     return 0
