@@ -12,11 +12,14 @@ from smartposer.training.data import processed, simulated
 from smartposer.training.evaluate import evaluate
 
 # Two held-out simulated wearers (test seeds, never trained on), 60 s each. Measured with the shipped
-# checkpoints on this machine: elbow+wrist median 7.67 cm full, 9.37 cm IMU-only, UWB 18.6 -> 6.5 cm.
+# checkpoints on this machine: elbow+wrist median 6.88 cm full, 9.21 cm IMU-only, UWB 18.6 -> 5.8 cm.
 # The bounds sit ~25 % above, so the platform's float rounding passes and a real regression fails.
 SEEDS = (3000, 3001)
-BOUND_ELBOW_WRIST_MEDIAN_CM = 9.5
-BOUND_CORRECTED_UWB_CM = 8.0
+BOUND_ELBOW_WRIST_MEDIAN_CM = 8.6
+BOUND_CORRECTED_UWB_CM = 7.3
+# Held-out motion capture (clips never trained on, with simulated sensors): one wearer each of walk and
+# punch, 25 s. Measured: elbow+wrist median 10.10 cm, the mean-pose constant 38.65 cm.
+BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM = 12.6
 
 
 @pytest.fixture(scope="module")
@@ -43,3 +46,18 @@ def test_shipped_checkpoint_accuracy_within_bound(recs):
     assert full["uwb corrected mean"] < 0.5 * full["uwb raw mean"], "the corrector must clearly beat raw UWB"
     assert full["elbow median"] < imu["elbow median"] and full["wrist median"] < imu["wrist median"], "UWB must help"
     assert np.isfinite(full["shoulder median"]) and full["shoulder median"] < 1.0
+
+
+def test_shipped_checkpoint_on_held_out_motion_capture():
+    """Motion capture with simulated sensors, clips held out of training: well below a constant pose."""
+    from smartposer.training import mocap_sets as ms
+
+    _, test = ms.split(ms.clips())
+    recs = processed(ms.test_sessions(seeds=[7000], duration_s=25.0, test_clips={k: test[k] for k in ("walk", "punch")}))
+    ev = evaluate(SmartPoserRuntime(to_bundle(load_checkpoint(DEFAULT_CHECKPOINT))), recs, "full")
+    got = ev.summary()["all"]["elbow+wrist median"]
+    train = processed(simulated([1000, 1001], 40.0))
+    mean = np.concatenate([r.gt_joints_m / r.arm_span_m for r in train]).mean(0)
+    const = float(np.median(np.concatenate([np.linalg.norm(mean * r.arm_span_m - r.gt_joints_m, axis=-1)[:, 1:].ravel() * 100 for r in recs])))
+    print(f"held-out mocap (walk, punch): elbow+wrist median {got:.2f} cm; constant pose {const:.2f} cm")
+    assert got <= BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM and got < 0.6 * const
