@@ -55,7 +55,9 @@ def run_demo_cmd(args) -> int:
 def run_view_cmd(args) -> int:
     from smartposer.export.checkpoint import load_runtime
     from smartposer.live.viewer import page_data, write_page
+    from smartposer.runtime_ref.recording import load_recording
 
+    load_recording(args.recording)  # a bad recording fails here, before torch is loaded
     runtime = load_runtime(args.checkpoint)
     out = args.out or args.recording.with_suffix(".html")
     data = page_data(args.recording, runtime)

@@ -26,19 +26,7 @@ from .checks import check_feature_frames
 from .config import ModelConfig
 from .errors import InputError
 from .lstm import DirectionWeights, PackedLayer, bilstm_layer, bilstm_layer_at, pack
-
-
-def recording_windows(frames: Any, config: ModelConfig) -> np.ndarray:
-    """Every window streaming sees over a recording, as strided views: (T - lag, W, 25); row k ends at frame
-    k + lag, with the start padded by repeating frame 0 exactly as ``StreamingPoser`` does."""
-    f = check_feature_frames(frames, "frames")
-    W, idx = config.window, config.output_index
-    lag = W - 1 - idx
-    if f.shape[0] <= lag:
-        raise InputError(f"frames: a recording needs more than {lag} frames, got {f.shape[0]}")
-    padded = np.concatenate([np.repeat(f[:1], W - 1, axis=0), f])
-    views = np.lib.stride_tricks.sliding_window_view(padded, W, axis=0).transpose(0, 2, 1)  # (T, W, 25)
-    return views[lag:]
+from .windows import recording_windows
 
 
 def project_bones(joints: np.ndarray) -> np.ndarray:

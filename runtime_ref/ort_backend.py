@@ -25,6 +25,7 @@ from .checks import check_feature_frames
 from .config import ModelConfig
 from .errors import DependencyError, InputError
 from .manifest import Manifest, verified_path
+from .windows import recording_windows
 
 WINDOW_ONNX = "smartposer.onnx"
 STREAMING_ONNX = "smartposer_streaming.onnx"
@@ -78,8 +79,6 @@ class OrtRuntime:
         return joints.reshape(w.shape[0], layout.N_JOINTS, 3).astype(np.float64), distance.astype(np.float64)
 
     def predict_recording(self, frames: Any, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
-        from .model import recording_windows
-
         views = recording_windows(frames, self.config)
         joints = np.empty((views.shape[0], layout.N_JOINTS, 3))
         distance = np.empty(views.shape[0])
