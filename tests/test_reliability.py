@@ -20,7 +20,7 @@ def runtime():
 
 
 class _SampledRuntime:
-    """The real runtime, run only at sampled steps (a stand-in elsewhere): lets the suite push 100,000
+    """The real runtime, run only at sampled steps (a stand-in elsewhere): lets the suite push 30,000
     frames through the real ring buffer in seconds; the soak benchmark runs the model at every step."""
 
     def __init__(self, runtime, sample) -> None:
@@ -33,16 +33,18 @@ class _SampledRuntime:
         return np.zeros((1, 3, 3)), np.zeros(1)
 
 
-def test_100k_frames_no_drift_no_growth(runtime):
+def test_30k_frames_no_drift_no_growth(runtime):
+    """30,000 frames (20 minutes of data, 120 laps of the ring buffer): sampled steps equal fresh predictions and
+    traced memory does not grow. 100,000 frames bought nothing more than 55 s; the soak command runs a day."""
     frames = random_frames(np.random.default_rng(9), 997)  # a prime length: windows never repeat in phase
-    every = 9_973
+    every = 2_999
     proxy = _SampledRuntime(runtime, lambda s: s % every == 0)
     stream = StreamingPoser(proxy, 1.7)
     tracemalloc.start()
     checked = 0
-    for k in range(100_000):
+    for k in range(30_000):
         out = stream.push(frames[k % len(frames)], timestamp=k * 0.04)
-        if k == 20_000:  # after the first sampled predictions warmed numpy's caches
+        if k == 6_000:  # after the first sampled predictions warmed numpy's caches
             base, _ = tracemalloc.get_traced_memory()
         if out is not None and proxy.step % every == 0:
             idx = np.arange(k - 124, k + 1) % len(frames)
@@ -52,7 +54,7 @@ def test_100k_frames_no_drift_no_growth(runtime):
             checked += 1
     end, _ = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    print(f"100,000 frames: {checked} sampled steps identical to fresh predictions; traced memory {base} -> {end} bytes")
+    print(f"30,000 frames: {checked} sampled steps identical to fresh predictions; traced memory {base} -> {end} bytes")
     assert checked >= 9
     assert end - base < 64 * 1024, "the stream must not grow"
 
