@@ -23,6 +23,9 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--force", action="store_true", help="replace an existing output folder (only once all checks pass)")
     p.add_argument("--trust-checkpoint-code", action="store_true", help=TRUST_HELP)
     p.add_argument("--json", action="store_true", help="print one machine-readable summary on stdout instead of the tables")
+    p.add_argument("--author", default=None, help="author written into every artifact's metadata (default: SmartPoser Deploy)")
+    p.add_argument("--license", default=None, help="license written into every artifact's metadata (default: MIT)")
+    p.add_argument("--model-version", default=None, help="your model's version, MAJOR[.MINOR[.PATCH]] (default: the toolkit's)")
     p.set_defaults(func=run_export_cmd)
 
     p = sub.add_parser("bundle", parents=[common], help="checkpoint -> .npz weights bundle for runtime_ref (no torch needed to load it)")
@@ -38,11 +41,16 @@ def register(sub, common: argparse.ArgumentParser) -> None:
 
 
 def run_export_cmd(args) -> int:
+    from smartposer.export.config import DEFAULT_IDENTITY, ArtifactIdentity
     from smartposer.export.pipeline import parse_targets, run_export
+
+    identity = ArtifactIdentity(author=args.author or DEFAULT_IDENTITY.author, license=args.license or DEFAULT_IDENTITY.license,
+                                model_version=args.model_version or DEFAULT_IDENTITY.model_version)
 
     result = run_export(
         out=args.out, checkpoint=args.checkpoint, targets=parse_targets(args.targets), precision=args.precision,
         force=args.force, trust_code=args.trust_checkpoint_code, log=(lambda s: None) if args.json else print,
+        identity=identity,
     )
     if args.json:
         arts = []

@@ -67,6 +67,37 @@ def _batch(spec: TensorSpec) -> TensorSpec:
 
 
 @dataclass(frozen=True)
+class ArtifactIdentity:
+    """Who ships the artifacts: written into Core ML's author / license / version and ONNX's metadata, so a
+    team can ship an export as its own (``smartposer export --author --license --model-version``)."""
+
+    author: str = AUTHOR
+    license: str = LICENSE
+    model_version: str = __version__
+
+    def __post_init__(self) -> None:
+        import re
+
+        from smartposer.runtime_ref.errors import UsageError
+
+        for name in ("author", "license", "model_version"):
+            value = getattr(self, name)
+            if not isinstance(value, str) or not value.strip() or len(value) > 200 or not value.isprintable():
+                raise UsageError(f"--{name.replace('_', '-')} {value!r}: expected printable text of 1-200 characters")
+        if not re.fullmatch(r"\d{1,4}(\.\d{1,4}){0,2}", self.model_version):
+            raise UsageError(f"--model-version {self.model_version!r}: expected MAJOR[.MINOR[.PATCH]], e.g. 1.2.0")
+
+    @property
+    def onnx_model_version(self) -> int:
+        """ONNX's ``model_version`` is an integer: MAJOR * 10^6 + MINOR * 10^3 + PATCH."""
+        parts = [int(p) for p in self.model_version.split(".")] + [0, 0]
+        return parts[0] * 1_000_000 + parts[1] * 1_000 + parts[2]
+
+
+DEFAULT_IDENTITY = ArtifactIdentity()
+
+
+@dataclass(frozen=True)
 class ArtifactSpec:
     """One artifact of an export."""
 
@@ -104,7 +135,9 @@ ONNX_WINDOW = ArtifactSpec(
 ONNX_STREAMING = ArtifactSpec(
     "onnx_streaming", "smartposer_streaming.onnx", "onnx", "streaming_stateless",
     (_batch(FRAME_IN), _batch(WINDOW_STATE_IN)), (_batch(JOINTS_ONE), _batch(DISTANCE_ONE), _batch(WINDOW_STATE_OUT)),
-    f"opset{ONNX_OPSET}", COREML_STATELESS.description,
+    f"opset{ONNX_OPSET}",
+    "SmartPoser streaming: one frame and the previous window in (per stream, dynamic batch), the pose of frame n-5 "
+    "and the new window out",
 )
 ORT_WINDOW = ArtifactSpec(
     "ort_window", "smartposer.ort", "ort", "window", ONNX_WINDOW.inputs, ONNX_WINDOW.outputs, ONNX_WINDOW.target,

@@ -26,7 +26,7 @@ import torch
 
 from smartposer.runtime_ref.errors import ConversionError
 
-from .config import AUTHOR, LICENSE, ArtifactSpec, artifact_metadata
+from .config import DEFAULT_IDENTITY, ArtifactIdentity, ArtifactSpec, artifact_metadata
 from .model import SmartPoser
 from .wrappers import StatefulStreaming, StatelessStreaming, WindowModel
 
@@ -65,7 +65,8 @@ def _module_for(spec: ArtifactSpec, model: SmartPoser) -> torch.nn.Module:
     }[spec.kind](model).eval()
 
 
-def convert_coreml(model: SmartPoser, spec: ArtifactSpec, precision: str, checkpoint_sha256: str):
+def convert_coreml(model: SmartPoser, spec: ArtifactSpec, precision: str, checkpoint_sha256: str,
+                   identity: ArtifactIdentity = DEFAULT_IDENTITY):
     """Convert ``spec`` and return the in-memory ``ct.models.MLModel`` with all metadata set."""
     ct = _ct()
     module = _module_for(spec, model)
@@ -95,11 +96,9 @@ def convert_coreml(model: SmartPoser, spec: ArtifactSpec, precision: str, checkp
         raise
     except Exception as exc:  # noqa: BLE001 - coremltools raises many types
         raise ConversionError(f"{spec.filename}: coremltools conversion failed: {type(exc).__name__}: {exc}") from None
-    mlmodel.author = AUTHOR
-    mlmodel.license = LICENSE
-    from . import __version__
-
-    mlmodel.version = __version__
+    mlmodel.author = identity.author
+    mlmodel.license = identity.license
+    mlmodel.version = identity.model_version
     mlmodel.short_description = spec.description
     for t in spec.inputs:
         mlmodel.input_description[t.name] = t.description

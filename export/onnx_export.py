@@ -19,7 +19,7 @@ import torch
 
 from smartposer.runtime_ref.errors import ConversionError
 
-from .config import AUTHOR, LICENSE, ONNX_OPSET, ArtifactSpec, artifact_metadata
+from .config import DEFAULT_IDENTITY, ONNX_OPSET, ArtifactIdentity, ArtifactSpec, artifact_metadata
 from .model import SmartPoser
 from .wrappers import StatelessStreaming, WindowModel
 
@@ -54,7 +54,8 @@ def _module_for(spec: ArtifactSpec, model: SmartPoser) -> torch.nn.Module:
     raise ConversionError(f"{spec.filename}: ONNX has no form for kind {spec.kind!r}")
 
 
-def export_onnx(model: SmartPoser, spec: ArtifactSpec, out: Path, checkpoint_sha256: str) -> Path:
+def export_onnx(model: SmartPoser, spec: ArtifactSpec, out: Path, checkpoint_sha256: str,
+                identity: ArtifactIdentity = DEFAULT_IDENTITY) -> Path:
     """Write ``spec`` as ONNX to ``out`` (a file path inside the export's temporary folder)."""
     module = _module_for(spec, model)
     buf = io.BytesIO()
@@ -75,11 +76,16 @@ def export_onnx(model: SmartPoser, spec: ArtifactSpec, out: Path, checkpoint_sha
     except Exception as exc:  # noqa: BLE001
         raise ConversionError(f"{spec.filename}: torch.onnx.export failed: {exc}") from None
     proto = onnx.load_from_string(buf.getvalue())
-    proto.producer_name = "smartposer-deploy"
+    from . import __version__
+
+    proto.producer_name = "smartposer-deploy"  # the toolkit, not torch (which torch.onnx writes)
+    proto.producer_version = __version__
+    proto.model_version = identity.onnx_model_version
     proto.doc_string = spec.description
     meta = artifact_metadata() | {
-        "author": AUTHOR,
-        "license": LICENSE,
+        "author": identity.author,
+        "license": identity.license,
+        "model_version": identity.model_version,
         "com.smartposer.kind": spec.kind,
         "com.smartposer.source_checkpoint_sha256": checkpoint_sha256,
     }

@@ -23,7 +23,7 @@ from smartposer.runtime_ref.manifest import MANIFEST_FORMAT, MANIFEST_VERSION, M
 
 from . import __version__
 from .checkpoint import DEFAULT_CHECKPOINT, LoadedCheckpoint, load_checkpoint, to_bundle
-from .config import MANIFEST_FILENAME, PRECISIONS, TARGETS, WEIGHTS_FILENAME, ArtifactSpec, artifact_metadata, tolerance
+from .config import DEFAULT_IDENTITY, MANIFEST_FILENAME, PRECISIONS, TARGETS, WEIGHTS_FILENAME, ArtifactIdentity, ArtifactSpec, artifact_metadata, tolerance
 
 
 @dataclass
@@ -60,12 +60,13 @@ def _io(specs) -> list[dict]:
     return [{"name": t.name, "shape": list(t.shape), "dtype": t.dtype, "description": t.description} for t in specs]
 
 
-def _convert(spec: ArtifactSpec, ckpt: LoadedCheckpoint, precision: str, folder: Path, scratch: Path) -> Path:
+def _convert(spec: ArtifactSpec, ckpt: LoadedCheckpoint, precision: str, folder: Path, scratch: Path,
+             identity: ArtifactIdentity = DEFAULT_IDENTITY) -> Path:
     path = folder / spec.filename
     if spec.format == "onnx":
         from .onnx_export import export_onnx
 
-        return export_onnx(ckpt.model, spec, path, ckpt.sha256)
+        return export_onnx(ckpt.model, spec, path, ckpt.sha256, identity)
     if spec.format == "ort":
         from .config import ONNX_STREAMING, ONNX_WINDOW
         from .onnx_export import convert_to_ort, export_onnx
@@ -73,11 +74,11 @@ def _convert(spec: ArtifactSpec, ckpt: LoadedCheckpoint, precision: str, folder:
         src_spec = ONNX_WINDOW if spec.kind == "window" else ONNX_STREAMING
         src = folder / src_spec.filename
         if not src.exists():  # ort without onnx: convert from a scratch copy that is not shipped
-            src = export_onnx(ckpt.model, src_spec, scratch / src_spec.filename, ckpt.sha256)
+            src = export_onnx(ckpt.model, src_spec, scratch / src_spec.filename, ckpt.sha256, identity)
         return convert_to_ort(src, path)
     from .coreml_export import convert_coreml, save_coreml
 
-    return save_coreml(convert_coreml(ckpt.model, spec, precision, ckpt.sha256), path)
+    return save_coreml(convert_coreml(ckpt.model, spec, precision, ckpt.sha256, identity), path)
 
 
 def check_replaceable(out: Path) -> None:
@@ -113,7 +114,7 @@ def check_output(out: Path, force: bool) -> Path:
 
 
 def convert_all(specs: list[ArtifactSpec], ckpt: LoadedCheckpoint, precision: str, folder: Path,
-                log: Callable[[str], None]) -> list[ArtifactResult]:
+                log: Callable[[str], None], identity: ArtifactIdentity = DEFAULT_IDENTITY) -> list[ArtifactResult]:
     """Stage 3: every artifact converted into ``folder`` (a scratch folder beside it for intermediates)."""
     scratch = folder / ".scratch"
     scratch.mkdir()
@@ -121,7 +122,7 @@ def convert_all(specs: list[ArtifactSpec], ckpt: LoadedCheckpoint, precision: st
     results = []
     for spec in specs:
         t0 = time.perf_counter()
-        path = _convert(spec, ckpt, precision, folder, scratch)
+        path = _convert(spec, ckpt, precision, folder, scratch, identity)
         results.append(ArtifactResult(spec, tree_size(path), tree_sha256(path), seconds=time.perf_counter() - t0))
         log(f"       {spec.filename}: {results[-1].size_bytes / 1024:.1f} KiB in {results[-1].seconds:.1f} s")
     for f in scratch.iterdir():
@@ -145,7 +146,7 @@ def check_parity(results: list[ArtifactResult], folder: Path, runtime: SmartPose
 
 
 def write_manifest(folder: Path, ckpt_path: Path, ckpt: LoadedCheckpoint, precision: str,
-                   results: list[ArtifactResult], log: Callable[[str], None]) -> None:
+                   results: list[ArtifactResult], log: Callable[[str], None], identity: ArtifactIdentity = DEFAULT_IDENTITY) -> None:
     """Stage 5: the manifest (hashes, sizes, I/O, tolerances, every parity figure) beside the artifacts."""
     log(f"[5/5] manifest  {MANIFEST_FILENAME}")
     manifest = {
@@ -157,6 +158,7 @@ def write_manifest(folder: Path, ckpt_path: Path, ckpt: LoadedCheckpoint, precis
         "source_checkpoint": {"file": ckpt_path.name, "sha256": ckpt.sha256, "kind": ckpt.kind, "meta": ckpt.meta},
         "model_config": ckpt.config.to_dict(),
         "metadata": artifact_metadata(),
+        "identity": {"author": identity.author, "license": identity.license, "model_version": identity.model_version},
         "precision": precision,
         "coreml_parity_checked_by": _coreml_checker(),
         "weights": {
@@ -178,6 +180,7 @@ def run_export(
     force: bool = False,
     trust_code: bool = False,
     log: Callable[[str], None] = print,
+    identity: ArtifactIdentity = DEFAULT_IDENTITY,
 ) -> ExportResult:
     """Run every stage in a temporary folder; raise on the first failure with nothing written.
 
@@ -201,9 +204,9 @@ def run_export(
     def build(folder: Path) -> None:
         log(f"[2/5] weights bundle  {WEIGHTS_FILENAME}")
         bundle.save(folder / WEIGHTS_FILENAME)
-        results.extend(convert_all(specs, ckpt, precision, folder, log))
+        results.extend(convert_all(specs, ckpt, precision, folder, log, identity))
         check_parity(results, folder, runtime, precision, log)
-        write_manifest(folder, ckpt_path, ckpt, precision, results, log)
+        write_manifest(folder, ckpt_path, ckpt, precision, results, log, identity)
 
     atomic_dir(out, build, force=force)
     return ExportResult(out, ckpt, results, time.perf_counter() - t_start, _coreml_checker())

@@ -318,3 +318,23 @@ def test_onnxruntime_backend_behind_runtime_ref_api_matches_numpy_on_every_path(
     assert len(pairs) == 135 and all((b is not None) and np.abs(a.joints_m - b.joints_m).max() < 2e-5 for a, b in pairs)
     with pytest.raises(Exception, match="backend"):
         SmartPoserRuntime.from_export(export_dir, backend="tpu")
+
+
+def test_a_team_ships_the_export_as_its_own(tmp_path):
+    """--author / --license / --model-version reach the artifacts; ONNX names the toolkit as its producer."""
+    res = _cli("export", "--out", str(tmp_path / "ours"), "--targets", "onnx", "--author", "Lab X", "--license", "Apache-2.0",
+               "--model-version", "2.1.3", "--json")
+    assert res.returncode == 0, res.stderr[-2000:]
+    summary = json.loads(res.stdout)
+    assert {a["file"] for a in summary["artifacts"]} == {"smartposer.onnx", "smartposer_streaming.onnx"}
+    from smartposer.export import __version__
+
+    for name in ("smartposer.onnx", "smartposer_streaming.onnx"):
+        model = onnx.load(tmp_path / "ours" / name)
+        meta = {p.key: p.value for p in model.metadata_props}
+        assert meta["author"] == "Lab X" and meta["license"] == "Apache-2.0" and meta["model_version"] == "2.1.3"
+        assert model.producer_name == "smartposer-deploy" and model.producer_version == __version__
+        assert model.model_version == 2_001_003 and "iOS" not in model.doc_string
+    assert read_manifest(tmp_path / "ours")["identity"]["author"] == "Lab X"
+    bad = _cli("export", "--out", str(tmp_path / "x"), "--targets", "onnx", "--model-version", "v2!")
+    assert bad.returncode == 2 and "--model-version" in bad.stderr
