@@ -84,8 +84,9 @@ def run_bundle_cmd(args) -> int:
 def run_verify_cmd(args) -> int:
     from smartposer.runtime_ref.manifest import read_manifest, verify
 
-    problems = verify(args.dir)
-    n = len(read_manifest(args.dir).entries)
+    manifest = read_manifest(args.dir)
+    problems = verify(args.dir, manifest)
+    n = len(manifest.entries)
     if args.json:
         print(json.dumps({"dir": str(args.dir), "files": n, "ok": not problems,
                           "problems": [{"file": p.file, "problem": p.problem} for p in problems]}))

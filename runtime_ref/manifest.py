@@ -177,11 +177,11 @@ def read_manifest(folder: str | os.PathLike) -> Manifest:
     return Manifest.read(folder)
 
 
-def verify(folder: str | os.PathLike) -> list[VerifyProblem]:
+def verify(folder: str | os.PathLike, manifest: Manifest | None = None) -> list[VerifyProblem]:
     """Every listed file a regular file inside the folder with its recorded size and sha256; files in the
     folder that the manifest does not list are reported too (``validate``'s reports excepted)."""
     folder = Path(folder)
-    manifest = Manifest.read(folder)
+    manifest = manifest or Manifest.read(folder)
     where = str(folder / MANIFEST_FILENAME)
     problems: list[VerifyProblem] = []
     for entry in manifest.entries:

@@ -355,6 +355,17 @@ def test_connections_are_capped_and_idle_ones_closed(server, monkeypatch):
         s.close()
 
 
+@pytest.fixture(scope="module")
+def line_server(runtime):
+    """A receiver whose line handler the fuzzer drives directly (its sockets are bound, never served)."""
+    from smartposer.live.receiver import LiveServer
+
+    srv = LiveServer(runtime, "127.0.0.1", 0, http_port=0)
+    yield srv
+    srv.tcp.server_close()
+    srv.http.server_close()
+
+
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(st.lists(st.one_of(
     st.binary(max_size=200),
@@ -365,23 +376,18 @@ def test_connections_are_capped_and_idle_ones_closed(server, monkeypatch):
                            "q": st.lists(st.floats(allow_nan=True), min_size=3, max_size=5), "a": st.lists(st.floats(), min_size=3, max_size=3),
                            "d": st.none() | st.floats(), "phase": st.sampled_from(["still", "tpose", "live", "idle", "x"])}).map(lambda v: json.dumps(v).encode()),
 ), max_size=40))
-def test_fuzzed_wire_lines_never_escape_and_always_add_up(runtime, lines):
-    from smartposer.live.receiver import Connection, LiveServer
+def test_fuzzed_wire_lines_never_escape_and_always_add_up(line_server, lines):
+    from smartposer.live.receiver import Connection
 
-    srv = LiveServer.__new__(LiveServer)  # the line handler alone; no sockets
-    srv.runtime, srv.token, srv.current = runtime, "tok", None
-    import threading
-    from collections import Counter
-
-    srv.refused, srv._lock = Counter(), threading.Lock()
     conn = Connection()
     conn.lines += 1
-    assert srv._line(conn, _hello("tok").strip())
+    assert line_server._line(conn, _hello(line_server.token).strip())
     for line in lines:
         if b"\n" in line or not line.strip():
             continue
         conn.lines += 1
-        srv._line(conn, line.strip())
+        line_server._line(conn, line.strip())
+    line_server.current = None  # the next example starts a session of its own
     stats = conn.stats()
     assert stats["lines"] == stats["hello"] + stats["accepted"] + stats["dropped_total"], stats
     assert len(conn.session.poses) <= conn.session.poses.maxlen

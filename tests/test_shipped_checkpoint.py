@@ -9,7 +9,7 @@ import pytest
 from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint, to_bundle
 from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.training.data import processed, simulated
-from smartposer.training.evaluate import evaluate
+from smartposer.training.evaluate import constant_pose_baseline, evaluate
 
 # Two held-out simulated wearers (test seeds, never trained on), 60 s each. Measured with the shipped
 # checkpoints on this machine: elbow+wrist median 6.88 cm full, 9.21 cm IMU-only, UWB 18.6 -> 5.8 cm.
@@ -56,8 +56,6 @@ def test_shipped_checkpoint_on_held_out_motion_capture():
     recs = processed(ms.test_sessions(seeds=[7000], duration_s=25.0, test_clips={k: test[k] for k in ("walk", "punch")}))
     ev = evaluate(SmartPoserRuntime(to_bundle(load_checkpoint(DEFAULT_CHECKPOINT))), recs, "full")
     got = ev.summary()["all"]["elbow+wrist median"]
-    train = processed(simulated([1000, 1001], 40.0))
-    mean = np.concatenate([r.gt_joints_m / r.arm_span_m for r in train]).mean(0)
-    const = float(np.median(np.concatenate([np.linalg.norm(mean * r.arm_span_m - r.gt_joints_m, axis=-1)[:, 1:].ravel() * 100 for r in recs])))
+    const = constant_pose_baseline(ev, recs, train=processed(simulated([1000, 1001], 40.0)))
     print(f"held-out mocap (walk, punch): elbow+wrist median {got:.2f} cm; constant pose {const:.2f} cm")
     assert got <= BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM and got < 0.6 * const

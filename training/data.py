@@ -108,13 +108,10 @@ def windows(recs: list[ProcessedRecording], window: int, offset: int = 0) -> dic
     return {"features": np.stack(feats), "joints": np.stack(joints), "distance": np.stack(dist)}
 
 
-def write_simulated(out: Path, wearers: int, seconds: float, seed: int = 0, force: bool = False,
-                    log=print) -> tuple[list[Path], int, float]:
-    """``smartposer simulate``: ``wearers`` simulated sessions as recordings in ``out`` (one line each).
-
-    An existing recording is replaced only with ``force``, and only a file we name ``wearer_*.npz``.
-    Returns the paths, the number of phone frames and the seconds taken.
-    """
+def _write_recordings(out: Path, jobs: list, force: bool, log, note: str = "") -> tuple[list[Path], int, float]:
+    """Write ``jobs`` ((path, make) pairs; ``make()`` gives a Recording) into ``out``: refuse a non-folder
+    ``out``, and any existing file of those names unless ``force``, before making anything; one line each.
+    Returns the paths, the number of phone frames and the seconds taken."""
     import time
 
     from smartposer.runtime_ref.errors import UsageError
@@ -122,18 +119,29 @@ def write_simulated(out: Path, wearers: int, seconds: float, seed: int = 0, forc
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")
-    names = [out / f"wearer_{seed + k:05d}.npz" for k in range(wearers)]
+    names = [path for path, _ in jobs]
     clash = [p for p in names if p.exists()]
     if clash and not force:
-        raise UsageError(f"--out {out}: {clash[0].name} already exists ({len(clash)} of {wearers}); pass --force to replace")
+        raise UsageError(f"--out {out}: {clash[0].name} already exists ({len(clash)} of {len(names)}); pass --force to replace")
     out.mkdir(parents=True, exist_ok=True)
     t0, frames = time.perf_counter(), 0
-    for k, path in enumerate(names):
-        rec = simulate_session(seed + k, seconds)
+    for k, (path, make) in enumerate(jobs):
+        rec = make()
         rec.save(path)
         frames += len(rec.phone_t)
-        log(f"  [{k + 1}/{wearers}] {path} ({len(rec.phone_t)} frames)")
+        log(f"  [{k + 1}/{len(jobs)}] {path} ({len(rec.phone_t)} frames{note})")
     return names, frames, time.perf_counter() - t0
+
+
+def write_simulated(out: Path, wearers: int, seconds: float, seed: int = 0, force: bool = False,
+                    log=print) -> tuple[list[Path], int, float]:
+    """``smartposer simulate``: ``wearers`` simulated sessions as recordings in ``out`` (one line each).
+
+    An existing recording is replaced only with ``force``, and only a file we name ``wearer_*.npz``.
+    Returns the paths, the number of phone frames and the seconds taken.
+    """
+    jobs = [(Path(out) / f"wearer_{seed + k:05d}.npz", lambda s=seed + k: simulate_session(s, seconds)) for k in range(wearers)]
+    return _write_recordings(out, jobs, force, log)
 
 
 def write_from_motions(out: Path, motion_path: Path, wearers: int = 1, seed: int = 0, force: bool = False,
@@ -142,10 +150,6 @@ def write_from_motions(out: Path, motion_path: Path, wearers: int = 1, seed: int
     or from ``deepmimic`` (every clip pybullet ships). Each motion, for each of ``wearers`` simulated
     wearers: repeated (chained) to at least ``min_seconds``, retargeted to the wearer, behind the calibration
     phases, through the sensor stages. Files are named ``<motion>_<seed>.npz``; existing ones need ``force``."""
-    import time
-
-    from smartposer.runtime_ref.errors import UsageError
-
     from .mocap import load_motions
     from .motion import chain, lowpass
     from .simulator import simulate_motion
@@ -156,21 +160,12 @@ def write_from_motions(out: Path, motion_path: Path, wearers: int = 1, seed: int
         motions = list(mocap_sets.clips().values())
     else:
         motions = [lowpass(m, 6.0) for m in load_motions(motion_path)]
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a folder")
-    jobs = [(m, seed + k) for m in motions for k in range(wearers)]
-    names = [out / f"{(m.name or 'motion').replace('/', '_').replace(' ', '_')}_{s:05d}.npz" for m, s in jobs]
-    clash = [p for p in names if p.exists()]
-    if clash and not force:
-        raise UsageError(f"--out {out}: {clash[0].name} already exists ({len(clash)} of {len(names)}); pass --force to replace")
-    out.mkdir(parents=True, exist_ok=True)
-    t0, frames = time.perf_counter(), 0
-    for k, ((m, s), path) in enumerate(zip(jobs, names)):
+
+    def make(m, s):
         reps = max(1, int(np.ceil(min_seconds / max(m.duration_s + 1.0, 0.5))))
         motion = chain([m] * reps, name=m.name) if reps > 1 else m
-        rec = simulate_motion(motion, s, wearer_id=f"{m.name}-{s}")
-        rec.save(path)
-        frames += len(rec.phone_t)
-        log(f"  [{k + 1}/{len(jobs)}] {path} ({len(rec.phone_t)} frames, motion capture with simulated sensors)")
-    return names, frames, time.perf_counter() - t0
+        return simulate_motion(motion, s, wearer_id=f"{m.name}-{s}")
+
+    jobs = [(Path(out) / f"{(m.name or 'motion').replace('/', '_').replace(' ', '_')}_{seed + k:05d}.npz",
+             lambda m=m, s=seed + k: make(m, s)) for m in motions for k in range(wearers)]
+    return _write_recordings(out, jobs, force, log, ", motion capture with simulated sensors")

@@ -283,12 +283,13 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
     return EvaluationRun(report, paths, json_path, summary)
 
 
-def constant_pose_baseline(ev: Evaluation, recs: list[ProcessedRecording]) -> float:
-    """Median elbow+wrist error (cm) of predicting one arm pose for every scored frame: the mean pose (arm-span
-    units) of 8 procedural training wearers, scaled by each wearer's span. A model must beat this to be of use."""
+def constant_pose_baseline(ev: Evaluation, recs: list[ProcessedRecording], train: list[ProcessedRecording] | None = None) -> float:
+    """Median elbow+wrist error (cm) over ``ev``'s scored frames of predicting one arm pose for every frame: the
+    mean pose (arm-span units) of ``train`` (default: 8 procedural training wearers), scaled by each wearer's
+    span. A model must beat this to be of use."""
     from .data import TRAIN_SEEDS, processed, simulated
 
-    train = processed(simulated(TRAIN_SEEDS[:8]))
+    train = train if train is not None else processed(simulated(TRAIN_SEEDS[:8]))
     mean = np.concatenate([r.gt_joints_m / r.arm_span_m for r in train]).mean(0)
     errs = []
     for r, w in zip(recs, ev.wearers):

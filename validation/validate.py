@@ -49,7 +49,7 @@ def _torch_from_bundle(bundle):
 def run_validate(folder: Path, log=print) -> tuple[list[Comparison], Path]:
     folder = Path(folder)
     manifest = read_manifest(folder)
-    problems = verify(folder)
+    problems = verify(folder, manifest)
     if problems:
         raise ManifestError(f"{folder}: files do not match the manifest: " + "; ".join(map(str, problems)))
     bundle = load_bundle(verified_path(folder, WEIGHTS_FILENAME, manifest))
