@@ -104,6 +104,7 @@ def convert_coreml(model: SmartPoser, spec: ArtifactSpec, precision: str, checkp
         mlmodel.input_description[t.name] = t.description
     for t in spec.outputs:
         mlmodel.output_description[t.name] = t.description
+    _describe_states(mlmodel, spec)
     meta = artifact_metadata() | {
         "com.smartposer.kind": spec.kind,
         "com.smartposer.precision": precision,
@@ -113,6 +114,20 @@ def convert_coreml(model: SmartPoser, spec: ArtifactSpec, precision: str, checkp
     for k, v in meta.items():
         mlmodel.user_defined_metadata[k] = v
     return mlmodel
+
+
+def _describe_states(mlmodel, spec: ArtifactSpec) -> None:
+    """coremltools has ``input_description``/``output_description`` but no setter for states, so the state's
+    ``shortDescription`` is written into the model's spec (what Xcode's model viewer and
+    ``MLModelDescription.stateDescriptionsByName`` show) directly."""
+    wanted = {s.name: s.description for s in spec.states}
+    found = set()
+    for state in mlmodel._spec.description.state:
+        if state.name in wanted:
+            state.shortDescription = wanted[state.name]
+            found.add(state.name)
+    if found != set(wanted):
+        raise ConversionError(f"{spec.filename}: the converted program has no state named {sorted(set(wanted) - found)}")
 
 
 def save_coreml(mlmodel, out: Path) -> Path:

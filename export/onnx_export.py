@@ -2,7 +2,11 @@
 
 ``torch.onnx.export(..., dynamo=False)``: the TorchScript exporter emits the ONNX ``LSTM`` op (the dynamo
 exporter has had RNN failures). Every file is checked (``onnx.checker`` with full checks, strict shape
-inference, an ``LSTM`` op present, no ``Loop``/``Scan``) before it counts as written.
+inference, an ``LSTM`` op present, no ``Loop``/``Scan``) before it counts as written. ``onnx_tidy`` names
+the exporter's weights readably and folds its constants first.
+
+Each ``.ort`` file keeps the ``required_operators.config`` onnxruntime's converter writes beside it: the
+input of ORT's reduced-operator mobile build (``build.sh --include_ops_by_config``).
 """
 
 from __future__ import annotations
@@ -77,6 +81,10 @@ def export_onnx(model: SmartPoser, spec: ArtifactSpec, out: Path, checkpoint_sha
         raise ConversionError(f"{spec.filename}: torch.onnx.export failed: {exc}") from None
     proto = onnx.load_from_string(buf.getvalue())
     from . import __version__
+    from .onnx_tidy import fold_constants, name_initializers
+
+    fold_constants(proto)  # first: folded constants may carry exporter names too
+    name_initializers(proto)
 
     proto.producer_name = "smartposer-deploy"  # the toolkit, not torch (which torch.onnx writes)
     proto.producer_version = __version__
@@ -103,8 +111,14 @@ def export_onnx(model: SmartPoser, spec: ArtifactSpec, out: Path, checkpoint_sha
     return out
 
 
+def required_operators_name(ort_filename: str) -> str:
+    """The name of an ``.ort`` file's operator list in the export folder (onnxruntime's own naming)."""
+    return Path(ort_filename).stem + ".required_operators.config"
+
+
 def convert_to_ort(onnx_path: Path, out: Path) -> Path:
-    """onnxruntime's own converter (``python -m onnxruntime.tools.convert_onnx_models_to_ort``)."""
+    """onnxruntime's own converter (``python -m onnxruntime.tools.convert_onnx_models_to_ort``); the operator
+    list it writes is kept beside ``out`` with its comment naming the shipped file, not our scratch path."""
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [
             sys.executable, "-m", "onnxruntime.tools.convert_onnx_models_to_ort", str(onnx_path),
@@ -115,5 +129,11 @@ def convert_to_ort(onnx_path: Path, out: Path) -> Path:
         if res.returncode != 0 or len(made) != 1:
             tail = (res.stderr or res.stdout).strip().splitlines()[-3:]
             raise ConversionError(f"{out.name}: onnxruntime's .ort converter failed: {' | '.join(tail)}")
+        configs = list(Path(tmp).glob("*.required_operators.config"))
+        if len(configs) != 1:
+            raise ConversionError(f"{out.name}: onnxruntime's .ort converter wrote no required_operators.config")
+        lines = configs[0].read_text().splitlines()
+        lines = [f"# - {out.name}" if line.startswith("# - ") else line for line in lines]
+        (out.parent / required_operators_name(out.name)).write_text("\n".join(lines) + "\n")
         made[0].replace(out)
     return out

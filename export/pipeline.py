@@ -168,6 +168,7 @@ def write_manifest(folder: Path, ckpt_path: Path, ckpt: LoadedCheckpoint, precis
             "size_bytes": tree_size(folder / WEIGHTS_FILENAME),
         },
         "artifacts": [_entry(r, precision) for r in results],
+        "companions": _companions(folder, results),
     }
     Manifest.from_dict(manifest, f"{folder / MANIFEST_FILENAME} (being written)").write(folder)  # what we write must read back
 
@@ -218,6 +219,23 @@ def _coreml_checker() -> str:
     if coreml_native_available():
         return "Core ML program interpreter + MLModel.predict (macOS)"
     return "Core ML program interpreter (MLModel.predict needs macOS: not run on this platform)"
+
+
+#: the kind of an ``.ort`` file's companion: onnxruntime's operator list for a reduced mobile build
+REQUIRED_OPERATORS = "ort_required_operators"
+
+
+def _companions(folder: Path, results: list[ArtifactResult]) -> list[dict]:
+    from .onnx_export import required_operators_name
+
+    out = []
+    for r in results:
+        if r.spec.format == "ort":
+            path = folder / required_operators_name(r.spec.filename)
+            out.append({"file": path.name, "kind": REQUIRED_OPERATORS, "of": r.spec.filename, "sha256": tree_sha256(path),
+                        "size_bytes": tree_size(path),
+                        "use": "onnxruntime reduced build: build.sh --minimal_build --include_ops_by_config <this file>"})
+    return out
 
 
 def _entry(r: ArtifactResult, precision: str) -> dict:

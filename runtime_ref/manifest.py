@@ -99,19 +99,23 @@ class ManifestEntry:
 
 @dataclass(frozen=True)
 class Manifest:
-    """``manifest.json`` as data: the model artifacts, the weights bundle, and the rest of its fields.
+    """``manifest.json`` as data: the model artifacts, the weights bundle, companion files, and the rest of
+    its fields.
 
     Used by the pipeline (writes it), ``verify``, ``validate`` and ``bench`` (read it). A manifest that
-    names no model (no artifact, or no weights) is invalid.
+    names no model (no artifact, or no weights) is invalid. Companions are files that serve an artifact
+    without being a model (an ``.ort`` file's ``required_operators.config``); each names its artifact in
+    ``of`` and is hashed and verified like the rest.
     """
 
     artifacts: tuple[ManifestEntry, ...]
     weights: ManifestEntry
     fields: dict[str, Any] = field(default_factory=dict, compare=False)
+    companions: tuple[ManifestEntry, ...] = ()
 
     @property
     def entries(self) -> tuple[ManifestEntry, ...]:
-        return (*self.artifacts, self.weights)
+        return (*self.artifacts, self.weights, *self.companions)
 
     def entry(self, file: str) -> ManifestEntry | None:
         return next((e for e in self.entries if e.file == file), None)
@@ -136,14 +140,28 @@ class Manifest:
         if data.get("weights") is None:
             raise ManifestError(f"{where}: field 'weights' is missing; an export always carries its weights bundle")
         weights = ManifestEntry.from_dict(data["weights"], f"{where}: weights")
-        names = [e.file for e in (*artifacts, weights)]
+        comps = data.get("companions", [])
+        if not isinstance(comps, list):
+            raise ManifestError(f"{where}: field 'companions' must be a list")
+        companions = tuple(ManifestEntry.from_dict(c, f"{where}: companions[{k}]") for k, c in enumerate(comps))
+        for k, c in enumerate(companions):
+            if c.fields.get("of") not in {a.file for a in artifacts}:
+                raise ManifestError(f"{where}: companions[{k}] ({c.file}): 'of' must name one of the artifacts")
+        names = [e.file for e in (*artifacts, weights, *companions)]
         if len(set(names)) != len(names):
             raise ManifestError(f"{where}: a file is listed twice")
-        rest = {k: v for k, v in data.items() if k not in ("artifacts", "weights")}
-        return cls(artifacts, weights, rest)
+        rest = {k: v for k, v in data.items() if k not in ("artifacts", "weights", "companions")}
+        return cls(artifacts, weights, rest, companions)
+
+    def companion(self, of: str, kind: str) -> ManifestEntry | None:
+        """The companion file of kind ``kind`` serving artifact ``of``, if the export has one."""
+        return next((c for c in self.companions if c.fields.get("of") == of and c.kind == kind), None)
 
     def to_dict(self) -> dict[str, Any]:
-        return {**self.fields, "weights": self.weights.to_dict(), "artifacts": [a.to_dict() for a in self.artifacts]}
+        out = {**self.fields, "weights": self.weights.to_dict(), "artifacts": [a.to_dict() for a in self.artifacts]}
+        if self.companions:
+            out["companions"] = [c.to_dict() for c in self.companions]
+        return out
 
     @classmethod
     def read(cls, folder: str | os.PathLike) -> Manifest:

@@ -52,6 +52,11 @@ def test_onnx_artifacts(export_dir):
         assert max(o.version for o in model.opset_import if o.domain in ("", "ai.onnx")) >= ONNX_OPSET
         ops = [n.op_type for n in model.graph.node]
         assert "LSTM" in ops and "Loop" not in ops and "Scan" not in ops
+        assert "Constant" not in ops, f"{name}: constants not folded"
+        unnamed = [i.name for i in model.graph.initializer if i.name.startswith("onnx::")]
+        assert not unnamed, f"{name}: exporter-named initializers {unnamed[:3]}"
+        lstm_weights = {i for n in model.graph.node if n.op_type == "LSTM" for i in n.input[1:4]}
+        assert all(w.split(".")[-1] in ("W", "R", "B") and ".l" in w for w in lstm_weights), sorted(lstm_weights)
         meta = {p.key: p.value for p in model.metadata_props}
         assert meta["com.smartposer.window"] == "125" and meta["com.smartposer.output_lag"] == "5"
         assert meta["com.smartposer.rate_hz"] == "25" and meta["com.smartposer.layout_version"] == str(layout.LAYOUT_VERSION)
@@ -59,6 +64,18 @@ def test_onnx_artifacts(export_dir):
         for value in list(model.graph.input) + list(model.graph.output):
             dims = value.type.tensor_type.shape.dim
             assert dims[0].dim_param == "batch", f"{name}:{value.name} has no dynamic batch axis"
+
+
+def test_ort_files_keep_their_required_operators(export_dir):
+    manifest = read_manifest(export_dir)
+    for ort_file in ("smartposer.ort", "smartposer_streaming.ort"):
+        entry = manifest.companion(ort_file, "ort_required_operators")
+        assert entry is not None, f"{ort_file}: no required_operators.config listed"
+        text = verified_path(export_dir, entry.file).read_text()
+        assert f"# - {ort_file}" in text and "/tmp" not in text
+        ops = {op for line in text.splitlines() if not line.startswith("#") for op in line.split(";")[2].split(",")}
+        graph_ops = {n.op_type for n in onnx.load(export_dir / ort_file.replace(".ort", ".onnx")).graph.node}
+        assert "LSTM" in ops and ops <= graph_ops | {"Split"}, ops - graph_ops  # ORT's fusions may add Split
 
 
 def test_onnx_dynamic_batch_serves_many_wearers(export_dir):
@@ -100,6 +117,7 @@ def test_coreml_artifacts_metadata_and_targets(export_dir):
     (state,) = stateful.description.state
     assert state.name == "window"
     assert state.type.stateType.arrayType.dataType == ct.proto.FeatureTypes_pb2.ArrayFeatureType.FLOAT16
+    assert "rolling window" in state.shortDescription
 
 
 def test_mixed_precision_keeps_lstms_fp32(export_dir):
