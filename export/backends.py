@@ -34,8 +34,13 @@ class StreamBackend(Protocol):
 
 
 def run_stream(backend: StreamBackend, frames: np.ndarray) -> dict[str, np.ndarray]:
-    """Every output of every step, stacked: {"joints": (T, 9), "distance": (T,), ["window_out": (T, 125, 25)]}."""
+    """Every output of every step, stacked: {"joints": (T, 9), "distance": (T,), ["window_out": (T, 125, 25)]}.
+
+    A backend with ``run_all(frames)`` replays the whole stream itself (the Core ML interpreter, batched);
+    its results are those of stepping, which ``tests/test_coreml_interpreter.py`` checks."""
     backend.reset()
+    if hasattr(backend, "run_all"):
+        return backend.run_all(frames)
     outs = [backend.step(f) for f in frames]
     return {k: np.stack([np.asarray(o[k]) for o in outs]) for k in outs[0]}
 
@@ -166,8 +171,13 @@ class CoreMLInterpreterWindow:
         self.name, self.program = "coreml interpreter", CoreMLProgram(path)
 
     def run(self, windows):
-        outs = [self.program.predict({"window": w[None].astype(np.float32)}) for w in windows]
-        return np.concatenate([o["joints"] for o in outs]), np.concatenate([o["distance"] for o in outs])
+        outs = [self.program.predict_batch({"window": windows[k : k + INTERPRETER_RUNS, None].astype(np.float32)})
+                for k in range(0, len(windows), INTERPRETER_RUNS)]
+        return (np.concatenate([o["joints"][:, 0] for o in outs]), np.concatenate([o["distance"][:, 0] for o in outs]))
+
+
+#: runs per interpreter batch: large enough that the per-op Python cost is shared, small enough to bound memory
+INTERPRETER_RUNS = 128
 
 
 class CoreMLInterpreterStream:
@@ -192,6 +202,54 @@ class CoreMLInterpreterStream:
             self.window = out["window_out"]
             result["window_out"] = self.window[0]
         return result
+
+    def run_all(self, frames: np.ndarray) -> dict[str, np.ndarray]:
+        """The stream replayed in batches of steps, exactly as ``step`` would replay it one by one.
+
+        A step's only dependence on the previous one is the window it carries (the state, or window_in),
+        and that window holds frames, not results: before a batch runs, each step's incoming window is
+        predicted from the frames (the first frame fills an empty window, then each frame shifts in, in
+        the window's dtype). After the batch, every step's outgoing window is compared bit for bit with
+        the next step's prediction; at the first mismatch the steps after it are discarded and replayed
+        from the true window. So each step always ran on the window stepping would have given it."""
+        self.reset()
+        frames = np.asarray(frames, np.float32)
+        carried = self.state[self.program.state_names[0]] if self.stateful else self.window
+        dtype = carried.dtype if self.stateful else np.float16  # the stateless window travels as fp16 values in fp32
+        guesses = _rolling_windows(frames, dtype).astype(carried.dtype)  # guesses[t]: the window after step t
+        T, outs, t = len(frames), {"joints": [], "distance": [], "window_out": []}, 0
+        while t < T:
+            end = min(T, t + INTERPRETER_RUNS)
+            incoming = np.concatenate([carried[None], guesses[t : end - 1, None]])  # (R, 1, 125, 25)
+            inputs = {"frame": frames[t:end, None]}
+            states = None
+            if self.stateful:
+                states = {self.program.state_names[0]: incoming.copy()}
+            else:
+                inputs["window_in"] = incoming
+            out = self.program.predict_batch(inputs, states)
+            outgoing = states[self.program.state_names[0]] if self.stateful else out["window_out"]
+            same = np.all(outgoing[:, 0] == guesses[t:end], axis=(1, 2))
+            keep = end - t if same.all() else int(np.argmin(same)) + 1  # steps up to the first mismatch ran on true windows
+            outs["joints"].append(out["joints"][:keep, 0])
+            outs["distance"].append(out["distance"][:keep, 0])
+            outs["window_out"].append(outgoing[:keep, 0])
+            carried, t = outgoing[keep - 1], t + keep
+        result = {k: np.concatenate(v) for k, v in outs.items()}
+        if self.stateful:
+            self.state = {self.program.state_names[0]: carried.copy()}
+            del result["window_out"]  # the stateful model returns no window; its state stays inside
+        else:
+            self.window = carried
+        return result
+
+
+def _rolling_windows(frames: np.ndarray, dtype) -> np.ndarray:
+    """(T, 125, 25): the window after each push, frames rounded to ``dtype``; the first frame fills it."""
+    rounded = frames.astype(dtype).astype(np.float32)
+    padded = np.concatenate([np.repeat(rounded[:1], layout.WINDOW - 1, axis=0), rounded])
+    idx = np.arange(len(frames))[:, None] + np.arange(layout.WINDOW)[None]
+    return padded[idx]
 
 
 def coreml_native_available() -> bool:

@@ -15,6 +15,13 @@ measurement with margin, and why macOS CI also checks real Core ML.
 States (``read_state``, ``coreml_update_state``) live in a ``dict`` that the caller keeps between calls, so
 a stream can be replayed step by step (``CoreMLProgram.make_state``).
 
+Batches of runs (``predict_batch``): R independent predictions of the same program at once, each value
+carrying a leading run axis. The program's own batch dimension is untouched; ops whose arguments name axes
+(transpose, slice, concat, reduce, reshape, tile, ...) are shifted by one, and the ``lstm`` carries the runs,
+so one Python loop over 125 time steps serves R runs: what makes ``validate`` affordable. Products are
+summed in an order that does not depend on the batch (``_dot``), so every run computes bit for bit what
+``predict`` computes for it alone (tested).
+
 An op this module does not know raises ``UnsupportedOpError`` naming it: never a silent skip.
 """
 
@@ -85,11 +92,24 @@ def _slices(shape, begin, end, stride, begin_mask, end_mask, squeeze_mask):
     return tuple(index)
 
 
-def _lstm(args: Mapping[str, Any], out_dtype) -> list[np.ndarray]:
-    """MIL ``lstm``: x (s, b, I); gates stacked [i, f, o, z]; bias = b_ih + b_hh; outputs (seq, h, c)."""
+def _dot(x: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """``x @ w.T`` over the last axis, each output element summed in the same order whatever the leading
+    shape: numpy's einsum loop (not BLAS, whose blocking changes with the number of rows), so a value
+    computed for one run equals, bit for bit, the same value computed in a batch of runs."""
+    return np.einsum("...i,oi->...o", x, w)
+
+
+def _lstm(args: Mapping[str, Any], out_dtype, runs: bool = False) -> list[np.ndarray]:
+    """MIL ``lstm``: x (s, b, I); gates stacked [i, f, o, z]; bias = b_ih + b_hh; outputs (seq, h, c).
+
+    ``runs``: x is (R, s, b, I) and initial_h/c (R, b, H), R independent runs. Each run's products keep
+    the single run's summation order (``_dot``), so a batch of runs computes bit for bit what each run does
+    alone."""
     if args.get("peephole") is not None and np.any(args["peephole"]):
         raise UnsupportedOpError("lstm with peephole weights")
     x = args["x"].astype(np.float32)
+    x = x if runs else x[None]
+    h0, c0 = (args["initial_h"], args["initial_c"]) if runs else (args["initial_h"][None], args["initial_c"][None])
     direction = str(args.get("direction", "forward"))
     rec = _act(str(args.get("recurrent_activation", "sigmoid")))
     cell = _act(str(args.get("cell_activation", "tanh")))
@@ -101,30 +121,31 @@ def _lstm(args: Mapping[str, Any], out_dtype) -> list[np.ndarray]:
         H = w_hh.shape[1]
         w_ih, w_hh = w_ih.astype(np.float32), w_hh.astype(np.float32)
         bias = np.zeros(4 * H, np.float32) if bias is None else bias.astype(np.float32)
-        proj = x @ w_ih.T + bias  # (s, b, 4H)
-        h, c = h.astype(np.float32), c.astype(np.float32)
-        outs = np.empty((x.shape[0], x.shape[1], H), np.float32)
+        proj = _dot(x, w_ih) + bias  # (R, s, b, 4H)
+        h = np.broadcast_to(h.astype(np.float32), (x.shape[0], x.shape[2], H))
+        c = np.broadcast_to(c.astype(np.float32), (x.shape[0], x.shape[2], H))
+        outs = np.empty((x.shape[0], x.shape[1], x.shape[2], H), np.float32)
         for t in order:
-            g = proj[t] + h @ w_hh.T
+            g = proj[:, t] + _dot(h, w_hh)
             if fp16:
                 g = g.astype(np.float16).astype(np.float32)
-            i, f, o, z = rec(g[:, :H]), rec(g[:, H : 2 * H]), rec(g[:, 2 * H : 3 * H]), cell(g[:, 3 * H :])
+            ifo = rec(g[..., : 3 * H])  # one call for the three sigmoid gates
+            i, f, o, z = ifo[..., :H], ifo[..., H : 2 * H], ifo[..., 2 * H :], cell(g[..., 3 * H :])
             c = f * c + i * z
             if clip is not None:
                 c = np.clip(c, -float(clip), float(clip))
             h = o * act(c)
             if fp16:
                 h, c = h.astype(np.float16).astype(np.float32), c.astype(np.float16).astype(np.float32)
-            outs[t] = h
+            outs[:, t] = h
         return outs, h, c
 
-    s = x.shape[0]
+    s = x.shape[1]
     fwd_order, bwd_order = range(s), range(s - 1, -1, -1)
-    h0, c0 = args["initial_h"], args["initial_c"]
     if direction == "bidirectional":
         H = args["weight_hh"].shape[1]
-        of, hf, cf = run(args["weight_ih"], args["weight_hh"], args.get("bias"), h0[:, :H], c0[:, :H], fwd_order)
-        ob, hb, cb = run(args["weight_ih_back"], args["weight_hh_back"], args.get("bias_back"), h0[:, H:], c0[:, H:], bwd_order)
+        of, hf, cf = run(args["weight_ih"], args["weight_hh"], args.get("bias"), h0[..., :H], c0[..., :H], fwd_order)
+        ob, hb, cb = run(args["weight_ih_back"], args["weight_hh_back"], args.get("bias_back"), h0[..., H:], c0[..., H:], bwd_order)
         seq, h, c = np.concatenate([of, ob], -1), np.concatenate([hf, hb], -1), np.concatenate([cf, cb], -1)
     elif direction in ("forward", "reverse"):
         order = fwd_order if direction == "forward" else bwd_order
@@ -132,8 +153,8 @@ def _lstm(args: Mapping[str, Any], out_dtype) -> list[np.ndarray]:
     else:
         raise UnsupportedOpError(f"lstm direction {direction!r}")
     if not bool(args.get("output_sequence", False)):
-        seq = h[None]
-    return [seq, h, c]
+        seq = h[:, None]
+    return [seq, h, c] if runs else [seq[0], h[0], c[0]]
 
 
 def _binary(fn):
@@ -148,8 +169,9 @@ _OPS: dict[str, Callable[[dict[str, Any]], Any]] = {
         _slices(a["x"].shape, a["begin"], a["end"], a.get("stride"), a.get("begin_mask"), a.get("end_mask"), a.get("squeeze_mask"))
     ],
     "concat": lambda a: np.concatenate(a["values"], axis=int(a["axis"])) if not a.get("interleave") else _interleave(a),
-    "linear": lambda a: a["x"] @ a["weight"].T + (0 if a.get("bias") is None else a["bias"]),
-    "matmul": lambda a: np.matmul(
+    "linear": lambda a: _dot(a["x"], a["weight"]) + (0 if a.get("bias") is None else a["bias"]),
+    "matmul": lambda a: np.einsum(  # einsum, not BLAS: see _dot
+        "...ij,...jk->...ik",
         np.swapaxes(a["x"], -1, -2) if a.get("transpose_x") else a["x"],
         np.swapaxes(a["y"], -1, -2) if a.get("transpose_y") else a["y"],
     ),
@@ -187,6 +209,39 @@ def _interleave(a: dict[str, Any]) -> np.ndarray:
 
 
 SUPPORTED_OPS = frozenset(_OPS) | {"const", "lstm", "read_state", "coreml_update_state", "slice_update"}
+
+
+def _shift_axes(axes, rank: int | None = None):
+    """Axes of a per-run value, as axes of the batched value (a leading run axis): non-negative ones move up
+    by one; negative ones count from the end and stay. ``None`` (all axes) becomes every per-run axis."""
+    if axes is None:
+        return tuple(range(1, rank + 1))
+    return tuple(int(a) + 1 if int(a) >= 0 else int(a) for a in np.atleast_1d(axes))
+
+
+def _batched_args(kind: str, a: dict[str, Any], batched: set[str], rank: dict[str, int]) -> dict[str, Any]:
+    """Rewrite one op's arguments for values with a leading run axis (``batched`` names the arguments that
+    have it; the others broadcast). Only ops whose semantics name axes or shapes need rewriting."""
+    a = dict(a)
+    if kind == "transpose":
+        a["perm"] = (0, *(int(p) + 1 for p in a["perm"]))
+    elif kind == "expand_dims":
+        a["axes"] = _shift_axes(a["axes"])
+    elif kind in ("squeeze", "reverse"):
+        a["axes"] = _shift_axes(a.get("axes"), rank["x"]) if a.get("axes") is not None or kind == "reverse" else tuple(
+            i + 1 for i, d in enumerate(a["x"].shape[1:]) if d == 1)
+    elif kind == "reduce_sum":
+        a["axes"] = _shift_axes(a.get("axes"), rank["x"])
+    elif kind == "reshape":
+        a["shape"] = (a["x"].shape[0], *(int(v) for v in a["shape"]))
+    elif kind == "tile":
+        a["reps"] = (1, *(int(v) for v in a["reps"]))
+    elif kind == "concat":
+        axis = int(a["axis"])
+        a["axis"] = axis + 1 if axis >= 0 else axis
+        runs = next(v.shape[0] for k, v in enumerate(a["values"]) if f"values[{k}]" in batched)
+        a["values"] = [v if f"values[{k}]" in batched else np.broadcast_to(v, (runs, *np.shape(v))) for k, v in enumerate(a["values"])]
+    return a
 
 
 class CoreMLProgram:
@@ -262,6 +317,110 @@ class CoreMLProgram:
         for op in self._ops():
             self._run(op, env, state)
         return {name: np.asarray(env[name]) for name in self.output_names}
+
+    def predict_batch(self, inputs: Mapping[str, np.ndarray], states: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        """R independent ``predict`` calls at once: every input (and state) carries a leading run axis of
+        length R; outputs do too. ``states`` (name -> (R, *state shape)) is updated in place, run by run, as
+        R separate ``predict`` calls would update R separate states."""
+        env: dict[str, Any] = {}
+        batched: set[str] = set()
+        runs = None
+        for name in self.input_names:
+            if name not in inputs:
+                raise InterpreterError(f"{self.path.name}: missing input {name!r}")
+            var = self.function.inputs[name]
+            arr = np.asarray(inputs[name])
+            want = tuple(int(d) for d in var.shape)
+            if arr.shape[1:] != want or (runs is not None and arr.shape[0] != runs):
+                raise InterpreterError(f"{self.path.name}: input {name!r} has shape {arr.shape}, expected (runs, *{want})")
+            runs = arr.shape[0]
+            env[name] = arr.astype(_dtype_of(var))
+            batched.add(name)
+        if self.state_names:
+            if states is None or any(states.get(n) is None or len(states[n]) != runs for n in self.state_names):
+                raise InterpreterError(f"{self.path.name}: stateful program; pass states with {runs} runs each")
+        for op in self._ops():
+            self._run_batched(op, env, batched, states)
+        return {name: np.asarray(env[name]) for name in self.output_names}
+
+    def _run_batched(self, op, env: dict[str, Any], batched: set[str], states) -> None:
+        kind = op.op_type
+        if kind == "const":
+            env[op.outputs[0].name] = op.outputs[0].val
+            return
+        if kind == "read_state":
+            env[op.outputs[0].name] = states[op.inputs["input"].name].copy()
+            batched.add(op.outputs[0].name)
+            return
+        if kind == "coreml_update_state":
+            name = op.inputs["state"].name
+            value = self._value(op.inputs["value"], env).astype(states[name].dtype)
+            if op.inputs["value"].name not in batched:
+                value = np.broadcast_to(value, states[name].shape)
+            states[name] = value.copy()
+            env[op.outputs[0].name] = value
+            batched.add(op.outputs[0].name)
+            return
+        args = self._args(op, env)
+        arg_batched: set[str] = set()
+        rank: dict[str, int] = {}
+        for key, value in op.inputs.items():
+            if isinstance(value, (list, tuple)):
+                arg_batched |= {f"{key}[{k}]" for k, v in enumerate(value) if v.name in batched}
+                if any(v.name in batched for v in value):
+                    arg_batched.add(key)
+            elif value.name in batched:
+                arg_batched.add(key)
+                rank[key] = np.ndim(args[key]) - 1
+        out_dtypes = [_dtype_of(v) for v in op.outputs]
+        if not arg_batched:  # a function of constants only: the same for every run
+            self._run(op, env, None)
+            return
+        float_in = {k: (v.astype(np.float32) if isinstance(v, np.ndarray) and v.dtype == np.float16 else v) for k, v in args.items()}
+        if kind == "concat":
+            float_in["values"] = [v.astype(np.float32) if v.dtype == np.float16 else v for v in args["values"]]
+        if kind == "lstm":
+            results = self._lstm_batched(float_in, arg_batched, out_dtypes[0])
+        elif kind == "slice_update":
+            x = float_in["x"] if "x" in arg_batched else np.broadcast_to(float_in["x"], (len(float_in["update"]), *np.shape(float_in["x"])))
+            x = np.array(x, copy=True)
+            idx = _slices(x.shape[1:], float_in["begin"], float_in["end"], float_in.get("stride"), float_in.get("begin_mask"),
+                          float_in.get("end_mask"), float_in.get("squeeze_mask"))
+            update = float_in["update"]
+            target = x[(slice(None), *idx)]
+            x[(slice(None), *idx)] = np.reshape(update, target.shape if "update" in arg_batched else target.shape[1:])
+            results = [x]
+        elif kind == "slice_by_index":
+            x = float_in["x"]
+            idx = _slices(x.shape[1:], float_in["begin"], float_in["end"], float_in.get("stride"), float_in.get("begin_mask"),
+                          float_in.get("end_mask"), float_in.get("squeeze_mask"))
+            results = [x[(slice(None), *idx)]]
+        elif kind in _OPS:
+            if kind in ("linear", "matmul") and "x" not in arg_batched:
+                raise UnsupportedOpError(f"{self.path.name}: op {kind!r} ({op.name}) with batched weights")
+            results = [_OPS[kind](_batched_args(kind, float_in, arg_batched, rank))]
+        else:
+            raise UnsupportedOpError(f"{self.path.name}: op {kind!r} ({op.name}) is not implemented")
+        if len(results) != len(op.outputs):
+            raise InterpreterError(f"op {op.name!r}: produced {len(results)} outputs, program declares {len(op.outputs)}")
+        for var, value, dtype in zip(op.outputs, results, out_dtypes):
+            arr = np.asarray(value).astype(dtype)
+            want = tuple(int(d) for d in var.shape) if var.shape is not None else arr.shape[1:]
+            if arr.shape[1:] != want:
+                raise InterpreterError(f"op {op.name!r} ({kind}): computed shape {arr.shape[1:]} per run, program declares {want}")
+            env[var.name] = arr
+            batched.add(var.name)
+
+    @staticmethod
+    def _lstm_batched(a: dict[str, Any], arg_batched: set[str], out_dtype) -> list[np.ndarray]:
+        if any(k in arg_batched for k in a if k not in ("x", "initial_h", "initial_c")):
+            raise UnsupportedOpError("lstm with per-run weights")
+        runs = len(next(a[k] for k in ("x", "initial_h", "initial_c") if k in arg_batched))
+        a = dict(a)
+        for k in ("x", "initial_h", "initial_c"):
+            if k not in arg_batched:
+                a[k] = np.broadcast_to(a[k], (runs, *np.shape(a[k])))
+        return _lstm(a, out_dtype, runs=True)
 
     def _args(self, op, env) -> dict[str, Any]:
         args: dict[str, Any] = {}

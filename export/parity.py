@@ -23,8 +23,27 @@ from .metrics import Comparison, compare
 
 @dataclass(frozen=True)
 class ParityInputs:
+    """The inputs every artifact is checked on, and runtime_ref's answers to them, computed once: the
+    reference stream is the slowest backend after the interpreter, and it is the same for every artifact."""
+
     windows: dict[str, np.ndarray] = field(default_factory=dict)  # label -> (N, 125, 25)
     streams: dict[str, np.ndarray] = field(default_factory=dict)  # label -> (T, 25)
+    _answers: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def reference(self, runtime: SmartPoserRuntime, kind: str, label: str, n: int | None = None):
+        """runtime_ref on ``windows[label]`` (kind "window") or ``streams[label]`` (kind "stream"), first
+        ``n`` only if given; cached per runtime object (held, so its identity cannot be reused)."""
+        key = (kind, label, n)
+        hit = self._answers.get(key)
+        if hit is not None and hit[0] is runtime:
+            return hit[1]
+        if kind == "window":
+            data = self.windows[label][:n]
+            answer = B.RuntimeRefWindow(runtime).run(data)
+        else:
+            answer = B.run_stream(B.RuntimeRefStream(runtime), self.streams[label][:n])
+        self._answers[key] = (runtime, answer)
+        return answer
 
 
 def standard_inputs(seed: int = 0, n_windows: int = 8, stream_len: int = 300) -> ParityInputs:
@@ -77,15 +96,17 @@ def check_artifact(
         log(f"  {spec.filename} on {backend.name}")
         if spec.kind == "window":
             for label, windows in inputs.windows.items():
-                w = windows[:REDUCED_WINDOWS] if reduced else windows
-                ref_j, ref_d = B.RuntimeRefWindow(runtime).run(w)
+                n = REDUCED_WINDOWS if reduced else None
+                w = windows[:n]
+                ref_j, ref_d = inputs.reference(runtime, "window", label, n)
                 got_j, got_d = backend.run(w)
                 for name, ref, got in (("joints", ref_j, got_j), ("distance", ref_d, got_d)):
                     results.append(compare(spec.filename, backend.name, label, name, ref, got, tol(name)))
         else:
             for label, frames in inputs.streams.items():
-                f = frames[:REDUCED_STEPS] if reduced else frames
-                ref = B.run_stream(B.RuntimeRefStream(runtime), f)
+                n = REDUCED_STEPS if reduced else None
+                f = frames[:n]
+                ref = inputs.reference(runtime, "stream", label, n)
                 got = B.run_stream(backend, f)
                 valid = np.isfinite(ref["distance"])  # the reference has no pose before frame n-5 exists
                 for name in got:

@@ -62,6 +62,20 @@ def test_elementwise_and_shape_ops(tmp_path):
     ]
     for name, g, w in zip(p.output_names, got, want):
         np.testing.assert_allclose(g, w, rtol=1e-6, atol=1e-6, err_msg=name)
+    _batch_equals_runs(p, {"x": np.stack([xv, -xv, 2 * xv])})
+
+
+def _batch_equals_runs(p: CoreMLProgram, inputs: dict, states: dict | None = None) -> None:
+    """predict_batch over R runs gives, bit for bit, what R predict calls give (outputs and states)."""
+    before = {k: v.copy() for k, v in (states or {}).items()}
+    batch = p.predict_batch(inputs, states)
+    for r in range(len(next(iter(inputs.values())))):
+        state = {k: v[r].copy() for k, v in before.items()} or None
+        single = p.predict({k: v[r] for k, v in inputs.items()}, state)
+        for name in p.output_names:
+            np.testing.assert_array_equal(batch[name][r], single[name], err_msg=f"run {r}: {name}")
+        for name in state or {}:
+            np.testing.assert_array_equal(states[name][r], state[name], err_msg=f"run {r}: state {name}")
 
 
 @pytest.mark.parametrize("direction", ["forward", "reverse", "bidirectional"])
@@ -102,6 +116,7 @@ def test_lstm_op_semantics(tmp_path, direction):
     np.testing.assert_allclose(seq, o1, atol=1e-5)
     np.testing.assert_allclose(h, h1, atol=1e-5)
     np.testing.assert_allclose(c, c1, atol=1e-5)
+    _batch_equals_runs(p, {"x": np.stack([xv, xv[::-1], 0.5 * xv, -xv])})
 
 
 def test_state_ops_replay_a_stream(tmp_path):
@@ -126,6 +141,7 @@ def test_state_ops_replay_a_stream(tmp_path):
         np.testing.assert_allclose(total[0], window.sum(0), atol=1e-2)
     assert state["buffer"].shape == (1, 4, 3)
     np.testing.assert_array_equal(state["buffer"][0], frames[2:, 0])
+    _batch_equals_runs(p, {"x": frames[:3]}, {"buffer": np.stack([state["buffer"], state["buffer"] * 2, np.zeros_like(state["buffer"])])})
 
 
 def test_unknown_op_is_an_error_naming_it(tmp_path):
@@ -164,3 +180,36 @@ def test_our_models_at_fp32_match_torch(tmp_path, model, windows):
             j, d, win_t = ref(torch.as_tensor(f[None], dtype=torch.float32), win_t)
         assert np.abs(out["joints"] - j.numpy()).max() < 1e-5
         np.testing.assert_array_equal(win_c, win_t.numpy())
+
+
+@pytest.mark.parametrize("kind", ["streaming_stateless", "streaming_stateful"])
+def test_batched_stream_replay_is_stepping(tmp_path, model, kind, monkeypatch):
+    """``run_all`` (steps in batches, each step's window predicted from the frames and checked) gives bit
+    for bit what stepping gives, on the mixed-precision program we ship; also when its predictions are
+    wrong (forced here), where it must fall back to the true window."""
+    from smartposer.export import backends as B
+    from smartposer.export.config import COREML_STATEFUL, COREML_STATELESS
+    from smartposer.export.coreml_export import convert_coreml, save_coreml
+    from smartposer.runtime_ref.synthetic import random_frames
+
+    spec = COREML_STATELESS if kind == "streaming_stateless" else COREML_STATEFUL
+    path = save_coreml(convert_coreml(model, spec, "mixed", "x"), tmp_path / "m.mlpackage")
+    frames = random_frames(np.random.default_rng(4), 40)
+    backend = B.CoreMLInterpreterStream(path)
+    stepped = [backend.step(f) for f in frames]
+    want = {k: np.stack([np.asarray(o[k]) for o in stepped]) for k in stepped[0]}
+    monkeypatch.setattr(B, "INTERPRETER_RUNS", 16)  # several batches, one partial
+    for label, corrupt in (("predicted windows", None), ("wrong predictions", [3, 17, 18, 39])):
+        if corrupt:
+            real = B._rolling_windows
+
+            def wrong(frames, dtype, real=real, corrupt=corrupt):
+                w = real(frames, dtype).copy()
+                w[corrupt] += 1.0
+                return w
+
+            monkeypatch.setattr(B, "_rolling_windows", wrong)
+        got = B.run_stream(backend, frames)
+        assert got.keys() == want.keys(), label
+        for k in want:
+            np.testing.assert_array_equal(got[k], want[k], err_msg=f"{label}: {k}")

@@ -53,15 +53,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--frames", type=int, default=int(24 * 3600 * layout.RATE_HZ))
     p.add_argument("--sample-every", type=int, default=10_000)
     p.add_argument("--max-growth-mib", type=float, default=20.0)
-    p.add_argument("--checkpoint", type=Path, default=None)
+    p.add_argument("--checkpoint", type=Path, default=None, help="checkpoint for the numpy runtime (default: the shipped one)")
+    p.add_argument("--export", type=Path, default=None, help="an export folder: run its runtime (verified) instead of a checkpoint's")
+    p.add_argument("--backend", choices=["numpy", "onnxruntime"], default="numpy",
+                   help="with --export: runtime_ref's numpy reference or its onnxruntime backend (about 10x faster steps)")
     args = p.parse_args(argv)
     from smartposer.export.checkpoint import load_runtime
     from smartposer.runtime_ref.session import process_recording
     from smartposer.training.simulator import simulate_session
 
-    runtime = load_runtime(args.checkpoint)
+    if args.backend != "numpy" and args.export is None:
+        p.error("--backend onnxruntime needs --export DIR")
+    runtime = SmartPoserRuntime.from_export(args.export, backend=args.backend) if args.export else load_runtime(args.checkpoint)
     frames = process_recording(simulate_session(5000, 120.0)).features
-    print(f"soak: {args.frames:,} frames ({args.frames / layout.RATE_HZ / 3600:.2f} h at 25 Hz), checking every {args.sample_every:,}")
+    print(f"soak: {args.frames:,} frames ({args.frames / layout.RATE_HZ / 3600:.2f} h at 25 Hz) on the {args.backend} backend, "
+          f"checking every {args.sample_every:,}")
     r = soak(runtime, frames, args.frames, args.sample_every)
     growth = r["rss_end_mib"] - r["rss_start_mib"]
     print(f"wall {r['seconds']:.0f} s ({r['seconds'] / r['frames'] * 1e3:.3f} ms/frame, {r['frames'] / r['seconds'] / layout.RATE_HZ:.1f}x real time); "

@@ -62,7 +62,7 @@ def run_validate(folder: Path, log=print) -> tuple[list[Comparison], Path]:
     # torch, rebuilt from the export's weights, is a backend too
     model = _torch_from_bundle(bundle)
     for label, w in inputs.windows.items():
-        rj, rd = B.RuntimeRefWindow(runtime).run(w)
+        rj, rd = inputs.reference(runtime, "window", label)
         tj, td = B.TorchWindow(model).run(w)
         rows += [compare("checkpoint (torch)", "torch", label, "joints", rj, tj, 1e-5),
                  compare("checkpoint (torch)", "torch", label, "distance", rd, td, 1e-5)]
