@@ -7,8 +7,10 @@ leave-one-participant-out spirit: no test wearer in training).
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 
@@ -24,6 +26,8 @@ TRAIN_SEEDS = range(1000, 1036)
 VAL_SEEDS = range(2000, 2006)
 TEST_SEEDS = range(3000, 3008)
 SESSION_S = 150.0
+
+T = TypeVar("T")
 
 
 @dataclass
@@ -82,15 +86,21 @@ def load_dir(folder: str | os.PathLike) -> list[Recording]:
     return [load_recording(f) for f in files]
 
 
-def split_by_wearer(recs: list[Recording], val_fraction: float, seed: int) -> tuple[list[Recording], list[Recording]]:
-    wearers = sorted({r.wearer or r.source for r in recs})
+def split_keys(items: list[T], wearer: Callable[[T], str], val_fraction: float, seed: int) -> tuple[list[T], list[T]]:
+    """(training, validation) items, ``val_fraction`` of the wearers (at least one) held out, drawn by
+    ``seed``: one rule for loaded recordings and for files streamed later (``stream.split_files_by_wearer``)."""
+    wearers = sorted({wearer(x) for x in items})
     if len(wearers) < 2:
         raise RecordingError(f"need recordings of at least 2 wearers to hold one out for validation, got {len(wearers)}")
     rng = np.random.default_rng(seed)
     rng.shuffle(wearers)
     n_val = max(1, int(round(val_fraction * len(wearers))))
     val = set(wearers[:n_val])
-    return [r for r in recs if (r.wearer or r.source) not in val], [r for r in recs if (r.wearer or r.source) in val]
+    return [x for x in items if wearer(x) not in val], [x for x in items if wearer(x) in val]
+
+
+def split_by_wearer(recs: list[Recording], val_fraction: float, seed: int) -> tuple[list[Recording], list[Recording]]:
+    return split_keys(recs, lambda r: r.wearer or r.source, val_fraction, seed)
 
 
 def windows(recs: list[ProcessedRecording], window: int, offset: int = 0) -> dict[str, np.ndarray]:
