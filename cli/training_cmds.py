@@ -32,6 +32,14 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--init", type=Path, default=None, help="start from this checkpoint's weights (continue training)")
     p.add_argument("--procedural-only", action="store_true",
                    help="without --data: train on the procedural wearers alone (default: procedural + motion-capture sessions)")
+    p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu",
+                   help="where to train: cpu (default, reproducible), cuda, or auto (cuda when torch sees one)")
+    p.add_argument("--batch-size", type=int, default=32,
+                   help="windows per optimiser step (default 32); under torchrun the global batch, split over the processes")
+    p.add_argument("--stream", action="store_true",
+                   help="with --data: read one recording at a time through a shuffle buffer instead of loading the folder into memory")
+    p.add_argument("--buffer", type=int, default=None,
+                   help="with --stream: how many windows the shuffle buffer holds, the memory bound (default 2048, about 36 MB)")
     p.set_defaults(func=run_train_cmd)
 
     p = sub.add_parser("evaluate", parents=[common], help="the paper's accuracy table on held-out wearers (streaming protocol)")
@@ -68,7 +76,10 @@ def run_train_cmd(args) -> int:
     from smartposer.training.train import run_training
 
     result = run_training(args.data, args.out, args.epochs, args.patience, args.seed, args.imu_only, args.threads,
-                          mocap=not args.procedural_only, init=args.init)
+                          mocap=not args.procedural_only, init=args.init, device=args.device, stream=args.stream,
+                          batch_size=args.batch_size, buffer=args.buffer)
+    if result.rank != 0:  # under torchrun: rank 0 reports for the job
+        return EXIT_OK
     print(f"{result.epochs} epochs, {result.seconds_per_epoch:.2f} s per epoch; best validation MPJPE "
           f"{result.best_val_mpjpe_span * REPORT_ARM_SPAN_M * 100:.2f} cm ({REPORT_ARM_SPAN_M} m span) at epoch "
           f"{result.best_epoch}; wrote {args.out}")

@@ -6,8 +6,9 @@
 
 from __future__ import annotations
 
+import itertools
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,10 +19,12 @@ from smartposer.export.checkpoint import save_checkpoint
 from smartposer.export.model import SmartPoser
 from smartposer.runtime_ref import layout
 from smartposer.runtime_ref.config import ModelConfig
-from smartposer.runtime_ref.errors import SmartPoserError
+from smartposer.runtime_ref.errors import SmartPoserError, UsageError
 from smartposer.runtime_ref.session import ProcessedRecording
 
 from .data import windows
+from .distributed import DistEnv, all_sum, current, from_rank0, setup, shard_sizes, teardown
+from .stream import DEFAULT_BUFFER, WindowStream, stack
 
 LEARNING_RATE = 3e-4
 MIN_TRAIN_WINDOWS = 32
@@ -40,6 +43,8 @@ class TrainResult:
     best_val_mpjpe_span: float
     seconds_per_epoch: float
     history: list[dict] = field(default_factory=list)
+    #: this process's rank in a torchrun job (0 alone): only rank 0 wrote the checkpoint and reports
+    rank: int = 0
 
 
 def mpjpe(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -54,9 +59,72 @@ def _inputs(x: torch.Tensor, imu_only: bool) -> torch.Tensor:
     return x
 
 
+def _check_size(n: int, need: int, what: str, W: int) -> None:
+    if n >= need:
+        return
+    if what == "training":
+        raise DatasetTooSmall(
+            f"training data has {n} windows of {W} frames; need at least {MIN_TRAIN_WINDOWS} "
+            f"(about {MIN_TRAIN_WINDOWS * W / 25 / 60:.1f} minutes of recording after calibration)"
+        )
+    raise DatasetTooSmall(f"validation data has {n} windows; need at least {MIN_VAL_WINDOWS} ({MIN_VAL_WINDOWS * W / 25:.0f} s of held-out recording)")
+
+
+#: a batch as one rank trains on it: (its arrays, how many windows the whole global batch has)
+Shard = tuple[dict[str, np.ndarray], int]
+
+
+def _memory_shards(data: dict[str, np.ndarray], order: np.ndarray, batch_size: int, env: DistEnv) -> Iterator[Shard]:
+    """Global batches of ``batch_size`` in ``order``; each rank takes its ``np.array_split`` share, so the
+    ranks together see each global batch once, whatever the world size."""
+    for start in range(0, len(order), batch_size):
+        b = order[start : start + batch_size]
+        mine = b if env.world_size == 1 else np.array_split(b, env.world_size)[env.rank]
+        yield {k: v[mine] for k, v in data.items()}, len(b)
+
+
+def _stream_shards(stream: WindowStream, offset: int, rng: np.random.Generator, batch_size: int, env: DistEnv) -> Iterator[Shard]:
+    """Each rank batches its own files' windows, ``shard_sizes(batch_size)[rank]`` at a time; the global
+    batch size is their sum over ranks (one small all-reduce a step). Ranks whose files ran out send empty
+    shards until every rank has, so all take the same number of steps (DDP needs every rank in each)."""
+    mine = shard_sizes(batch_size, env.world_size)[env.rank]
+    it = stream.stream(offset, rng)
+    while True:
+        local = list(itertools.islice(it, mine))
+        n = int(all_sum(env, [len(local)])[0])
+        if n == 0:
+            return
+        yield stack(local, stream.window), n
+
+
+def _chunks(it: Iterator, n: int) -> Iterator[list]:
+    """Consecutive lists of ``n`` items (the last one shorter): validation in batches, memory bounded."""
+    while chunk := list(itertools.islice(it, n)):
+        yield chunk
+
+
+def _to(device: torch.device, a: np.ndarray) -> torch.Tensor:
+    return torch.as_tensor(a, dtype=torch.float32).to(device)
+
+
+def _val_sums(model: SmartPoser, batches: Iterator[dict[str, np.ndarray]], imu_only: bool, device: torch.device) -> tuple[float, float]:
+    """(sum of per-joint errors, number of them) over ``batches``: partial sums add up over ranks."""
+    total, count = 0.0, 0
+    with torch.no_grad():
+        for b in batches:
+            if len(b["features"]) == 0:
+                continue
+            pj = model(_inputs(_to(device, b["features"]), imu_only))[0]
+            j = _to(device, b["joints"])
+            err = (pj.reshape(*pj.shape[:-1], layout.N_JOINTS, 3) - j.reshape(*j.shape[:-1], layout.N_JOINTS, 3)).norm(dim=-1)
+            total += float(err.double().sum())
+            count += err.numel()
+    return total, count
+
+
 def train(
-    train_recs: list[ProcessedRecording],
-    val_recs: list[ProcessedRecording],
+    train_recs: list[ProcessedRecording] | WindowStream,
+    val_recs: list[ProcessedRecording] | WindowStream,
     epochs: int = 60,
     seed: int = 0,
     batch_size: int = 32,
@@ -66,74 +134,116 @@ def train(
     progress: bool = True,
     log: Callable[[str], None] = print,
     init: SmartPoser | None = None,
+    device: str | torch.device = "cpu",
+    env: DistEnv | None = None,
 ) -> TrainResult:
     """Adam at the paper's learning rate on non-overlapping windows (a new phase each epoch), early stopping on
-    validation MPJPE; the best epoch's weights are returned. ``init``: start from these weights (continue a
-    run whose validation error was still falling) instead of a fresh initialisation."""
+    validation MPJPE; the best epoch's weights are returned, on the CPU. ``init``: start from these weights
+    (continue a run whose validation error was still falling) instead of a fresh initialisation.
+
+    ``train_recs``/``val_recs``: processed recordings (all windows in memory) or ``WindowStream``s (one
+    recording at a time through a shuffle buffer). ``device``: where the model, batches and validation run
+    (``env``'s when given).
+    ``env``: this process's rank in a torchrun job (default: ``distributed.current``, one process unless a
+    process group is joined). With several ranks, each trains on its share of every global batch of
+    ``batch_size`` and DDP averages the gradients; each share's loss is weighted by its part of the global
+    batch, so the average is the global batch's mean, as one process computes it (also for the last,
+    smaller batch, and for a rank whose share is empty). Validation sums are added over ranks and rank 0's
+    result is sent to all, so every rank stops at the same epoch.
+    """
     config = config or ModelConfig()
+    env = env or current(device)
+    device = env.device
     W = config.window
-    val = windows(val_recs, W)
-    n_train = len(windows(train_recs, W)["features"])
-    if n_train < MIN_TRAIN_WINDOWS:
-        raise DatasetTooSmall(
-            f"training data has {n_train} windows of {W} frames; need at least {MIN_TRAIN_WINDOWS} "
-            f"(about {MIN_TRAIN_WINDOWS * W / 25 / 60:.1f} minutes of recording after calibration)"
-        )
-    if len(val["features"]) < MIN_VAL_WINDOWS:
-        raise DatasetTooSmall(
-            f"validation data has {len(val['features'])} windows; need at least {MIN_VAL_WINDOWS} "
-            f"({MIN_VAL_WINDOWS * W / 25:.0f} s of held-out recording)"
-        )
+    streaming = isinstance(train_recs, WindowStream)
+    if streaming:
+        if not isinstance(val_recs, WindowStream):
+            raise TypeError("streamed training takes a WindowStream for validation too")
+        _check_size(train_recs.count_at_least(MIN_TRAIN_WINDOWS), MIN_TRAIN_WINDOWS, "training", W)
+        _check_size(val_recs.count_at_least(MIN_VAL_WINDOWS), MIN_VAL_WINDOWS, "validation", W)
+    else:
+        val = windows(val_recs, W)
+        _check_size(len(windows(train_recs, W)["features"]), MIN_TRAIN_WINDOWS, "training", W)
+        _check_size(len(val["features"]), MIN_VAL_WINDOWS, "validation", W)
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     model = SmartPoser(config)
     if init is not None:
         model.load_state_dict(init.state_dict())
+    model.to(device)
+    net: torch.nn.Module = model
+    if env.world_size > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     opt = torch.optim.Adam(model.parameters(), lr=LEARNING_RATE)
-    vx = _inputs(torch.as_tensor(val["features"], dtype=torch.float32), imu_only)
-    vj = torch.as_tensor(val["joints"], dtype=torch.float32)
+    if not streaming:
+        vx = _inputs(_to(device, val["features"]), imu_only)
+        vj = _to(device, val["joints"])
     best, best_state, best_epoch, stale = float("inf"), None, -1, 0
     history = []
     t_start = time.perf_counter()
     from tqdm import tqdm
 
     # tqdm draws a bar on a terminal; in a log (CI) it is off and a line every 10 epochs says the same
-    bar = tqdm(range(epochs), disable=None if progress else True, desc="train", unit="epoch")
+    bar = tqdm(range(epochs), disable=None if progress and env.is_main else True, desc="train", unit="epoch")
     quiet_log = progress and bar.disable
+    say = log if env.is_main else (lambda _msg: None)
     epoch = -1
     for epoch in bar:
-        data = windows(train_recs, W, offset=int(rng.integers(W)))  # non-overlapping, new phase each epoch
-        order = rng.permutation(len(data["features"]))
-        model.train()
-        losses = []
-        for start in range(0, len(order), batch_size):
-            b = order[start : start + batch_size]
-            x = _inputs(torch.as_tensor(data["features"][b], dtype=torch.float32), imu_only)
-            j = torch.as_tensor(data["joints"][b], dtype=torch.float32)
-            d = torch.as_tensor(data["distance"][b], dtype=torch.float32)
-            pj, pd = model(x)
+        offset = int(rng.integers(W))  # non-overlapping, new phase each epoch
+        if streaming:
+            shards = _stream_shards(train_recs, offset, np.random.default_rng([seed, epoch]), batch_size, env)
+        else:
+            data = windows(train_recs, W, offset=offset)
+            shards = _memory_shards(data, rng.permutation(len(data["features"])), batch_size, env)
+        net.train()
+        losses, seen = [], 0
+        for part, n_global in shards:
+            seen += n_global
+            share = len(part["features"]) / n_global
+            if share == 0:  # a rank with nothing in this batch still takes part in DDP's all-reduce
+                part = {k: np.zeros((1, *v.shape[1:]), np.float32) for k, v in part.items()}
+            x = _inputs(_to(device, part["features"]), imu_only)
+            j = _to(device, part["joints"])
+            d = _to(device, part["distance"])
+            pj, pd = net(x)
             loss = mpjpe(pj, j) + (0.0 if imu_only else torch.mean((pd - d) ** 2))
+            if env.world_size > 1:  # DDP divides the summed gradients by world_size: undo it, weight by share
+                loss = loss * (share * env.world_size)
             opt.zero_grad()
             loss.backward()
             opt.step()
             losses.append(float(loss))
+        if env.world_size > 1:  # each batch's global mean loss: the weighted shares summed over ranks
+            losses = [v / env.world_size for v in all_sum(env, losses)]
         model.eval()
-        with torch.no_grad():
-            val_mpjpe = float(mpjpe(model(vx)[0], vj))
-        history.append({"epoch": epoch, "train_loss": float(np.mean(losses)), "val_mpjpe_span": val_mpjpe})
+        if streaming or env.world_size > 1:
+            if streaming:
+                vb = (stack(c, W) for c in _chunks(val_recs.stream(0), batch_size))
+            else:
+                mine = np.array_split(np.arange(len(val["features"])), env.world_size)[env.rank]
+                vb = iter([{k: v[mine] for k, v in val.items()}])
+            total, count = all_sum(env, _val_sums(model, vb, imu_only, device))
+            val_mpjpe = from_rank0(env, total / max(count, 1))
+        else:
+            with torch.no_grad():
+                val_mpjpe = float(mpjpe(model(vx)[0], vj))
+        history.append({"epoch": epoch, "train_loss": float(np.mean(losses)), "val_mpjpe_span": val_mpjpe, "windows": seen})
         bar.set_postfix(loss=f"{np.mean(losses):.4f}", val_mpjpe_cm=f"{val_mpjpe * layout.REPORT_ARM_SPAN_M * 100:.1f}")
         if quiet_log and epoch % 10 == 0:
-            log(f"epoch {epoch}: train loss {np.mean(losses):.4f}, validation MPJPE {val_mpjpe * layout.REPORT_ARM_SPAN_M * 100:.2f} cm (1.7 m span)")
+            say(f"epoch {epoch}: train loss {np.mean(losses):.4f}, validation MPJPE {val_mpjpe * layout.REPORT_ARM_SPAN_M * 100:.2f} cm (1.7 m span)")
         if val_mpjpe < best - 1e-5:
             best, best_epoch, stale = val_mpjpe, epoch, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
         else:
             stale += 1
             if stale >= patience:
-                log(f"early stop at epoch {epoch}: no validation improvement for {patience} epochs")
+                say(f"early stop at epoch {epoch}: no validation improvement for {patience} epochs")
                 break
     seconds = time.perf_counter() - t_start
     model.load_state_dict(best_state)
+    model.cpu()
     return TrainResult(model.eval(), epoch + 1, best_epoch, best, seconds / max(epoch + 1, 1), history)
 
 
@@ -149,37 +259,71 @@ def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
 
 def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int = 25, seed: int = 0,
                  imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print, mocap: bool = True,
-                 init: Path | None = None) -> TrainResult:
+                 init: Path | None = None, device: str = "cpu", stream: bool = False, batch_size: int = 32,
+                 buffer: int | None = None) -> TrainResult:
     """The ``smartposer train`` pipeline: split by wearer, prepare, train, save with the data's provenance.
 
     ``data`` is a folder of recordings (20 % of its wearers held out for validation) or None for the
     default mix (``data.default_training_sets``: procedural wearers and motion-capture sessions; ``mocap``
-    False for the procedural wearers alone).
+    False for the procedural wearers alone). ``stream``: read ``data`` one recording at a time through a
+    shuffle buffer of ``buffer`` windows (default ``stream.DEFAULT_BUFFER``) instead of loading it all (``stream.WindowStream``).
+    ``device``: auto, cpu or cuda. Under torchrun (``WORLD_SIZE`` in the environment) every process runs
+    this; they train together (``distributed.setup``) and rank 0 alone logs and writes ``out``.
     """
     import time
 
     from .data import default_training_sets, load_dir, processed, split_by_wearer
+    from .stream import recording_files, split_files_by_wearer
 
+    buffer = DEFAULT_BUFFER if buffer is None else buffer
+    if batch_size < 1 or buffer < 1:
+        raise UsageError(f"--batch-size {batch_size} --buffer {buffer}: both need to be at least 1")
+    if stream and not data:
+        raise UsageError("--stream reads a folder of recordings: pass --data DIR")
     torch.set_num_threads(threads)
-    t0 = time.perf_counter()
-    if data:
-        train_recs, val_recs = split_by_wearer(load_dir(data), 0.2, seed)
-        data_note = f"recordings in {data} (validation: 20% of wearers, seed {seed})"
-    else:
-        train_recs, val_recs, data_note = default_training_sets(mocap=mocap)
-    tr, va = processed(train_recs), processed(val_recs)
-    log(f"data: {len(tr)} training and {len(va)} validation sessions, {sum(len(r.t) for r in tr)} training frames, "
-        f"prepared in {time.perf_counter() - t0:.1f} s")
-    init_model = None
-    if init is not None:
-        from smartposer.export.checkpoint import load_checkpoint
+    env = setup(device)
+    try:
+        if not env.is_main:
+            log = lambda _msg: None  # noqa: E731 - one voice in the job's output: rank 0's
+        t0 = time.perf_counter()
+        W = ModelConfig().window
+        if stream:
+            train_files, val_files = split_files_by_wearer(recording_files(data), 0.2, seed)
+            tr = WindowStream(train_files, W, buffer, env.rank, env.world_size)
+            va = WindowStream(val_files, W, buffer, env.rank, env.world_size)
+            data_note = f"recordings in {data}, streamed (validation: 20% of wearers, seed {seed})"
+            log(f"data: {len(train_files)} training and {len(val_files)} validation recordings, streamed through a "
+                f"{buffer}-window shuffle buffer")
+        else:
+            if data:
+                train_recs, val_recs = split_by_wearer(load_dir(data), 0.2, seed)
+                data_note = f"recordings in {data} (validation: 20% of wearers, seed {seed})"
+            else:
+                train_recs, val_recs, data_note = default_training_sets(mocap=mocap)
+            tr, va = processed(train_recs), processed(val_recs)
+            log(f"data: {len(tr)} training and {len(va)} validation sessions, {sum(len(r.t) for r in tr)} training frames, "
+                f"prepared in {time.perf_counter() - t0:.1f} s")
+        if env.world_size > 1:
+            log(f"{env.world_size} processes ({env.device.type}), global batch {batch_size}")
+        init_model = None
+        if init is not None:
+            from smartposer.export.checkpoint import load_checkpoint
 
-        init_model = load_checkpoint(init).model
-    result = train(tr, va, epochs=epochs, seed=seed, patience=patience, imu_only=imu_only, log=log, init=init_model)
-    command = "smartposer train " + " ".join(
-        x for x in [f"--data {data}" if data else "", f"--epochs {epochs}", f"--patience {patience}",
-                    f"--seed {seed}", "--imu-only" if imu_only else "", "" if mocap or data else "--procedural-only",
-                    f"--init {init}" if init else ""] if x)
-    save_trained(result, out, {"command": command, "seed": seed, "data": data_note, "imu_only": bool(imu_only),
-                               "train_seconds": round(time.perf_counter() - t0, 1)})
-    return result
+            init_model = load_checkpoint(init).model
+        result = train(tr, va, epochs=epochs, seed=seed, batch_size=batch_size, patience=patience, imu_only=imu_only, log=log,
+                       init=init_model, env=env)
+        command = "smartposer train " + " ".join(
+            x for x in [f"--data {data}" if data else "", f"--epochs {epochs}", f"--patience {patience}",
+                        f"--seed {seed}", "--imu-only" if imu_only else "", "" if mocap or data else "--procedural-only",
+                        f"--init {init}" if init else "", f"--batch-size {batch_size}" if batch_size != 32 else "",
+                        f"--stream --buffer {buffer}" if stream else ""] if x)
+        if env.world_size > 1:
+            command = f"torchrun --nproc_per_node {env.world_size} -m smartposer.cli {command.removeprefix('smartposer ')}"
+        extra = {} if env.world_size == 1 and env.device.type == "cpu" else {"device": env.device.type, "processes": env.world_size}
+        if env.is_main:
+            save_trained(result, out, {"command": command, "seed": seed, "data": data_note, "imu_only": bool(imu_only),
+                                       "train_seconds": round(time.perf_counter() - t0, 1)} | extra)
+        result.rank = env.rank
+        return result
+    finally:
+        teardown(env)
