@@ -1,0 +1,151 @@
+"""Training that grows with the data: a device flag, several processes under torchrun, and a loader that
+streams recordings through a bounded shuffle buffer. Each test uses a few short simulated recordings."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import textwrap
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from smartposer.cli import main
+from smartposer.runtime_ref.errors import EXIT_USAGE, UsageError
+from smartposer.training.data import load_dir, processed, split_by_wearer, windows, write_simulated
+from smartposer.training.distributed import resolve_device, shard_sizes
+from smartposer.training.stream import WindowStream, recording_files, split_files_by_wearer
+from smartposer.training.train import run_training
+
+W = 125
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory) -> Path:
+    """Six wearers of 45 s: 5 train (about 44 windows, over the 32 training needs), 1 held out."""
+    out = tmp_path_factory.mktemp("recordings")
+    write_simulated(out, wearers=6, seconds=45.0, seed=300, log=lambda _msg: None)
+    return out
+
+
+def _keys(ws) -> Counter:
+    """A multiset of windows, each by the exact bytes of its float32 arrays."""
+    return Counter(w.features.tobytes() + w.joints.tobytes() + w.distance.tobytes() for w in ws)
+
+
+@pytest.fixture(scope="module")
+def prepared(folder) -> list:
+    return processed(load_dir(folder))
+
+
+def _memory_keys(prepared, offset: int) -> Counter:
+    data = windows(prepared, W, offset)
+    rows = zip(data["features"].astype(np.float32), data["joints"].astype(np.float32), data["distance"].astype(np.float32))
+    return Counter(f.tobytes() + j.tobytes() + d.tobytes() for f, j, d in rows)
+
+
+def test_streamed_windows_are_the_in_memory_windows_and_the_buffer_bounds_what_is_held(folder, prepared):
+    offset = 37
+    expected = _memory_keys(prepared, offset)
+    stream = WindowStream(recording_files(folder), W, buffer=5)
+    got = list(stream.stream(offset, np.random.default_rng(1)))
+    assert _keys(got) == expected
+    assert len(got) > 5 * stream.buffer  # the data set is far larger than the buffer...
+    assert stream.peak_held == stream.buffer  # ...which filled, and never held more
+    in_order = list(stream.stream(offset))  # no rng: file order, no buffer
+    assert _keys(in_order) == expected
+    assert [w.features.tobytes() for w in got] != [w.features.tobytes() for w in in_order]  # it did shuffle
+
+
+def test_streamed_ranks_read_disjoint_shares_that_cover_the_epoch(folder, prepared):
+    files = recording_files(folder)
+    shares = [_keys(WindowStream(files, W, buffer=4, rank=r, world_size=2).stream(0, np.random.default_rng(7))) for r in range(2)]
+    assert not set(shares[0]) & set(shares[1])
+    assert shares[0] + shares[1] == _memory_keys(prepared, 0)
+    assert min(sum(s.values()) for s in shares) > 0
+
+
+def test_file_split_holds_out_the_same_wearers_as_the_in_memory_split(folder):
+    files = recording_files(folder)
+    for seed in range(4):
+        tr, va = split_by_wearer(load_dir(folder), 0.2, seed)
+        ftr, fva = split_files_by_wearer(files, 0.2, seed)
+        assert [r.source for r in tr] == [str(f) for f in ftr] and [r.source for r in va] == [str(f) for f in fva]
+
+
+def test_shard_sizes_split_like_array_split():
+    for n in range(0, 12):
+        for world in (1, 2, 3):
+            assert shard_sizes(n, world) == [len(a) for a in np.array_split(np.arange(n), world)]
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="this machine has CUDA")
+def test_cuda_without_cuda_is_a_one_line_usage_error(folder, capsys, tmp_path):
+    assert resolve_device("auto") == torch.device("cpu")
+    with pytest.raises(UsageError, match="sees no CUDA device"):
+        resolve_device("cuda")
+    assert main(["train", "--data", str(folder), "--device", "cuda", "--out", str(tmp_path / "x.pt")]) == EXIT_USAGE
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --device cuda")
+    assert not (tmp_path / "x.pt").exists()
+
+
+def test_streamed_training_runs_and_writes_cpu_weights(folder, prepared, tmp_path):
+    out = tmp_path / "stream.pt"
+    result = run_training(folder, out, epochs=1, patience=5, threads=1, log=lambda _msg: None, stream=True, buffer=8, device="auto")
+    ckpt = torch.load(out, weights_only=True)
+    assert all(v.device.type == "cpu" for v in ckpt["state_dict"].values())
+    assert ckpt["meta"]["command"].endswith("--stream --buffer 8")
+    held_out = {r.wearer for r in split_by_wearer(load_dir(folder), 0.2, 0)[1]}
+    frames = [len(r.t) for r in prepared if r.wearer not in held_out]
+    per_offset = [sum(max(0, (T - k - W) // W + 1) for T in frames) for k in range(W)]  # what data.windows cuts at offset k
+    assert result.epochs == 1 and min(per_offset) <= result.history[0]["windows"] <= max(per_offset)  # every training window
+
+
+_WORKER = """
+import json, sys
+from pathlib import Path
+from smartposer.training.train import run_training
+r = run_training(Path(sys.argv[1]), Path(sys.argv[2]), epochs=3, patience=5, seed=4, threads=1, batch_size=int(sys.argv[3]), log=lambda _m: None)
+if r.rank == 0:
+    Path(sys.argv[2]).with_suffix(".json").write_text(json.dumps(r.history))
+"""
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.skipif(shutil.which("torchrun") is None, reason="torchrun not on PATH")
+def test_two_torchrun_processes_train_the_weights_one_process_trains(folder, tmp_path):
+    """Same global batch (17, split 9/8 over the ranks; an epoch of 35 windows ends in a batch of one, which
+    leaves rank 1 an empty share), same seed: the same loss history and weights within float tolerance."""
+    batch = 17
+    one = run_training(folder, tmp_path / "one.pt", epochs=3, patience=5, seed=4, threads=1, batch_size=batch, log=lambda _m: None)
+    assert any(h["windows"] % batch == 1 for h in one.history), "no epoch exercised an empty share; pick another batch size"
+    worker = tmp_path / "worker.py"
+    worker.write_text(textwrap.dedent(_WORKER))
+    env = os.environ | {"OMP_NUM_THREADS": "1"}  # the workers import smartposer from where this process does
+    cmd = [shutil.which("torchrun"), "--nproc_per_node", "2", "--master_addr", "127.0.0.1", "--master_port", str(_free_port()),
+           str(worker), str(folder), str(tmp_path / "two.pt"), str(batch)]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    two_history = json.loads((tmp_path / "two.json").read_text())
+    assert [h["windows"] for h in two_history] == [h["windows"] for h in one.history]
+    np.testing.assert_allclose([h["train_loss"] for h in two_history], [h["train_loss"] for h in one.history], rtol=1e-5)
+    np.testing.assert_allclose([h["val_mpjpe_span"] for h in two_history], [h["val_mpjpe_span"] for h in one.history], rtol=1e-5)
+    two = torch.load(tmp_path / "two.pt", weights_only=True)["state_dict"]
+    ref = one.model.state_dict()
+    diff = max(float((two[k] - ref[k]).abs().max()) for k in ref)
+    print(f"1 vs 2 processes: max weight difference {diff:.2e}")
+    assert diff < 1e-5, diff
+    assert two.keys() == ref.keys()
+
