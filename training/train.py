@@ -60,6 +60,8 @@ def _inputs(x: torch.Tensor, imu_only: bool) -> torch.Tensor:
 
 
 def _check_size(n: int, need: int, what: str, W: int) -> None:
+    """Refuse a split too small to train or to stop early on, saying how much recording it takes: the
+    in-memory path counts all windows, the streamed one only until ``need`` (``WindowStream.count_at_least``)."""
     if n >= need:
         return
     if what == "training":
