@@ -73,6 +73,7 @@ class DependencyError(SmartPoserError):
 EXTRA_OF_MODULE = {
     "torch": "export", "coremltools": "export", "onnx": "export", "onnxruntime": "export",
     "scipy": "train", "matplotlib": "train", "tqdm": "train", "pybullet": "train",
+    "seglearn": "realdata", "skinematics": "realdata",
 }
 
 
