@@ -2,7 +2,7 @@
 that owns the work, and prints; exit codes come from the error classes (``runtime_ref.errors``).
 
 One module per command group: ``export_cmds`` (export, bundle, verify), ``validation_cmds`` (validate,
-bench), ``training_cmds`` (simulate, train, evaluate), ``live_cmds`` (view, serve, replay), ``ios_cmds``
+bench), ``training_cmds`` (simulate, train, evaluate, check-sensors, coverage), ``live_cmds`` (view, serve, replay), ``ios_cmds``
 (fixtures). ``--debug`` (anywhere on the line) shows the traceback of an error.
 """
 

@@ -1,4 +1,5 @@
-"""``smartposer simulate``, ``train`` and ``evaluate``: parse, call ``smartposer.training``, print."""
+"""``smartposer simulate``, ``train``, ``evaluate``, ``check-sensors`` and ``coverage``: parse, call
+``smartposer.training``, print."""
 
 from __future__ import annotations
 
@@ -48,6 +49,23 @@ def register(sub, common: argparse.ArgumentParser) -> None:
                    help="decode on each wearer's true bone lengths (as a user who measured their arm) instead of the arm span's proportions")
     p.set_defaults(func=run_evaluate_cmd)
 
+    p = sub.add_parser("check-sensors", parents=[common],
+                       help="compare the simulator's accelerometers with real watch and thigh IMU recordings (needs the realdata extra)")
+    p.add_argument("--out", type=Path, default=Path("sensor_check"), help="folder for sensor_check.png and sensor_check.json (default: ./sensor_check)")
+    p.add_argument("--wearers", type=int, default=3, help="simulated wearers (one session each; default 3)")
+    p.add_argument("--seconds", type=float, default=120.0, help="length of each simulated session in seconds (default 120)")
+    p.add_argument("--extended", action="store_true", help="simulate the extended program (wider arm range, postures)")
+    p.add_argument("--thigh", type=Path, default=None,
+                   help="a thigh-worn Xsens text export to compare with (default: the walk scikit-kinematics ships)")
+    p.set_defaults(func=run_check_sensors_cmd)
+
+    p = sub.add_parser("coverage", parents=[common], help="plot upper-arm elevation and thigh pitch histograms: procedural vs motion capture")
+    p.add_argument("--out", type=Path, default=Path("coverage"), help="folder for coverage.png (default: ./coverage)")
+    p.add_argument("--wearers", type=int, default=3, help="procedural wearers (one session each; default 3)")
+    p.add_argument("--seconds", type=float, default=120.0, help="length of each procedural session in seconds (default 120)")
+    p.add_argument("--no-mocap", action="store_true", help="procedural sources only (no pybullet needed)")
+    p.set_defaults(func=run_coverage_cmd)
+
 
 def run_simulate_cmd(args) -> int:
     from smartposer.training.data import write_simulated
@@ -82,4 +100,41 @@ def run_evaluate_cmd(args) -> int:
                          data_set=args.data_set)
     print(run.report)
     print(f"plots: {', '.join(str(p) for p in run.plots)}; summary: {run.json_path}")
+    return EXIT_OK
+
+
+def _counts(args) -> None:
+    if args.wearers < 1 or not args.seconds > 10:
+        raise UsageError(f"--wearers {args.wearers} --seconds {args.seconds}: need at least 1 wearer and more than 10 s")
+
+
+def _out_folder(out: Path) -> Path:
+    """Checked, not made: the command makes it once its inputs have loaded."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder")
+    return out
+
+
+def run_check_sensors_cmd(args) -> int:
+    from smartposer.training.real_imu import SIM_SEEDS, run_sensor_check
+
+    _counts(args)
+    seeds = [SIM_SEEDS[0] + k for k in range(args.wearers)]
+    run = run_sensor_check(_out_folder(args.out), seeds, args.seconds, args.extended, thigh_path=args.thigh)
+    print(run.check.table())
+    print(f"plot: {run.plot}; table: {run.json_path}")
+    return EXIT_OK
+
+
+def run_coverage_cmd(args) -> int:
+    from smartposer.training.coverage import plot_coverage_sources, source_coverage
+
+    _counts(args)
+    covs = source_coverage(args.wearers, args.seconds, mocap=not args.no_mocap)
+    _out_folder(args.out).mkdir(parents=True, exist_ok=True)
+    path = args.out / "coverage.png"
+    plot_coverage_sources(covs, path)
+    for label, cov in covs.items():
+        print(f"== {label}\n{cov.table()}")
+    print(f"plot: {path}")
     return EXIT_OK

@@ -104,3 +104,57 @@ def plot_coverage(cov: Coverage, path, title: str = "") -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+#: figure labels of the coverage sources (every figure names where its data came from)
+SOURCE_PROCEDURAL = "procedural simulation"
+SOURCE_PROCEDURAL_EXTENDED = "procedural simulation, extended"
+SOURCE_MOCAP = "motion capture (DeepMimic training clips)"
+
+
+def source_coverage(wearers: int = 3, seconds: float = 120.0, seed: int = 0, mocap: bool = True) -> dict[str, Coverage]:
+    """Coverage of each motion source the training sets draw on: the procedural program (plain, as the
+    shipped checkpoint was trained, and ``extended``) over ``wearers`` sessions of ``seconds``, and the
+    DeepMimic training clips (``mocap_sets.split``; needs pybullet) as recorded. Motions, not recordings,
+    so the thigh pitch is there too."""
+    from .simulator import procedural_motion
+    from .wearer import Wearer
+
+    out: dict[str, Coverage] = {}
+    for label, extended in ((SOURCE_PROCEDURAL, False), (SOURCE_PROCEDURAL_EXTENDED, True)):
+        motions = []
+        for k in range(wearers):
+            rng = np.random.default_rng(seed + k)
+            motions.append(procedural_motion(rng, seconds, Wearer.random(rng), extended)[0])
+        out[label] = coverage(motions)
+    if mocap:
+        from .mocap_sets import clips, split
+
+        out[SOURCE_MOCAP] = coverage(list(split(clips())[0].values()))
+    return out
+
+
+def plot_coverage_sources(covs: dict[str, Coverage], path, title: str = "") -> None:
+    """Arm elevation and thigh pitch histograms of several sources overlaid (one line each, labelled by
+    its source), so a gap in one source shows against another."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8))
+    for k, (label, cov) in enumerate(covs.items()):
+        style = {"color": f"C{k}", "lw": 1.8 - 0.3 * k, "where": "post"}
+        name = f"{label} ({cov.frames} frames)"
+        axes[0].step(cov.arm_edges, np.append(cov.arm_fraction, cov.arm_fraction[-1]) * 100, label=name, **style)
+        if cov.thigh_fraction is not None:
+            axes[1].step(cov.thigh_edges, np.append(cov.thigh_fraction, cov.thigh_fraction[-1]) * 100, label=name, **style)
+    axes[0].set_xlabel("upper-arm elevation from straight down (deg)")
+    axes[1].set_xlabel("thigh pitch, knee forward + (deg)")
+    for ax in axes:
+        ax.set_ylabel("% of frames")
+    axes[1].legend(fontsize=8)
+    fig.suptitle(title or "coverage of the training motion sources: " + ", ".join(covs))
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
