@@ -183,3 +183,16 @@ def test_coverage_sources_include_mocap():
     covs = source_coverage(wearers=1, seconds=20.0)
     assert list(covs)[-1] == SOURCE_MOCAP and covs[SOURCE_MOCAP].thigh_fraction is not None
     assert covs[SOURCE_MOCAP].frames > 500
+
+
+def test_noise_model_matches_the_real_sensors(thigh):
+    """The sensor stage's noise as measured against the real thigh walk (training/sensors.py's figures):
+    the still floor within 2x of the Xsens's, and the walking 6-12 Hz band within 2x (it was 9x short)."""
+    from smartposer.training.sensors import ACC_NOISE_G, VIBRATION
+
+    check = compare([thigh], [simulated_sets([900, 901], 120.0)[2]])
+    real, sim = check.rows
+    assert real.noise_floor_mg / 2 < sim.noise_floor_mg < 2 * real.noise_floor_mg
+    band = "6-12 Hz"
+    assert real.band_rms_mg[band] / 2 < sim.band_rms_mg[band] < 2 * real.band_rms_mg[band], (sim.band_rms_mg, real.band_rms_mg)
+    assert ACC_NOISE_G < 0.005 and set(VIBRATION) == {"phone", "watch"}

@@ -8,7 +8,9 @@ Figures used (SPEC, "UWB and IMU error figures"; none is Apple's own):
   Rate ~5 Hz with jitter.
 * Core Motion: attitude in each device's own reference frame (z vertical, x at an arbitrary yaw per
   device), a slow per-device yaw drift (0.05 deg/s typical, random walk on top) and 0.3 deg noise; user
-  acceleration in the device frame in g with a per-session bias of order 30 mg (SPEC: 20-95 mg) and noise.
+  acceleration in the device frame in g with a per-session bias of order 30 mg (SPEC: 20-95 mg), white
+  noise (``ACC_NOISE_G``) and a motion-linked vibration (``VIBRATION``), both set against real watch and
+  thigh IMU recordings (``real_imu``).
 * Two devices and a radio: the phone at 25 Hz with 2 ms jitter, the watch at 25 Hz with its own phase and
   jitter, reaching the phone 50-80 ms late (WatchConnectivity), UWB at ~5 Hz.
 * Calibration phase 1 (``STILL``): both devices flat side by side on a table half a metre in front of the
@@ -33,6 +35,14 @@ from .trajectories import DeviceTrajectories
 PUT_ON = (STILL[1], 3.2)  # table -> body, before the T-pose blend
 TABLE_PHONE_B = np.array([0.5, 0.0, -0.15])  # table spots in the body frame at the end of STILL, m
 TABLE_WATCH_B = np.array([0.5, 0.12, -0.15])
+#: white noise of user acceleration, g per axis: the real thigh Xsens reads 2.6 mg per axis at 25 Hz when
+#: still (``real_imu``, ``smartposer check-sensors``); was 0.01, four times that
+ACC_NOISE_G = 0.003
+#: motion-linked vibration (heel strikes, soft tissue, a loose pocket or strap): white per-axis noise of
+#: this fraction of the device's own acceleration magnitude, so zero at rest. Fitted to the real streams'
+#: 6-12 Hz band of the acceleration magnitude at 25 Hz: thigh walking 135 mg real vs 14 mg simulated
+#: without the term (134 mg with 0.8); wrist 51 mg real vs 10 mg (57 mg with 0.2)
+VIBRATION = {"phone": 0.8, "watch": 0.2}
 
 
 def _rz(a):
@@ -85,7 +95,12 @@ def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: n
     acc_phone_w[still] = 0.0
     acc_watch_w[still] = 0.0
 
-    def device(R_world, a_world, stamps, yaw0, drift_rate):
+    # the vibration draws come from a jumped copy of the generator, so that every other draw (timestamps,
+    # attitude, UWB) is the one it was before the term existed
+    bitgen = rng.bit_generator
+    vib_rng = np.random.Generator(bitgen.jumped()) if hasattr(bitgen, "jumped") else rng
+
+    def device(R_world, a_world, stamps, yaw0, drift_rate, vibration):
         idx = np.clip(np.round(stamps * FS).astype(int), 0, len(t) - 1)
         walk_noise = np.cumsum(rng.normal(0, np.radians(0.05) / np.sqrt(RATE_HZ), len(idx)))
         yaw = yaw0 + drift_rate * stamps + walk_noise
@@ -93,14 +108,16 @@ def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: n
         noise = Rotation.from_rotvec(rng.normal(0, np.radians(0.3), (len(idx), 3))).as_matrix()
         quat = Rotation.from_matrix(R_ref @ noise).as_quat()
         a_dev = np.einsum("tji,tj->ti", R_world[idx], a_world[idx]) / GRAVITY_M_S2
-        a_dev += rng.normal(0, 0.03, 3) + rng.normal(0, 0.01, (len(idx), 3))
+        shake = vibration * np.linalg.norm(a_dev, axis=1, keepdims=True) * vib_rng.normal(0, 1, (len(idx), 3))
+        a_dev += rng.normal(0, 0.03, 3) + rng.normal(0, ACC_NOISE_G, (len(idx), 3)) + shake
         return quat, a_dev, idx
 
     phone_t = _stamps(rng, duration_s, RATE_HZ, 0.002)
     watch_t = _stamps(rng, duration_s, RATE_HZ, 0.003, phase=float(rng.uniform(0, 1 / RATE_HZ)))
     uwb_t = _stamps(rng, duration_s, 5.0, 0.01, phase=float(rng.uniform(0, 0.2)))
-    pq, pa, p_idx = device(R_phone, acc_phone_w, phone_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, 0.05)))
-    wq, wa, _ = device(R_watch, acc_watch_w, watch_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, 0.05)))
+    pq, pa, p_idx = device(R_phone, acc_phone_w, phone_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, 0.05)),
+                         VIBRATION["phone"])
+    wq, wa, _ = device(R_watch, acc_watch_w, watch_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, 0.05)), VIBRATION["watch"])
     u_idx = np.clip(np.round(uwb_t * FS).astype(int), 0, len(t) - 1)
     occ = 1.0 - los[u_idx]
     sigma = 0.03 + (0.25 - 0.03) * occ
