@@ -72,6 +72,15 @@ class RuntimeRefStream:
             return {"joints": np.full(N9, np.nan), "distance": np.nan, "window_out": window}
         return {"joints": out.joints_span.reshape(N9), "distance": out.distance_m / self.stream.arm_span, "window_out": window}
 
+    def run_all(self, frames: np.ndarray) -> dict[str, np.ndarray]:
+        """The stream through ``StreamingPoser.push_many``: the same pushes, the model batched over steps."""
+        self.reset()
+        windows: list[np.ndarray] = []
+        poses = self.stream.push_many(frames, windows_out=windows)
+        joints = np.stack([np.full(N9, np.nan) if p is None else p.joints_span.reshape(N9) for p in poses])
+        distance = np.array([np.nan if p is None else p.distance_m / self.stream.arm_span for p in poses])
+        return {"joints": joints, "distance": distance, "window_out": np.stack(windows)}
+
 
 # -- torch ---------------------------------------------------------------------------------------------
 class TorchWindow:

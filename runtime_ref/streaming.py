@@ -95,15 +95,68 @@ class StreamingPoser:
         if arr.shape != (layout.N_FEATURES,):
             raise InputError(f"frame at frame {n}: expected shape ({layout.N_FEATURES},), got {arr.shape}")
         f = check_feature_frames(arr[None], "frame", first_index=n)[0]
-        if timestamp is not None:
-            try:
-                timestamp = float(timestamp)
-            except (TypeError, ValueError):
-                raise InputError(f"timestamp at frame {n}: expected a number, got {timestamp!r}") from None
-            if not np.isfinite(timestamp):
-                raise InputError(f"timestamp at frame {n}: not finite ({timestamp!r})")
-            if self._last_t is not None and timestamp <= self._last_t:
-                raise InputError(f"timestamp at frame {n}: {timestamp!r} s is not after the previous frame's {self._last_t!r} s")
+        timestamp = self._check_timestamp(timestamp, n, self._last_t)
+        due = self._advance(f, timestamp)
+        if due is None:
+            return None
+        joints, distance = self.runtime.predict_at_output(due[0][None], check=False)
+        return self._pose(due, joints[0], float(distance[0]))
+
+    def push_many(self, frames: Any, timestamps: Any = None, chunk: int = 256,
+                  windows_out: list[np.ndarray] | None = None) -> list[StreamPose | None]:
+        """``push`` for each of (T, 25) frames, the model run on the due windows ``chunk`` at a time: for a
+        burst that arrived together (a reconnect, a replayed log) and for checking artifacts against the
+        reference. Poses equal ``push``'s to float rounding (the batched products' summation order).
+
+        Every frame and timestamp is checked before any is taken: a bad one raises ``InputError`` naming
+        its index and leaves the stream as it was. ``windows_out``, if given, receives a copy of the window
+        after each push (what ``current_window`` would return): the reference for artifacts that pass their
+        window in and out."""
+        arr = np.asarray(frames)
+        n0 = self._count
+        if arr.ndim != 2 or arr.shape[1] != layout.N_FEATURES:
+            raise InputError(f"frames from frame {n0}: expected shape (T, {layout.N_FEATURES}), got {arr.shape}")
+        checked = check_feature_frames(arr, "frames", first_index=n0)
+        stamps: list[float | None] = [None] * len(arr)
+        if timestamps is not None:
+            ts = list(timestamps)
+            if len(ts) != len(arr):
+                raise InputError(f"timestamps from frame {n0}: {len(ts)} timestamps for {len(arr)} frames")
+            last = self._last_t
+            for k, t in enumerate(ts):
+                stamps[k] = last = self._check_timestamp(t, n0 + k, last)
+        dues = []
+        for f, t in zip(checked, stamps):
+            dues.append(self._advance(f, t))
+            if windows_out is not None:
+                windows_out.append(self.current_window())
+        out: list[StreamPose | None] = [None] * len(dues)
+        idx = [k for k, d in enumerate(dues) if d is not None]
+        for start in range(0, len(idx), chunk):
+            part = idx[start : start + chunk]
+            joints, distance = self.runtime.predict_at_output(np.stack([dues[k][0] for k in part]), check=False)
+            for row, k in enumerate(part):
+                out[k] = self._pose(dues[k], joints[row], float(distance[row]))
+        return out
+
+    @staticmethod
+    def _check_timestamp(timestamp: Any, n: int, last: float | None) -> float | None:
+        if timestamp is None:
+            return None
+        try:
+            timestamp = float(timestamp)
+        except (TypeError, ValueError):
+            raise InputError(f"timestamp at frame {n}: expected a number, got {timestamp!r}") from None
+        if not np.isfinite(timestamp):
+            raise InputError(f"timestamp at frame {n}: not finite ({timestamp!r})")
+        if last is not None and timestamp <= last:
+            raise InputError(f"timestamp at frame {n}: {timestamp!r} s is not after the previous frame's {last!r} s")
+        return timestamp
+
+    def _advance(self, f: np.ndarray, timestamp: float | None):
+        """Take one checked frame into the buffer; (window copy, frame index, timestamp, ready) when a pose
+        is due, else None."""
+        n = self._count
         W = self.window
         restart = self._since_start == 0 or (
             timestamp is not None and self._last_t is not None and timestamp - self._last_t > self.MAX_GAP_S
@@ -127,14 +180,16 @@ class StreamingPoser:
         k = self._since_start - 1  # pushes since the warm-up (re)started
         if k < self.lag:
             return None
-        window = self._buf[self._head : self._head + W][None]
-        joints, distance = self.runtime.predict_at_output(window, check=False)
         out_slot = (self._head + self.runtime.config.output_index) % W
+        return self._buf[self._head : self._head + W].copy(), n - self.lag, self._stamps[out_slot], k >= W - 1
+
+    def _pose(self, due, joints: np.ndarray, distance: float) -> StreamPose:
+        _, frame_index, timestamp, ready = due
         return StreamPose(
-            frame_index=n - self.lag,
-            timestamp=self._stamps[out_slot],
-            joints_m=joints_in_metres(joints[0], self.arm_span, self.bones, bool(self.runtime.config.project_bones)),
-            joints_span=joints[0],
-            distance_m=float(distance[0]) * self.arm_span,
-            ready=k >= W - 1,
+            frame_index=frame_index,
+            timestamp=timestamp,
+            joints_m=joints_in_metres(joints, self.arm_span, self.bones, bool(self.runtime.config.project_bones)),
+            joints_span=joints,
+            distance_m=distance * self.arm_span,
+            ready=ready,
         )

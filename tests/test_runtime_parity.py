@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from conftest import torch_predict
 
 from smartposer.runtime_ref import StreamingPoser
@@ -99,3 +100,34 @@ def test_reset_starts_a_new_warmup(runtime, rng):
             assert rb is None
         else:
             np.testing.assert_array_equal(ra.joints_span, rb.joints_span)
+
+
+def test_push_many_is_push(runtime, rng):
+    """push_many: the same poses, frame indices, timestamps, ready flags, gaps and windows as pushing one by
+    one, across a gap and a chunk boundary; a bad frame or timestamp anywhere leaves the stream untouched."""
+    from smartposer.runtime_ref.errors import InputError
+
+    frames = random_frames(rng, 160)
+    stamps = np.arange(160) / 25.0
+    stamps[90:] += 2.0  # a gap: the warm-up restarts
+    one, many = StreamingPoser(runtime, 1.7), StreamingPoser(runtime, 1.7)
+    want, want_windows = [], []
+    for f, t in zip(frames, stamps):
+        want.append(one.push(f, t))
+        want_windows.append(one.current_window())
+    windows: list = []
+    got = many.push_many(frames[:70], stamps[:70], chunk=16, windows_out=windows) + many.push_many(frames[70:], stamps[70:], windows_out=windows)
+    assert many.gaps == one.gaps == 1 and many.frames_pushed == 160
+    np.testing.assert_array_equal(np.stack(windows), np.stack(want_windows))
+    for w, g in zip(want, got):
+        assert (w is None) == (g is None)
+        if w is not None:
+            assert (w.frame_index, w.timestamp, w.ready) == (g.frame_index, g.timestamp, g.ready)
+            np.testing.assert_allclose(g.joints_m, w.joints_m, atol=1e-12, rtol=0)
+            assert abs(g.distance_m - w.distance_m) < 1e-12
+    bad = frames[:10].copy()
+    bad[7, 3] = np.nan
+    for args, where in (((bad,), "frame 167"), ((frames[:3], [100.0, 99.0, 101.0]), "frame 161")):
+        with pytest.raises(InputError, match=where):
+            many.push_many(*args)
+        assert many.frames_pushed == 160
