@@ -23,6 +23,9 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--steps", type=int, default=2000, help="timed streaming steps per backend (default 2000)")
     p.add_argument("--warmup", type=int, default=200, help="untimed steps before timing starts (default 200)")
     p.add_argument("--out", type=Path, default=None, help="folder for bench.json and bench.png (default: ./smartposer-bench)")
+    p.add_argument("--recording-frames", type=int, default=1500,
+                   help="frames of the offline predict_recording run per backend, pruned vs full network (default 1500; 0 skips)")
+    p.add_argument("--throughput-seconds", type=float, default=1.5, help="seconds each window-throughput figure is measured over (default 1.5)")
     p.add_argument("--json", action="store_true", help="print the bench.json report on stdout instead of the tables")
     p.set_defaults(func=run_bench_cmd)
 
@@ -51,13 +54,17 @@ def run_bench_cmd(args) -> int:
 
     if args.steps < 1 or args.warmup < 0:
         raise UsageError(f"--steps {args.steps} --warmup {args.warmup}: need steps >= 1 and warmup >= 0")
+    if not 0 < args.throughput_seconds <= 600:
+        raise UsageError(f"--throughput-seconds {args.throughput_seconds}: between 0 and 600 s")
+    if args.recording_frames != 0 and args.recording_frames < 10:
+        raise UsageError(f"--recording-frames {args.recording_frames}: 0 (skip) or at least 10 frames")
     if args.json:
         import contextlib
         import io
 
         with contextlib.redirect_stdout(io.StringIO()):
-            report = run(args.dir, args.checkpoint, args.steps, args.warmup, args.out)
+            report = run(args.dir, args.checkpoint, args.steps, args.warmup, args.out, args.recording_frames, args.throughput_seconds)
         print(json.dumps(report))
         return EXIT_OK
-    run(args.dir, args.checkpoint, args.steps, args.warmup, args.out)
+    run(args.dir, args.checkpoint, args.steps, args.warmup, args.out, args.recording_frames, args.throughput_seconds)
     return EXIT_OK

@@ -190,7 +190,20 @@ def _cli(*args, cwd=REPO):
     return subprocess.run([sys.executable, "-m", "smartposer.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
-def test_cli_errors_are_one_line_with_exit_codes(tmp_path):
+def _cli_here(capsys, *args) -> tuple[int, str]:
+    """The CLI's ``main`` in this process (what the entry point calls; one import of torch for all cases
+    instead of one per subprocess): exit code and stderr."""
+    from smartposer.cli import main
+
+    capsys.readouterr()
+    try:
+        code = main(list(args))
+    except SystemExit as exc:  # argparse's usage errors
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
+def test_cli_errors_are_one_line_with_exit_codes(tmp_path, capsys):
     a_file = tmp_path / "file"
     a_file.write_text("x")
     cases = [
@@ -209,12 +222,14 @@ def test_cli_errors_are_one_line_with_exit_codes(tmp_path):
         (["validate", str(a_file)], 3, "not a folder"),
     ]
     for argv, code, text in cases:
-        res = _cli(*argv)
-        assert res.returncode == code, (argv, res.returncode, res.stderr)
-        err_lines = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
-        assert len(err_lines) == 1 and text in err_lines[0], (argv, res.stderr)
-        assert "Traceback" not in res.stderr
+        got, stderr = _cli_here(capsys, *argv)
+        assert got == code, (argv, got, stderr)
+        err_lines = [ln for ln in stderr.splitlines() if ln.startswith("error:")]
+        assert len(err_lines) == 1 and text in err_lines[0], (argv, stderr)
+        assert "Traceback" not in stderr
     assert not (tmp_path / "o").exists()
+    res = _cli(*cases[0][0])  # and once through the installed entry point, as a shell runs it
+    assert res.returncode == 2 and "unknown precision 'int4'" in res.stderr and "Traceback" not in res.stderr
 
 
 def test_python_m_export_is_the_export_command(tmp_path):
@@ -284,16 +299,21 @@ def test_cli_unwritable_output_and_missing_dependency(tmp_path):
 
 def test_bench_and_soak_commands_run(export_dir, tmp_path):
     """The benchmark scripts work end to end (figures printed, JSON and PNG written); no timing is asserted."""
-    res = _cli("bench", str(export_dir), "--steps", "40", "--warmup", "5", "--out", str(tmp_path / "bench"))
+    res = _cli("bench", str(export_dir), "--steps", "40", "--warmup", "5", "--recording-frames", "60", "--throughput-seconds", "0.05", "--out", str(tmp_path / "bench"))
     assert res.returncode == 0, res.stderr[-2000:]
     assert "onnxruntime smartposer_streaming.onnx, 1 thread" in res.stdout and "p99/40ms" in res.stdout
     report = json.loads((tmp_path / "bench" / "bench.json").read_text())
+    assert set(report["offline_recording"]) == {"runtime_ref numpy float64", "runtime_ref onnxruntime backend"}
+    assert all(r["frames"] == 60 and r["predict_recording_fps"] > 0 for r in report["offline_recording"].values())
     assert report["artifact_sha256"]["smartposer.onnx"] and (tmp_path / "bench" / "bench.png").stat().st_size > 5_000
     assert verify(export_dir) == [] and not (export_dir / "bench.json").exists()  # never written into the export
     soak = subprocess.run([sys.executable, "-m", "smartposer.validation.soak", "--frames", "600", "--sample-every", "100"],
                           capture_output=True, text=True, cwd=REPO)
     assert soak.returncode == 0, soak.stderr[-2000:]
     assert "0 differ from a fresh window prediction" in soak.stdout
+    soak = subprocess.run([sys.executable, "-m", "smartposer.validation.soak", "--frames", "600", "--sample-every", "100",
+                           "--export", str(export_dir), "--backend", "onnxruntime"], capture_output=True, text=True, cwd=REPO)
+    assert soak.returncode == 0 and "onnxruntime backend" in soak.stdout and "0 differ" in soak.stdout, soak.stderr[-2000:]
 
 
 def test_converter_failure_is_one_error_and_writes_nothing(tmp_path, monkeypatch):

@@ -72,6 +72,28 @@ def throughput(run, windows: np.ndarray, batch: int, seconds: float = 1.5) -> fl
     return n / (time.perf_counter() - t0)
 
 
+DAY_FRAMES = 24 * 3600 * 25
+
+
+def offline_recording(runtime, frames: np.ndarray, chunk: int = 256) -> dict[str, float]:
+    """Frames per second of ``predict_recording`` (the pruned frame-119 path, batched across windows) and,
+    on the same frames, of what it did before: the full network over every window, frame 119 kept."""
+    from smartposer.runtime_ref.windows import recording_windows
+
+    t0 = time.perf_counter()
+    pruned_j, _ = runtime.predict_recording(frames, chunk=chunk)
+    pruned_s = time.perf_counter() - t0
+    views = recording_windows(frames, runtime.config)
+    idx = runtime.config.output_index
+    t0 = time.perf_counter()
+    full_j = np.concatenate([runtime.predict_windows(np.ascontiguousarray(views[k : k + chunk]), check=False)[0][:, idx]
+                             for k in range(0, len(views), chunk)])
+    full_s = time.perf_counter() - t0
+    if not np.allclose(full_j.reshape(pruned_j.shape), pruned_j, atol=1e-5, rtol=0):
+        raise AssertionError("predict_recording differs from the full network's frame 119")
+    return {"frames": float(len(frames)), "full_network_fps": len(frames) / full_s, "predict_recording_fps": len(frames) / pruned_s}
+
+
 def machine() -> dict:
     import importlib.metadata as md
 
@@ -115,10 +137,12 @@ DEFAULT_OUT = Path("smartposer-bench")  # ignored by git: benchmark outputs are 
 
 
 def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: int = 2000, warmup: int = 200,
-        out: Path | None = None) -> dict:
+        out: Path | None = None, recording_frames: int = 1500, throughput_seconds: float = 1.5) -> dict:
     """Benchmark every backend here; print the tables, write ``bench.json`` and ``bench.png`` to ``out``.
 
     ``export_dir`` adds its ONNX / .ort artifacts; ``out`` defaults to ``./smartposer-bench``.
+    ``recording_frames``: length of the offline ``predict_recording`` run per backend (0 to skip);
+    ``throughput_seconds``: how long each window-throughput figure is measured.
     """
     import torch
 
@@ -136,7 +160,7 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
     hashes = {}
     windows = random_windows(np.random.default_rng(1), 512).astype(np.float32)
     tput: dict[str, dict[int, float]] = {
-        "runtime_ref": {b: throughput(lambda x: runtime.predict_at_output(x, check=False), windows, b) for b in (1, 64, 512)},
+        "runtime_ref": {b: throughput(lambda x: runtime.predict_at_output(x, check=False), windows, b, throughput_seconds) for b in (1, 64, 512)},
     }
     if export_dir:
         from smartposer.export.backends import ort_session
@@ -158,8 +182,14 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
             else:
                 s = ort_session(path, 1)
                 tput[f"onnxruntime {entry.file}"] = {
-                    b: throughput(lambda x, s=s: s.run(None, {"window": x}), windows, b) for b in (1, 64, 512)
+                    b: throughput(lambda x, s=s: s.run(None, {"window": x}), windows, b, throughput_seconds) for b in (1, 64, 512)
                 }
+    offline: dict[str, dict[str, float]] = {}
+    if recording_frames:
+        rec = random_frames(np.random.default_rng(2), recording_frames)
+        offline["runtime_ref numpy float64"] = offline_recording(runtime, rec)
+        if export_dir and manifest.entry("smartposer_streaming.onnx") and manifest.entry("smartposer.onnx"):
+            offline["runtime_ref onnxruntime backend"] = offline_recording(SmartPoserRuntime.from_export(export_dir, backend="onnxruntime"), rec)
     info = machine()
     print(f"machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; budget {BUDGET_MS:.0f} ms per frame")
     print("one streaming step, one thread unless stated:")
@@ -171,6 +201,11 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
     print("window-model throughput, one thread (windows/s; runtime_ref computes frame 119 only):")
     for name, by_batch in tput.items():
         print(f"  {name}: " + ", ".join(f"batch {b}: {v:,.0f}" for b, v in by_batch.items()))
+    if offline:
+        print(f"offline predict_recording, one thread ({recording_frames:,} frames; a day is {DAY_FRAMES:,}):")
+        for name, r in offline.items():
+            print(f"  {name}: {r['predict_recording_fps']:,.0f} frames/s (a day in {DAY_FRAMES / r['predict_recording_fps'] / 60:,.1f} min); "
+                  f"full network per window {r['full_network_fps']:,.0f} frames/s ({r['predict_recording_fps'] / r['full_network_fps']:.1f}x)")
     out_dir = Path(out) if out else DEFAULT_OUT
     out_dir.mkdir(parents=True, exist_ok=True)
     report = {
@@ -181,6 +216,7 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
         "streaming_step": {r.name: r.summary() for r in rows},
         "load_seconds": loads,
         "throughput_windows_per_s": {k: {str(b): v for b, v in d.items()} for k, d in tput.items()},
+        "offline_recording": offline,
     }
     (out_dir / "bench.json").write_text(json.dumps(report, indent=2))
     _plot(rows, out_dir / "bench.png")
@@ -195,8 +231,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=2000, help="timed steps per backend (default 2000)")
     parser.add_argument("--warmup", type=int, default=200, help="untimed steps before timing (default 200)")
     parser.add_argument("--out", type=Path, default=None, help=f"where bench.json / bench.png go (default: ./{DEFAULT_OUT})")
+    parser.add_argument("--recording-frames", type=int, default=1500, help="offline predict_recording run length (0 skips it)")
+    parser.add_argument("--throughput-seconds", type=float, default=1.5, help="seconds per window-throughput figure")
     args = parser.parse_args(argv)
-    run(args.dir, args.checkpoint, args.steps, args.warmup, args.out)
+    run(args.dir, args.checkpoint, args.steps, args.warmup, args.out, args.recording_frames, args.throughput_seconds)
     return 0
 
 
