@@ -57,12 +57,14 @@ def run_view_cmd(args) -> int:
     from smartposer.live.viewer import page_data, write_page
     from smartposer.runtime_ref.recording import load_recording
 
-    load_recording(args.recording)  # a bad recording fails here, before torch is loaded
+    rec = load_recording(args.recording)  # a bad recording fails here, before torch is loaded
+    seconds = float(rec.phone_t[-1] - rec.phone_t[0]) if len(rec.phone_t) > 1 else 0.0
+    print(f"[1/2] predicting {args.recording.name} ({seconds:.0f} s) with {args.checkpoint or 'the shipped model'}", flush=True)
     runtime = load_runtime(args.checkpoint)
     out = args.out or args.recording.with_suffix(".html")
     data = page_data(args.recording, runtime)
     write_page(data, out)
-    print(f"wrote {out} ({len(data['t'])} frames); open it in a browser (no network needed)")
+    print(f"[2/2] wrote {out} ({len(data['t'])} frames); open it in a browser (no network needed)")
     return EXIT_OK
 
 

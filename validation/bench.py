@@ -137,12 +137,13 @@ DEFAULT_OUT = Path("smartposer-bench")  # ignored by git: benchmark outputs are 
 
 
 def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: int = 2000, warmup: int = 200,
-        out: Path | None = None, recording_frames: int = 1500, throughput_seconds: float = 1.5) -> dict:
+        out: Path | None = None, recording_frames: int = 1500, throughput_seconds: float = 1.5, log=print) -> dict:
     """Benchmark every backend here; print the tables, write ``bench.json`` and ``bench.png`` to ``out``.
 
     ``export_dir`` adds its ONNX / .ort artifacts; ``out`` defaults to ``./smartposer-bench``.
     ``recording_frames``: length of the offline ``predict_recording`` run per backend (0 to skip);
-    ``throughput_seconds``: how long each window-throughput figure is measured.
+    ``throughput_seconds``: how long each window-throughput figure is measured. ``log`` gets one line per
+    stage while it runs (a full run takes minutes).
     """
     import torch
 
@@ -155,10 +156,12 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
     loads = {"runtime_ref (from checkpoint)": time.perf_counter() - t0}
     frames = random_frames(np.random.default_rng(0), steps + warmup)
     runtime32 = SmartPoserRuntime(to_bundle(ckpt), dtype="float32")
+    log(f"[1/4] streaming steps: runtime_ref float64, torch eager, runtime_ref float32 ({steps} timed steps each)")
     rows = [bench_runtime_ref(runtime, frames, warmup), bench_torch_eager(ckpt.model, frames, warmup),
             bench_runtime_ref(runtime32, frames, warmup)]
     hashes = {}
     windows = random_windows(np.random.default_rng(1), 512).astype(np.float32)
+    log(f"[2/4] window throughput: runtime_ref{' and the export' if export_dir else ''} ({throughput_seconds:g} s per figure)")
     tput: dict[str, dict[int, float]] = {
         "runtime_ref": {b: throughput(lambda x: runtime.predict_at_output(x, check=False), windows, b, throughput_seconds) for b in (1, 64, 512)},
     }
@@ -167,6 +170,7 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
         from smartposer.runtime_ref.manifest import read_manifest, verified_path
 
         manifest = read_manifest(export_dir)
+        log(f"[3/4] the export's ONNX and .ort artifacts: {export_dir}")
         if manifest.entry("smartposer_streaming.onnx") and manifest.entry("smartposer.onnx"):
             rows.append(bench_runtime_ref(SmartPoserRuntime.from_export(export_dir, backend="onnxruntime"), frames, warmup))
         for entry in manifest.artifacts:
@@ -186,6 +190,7 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
                 }
     offline: dict[str, dict[str, float]] = {}
     if recording_frames:
+        log(f"[4/4] offline predict_recording over {recording_frames:,} frames, pruned and full network")
         rec = random_frames(np.random.default_rng(2), recording_frames)
         offline["runtime_ref numpy float64"] = offline_recording(runtime, rec)
         if export_dir and manifest.entry("smartposer_streaming.onnx") and manifest.entry("smartposer.onnx"):
