@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -12,6 +16,13 @@ from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.runtime_ref.synthetic import random_windows
 
 torch.set_num_threads(1)
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def cli(*args, cwd=REPO) -> subprocess.CompletedProcess:
+    """``smartposer ARGS`` as a shell runs it: a new interpreter through ``python -m smartposer.cli``."""
+    return subprocess.run([sys.executable, "-m", "smartposer.cli", *args], capture_output=True, text=True, cwd=cwd)
 
 
 def perturbed_model(seed: int) -> SmartPoser:

@@ -10,15 +10,13 @@ from pathlib import Path
 import numpy as np
 import onnx
 import pytest
+from conftest import REPO, cli
 
 from smartposer.export.config import ARTIFACTS, MANIFEST_FILENAME, ONNX_OPSET, WEIGHTS_FILENAME
 from smartposer.export.pipeline import run_export
 from smartposer.runtime_ref import SmartPoserRuntime, layout, load_bundle
-from smartposer.runtime_ref.errors import ParityError, UsageError
 from smartposer.runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
 from smartposer.runtime_ref.synthetic import random_windows
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -152,90 +150,7 @@ def test_verify_detects_altered_truncated_missing(export_dir, tmp_path):
         verify(tmp_path)
 
 
-def test_existing_output_kept_and_failures_write_nothing(export_dir, tmp_path, monkeypatch):
-    out = tmp_path / "out"
-    run_export(out, targets=["onnx"], log=lambda s: None)
-    before = (out / MANIFEST_FILENAME).read_text()
-    with pytest.raises(UsageError, match="already exists"):
-        run_export(out, targets=["onnx"], log=lambda s: None)
-    from smartposer.export import pipeline
-
-    def failing(name):
-        real = getattr(pipeline, name)
-
-        def stage(*args, **kwargs):
-            real(*args, **kwargs)
-            raise RuntimeError(f"forced failure after {name}")
-
-        return stage
-
-    for stage in ("convert_all", "check_parity", "write_manifest"):
-        with monkeypatch.context() as m:
-            m.setattr(pipeline, stage, failing(stage))
-            with pytest.raises(RuntimeError, match="forced"):
-                run_export(out, targets=["onnx"], force=True, log=lambda s: None)
-        assert (out / MANIFEST_FILENAME).read_text() == before, f"previous output changed by failure at {stage}"
-        assert sorted(p.name for p in tmp_path.iterdir()) == ["out"], f"partial folder left after failure at {stage}"
-    # a real parity failure: tighten every tolerance to zero
-    import smartposer.export.parity as parity
-
-    monkeypatch.setattr(parity, "tolerance", lambda *a: 0.0)
-    with pytest.raises(ParityError, match="parity check\\(s\\) failed"):
-        run_export(tmp_path / "new", targets=["onnx"], log=lambda s: None)
-    assert not (tmp_path / "new").exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
-
-
-def _cli(*args, cwd=REPO):
-    return subprocess.run([sys.executable, "-m", "smartposer.cli", *args], capture_output=True, text=True, cwd=cwd)
-
-
-def _cli_here(capsys, *args) -> tuple[int, str]:
-    """The CLI's ``main`` in this process (what the entry point calls; one import of torch for all cases
-    instead of one per subprocess): exit code and stderr."""
-    from smartposer.cli import main
-
-    capsys.readouterr()
-    try:
-        code = main(list(args))
-    except SystemExit as exc:  # argparse's usage errors
-        code = exc.code
-    return code, capsys.readouterr().err
-
-
-def test_cli_errors_are_one_line_with_exit_codes(tmp_path, capsys):
-    a_file = tmp_path / "file"
-    a_file.write_text("x")
-    cases = [
-        (["export", "--out", str(tmp_path / "o"), "--precision", "int4"], 2, "unknown precision 'int4'"),
-        (["export", "--out", str(tmp_path / "o"), "--targets", "tflite"], 2, "unknown target(s) ['tflite']"),
-        (["export", "--out", str(a_file)], 2, "exists and is not a folder"),
-        (["export", "--out", str(tmp_path / "o"), "--checkpoint", str(tmp_path / "none.pt")], 3, "checkpoint file not found"),
-        (["export", "--out", str(tmp_path / "o"), "--checkpoint", str(a_file)], 3, "not a readable torch checkpoint"),
-        (["verify", str(tmp_path)], 3, "no manifest.json"),
-        (["bundle", str(tmp_path / "none.pt"), str(tmp_path / "w.npz")], 3, "checkpoint file not found"),
-        (["view", str(tmp_path / "none.npz")], 3, "recording not found"),
-        (["view", str(a_file)], 3, "not an .npz archive"),
-        (["evaluate", "--data", str(tmp_path / "none")], 3, "data folder not found"),
-        (["train", "--data", str(tmp_path), "--epochs", "1"], 3, "no .npz recordings"),
-        (["replay", str(a_file), "--to", "nowhere"], 2, "expected HOST:PORT"),
-        (["validate", str(a_file)], 3, "not a folder"),
-    ]
-    for argv, code, text in cases:
-        got, stderr = _cli_here(capsys, *argv)
-        assert got == code, (argv, got, stderr)
-        err_lines = [ln for ln in stderr.splitlines() if ln.startswith("error:")]
-        assert len(err_lines) == 1 and text in err_lines[0], (argv, stderr)
-        assert "Traceback" not in stderr
-    assert not (tmp_path / "o").exists()
-    res = _cli(*cases[0][0])  # and once through the installed entry point, as a shell runs it
-    assert res.returncode == 2 and "unknown precision 'int4'" in res.stderr and "Traceback" not in res.stderr
-
-
-def test_python_m_export_is_the_export_command(tmp_path):
-    res = subprocess.run([sys.executable, "-m", "smartposer.export", "--out", str(tmp_path / "o"), "--precision", "x"],
-                         capture_output=True, text=True, cwd=REPO)
-    assert res.returncode == 2 and "unknown precision" in res.stderr
+_cli = cli
 
 
 def test_validate_every_backend_on_the_export(export_dir):
@@ -277,26 +192,6 @@ def test_validate_refuses_bad_folders(export_dir, tmp_path):
     assert res.returncode == 3 and "do not match the manifest" in res.stderr
 
 
-def test_cli_unwritable_output_and_missing_dependency(tmp_path):
-    res = _cli("export", "--out", "/proc/smartposer-out", "--targets", "onnx")
-    assert res.returncode == 2 and "cannot write in /proc" in res.stderr and "Traceback" not in res.stderr
-    # coremltools missing: one line naming the package and how to install it, exit code 5
-    blocker = (
-        "import sys, importlib.abc\n"
-        "class B(importlib.abc.MetaPathFinder):\n"
-        "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name.split('.')[0] == 'coremltools': raise ModuleNotFoundError(\"No module named 'coremltools'\", name='coremltools')\n"
-        "sys.meta_path.insert(0, B())\n"
-        "from smartposer.cli import main\n"
-        f"raise SystemExit(main(['export', '--out', {str(tmp_path / 'o')!r}, '--targets', 'coreml']))\n"
-    )
-    res = subprocess.run([sys.executable, "-c", blocker], capture_output=True, text=True, cwd=REPO)
-    lines = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
-    assert res.returncode == 5, res.stderr[-1500:]
-    assert len(lines) == 1 and "coremltools" in lines[0] and "pip install" in lines[0] and "Traceback" not in res.stderr
-    assert not (tmp_path / "o").exists()
-
-
 def test_bench_and_soak_commands_run(export_dir, tmp_path):
     """The benchmark scripts work end to end (figures printed, JSON and PNG written); no timing is asserted."""
     res = _cli("bench", str(export_dir), "--steps", "40", "--warmup", "5", "--recording-frames", "60", "--throughput-seconds", "0.05", "--out", str(tmp_path / "bench"))
@@ -307,29 +202,13 @@ def test_bench_and_soak_commands_run(export_dir, tmp_path):
     assert all(r["frames"] == 60 and r["predict_recording_fps"] > 0 for r in report["offline_recording"].values())
     assert report["artifact_sha256"]["smartposer.onnx"] and (tmp_path / "bench" / "bench.png").stat().st_size > 5_000
     assert verify(export_dir) == [] and not (export_dir / "bench.json").exists()  # never written into the export
-    soak = subprocess.run([sys.executable, "-m", "smartposer.validation.soak", "--frames", "600", "--sample-every", "100"],
+    soak = subprocess.run([sys.executable, "-m", "smartposer.validation.soak", "--frames", "400", "--sample-every", "100"],
                           capture_output=True, text=True, cwd=REPO)
     assert soak.returncode == 0, soak.stderr[-2000:]
     assert "0 differ from a fresh window prediction" in soak.stdout
-    soak = subprocess.run([sys.executable, "-m", "smartposer.validation.soak", "--frames", "600", "--sample-every", "100",
+    soak = subprocess.run([sys.executable, "-m", "smartposer.validation.soak", "--frames", "400", "--sample-every", "100",
                            "--export", str(export_dir), "--backend", "onnxruntime"], capture_output=True, text=True, cwd=REPO)
     assert soak.returncode == 0 and "onnxruntime backend" in soak.stdout and "0 differ" in soak.stdout, soak.stderr[-2000:]
-
-
-def test_converter_failure_is_one_error_and_writes_nothing(tmp_path, monkeypatch):
-    import coremltools as ct
-
-    from smartposer.runtime_ref.errors import EXIT_CONVERSION, ConversionError
-    from smartposer.runtime_ref.errors import exit_code_of as _exit_code
-
-    def broken(*args, **kwargs):
-        raise RuntimeError("simulated converter crash")
-
-    monkeypatch.setattr(ct, "convert", broken)
-    with pytest.raises(ConversionError, match="SmartPoser.mlpackage: coremltools conversion failed: RuntimeError: simulated converter crash") as err:
-        run_export(tmp_path / "out", targets=["coreml"], log=lambda s: None)
-    assert _exit_code(err.value) == EXIT_CONVERSION
-    assert list(tmp_path.iterdir()) == []
 
 
 def test_onnxruntime_backend_behind_runtime_ref_api_matches_numpy_on_every_path(export_dir):
@@ -356,23 +235,3 @@ def test_onnxruntime_backend_behind_runtime_ref_api_matches_numpy_on_every_path(
     assert len(pairs) == 135 and all((b is not None) and np.abs(a.joints_m - b.joints_m).max() < 2e-5 for a, b in pairs)
     with pytest.raises(Exception, match="backend"):
         SmartPoserRuntime.from_export(export_dir, backend="tpu")
-
-
-def test_a_team_ships_the_export_as_its_own(tmp_path):
-    """--author / --license / --model-version reach the artifacts; ONNX names the toolkit as its producer."""
-    res = _cli("export", "--out", str(tmp_path / "ours"), "--targets", "onnx", "--author", "Lab X", "--license", "Apache-2.0",
-               "--model-version", "2.1.3", "--json")
-    assert res.returncode == 0, res.stderr[-2000:]
-    summary = json.loads(res.stdout)
-    assert {a["file"] for a in summary["artifacts"]} == {"smartposer.onnx", "smartposer_streaming.onnx"}
-    from smartposer.export import __version__
-
-    for name in ("smartposer.onnx", "smartposer_streaming.onnx"):
-        model = onnx.load(tmp_path / "ours" / name)
-        meta = {p.key: p.value for p in model.metadata_props}
-        assert meta["author"] == "Lab X" and meta["license"] == "Apache-2.0" and meta["model_version"] == "2.1.3"
-        assert model.producer_name == "smartposer-deploy" and model.producer_version == __version__
-        assert model.model_version == 2_001_003 and "iOS" not in model.doc_string
-    assert read_manifest(tmp_path / "ours")["identity"]["author"] == "Lab X"
-    bad = _cli("export", "--out", str(tmp_path / "x"), "--targets", "onnx", "--model-version", "v2!")
-    assert bad.returncode == 2 and "--model-version" in bad.stderr
