@@ -53,6 +53,8 @@ def register(sub, common: argparse.ArgumentParser) -> None:
                    help="without --data: the held-out simulated wearers (procedural) or the held-out motion-capture clips (mocap)")
     p.add_argument("--source", choices=["procedural", "mocap", "real"], default=None,
                    help="where --data comes from, named in every figure: procedural simulation, motion capture with simulated sensors, real sensors")
+    p.add_argument("--runtime", choices=["torch", "numpy"], default="torch",
+                   help="run the model in torch (batched, default) or in runtime_ref's numpy reference (slower; same figures)")
     p.add_argument("--measured-bones", action="store_true",
                    help="decode on each wearer's true bone lengths (as a user who measured their arm) instead of the arm span's proportions")
     p.set_defaults(func=run_evaluate_cmd)
@@ -108,7 +110,7 @@ def run_evaluate_cmd(args) -> int:
     from smartposer.training.evaluate import run_evaluation
 
     run = run_evaluation(args.checkpoint, args.ablation_checkpoint, args.data, args.out, args.source, args.measured_bones,
-                         data_set=args.data_set)
+                         data_set=args.data_set, runtime=args.runtime)
     print(run.report)
     print(f"plots: {', '.join(str(p) for p in run.plots)}; summary: {run.json_path}")
     return EXIT_OK

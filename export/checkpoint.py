@@ -164,8 +164,19 @@ def write_bundle(checkpoint_path: str | os.PathLike, out: str | os.PathLike, tru
     return to_bundle(load_checkpoint(checkpoint_path, trust_code=trust_code)).save(out)
 
 
-def load_runtime(path: str | os.PathLike | None = None, trust_code: bool = False):
-    """``runtime_ref.SmartPoserRuntime`` for a checkpoint (default: the shipped one)."""
+def load_runtime(path: str | os.PathLike | None = None, trust_code: bool = False, backend: str = "numpy"):
+    """A runtime for a checkpoint (default: the shipped one): ``runtime_ref.SmartPoserRuntime`` (numpy, the
+    reference), or with ``backend="torch"`` the model itself behind the same offline API
+    (``torch_runtime.TorchRuntime``: ``predict_recording`` only, for evaluation at scale)."""
     from smartposer.runtime_ref import SmartPoserRuntime
 
-    return SmartPoserRuntime(to_bundle(load_checkpoint(path or DEFAULT_CHECKPOINT, trust_code=trust_code)))
+    ckpt = load_checkpoint(path or DEFAULT_CHECKPOINT, trust_code=trust_code)
+    if backend == "torch":
+        from .torch_runtime import TorchRuntime
+
+        return TorchRuntime(ckpt.model)
+    if backend != "numpy":
+        from smartposer.runtime_ref.errors import UsageError
+
+        raise UsageError(f"runtime {backend!r}: choose numpy or torch")
+    return SmartPoserRuntime(to_bundle(ckpt))

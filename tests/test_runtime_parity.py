@@ -131,3 +131,14 @@ def test_push_many_is_push(runtime, rng):
         with pytest.raises(InputError, match=where):
             many.push_many(*args)
         assert many.frames_pushed == 160
+
+
+def test_torch_runtime_recording_is_runtime_refs(model, runtime, rng):
+    """evaluate's torch runtime: predict_recording as runtime_ref computes it (same windows, frame 119)."""
+    from smartposer.export.torch_runtime import TorchRuntime
+
+    frames = random_frames(rng, 200)
+    want_j, want_d = runtime.predict_recording(frames)
+    got_j, got_d = TorchRuntime(model).predict_recording(frames, chunk=64)
+    assert got_j.shape == want_j.shape and got_d.shape == want_d.shape
+    assert np.abs(got_j - want_j).max() < TOL and np.abs(got_d - want_d).max() < TOL

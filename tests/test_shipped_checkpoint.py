@@ -6,19 +6,22 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint, to_bundle
+from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint, load_runtime, to_bundle
 from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.training.data import processed, simulated
 from smartposer.training.evaluate import constant_pose_baseline, evaluate
 
-# Two held-out simulated wearers (test seeds, never trained on), 60 s each. Measured with the shipped
-# checkpoints on this machine: elbow+wrist median 6.88 cm full, 9.21 cm IMU-only, UWB 18.6 -> 5.8 cm.
-# The bounds sit ~25 % above, so the platform's float rounding passes and a real regression fails.
+# Two held-out simulated wearers (test seeds, never trained on), 60 s each, run through the checkpoint's
+# torch model (`export.torch_runtime`, what `smartposer evaluate` uses; runtime_ref agrees to 1e-7 arm
+# spans and is the runtime of the motion-capture test below). Measured with the shipped checkpoints on
+# this machine, with the sensor noise set against real IMU (real_imu): elbow+wrist median 6.86 cm full,
+# 9.03 cm IMU-only, UWB corrected 5.9 cm. The bounds sit ~25 % above, so the platform's float rounding
+# passes and a real regression fails.
 SEEDS = (3000, 3001)
 BOUND_ELBOW_WRIST_MEDIAN_CM = 8.6
 BOUND_CORRECTED_UWB_CM = 7.3
 # Held-out motion capture (clips never trained on, with simulated sensors): one wearer each of walk and
-# punch, 25 s. Measured: elbow+wrist median 10.10 cm, the mean-pose constant 38.65 cm.
+# punch, 25 s. Measured: elbow+wrist median 10.46 cm (runtime_ref, numpy), the mean-pose constant 38.52 cm.
 BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM = 12.6
 
 
@@ -37,8 +40,8 @@ def test_shipped_checkpoints_load_and_are_trained():
 
 
 def test_shipped_checkpoint_accuracy_within_bound(recs):
-    full = evaluate(SmartPoserRuntime(to_bundle(load_checkpoint(DEFAULT_CHECKPOINT))), recs, "full").summary()["all"]
-    imu = evaluate(SmartPoserRuntime(to_bundle(load_checkpoint(IMU_ONLY_CHECKPOINT))), recs, "imu", imu_only=True).summary()["all"]
+    full = evaluate(load_runtime(DEFAULT_CHECKPOINT, backend="torch"), recs, "full").summary()["all"]
+    imu = evaluate(load_runtime(IMU_ONLY_CHECKPOINT, backend="torch"), recs, "imu", imu_only=True).summary()["all"]
     print(f"elbow+wrist median: full {full['elbow+wrist median']:.2f} cm, IMU-only {imu['elbow+wrist median']:.2f} cm; "
           f"UWB raw {full['uwb raw mean']:.1f} -> corrected {full['uwb corrected mean']:.1f} cm")
     assert full["elbow+wrist median"] <= BOUND_ELBOW_WRIST_MEDIAN_CM

@@ -240,9 +240,12 @@ class EvaluationRun:
 
 def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | None = None, data: Path | None = None,
                    out: Path = Path("evaluation"), source: str | None = None, measured_bones: bool = False,
-                   data_set: str = "procedural") -> EvaluationRun:
+                   data_set: str = "procedural", runtime: str = "torch") -> EvaluationRun:
     """Evaluate the model (and the IMU-only ablation, when one is available) on ``data`` or the simulated
-    test wearers; write the plots and ``evaluation.json`` (through a temporary file) into ``out``."""
+    test wearers; write the plots and ``evaluation.json`` (through a temporary file) into ``out``.
+
+    ``runtime``: "torch" (the checkpoint's model, batched; ~5x faster here) or "numpy" (runtime_ref, the
+    reference); they agree to 1e-7 arm spans, so the tables are the same to the digit."""
     import json
 
     from smartposer.export.checkpoint import IMU_ONLY_CHECKPOINT, load_runtime
@@ -265,11 +268,11 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
     else:
         label = SOURCES["procedural"] + f": held-out wearers {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1}"
         recs = processed(simulated(TEST_SEEDS))
-    full = evaluate(load_runtime(checkpoint), recs, "UWB+IMU", source=label, measured_bones=measured_bones)
+    full = evaluate(load_runtime(checkpoint, backend=runtime), recs, "UWB+IMU", source=label, measured_bones=measured_bones)
     ablation = None
     abl_path = ablation_checkpoint or (IMU_ONLY_CHECKPOINT if IMU_ONLY_CHECKPOINT.exists() else None)
     if abl_path:
-        ablation = evaluate(load_runtime(abl_path), recs, "IMU only", imu_only=True, source=label, measured_bones=measured_bones)
+        ablation = evaluate(load_runtime(abl_path, backend=runtime), recs, "IMU only", imu_only=True, source=label, measured_bones=measured_bones)
     paths = plots(full, ablation, out)
     baseline = constant_pose_baseline(full, recs)
     summary = {"source": label, "bones": "measured (true lengths)" if measured_bones else "from the arm span",
