@@ -232,9 +232,11 @@ def _batched_args(kind: str, a: dict[str, Any], batched: set[str], rank: dict[st
         a["perm"] = (0, *(int(p) + 1 for p in a["perm"]))
     elif kind == "expand_dims":
         a["axes"] = _shift_axes(a["axes"])
-    elif kind in ("squeeze", "reverse"):
-        a["axes"] = _shift_axes(a.get("axes"), rank["x"]) if a.get("axes") is not None or kind == "reverse" else tuple(
-            i + 1 for i, d in enumerate(a["x"].shape[1:]) if d == 1)
+    elif kind == "reverse":
+        a["axes"] = _shift_axes(a.get("axes"), rank["x"])
+    elif kind == "squeeze":  # no axes: every size-1 axis of a run, never the run axis itself
+        axes = a.get("axes")
+        a["axes"] = _shift_axes(axes) if axes is not None else tuple(i + 1 for i, d in enumerate(a["x"].shape[1:]) if d == 1)
     elif kind == "reduce_sum":
         a["axes"] = _shift_axes(a.get("axes"), rank["x"])
     elif kind == "reshape":

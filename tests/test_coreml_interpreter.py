@@ -64,6 +64,27 @@ def test_elementwise_and_shape_ops(tmp_path):
         np.testing.assert_allclose(g, w, rtol=1e-6, atol=1e-6, err_msg=name)
     _batch_equals_runs(p, {"x": np.stack([xv, -xv, 2 * xv])})
 
+    @mb.program(input_specs=[mb.TensorSpec(shape=(2, 1, 4))], opset_version=ct.target.iOS16)
+    def prog2(x):  # the ops above leave out, for the batched path's axis and shape rewriting
+        sq = mb.squeeze(x=x, axes=[1], name="sq")
+        sq_all = mb.squeeze(x=x, name="sq_all")
+        rs = mb.reshape(x=x, shape=[4, 2], name="rs")
+        mm = mb.matmul(x=sq, y=np.arange(12, dtype=np.float32).reshape(4, 3) / 7, transpose_x=False, name="mm")
+        mmt = mb.matmul(x=sq, y=sq, transpose_y=True, name="mmt")
+        act = mb.add(x=mb.sigmoid(x=x), y=mb.tanh(x=mb.square(x=x)), name="act")
+        cmp = mb.select(cond=mb.greater(x=x, y=0.0), a=x, b=mb.identity(x=x), name="cmp")
+        red = mb.reduce_sum(x=x, name="red")
+        return sq, sq_all, rs, mm, mmt, act, cmp, red
+
+    p2 = _save(prog2, tmp_path, "ops2")
+    x2 = rng.standard_normal((2, 1, 4)).astype(np.float32)
+    got2 = p2.predict({"x": x2})
+    want2 = [x2[:, 0], x2[:, 0], x2.reshape(4, 2), x2[:, 0] @ (np.arange(12).reshape(4, 3) / 7), x2[:, 0] @ x2[:, 0].T,
+             _sigmoid(x2) + np.tanh(x2 * x2), x2, np.sum(x2)]
+    for name, w in zip(p2.output_names, want2):
+        np.testing.assert_allclose(got2[name], w, rtol=1e-5, atol=1e-6, err_msg=name)
+    _batch_equals_runs(p2, {"x": np.stack([x2, -x2, 0.5 * x2, x2[::-1]])})
+
 
 def _batch_equals_runs(p: CoreMLProgram, inputs: dict, states: dict | None = None) -> None:
     """predict_batch over R runs gives, bit for bit, what R predict calls give (outputs and states)."""
