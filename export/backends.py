@@ -225,11 +225,11 @@ class CoreMLInterpreterStream:
         frames = np.asarray(frames, np.float32)
         carried = self.state[self.program.state_names[0]] if self.stateful else self.window
         dtype = carried.dtype if self.stateful else np.float16  # the stateless window travels as fp16 values in fp32
-        guesses = _rolling_windows(frames, dtype).astype(carried.dtype)  # guesses[t]: the window after step t
         T, outs, t = len(frames), {"joints": [], "distance": [], "window_out": []}, 0
         while t < T:
             end = min(T, t + INTERPRETER_RUNS)
-            incoming = np.concatenate([carried[None], guesses[t : end - 1, None]])  # (R, 1, 125, 25)
+            guesses = _rolling_windows(frames, dtype, t, end).astype(carried.dtype)  # guesses[k]: the window after step t + k
+            incoming = np.concatenate([carried[None], guesses[:-1, None]])  # (R, 1, 125, 25)
             inputs = {"frame": frames[t:end, None]}
             states = None
             if self.stateful:
@@ -238,7 +238,7 @@ class CoreMLInterpreterStream:
                 inputs["window_in"] = incoming
             out = self.program.predict_batch(inputs, states)
             outgoing = states[self.program.state_names[0]] if self.stateful else out["window_out"]
-            same = np.all(outgoing[:, 0] == guesses[t:end], axis=(1, 2))
+            same = np.all(outgoing[:, 0] == guesses, axis=(1, 2))
             keep = end - t if same.all() else int(np.argmin(same)) + 1  # steps up to the first mismatch ran on true windows
             outs["joints"].append(out["joints"][:keep, 0])
             outs["distance"].append(out["distance"][:keep, 0])
@@ -253,11 +253,14 @@ class CoreMLInterpreterStream:
         return result
 
 
-def _rolling_windows(frames: np.ndarray, dtype) -> np.ndarray:
-    """(T, 125, 25): the window after each push, frames rounded to ``dtype``; the first frame fills it."""
-    rounded = frames.astype(dtype).astype(np.float32)
-    padded = np.concatenate([np.repeat(rounded[:1], layout.WINDOW - 1, axis=0), rounded])
-    idx = np.arange(len(frames))[:, None] + np.arange(layout.WINDOW)[None]
+def _rolling_windows(frames: np.ndarray, dtype, start: int, stop: int) -> np.ndarray:
+    """(stop - start, 125, 25): the window after pushes ``start`` .. ``stop - 1``, frames rounded to ``dtype``;
+    the first frame fills it. Built per batch, so a long stream never holds a window per frame."""
+    first = max(0, start - layout.WINDOW + 1)
+    rounded = frames[first:stop].astype(dtype).astype(np.float32)
+    pad = layout.WINDOW - 1 - (start - first)  # copies of frame 0 still in the window at step start
+    padded = np.concatenate([np.repeat(rounded[:1], pad, axis=0), rounded]) if pad else rounded
+    idx = np.arange(stop - start)[:, None] + np.arange(layout.WINDOW)[None]
     return padded[idx]
 
 

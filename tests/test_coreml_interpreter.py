@@ -224,9 +224,11 @@ def test_batched_stream_replay_is_stepping(tmp_path, model, kind, monkeypatch):
         if corrupt:
             real = B._rolling_windows
 
-            def wrong(frames, dtype, real=real, corrupt=corrupt):
-                w = real(frames, dtype).copy()
-                w[corrupt] += 1.0
+            def wrong(frames, dtype, start, stop, real=real, corrupt=corrupt):
+                w = real(frames, dtype, start, stop).copy()
+                for c in corrupt:
+                    if start <= c < stop:
+                        w[c - start] += 1.0
                 return w
 
             monkeypatch.setattr(B, "_rolling_windows", wrong)
