@@ -201,7 +201,7 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
     print(format_table(rows))
     base = rows[1]  # torch eager
     for r in rows:
-        print(f"  {r.name}: p50 {base.p50 / r.p50:.2f}x faster than torch eager full-window (same run)")
+        print(f"  {r.name}: p50 {r.p50 / base.p50:.2f}x the time of torch eager's full-window step (same run)")
     print("model load (s): " + ", ".join(f"{k} {v:.3f}" for k, v in loads.items()))
     print("window-model throughput, one thread (windows/s; runtime_ref computes frame 119 only):")
     for name, by_batch in tput.items():
