@@ -90,6 +90,9 @@ def test_xsens_reader_units_and_bad_files(tmp_path):
         read_xsens_text(tmp_path / "norate.txt")
     with pytest.raises(RecordingError, match="at least 4 s"):
         read_xsens_text(_xsens(tmp_path / "short.txt", acc_g[:300], gyro[:300]))
+    (tmp_path / "link.txt").symlink_to(tmp_path / "g.txt")
+    with pytest.raises(RecordingError, match="symbolic link"):
+        read_xsens_text(tmp_path / "link.txt")
 
 
 def test_gravity_is_added_back_through_the_attitude():

@@ -189,6 +189,8 @@ def read_xsens_text(path: str | os.PathLike) -> tuple[float, np.ndarray, np.ndar
     tab-separated header row naming ``Acc_X..Z`` and ``Gyr_X..Z``, then rows. Returns the rate (Hz), the
     accelerometer (N, 3) in g (from m/s^2 or g, by ``_check_units``) and the gyroscope (N, 3), rad/s."""
     p = Path(path)
+    if p.is_symlink():  # as for recordings: we read regular files only, never where a link points
+        raise RecordingError(f"{p}: a symbolic link; pass the file itself")
     if not p.is_file():
         raise RecordingError(f"{p}: no such file" if not p.exists() else f"{p}: not a regular file")
     if p.stat().st_size > MAX_XSENS_BYTES:
