@@ -86,7 +86,8 @@ def offline_recording(runtime, frames: np.ndarray, chunk: int = 256) -> dict[str
     views = recording_windows(frames, runtime.config)
     idx = runtime.config.output_index
     t0 = time.perf_counter()
-    full_j = np.concatenate([runtime.predict_windows(np.ascontiguousarray(views[k : k + chunk]), check=False)[0][:, idx]
+    # .copy(): a slice of each chunk's (chunk, 125, 3, 3) result would keep the whole result alive (20 GB for a day)
+    full_j = np.concatenate([runtime.predict_windows(np.ascontiguousarray(views[k : k + chunk]), check=False)[0][:, idx].copy()
                              for k in range(0, len(views), chunk)])
     full_s = time.perf_counter() - t0
     if not np.allclose(full_j.reshape(pruned_j.shape), pruned_j, atol=1e-5, rtol=0):
