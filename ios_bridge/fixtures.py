@@ -95,7 +95,9 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     out.mkdir(parents=True, exist_ok=True)
     bundle = to_bundle(load_checkpoint(checkpoint or DEFAULT_CHECKPOINT))
     runtime = SmartPoserRuntime(bundle)
-    rec = simulate_session(4242, 40.0)
+    # 24 s: calibration ends at 7 s, leaving ~17 s (about 425 frames) of live session: the warm-up, `ready`
+    # from push 124 and 300 poses after it (40 s cost the debug-built Swift test 35 s for nothing more)
+    rec = simulate_session(4242, 24.0)
     cal = calibration_of(rec)
     files: dict[str, dict] = {"weights.json": weights_json(bundle), "io_spec.json": io_spec_json()}
 
