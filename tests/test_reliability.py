@@ -33,18 +33,19 @@ class _SampledRuntime:
         return np.zeros((1, 3, 3)), np.zeros(1)
 
 
-def test_30k_frames_no_drift_no_growth(runtime):
-    """30,000 frames (20 minutes of data, 120 laps of the ring buffer): sampled steps equal fresh predictions and
-    traced memory does not grow. 100,000 frames bought nothing more than 55 s; the soak command runs a day."""
+def test_15k_frames_no_drift_no_growth(runtime):
+    """15,000 frames (10 minutes of data, 120 laps of the ring buffer): sampled steps equal fresh predictions and
+    traced memory does not grow. 30,000 and 100,000 frames found nothing more; the 24-hour soak
+    (``validation.soak``, 2.16 M frames) is where a day is checked."""
     frames = random_frames(np.random.default_rng(9), 997)  # a prime length: windows never repeat in phase
-    every = 2_999
+    every = 1_499
     proxy = _SampledRuntime(runtime, lambda s: s % every == 0)
     stream = StreamingPoser(proxy, 1.7)
     tracemalloc.start()
     checked = 0
-    for k in range(30_000):
+    for k in range(15_000):
         out = stream.push(frames[k % len(frames)], timestamp=k * 0.04)
-        if k == 6_000:  # after the first sampled predictions warmed numpy's caches
+        if k == 3_000:  # after the first sampled predictions warmed numpy's caches
             base, _ = tracemalloc.get_traced_memory()
         if out is not None and proxy.step % every == 0:
             idx = np.arange(k - 124, k + 1) % len(frames)
@@ -54,7 +55,7 @@ def test_30k_frames_no_drift_no_growth(runtime):
             checked += 1
     end, _ = tracemalloc.get_traced_memory()
     tracemalloc.stop()
-    print(f"30,000 frames: {checked} sampled steps identical to fresh predictions; traced memory {base} -> {end} bytes")
+    print(f"15,000 frames: {checked} sampled steps identical to fresh predictions; traced memory {base} -> {end} bytes")
     assert checked >= 9
     assert end - base < 64 * 1024, "the stream must not grow"
 
