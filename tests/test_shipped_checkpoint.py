@@ -62,3 +62,26 @@ def test_shipped_checkpoint_on_held_out_motion_capture():
     const = constant_pose_baseline(ev, recs, train=processed(simulated([1000, 1001], 40.0)))
     print(f"held-out mocap (walk, punch): elbow+wrist median {got:.2f} cm; constant pose {const:.2f} cm")
     assert got <= BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM and got < 0.6 * const
+
+
+def test_uwb_gain_is_a_ratio_of_means_binned_by_what_imu_alone_gets_wrong():
+    """evaluate's "where UWB helps": 1 - mean(full) / mean(IMU only), overall and per bin (hand-made errors)."""
+    from smartposer.training.evaluate import Evaluation, WearerErrors, uwb_gain
+
+    def ev(elbow_wrist_cm, corrected_cm):
+        n = len(elbow_wrist_cm)
+        joints = np.stack([np.zeros(n), elbow_wrist_cm, elbow_wrist_cm], 1)
+        z = np.zeros(n)
+        e = Evaluation("x")
+        e.wearers.append(WearerErrors("w", joints, np.ones(n), z, np.asarray(corrected_cm, float), z, z, z, z))
+        return e
+
+    imu = ev(np.array([5.0, 5.0, 30.0, 30.0]), [1.0, 1.0, 1.0, 1.0])
+    full = ev(np.array([5.0, 5.0, 15.0, 15.0]), [1.0, 1.0, 25.0, 25.0])
+    g = uwb_gain(full, imu)
+    assert g["all"]["gain"] == pytest.approx(1 - 40 / 70)
+    assert g["by_imu_only_error_cm"]["0-10"] == {"share": 0.5, "full_mean_cm": 5.0, "imu_only_mean_cm": 5.0, "gain": 0.0}
+    assert g["by_imu_only_error_cm"]["20-inf"]["gain"] == pytest.approx(0.5)
+    assert g["by_corrected_distance_error_cm"]["20-inf"]["share"] == 0.5
+    with pytest.raises(ValueError, match="different frames"):
+        uwb_gain(full, ev(np.array([1.0]), [1.0]))

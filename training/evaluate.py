@@ -140,6 +140,34 @@ def evaluate(runtime: SmartPoserRuntime, recs: list[ProcessedRecording], label: 
     return ev
 
 
+#: bins of the IMU-only elbow+wrist error (cm) and of the corrected distance's error (cm) for ``uwb_gain``
+GAIN_IMU_BINS = ((0.0, 10.0), (10.0, 20.0), (20.0, float("inf")))
+GAIN_DISTANCE_BINS = ((0.0, 3.0), (3.0, 6.0), (6.0, 10.0), (10.0, 20.0), (20.0, float("inf")))
+
+
+def uwb_gain(full: Evaluation, ablation: Evaluation) -> dict:
+    """Where UWB helps: 1 - mean(UWB+IMU error) / mean(IMU-only error) of the per-frame elbow+wrist error,
+    overall, by how far the IMU-only model is off, and by how good the corrected distance is.
+
+    Why means and bins: a median sees the frames where the IMU alone is already close, where there is
+    little to gain; the paper's 22.5 % compares means. Both evaluations must cover the same frames."""
+    f = np.concatenate([w.joint_cm[:, 1:].mean(1) for w in full.wearers])
+    i = np.concatenate([w.joint_cm[:, 1:].mean(1) for w in ablation.wearers])
+    if f.shape != i.shape:
+        raise ValueError("uwb_gain: the two evaluations cover different frames")
+    corr = np.concatenate([w.corrected_cm for w in full.wearers])
+
+    def row(mask: np.ndarray) -> dict:
+        n = int(mask.sum())
+        gain = float(1.0 - f[mask].mean() / i[mask].mean()) if n else float("nan")
+        return {"share": n / len(f), "full_mean_cm": float(f[mask].mean()) if n else float("nan"),
+                "imu_only_mean_cm": float(i[mask].mean()) if n else float("nan"), "gain": gain}
+
+    return {"all": row(np.ones(len(f), bool)),
+            "by_imu_only_error_cm": {f"{lo:g}-{hi:g}": row((i >= lo) & (i < hi)) for lo, hi in GAIN_IMU_BINS},
+            "by_corrected_distance_error_cm": {f"{lo:g}-{hi:g}": row((corr >= lo) & (corr < hi)) for lo, hi in GAIN_DISTANCE_BINS}}
+
+
 def format_report(full: Evaluation, ablation: Evaluation | None) -> str:
     s = full.summary()
     lines = [f"SmartPoser evaluation, streaming protocol (n-5th frame), {s['wearers']} recordings, {s['frames']} frames",
@@ -172,6 +200,12 @@ def format_report(full: Evaluation, ablation: Evaluation | None) -> str:
     b = s["bone_length"]
     lines.append(f"bone length error (|pred - true| / true): upper arm median {b['upper_arm_median']:.1%}, p99 {b['upper_arm_p99']:.1%}; "
                  f"forearm median {b['forearm_median']:.1%}, p99 {b['forearm_p99']:.1%}")
+    if ablation is not None:
+        g = uwb_gain(full, ablation)
+        lines.append(f"where UWB helps (mean elbow+wrist error, UWB+IMU vs IMU only): {g['all']['gain']:.1%} overall")
+        for title, key in (("IMU-only error", "by_imu_only_error_cm"), ("corrected distance error", "by_corrected_distance_error_cm")):
+            parts = [f"{k} cm: {v['gain']:.0%} ({v['share']:.0%} of frames)" for k, v in g[key].items() if v["share"] > 0]
+            lines.append(f"  by {title}: " + "; ".join(parts))
     lines.append("")
     lines.append("per recording (UWB+IMU; cm, bone p99 as a fraction)")
     lines.append(f"{'recording':<28}{'frames':>8}{'elbow':>8}{'wrist':>8}{'elb+wri':>9}{'UWB raw':>9}{'corr.':>7}{'upper p99':>10}{'fore p99':>10}")
@@ -278,6 +312,7 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
     summary = {"source": label, "bones": "measured (true lengths)" if measured_bones else "from the arm span",
                "constant_pose_elbow_wrist_median_cm": baseline,
                "full": full.summary(), "imu_only": ablation.summary() if ablation else None,
+               "uwb_gain": uwb_gain(full, ablation) if ablation else None,
                "bone_length": full.bone_length()}
     json_path = out / "evaluation.json"
     atomic_write(json_path, lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
