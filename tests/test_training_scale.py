@@ -18,9 +18,9 @@ import torch
 
 from smartposer.cli import main
 from smartposer.runtime_ref.errors import EXIT_USAGE, UsageError
-from smartposer.training.data import load_dir, processed, split_by_wearer, windows, write_simulated
+from smartposer.training.data import load_dir, processed, recording_files, split_by_wearer, windows, write_simulated
 from smartposer.training.distributed import resolve_device, shard_sizes
-from smartposer.training.stream import WindowStream, recording_files, split_files_by_wearer
+from smartposer.training.stream import WindowStream, split_files_by_wearer
 from smartposer.training.train import run_training
 
 W = 125

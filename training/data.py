@@ -76,14 +76,19 @@ def default_training_sets(mocap: bool = True) -> tuple[list[Recording], list[Rec
     return train, val, note
 
 
-def load_dir(folder: str | os.PathLike) -> list[Recording]:
+def recording_files(folder: str | os.PathLike) -> list[Path]:
+    """The ``.npz`` recordings of ``folder``, sorted: what ``load_dir`` loads and ``stream.WindowStream`` streams."""
     folder = Path(folder)
     if not folder.is_dir():
         raise RecordingError(f"{folder}: data folder not found")
     files = sorted(folder.glob("*.npz"))
     if not files:
         raise RecordingError(f"{folder}: no .npz recordings in the folder")
-    return [load_recording(f) for f in files]
+    return files
+
+
+def load_dir(folder: str | os.PathLike) -> list[Recording]:
+    return [load_recording(f) for f in recording_files(folder)]
 
 
 def split_keys(items: list[T], wearer: Callable[[T], str], val_fraction: float, seed: int) -> tuple[list[T], list[T]]:

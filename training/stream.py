@@ -39,17 +39,6 @@ class Window:
     distance: np.ndarray  # (W,)
 
 
-def recording_files(folder: str | Path) -> list[Path]:
-    """The ``.npz`` recordings of ``folder``, sorted (the same files ``data.load_dir`` reads)."""
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise RecordingError(f"{folder}: data folder not found")
-    files = sorted(folder.glob("*.npz"))
-    if not files:
-        raise RecordingError(f"{folder}: no .npz recordings in the folder")
-    return files
-
-
 def wearer_of(path: Path) -> str:
     """A recording's wearer id without loading its streams: only the small ``wearer`` member is read (a
     declared size above a few KB is refused, like ``read_npz`` refuses oversized archives). No member: the

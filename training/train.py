@@ -274,8 +274,8 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
     """
     import time
 
-    from .data import default_training_sets, load_dir, processed, split_by_wearer
-    from .stream import recording_files, split_files_by_wearer
+    from .data import default_training_sets, load_dir, processed, recording_files, split_by_wearer
+    from .stream import split_files_by_wearer
 
     buffer = DEFAULT_BUFFER if buffer is None else buffer
     if batch_size < 1 or buffer < 1:
