@@ -75,6 +75,20 @@ def _act(name: str) -> Callable[[np.ndarray], np.ndarray]:
     return acts[name]
 
 
+def _index(shape, a: Mapping[str, Any]) -> tuple:
+    """The numpy index of a ``slice_by_index`` / ``slice_update`` op's arguments over ``shape``."""
+    return _slices(shape, a["begin"], a["end"], a.get("stride"), a.get("begin_mask"), a.get("end_mask"), a.get("squeeze_mask"))
+
+
+def _float32(args: dict[str, Any]) -> dict[str, Any]:
+    """An op's arguments with fp16 arrays (also inside a list, as concat's ``values``) as float32: ops
+    compute in float32 and round to their declared dtype afterwards."""
+    def up(v):
+        return v.astype(np.float32) if isinstance(v, np.ndarray) and v.dtype == np.float16 else v
+
+    return {k: [up(x) for x in v] if isinstance(v, list) else up(v) for k, v in args.items()}
+
+
 def _slices(shape, begin, end, stride, begin_mask, end_mask, squeeze_mask):
     rank = len(shape)
     stride = np.ones(rank, int) if stride is None else np.asarray(stride)
@@ -170,9 +184,7 @@ def _binary(fn):
 _OPS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "cast": lambda a: a["x"],  # the declared output dtype does the cast
     "transpose": lambda a: np.transpose(a["x"], a["perm"]),
-    "slice_by_index": lambda a: a["x"][
-        _slices(a["x"].shape, a["begin"], a["end"], a.get("stride"), a.get("begin_mask"), a.get("end_mask"), a.get("squeeze_mask"))
-    ],
+    "slice_by_index": lambda a: a["x"][_index(a["x"].shape, a)],
     "concat": lambda a: np.concatenate(a["values"], axis=int(a["axis"])) if not a.get("interleave") else _interleave(a),
     "linear": lambda a: _dot(a["x"], _t(a["weight"])) + (0 if a.get("bias") is None else a["bias"]),
     "matmul": lambda a: np.einsum(  # einsum, not BLAS: see _dot
@@ -305,17 +317,41 @@ class CoreMLProgram:
             states[name] = np.zeros(shape, _dtype_of(var))
         return states
 
-    def predict(self, inputs: Mapping[str, np.ndarray], state: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    def _inputs(self, inputs: Mapping[str, np.ndarray], runs: bool) -> dict[str, Any]:
+        """Every declared input, checked against its declared shape (after a leading run axis, the same
+        length for all, when ``runs``) and cast to its declared dtype."""
         env: dict[str, Any] = {}
+        count = None
         for name in self.input_names:
             if name not in inputs:
                 raise InterpreterError(f"{self.path.name}: missing input {name!r}")
             var = self.function.inputs[name]
             arr = np.asarray(inputs[name])
             want = tuple(int(d) for d in var.shape)
-            if arr.shape != want:
+            if runs:
+                if arr.shape[1:] != want or (count is not None and arr.shape[0] != count):
+                    raise InterpreterError(f"{self.path.name}: input {name!r} has shape {arr.shape}, expected (runs, *{want})")
+                count = arr.shape[0]
+            elif arr.shape != want:
                 raise InterpreterError(f"{self.path.name}: input {name!r} has shape {arr.shape}, expected {want}")
             env[name] = arr.astype(_dtype_of(var))
+        return env
+
+    def _store(self, op, results: list, env: dict[str, Any], runs: bool) -> None:
+        """An op's results into ``env`` in their declared dtypes, each checked against its declared shape
+        (per run, when ``runs``)."""
+        if len(results) != len(op.outputs):
+            raise InterpreterError(f"op {op.name!r}: produced {len(results)} outputs, program declares {len(op.outputs)}")
+        for var, value in zip(op.outputs, results):
+            arr = np.asarray(value).astype(_dtype_of(var))
+            got = arr.shape[1:] if runs else arr.shape
+            want = tuple(int(d) for d in var.shape) if var.shape is not None else got
+            if got != want:
+                raise InterpreterError(f"op {op.name!r} ({op.op_type}): computed shape {got}{' per run' if runs else ''}, program declares {want}")
+            env[var.name] = arr
+
+    def predict(self, inputs: Mapping[str, np.ndarray], state: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+        env = self._inputs(inputs, runs=False)
         if self.state_names:
             if state is None:
                 raise InterpreterError(f"{self.path.name}: stateful program; pass state=program.make_state()")
@@ -329,20 +365,9 @@ class CoreMLProgram:
         """R independent ``predict`` calls at once: every input (and state) carries a leading run axis of
         length R; outputs do too. ``states`` (name -> (R, *state shape)) is updated in place, run by run, as
         R separate ``predict`` calls would update R separate states."""
-        env: dict[str, Any] = {}
-        batched: set[str] = set()
-        runs = None
-        for name in self.input_names:
-            if name not in inputs:
-                raise InterpreterError(f"{self.path.name}: missing input {name!r}")
-            var = self.function.inputs[name]
-            arr = np.asarray(inputs[name])
-            want = tuple(int(d) for d in var.shape)
-            if arr.shape[1:] != want or (runs is not None and arr.shape[0] != runs):
-                raise InterpreterError(f"{self.path.name}: input {name!r} has shape {arr.shape}, expected (runs, *{want})")
-            runs = arr.shape[0]
-            env[name] = arr.astype(_dtype_of(var))
-            batched.add(name)
+        env = self._inputs(inputs, runs=True)
+        batched: set[str] = set(env)
+        runs = len(next(iter(env.values()))) if env else None
         if self.state_names:
             if states is None or any(states.get(n) is None or len(states[n]) != runs for n in self.state_names):
                 raise InterpreterError(f"{self.path.name}: stateful program; pass states with {runs} runs each")
@@ -379,44 +404,31 @@ class CoreMLProgram:
             elif value.name in batched:
                 arg_batched.add(key)
                 rank[key] = np.ndim(args[key]) - 1
-        out_dtypes = [_dtype_of(v) for v in op.outputs]
         if not arg_batched:  # a function of constants only: the same for every run
             self._run(op, env, None)
             return
-        float_in = {k: (v.astype(np.float32) if isinstance(v, np.ndarray) and v.dtype == np.float16 else v) for k, v in args.items()}
-        if kind == "concat":
-            float_in["values"] = [v.astype(np.float32) if v.dtype == np.float16 else v for v in args["values"]]
+        float_in = _float32(args)
         if kind == "lstm":
-            results = self._lstm_batched(float_in, arg_batched, out_dtypes[0])
+            results = self._lstm_batched(float_in, arg_batched, _dtype_of(op.outputs[0]))
         elif kind == "slice_update":
             x = float_in["x"] if "x" in arg_batched else np.broadcast_to(float_in["x"], (len(float_in["update"]), *np.shape(float_in["x"])))
             x = np.array(x, copy=True)
-            idx = _slices(x.shape[1:], float_in["begin"], float_in["end"], float_in.get("stride"), float_in.get("begin_mask"),
-                          float_in.get("end_mask"), float_in.get("squeeze_mask"))
+            idx = _index(x.shape[1:], float_in)
             update = float_in["update"]
             target = x[(slice(None), *idx)]
             x[(slice(None), *idx)] = np.reshape(update, target.shape if "update" in arg_batched else target.shape[1:])
             results = [x]
         elif kind == "slice_by_index":
             x = float_in["x"]
-            idx = _slices(x.shape[1:], float_in["begin"], float_in["end"], float_in.get("stride"), float_in.get("begin_mask"),
-                          float_in.get("end_mask"), float_in.get("squeeze_mask"))
-            results = [x[(slice(None), *idx)]]
+            results = [x[(slice(None), *_index(x.shape[1:], float_in))]]
         elif kind in _OPS:
             if kind in ("linear", "matmul") and "x" not in arg_batched:
                 raise UnsupportedOpError(f"{self.path.name}: op {kind!r} ({op.name}) with batched weights")
             results = [_OPS[kind](_batched_args(kind, float_in, arg_batched, rank))]
         else:
             raise UnsupportedOpError(f"{self.path.name}: op {kind!r} ({op.name}) is not implemented")
-        if len(results) != len(op.outputs):
-            raise InterpreterError(f"op {op.name!r}: produced {len(results)} outputs, program declares {len(op.outputs)}")
-        for var, value, dtype in zip(op.outputs, results, out_dtypes):
-            arr = np.asarray(value).astype(dtype)
-            want = tuple(int(d) for d in var.shape) if var.shape is not None else arr.shape[1:]
-            if arr.shape[1:] != want:
-                raise InterpreterError(f"op {op.name!r} ({kind}): computed shape {arr.shape[1:]} per run, program declares {want}")
-            env[var.name] = arr
-            batched.add(var.name)
+        self._store(op, results, env, runs=True)
+        batched.update(v.name for v in op.outputs)
 
     @staticmethod
     def _lstm_batched(a: dict[str, Any], arg_batched: set[str], out_dtype) -> list[np.ndarray]:
@@ -461,28 +473,16 @@ class CoreMLProgram:
             state[name] = value.copy()
             env[op.outputs[0].name] = value
             return
-        args = self._args(op, env)
-        out_dtypes = [_dtype_of(v) for v in op.outputs]
-        float_in = {k: (v.astype(np.float32) if isinstance(v, np.ndarray) and v.dtype == np.float16 else v) for k, v in args.items()}
+        float_in = _float32(self._args(op, env))
         if kind == "lstm":
-            results = _lstm(float_in, out_dtypes[0])
+            results = _lstm(float_in, _dtype_of(op.outputs[0]))
         elif kind == "slice_update":
             x = np.array(float_in["x"], copy=True)
-            idx = _slices(x.shape, float_in["begin"], float_in["end"], float_in.get("stride"), float_in.get("begin_mask"),
-                          float_in.get("end_mask"), float_in.get("squeeze_mask"))
+            idx = _index(x.shape, float_in)
             x[idx] = np.reshape(float_in["update"], x[idx].shape)
             results = [x]
         elif kind in _OPS:
-            if kind == "concat":
-                float_in["values"] = [v.astype(np.float32) if v.dtype == np.float16 else v for v in args["values"]]
             results = [_OPS[kind](float_in)]
         else:
             raise UnsupportedOpError(f"{self.path.name}: op {kind!r} ({op.name}) is not implemented")
-        if len(results) != len(op.outputs):
-            raise InterpreterError(f"op {op.name!r}: produced {len(results)} outputs, program declares {len(op.outputs)}")
-        for var, value, dtype in zip(op.outputs, results, out_dtypes):
-            arr = np.asarray(value).astype(dtype)
-            want = tuple(int(d) for d in var.shape) if var.shape is not None else arr.shape
-            if arr.shape != want:
-                raise InterpreterError(f"op {op.name!r} ({kind}): computed shape {arr.shape}, program declares {want}")
-            env[var.name] = arr
+        self._store(op, results, env, runs=False)
