@@ -20,9 +20,10 @@ torch.set_num_threads(1)
 REPO = Path(__file__).resolve().parents[1]
 
 
-def cli(*args, cwd=REPO) -> subprocess.CompletedProcess:
-    """``smartposer ARGS`` as a shell runs it: a new interpreter through ``python -m smartposer.cli``."""
-    return subprocess.run([sys.executable, "-m", "smartposer.cli", *args], capture_output=True, text=True, cwd=cwd)
+def cli(*args: str, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+    """``smartposer ARGS`` as a shell runs it: a new interpreter through ``python -m smartposer.cli``, in
+    ``cwd`` (default: the repository), killed after ``timeout`` seconds so a hang fails instead of stalling."""
+    return subprocess.run([sys.executable, "-m", "smartposer.cli", *args], capture_output=True, text=True, cwd=cwd or REPO, timeout=timeout)
 
 
 def perturbed_model(seed: int) -> SmartPoser:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -25,11 +26,7 @@ from smartposer.runtime_ref.errors import ManifestError, RecordingError, UsageEr
 from smartposer.runtime_ref.files import OWNER_FILE, atomic_dir
 from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, verified_path, verify
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-def _cli(*args: str, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "smartposer.cli", *args], capture_output=True, text=True, cwd=cwd or REPO, timeout=timeout)
+_cli = cli
 
 
 @pytest.fixture(scope="module")
