@@ -127,7 +127,8 @@ class StreamingPoser:
                 stamps[k] = last = self._check_timestamp(t, n0 + k, last)
         dues = []
         for f, t in zip(checked, stamps):
-            dues.append(self._advance(f, t))
+            due = self._advance(f, t)
+            dues.append(None if due is None else (due[0].copy(), *due[1:]))  # the buffer moves on: keep this window
             if windows_out is not None:
                 windows_out.append(self.current_window())
         out: list[StreamPose | None] = [None] * len(dues)
@@ -154,8 +155,9 @@ class StreamingPoser:
         return timestamp
 
     def _advance(self, f: np.ndarray, timestamp: float | None):
-        """Take one checked frame into the buffer; (window copy, frame index, timestamp, ready) when a pose
-        is due, else None."""
+        """Take one checked frame into the buffer; (window, frame index, timestamp, ready) when a pose is
+        due, else None. The window is a view of the buffer, valid until the next frame (``push`` predicts at
+        once; ``push_many`` copies it)."""
         n = self._count
         W = self.window
         restart = self._since_start == 0 or (
@@ -181,7 +183,7 @@ class StreamingPoser:
         if k < self.lag:
             return None
         out_slot = (self._head + self.runtime.config.output_index) % W
-        return self._buf[self._head : self._head + W].copy(), n - self.lag, self._stamps[out_slot], k >= W - 1
+        return self._buf[self._head : self._head + W], n - self.lag, self._stamps[out_slot], k >= W - 1
 
     def _pose(self, due, joints: np.ndarray, distance: float) -> StreamPose:
         _, frame_index, timestamp, ready = due
