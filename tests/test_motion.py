@@ -370,3 +370,17 @@ def test_simulate_motion_cli_writes_recordings_from_a_motion_file(tmp_path):
     again = subprocess.run([sys.executable, "-m", "smartposer.cli", "simulate", "--motion", str(tmp_path / "stand.npz"), "--wearers", "1",
                             "--out", str(tmp_path / "recs")], capture_output=True, text=True)
     assert again.returncode == 2 and "--force" in again.stderr
+
+
+def test_reading_deepmimic_prints_nothing_of_pybullets_own():
+    """pybullet's C++ importer prints its build time and ~60 URDF warnings per load; a user's train or
+    evaluate output shows our lines only (stdout to a pipe: C stdio buffers it, the hard case)."""
+    import subprocess
+    import sys
+
+    code = ("from smartposer.training.mocap import deepmimic_clips, read_deepmimic\n"
+            "m = read_deepmimic(next(p for p in deepmimic_clips() if p.stem == 'humanoid3d_walk'))\n"
+            "print('read', m.name, m.n_frames > 0)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout == "read walk True\n" and res.stderr == "", (res.stdout[:500], res.stderr[:500])

@@ -9,8 +9,12 @@ own body model. Nothing here is copied into the repository: clips are read from 
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import json
 import os
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -58,10 +62,34 @@ to 9.8 units/s^2: its units are metres (a 1.62 m person)."""
 _FOREARM_AT_REST = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
 
 
+@contextlib.contextmanager
+def _native_output_silenced() -> Iterator[None]:
+    """File descriptors 1 and 2 to /dev/null for the block. Why: pybullet's C++ side prints its build time on
+    import and some 60 lines of URDF importer warnings on every ``loadURDF`` of the DeepMimic humanoid, which
+    buried ``smartposer train``'s and ``evaluate``'s own lines. pybullet reports real failures as Python
+    exceptions, which pass through."""
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = (os.dup(1), os.dup(2))
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
+        yield
+    finally:
+        with contextlib.suppress(Exception):
+            ctypes.CDLL(None).fflush(None)  # C stdio buffers (a file, not a terminal) drain to /dev/null, not later
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            os.close(fd)
+
+
 def _pybullet():
     try:
-        import pybullet
-        import pybullet_data
+        with _native_output_silenced():
+            import pybullet
+            import pybullet_data
     except ImportError as exc:  # pragma: no cover - depends on the install
         raise RecordingError("DeepMimic clips need pybullet: pip install 'smartposer-deploy[train]'") from exc
     return pybullet, pybullet_data
@@ -76,8 +104,9 @@ def deepmimic_clips() -> list[Path]:
 def _load_humanoid(pb, client):
     _, pybullet_data = _pybullet()
     urdf = os.path.join(pybullet_data.getDataPath(), "humanoid", "humanoid.urdf")
-    return pb.loadURDF(urdf, [0, 0, 0], globalScaling=DEEPMIMIC_SCALING, flags=pb.URDF_MAINTAIN_LINK_ORDER,
-                       physicsClientId=client)
+    with _native_output_silenced():
+        return pb.loadURDF(urdf, [0, 0, 0], globalScaling=DEEPMIMIC_SCALING, flags=pb.URDF_MAINTAIN_LINK_ORDER,
+                           physicsClientId=client)
 
 
 def deepmimic_height() -> float:
