@@ -9,16 +9,18 @@ from smartposer.runtime_ref.errors import EXIT_OK
 
 
 def register(sub, common: argparse.ArgumentParser) -> None:
+    from smartposer.ios_bridge.fixtures import add_coreml_flags
+
     p = sub.add_parser("fixtures", parents=[common], help="write the Swift package's golden fixtures (same as python -m smartposer.ios_bridge.fixtures)")
     p.add_argument("out", type=Path, help="folder for the fixtures (swift test reads .build/smartposer-fixtures)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
-    p.add_argument("--no-coreml", action="store_true", help="skip the Core ML packages (only Apple platforms run them)")
+    add_coreml_flags(p)
     p.set_defaults(func=run_fixtures_cmd)
 
 
 def run_fixtures_cmd(args) -> int:
     from smartposer.ios_bridge.fixtures import write_fixtures
 
-    for path in write_fixtures(args.out, args.checkpoint, with_coreml=not args.no_coreml):
+    for path in write_fixtures(args.out, args.checkpoint, with_coreml=args.coreml):
         print(f"wrote {path}")
     return EXIT_OK

@@ -14,13 +14,14 @@ the same tolerances (``TOLERANCES`` below, also written into every file):
 * ``io_spec.json``: every export artifact's I/O (names, shapes, row-major strides, dtypes) from
   ``smartposer.export.config``, which the Swift Core ML adapter's tests compare with what it sends and reads.
 * ``SmartPoserStreaming(Stateless).mlpackage``: the streaming Core ML models of the same checkpoint, which
-  the Apple-only Swift test runs on ``stream.json`` (on Linux they are written but not executed by Swift).
+  the Apple-only Swift test runs on ``stream.json``; written on Apple platforms (``--coreml`` anywhere).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -88,7 +89,15 @@ def _events(rec, start: float, end: float) -> list[dict]:
     return out
 
 
-def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool = True) -> list[Path]:
+def coreml_runs_here() -> bool:
+    """Whether this machine's Swift tests load Core ML packages (Apple platforms only)."""
+    return sys.platform == "darwin"
+
+
+def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool | None = None) -> list[Path]:
+    """Every fixture into ``out``. ``with_coreml``: also the two streaming Core ML packages, which only the
+    Apple-only Swift tests load; None (the default) writes them where those tests run (``coreml_runs_here``).
+    Why not everywhere: converting them is two thirds of this command's time, for files nothing reads on Linux."""
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
     from smartposer.training.simulator import simulate_session
 
@@ -185,7 +194,7 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     written = []
     for name, data in files.items():
         written.append(atomic_write(out / name, lambda tmp, d=data: tmp.write_text(json.dumps(d))))
-    if with_coreml:  # for the Apple-only Swift test (CoreMLPoseModel on the same stream); converts anywhere
+    if coreml_runs_here() if with_coreml is None else with_coreml:  # CoreMLPoseModel on the same stream; converts anywhere
         written += write_streaming_coreml(load_checkpoint(checkpoint or DEFAULT_CHECKPOINT), out)
     return written
 
@@ -207,16 +216,24 @@ def write_streaming_coreml(ck, folder: Path) -> list[Path]:
     return written
 
 
+def add_coreml_flags(p: argparse.ArgumentParser) -> None:
+    """``--coreml`` / ``--no-coreml`` (default: only where the Swift tests load them, ``coreml_runs_here``)."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--coreml", dest="coreml", action="store_true", default=None,
+                   help="also write the streaming Core ML packages (default: on Apple platforms only, where the Swift tests load them)")
+    g.add_argument("--no-coreml", dest="coreml", action="store_false", help="never write the Core ML packages")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m smartposer.ios_bridge.fixtures", description="write the Swift golden fixtures")
     p.add_argument("out", type=Path)
     p.add_argument("--checkpoint", type=Path, default=None)
-    p.add_argument("--no-coreml", action="store_true", help="skip the Core ML packages (only Apple platforms run them)")
+    add_coreml_flags(p)
     args = p.parse_args(argv)
     from smartposer.export.quiet import configure
 
     configure(verbose=False)  # converter logs and progress bars off, as in the CLI
-    for path in write_fixtures(args.out, args.checkpoint, with_coreml=not args.no_coreml):
+    for path in write_fixtures(args.out, args.checkpoint, with_coreml=args.coreml):
         print(f"wrote {path}")
     return 0
 

@@ -127,7 +127,9 @@ final class CoreMLStandInTests: XCTestCase {
     }
 
     func testCacheKeyOfTheRealExportCarriesItsToolkitVersion() throws {
-        let pkg = GoldenFixtureTests.dir.appendingPathComponent("SmartPoserStreamingStateless.mlpackage")
+        // the package's bundled export (Resources/DefaultModel, written by the converter like any export):
+        // the fixtures write their own Core ML packages on Apple platforms only
+        let pkg = DefaultModelResources.folder.appendingPathComponent("SmartPoserStreamingStateless.mlpackage")
         guard FileManager.default.fileExists(atPath: pkg.path) else { return XCTFail("missing fixture \(pkg.path)") }
         let cache = CompiledModelCache(directory: FileManager.default.temporaryDirectory.appendingPathComponent("unused"))
         let key = try cache.key(for: pkg)
