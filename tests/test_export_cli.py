@@ -37,7 +37,9 @@ def test_existing_output_kept_and_failures_write_nothing(tmp_path, monkeypatch):
 
         return stage
 
-    for stage in ("convert_all", "check_parity", "write_manifest"):
+    # after the first stage that writes artifacts, and after the last one (everything written, only the rename
+    # left); a failure inside the parity stage is the real one below
+    for stage in ("convert_all", "write_manifest"):
         with monkeypatch.context() as m:
             m.setattr(pipeline, stage, failing(stage))
             with pytest.raises(RuntimeError, match="forced"):

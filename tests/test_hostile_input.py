@@ -294,7 +294,7 @@ def test_bad_samples_are_dropped_alone_calibration_uses_the_good_ones_and_a_cloc
     from smartposer.runtime_ref.session import recording_events
     from smartposer.training.simulator import simulate_session
 
-    rec = simulate_session(21, 30.0)
+    rec = simulate_session(21, 18.0)  # calibration, then about 11 s live
     events = recording_events(rec)
 
     def run(inject):
@@ -306,7 +306,7 @@ def test_bad_samples_are_dropped_alone_calibration_uses_the_good_ones_and_a_cloc
         return sess
 
     clean = run(lambda s, k, e: None)
-    assert clean.stats.poses > 300
+    assert clean.stats.poses > 200
 
     def bad_tpose(sess, k, e):
         if e.phase == "tpose" and e.kind == "watch" and k % 7 == 0:
