@@ -32,6 +32,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("checkpoint", type=Path, help="the checkpoint to read")
     p.add_argument("out", type=Path, help="the .npz bundle to write")
     p.add_argument("--trust-checkpoint-code", action="store_true", help=TRUST_HELP)
+    p.add_argument("--force", action="store_true", help="replace an existing weights bundle at OUT (nothing else)")
     p.set_defaults(func=run_bundle_cmd)
 
     p = sub.add_parser("verify", parents=[common], help="check an export folder's files against its manifest (sizes, sha256)")
@@ -77,7 +78,7 @@ def run_export_cmd(args) -> int:
 def run_bundle_cmd(args) -> int:
     from smartposer.export.checkpoint import write_bundle
 
-    print(f"wrote {write_bundle(args.checkpoint, args.out, trust_code=args.trust_checkpoint_code)}")
+    print(f"wrote {write_bundle(args.checkpoint, args.out, trust_code=args.trust_checkpoint_code, force=args.force)}")
     return EXIT_OK
 
 

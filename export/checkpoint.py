@@ -22,9 +22,9 @@ from typing import Any
 import torch
 
 from smartposer.runtime_ref import layout
-from smartposer.runtime_ref.bundle import WeightsBundle, describe_mismatch
+from smartposer.runtime_ref.bundle import WeightsBundle, describe_mismatch, load_bundle
 from smartposer.runtime_ref.config import ModelConfig
-from smartposer.runtime_ref.errors import CheckpointError, SmartPoserError
+from smartposer.runtime_ref.errors import BundleError, CheckpointError, SmartPoserError, UsageError
 from smartposer.runtime_ref.files import atomic_write, sha256_file
 
 from .model import SmartPoser
@@ -159,8 +159,19 @@ def to_bundle(checkpoint: LoadedCheckpoint) -> WeightsBundle:
     return bundle_from_model(checkpoint.model, checkpoint.sha256)
 
 
-def write_bundle(checkpoint_path: str | os.PathLike, out: str | os.PathLike, trust_code: bool = False) -> Path:
-    """One call: checkpoint file -> ``.npz`` weights bundle."""
+def write_bundle(checkpoint_path: str | os.PathLike, out: str | os.PathLike, trust_code: bool = False, force: bool = False) -> Path:
+    """One call: checkpoint file -> ``.npz`` weights bundle. An existing ``out`` is refused; with ``force`` it
+    is replaced only if it is a regular file that loads as a weights bundle (never a file we did not write)."""
+    out = Path(out)
+    if out.is_symlink() or out.exists():
+        if not force:
+            raise UsageError(f"{out}: already exists; pass --force to replace an earlier weights bundle")
+        if out.is_symlink() or not out.is_file():
+            raise UsageError(f"{out}: not a regular file; refusing to replace it")
+        try:
+            load_bundle(out)
+        except BundleError as exc:
+            raise UsageError(f"{out}: not a weights bundle, refusing to replace it ({exc})") from None
     return to_bundle(load_checkpoint(checkpoint_path, trust_code=trust_code)).save(out)
 
 
@@ -176,7 +187,5 @@ def load_runtime(path: str | os.PathLike | None = None, trust_code: bool = False
 
         return TorchRuntime(ckpt.model)
     if backend != "numpy":
-        from smartposer.runtime_ref.errors import UsageError
-
         raise UsageError(f"runtime {backend!r}: choose numpy or torch")
     return SmartPoserRuntime(to_bundle(ckpt))

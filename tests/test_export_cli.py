@@ -12,6 +12,7 @@ import onnx
 import pytest
 from conftest import REPO, cli
 
+from smartposer.export.checkpoint import DEFAULT_CHECKPOINT
 from smartposer.export.config import MANIFEST_FILENAME
 from smartposer.export.pipeline import run_export
 from smartposer.runtime_ref.errors import ParityError, UsageError
@@ -80,6 +81,8 @@ def test_cli_errors_are_one_line_with_exit_codes(tmp_path, capsys):
         (["export", "--out", str(tmp_path / "o"), "--checkpoint", str(a_file)], 3, "not a readable torch checkpoint"),
         (["verify", str(tmp_path)], 3, "no manifest.json"),
         (["bundle", str(tmp_path / "none.pt"), str(tmp_path / "w.npz")], 3, "checkpoint file not found"),
+        (["bundle", str(DEFAULT_CHECKPOINT), str(a_file)], 2, "already exists; pass --force"),
+        (["bundle", str(DEFAULT_CHECKPOINT), str(a_file), "--force"], 2, "not a weights bundle, refusing to replace it"),
         (["view", str(tmp_path / "none.npz")], 3, "recording not found"),
         (["view", str(a_file)], 3, "not an .npz archive"),
         (["evaluate", "--data", str(tmp_path / "none")], 3, "data folder not found"),
@@ -93,7 +96,11 @@ def test_cli_errors_are_one_line_with_exit_codes(tmp_path, capsys):
         err_lines = [ln for ln in stderr.splitlines() if ln.startswith("error:")]
         assert len(err_lines) == 1 and text in err_lines[0], (argv, stderr)
         assert "Traceback" not in stderr
-    assert not (tmp_path / "o").exists()
+    assert not (tmp_path / "o").exists() and a_file.read_text() == "x"
+    bundle = tmp_path / "w.npz"  # an earlier bundle is replaced with --force only
+    assert _cli_here(capsys, "bundle", str(DEFAULT_CHECKPOINT), str(bundle))[0] == 0
+    assert _cli_here(capsys, "bundle", str(DEFAULT_CHECKPOINT), str(bundle))[0] == 2
+    assert _cli_here(capsys, "bundle", str(DEFAULT_CHECKPOINT), str(bundle), "--force")[0] == 0
     res = _cli(*cases[0][0])  # and once through the installed entry point, as a shell runs it
     assert res.returncode == 2 and "unknown precision 'int4'" in res.stderr and "Traceback" not in res.stderr
 
