@@ -25,6 +25,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p = sub.add_parser("train", parents=[common], help="train end to end (corrector MSE + pose MPJPE, Adam 3e-4) with early stopping")
     p.add_argument("--data", type=Path, default=None, help="folder of recordings (default: the simulated training wearers)")
     p.add_argument("--out", type=Path, default=Path("smartposer.pt"), help="checkpoint to write (default: ./smartposer.pt)")
+    p.add_argument("--force", action="store_true", help="replace an existing checkpoint at --out (nothing else)")
     p.add_argument("--epochs", type=int, default=200, help="maximum epochs (default 200)")
     p.add_argument("--patience", type=int, default=25, help="early stopping: epochs without validation improvement")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial weights, batch order and validation split")
@@ -97,7 +98,7 @@ def run_train_cmd(args) -> int:
 
     result = run_training(args.data, args.out, args.epochs, args.patience, args.seed, args.imu_only, args.threads,
                           mocap=not args.procedural_only, init=args.init, device=args.device, stream=args.stream,
-                          batch_size=args.batch_size, buffer=args.buffer)
+                          batch_size=args.batch_size, buffer=args.buffer, force=args.force)
     if result.rank != 0:  # under torchrun: rank 0 reports for the job
         return EXIT_OK
     print(f"{result.epochs} epochs, {result.seconds_per_epoch:.2f} s per epoch; best validation MPJPE "

@@ -24,8 +24,8 @@ import torch
 from smartposer.runtime_ref import layout
 from smartposer.runtime_ref.bundle import WeightsBundle, describe_mismatch, load_bundle
 from smartposer.runtime_ref.config import ModelConfig
-from smartposer.runtime_ref.errors import BundleError, CheckpointError, SmartPoserError, UsageError
-from smartposer.runtime_ref.files import atomic_write, sha256_file
+from smartposer.runtime_ref.errors import CheckpointError, SmartPoserError, UsageError
+from smartposer.runtime_ref.files import atomic_write, check_replaceable, sha256_file
 
 from .model import SmartPoser
 
@@ -161,17 +161,8 @@ def to_bundle(checkpoint: LoadedCheckpoint) -> WeightsBundle:
 
 def write_bundle(checkpoint_path: str | os.PathLike, out: str | os.PathLike, trust_code: bool = False, force: bool = False) -> Path:
     """One call: checkpoint file -> ``.npz`` weights bundle. An existing ``out`` is refused; with ``force`` it
-    is replaced only if it is a regular file that loads as a weights bundle (never a file we did not write)."""
-    out = Path(out)
-    if out.is_symlink() or out.exists():
-        if not force:
-            raise UsageError(f"{out}: already exists; pass --force to replace an earlier weights bundle")
-        if out.is_symlink() or not out.is_file():
-            raise UsageError(f"{out}: not a regular file; refusing to replace it")
-        try:
-            load_bundle(out)
-        except BundleError as exc:
-            raise UsageError(f"{out}: not a weights bundle, refusing to replace it ({exc})") from None
+    is replaced only if it loads as a weights bundle (``files.check_replaceable``)."""
+    check_replaceable(out, force, load_bundle, "weights bundle", UsageError)
     return to_bundle(load_checkpoint(checkpoint_path, trust_code=trust_code)).save(out)
 
 

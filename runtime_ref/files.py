@@ -110,6 +110,24 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None], check: 
     return path
 
 
+def check_replaceable(path: str | os.PathLike, force: bool, loads: Callable[[Path], object], what: str,
+                      error: type[Exception]) -> None:
+    """Before any work is spent: an existing ``path`` is refused (``error``, naming ``--force``); with ``force``
+    it is replaced only if it is a regular file that ``loads`` accepts, i.e. a ``what`` written earlier, never a
+    file we did not create. ``loads`` raises on anything else."""
+    path = Path(path)
+    if not (path.is_symlink() or path.exists()):
+        return
+    if not force:
+        raise error(f"{path}: already exists; pass --force to replace an earlier {what}")
+    if path.is_symlink() or not path.is_file():
+        raise error(f"{path}: not a regular file; refusing to replace it")
+    try:
+        loads(path)
+    except Exception as exc:  # noqa: BLE001 - whatever the loader refuses, we refuse to overwrite
+        raise error(f"{path}: not a {what}, refusing to replace it ({exc})") from None
+
+
 OWNER_FILE = ".smartposer-build"  # in a temporary build folder: the pid that is building it
 
 

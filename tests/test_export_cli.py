@@ -87,6 +87,8 @@ def test_cli_errors_are_one_line_with_exit_codes(tmp_path, capsys):
         (["view", str(a_file)], 3, "not an .npz archive"),
         (["evaluate", "--data", str(tmp_path / "none")], 3, "data folder not found"),
         (["train", "--data", str(tmp_path), "--epochs", "1"], 3, "no .npz recordings"),
+        (["train", "--data", str(tmp_path), "--out", str(a_file)], 2, "already exists; pass --force"),
+        (["train", "--data", str(tmp_path), "--out", str(a_file), "--force"], 2, "not a checkpoint, refusing to replace it"),
         (["replay", str(a_file), "--to", "nowhere"], 2, "expected HOST:PORT"),
         (["validate", str(a_file)], 3, "not a folder"),
     ]

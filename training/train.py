@@ -262,7 +262,7 @@ def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
 def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int = 25, seed: int = 0,
                  imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print, mocap: bool = True,
                  init: Path | None = None, device: str = "cpu", stream: bool = False, batch_size: int = 32,
-                 buffer: int | None = None) -> TrainResult:
+                 buffer: int | None = None, force: bool = False) -> TrainResult:
     """The ``smartposer train`` pipeline: split by wearer, prepare, train, save with the data's provenance.
 
     ``data`` is a folder of recordings (20 % of its wearers held out for validation) or None for the
@@ -274,9 +274,13 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
     """
     import time
 
+    from smartposer.export.checkpoint import load_checkpoint
+    from smartposer.runtime_ref.files import check_replaceable
+
     from .data import default_training_sets, load_dir, processed, recording_files, split_by_wearer
     from .stream import split_files_by_wearer
 
+    check_replaceable(out, force, load_checkpoint, "checkpoint", UsageError)  # before hours of training, not after
     buffer = DEFAULT_BUFFER if buffer is None else buffer
     if batch_size < 1 or buffer < 1:
         raise UsageError(f"--batch-size {batch_size} --buffer {buffer}: both need to be at least 1")
@@ -309,8 +313,6 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
             log(f"{env.world_size} processes ({env.device.type}), global batch {batch_size}")
         init_model = None
         if init is not None:
-            from smartposer.export.checkpoint import load_checkpoint
-
             init_model = load_checkpoint(init).model
         result = train(tr, va, epochs=epochs, seed=seed, batch_size=batch_size, patience=patience, imu_only=imu_only, log=log,
                        init=init_model, env=env)
