@@ -14,15 +14,15 @@ from smartposer.training.evaluate import constant_pose_baseline, evaluate
 # Two held-out simulated wearers (test seeds, never trained on), 60 s each, run through the checkpoint's
 # torch model (`export.torch_runtime`, what `smartposer evaluate` uses; runtime_ref agrees to 1e-7 arm
 # spans and is the runtime of the motion-capture test below). Measured with the shipped checkpoints on
-# this machine, with the sensor noise set against real IMU (real_imu): elbow+wrist median 6.86 cm full,
-# 9.03 cm IMU-only, UWB corrected 5.9 cm. The bounds sit ~25 % above, so the platform's float rounding
+# this machine, with the sensor noise set against real IMU (real_imu): elbow+wrist median 7.08 cm full,
+# 9.49 cm IMU-only, UWB corrected 5.4 cm. The bounds sit 20-35 % above, so the platform's float rounding
 # passes and a real regression fails.
 SEEDS = (3000, 3001)
 BOUND_ELBOW_WRIST_MEDIAN_CM = 8.6
 BOUND_CORRECTED_UWB_CM = 7.3
 # Held-out motion capture (clips never trained on, with simulated sensors): one wearer each of walk and
-# punch, 25 s. Measured: elbow+wrist median 10.46 cm (runtime_ref, numpy), the mean-pose constant 38.52 cm.
-BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM = 12.6
+# punch, 25 s. Measured: elbow+wrist median 9.66 cm (runtime_ref, numpy), the mean-pose constant 38.52 cm.
+BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM = 12.0
 
 
 @pytest.fixture(scope="module")

@@ -22,8 +22,12 @@ from .simulator import simulate_motion
 
 #: held out of training: one clip each of walking, reaching (punch), a dance, kicking and getting up
 TEST_CLIPS = ("walk", "punch", "dance_a", "kick", "getup_faceup")
-MOCAP_TRAIN_SEEDS = range(6000, 6030)
-MOCAP_VAL_SEEDS = range(6500, 6504)
+# 90 training sessions of 60 s (half the mix's frames; 30 before): on held-out clips the corrector made good
+# readings worse and the pose model drew nothing from accurate distances, both networks having learned the
+# procedural program's distance-to-pose relation (README, "Where UWB helps"). 12 validation sessions, so that
+# selection by validation error weighs real motion about as much as the procedural wearers.
+MOCAP_TRAIN_SEEDS = range(6000, 6090)
+MOCAP_VAL_SEEDS = range(6500, 6512)
 MOCAP_TEST_SEEDS = range(7000, 7002)  # test wearers per held-out clip
 SESSION_S = 60.0
 TEST_SESSION_S = 40.0
