@@ -150,5 +150,10 @@ def run_coverage_cmd(args) -> int:
     plot_coverage_sources(covs, path)
     for label, cov in covs.items():
         print(f"== {label}\n{cov.table()}")
+    if not args.no_mocap:
+        from smartposer.training import mocap_sets as ms
+        from smartposer.training.coverage import clip_posture_table
+
+        print(f"== DeepMimic clips (motion capture), per clip\n{clip_posture_table(ms.clips(), ms.TEST_CLIPS)}")
     print(f"plot: {path}")
     return EXIT_OK

@@ -384,3 +384,17 @@ def test_reading_deepmimic_prints_nothing_of_pybullets_own():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout == "read walk True\n" and res.stderr == "", (res.stdout[:500], res.stderr[:500])
+
+
+def test_clip_postures_reads_thigh_angle_thigh_heading_and_torso_pitch():
+    from smartposer.training.coverage import clip_posture_table, clip_postures
+
+    m = _standing(50, np.full(50, 30.0), yaw=0.3)
+    turned = Rotation.from_euler("z", 0.3 + np.radians(40)).as_matrix()  # the thigh's frame turned 40° off the pelvis
+    m = m.replace(orientations={"left_thigh": np.tile(turned, (50, 1, 1))})
+    c = clip_postures(m)
+    assert c["thigh_from_hanging_deg"] == pytest.approx(30.0, abs=1e-6)
+    assert c["thigh_heading_off_pelvis_median_deg"] == pytest.approx(40.0, abs=1e-6)
+    assert c["torso_pitch_deg"] == pytest.approx(0.0, abs=1e-6)
+    table = clip_posture_table({"a": m, "b": m}, held_out=("b",))
+    assert table.splitlines()[1].startswith("b (held out)") and len(table.splitlines()) == 3

@@ -41,6 +41,40 @@ def thigh_pitch_deg(m: Motion) -> np.ndarray:
     return np.degrees(np.arctan2(d[:, 0], -d[:, 2]))
 
 
+def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) wrapped |a - b| of two angle series in radians, in degrees 0..180."""
+    return np.degrees(np.abs(np.angle(np.exp(1j * (a - b)))))
+
+
+def clip_postures(m: Motion) -> dict[str, float]:
+    """What decides whether the pocket phone shows the body frame, per clip: the thigh's angle from hanging
+    (unsigned, any direction), how far the thigh's own heading (its frame's forward axis) turns off the pelvis
+    heading that the ground truth is expressed in, and the torso's pitch (pelvis -> mid-shoulders from
+    vertical). Needs the clip's ``left_thigh`` orientation (DeepMimic, or any source that gives it)."""
+    j = m.joints
+    thigh = j["left_hip"] - j["left_knee"]
+    thigh /= np.linalg.norm(thigh, axis=1, keepdims=True)
+    torso = 0.5 * (j["left_shoulder"] + j["right_shoulder"]) - j["pelvis"]
+    torso /= np.linalg.norm(torso, axis=1, keepdims=True)
+    yaw, _ = body_frame(m)
+    fwd = m.orientations["left_thigh"][:, :, 0]
+    off = _angle_deg(np.arctan2(fwd[:, 1], fwd[:, 0]), yaw)
+    return {"thigh_from_hanging_deg": float(np.median(np.degrees(np.arccos(np.clip(thigh[:, 2], -1, 1))))),
+            "thigh_heading_off_pelvis_median_deg": float(np.median(off)),
+            "thigh_heading_off_pelvis_p90_deg": float(np.percentile(off, 90)),
+            "torso_pitch_deg": float(np.median(np.degrees(np.arccos(np.clip(torso[:, 2], -1, 1)))))}
+
+
+def clip_posture_table(clips: dict[str, Motion], held_out: tuple[str, ...] = ()) -> str:
+    rows = [f"{'clip':<24} {'thigh from hanging':>19} {'thigh heading off pelvis (median / p90)':>40} {'torso pitch':>12}"]
+    for name, m in sorted(clips.items(), key=lambda kv: (kv[0] not in held_out, kv[0])):
+        c = clip_postures(m)
+        label = f"{name} (held out)" if name in held_out else name
+        rows.append(f"{label:<24} {c['thigh_from_hanging_deg']:18.0f}° {c['thigh_heading_off_pelvis_median_deg']:31.0f}° / "
+                    f"{c['thigh_heading_off_pelvis_p90_deg']:4.0f}° {c['torso_pitch_deg']:11.0f}°")
+    return "\n".join(rows)
+
+
 @dataclass
 class Coverage:
     arm_edges: np.ndarray
