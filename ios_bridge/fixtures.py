@@ -167,10 +167,9 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     }
     # stream: 200 frames of the processed session through runtime_ref's streaming
     feats = proc.features[:200]
-    stream = StreamingPoser(runtime, rec.arm_span_m)
+    # push_many: push's poses to float rounding (tests/test_runtime_parity.py), the windows run as one batch
     outs = []
-    for f in feats:
-        o = stream.push(f)
+    for o in StreamingPoser(runtime, rec.arm_span_m).push_many(feats):
         outs.append(None if o is None else {"frame_index": o.frame_index, "joints_span": o.joints_span.ravel().tolist(),
                                             "distance_span": o.distance_m / rec.arm_span_m, "ready": o.ready})
     files["stream.json"] = {"frames": feats.tolist(), "outputs": outs, "tolerance_joints": TOLERANCES["joints_span"]}
@@ -178,10 +177,8 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     # those samples only, frames before the first UWB reading and stale frames skipped
     start = float(rec.calib_tpose[1]) + 1e-9
     used, feats2 = live_frames(rec, cal, start)
-    s2 = StreamingPoser(runtime, rec.arm_span_m)
     poses = []
-    for f, fr in zip(feats2, used):
-        o = s2.push(f, timestamp=fr.t)
+    for o in StreamingPoser(runtime, rec.arm_span_m).push_many(feats2, [fr.t for fr in used]):
         if o is not None:
             poses.append({"frame_timestamp": o.timestamp, "joints_m": o.joints_m.ravel().tolist(), "distance_m": o.distance_m, "ready": o.ready})
     files["session.json"] = {

@@ -132,7 +132,7 @@ def test_a_manifest_that_names_no_model_is_invalid_and_unlisted_files_are_report
 # -- 5, 6: small files that force huge memory; exit 70 from user input -----------------------------------
 def test_a_small_npz_declaring_a_huge_array_is_refused_before_loading(tmp_path):
     path = tmp_path / "bomb.npz"
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:  # level 1: 2 s, not 7
         with zf.open("phone_t.npy", "w", force_zip64=True) as fh:
             np.lib.format.write_array_header_1_0(fh, {"descr": "<f8", "fortran_order": False, "shape": (1100 * 2**17,)})
             chunk = bytes(1 << 20)
