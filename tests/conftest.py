@@ -26,6 +26,19 @@ def cli(*args: str, cwd: Path | None = None, timeout: float = 120) -> subprocess
     return subprocess.run([sys.executable, "-m", "smartposer.cli", *args], capture_output=True, text=True, cwd=cwd or REPO, timeout=timeout)
 
 
+@pytest.fixture(scope="session")
+def small_checkpoint(tmp_path_factory) -> Path:
+    """A seeded checkpoint of the smallest model the config allows (corrector 1x4, pose 2x8): for the export
+    tests whose subject is the pipeline (refusals, failures that write nothing, identity flags), not the
+    model; every ONNX export and parity check of it takes about two thirds of the default's time."""
+    from smartposer.export.checkpoint import save_checkpoint
+    from smartposer.runtime_ref.config import ModelConfig
+
+    torch.manual_seed(0)
+    model = SmartPoser(ModelConfig(corrector_hidden=4, corrector_layers=1, pose_hidden=8)).eval()
+    return save_checkpoint(model, tmp_path_factory.mktemp("small") / "small.pt", meta={"trained": "no (seeded, for tests)"})
+
+
 def perturbed_model(seed: int) -> SmartPoser:
     """A seeded model whose weights are scaled up so that the gates leave their linear range: a parity
     bug in a nonlinearity shows up, instead of hiding in near-zero activations of a fresh init."""

@@ -21,12 +21,13 @@ from smartposer.runtime_ref.manifest import read_manifest
 _cli = cli
 
 
-def test_existing_output_kept_and_failures_write_nothing(tmp_path, monkeypatch):
+def test_existing_output_kept_and_failures_write_nothing(tmp_path, monkeypatch, small_checkpoint):
     out = tmp_path / "out"
-    run_export(out, targets=["onnx"], log=lambda s: None)
+    ck = small_checkpoint
+    run_export(out, checkpoint=ck, targets=["onnx"], log=lambda s: None)
     before = (out / MANIFEST_FILENAME).read_text()
     with pytest.raises(UsageError, match="already exists"):
-        run_export(out, targets=["onnx"], log=lambda s: None)
+        run_export(out, checkpoint=ck, targets=["onnx"], log=lambda s: None)
     from smartposer.export import pipeline
 
     def failing(name):
@@ -44,7 +45,7 @@ def test_existing_output_kept_and_failures_write_nothing(tmp_path, monkeypatch):
         with monkeypatch.context() as m:
             m.setattr(pipeline, stage, failing(stage))
             with pytest.raises(RuntimeError, match="forced"):
-                run_export(out, targets=["onnx"], force=True, log=lambda s: None)
+                run_export(out, checkpoint=ck, targets=["onnx"], force=True, log=lambda s: None)
         assert (out / MANIFEST_FILENAME).read_text() == before, f"previous output changed by failure at {stage}"
         assert sorted(p.name for p in tmp_path.iterdir()) == ["out"], f"partial folder left after failure at {stage}"
     # a real parity failure: tighten every tolerance to zero
@@ -52,7 +53,7 @@ def test_existing_output_kept_and_failures_write_nothing(tmp_path, monkeypatch):
 
     monkeypatch.setattr(parity, "tolerance", lambda *a: 0.0)
     with pytest.raises(ParityError, match="parity check\\(s\\) failed"):
-        run_export(tmp_path / "new", targets=["onnx"], log=lambda s: None)
+        run_export(tmp_path / "new", checkpoint=ck, targets=["onnx"], log=lambda s: None)
     assert not (tmp_path / "new").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
 
@@ -149,9 +150,10 @@ def test_converter_failure_is_one_error_and_writes_nothing(tmp_path, monkeypatch
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_team_ships_the_export_as_its_own(tmp_path):
+def test_a_team_ships_the_export_as_its_own(tmp_path, small_checkpoint):
     """--author / --license / --model-version reach the artifacts; ONNX names the toolkit as its producer."""
-    res = _cli("export", "--out", str(tmp_path / "ours"), "--targets", "onnx", "--author", "Lab X", "--license", "Apache-2.0",
+    res = _cli("export", "--out", str(tmp_path / "ours"), "--checkpoint", str(small_checkpoint), "--targets", "onnx",
+               "--author", "Lab X", "--license", "Apache-2.0",
                "--model-version", "2.1.3", "--json")
     assert res.returncode == 0, res.stderr[-2000:]
     summary = json.loads(res.stdout)
