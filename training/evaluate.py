@@ -101,6 +101,8 @@ class Evaluation:
                 "elbow+wrist SD across wearers": float(np.std(per_wearer)) if len(per_wearer) > 1 else 0.0,
                 "uwb raw mean": float(np.mean(raw)),
                 "uwb corrected mean": float(np.mean(cor)),
+                "uwb raw median": float(np.median(raw)),
+                "uwb corrected median": float(np.median(cor)),
                 "frames": int(len(joints)),
             }
         return out
@@ -196,7 +198,8 @@ def format_report(full: Evaluation, ablation: Evaluation | None) -> str:
     lines.append(f"{'UWB+IMU, all':<26}{r['shoulder mean']:10.2f}{r['elbow mean']:10.2f}{r['wrist mean']:10.2f}{r['elbow+wrist mean']:10.2f}")
     lines.append("")
     lines.append(f"UWB distance, mean abs error: raw {r['uwb raw mean']:.1f} cm -> corrected {r['uwb corrected mean']:.1f} cm "
-                 f"(paper: {PAPER['uwb raw mean']} -> {PAPER['uwb corrected mean']} cm)")
+                 f"(paper: {PAPER['uwb raw mean']} -> {PAPER['uwb corrected mean']} cm); median {r['uwb raw median']:.1f} -> "
+                 f"{r['uwb corrected median']:.1f} cm (a corrector that worsens the typical reading shows here, not in the mean)")
     b = s["bone_length"]
     lines.append(f"bone length error (|pred - true| / true): upper arm median {b['upper_arm_median']:.1%}, p99 {b['upper_arm_p99']:.1%}; "
                  f"forearm median {b['forearm_median']:.1%}, p99 {b['forearm_p99']:.1%}")
