@@ -141,19 +141,20 @@ def run_check_sensors_cmd(args) -> int:
 
 
 def run_coverage_cmd(args) -> int:
+    from smartposer.training import mocap_sets as ms
     from smartposer.training.coverage import plot_coverage_sources, source_coverage
 
     _counts(args)
-    covs = source_coverage(args.wearers, args.seconds, mocap=not args.no_mocap)
+    clips = None if args.no_mocap else ms.clips()  # read once: the histograms and the per-clip table
+    covs = source_coverage(args.wearers, args.seconds, mocap=not args.no_mocap, all_clips=clips)
     _out_folder(args.out).mkdir(parents=True, exist_ok=True)
     path = args.out / "coverage.png"
     plot_coverage_sources(covs, path)
     for label, cov in covs.items():
         print(f"== {label}\n{cov.table()}")
-    if not args.no_mocap:
-        from smartposer.training import mocap_sets as ms
+    if clips is not None:
         from smartposer.training.coverage import clip_posture_table
 
-        print(f"== DeepMimic clips (motion capture), per clip\n{clip_posture_table(ms.clips(), ms.TEST_CLIPS)}")
+        print(f"== DeepMimic clips (motion capture), per clip\n{clip_posture_table(clips, ms.TEST_CLIPS)}")
     print(f"plot: {path}")
     return EXIT_OK

@@ -52,17 +52,17 @@ def clip_postures(m: Motion) -> dict[str, float]:
     heading that the ground truth is expressed in, and the torso's pitch (pelvis -> mid-shoulders from
     vertical). Needs the clip's ``left_thigh`` orientation (DeepMimic, or any source that gives it)."""
     j = m.joints
-    thigh = j["left_hip"] - j["left_knee"]
-    thigh /= np.linalg.norm(thigh, axis=1, keepdims=True)
-    torso = 0.5 * (j["left_shoulder"] + j["right_shoulder"]) - j["pelvis"]
-    torso /= np.linalg.norm(torso, axis=1, keepdims=True)
+    # upper_arm_elevation_deg is any segment's angle from straight down: hip -> knee, and mid-shoulders ->
+    # pelvis (whose angle from down is the torso's from up)
+    thigh = upper_arm_elevation_deg(j["left_hip"], j["left_knee"])
+    torso = upper_arm_elevation_deg(0.5 * (j["left_shoulder"] + j["right_shoulder"]), j["pelvis"])
     yaw, _ = body_frame(m)
     fwd = m.orientations["left_thigh"][:, :, 0]
     off = _angle_deg(np.arctan2(fwd[:, 1], fwd[:, 0]), yaw)
-    return {"thigh_from_hanging_deg": float(np.median(np.degrees(np.arccos(np.clip(thigh[:, 2], -1, 1))))),
+    return {"thigh_from_hanging_deg": float(np.median(thigh)),
             "thigh_heading_off_pelvis_median_deg": float(np.median(off)),
             "thigh_heading_off_pelvis_p90_deg": float(np.percentile(off, 90)),
-            "torso_pitch_deg": float(np.median(np.degrees(np.arccos(np.clip(torso[:, 2], -1, 1)))))}
+            "torso_pitch_deg": float(np.median(torso))}
 
 
 def clip_posture_table(clips: dict[str, Motion], held_out: tuple[str, ...] = ()) -> str:
@@ -146,11 +146,12 @@ SOURCE_PROCEDURAL_EXTENDED = "procedural simulation, extended"
 SOURCE_MOCAP = "motion capture (DeepMimic training clips)"
 
 
-def source_coverage(wearers: int = 3, seconds: float = 120.0, seed: int = 0, mocap: bool = True) -> dict[str, Coverage]:
+def source_coverage(wearers: int = 3, seconds: float = 120.0, seed: int = 0, mocap: bool = True,
+                    all_clips: dict[str, Motion] | None = None) -> dict[str, Coverage]:
     """Coverage of each motion source the training sets draw on: the procedural program (plain, as the
     shipped checkpoint was trained, and ``extended``) over ``wearers`` sessions of ``seconds``, and the
     DeepMimic training clips (``mocap_sets.split``; needs pybullet) as recorded. Motions, not recordings,
-    so the thigh pitch is there too."""
+    so the thigh pitch is there too. ``all_clips``: ``mocap_sets.clips()`` if the caller already read them."""
     from .simulator import procedural_motion
     from .wearer import Wearer
 
@@ -164,7 +165,7 @@ def source_coverage(wearers: int = 3, seconds: float = 120.0, seed: int = 0, moc
     if mocap:
         from .mocap_sets import clips, split
 
-        out[SOURCE_MOCAP] = coverage(list(split(clips())[0].values()))
+        out[SOURCE_MOCAP] = coverage(list(split(all_clips if all_clips is not None else clips())[0].values()))
     return out
 
 
