@@ -102,7 +102,8 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     from smartposer.training.simulator import simulate_session
 
     out.mkdir(parents=True, exist_ok=True)
-    bundle = to_bundle(load_checkpoint(checkpoint or DEFAULT_CHECKPOINT))
+    ck = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
+    bundle = to_bundle(ck)
     runtime = SmartPoserRuntime(bundle)
     # 24 s: calibration ends at 7 s, leaving ~17 s (about 425 frames) of live session: the warm-up, `ready`
     # from push 124 and 300 poses after it (40 s cost the debug-built Swift test 35 s for nothing more)
@@ -192,7 +193,7 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     for name, data in files.items():
         written.append(atomic_write(out / name, lambda tmp, d=data: tmp.write_text(json.dumps(d))))
     if coreml_runs_here() if with_coreml is None else with_coreml:  # CoreMLPoseModel on the same stream; converts anywhere
-        written += write_streaming_coreml(load_checkpoint(checkpoint or DEFAULT_CHECKPOINT), out)
+        written += write_streaming_coreml(ck, out)
     return written
 
 
