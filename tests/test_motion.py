@@ -28,10 +28,11 @@ from smartposer.training.motion import (
     rotate_heading,
     sample,
     time_warp,
+    transplant_arm,
 )
 from smartposer.training.phases import FS, TPOSE_PHASE, clip_time
 from smartposer.training.simulator import Wearer, procedural_motion, simulate_motion
-from smartposer.training.trajectories import body_frame, body_joints, device_trajectories, forearm_frames
+from smartposer.training.trajectories import body_frame, body_joints, device_trajectories, forearm_frames, thigh_frames
 
 
 @pytest.fixture(scope="module")
@@ -100,6 +101,55 @@ def test_mirror_twice_is_identity_and_swaps_sides(walk):
         np.testing.assert_array_equal(back.joints[k], walk.joints[k])
     for k in walk.orientations:
         np.testing.assert_allclose(back.orientations[k], walk.orientations[k], atol=1e-15)
+
+
+def test_deepmimic_clips_carry_both_sides_so_mirrored_clips_keep_real_forearm_and_thigh(walk):
+    j = walk.joints
+    for side in ("left", "right"):
+        fore, thigh = j[f"{side}_wrist"] - j[f"{side}_elbow"], j[f"{side}_hip"] - j[f"{side}_knee"]
+        np.testing.assert_allclose(np.einsum("ti,ti->t", walk.orientations[f"{side}_forearm"][:, :, 0], fore),
+                                   np.linalg.norm(fore, axis=1), rtol=1e-5)
+        np.testing.assert_allclose(np.einsum("ti,ti->t", walk.orientations[f"{side}_thigh"][:, :, 2], thigh),
+                                   np.linalg.norm(thigh, axis=1), rtol=1e-5)
+    # the mirrored clip's left forearm is the real right one by the left's rule: walking is symmetric, so the
+    # back of the hand (z) points where the real left one does, in the body frame (a wrong sign would flip it)
+    mm = mirror(walk)
+    zl = np.einsum("tji,tj->ti", body_frame(walk)[1], walk.orientations["left_forearm"][:, :, 2]).mean(0)
+    zm = np.einsum("tji,tj->ti", body_frame(mm)[1], mm.orientations["left_forearm"][:, :, 2]).mean(0)
+    np.testing.assert_allclose(zm, zl, atol=0.1)
+    # a session mixing mirrored and plain clips keeps real left orientations (it lost them: only the left side
+    # was read, so the mirrored clips had none, and the chain derived a forearm with no pronation for all)
+    long = chain([walk, mm, walk])
+    assert {"left_forearm", "left_thigh"} <= set(long.orientations)
+
+
+def test_transplant_arm_puts_one_clips_arm_on_anothers_body(walk):
+    punch = read_deepmimic(next(p for p in deepmimic_clips() if p.stem == "humanoid3d_punch"))
+    body = rotate_heading(time_warp(walk, 1.3), 0.8)
+    out = transplant_arm(body, punch)
+    arm = resample(punch, body.rate_hz)
+    n = out.n_frames
+    assert n == min(body.n_frames, arm.n_frames) and out.rate_hz == body.rate_hz
+    # the model's targets are the arm's, in its own heading frame; everything else is the body's
+    np.testing.assert_allclose(body_joints(out), body_joints(arm)[:n], atol=1e-12)
+    for k in ("pelvis", "left_hip", "left_knee", "left_shoulder", "right_wrist"):
+        np.testing.assert_array_equal(out.joints[k], body.joints[k][:n])
+    np.testing.assert_array_equal(out.orientations["left_thigh"], body.orientations["left_thigh"][:n])
+    Rb, Ra = body_frame(out)[1], body_frame(arm)[1][:n]
+    np.testing.assert_allclose(np.swapaxes(Rb, 1, 2) @ out.orientations["left_forearm"],
+                               np.swapaxes(Ra, 1, 2) @ arm.orientations["left_forearm"][:n], atol=1e-12)
+
+
+def test_extended_procedural_thigh_turns_about_its_axis_as_real_thighs_do(wearer):
+    def twist_deg(m):
+        rel = np.einsum("tji,tjk->tik", thigh_frames(m, body_frame(m)[1]), m.orientations["left_thigh"])
+        return np.degrees(np.arctan2(rel[:, 1, 0], rel[:, 0, 0]))
+
+    plain, _ = procedural_motion(np.random.default_rng(9), 120.0, wearer)
+    wide, _ = procedural_motion(np.random.default_rng(9), 120.0, wearer, extended=True)
+    assert np.abs(twist_deg(plain)).max() < 1e-6  # the study's program: the thigh frame is the derived one
+    tw = twist_deg(wide)
+    assert 7 < tw.std() < 22 and np.percentile(np.abs(tw), 90) > 10  # DeepMimic training clips: SD 14.9, p90 27
 
 
 def test_resample_and_time_warp(walk):

@@ -67,12 +67,12 @@ def default_training_sets(mocap: bool = True) -> tuple[list[Recording], list[Rec
         from . import mocap_sets as ms
 
         train_clips, _ = ms.split(ms.clips())
-        train += ms.training_sessions(ms.MOCAP_TRAIN_SEEDS, train_clips=train_clips)
+        train += ms.training_sessions(ms.MOCAP_TRAIN_SEEDS, train_clips=train_clips, transplant=ms.TRANSPLANT)
         val += ms.training_sessions(ms.MOCAP_VAL_SEEDS, train_clips=train_clips)
         note += (f"; motion capture with simulated sensors: DeepMimic clips {sorted(train_clips)} (held out: "
                  f"{list(ms.TEST_CLIPS)}), sessions {ms.MOCAP_TRAIN_SEEDS.start}-{ms.MOCAP_TRAIN_SEEDS.stop - 1} (train), "
                  f"{ms.MOCAP_VAL_SEEDS.start}-{ms.MOCAP_VAL_SEEDS.stop - 1} (validation), {ms.SESSION_S:.0f} s each, "
-                 "time warp 0.8-1.25x, random heading, mirrored clips")
+                 f"time warp 0.8-1.25x, random heading, mirrored clips, the left arm from another chain in {ms.TRANSPLANT:.0%} of the training sessions")
     return train, val, note
 
 

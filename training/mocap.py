@@ -60,6 +60,11 @@ to 9.8 units/s^2: its units are metres (a 1.62 m person)."""
 # our forearm frame (x elbow -> wrist, z back of the hand) in the elbow link's frame at rest (arm hanging,
 # palm to the thigh); ours at rest: x down, y back, z left (the elbow's bend axis, ``trajectories``)
 _FOREARM_AT_REST = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
+# the right forearm's, by the same anatomical rule (z out of the back of the right hand: to the right at rest):
+# the mirror image M F M, M = diag(1, -1, 1), so that ``motion.mirror`` maps it onto the left forearm's frame
+_RIGHT_FOREARM_AT_REST = np.diag([1.0, -1.0, 1.0]) @ _FOREARM_AT_REST @ np.diag([1.0, -1.0, 1.0])
+#: links whose orientation a clip carries, both sides: a mirrored clip's left forearm and thigh are the right ones
+_ORIENTED_LINKS = ("left_elbow", "left_hip", "right_elbow", "right_hip")
 
 
 @contextlib.contextmanager
@@ -133,7 +138,9 @@ def read_deepmimic(path: str | os.PathLike, rate_hz: float | None = None) -> Mot
     the base and each joint, read the link states), converted from the model's Y-up frame. Frames have
     their own durations (some clips mix two), so the key frames are splined onto a uniform clock at
     ``rate_hz`` (default: 1 / the most common frame duration). Orientations: ``left_forearm`` from the
-    elbow link, ``left_thigh`` from the hip link, in the conventions of ``motion``."""
+    elbow link, ``left_thigh`` from the hip link, in the conventions of ``motion``; ``right_forearm`` and
+    ``right_thigh`` likewise, so that a mirrored clip (``motion.mirror``) keeps real ones too (without them
+    its forearm would be derived from positions, with no pronation, and its thigh with no twist)."""
     path = Path(path)
     where = str(path)
     try:
@@ -152,7 +159,7 @@ def read_deepmimic(path: str | os.PathLike, rate_hz: float | None = None) -> Mot
     try:
         h = _load_humanoid(pb, client)
         pos = {k: np.empty((len(frames), 3)) for k in DEEPMIMIC_LINKS}
-        rot = {k: np.empty((len(frames), 4)) for k in ("left_elbow", "left_hip")}
+        rot = {k: np.empty((len(frames), 4)) for k in _ORIENTED_LINKS}
         for i, f in enumerate(frames):
             pb.resetBasePositionAndOrientation(h, f[1:4], _quat_xyzw(f, 4), physicsClientId=client)
             for joint, off, dofs in DEEPMIMIC_JOINTS:
@@ -172,7 +179,8 @@ def read_deepmimic(path: str | os.PathLike, rate_hz: float | None = None) -> Mot
     M = DEEPMIMIC_TO_OURS
     joints = {k: DEEPMIMIC_METRES_PER_UNIT * v @ M.T for k, v in pos.items()}
     R = {k: M @ Rotation.from_quat(v).as_matrix() @ M.T for k, v in rot.items()}  # link -> world, in ours
-    orient = {"left_forearm": R["left_elbow"] @ _FOREARM_AT_REST, "left_thigh": R["left_hip"]}
+    orient = {"left_forearm": R["left_elbow"] @ _FOREARM_AT_REST, "left_thigh": R["left_hip"],
+              "right_forearm": R["right_elbow"] @ _RIGHT_FOREARM_AT_REST, "right_thigh": R["right_hip"]}
     step = float(np.median(durations)) if rate_hz is None else 1.0 / rate_hz
     t = np.arange(int(np.floor(times[-1] / step + 1e-9)) + 1) * step
     name = path.stem.removeprefix("humanoid3d_")

@@ -8,6 +8,9 @@ clips. Label every figure from these sets "motion capture with simulated sensors
 Augmentation (training only): time warping 0.8-1.25x, random heading, the wearer's arm span 1.5-1.95 m
 (``Wearer.random``), and mirrored clips (a right-arm motion becomes a left-arm one). Clips are low-passed
 at 6 Hz first: DeepMimic's raw clips have one-frame glitches that would read as 11-50 g on the watch.
+In ``TRANSPLANT`` of the training sessions the left arm comes from another, independent chain of training
+clips (``motion.transplant_arm``): real arms on real bodies in pairings no clip has. Validation sessions are
+whole clips, as recorded.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import numpy as np
 from smartposer.runtime_ref.recording import Recording
 
 from .mocap import deepmimic_motions
-from .motion import Motion, chain, lowpass, mirror, rotate_heading, time_warp
+from .motion import Motion, chain, lowpass, mirror, rotate_heading, time_warp, transplant_arm
 from .simulator import simulate_motion
 
 #: held out of training: one clip each of walking, reaching (punch), a dance, kicking and getting up
@@ -30,6 +33,8 @@ MOCAP_TRAIN_SEEDS = range(6000, 6090)
 MOCAP_VAL_SEEDS = range(6500, 6512)
 MOCAP_TEST_SEEDS = range(7000, 7002)  # test wearers per held-out clip
 SESSION_S = 60.0
+#: fraction of the training sessions whose left arm is transplanted from another chain of training clips
+TRANSPLANT = 0.5
 TEST_SESSION_S = 40.0
 
 
@@ -67,14 +72,20 @@ def _session(parts: list[Motion], rng: np.random.Generator, duration_s: float, a
 
 
 def training_sessions(seeds=MOCAP_TRAIN_SEEDS, duration_s: float = SESSION_S,
-                      train_clips: dict[str, Motion] | None = None) -> list[Recording]:
-    """Sessions chaining random training clips (augmented), one simulated wearer each."""
+                      train_clips: dict[str, Motion] | None = None, transplant: float = 0.0) -> list[Recording]:
+    """Sessions chaining random training clips (augmented), one simulated wearer each; in about
+    ``transplant`` of them (0..1) the left arm comes from a second, independent chain (``transplant_arm``)."""
     train_clips = train_clips if train_clips is not None else split(clips())[0]
     parts = list(train_clips.values())
     recs = []
     for seed in seeds:
         rng = np.random.default_rng(int(seed))
         motion = _session(parts, rng, duration_s, augment=True, name=f"mocap-train-{seed}")
+        if transplant > 0:
+            arm_rng = np.random.default_rng([int(seed), 1])  # its own stream: the sessions without stay as they were
+            if arm_rng.random() < transplant:
+                arm = _session(parts, arm_rng, duration_s, augment=True, name=f"mocap-arm-{seed}")
+                motion = transplant_arm(motion, arm, name=f"mocap-train-{seed}")
         recs.append(simulate_motion(motion, int(seed), wearer_id=f"mocap-{seed}"))
     return recs
 

@@ -342,3 +342,36 @@ def chain(motions: list[Motion], blend_s: float = 1.0, ease_s: float = 0.5, name
         parts.append(m)
         prev = m
     return concat(parts, name=name or "+".join(m.name for m in motions))
+
+
+#: the joints and orientation ``transplant_arm`` takes from the arm's motion (the left arm below the shoulder)
+ARM_PARTS: tuple[str, ...] = ("left_elbow", "left_wrist", "left_hand")
+
+
+def transplant_arm(body: Motion, arm: Motion, name: str = "") -> Motion:
+    """``body``'s motion with the left arm of ``arm``: each frame's elbow, wrist (and hand) relative to the
+    left shoulder in ``arm``'s shoulder-origin heading frame (the model's target frame, z up), placed on
+    ``body``'s shoulder in ``body``'s heading frame; the forearm's orientation likewise. At ``body``'s rate
+    (``arm`` is resampled to it); as long as the shorter of the two.
+
+    Why (augmentation): a clip's arm moves with its own legs, so ten clips teach ten fixed arm-and-body
+    pairings, and a model can learn the arm from the thigh. Real arms from one clip on real bodies from
+    another keep each part's motion real and its relation to gravity, and break that pairing. The arm's
+    relation to the torso is not kept (a leaning body may carry an arm recorded upright)."""
+    if abs(body.rate_hz - arm.rate_hz) > 1e-9:
+        arm = resample(arm, body.rate_hz)
+    if "left_forearm" not in arm.orientations:
+        raise InputError(f"{arm.source}: transplant_arm needs the arm motion's left_forearm orientation")
+    n = min(body.n_frames, arm.n_frames)
+    Rb, Ra = body_frame(body)[1][:n], body_frame(arm)[1][:n]
+    turn = np.einsum("tij,tkj->tik", Rb, Ra)  # Rb Ra^T: arm's heading frame -> body's
+    sh_a, sh_b = arm.joints["left_shoulder"][:n], body.joints["left_shoulder"][:n]
+    joints = {k: v[:n] for k, v in body.joints.items()}
+    joints.pop("left_hand", None)  # the body's hand would not follow the new wrist
+    for k in ARM_PARTS:
+        if k in arm.joints:
+            joints[k] = sh_b + np.einsum("tij,tj->ti", turn, arm.joints[k][:n] - sh_a)
+    orient = {k: v[:n] for k, v in body.orientations.items()}
+    orient["left_forearm"] = turn @ arm.orientations["left_forearm"][:n]
+    return Motion(joints=joints, rate_hz=body.rate_hz, name=name or f"{body.name} + arm of {arm.name}",
+                  source=body.source, orientations=orient)

@@ -146,6 +146,32 @@ def _postures(rng: np.random.Generator, t: np.ndarray, walk: np.ndarray, wearer:
     return pitch, drop, torso
 
 
+#: internal/external rotation of the thigh about its long axis, deg: a stance held 4-12 s (SD of the stances)
+#: plus a slow wander (SD). Measured on the DeepMimic training clips (``mocap_sets.split``; thigh within 60 deg
+#: of hanging): the twist of the hip link about the thigh axis, against the frame derived without twist, has
+#: SD 14.9 deg, |twist| median 10.8 deg, p90 27 deg (clip medians -5..+19 deg).
+THIGH_STANCE_SD_DEG = 11.0
+THIGH_WANDER_SD_DEG = 8.0
+
+
+def _thigh_twist(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
+    """(N,) rad: the thigh's rotation about its axis (``THIGH_STANCE_SD_DEG``, ``THIGH_WANDER_SD_DEG``).
+
+    Why: without it the procedural phone heading is the pelvis heading in every frame, while real hips
+    turn the thigh (and the pocket) off the pelvis by 10-30 deg; a model that learned the two equal reads
+    each such turn as the body's."""
+    twist = np.zeros(len(t))
+    clock, prev = 0.0, 0.0
+    while clock < t[-1]:
+        new = float(rng.normal(0, THIGH_STANCE_SD_DEG))
+        twist += (new - prev) * min_jerk((t - clock) / 1.0)
+        prev, clock = new, clock + float(rng.uniform(4, 12))
+    hz = rng.uniform(0.05, 0.4, 3)
+    phase = rng.uniform(0, 2 * np.pi, 3)
+    wander = np.sin(2 * np.pi * hz[None] * t[:, None] + phase[None]).sum(1) * THIGH_WANDER_SD_DEG / np.sqrt(1.5)
+    return np.radians(twist + wander)
+
+
 #: thigh pitch (deg, knee forward +), torso pitch (deg, forward +) ranges, and what lowers the pelvis
 POSTURES: tuple[dict, ...] = (
     {"name": "sitting", "thigh": (80, 100), "torso": (-10, 20), "drop": "thigh"},
@@ -185,6 +211,8 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
     R_body = _rz(heading)
     theta = np.radians(22.0) * (walk / 1.2) * np.sin(2 * np.pi * step_hz * t) + np.radians(2.0) * np.sin(2 * np.pi * 0.13 * t)
     R_thigh = _ry(-(theta + post_pitch))
+    if extended:  # the thigh turns about its own axis (the phone with it), as real thighs do
+        R_thigh = R_thigh @ _rz(_thigh_twist(np.random.default_rng(rng.integers(2**63)), t))
     flip = np.array([1.0, -1.0, 1.0])
 
     def world(p_body):
