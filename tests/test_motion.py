@@ -145,11 +145,13 @@ def test_extended_procedural_thigh_turns_about_its_axis_as_real_thighs_do(wearer
         rel = np.einsum("tji,tjk->tik", thigh_frames(m, body_frame(m)[1]), m.orientations["left_thigh"])
         return np.degrees(np.arctan2(rel[:, 1, 0], rel[:, 0, 0]))
 
-    plain, _ = procedural_motion(np.random.default_rng(9), 120.0, wearer)
-    wide, _ = procedural_motion(np.random.default_rng(9), 120.0, wearer, extended=True)
+    plain, _ = procedural_motion(np.random.default_rng(9), 60.0, wearer)
     assert np.abs(twist_deg(plain)).max() < 1e-6  # the study's program: the thigh frame is the derived one
-    tw = twist_deg(wide)
-    assert 7 < tw.std() < 22 and np.percentile(np.abs(tw), 90) > 10  # DeepMimic training clips: SD 14.9, p90 27
+    per = [twist_deg(procedural_motion(np.random.default_rng(s), 60.0, wearer, extended=True)[0]) for s in range(8)]
+    pooled = np.concatenate(per)
+    # DeepMimic training clips: SD 14.9, p90 27 deg; here scaled per session by U(0, 1.5): pooled SD about 12
+    assert 6 < pooled.std() < 22 and np.percentile(np.abs(pooled), 90) > 8
+    assert min(p.std() for p in per) < 0.6 * max(p.std() for p in per)  # wearers differ
 
 
 def test_resample_and_time_warp(walk):

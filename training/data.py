@@ -58,11 +58,15 @@ def default_training_sets(mocap: bool = True) -> tuple[list[Recording], list[Rec
 
     The mix: procedural wearers with the extended arm and posture range, plus motion-capture sessions
     made from the training clips only (``mocap_sets``; the held-out test clips never appear, mirrored or
-    not). Validation: other procedural wearers and other mocap sessions of the training clips.
+    not). Validation: other procedural wearers (in the extended and the plain program) and other mocap
+    sessions of the training clips.
     """
-    train, val = simulated(TRAIN_SEEDS, extended=True), simulated(VAL_SEEDS, extended=True)
+    train = simulated(TRAIN_SEEDS, extended=True)
+    # validation wearers in both programs: the extended one trained on, and the study's plain one, so that a
+    # checkpoint is chosen for the study's motions too (a regression there is what the procedural test checks)
+    val = simulated(VAL_SEEDS, extended=True) + simulated(VAL_SEEDS)
     note = (f"procedural simulation (extended range), wearers {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (train), "
-            f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation), {SESSION_S:.0f} s each")
+            f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation, extended and plain programs), {SESSION_S:.0f} s each")
     if mocap:
         from . import mocap_sets as ms
 

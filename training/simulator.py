@@ -147,9 +147,11 @@ def _postures(rng: np.random.Generator, t: np.ndarray, walk: np.ndarray, wearer:
 
 
 #: internal/external rotation of the thigh about its long axis, deg: a stance held 4-12 s (SD of the stances)
-#: plus a slow wander (SD). Measured on the DeepMimic training clips (``mocap_sets.split``; thigh within 60 deg
-#: of hanging): the twist of the hip link about the thigh axis, against the frame derived without twist, has
-#: SD 14.9 deg, |twist| median 10.8 deg, p90 27 deg (clip medians -5..+19 deg).
+#: plus a slow wander (SD), both scaled per session by U(0, 1.5) (pooled SD about 12 deg). Measured on the
+#: DeepMimic training clips (``mocap_sets.split``; thigh within 60 deg of hanging): the twist of the hip link
+#: about the thigh axis, against the frame derived without twist, has SD 14.9 deg, |twist| median 10.8 deg,
+#: p90 27 deg (clip medians -5..+19 deg). The per-session scale keeps wearers with almost none: with the full
+#: twist in every session the study's plain program (no twist) got 0.5 cm worse on the validation wearers.
 THIGH_STANCE_SD_DEG = 11.0
 THIGH_WANDER_SD_DEG = 8.0
 
@@ -160,6 +162,7 @@ def _thigh_twist(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
     Why: without it the procedural phone heading is the pelvis heading in every frame, while real hips
     turn the thigh (and the pocket) off the pelvis by 10-30 deg; a model that learned the two equal reads
     each such turn as the body's."""
+    scale = float(rng.uniform(0.0, 1.5))  # wearers differ: some hips barely turn the pocket, some turn it far
     twist = np.zeros(len(t))
     clock, prev = 0.0, 0.0
     while clock < t[-1]:
@@ -169,7 +172,7 @@ def _thigh_twist(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
     hz = rng.uniform(0.05, 0.4, 3)
     phase = rng.uniform(0, 2 * np.pi, 3)
     wander = np.sin(2 * np.pi * hz[None] * t[:, None] + phase[None]).sum(1) * THIGH_WANDER_SD_DEG / np.sqrt(1.5)
-    return np.radians(twist + wander)
+    return np.radians(scale * (twist + wander))
 
 
 #: thigh pitch (deg, knee forward +), torso pitch (deg, forward +) ranges, and what lowers the pelvis
