@@ -448,5 +448,11 @@ def test_clip_postures_reads_thigh_angle_thigh_heading_and_torso_pitch():
     assert c["thigh_from_hanging_deg"] == pytest.approx(30.0, abs=1e-6)
     assert c["thigh_heading_off_pelvis_median_deg"] == pytest.approx(40.0, abs=1e-6)
     assert c["torso_pitch_deg"] == pytest.approx(0.0, abs=1e-6)
+    assert c["torso_twist_median_deg"] == pytest.approx(0.0, abs=1e-6)
+    # the shoulders turned 25° about the vertical through the pelvis, the hips not: the spine's twist
+    T = Rotation.from_euler("z", np.radians(25)).as_matrix()
+    p0 = m.joints["pelvis"]
+    twisted = m.replace(joints={**m.joints, **{k: (m.joints[k] - p0) @ T.T + p0 for k in ("left_shoulder", "right_shoulder")}})
+    assert clip_postures(twisted)["torso_twist_median_deg"] == pytest.approx(25.0, abs=1e-6)
     table = clip_posture_table({"a": m, "b": m}, held_out=("b",))
     assert table.splitlines()[1].startswith("b (held out)") and len(table.splitlines()) == 3

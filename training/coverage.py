@@ -49,8 +49,10 @@ def _angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def clip_postures(m: Motion) -> dict[str, float]:
     """What decides whether the pocket phone shows the body frame, per clip: the thigh's angle from hanging
     (unsigned, any direction), how far the thigh's own heading (its frame's forward axis) turns off the pelvis
-    heading that the ground truth is expressed in, and the torso's pitch (pelvis -> mid-shoulders from
-    vertical). Needs the clip's ``left_thigh`` orientation (DeepMimic, or any source that gives it)."""
+    heading that the ground truth is expressed in, the torso's pitch (pelvis -> mid-shoulders from vertical),
+    and how far the shoulder line's heading turns off the hip line's (the spine's twist: the arm turns with
+    the shoulders, the target frame with the pelvis). Needs the clip's ``left_thigh`` orientation (DeepMimic,
+    or any source that gives it)."""
     j = m.joints
     # upper_arm_elevation_deg is any segment's angle from straight down: hip -> knee, and mid-shoulders ->
     # pelvis (whose angle from down is the torso's from up)
@@ -59,19 +61,24 @@ def clip_postures(m: Motion) -> dict[str, float]:
     yaw, _ = body_frame(m)
     fwd = m.orientations["left_thigh"][:, :, 0]
     off = _angle_deg(np.arctan2(fwd[:, 1], fwd[:, 0]), yaw)
+    shoulder_line = j["left_shoulder"] - j["right_shoulder"]  # the shoulders' y axis, as the hip line is the pelvis'
+    twist = _angle_deg(np.arctan2(-shoulder_line[:, 0], shoulder_line[:, 1]), yaw)
     return {"thigh_from_hanging_deg": float(np.median(thigh)),
             "thigh_heading_off_pelvis_median_deg": float(np.median(off)),
             "thigh_heading_off_pelvis_p90_deg": float(np.percentile(off, 90)),
-            "torso_pitch_deg": float(np.median(torso))}
+            "torso_pitch_deg": float(np.median(torso)),
+            "torso_twist_median_deg": float(np.median(twist)), "torso_twist_p90_deg": float(np.percentile(twist, 90))}
 
 
 def clip_posture_table(clips: dict[str, Motion], held_out: tuple[str, ...] = ()) -> str:
-    rows = [f"{'clip':<24} {'thigh from hanging':>19} {'thigh heading off pelvis (median / p90)':>40} {'torso pitch':>12}"]
+    rows = [f"{'clip':<24} {'thigh from hanging':>19} {'thigh heading off pelvis (median / p90)':>40} {'torso pitch':>12} "
+            f"{'shoulders off hips (median / p90)':>34}"]
     for name, m in sorted(clips.items(), key=lambda kv: (kv[0] not in held_out, kv[0])):
         c = clip_postures(m)
         label = f"{name} (held out)" if name in held_out else name
         rows.append(f"{label:<24} {c['thigh_from_hanging_deg']:18.0f}° {c['thigh_heading_off_pelvis_median_deg']:31.0f}° / "
-                    f"{c['thigh_heading_off_pelvis_p90_deg']:4.0f}° {c['torso_pitch_deg']:11.0f}°")
+                    f"{c['thigh_heading_off_pelvis_p90_deg']:4.0f}° {c['torso_pitch_deg']:11.0f}° "
+                    f"{c['torso_twist_median_deg']:25.0f}° / {c['torso_twist_p90_deg']:4.0f}°")
     return "\n".join(rows)
 
 
