@@ -28,7 +28,8 @@ TEST_CLIPS = ("walk", "punch", "dance_a", "kick", "getup_faceup")
 # 90 training sessions of 60 s (half the mix's frames; 30 before): on held-out clips the corrector made good
 # readings worse and the pose model drew nothing from accurate distances, both networks having learned the
 # procedural program's distance-to-pose relation (README, "Where UWB helps"). 12 validation sessions, so that
-# selection by validation error weighs real motion about as much as the procedural wearers.
+# selection by validation error weighs real motion about as much as the procedural wearers. (150 training
+# sessions, tried for a stage 7, did not lower the validation error: 4.53 against 4.51 cm.)
 MOCAP_TRAIN_SEEDS = range(6000, 6090)
 MOCAP_VAL_SEEDS = range(6500, 6512)
 MOCAP_TEST_SEEDS = range(7000, 7002)  # test wearers per held-out clip
