@@ -8,9 +8,9 @@ clips. Label every figure from these sets "motion capture with simulated sensors
 Augmentation (training only): time warping 0.8-1.25x, random heading, the wearer's arm span 1.5-1.95 m
 (``Wearer.random``), and mirrored clips (a right-arm motion becomes a left-arm one). Clips are low-passed
 at 6 Hz first: DeepMimic's raw clips have one-frame glitches that would read as 11-50 g on the watch.
-In ``TRANSPLANT`` of the training sessions the left arm comes from another, independent chain of training
-clips (``motion.transplant_arm``): real arms on real bodies in pairings no clip has. Validation sessions are
-whole clips, as recorded.
+In a fraction ``TRANSPLANT`` (half) of the training sessions the left arm comes from another, independent
+chain of training clips (``motion.transplant_arm``): real arms on real bodies in pairings no clip has.
+Validation and test sessions keep each clip's own arm.
 """
 
 from __future__ import annotations
