@@ -34,6 +34,9 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--init", type=Path, default=None, help="start from this checkpoint's weights (continue training)")
     p.add_argument("--procedural-only", action="store_true",
                    help="without --data: train on the procedural wearers alone (default: procedural + motion-capture sessions)")
+    p.add_argument("--val-clips", default="", metavar="A,B",
+                   help="without --data: validate on sessions of these DeepMimic training clips, held out of training "
+                        "(selects for new motion; e.g. roll,run). Default: sessions of the training clips and procedural wearers")
     p.add_argument("--device", choices=["auto", "cpu", "cuda"], default="cpu",
                    help="where to train: cpu (default, reproducible), cuda, or auto (cuda when torch sees one)")
     p.add_argument("--batch-size", type=int, default=32,
@@ -98,7 +101,8 @@ def run_train_cmd(args) -> int:
 
     result = run_training(args.data, args.out, args.epochs, args.patience, args.seed, args.imu_only, args.threads,
                           mocap=not args.procedural_only, init=args.init, device=args.device, stream=args.stream,
-                          batch_size=args.batch_size, buffer=args.buffer, force=args.force)
+                          batch_size=args.batch_size, buffer=args.buffer, force=args.force,
+                          val_clips=tuple(c.strip() for c in args.val_clips.split(",") if c.strip()))
     if result.rank != 0:  # under torchrun: rank 0 reports for the job
         return EXIT_OK
     print(f"{result.epochs} epochs, {result.seconds_per_epoch:.2f} s per epoch; best validation MPJPE "

@@ -90,6 +90,10 @@ def test_cli_errors_are_one_line_with_exit_codes(tmp_path, capsys):
         (["train", "--data", str(tmp_path), "--epochs", "1"], 3, "no .npz recordings"),
         (["train", "--data", str(tmp_path), "--out", str(a_file)], 2, "already exists; pass --force"),
         (["train", "--data", str(tmp_path), "--out", str(a_file), "--force"], 2, "not a checkpoint, refusing to replace it"),
+        (["train", "--data", str(tmp_path), "--val-clips", "run", "--out", str(tmp_path / "v.pt")], 2, "--val-clips chooses among"),
+        (["train", "--val-clips", "walk", "--out", str(tmp_path / "v.pt")], 2, "--val-clips walk: a held-out test clip"),
+        (["train", "--val-clips", "run, nope", "--out", str(tmp_path / "v.pt")], 2, "--val-clips nope: no such DeepMimic clip"),
+        (["train", "--val-clips", "run", "--procedural-only", "--out", str(tmp_path / "v.pt")], 2, "drop --procedural-only"),
         (["replay", str(a_file), "--to", "nowhere"], 2, "expected HOST:PORT"),
         (["validate", str(a_file)], 3, "not a folder"),
     ]

@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from smartposer.runtime_ref import RecordingError
+from smartposer.runtime_ref.errors import UsageError
 from smartposer.runtime_ref.session import process_recording
 from smartposer.training.coverage import coverage, plot_coverage
 from smartposer.training.mocap import (
@@ -403,6 +404,12 @@ def test_mocap_split_holds_test_clips_out_of_training_entirely():
     assert recs[0].gt_joints_m is not None and recs[0].wearer == "mocap-6000"
     held = ms.test_sessions(seeds=[7000], duration_s=15.0, test_clips={"walk": test["walk"]})
     assert [r.wearer for r in held] == ["walk-7000"]
+    # validation by clip: the named training clips leave training; test clips and unknown names are refused
+    rest, val = ms.split_validation(train, ("roll", "run"))
+    assert set(val) == {"roll", "run"} and set(rest) == set(train) - {"roll", "run"}
+    for bad in (("walk",), ("nope",), tuple(train)):
+        with pytest.raises(UsageError):
+            ms.split_validation(train, bad)
 
 
 def test_simulate_motion_cli_writes_recordings_from_a_motion_file(tmp_path):

@@ -53,14 +53,32 @@ def simulated(seeds, duration_s: float = SESSION_S, extended: bool = False) -> l
     return [simulate_session(int(s), duration_s, extended=extended) for s in seeds]
 
 
-def default_training_sets(mocap: bool = True) -> tuple[list[Recording], list[Recording], str]:
+def default_training_sets(mocap: bool = True, val_clips: tuple[str, ...] = ()) -> tuple[list[Recording], list[Recording], str]:
     """What the shipped checkpoint trains on: (training, validation recordings, a note of their provenance).
 
     The mix: procedural wearers with the extended arm and posture range, plus motion-capture sessions
     made from the training clips only (``mocap_sets``; the held-out test clips never appear, mirrored or
     not). Validation: other procedural wearers (in the extended and the plain program) and other mocap
-    sessions of the training clips.
+    sessions of the training clips. ``val_clips``: validate on mocap sessions of these training clips alone,
+    held out of training (``mocap_sets.split_validation``): a choice for new motion, not new sessions.
     """
+    if val_clips:
+        if not mocap:
+            from smartposer.runtime_ref.errors import UsageError
+
+            raise UsageError("--val-clips needs the motion-capture sessions (drop --procedural-only)")
+        from . import mocap_sets as ms
+
+        train_clips, val_only = ms.split_validation(ms.split(ms.clips())[0], tuple(val_clips))  # names checked first
+        train = simulated(TRAIN_SEEDS, extended=True) + ms.training_sessions(ms.MOCAP_TRAIN_SEEDS, train_clips=train_clips,
+                                                                             transplant=ms.TRANSPLANT)
+        val = ms.training_sessions(ms.MOCAP_VAL_SEEDS, train_clips=val_only)
+        note = (f"procedural simulation (extended range), wearers {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1}, {SESSION_S:.0f} s "
+                f"each; motion capture with simulated sensors: DeepMimic clips {sorted(train_clips)}, sessions "
+                f"{ms.MOCAP_TRAIN_SEEDS.start}-{ms.MOCAP_TRAIN_SEEDS.stop - 1}, the left arm from another chain in "
+                f"{ms.TRANSPLANT:.0%}; validation: sessions {ms.MOCAP_VAL_SEEDS.start}-{ms.MOCAP_VAL_SEEDS.stop - 1} of the "
+                f"clips {sorted(val_only)}, held out of training (held out of both: {list(ms.TEST_CLIPS)})")
+        return train, val, note
     train = simulated(TRAIN_SEEDS, extended=True)
     # validation wearers in both programs: the extended one trained on, and the study's plain one, so that a
     # checkpoint is chosen for the study's motions too (a regression there is what the procedural test checks)

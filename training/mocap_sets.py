@@ -57,6 +57,23 @@ def split(all_clips: dict[str, Motion]) -> tuple[dict[str, Motion], dict[str, Mo
     return train, {k: all_clips[k] for k in TEST_CLIPS}
 
 
+def split_validation(train_clips: dict[str, Motion], val_clips: tuple[str, ...]) -> tuple[dict[str, Motion], dict[str, Motion]]:
+    """(training clips without ``val_clips``, the ``val_clips``): validation on clips held out of training, which
+    selects for new motion. Sessions of the training clips do not: on them the orientation-only ablation
+    ranked first and was the worst on the held-out test clips (README, Accuracy). Names must be training
+    clips; a held-out test clip is refused (``UsageError``)."""
+    from smartposer.runtime_ref.errors import UsageError
+
+    for name in val_clips:
+        if name in TEST_CLIPS:
+            raise UsageError(f"--val-clips {name}: a held-out test clip; choose among the training clips {', '.join(sorted(train_clips))}")
+        if name not in train_clips:
+            raise UsageError(f"--val-clips {name}: no such DeepMimic clip; choose among {', '.join(sorted(train_clips))}")
+    if len(set(val_clips)) >= len(train_clips):
+        raise UsageError("--val-clips: at least one training clip must stay in training")
+    return ({k: v for k, v in train_clips.items() if k not in val_clips}, {k: train_clips[k] for k in val_clips})
+
+
 def _session(parts: list[Motion], rng: np.random.Generator, duration_s: float, augment: bool, name: str) -> Motion:
     chosen: list[Motion] = []
     total = 0.0

@@ -262,12 +262,13 @@ def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
 def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int = 25, seed: int = 0,
                  imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print, mocap: bool = True,
                  init: Path | None = None, device: str = "cpu", stream: bool = False, batch_size: int = 32,
-                 buffer: int | None = None, force: bool = False) -> TrainResult:
+                 buffer: int | None = None, force: bool = False, val_clips: tuple[str, ...] = ()) -> TrainResult:
     """The ``smartposer train`` pipeline: split by wearer, prepare, train, save with the data's provenance.
 
     ``data`` is a folder of recordings (20 % of its wearers held out for validation) or None for the
     default mix (``data.default_training_sets``: procedural wearers and motion-capture sessions; ``mocap``
-    False for the procedural wearers alone). ``stream``: read ``data`` one recording at a time through a
+    False for the procedural wearers alone; ``val_clips``: validate on these DeepMimic training clips, held out
+    of training). ``stream``: read ``data`` one recording at a time through a
     shuffle buffer of ``buffer`` windows (default ``stream.DEFAULT_BUFFER``) instead of loading it all (``stream.WindowStream``).
     ``device``: auto, cpu or cuda. Under torchrun (``WORLD_SIZE`` in the environment) every process runs
     this; they train together (``distributed.setup``) and rank 0 alone logs and writes ``out``.
@@ -286,6 +287,8 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
         raise UsageError(f"--batch-size {batch_size} --buffer {buffer}: both need to be at least 1")
     if stream and not data:
         raise UsageError("--stream reads a folder of recordings: pass --data DIR")
+    if val_clips and data:
+        raise UsageError("--val-clips chooses among the default mix's DeepMimic clips: not with --data")
     torch.set_num_threads(threads)
     env = setup(device)
     try:
@@ -305,7 +308,7 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
                 train_recs, val_recs = split_by_wearer(load_dir(data), 0.2, seed)
                 data_note = f"recordings in {data} (validation: 20% of wearers, seed {seed})"
             else:
-                train_recs, val_recs, data_note = default_training_sets(mocap=mocap)
+                train_recs, val_recs, data_note = default_training_sets(mocap=mocap, val_clips=tuple(val_clips))
             tr, va = processed(train_recs), processed(val_recs)
             log(f"data: {len(tr)} training and {len(va)} validation sessions, {sum(len(r.t) for r in tr)} training frames, "
                 f"prepared in {time.perf_counter() - t0:.1f} s")
@@ -319,7 +322,8 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
         command = "smartposer train " + " ".join(
             x for x in [f"--data {data}" if data else "", f"--epochs {epochs}", f"--patience {patience}",
                         f"--seed {seed}", "--imu-only" if imu_only else "", "" if mocap or data else "--procedural-only",
-                        f"--init {init}" if init else "", f"--batch-size {batch_size}" if batch_size != 32 else "",
+                        f"--init {init}" if init else "", f"--val-clips {','.join(val_clips)}" if val_clips else "",
+                        f"--batch-size {batch_size}" if batch_size != 32 else "",
                         f"--stream --buffer {buffer}" if stream else ""] if x)
         if env.world_size > 1:
             command = f"torchrun --nproc_per_node {env.world_size} -m smartposer.cli {command.removeprefix('smartposer ')}"
