@@ -20,7 +20,7 @@ import numpy as np
 
 from smartposer.runtime_ref.recording import Recording
 
-from .motion import Motion
+from .motion import Motion, line_heading
 from .trajectories import body_frame
 
 ARM_BINS = np.arange(0.0, 181.0, 10.0)
@@ -61,8 +61,7 @@ def clip_postures(m: Motion) -> dict[str, float]:
     yaw, _ = body_frame(m)
     fwd = m.orientations["left_thigh"][:, :, 0]
     off = _angle_deg(np.arctan2(fwd[:, 1], fwd[:, 0]), yaw)
-    shoulder_line = j["left_shoulder"] - j["right_shoulder"]  # the shoulders' y axis, as the hip line is the pelvis'
-    twist = _angle_deg(np.arctan2(-shoulder_line[:, 0], shoulder_line[:, 1]), yaw)
+    twist = _angle_deg(line_heading(j["left_shoulder"], j["right_shoulder"]), yaw)  # as the hip line is the pelvis'
     return {"thigh_from_hanging_deg": float(np.median(thigh)),
             "thigh_heading_off_pelvis_median_deg": float(np.median(off)),
             "thigh_heading_off_pelvis_p90_deg": float(np.percentile(off, 90)),

@@ -62,38 +62,33 @@ def default_training_sets(mocap: bool = True, val_clips: tuple[str, ...] = ()) -
     sessions of the training clips. ``val_clips``: validate on mocap sessions of these training clips alone,
     held out of training (``mocap_sets.split_validation``): a choice for new motion, not new sessions.
     """
-    if val_clips:
-        if not mocap:
-            from smartposer.runtime_ref.errors import UsageError
+    if val_clips and not mocap:
+        from smartposer.runtime_ref.errors import UsageError
 
-            raise UsageError("--val-clips needs the motion-capture sessions (drop --procedural-only)")
-        from . import mocap_sets as ms
-
-        train_clips, val_only = ms.split_validation(ms.split(ms.clips())[0], tuple(val_clips))  # names checked first
-        train = simulated(TRAIN_SEEDS, extended=True) + ms.training_sessions(ms.MOCAP_TRAIN_SEEDS, train_clips=train_clips,
-                                                                             transplant=ms.TRANSPLANT)
-        val = ms.training_sessions(ms.MOCAP_VAL_SEEDS, train_clips=val_only)
-        note = (f"procedural simulation (extended range), wearers {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1}, {SESSION_S:.0f} s "
-                f"each; motion capture with simulated sensors: DeepMimic clips {sorted(train_clips)}, sessions "
-                f"{ms.MOCAP_TRAIN_SEEDS.start}-{ms.MOCAP_TRAIN_SEEDS.stop - 1}, the left arm from another chain in "
-                f"{ms.TRANSPLANT:.0%}; validation: sessions {ms.MOCAP_VAL_SEEDS.start}-{ms.MOCAP_VAL_SEEDS.stop - 1} of the "
-                f"clips {sorted(val_only)}, held out of training (held out of both: {list(ms.TEST_CLIPS)})")
-        return train, val, note
-    train = simulated(TRAIN_SEEDS, extended=True)
-    # validation wearers in both programs: the extended one trained on, and the study's plain one, so that a
-    # checkpoint is chosen for the study's motions too (a regression there is what the procedural test checks)
-    val = simulated(VAL_SEEDS, extended=True) + simulated(VAL_SEEDS)
-    note = (f"procedural simulation (extended range), wearers {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (train), "
-            f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation, extended and plain programs), {SESSION_S:.0f} s each")
+        raise UsageError("--val-clips needs the motion-capture sessions (drop --procedural-only)")
     if mocap:
         from . import mocap_sets as ms
 
         train_clips, _ = ms.split(ms.clips())
+        # names checked before any simulation; validation by clip: those clips' sessions are all of it
+        train_clips, val_source = ms.split_validation(train_clips, tuple(val_clips)) if val_clips else (train_clips, train_clips)
+    train = simulated(TRAIN_SEEDS, extended=True)
+    note = f"procedural simulation (extended range), wearers {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (train), "
+    if val_clips:
+        val = []
+        note += f"{SESSION_S:.0f} s each"
+    else:
+        # validation wearers in both programs: the extended one trained on, and the study's plain one, so that a
+        # checkpoint is chosen for the study's motions too (a regression there is what the procedural test checks)
+        val = simulated(VAL_SEEDS, extended=True) + simulated(VAL_SEEDS)
+        note += f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation, extended and plain programs), {SESSION_S:.0f} s each"
+    if mocap:
         train += ms.training_sessions(ms.MOCAP_TRAIN_SEEDS, train_clips=train_clips, transplant=ms.TRANSPLANT)
-        val += ms.training_sessions(ms.MOCAP_VAL_SEEDS, train_clips=train_clips)
+        val += ms.training_sessions(ms.MOCAP_VAL_SEEDS, train_clips=val_source)
+        held = f" of the clips {sorted(val_source)}, held out of training" if val_clips else ""
         note += (f"; motion capture with simulated sensors: DeepMimic clips {sorted(train_clips)} (held out: "
                  f"{list(ms.TEST_CLIPS)}), sessions {ms.MOCAP_TRAIN_SEEDS.start}-{ms.MOCAP_TRAIN_SEEDS.stop - 1} (train), "
-                 f"{ms.MOCAP_VAL_SEEDS.start}-{ms.MOCAP_VAL_SEEDS.stop - 1} (validation), {ms.SESSION_S:.0f} s each, "
+                 f"{ms.MOCAP_VAL_SEEDS.start}-{ms.MOCAP_VAL_SEEDS.stop - 1} (validation{held}), {ms.SESSION_S:.0f} s each, "
                  f"time warp 0.8-1.25x, random heading, mirrored clips, the left arm from another chain in {ms.TRANSPLANT:.0%} of the training sessions")
     return train, val, note
 

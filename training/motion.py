@@ -282,10 +282,15 @@ def blend_poses(a: dict[str, np.ndarray], b: dict[str, np.ndarray], s: np.ndarra
     return out
 
 
+def line_heading(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """(T,) heading, rad, of a body part whose left-right line (``left - right``) is its y axis."""
+    y = left - right
+    return np.arctan2(-y[:, 0], y[:, 1])
+
+
 def heading(m: Motion) -> np.ndarray:
     """(T,) body heading, rad: the hip line (left hip - right hip) is the body's y axis."""
-    y = m.joints["left_hip"] - m.joints["right_hip"]
-    return np.arctan2(-y[:, 0], y[:, 1])
+    return line_heading(m.joints["left_hip"], m.joints["right_hip"])
 
 
 def body_frame(m: Motion) -> tuple[np.ndarray, np.ndarray]:
