@@ -155,6 +155,31 @@ def test_extended_procedural_thigh_turns_about_its_axis_as_real_thighs_do(wearer
     assert min(p.std() for p in per) < 0.6 * max(p.std() for p in per)  # wearers differ
 
 
+def test_extended_procedural_torso_twists_and_lies_down_with_arms_above_the_floor(wearer):
+    from smartposer.training.coverage import clip_postures
+    from smartposer.training.simulator import FLOOR_CLEARANCE_M, TRUNK_TWIST_MAX_DEG
+
+    plain, _ = procedural_motion(np.random.default_rng(9), 60.0, wearer)
+    assert clip_postures(plain)["torso_twist_p90_deg"] < 1e-6  # the study's program: shoulders square to the hips
+    per = [procedural_motion(np.random.default_rng(s), 150.0, wearer, extended=True)[0] for s in range(6)]
+    twist = [clip_postures(m)["torso_twist_p90_deg"] for m in per]
+    assert max(twist) > 15 and max(twist) <= TRUNK_TWIST_MAX_DEG + 1e-6
+    lying = np.concatenate([m.joints["pelvis"][:, 2] < 0.2 for m in per])
+    assert 0.02 < lying.mean() < 0.3  # some time on the floor, most of it not
+    for m in per:
+        sh, el, wr = (m.joints[k] for k in ("left_shoulder", "left_elbow", "left_wrist"))
+        assert min(el[:, 2].min(), wr[:, 2].min()) >= FLOOR_CLEARANCE_M - 1e-9  # no arm through the floor
+        np.testing.assert_allclose(np.linalg.norm(el - sh, axis=1), wearer.upper_arm, atol=1e-9)
+        np.testing.assert_allclose(np.linalg.norm(wr - el, axis=1), wearer.forearm, atol=1e-9)
+        fore = (wr - el) / wearer.forearm  # the watch's forearm frame still runs along the forearm
+        np.testing.assert_allclose(m.orientations["left_forearm"][:, :, 0], fore, atol=1e-9)
+    # lying on the back and face down: the thigh horizontal, the pocket facing up or down
+    thigh = np.concatenate([m.joints["left_knee"] - m.joints["left_hip"] for m in per])[lying]
+    assert np.abs(thigh[:, 2] / np.linalg.norm(thigh, axis=1)).max() < 0.75
+    front = np.concatenate([m.orientations["left_thigh"][:, :, 0] for m in per])[lying]
+    assert (front[:, 2] > 0.5).any() and (front[:, 2] < -0.5).any()
+
+
 def test_resample_and_time_warp(walk):
     r = resample(walk, 4 * walk.rate_hz)
     assert r.rate_hz == 4 * walk.rate_hz and r.duration_s == pytest.approx(walk.duration_s, abs=1 / 120)

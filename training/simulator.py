@@ -123,7 +123,8 @@ def _postures(rng: np.random.Generator, t: np.ndarray, walk: np.ndarray, wearer:
     ``MOTION_START``, blended in and out over ~1 s; no walking meanwhile (``walk`` is zeroed there).
 
     Sitting and squatting keep the shin vertical, so the pelvis drops by ``thigh (1 - cos pitch)``;
-    kneeling drops it by the shin (0.25 span) with the thigh vertical or, half-kneeling, forward."""
+    kneeling drops it by the shin (0.25 span) with the thigh vertical or, half-kneeling, forward; lying
+    lowers it to the floor (``FLOOR_DROP_M``) over 1.5-3 s, the torso and thigh horizontal."""
     n = len(t)
     pitch, drop, torso = np.zeros(n), np.zeros(n), np.zeros(n)
     shin = 0.25 * wearer.arm_span
@@ -132,10 +133,10 @@ def _postures(rng: np.random.Generator, t: np.ndarray, walk: np.ndarray, wearer:
     while clock + 4 < duration:
         kind = POSTURES[int(rng.integers(len(POSTURES)))]
         hold = float(rng.uniform(2, 6))
-        move = float(rng.uniform(0.8, 1.5))
+        move = float(rng.uniform(*kind.get("move", (0.8, 1.5))))
         th = np.radians(rng.uniform(*kind["thigh"]))
         tor = np.radians(rng.uniform(*kind["torso"]))
-        dz = wearer.thigh * (1 - np.cos(th)) if kind["drop"] == "thigh" else shin if kind["drop"] == "shin" else 0.0
+        dz = {"thigh": wearer.thigh * (1 - np.cos(th)), "shin": shin, "floor": FLOOR_DROP_M}.get(kind["drop"], 0.0)
         seg = (t >= clock) & (t < clock + 2 * move + hold)
         ramp = min_jerk((t[seg] - clock) / move) * min_jerk((clock + 2 * move + hold - t[seg]) / move)
         pitch[seg] += th * ramp
@@ -175,13 +176,73 @@ def _thigh_twist(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
     return np.radians(scale * (twist + wander))
 
 
-#: thigh pitch (deg, knee forward +), torso pitch (deg, forward +) ranges, and what lowers the pelvis
+#: trunk axial rotation (the shoulders turning off the hips about the spine), deg: stances held 3-10 s with
+#: this SD, scaled per session by U(0, 1.5) like the thigh's twist, and kept within the trunk's range of
+#: motion, ``TRUNK_TWIST_MAX_DEG`` each way (normal thoracolumbar rotation is about 45 deg). Why: the
+#: procedural torso only pitched, so the shoulder line was the hip line in every frame; real bodies turn to
+#: reach across, look back or throw, and the arm turns with the shoulders while the targets' frame follows
+#: the pelvis. The idea came from the held-out kick (README, Accuracy); the size from the range of motion.
+TRUNK_TWIST_SD_DEG = 15.0
+TRUNK_TWIST_MAX_DEG = 45.0
+
+
+def _trunk_twist(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
+    """(N,) rad: the torso's rotation about its own long axis against the pelvis (``TRUNK_TWIST_SD_DEG``);
+    none before ``MOTION_START`` (the calibration's T-pose faces the phone's frame)."""
+    scale = float(rng.uniform(0.0, 1.5))
+    twist = np.zeros(len(t))
+    clock, prev = MOTION_START, 0.0
+    while clock < t[-1]:
+        new = float(np.clip(scale * rng.normal(0, TRUNK_TWIST_SD_DEG), -TRUNK_TWIST_MAX_DEG, TRUNK_TWIST_MAX_DEG))
+        twist += (new - prev) * min_jerk((t - clock) / float(rng.uniform(0.6, 1.5)))
+        prev, clock = new, clock + float(rng.uniform(3, 10))
+    return np.radians(twist)
+
+
+#: the lowest a joint of the arm goes (m above the floor): the floor's side of a lying arm's thickness
+FLOOR_CLEARANCE_M = 0.04
+
+
+def _onto_floor(d: np.ndarray, origin_z: np.ndarray, length: float) -> np.ndarray:
+    """(N, 3, 3) rotations about the segment's origin that raise a segment (unit directions ``d`` (N, 3) from a
+    point at height ``origin_z``, ``length`` m; the body frame's z is the world's) whose end would be below
+    ``FLOOR_CLEARANCE_M`` until it is there: the least turn, keeping its heading; identity elsewhere."""
+    need = np.clip((FLOOR_CLEARANCE_M - origin_z) / length, -1.0, 1.0)
+    low = d[:, 2] < need
+    out = np.broadcast_to(np.eye(3), (len(d), 3, 3)).copy()
+    if not low.any():
+        return out
+    a = d[low]
+    h = a[:, :2]
+    hn = np.linalg.norm(h, axis=1, keepdims=True)
+    h = np.where(hn > 1e-6, h / np.maximum(hn, 1e-12), [1.0, 0.0])  # straight down: lie forward
+    b = np.concatenate([h * np.sqrt(1 - need[low, None] ** 2), need[low, None]], axis=1)
+    axis = np.cross(a, b)
+    sin = np.linalg.norm(axis, axis=1)
+    cos = np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)
+    k = np.where(sin[:, None] > 1e-9, axis / np.maximum(sin, 1e-12)[:, None], [0.0, 1.0, 0.0])
+    K = np.zeros((len(a), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    K -= K.transpose(0, 2, 1)
+    ang = np.arctan2(sin, cos)[:, None, None]
+    out[low] = np.eye(3) + np.sin(ang) * K + (1 - np.cos(ang)) * K @ K
+    return out
+
+
+#: the pelvis lowered to the floor when lying: from the program's standing 0.95 m to about 0.12 m
+FLOOR_DROP_M = 0.83
+
+#: thigh pitch (deg, knee forward +), torso pitch (deg, forward +) ranges, what lowers the pelvis, and the
+#: time to get into the posture (s; default 0.8-1.5). Lying on the back: the torso back to the floor, the
+#: thigh from straight (90) to knees drawn up; face down: the torso forward, the thigh back, the pocket down.
 POSTURES: tuple[dict, ...] = (
     {"name": "sitting", "thigh": (80, 100), "torso": (-10, 20), "drop": "thigh"},
     {"name": "bending", "thigh": (-10, 10), "torso": (45, 90), "drop": "none"},
     {"name": "squat / lift from floor", "thigh": (90, 120), "torso": (30, 60), "drop": "thigh"},
     {"name": "kneeling", "thigh": (-5, 10), "torso": (0, 20), "drop": "shin"},
     {"name": "half-kneeling, left knee up", "thigh": (75, 95), "torso": (0, 25), "drop": "shin"},
+    {"name": "lying on the back", "thigh": (85, 140), "torso": (-95, -75), "drop": "floor", "move": (1.5, 3.0)},
+    {"name": "lying face down", "thigh": (-100, -80), "torso": (75, 95), "drop": "floor", "move": (1.5, 3.0)},
 )
 
 
@@ -191,9 +252,10 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
     thigh and forearm orientations (so the forearm's pronation survives), and the family (N,) per frame.
 
     ``extended``: also the arm poses of ``motions.EXTRA_POSES`` (raised, reaching, held away, behind the
-    back) among the gross-motor transitions, and body postures (``POSTURES``: sitting, bending, squatting
-    to lift, kneeling) that turn the thigh, lower the pelvis and pitch the torso (the shoulder and the arm
-    turn with it; the targets stay in the heading frame). Off by default: the shipped checkpoints and
+    back) among the gross-motor transitions, body postures (``POSTURES``: sitting, bending, squatting
+    to lift, kneeling, lying) that turn the thigh, lower the pelvis and pitch the torso, the torso's twist
+    about the spine (``_trunk_twist``; the shoulder and the arm turn with the torso; the targets stay in the
+    pelvis's heading frame) and the thigh's about its axis (``_thigh_twist``). Off by default: the shipped checkpoints and
     their accuracy bounds were made with the plain program."""
     poses = list(TERMINAL_POSES.values()) + list(EXTRA_POSES.values()) if extended else None
     t, q_deg, heading, walk, family = _program(rng, duration, wearer, poses)
@@ -201,11 +263,9 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
     q = np.radians(q_deg)
     R_upper = _rz(q[:, 0]) @ _ry(-q[:, 1]) @ _rx(q[:, 2])
     R_fore = R_upper @ _rz(-q[:, 3]) @ _rx(q[:, 4])
-    if torso is not None:  # the shoulder girdle and the arm turn with the torso, about the pelvis
-        R_torso = _ry(torso)
+    if torso is not None:  # the shoulder girdle and the arm turn with the torso (pitch, twist), about the pelvis
+        R_torso = _ry(torso) @ _rz(_trunk_twist(np.random.default_rng([int(rng.integers(2**63)), 2]), t))
         R_upper, R_fore = R_torso @ R_upper, R_torso @ R_fore
-    elbow = wearer.upper_arm * R_upper[:, :, 0]
-    wrist = elbow + wearer.forearm * R_fore[:, :, 0]
     # body in the world: walking along the heading with a vertical bob; the thigh swings with the stride
     step_hz = 0.9
     dx = np.stack([np.cos(heading), np.sin(heading), np.zeros_like(heading)], -1) * walk[:, None] / FS
@@ -221,15 +281,24 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
     def world(p_body):
         return pos + np.einsum("tij,tj->ti", R_body, np.broadcast_to(p_body, pos.shape))
 
-    shoulder_b = np.broadcast_to(wearer.shoulder, pos.shape) if torso is None else np.einsum("tij,j->ti", R_torso, wearer.shoulder)
+    def on_torso(p):  # a point of the shoulder girdle, in the body frame
+        return np.broadcast_to(p, pos.shape) if torso is None else np.einsum("tij,j->ti", R_torso, p)
+
+    shoulder_b = on_torso(wearer.shoulder)
+    if torso is not None:  # an arm the program would put through the floor (lying, squatting) lies on it instead
+        lift = _onto_floor(R_upper[:, :, 0], pos[:, 2] + shoulder_b[:, 2], wearer.upper_arm)
+        R_upper, R_fore = lift @ R_upper, lift @ R_fore
+        elbow_z = pos[:, 2] + shoulder_b[:, 2] + wearer.upper_arm * R_upper[:, 2, 0]
+        R_fore = _onto_floor(R_fore[:, :, 0], elbow_z, wearer.forearm) @ R_fore
+    elbow = wearer.upper_arm * R_upper[:, :, 0]
+    wrist = elbow + wearer.forearm * R_fore[:, :, 0]
     neck_b = np.array([0.0, 0.0, 0.33 * wearer.arm_span])
     knee_b = wearer.hip + wearer.thigh * -R_thigh[:, :, 2]
     joints = {
         "pelvis": pos.copy(), "left_hip": world(wearer.hip), "right_hip": world(wearer.hip * flip),
         "left_knee": world(knee_b), "left_shoulder": world(shoulder_b),
-        "right_shoulder": world(shoulder_b * flip), "left_elbow": world(shoulder_b + elbow),
-        "left_wrist": world(shoulder_b + wrist),
-        "neck": world(neck_b if torso is None else np.einsum("tij,j->ti", R_torso, neck_b)),
+        "right_shoulder": world(on_torso(wearer.shoulder * flip)), "left_elbow": world(shoulder_b + elbow),
+        "left_wrist": world(shoulder_b + wrist), "neck": world(on_torso(neck_b)),
     }
     orient = {"left_thigh": R_body @ R_thigh, "left_forearm": R_body @ R_fore}
     return Motion(joints=joints, rate_hz=FS, name="procedural", source="procedural", orientations=orient), family
