@@ -254,6 +254,18 @@ PARENTS: dict[str, str] = {
 }
 
 
+def arc_rotvec(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation vectors (..., 3) of the least rotation taking unit vectors ``a`` to ``b`` (..., 3); for
+    (anti)parallel pairs the axis is any perpendicular of ``a``. Scale it to turn part of the way."""
+    a, b = np.broadcast_arrays(np.asarray(a, float), np.asarray(b, float))
+    axis = np.cross(a, b)
+    sin = np.linalg.norm(axis, axis=-1, keepdims=True)
+    angle = np.arctan2(sin, np.sum(a * b, axis=-1, keepdims=True))
+    perp = np.cross(a, np.where(np.abs(a[..., :1]) < 0.9, [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]))
+    axis = np.where(sin > 1e-9, axis, perp)
+    return axis / np.linalg.norm(axis, axis=-1, keepdims=True) * angle
+
+
 def _depth(name: str) -> int:
     return 0 if name not in PARENTS else 1 + _depth(PARENTS[name])
 
@@ -273,11 +285,7 @@ def blend_poses(a: dict[str, np.ndarray], b: dict[str, np.ndarray], s: np.ndarra
         da, db = a[k] - a[parent], b[k] - b[parent]
         la, lb = np.linalg.norm(da), np.linalg.norm(db)
         ua, ub = da / max(la, 1e-12), db / max(lb, 1e-12)
-        axis = np.cross(ua, ub)
-        if np.linalg.norm(axis) < 1e-9:
-            axis = np.cross(ua, [1.0, 0.0, 0.0] if abs(ua[0]) < 0.9 else [0.0, 0.0, 1.0])
-        angle = np.arctan2(np.linalg.norm(np.cross(ua, ub)), ua @ ub)
-        d = Rotation.from_rotvec(np.outer(s * angle, axis / np.linalg.norm(axis))).apply(ua)
+        d = Rotation.from_rotvec(np.outer(s, arc_rotvec(ua, ub))).apply(ua)
         out[k] = out[parent] + (la + s[:, None] * (lb - la)) * d
     return out
 

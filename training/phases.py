@@ -13,7 +13,7 @@ from scipy.spatial.transform import Rotation
 
 from smartposer.runtime_ref.calibration import TPOSE_FOREARM
 
-from .motion import Motion, body_frame, concat, sample
+from .motion import Motion, arc_rotvec, body_frame, concat, sample
 from .motions import min_jerk
 
 FS = 200.0  # internal simulation rate, Hz
@@ -46,12 +46,7 @@ def clip_time(t: np.ndarray) -> np.ndarray:
 
 def _turn(a: np.ndarray, b: np.ndarray, s: np.ndarray) -> np.ndarray:
     """Unit vector ``a`` rotated towards unit ``b`` by the fractions ``s`` (N,) of the angle between."""
-    axis = np.cross(a, b)
-    if np.linalg.norm(axis) < 1e-9:
-        axis = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 0.0, 1.0])
-    angle = np.arctan2(np.linalg.norm(np.cross(a, b)), a @ b)
-    rot = Rotation.from_rotvec(np.outer(s * angle, axis / np.linalg.norm(axis)))
-    return rot.apply(a)
+    return Rotation.from_rotvec(np.outer(s, arc_rotvec(a, b))).apply(a)
 
 
 def with_calibration_prefix(m: Motion) -> tuple[Motion, float]:

@@ -18,10 +18,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from smartposer.runtime_ref.recording import Recording
 
-from .motion import Motion, resample, retarget
+from .motion import Motion, arc_rotvec, resample, retarget
 from .motions import ACTIVITIES, EXTRA_POSES, IDLE, TERMINAL_POSES, TPOSE, clip_angles, min_jerk
 from .phases import FS, MOTION_START, STILL, TPOSE_PHASE, with_calibration_prefix
 from .sensors import sensor_streams
@@ -210,22 +211,12 @@ def _onto_floor(d: np.ndarray, origin_z: np.ndarray, length: float) -> np.ndarra
     need = np.clip((FLOOR_CLEARANCE_M - origin_z) / length, -1.0, 1.0)
     low = d[:, 2] < need
     out = np.broadcast_to(np.eye(3), (len(d), 3, 3)).copy()
-    if not low.any():
-        return out
-    a = d[low]
-    h = a[:, :2]
-    hn = np.linalg.norm(h, axis=1, keepdims=True)
-    h = np.where(hn > 1e-6, h / np.maximum(hn, 1e-12), [1.0, 0.0])  # straight down: lie forward
-    b = np.concatenate([h * np.sqrt(1 - need[low, None] ** 2), need[low, None]], axis=1)
-    axis = np.cross(a, b)
-    sin = np.linalg.norm(axis, axis=1)
-    cos = np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)
-    k = np.where(sin[:, None] > 1e-9, axis / np.maximum(sin, 1e-12)[:, None], [0.0, 1.0, 0.0])
-    K = np.zeros((len(a), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
-    K -= K.transpose(0, 2, 1)
-    ang = np.arctan2(sin, cos)[:, None, None]
-    out[low] = np.eye(3) + np.sin(ang) * K + (1 - np.cos(ang)) * K @ K
+    if low.any():
+        h = d[low, :2]
+        hn = np.linalg.norm(h, axis=1, keepdims=True)
+        h = np.where(hn > 1e-6, h / np.maximum(hn, 1e-12), [1.0, 0.0])  # straight down: lie forward
+        up = np.concatenate([h * np.sqrt(1 - need[low, None] ** 2), need[low, None]], axis=1)
+        out[low] = Rotation.from_rotvec(arc_rotvec(d[low], up)).as_matrix()
     return out
 
 
