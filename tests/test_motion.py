@@ -437,6 +437,24 @@ def test_mocap_split_holds_test_clips_out_of_training_entirely():
             ms.split_validation(train, bad)
 
 
+def test_ceiling_trains_on_the_held_out_clips_and_says_so(monkeypatch):
+    """The analysis-only ceiling adds sessions of exactly the held-out test clips, on seeds no test wearer
+    has, and its provenance note says it must not ship (simulators replaced by recorders)."""
+    from smartposer.training import ceiling, data
+    from smartposer.training import mocap_sets as ms
+
+    calls = []
+    monkeypatch.setattr(data, "default_training_sets", lambda: (["default-train"], ["default-val"], "the default mix"))
+    monkeypatch.setattr(ms, "clips", lambda: {name: name for name in ("roll", "run", *ms.TEST_CLIPS)})
+    monkeypatch.setattr(ms, "training_sessions", lambda seeds, train_clips, transplant: calls.append((seeds, train_clips, transplant)) or ["ceiling"])
+    train, val, note = ceiling.ceiling_training_sets()
+    assert train == ["default-train", "ceiling"] and val == ["default-val"]
+    ((seeds, clips_used, transplant),) = calls
+    assert set(clips_used) == set(ms.TEST_CLIPS) and transplant == ms.TRANSPLANT
+    assert not set(seeds) & set(ms.MOCAP_TEST_SEEDS) and not set(seeds) & set(ms.MOCAP_TRAIN_SEEDS)
+    assert note.startswith("ANALYSIS ONLY, NEVER SHIP") and note.endswith("the default mix")
+
+
 def test_simulate_motion_cli_writes_recordings_from_a_motion_file(tmp_path):
     import subprocess
     import sys
