@@ -83,13 +83,14 @@ def default_training_sets(mocap: bool = True, val_clips: tuple[str, ...] = ()) -
         val = simulated(VAL_SEEDS, extended=True) + simulated(VAL_SEEDS)
         note += f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation, extended and plain programs), {SESSION_S:.0f} s each"
     if mocap:
-        train += ms.training_sessions(ms.MOCAP_TRAIN_SEEDS, train_clips=train_clips, transplant=ms.TRANSPLANT)
+        train += ms.training_sessions(ms.MOCAP_TRAIN_SEEDS, train_clips=train_clips, transplant=ms.TRANSPLANT, twist=ms.TWIST)
         val += ms.training_sessions(ms.MOCAP_VAL_SEEDS, train_clips=val_source)
         held = f" of the clips {sorted(val_source)}, held out of training" if val_clips else ""
         note += (f"; motion capture with simulated sensors: DeepMimic clips {sorted(train_clips)} (held out: "
                  f"{list(ms.TEST_CLIPS)}), sessions {ms.MOCAP_TRAIN_SEEDS.start}-{ms.MOCAP_TRAIN_SEEDS.stop - 1} (train), "
                  f"{ms.MOCAP_VAL_SEEDS.start}-{ms.MOCAP_VAL_SEEDS.stop - 1} (validation{held}), {ms.SESSION_S:.0f} s each, "
-                 f"time warp 0.8-1.25x, random heading, mirrored clips, the left arm from another chain in {ms.TRANSPLANT:.0%} of the training sessions")
+                 f"time warp 0.8-1.25x, random heading, mirrored clips, the left arm from another chain in {ms.TRANSPLANT:.0%} of the training sessions, "
+                 f"the upper body twisted about the spine in {ms.TWIST:.0%}")
     return train, val, note
 
 

@@ -20,8 +20,8 @@ import numpy as np
 from smartposer.runtime_ref.recording import Recording
 
 from .mocap import deepmimic_motions
-from .motion import Motion, chain, lowpass, mirror, rotate_heading, time_warp, transplant_arm
-from .simulator import simulate_motion
+from .motion import Motion, chain, lowpass, mirror, rotate_heading, time_warp, transplant_arm, twist_torso
+from .simulator import simulate_motion, trunk_twist
 
 #: held out of training: one clip each of walking, reaching (punch), a dance, kicking and getting up
 TEST_CLIPS = ("walk", "punch", "dance_a", "kick", "getup_faceup")
@@ -36,6 +36,8 @@ MOCAP_TEST_SEEDS = range(7000, 7002)  # test wearers per held-out clip
 SESSION_S = 60.0
 #: fraction of the training sessions whose left arm is transplanted from another chain of training clips
 TRANSPLANT = 0.5
+#: fraction of the training sessions whose upper body turns about the spine (``motion.twist_torso``)
+TWIST = 0.5
 TEST_SESSION_S = 40.0
 
 
@@ -90,9 +92,11 @@ def _session(parts: list[Motion], rng: np.random.Generator, duration_s: float, a
 
 
 def training_sessions(seeds=MOCAP_TRAIN_SEEDS, duration_s: float = SESSION_S,
-                      train_clips: dict[str, Motion] | None = None, transplant: float = 0.0) -> list[Recording]:
+                      train_clips: dict[str, Motion] | None = None, transplant: float = 0.0, twist: float = 0.0) -> list[Recording]:
     """Sessions chaining random training clips (augmented), one simulated wearer each; in about
-    ``transplant`` of them (0..1) the left arm comes from a second, independent chain (``transplant_arm``)."""
+    ``transplant`` of them (0..1) the left arm comes from a second, independent chain (``transplant_arm``),
+    in about ``twist`` of them the upper body turns about the spine (``twist_torso`` by
+    ``simulator.trunk_twist``). Each choice has its own random stream: sessions without stay as they were."""
     train_clips = train_clips if train_clips is not None else split(clips())[0]
     parts = list(train_clips.values())
     recs = []
@@ -104,6 +108,10 @@ def training_sessions(seeds=MOCAP_TRAIN_SEEDS, duration_s: float = SESSION_S,
             if arm_rng.random() < transplant:
                 arm = _session(parts, arm_rng, duration_s, augment=True, name=f"mocap-arm-{seed}")
                 motion = transplant_arm(motion, arm, name=f"mocap-train-{seed}")
+        if twist > 0:
+            twist_rng = np.random.default_rng([int(seed), 2])
+            if twist_rng.random() < twist:
+                motion = twist_torso(motion, trunk_twist(twist_rng, np.arange(motion.n_frames) / motion.rate_hz, start=0.0))
         recs.append(simulate_motion(motion, int(seed), wearer_id=f"mocap-{seed}"))
     return recs
 

@@ -361,6 +361,31 @@ def chain(motions: list[Motion], blend_s: float = 1.0, ease_s: float = 0.5, name
 ARM_PARTS: tuple[str, ...] = ("left_elbow", "left_wrist", "left_hand")
 
 
+#: the joints and orientations that turn with the torso about the spine (``twist_torso``)
+UPPER_BODY: tuple[str, ...] = ("neck", "chest", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
+                               "left_wrist", "right_wrist", "left_hand", "right_hand", "left_forearm", "right_forearm")
+
+
+def twist_torso(m: Motion, angle: np.ndarray) -> Motion:
+    """``m`` with the upper body (``UPPER_BODY``) turned by ``angle`` (T,) rad about the spine: the axis from
+    the pelvis to the mid-shoulder point of each frame, through the pelvis. Hips and legs stay; the
+    shoulders' mid-point stays, so it is an axial twist in any posture, lying as well as upright.
+
+    Why (augmentation): each clip's shoulders keep their own relation to its hips; twisting them (as
+    ``simulator.trunk_twist`` does for the procedural torso) teaches that the arm's heading is not the
+    pelvis's, which the target frame follows."""
+    angle = np.asarray(angle, float)
+    if angle.shape != (m.n_frames,):
+        raise InputError(f"twist_torso: angle has shape {angle.shape}, the motion {m.n_frames} frames")
+    pelvis = m.joints["pelvis"]
+    axis = 0.5 * (m.joints["left_shoulder"] + m.joints["right_shoulder"]) - pelvis
+    axis = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
+    Q = Rotation.from_rotvec(axis * angle[:, None]).as_matrix()
+    joints = {k: (pelvis + np.einsum("tij,tj->ti", Q, v - pelvis) if k in UPPER_BODY else v) for k, v in m.joints.items()}
+    orient = {k: (Q @ v if k in UPPER_BODY else v) for k, v in m.orientations.items()}
+    return m.replace(joints=joints, orientations=orient)
+
+
 def transplant_arm(body: Motion, arm: Motion, name: str = "") -> Motion:
     """``body``'s motion with the left arm of ``arm``: each frame's elbow, wrist (and hand) relative to the
     left shoulder in ``arm``'s shoulder-origin heading frame (the model's target frame, z up), placed on

@@ -187,12 +187,13 @@ TRUNK_TWIST_SD_DEG = 15.0
 TRUNK_TWIST_MAX_DEG = 45.0
 
 
-def _trunk_twist(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
+def trunk_twist(rng: np.random.Generator, t: np.ndarray, start: float = MOTION_START) -> np.ndarray:
     """(N,) rad: the torso's rotation about its own long axis against the pelvis (``TRUNK_TWIST_SD_DEG``);
-    none before ``MOTION_START`` (the calibration's T-pose faces the phone's frame)."""
+    none before ``start`` (the calibration's T-pose faces the phone's frame). Also the mocap sessions'
+    augmentation (``motion.twist_torso``)."""
     scale = float(rng.uniform(0.0, 1.5))
     twist = np.zeros(len(t))
-    clock, prev = MOTION_START, 0.0
+    clock, prev = start, 0.0
     while clock < t[-1]:
         new = float(np.clip(scale * rng.normal(0, TRUNK_TWIST_SD_DEG), -TRUNK_TWIST_MAX_DEG, TRUNK_TWIST_MAX_DEG))
         twist += (new - prev) * min_jerk((t - clock) / float(rng.uniform(0.6, 1.5)))
@@ -245,7 +246,7 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
     ``extended``: also the arm poses of ``motions.EXTRA_POSES`` (raised, reaching, held away, behind the
     back) among the gross-motor transitions, body postures (``POSTURES``: sitting, bending, squatting
     to lift, kneeling, lying) that turn the thigh, lower the pelvis and pitch the torso, the torso's twist
-    about the spine (``_trunk_twist``; the shoulder and the arm turn with the torso; the targets stay in the
+    about the spine (``trunk_twist``; the shoulder and the arm turn with the torso; the targets stay in the
     pelvis's heading frame) and the thigh's about its axis (``_thigh_twist``). Off by default: the shipped checkpoints and
     their accuracy bounds were made with the plain program."""
     poses = list(TERMINAL_POSES.values()) + list(EXTRA_POSES.values()) if extended else None
@@ -255,7 +256,7 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
     R_upper = _rz(q[:, 0]) @ _ry(-q[:, 1]) @ _rx(q[:, 2])
     R_fore = R_upper @ _rz(-q[:, 3]) @ _rx(q[:, 4])
     if torso is not None:  # the shoulder girdle and the arm turn with the torso (pitch, twist), about the pelvis
-        R_torso = _ry(torso) @ _rz(_trunk_twist(np.random.default_rng([int(rng.integers(2**63)), 2]), t))
+        R_torso = _ry(torso) @ _rz(trunk_twist(np.random.default_rng([int(rng.integers(2**63)), 2]), t))
         R_upper, R_fore = R_torso @ R_upper, R_torso @ R_fore
     # body in the world: walking along the heading with a vertical bob; the thigh swings with the stride
     step_hz = 0.9
