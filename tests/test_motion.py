@@ -7,7 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from smartposer.runtime_ref import RecordingError
-from smartposer.runtime_ref.errors import UsageError
+from smartposer.runtime_ref.errors import InputError, UsageError
 from smartposer.runtime_ref.session import process_recording
 from smartposer.training.coverage import coverage, plot_coverage
 from smartposer.training.mocap import (
@@ -139,6 +139,29 @@ def test_transplant_arm_puts_one_clips_arm_on_anothers_body(walk):
     Rb, Ra = body_frame(out)[1], body_frame(arm)[1][:n]
     np.testing.assert_allclose(np.swapaxes(Rb, 1, 2) @ out.orientations["left_forearm"],
                                np.swapaxes(Ra, 1, 2) @ arm.orientations["left_forearm"][:n], atol=1e-12)
+
+
+def test_twist_torso_turns_the_shoulders_about_the_spine_and_leaves_the_hips(walk):
+    from smartposer.training.coverage import clip_postures
+    from smartposer.training.motion import twist_torso
+
+    out = twist_torso(walk, np.full(walk.n_frames, np.radians(25.0)))
+    for k in ("pelvis", "left_hip", "right_hip", "left_knee"):
+        np.testing.assert_array_equal(out.joints[k], walk.joints[k])
+    np.testing.assert_array_equal(out.orientations["left_thigh"], walk.orientations["left_thigh"])
+    mid = [0.5 * (m.joints["left_shoulder"] + m.joints["right_shoulder"]) for m in (walk, out)]
+    np.testing.assert_allclose(mid[1], mid[0], atol=1e-12)  # an axial twist: the spine stays where it was
+    for a, b in (("left_shoulder", "left_elbow"), ("left_elbow", "left_wrist")):
+        np.testing.assert_allclose(np.linalg.norm(out.joints[b] - out.joints[a], axis=1),
+                                   np.linalg.norm(walk.joints[b] - walk.joints[a], axis=1), atol=1e-12)
+    # the forearm's frame turns with the arm: relative to the elbow->wrist line it is unchanged
+    fore = [(m.joints["left_wrist"] - m.joints["left_elbow"]) for m in (walk, out)]
+    proj = [np.einsum("tji,tj->ti", m.orientations["left_forearm"], f / np.linalg.norm(f, axis=1, keepdims=True)) for m, f in zip((walk, out), fore)]
+    np.testing.assert_allclose(proj[1], proj[0], atol=1e-9)
+    # walking upright: the spine is near vertical, so the shoulder line turns ~25 degrees off the hip line
+    assert clip_postures(out)["torso_twist_median_deg"] == pytest.approx(clip_postures(walk)["torso_twist_median_deg"] + 25, abs=4)
+    with pytest.raises(InputError, match="angle has shape"):
+        twist_torso(walk, np.zeros(3))
 
 
 def test_extended_procedural_thigh_turns_about_its_axis_as_real_thighs_do(wearer):
