@@ -89,8 +89,8 @@ def default_training_sets(mocap: bool = True, val_clips: tuple[str, ...] = ()) -
         note += (f"; motion capture with simulated sensors: DeepMimic clips {sorted(train_clips)} (held out: "
                  f"{list(ms.TEST_CLIPS)}), sessions {ms.MOCAP_TRAIN_SEEDS.start}-{ms.MOCAP_TRAIN_SEEDS.stop - 1} (train), "
                  f"{ms.MOCAP_VAL_SEEDS.start}-{ms.MOCAP_VAL_SEEDS.stop - 1} (validation{held}), {ms.SESSION_S:.0f} s each, "
-                 f"time warp 0.8-1.25x, random heading, mirrored clips, the left arm from another chain in {ms.TRANSPLANT:.0%} of the training sessions, "
-                 f"the upper body twisted about the spine in {ms.TWIST:.0%}")
+                 f"time warp 0.8-1.25x, random heading, mirrored clips, the left arm from another chain in {ms.TRANSPLANT:.0%} of the training sessions"
+                 + (f", the upper body twisted about the spine in {ms.TWIST:.0%}" if ms.TWIST else ""))
     return train, val, note
 
 

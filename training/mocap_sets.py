@@ -36,8 +36,10 @@ MOCAP_TEST_SEEDS = range(7000, 7002)  # test wearers per held-out clip
 SESSION_S = 60.0
 #: fraction of the training sessions whose left arm is transplanted from another chain of training clips
 TRANSPLANT = 0.5
-#: fraction of the training sessions whose upper body turns about the spine (``motion.twist_torso``)
-TWIST = 0.5
+#: fraction of the training sessions whose upper body turns about the spine (``motion.twist_torso``): off.
+#: Tried at 0.5 with validation by clip (roll and run held out, from scratch, seed 0): 9.30 cm against 9.25
+#: without, no gain, so the default leaves the clips' own spines (the procedural torso twists instead).
+TWIST = 0.0
 TEST_SESSION_S = 40.0
 
 
