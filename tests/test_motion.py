@@ -196,9 +196,14 @@ def test_extended_procedural_torso_twists_and_lies_down_with_arms_above_the_floo
         np.testing.assert_allclose(np.linalg.norm(wr - el, axis=1), wearer.forearm, atol=1e-9)
         fore = (wr - el) / wearer.forearm  # the watch's forearm frame still runs along the forearm
         np.testing.assert_allclose(m.orientations["left_forearm"][:, :, 0], fore, atol=1e-9)
+        # no flips where the floor stops the arm: lifting the forearm alone about the elbow turned it by up to
+        # 176° in one 5 ms frame; the whole arm lifted about the shoulder turns by at most ~30° there
+        R = m.orientations["left_forearm"]
+        step = np.degrees(np.arccos(np.clip((np.einsum("tij,tij->t", R[1:], R[:-1]) - 1) / 2, -1, 1)))
+        assert step.max() < 45.0
     # lying on the back and face down: the thigh horizontal, the pocket facing up or down
     thigh = np.concatenate([m.joints["left_knee"] - m.joints["left_hip"] for m in per])[lying]
-    assert np.abs(thigh[:, 2] / np.linalg.norm(thigh, axis=1)).max() < 0.75
+    assert np.abs(thigh[:, 2] / np.linalg.norm(thigh, axis=1)).max() < 0.8  # knees drawn up to 140°: |cos| 0.77
     front = np.concatenate([m.orientations["left_thigh"][:, :, 0] for m in per])[lying]
     assert (front[:, 2] > 0.5).any() and (front[:, 2] < -0.5).any()
 
@@ -469,12 +474,12 @@ def test_ceiling_trains_on_the_held_out_clips_and_says_so(monkeypatch):
     calls = []
     monkeypatch.setattr(data, "default_training_sets", lambda: (["default-train"], ["default-val"], "the default mix"))
     monkeypatch.setattr(ms, "clips", lambda: {name: name for name in ("roll", "run", *ms.TEST_CLIPS)})
-    monkeypatch.setattr(ms, "training_sessions", lambda seeds, train_clips, transplant: calls.append((seeds, train_clips, transplant)) or ["ceiling"])
+    monkeypatch.setattr(ms, "training_sessions", lambda seeds, train_clips, transplant, twist: calls.append((seeds, train_clips, transplant)) or ["ceiling"])
     train, val, note = ceiling.ceiling_training_sets()
     assert train == ["default-train", "ceiling"] and val == ["default-val"]
     ((seeds, clips_used, transplant),) = calls
     assert set(clips_used) == set(ms.TEST_CLIPS) and transplant == ms.TRANSPLANT
-    assert not set(seeds) & set(ms.MOCAP_TEST_SEEDS) and not set(seeds) & set(ms.MOCAP_TRAIN_SEEDS)
+    assert not set(seeds) & (set(ms.MOCAP_TEST_SEEDS) | set(ms.MOCAP_TRAIN_SEEDS) | set(ms.MOCAP_VAL_SEEDS))
     assert note.startswith("ANALYSIS ONLY, NEVER SHIP") and note.endswith("the default mix")
 
 

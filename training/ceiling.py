@@ -30,7 +30,7 @@ def ceiling_training_sets():
 
     train, val, note = default_training_sets()
     _, test_clips = ms.split(ms.clips())
-    train += ms.training_sessions(CEILING_SEEDS, train_clips=test_clips, transplant=ms.TRANSPLANT)
+    train += ms.training_sessions(CEILING_SEEDS, train_clips=test_clips, transplant=ms.TRANSPLANT, twist=ms.TWIST)
     note = (f"ANALYSIS ONLY, NEVER SHIP: trained on the held-out test clips {list(test_clips)} (sessions "
             f"{CEILING_SEEDS.start}-{CEILING_SEEDS.stop - 1}, other wearers than the test's), plus {note}")
     return train, val, note

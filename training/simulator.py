@@ -205,10 +205,11 @@ def trunk_twist(rng: np.random.Generator, t: np.ndarray, start: float = MOTION_S
 FLOOR_CLEARANCE_M = 0.04
 
 
-def _onto_floor(d: np.ndarray, origin_z: np.ndarray, length: float) -> np.ndarray:
+def _onto_floor(d: np.ndarray, origin_z: np.ndarray, length: float | np.ndarray) -> np.ndarray:
     """(N, 3, 3) rotations about the segment's origin that raise a segment (unit directions ``d`` (N, 3) from a
     point at height ``origin_z``, ``length`` m; the body frame's z is the world's) whose end would be below
-    ``FLOOR_CLEARANCE_M`` until it is there: the least turn, keeping its heading; identity elsewhere."""
+    ``FLOOR_CLEARANCE_M`` until it is there: the least turn, keeping its heading; identity elsewhere. A segment
+    passing straight down changes heading fast there (up to ~30 deg in one 5 ms frame for the upper arm)."""
     need = np.clip((FLOOR_CLEARANCE_M - origin_z) / length, -1.0, 1.0)
     low = d[:, 2] < need
     out = np.broadcast_to(np.eye(3), (len(d), 3, 3)).copy()
@@ -278,10 +279,16 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
 
     shoulder_b = on_torso(wearer.shoulder)
     if torso is not None:  # an arm the program would put through the floor (lying, squatting) lies on it instead
-        lift = _onto_floor(R_upper[:, :, 0], pos[:, 2] + shoulder_b[:, 2], wearer.upper_arm)
+        # the whole arm turns about the shoulder, its elbow angle kept (turning the forearm alone about the elbow
+        # bent elbows sideways and backwards, and a forearm passing straight down jumped between headings):
+        # first until the elbow is up, then until the wrist is (the shoulder->wrist line seldom points down)
+        sh_z = pos[:, 2] + shoulder_b[:, 2]
+        lift = _onto_floor(R_upper[:, :, 0], sh_z, wearer.upper_arm)
         R_upper, R_fore = lift @ R_upper, lift @ R_fore
-        elbow_z = pos[:, 2] + shoulder_b[:, 2] + wearer.upper_arm * R_upper[:, 2, 0]
-        R_fore = _onto_floor(R_fore[:, :, 0], elbow_z, wearer.forearm) @ R_fore
+        reach = wearer.upper_arm * R_upper[:, :, 0] + wearer.forearm * R_fore[:, :, 0]
+        span = np.linalg.norm(reach, axis=1)
+        lift = _onto_floor(reach / span[:, None], sh_z, span)
+        R_upper, R_fore = lift @ R_upper, lift @ R_fore
     elbow = wearer.upper_arm * R_upper[:, :, 0]
     wrist = elbow + wearer.forearm * R_fore[:, :, 0]
     neck_b = np.array([0.0, 0.0, 0.33 * wearer.arm_span])
