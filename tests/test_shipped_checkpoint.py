@@ -14,16 +14,16 @@ from smartposer.training.evaluate import constant_pose_baseline, evaluate
 # Two held-out simulated wearers (test seeds, never trained on), 60 s each, run through the checkpoint's
 # torch model (`export.torch_runtime`, what `smartposer evaluate` uses; runtime_ref agrees to 1e-7 arm
 # spans and is the runtime of the motion-capture test below). Measured with the shipped checkpoints on
-# this machine (stage 10 and its IMU-only stage 9), with the sensor noise set against real IMU (real_imu):
-# elbow+wrist median 7.42 cm full, 10.43 cm IMU-only (mean 7.50 vs 10.48), UWB raw 18.6 -> corrected 4.9 cm.
-# The bounds sit 12-22 % above, so the platform's float rounding passes and a real regression fails. (The
-# previous default, stage 6, measured 7.75 cm here and 6.23 cm on all 8 test wearers; this one 6.11 cm on all
+# this machine (stage 11 and its IMU-only stage 10), with the sensor noise set against real IMU (real_imu):
+# elbow+wrist median 7.50 cm full, 10.55 cm IMU-only (mean 7.67 vs 10.38), UWB raw 18.6 -> corrected 5.1 cm.
+# The bounds sit 11-18 % above, so the platform's float rounding passes and a real regression fails. (The
+# previous default, stage 6, measured 7.75 cm here and 6.23 cm on all 8 test wearers; this one 6.07 cm on all
 # 8: these two wearers are its harder ones.)
 SEEDS = (3000, 3001)
 BOUND_ELBOW_WRIST_MEDIAN_CM = 8.3
 BOUND_CORRECTED_UWB_CM = 6.0
 # Held-out motion capture (clips never trained on, with simulated sensors): one wearer each of walk and
-# punch, 25 s. Measured: elbow+wrist median 7.20 cm (runtime_ref, numpy; stage 6 8.14 cm, stage 4 9.66 cm),
+# punch, 25 s. Measured: elbow+wrist median 7.24 cm (runtime_ref, numpy; stage 6 8.14 cm, stage 4 9.66 cm),
 # the mean-pose constant 38.52 cm.
 BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM = 8.5
 
@@ -50,8 +50,8 @@ def test_shipped_checkpoint_accuracy_within_bound(recs):
     assert full["elbow+wrist median"] <= BOUND_ELBOW_WRIST_MEDIAN_CM
     assert full["uwb corrected mean"] <= BOUND_CORRECTED_UWB_CM
     assert full["uwb corrected mean"] < 0.5 * full["uwb raw mean"], "the corrector must clearly beat raw UWB"
-    # UWB helps each joint, by the mean (the paper's ratio of means): elbow 6.72 vs 9.97 cm, wrist 8.29 vs
-    # 10.99 cm (medians 6.40 vs 9.92, 8.43 vs 11.17; the previous default's elbow median went the other way).
+    # UWB helps each joint, by the mean (the paper's ratio of means): elbow 6.89 vs 9.91 cm, wrist 8.45 vs
+    # 10.85 cm (medians 6.68 vs 9.88, 8.56 vs 11.19; the previous default's elbow median went the other way).
     assert full["elbow mean"] < 0.95 * imu["elbow mean"] and full["wrist mean"] < 0.95 * imu["wrist mean"], "UWB must help"
     assert np.isfinite(full["shoulder median"]) and full["shoulder median"] < 1.0
 
