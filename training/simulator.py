@@ -158,6 +158,21 @@ THIGH_STANCE_SD_DEG = 11.0
 THIGH_WANDER_SD_DEG = 8.0
 
 
+def _held_stances(rng: np.random.Generator, t: np.ndarray, sd_deg: float, hold_s: tuple[float, float], start: float = 0.0,
+                  move_s: tuple[float, float] | None = None, scale: float = 1.0, limit_deg: float = np.inf) -> np.ndarray:
+    """(N,) deg: from ``start``, stances of ``scale`` N(0, ``sd_deg``) (within +-``limit_deg``), each held
+    U(``hold_s``) s, reached by a min-jerk turn of U(``move_s``) s (1 s when None): the thigh's and the torso's
+    twists. Draws per stance, in order: the stance, its turn's length (when drawn), its hold."""
+    out = np.zeros(len(t))
+    clock, prev = start, 0.0
+    while clock < t[-1]:
+        new = float(np.clip(scale * rng.normal(0, sd_deg), -limit_deg, limit_deg))
+        move = 1.0 if move_s is None else float(rng.uniform(*move_s))
+        out += (new - prev) * min_jerk((t - clock) / move)
+        prev, clock = new, clock + float(rng.uniform(*hold_s))
+    return out
+
+
 def _thigh_twist(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
     """(N,) rad: the thigh's rotation about its axis (``THIGH_STANCE_SD_DEG``, ``THIGH_WANDER_SD_DEG``).
 
@@ -165,12 +180,7 @@ def _thigh_twist(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
     turn the thigh (and the pocket) off the pelvis by 10-30 deg; a model that learned the two equal reads
     each such turn as the body's."""
     scale = float(rng.uniform(0.0, 1.5))  # wearers differ: some hips barely turn the pocket, some turn it far
-    twist = np.zeros(len(t))
-    clock, prev = 0.0, 0.0
-    while clock < t[-1]:
-        new = float(rng.normal(0, THIGH_STANCE_SD_DEG))
-        twist += (new - prev) * min_jerk((t - clock) / 1.0)
-        prev, clock = new, clock + float(rng.uniform(4, 12))
+    twist = _held_stances(rng, t, THIGH_STANCE_SD_DEG, hold_s=(4, 12))
     hz = rng.uniform(0.05, 0.4, 3)
     phase = rng.uniform(0, 2 * np.pi, 3)
     wander = np.sin(2 * np.pi * hz[None] * t[:, None] + phase[None]).sum(1) * THIGH_WANDER_SD_DEG / np.sqrt(1.5)
@@ -192,13 +202,8 @@ def trunk_twist(rng: np.random.Generator, t: np.ndarray, start: float = MOTION_S
     none before ``start`` (the calibration's T-pose faces the phone's frame). Also the mocap sessions'
     augmentation (``motion.twist_torso``)."""
     scale = float(rng.uniform(0.0, 1.5))
-    twist = np.zeros(len(t))
-    clock, prev = start, 0.0
-    while clock < t[-1]:
-        new = float(np.clip(scale * rng.normal(0, TRUNK_TWIST_SD_DEG), -TRUNK_TWIST_MAX_DEG, TRUNK_TWIST_MAX_DEG))
-        twist += (new - prev) * min_jerk((t - clock) / float(rng.uniform(0.6, 1.5)))
-        prev, clock = new, clock + float(rng.uniform(3, 10))
-    return np.radians(twist)
+    return np.radians(_held_stances(rng, t, TRUNK_TWIST_SD_DEG, hold_s=(3, 10), start=start, move_s=(0.6, 1.5),
+                                    scale=scale, limit_deg=TRUNK_TWIST_MAX_DEG))
 
 
 #: the lowest a joint of the arm goes (m above the floor): the floor's side of a lying arm's thickness

@@ -308,7 +308,7 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
                 train_recs, val_recs = split_by_wearer(load_dir(data), 0.2, seed)
                 data_note = f"recordings in {data} (validation: 20% of wearers, seed {seed})"
             else:
-                train_recs, val_recs, data_note = default_training_sets(mocap=mocap, val_clips=tuple(val_clips))
+                train_recs, val_recs, data_note = default_training_sets(mocap=mocap, val_clips=val_clips)
             tr, va = processed(train_recs), processed(val_recs)
             log(f"data: {len(tr)} training and {len(va)} validation sessions, {sum(len(r.t) for r in tr)} training frames, "
                 f"prepared in {time.perf_counter() - t0:.1f} s")
