@@ -1,4 +1,4 @@
-"""``smartposer simulate``, ``train``, ``evaluate``, ``check-sensors`` and ``coverage``: parse, call
+"""``smartposer simulate``, ``train``, ``average``, ``evaluate``, ``check-sensors`` and ``coverage``: parse, call
 ``smartposer.training``, print."""
 
 from __future__ import annotations
@@ -46,6 +46,16 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--buffer", type=int, default=None,
                    help="with --stream: how many windows the shuffle buffer holds, the memory bound (default 2048, about 36 MB)")
     p.set_defaults(func=run_train_cmd)
+
+    p = sub.add_parser("average", parents=[common],
+                       help="average the weights of checkpoints fine-tuned from one parent into one checkpoint (a model soup)")
+    p.add_argument("checkpoints", type=Path, nargs="+", metavar="CHECKPOINT", help="2 to 16 checkpoints of one model config and objective")
+    p.add_argument("--out", type=Path, required=True, help="checkpoint to write")
+    p.add_argument("--force", action="store_true", help="replace an existing checkpoint at --out (nothing else)")
+    p.add_argument("--validate", action="store_true",
+                   help="score every input and the average on the default validation set (as train selects epochs), print the table")
+    p.add_argument("--threads", type=int, default=2, help="torch CPU threads for --validate (default 2)")
+    p.set_defaults(func=run_average_cmd)
 
     p = sub.add_parser("evaluate", parents=[common], help="the paper's accuracy table on held-out wearers (streaming protocol)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
@@ -108,6 +118,17 @@ def run_train_cmd(args) -> int:
     print(f"{result.epochs} epochs, {result.seconds_per_epoch:.2f} s per epoch; best validation MPJPE "
           f"{result.best_val_mpjpe_span * REPORT_ARM_SPAN_M * 100:.2f} cm ({REPORT_ARM_SPAN_M} m span) at epoch "
           f"{result.best_epoch}; wrote {args.out}")
+    return EXIT_OK
+
+
+def run_average_cmd(args) -> int:
+    from smartposer.training.averaging import run_average
+
+    result = run_average(args.checkpoints, args.out, force=args.force, validate=args.validate, threads=args.threads)
+    if result.validation_cm:
+        print(result.table())
+    kind = "IMU-only " if result.imu_only else ""
+    print(f"wrote {args.out}: the mean of {len(result.inputs)} {kind}checkpoints")
     return EXIT_OK
 
 

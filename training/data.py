@@ -53,6 +53,24 @@ def simulated(seeds, duration_s: float = SESSION_S, extended: bool = False) -> l
     return [simulate_session(int(s), duration_s, extended=extended) for s in seeds]
 
 
+def _procedural_validation() -> list[Recording]:
+    """Validation wearers in both programs: the extended one trained on, and the study's plain one, so that a
+    checkpoint is chosen for the study's motions too (a regression there is what the procedural test checks)."""
+    return simulated(VAL_SEEDS, extended=True) + simulated(VAL_SEEDS)
+
+
+def default_validation_set(mocap: bool = True) -> list[Recording]:
+    """The default mix's validation recordings alone (``default_training_sets``' second item, in its order),
+    without simulating the training sessions: what ``smartposer average --validate`` scores checkpoints on."""
+    val = _procedural_validation()
+    if mocap:
+        from . import mocap_sets as ms
+
+        train_clips, _ = ms.split(ms.clips())
+        val += ms.training_sessions(ms.MOCAP_VAL_SEEDS, train_clips=train_clips)
+    return val
+
+
 def default_training_sets(mocap: bool = True, val_clips: tuple[str, ...] = ()) -> tuple[list[Recording], list[Recording], str]:
     """What the shipped checkpoint trains on: (training, validation recordings, a note of their provenance).
 
@@ -78,9 +96,7 @@ def default_training_sets(mocap: bool = True, val_clips: tuple[str, ...] = ()) -
         val = []
         note += f"{SESSION_S:.0f} s each"
     else:
-        # validation wearers in both programs: the extended one trained on, and the study's plain one, so that a
-        # checkpoint is chosen for the study's motions too (a regression there is what the procedural test checks)
-        val = simulated(VAL_SEEDS, extended=True) + simulated(VAL_SEEDS)
+        val = _procedural_validation()
         note += f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation, extended and plain programs), {SESSION_S:.0f} s each"
     if mocap:
         train += ms.training_sessions(ms.MOCAP_TRAIN_SEEDS, train_clips=train_clips, transplant=ms.TRANSPLANT, twist=ms.TWIST)

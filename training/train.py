@@ -124,6 +124,16 @@ def _val_sums(model: SmartPoser, batches: Iterator[dict[str, np.ndarray]], imu_o
     return total, count
 
 
+def validation_mpjpe(model: SmartPoser, recs: list[ProcessedRecording], imu_only: bool, batch_size: int = 256) -> float:
+    """The validation error ``train`` selects epochs by (MPJPE in arm-span units over the non-overlapping windows
+    at offset 0), for a model trained elsewhere: checkpoints compared on the same recordings as training did."""
+    data = windows(recs, model.config.window)
+    n = len(data["features"])
+    batches = ({k: v[i:i + batch_size] for k, v in data.items()} for i in range(0, n, batch_size))
+    total, count = _val_sums(model.eval(), batches, imu_only, torch.device("cpu"))
+    return total / max(count, 1)
+
+
 def train(
     train_recs: list[ProcessedRecording] | WindowStream,
     val_recs: list[ProcessedRecording] | WindowStream,

@@ -1,0 +1,85 @@
+"""``smartposer average``: the weights' element-wise mean, written as a checkpoint with its provenance, and the
+refusals that keep an average meaningful (one config, one objective, no input twice, never over an input)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from conftest import cli, perturbed_model
+
+from smartposer.export.checkpoint import load_checkpoint, save_checkpoint
+from smartposer.export.model import SmartPoser
+from smartposer.runtime_ref.config import ModelConfig
+from smartposer.runtime_ref.errors import EXIT_USAGE
+from smartposer.training.averaging import average_models
+from smartposer.training.data import processed, simulated, windows
+from smartposer.training.train import mpjpe, validation_mpjpe
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    d = tmp_path_factory.mktemp("avg")
+    a = save_checkpoint(perturbed_model(0), d / "a.pt", meta={"command": "train a", "imu_only": False})
+    b = save_checkpoint(perturbed_model(1), d / "b.pt", meta={"command": "train b", "imu_only": False})
+    return a, b
+
+
+def test_average_is_the_elementwise_mean_of_every_weight(pair):
+    a, b = (load_checkpoint(p) for p in pair)
+    mean = average_models([a, b]).state_dict()
+    sa, sb = a.model.state_dict(), b.model.state_dict()
+    assert set(mean) == set(sa)
+    for k in sa:
+        assert torch.allclose(mean[k], (sa[k] + sb[k]) / 2, atol=1e-7), k
+    k = "pose.lstm.weight_ih_l0"
+    assert not torch.equal(mean[k], sa[k]) and not torch.equal(mean[k], sb[k])
+
+
+def test_cli_writes_the_average_with_its_inputs_named(pair, tmp_path):
+    out = tmp_path / "soup.pt"
+    r = cli("average", str(pair[0]), str(pair[1]), "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    ck = load_checkpoint(out)
+    assert "a.pt sha256" in ck.meta["averaged"] and "b.pt sha256" in ck.meta["averaged"] and "train b" in ck.meta["averaged"]
+    assert ck.meta["imu_only"] is False
+    expect = average_models([load_checkpoint(p) for p in pair]).state_dict()
+    for k, v in ck.model.state_dict().items():
+        assert torch.equal(v, expect[k]), k
+    again = cli("average", str(pair[0]), str(pair[1]), "--out", str(out))
+    assert again.returncode == EXIT_USAGE and "--force" in again.stderr
+
+
+@pytest.mark.parametrize("case", ["one", "twice", "out_is_input", "imu_only", "config"])
+def test_refusals_are_one_line_usage_errors_that_write_nothing(pair, tmp_path, case):
+    a, b = pair
+    out = tmp_path / "out.pt"
+    if case == "one":
+        args = [str(a)]
+    elif case == "twice":
+        args = [str(a), str(a)]
+    elif case == "out_is_input":
+        args, out = [str(a), str(b)], b
+    elif case == "imu_only":
+        other = save_checkpoint(perturbed_model(2), tmp_path / "imu.pt", meta={"imu_only": True})
+        args = [str(a), str(other)]
+    else:
+        torch.manual_seed(0)
+        small = save_checkpoint(SmartPoser(ModelConfig(corrector_hidden=4, corrector_layers=1, pose_hidden=8)), tmp_path / "small.pt")
+        args = [str(a), str(small)]
+    before = b.read_bytes()
+    r = cli("average", *args, "--out", str(out), *(["--force"] if case == "out_is_input" else []))
+    assert r.returncode == EXIT_USAGE, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+    assert b.read_bytes() == before
+    if case != "out_is_input":
+        assert not out.exists()
+
+
+def test_validation_error_is_the_one_training_selects_by():
+    recs = processed(simulated([4100], duration_s=30.0))
+    model = perturbed_model(0)
+    data = windows(recs, model.config.window)
+    with torch.no_grad():
+        expect = float(mpjpe(model(torch.as_tensor(data["features"], dtype=torch.float32))[0],
+                             torch.as_tensor(data["joints"], dtype=torch.float32)))
+    assert validation_mpjpe(model, recs, imu_only=False, batch_size=2) == pytest.approx(expect, rel=1e-5)

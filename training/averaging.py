@@ -1,0 +1,113 @@
+"""Checkpoint averaging (a "model soup", Wortsman et al. 2022): the element-wise mean of the weights of
+checkpoints fine-tuned from one parent, written as one checkpoint of the same shape.
+
+Why: stages from one parent with different seeds land on different sides of one basin, and on motion no
+one trained on their errors differ widely (the punch clip moved 4 cm between two stages on identical data,
+README "What changed"). Their mean is one model, so it exports, streams and runs on a phone as any other
+checkpoint does, where an ensemble would cost a second network per frame. Whether the mean beats its parts
+is decided on the default validation set (``--validate``), never on a test set: averaging checkpoints that
+share no parent gives a model worse than either, and the scores show it.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from smartposer.export.checkpoint import LoadedCheckpoint, load_checkpoint, save_checkpoint
+from smartposer.export.model import SmartPoser
+from smartposer.runtime_ref import layout
+from smartposer.runtime_ref.errors import UsageError
+from smartposer.runtime_ref.files import check_replaceable
+
+#: a mean of one checkpoint is that checkpoint; more than this many is a typo or a glob gone wide
+MAX_INPUTS = 16
+
+
+@dataclass
+class AverageResult:
+    """What ``run_average`` wrote, and each model's validation error (cm at the 1.7 m span) when asked."""
+
+    out: Path
+    inputs: list[Path]
+    imu_only: bool
+    validation_cm: dict[str, float] = field(default_factory=dict)  # input path (or "average") -> error
+
+    def table(self) -> str:
+        if not self.validation_cm:
+            return ""
+        width = max(len(k) for k in self.validation_cm)
+        rows = [f"{'checkpoint':<{width}}  validation MPJPE, cm ({layout.REPORT_ARM_SPAN_M} m span)"]
+        rows += [f"{k:<{width}}  {v:.3f}" for k, v in self.validation_cm.items()]
+        return "\n".join(rows)
+
+
+def _imu_only(ck: LoadedCheckpoint) -> bool:
+    return bool(ck.meta.get("imu_only", False))
+
+
+def average_models(checkpoints: list[LoadedCheckpoint]) -> SmartPoser:
+    """The element-wise mean of the checkpoints' weights (accumulated in float64), as a new model.
+
+    All must share the model config (every tensor's shape follows from it) and the training objective
+    (the IMU-only ablation's weights never mix with the UWB model's): a ``UsageError`` names the first
+    that differs."""
+    if len(checkpoints) < 2:
+        raise UsageError(f"averaging needs at least 2 checkpoints, got {len(checkpoints)}")
+    first = checkpoints[0]
+    for ck in checkpoints[1:]:
+        if ck.config != first.config:
+            raise UsageError(f"{ck.path}: model config {ck.config.to_dict()} differs from {first.path}'s {first.config.to_dict()}")
+        if _imu_only(ck) != _imu_only(first):
+            raise UsageError(f"{ck.path}: imu_only {_imu_only(ck)} differs from {first.path}'s {_imu_only(first)}; "
+                             "the ablation and the UWB model are not averaged together")
+    states = [ck.model.state_dict() for ck in checkpoints]
+    mean = {k: (sum(s[k].double() for s in states) / len(states)).to(v.dtype) for k, v in states[0].items()}
+    model = SmartPoser(first.config)
+    model.load_state_dict(mean)
+    return model.eval()
+
+
+def run_average(inputs: list[Path], out: Path, force: bool = False, validate: bool = False, threads: int = 2,
+                log: Callable[[str], None] = print) -> AverageResult:
+    """The ``smartposer average`` pipeline: load (untrusted, weights only), check, average, optionally score
+    every input and the mean on the default validation set, write ``out`` with its provenance."""
+    if not 2 <= len(inputs) <= MAX_INPUTS:
+        raise UsageError(f"average: {len(inputs)} checkpoints given; pass 2 to {MAX_INPUTS}")
+    if len({p.resolve() for p in inputs}) != len(inputs):
+        raise UsageError("average: the same checkpoint is given twice (that weights it double)")
+    check_replaceable(out, force, load_checkpoint, "checkpoint", UsageError)
+    if any(p.resolve() == out.resolve() for p in inputs):
+        raise UsageError(f"--out {out}: is one of the inputs")
+    checkpoints = [load_checkpoint(p) for p in inputs]
+    model = average_models(checkpoints)
+    imu_only = _imu_only(checkpoints[0])
+    result = AverageResult(out=out, inputs=list(inputs), imu_only=imu_only)
+    if validate:
+        from .data import default_validation_set, processed
+        from .train import validation_mpjpe
+
+        torch.set_num_threads(threads)
+        t0 = time.perf_counter()
+        val = processed(default_validation_set())
+        log(f"validation: {len(val)} sessions of the default mix, prepared in {time.perf_counter() - t0:.1f} s")
+        to_cm = layout.REPORT_ARM_SPAN_M * 100
+        for ck in checkpoints:
+            result.validation_cm[str(ck.path)] = validation_mpjpe(ck.model, val, imu_only) * to_cm
+        result.validation_cm["average"] = validation_mpjpe(model, val, imu_only) * to_cm
+    meta = {
+        "trained": "yes",
+        "command": "smartposer average " + " ".join(str(p) for p in inputs) + (" --validate" if validate else ""),
+        "averaged": "; ".join(f"{ck.path.name} sha256 {ck.sha256[:16]} ({ck.meta.get('command', 'no command recorded')})"
+                              for ck in checkpoints),
+        "imu_only": imu_only,
+        "data": str(checkpoints[0].meta.get("data", "")),
+    }
+    if validate:
+        meta["best_val_mpjpe_cm_at_1p7m"] = round(result.validation_cm["average"], 2)
+    save_checkpoint(model, out, meta=meta)
+    return result
