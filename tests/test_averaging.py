@@ -83,3 +83,17 @@ def test_validation_error_is_the_one_training_selects_by():
         expect = float(mpjpe(model(torch.as_tensor(data["features"], dtype=torch.float32))[0],
                              torch.as_tensor(data["joints"], dtype=torch.float32)))
     assert validation_mpjpe(model, recs, imu_only=False, batch_size=2) == pytest.approx(expect, rel=1e-5)
+
+
+def test_default_validation_set_is_the_one_default_training_validates_on(monkeypatch):
+    """Scored on what training selected by: the same calls, in the same order (stand-ins record them)."""
+    from smartposer.training import data, mocap_sets
+
+    monkeypatch.setattr(data, "simulated", lambda seeds, duration_s=data.SESSION_S, extended=False: [("proc", tuple(seeds), duration_s, extended)])
+    monkeypatch.setattr(mocap_sets, "clips", lambda: {"walk": 0, "run": 1, "roll": 2})
+    monkeypatch.setattr(mocap_sets, "split", lambda c: ({k: v for k, v in c.items() if k != "walk"}, {"walk": 0}))
+    monkeypatch.setattr(mocap_sets, "training_sessions",
+                        lambda seeds, train_clips, **kw: [("mocap", tuple(seeds), tuple(sorted(train_clips)), tuple(sorted(kw.items())))])
+    _, val, _ = data.default_training_sets()
+    assert data.default_validation_set() == val
+    assert ("mocap", tuple(mocap_sets.MOCAP_VAL_SEEDS), ("roll", "run"), ()) in val
