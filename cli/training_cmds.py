@@ -41,6 +41,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
                    help="where to train: cpu (default, reproducible), cuda, or auto (cuda when torch sees one)")
     p.add_argument("--batch-size", type=int, default=32,
                    help="windows per optimiser step (default 32); under torchrun the global batch, split over the processes")
+    p.add_argument("--lr", type=float, default=None, help="Adam's step size (default 3e-4, the paper's; lower for a last, settling stage)")
     p.add_argument("--stream", action="store_true",
                    help="with --data: read one recording at a time through a shuffle buffer instead of loading the folder into memory")
     p.add_argument("--buffer", type=int, default=None,
@@ -111,7 +112,7 @@ def run_train_cmd(args) -> int:
 
     result = run_training(args.data, args.out, args.epochs, args.patience, args.seed, args.imu_only, args.threads,
                           mocap=not args.procedural_only, init=args.init, device=args.device, stream=args.stream,
-                          batch_size=args.batch_size, buffer=args.buffer, force=args.force,
+                          batch_size=args.batch_size, buffer=args.buffer, force=args.force, lr=args.lr,
                           val_clips=tuple(c.strip() for c in args.val_clips.split(",") if c.strip()))
     if result.rank != 0:  # under torchrun: rank 0 reports for the job
         return EXIT_OK

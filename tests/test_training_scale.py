@@ -96,6 +96,29 @@ def test_cuda_without_cuda_is_a_one_line_usage_error(folder, capsys, tmp_path):
     assert not (tmp_path / "x.pt").exists()
 
 
+@pytest.mark.parametrize("lr", ["0", "-1e-4", "nan", "0.5"])
+def test_a_step_size_out_of_range_is_refused_before_any_data_is_made(folder, capsys, tmp_path, lr):
+    assert main(["train", "--data", str(folder), f"--lr={lr}", "--out", str(tmp_path / "x.pt")]) == EXIT_USAGE
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: --lr {float(lr)}")
+    assert not (tmp_path / "x.pt").exists()
+
+
+def test_a_lower_step_size_moves_the_weights_less_and_is_recorded(folder, tmp_path):
+    """One epoch from the same start and seed: the step size is what Adam uses (its first steps move each
+    weight by about lr), and the command in the checkpoint names it."""
+    start = tmp_path / "start.pt"
+    run_training(folder, start, epochs=1, patience=5, threads=1, log=lambda _msg: None)
+    moved = {}
+    for lr in (3e-4, 3e-5):
+        out = tmp_path / f"lr{lr:g}.pt"
+        run_training(folder, out, epochs=1, patience=5, threads=1, log=lambda _msg: None, init=start, lr=lr)
+        a, b = torch.load(start, weights_only=True), torch.load(out, weights_only=True)
+        moved[lr] = max(float((b["state_dict"][k] - v).abs().max()) for k, v in a["state_dict"].items())
+        assert ("--lr 3e-05" in b["meta"]["command"]) == (lr == 3e-5)
+    assert moved[3e-5] < 0.3 * moved[3e-4]
+
+
 def test_streamed_training_runs_and_writes_cpu_weights(folder, prepared, tmp_path):
     out = tmp_path / "stream.pt"
     result = run_training(folder, out, epochs=1, patience=5, threads=1, log=lambda _msg: None, stream=True, buffer=8, device="auto")

@@ -27,6 +27,7 @@ from .distributed import DistEnv, all_sum, current, from_rank0, setup, shard_siz
 from .stream import DEFAULT_BUFFER, WindowStream, stack
 
 LEARNING_RATE = 3e-4
+MAX_LEARNING_RATE = 0.1  # over 300x the paper's step: a typo, refused before the data is made
 MIN_TRAIN_WINDOWS = 32
 MIN_VAL_WINDOWS = 4
 
@@ -148,10 +149,12 @@ def train(
     init: SmartPoser | None = None,
     device: str | torch.device = "cpu",
     env: DistEnv | None = None,
+    lr: float = LEARNING_RATE,
 ) -> TrainResult:
     """Adam at the paper's learning rate on non-overlapping windows (a new phase each epoch), early stopping on
     validation MPJPE; the best epoch's weights are returned, on the CPU. ``init``: start from these weights
-    (continue a run whose validation error was still falling) instead of a fresh initialisation.
+    (continue a run whose validation error was still falling) instead of a fresh initialisation. ``lr``: Adam's
+    step size (the paper's 3e-4 by default; a lower one for a last stage that settles a continued run).
 
     ``train_recs``/``val_recs``: processed recordings (all windows in memory) or ``WindowStream``s (one
     recording at a time through a shuffle buffer). ``device``: where the model, batches and validation run
@@ -188,7 +191,7 @@ def train(
         from torch.nn.parallel import DistributedDataParallel
 
         net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
-    opt = torch.optim.Adam(model.parameters(), lr=LEARNING_RATE)
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
     if not streaming:
         vx = _inputs(_to(device, val["features"]), imu_only)
         vj = _to(device, val["joints"])
@@ -272,7 +275,8 @@ def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
 def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int = 25, seed: int = 0,
                  imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print, mocap: bool = True,
                  init: Path | None = None, device: str = "cpu", stream: bool = False, batch_size: int = 32,
-                 buffer: int | None = None, force: bool = False, val_clips: tuple[str, ...] = ()) -> TrainResult:
+                 buffer: int | None = None, force: bool = False, val_clips: tuple[str, ...] = (),
+                 lr: float | None = None) -> TrainResult:
     """The ``smartposer train`` pipeline: split by wearer, prepare, train, save with the data's provenance.
 
     ``data`` is a folder of recordings (20 % of its wearers held out for validation) or None for the
@@ -293,6 +297,9 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
 
     check_replaceable(out, force, load_checkpoint, "checkpoint", UsageError)  # before hours of training, not after
     buffer = DEFAULT_BUFFER if buffer is None else buffer
+    lr = LEARNING_RATE if lr is None else lr
+    if not 0 < lr <= MAX_LEARNING_RATE:
+        raise UsageError(f"--lr {lr}: needs to be above 0 and at most {MAX_LEARNING_RATE}")
     if batch_size < 1 or buffer < 1:
         raise UsageError(f"--batch-size {batch_size} --buffer {buffer}: both need to be at least 1")
     if stream and not data:
@@ -328,12 +335,12 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
         if init is not None:
             init_model = load_checkpoint(init).model
         result = train(tr, va, epochs=epochs, seed=seed, batch_size=batch_size, patience=patience, imu_only=imu_only, log=log,
-                       init=init_model, env=env)
+                       init=init_model, env=env, lr=lr)
         command = "smartposer train " + " ".join(
             x for x in [f"--data {data}" if data else "", f"--epochs {epochs}", f"--patience {patience}",
                         f"--seed {seed}", "--imu-only" if imu_only else "", "" if mocap or data else "--procedural-only",
                         f"--init {init}" if init else "", f"--val-clips {','.join(val_clips)}" if val_clips else "",
-                        f"--batch-size {batch_size}" if batch_size != 32 else "",
+                        f"--batch-size {batch_size}" if batch_size != 32 else "", f"--lr {lr:g}" if lr != LEARNING_RATE else "",
                         f"--stream --buffer {buffer}" if stream else ""] if x)
         if env.world_size > 1:
             command = f"torchrun --nproc_per_node {env.world_size} -m smartposer.cli {command.removeprefix('smartposer ')}"
