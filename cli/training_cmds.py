@@ -42,6 +42,9 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--batch-size", type=int, default=32,
                    help="windows per optimiser step (default 32); under torchrun the global batch, split over the processes")
     p.add_argument("--lr", type=float, default=None, help="Adam's step size (default 3e-4, the paper's; lower for a last, settling stage)")
+    p.add_argument("--average-from", type=int, default=None, metavar="EPOCH",
+                   help="also average the weights of every epoch from EPOCH on (stochastic weight averaging); the mean is kept "
+                        "if its validation error beats the best epoch's")
     p.add_argument("--stream", action="store_true",
                    help="with --data: read one recording at a time through a shuffle buffer instead of loading the folder into memory")
     p.add_argument("--buffer", type=int, default=None,
@@ -112,13 +115,13 @@ def run_train_cmd(args) -> int:
 
     result = run_training(args.data, args.out, args.epochs, args.patience, args.seed, args.imu_only, args.threads,
                           mocap=not args.procedural_only, init=args.init, device=args.device, stream=args.stream,
-                          batch_size=args.batch_size, buffer=args.buffer, force=args.force, lr=args.lr,
+                          batch_size=args.batch_size, buffer=args.buffer, force=args.force, lr=args.lr, average_from=args.average_from,
                           val_clips=tuple(c.strip() for c in args.val_clips.split(",") if c.strip()))
     if result.rank != 0:  # under torchrun: rank 0 reports for the job
         return EXIT_OK
+    which = f"the mean of {result.averaged_epochs} epochs' weights" if result.averaged_epochs else f"epoch {result.best_epoch}"
     print(f"{result.epochs} epochs, {result.seconds_per_epoch:.2f} s per epoch; best validation MPJPE "
-          f"{result.best_val_mpjpe_span * REPORT_ARM_SPAN_M * 100:.2f} cm ({REPORT_ARM_SPAN_M} m span) at epoch "
-          f"{result.best_epoch}; wrote {args.out}")
+          f"{result.best_val_mpjpe_span * REPORT_ARM_SPAN_M * 100:.2f} cm ({REPORT_ARM_SPAN_M} m span): {which}; wrote {args.out}")
     return EXIT_OK
 
 

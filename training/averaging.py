@@ -40,7 +40,7 @@ class AverageResult:
     def table(self) -> str:
         if not self.validation_cm:
             return ""
-        width = max(len(k) for k in self.validation_cm)
+        width = max(len(k) for k in [*self.validation_cm, "checkpoint"])
         rows = [f"{'checkpoint':<{width}}  validation MPJPE, cm ({layout.REPORT_ARM_SPAN_M} m span)"]
         rows += [f"{k:<{width}}  {v:.3f}" for k, v in self.validation_cm.items()]
         return "\n".join(rows)

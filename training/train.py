@@ -46,6 +46,10 @@ class TrainResult:
     history: list[dict] = field(default_factory=list)
     #: this process's rank in a torchrun job (0 alone): only rank 0 wrote the checkpoint and reports
     rank: int = 0
+    #: with ``average_from``: how many epochs' weights the returned model averages (0: the best epoch's own)
+    averaged_epochs: int = 0
+    #: with ``average_from``: the average's validation error (arm-span units), kept or not
+    average_val_mpjpe_span: float | None = None
 
 
 def mpjpe(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -150,11 +154,16 @@ def train(
     device: str | torch.device = "cpu",
     env: DistEnv | None = None,
     lr: float = LEARNING_RATE,
+    average_from: int | None = None,
 ) -> TrainResult:
     """Adam at the paper's learning rate on non-overlapping windows (a new phase each epoch), early stopping on
     validation MPJPE; the best epoch's weights are returned, on the CPU. ``init``: start from these weights
     (continue a run whose validation error was still falling) instead of a fresh initialisation. ``lr``: Adam's
     step size (the paper's 3e-4 by default; a lower one for a last stage that settles a continued run).
+    ``average_from``: also keep the running mean of the weights after every epoch from this one on (stochastic
+    weight averaging, Izmailov et al. 2018: at a constant step size the epochs scatter around a minimum that
+    their mean sits nearer); at the end the mean is validated like an epoch and returned if it beats the best
+    epoch, which is returned otherwise.
 
     ``train_recs``/``val_recs``: processed recordings (all windows in memory) or ``WindowStream``s (one
     recording at a time through a shuffle buffer). ``device``: where the model, batches and validation run
@@ -195,6 +204,22 @@ def train(
     if not streaming:
         vx = _inputs(_to(device, val["features"]), imu_only)
         vj = _to(device, val["joints"])
+
+    def validate(m: SmartPoser) -> float:
+        m.eval()
+        if streaming or env.world_size > 1:
+            if streaming:
+                vb = (stack(c, W) for c in _chunks(val_recs.stream(0), batch_size))
+            else:
+                mine = np.array_split(np.arange(len(val["features"])), env.world_size)[env.rank]
+                vb = iter([{k: v[mine] for k, v in val.items()}])
+            total, count = all_sum(env, _val_sums(m, vb, imu_only, device))
+            return from_rank0(env, total / max(count, 1))
+        with torch.no_grad():
+            return float(mpjpe(m(vx)[0], vj))
+
+    mean_state: dict[str, torch.Tensor] | None = None
+    n_mean = 0
     best, best_state, best_epoch, stale = float("inf"), None, -1, 0
     history = []
     t_start = time.perf_counter()
@@ -232,18 +257,15 @@ def train(
             losses.append(float(loss))
         if env.world_size > 1:  # each batch's global mean loss: the weighted shares summed over ranks
             losses = [v / env.world_size for v in all_sum(env, losses)]
-        model.eval()
-        if streaming or env.world_size > 1:
-            if streaming:
-                vb = (stack(c, W) for c in _chunks(val_recs.stream(0), batch_size))
+        val_mpjpe = validate(model)
+        if average_from is not None and epoch >= average_from:
+            n_mean += 1
+            state = model.state_dict()
+            if mean_state is None:
+                mean_state = {k: v.detach().double().clone() for k, v in state.items()}
             else:
-                mine = np.array_split(np.arange(len(val["features"])), env.world_size)[env.rank]
-                vb = iter([{k: v[mine] for k, v in val.items()}])
-            total, count = all_sum(env, _val_sums(model, vb, imu_only, device))
-            val_mpjpe = from_rank0(env, total / max(count, 1))
-        else:
-            with torch.no_grad():
-                val_mpjpe = float(mpjpe(model(vx)[0], vj))
+                for k, v in state.items():
+                    mean_state[k] += (v.detach().double() - mean_state[k]) / n_mean
         history.append({"epoch": epoch, "train_loss": float(np.mean(losses)), "val_mpjpe_span": val_mpjpe, "windows": seen})
         bar.set_postfix(loss=f"{np.mean(losses):.4f}", val_mpjpe_cm=f"{val_mpjpe * layout.REPORT_ARM_SPAN_M * 100:.1f}")
         if quiet_log and epoch % 10 == 0:
@@ -257,9 +279,19 @@ def train(
                 say(f"early stop at epoch {epoch}: no validation improvement for {patience} epochs")
                 break
     seconds = time.perf_counter() - t_start
+    averaged, mean_val = 0, None
+    if mean_state is not None:
+        model.load_state_dict({k: v.to(best_state[k].dtype) for k, v in mean_state.items()})
+        mean_val = validate(model)
+        say(f"the mean of epochs {average_from}-{epoch} ({n_mean}): validation MPJPE {mean_val * layout.REPORT_ARM_SPAN_M * 100:.2f} cm "
+            f"against the best epoch's {best * layout.REPORT_ARM_SPAN_M * 100:.2f}; keeping {'the mean' if mean_val < best else 'the best epoch'}")
+        if mean_val < best:
+            best, averaged = mean_val, n_mean
+            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
     model.load_state_dict(best_state)
     model.cpu()
-    return TrainResult(model.eval(), epoch + 1, best_epoch, best, seconds / max(epoch + 1, 1), history)
+    return TrainResult(model.eval(), epoch + 1, best_epoch, best, seconds / max(epoch + 1, 1), history,
+                       averaged_epochs=averaged, average_val_mpjpe_span=mean_val)
 
 
 def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
@@ -269,14 +301,14 @@ def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
         "best_epoch": result.best_epoch,
         "best_val_mpjpe_cm_at_1p7m": round(result.best_val_mpjpe_span * layout.REPORT_ARM_SPAN_M * 100, 2),
         "seconds_per_epoch": round(result.seconds_per_epoch, 2),
-    })
+    } | ({"averaged_epochs": result.averaged_epochs} if result.average_val_mpjpe_span is not None else {}))
 
 
 def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int = 25, seed: int = 0,
                  imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print, mocap: bool = True,
                  init: Path | None = None, device: str = "cpu", stream: bool = False, batch_size: int = 32,
                  buffer: int | None = None, force: bool = False, val_clips: tuple[str, ...] = (),
-                 lr: float | None = None) -> TrainResult:
+                 lr: float | None = None, average_from: int | None = None) -> TrainResult:
     """The ``smartposer train`` pipeline: split by wearer, prepare, train, save with the data's provenance.
 
     ``data`` is a folder of recordings (20 % of its wearers held out for validation) or None for the
@@ -298,6 +330,8 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
     check_replaceable(out, force, load_checkpoint, "checkpoint", UsageError)  # before hours of training, not after
     buffer = DEFAULT_BUFFER if buffer is None else buffer
     lr = LEARNING_RATE if lr is None else lr
+    if average_from is not None and not 0 <= average_from < epochs:
+        raise UsageError(f"--average-from {average_from}: needs to be an epoch from 0 to --epochs - 1 ({epochs - 1})")
     if not 0 < lr <= MAX_LEARNING_RATE:
         raise UsageError(f"--lr {lr}: needs to be above 0 and at most {MAX_LEARNING_RATE}")
     if batch_size < 1 or buffer < 1:
@@ -335,12 +369,13 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
         if init is not None:
             init_model = load_checkpoint(init).model
         result = train(tr, va, epochs=epochs, seed=seed, batch_size=batch_size, patience=patience, imu_only=imu_only, log=log,
-                       init=init_model, env=env, lr=lr)
+                       init=init_model, env=env, lr=lr, average_from=average_from)
         command = "smartposer train " + " ".join(
             x for x in [f"--data {data}" if data else "", f"--epochs {epochs}", f"--patience {patience}",
                         f"--seed {seed}", "--imu-only" if imu_only else "", "" if mocap or data else "--procedural-only",
                         f"--init {init}" if init else "", f"--val-clips {','.join(val_clips)}" if val_clips else "",
                         f"--batch-size {batch_size}" if batch_size != 32 else "", f"--lr {lr:g}" if lr != LEARNING_RATE else "",
+                        f"--average-from {average_from}" if average_from is not None else "",
                         f"--stream --buffer {buffer}" if stream else ""] if x)
         if env.world_size > 1:
             command = f"torchrun --nproc_per_node {env.world_size} -m smartposer.cli {command.removeprefix('smartposer ')}"
