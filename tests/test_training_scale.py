@@ -119,6 +119,22 @@ def test_a_lower_step_size_moves_the_weights_less_and_is_recorded(folder, tmp_pa
     assert moved[3e-5] < 0.3 * moved[3e-4]
 
 
+def test_weight_averaging_validates_the_mean_and_keeps_the_better(folder, tmp_path):
+    """The mean over the last epoch alone is that epoch's weights (its validation error is the epoch's); over
+    all epochs it is validated too, and what is returned is whichever of it and the best epoch scored lower."""
+    last = run_training(folder, tmp_path / "last.pt", epochs=3, patience=9, threads=1, log=lambda _msg: None, average_from=2)
+    assert last.average_val_mpjpe_span == pytest.approx(last.history[2]["val_mpjpe_span"], rel=1e-6)
+    every = run_training(folder, tmp_path / "all.pt", epochs=3, patience=9, threads=1, log=lambda _msg: None, average_from=0)
+    epochs = [h["val_mpjpe_span"] for h in every.history]
+    assert all(abs(every.average_val_mpjpe_span - v) > 1e-7 for v in epochs)  # a new point, not one of the epochs
+    assert every.best_val_mpjpe_span == pytest.approx(min(min(epochs), every.average_val_mpjpe_span))
+    assert (every.averaged_epochs == 3) == (every.average_val_mpjpe_span < min(epochs))
+    meta = torch.load(tmp_path / "all.pt", weights_only=True)["meta"]
+    assert meta["command"].endswith("--average-from 0") and meta["averaged_epochs"] == every.averaged_epochs
+    with pytest.raises(UsageError, match="--average-from 3"):
+        run_training(folder, tmp_path / "x.pt", epochs=3, threads=1, log=lambda _msg: None, average_from=3)
+
+
 def test_streamed_training_runs_and_writes_cpu_weights(folder, prepared, tmp_path):
     out = tmp_path / "stream.pt"
     result = run_training(folder, out, epochs=1, patience=5, threads=1, log=lambda _msg: None, stream=True, buffer=8, device="auto")
