@@ -14,17 +14,17 @@ from smartposer.training.evaluate import constant_pose_baseline, evaluate
 # Two held-out simulated wearers (test seeds, never trained on), 60 s each, run through the checkpoint's
 # torch model (`export.torch_runtime`, what `smartposer evaluate` uses; runtime_ref agrees to 1e-7 arm
 # spans and is the runtime of the motion-capture test below). Measured with the shipped checkpoints on
-# this machine (stage 11 and its IMU-only stage 10), with the sensor noise set against real IMU (real_imu):
-# elbow+wrist median 7.50 cm full, 10.55 cm IMU-only (mean 7.67 vs 10.38), UWB raw 18.6 -> corrected 5.1 cm.
-# The bounds sit 11-18 % above, so the platform's float rounding passes and a real regression fails. (The
-# previous default, stage 6, measured 7.75 cm here and 6.23 cm on all 8 test wearers; this one 6.07 cm on all
-# 8: these two wearers are its harder ones.)
+# this machine (the mean of three stage-12/13 checkpoints and the IMU-only mean of four, `smartposer average`),
+# with the sensor noise set against real IMU (real_imu): elbow+wrist median 7.55 cm full, 10.25 cm IMU-only
+# (mean 7.78 vs 10.18), UWB raw 18.6 -> corrected 5.1 cm. The bounds sit 10-18 % above, so the platform's
+# float rounding passes and a real regression fails. (Stage 11, the previous default, measured 7.50 cm here
+# and 6.07 cm on all 8 test wearers; this one 6.11 cm on all 8: these two wearers are its harder ones.)
 SEEDS = (3000, 3001)
 BOUND_ELBOW_WRIST_MEDIAN_CM = 8.3
 BOUND_CORRECTED_UWB_CM = 6.0
 # Held-out motion capture (clips never trained on, with simulated sensors): one wearer each of walk and
-# punch, 25 s. Measured: elbow+wrist median 7.24 cm (runtime_ref, numpy; stage 6 8.14 cm, stage 4 9.66 cm),
-# the mean-pose constant 38.52 cm.
+# punch, 25 s. Measured: elbow+wrist median 7.70 cm (runtime_ref, numpy; stage 11 7.24 cm, stage 6 8.14 cm,
+# stage 4 9.66 cm), the mean-pose constant 38.52 cm.
 BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM = 8.5
 
 
@@ -37,7 +37,9 @@ def test_shipped_checkpoints_load_and_are_trained():
     for path in (DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT):
         ck = load_checkpoint(path)
         assert ck.kind == "smartposer" and ck.meta["trained"] == "yes", path
-        assert "smartposer train" in ck.meta["command"]
+        # trained, or the mean of trained checkpoints (``smartposer average``, each input's command recorded)
+        assert "smartposer train" in ck.meta["command"] or (ck.meta["command"].startswith("smartposer average")
+                                                             and ck.meta["averaged"].count("smartposer train") >= 2)
         assert path.stat().st_size < 300_000
     assert load_checkpoint(IMU_ONLY_CHECKPOINT).meta["imu_only"] is True
 
@@ -50,8 +52,8 @@ def test_shipped_checkpoint_accuracy_within_bound(recs):
     assert full["elbow+wrist median"] <= BOUND_ELBOW_WRIST_MEDIAN_CM
     assert full["uwb corrected mean"] <= BOUND_CORRECTED_UWB_CM
     assert full["uwb corrected mean"] < 0.5 * full["uwb raw mean"], "the corrector must clearly beat raw UWB"
-    # UWB helps each joint, by the mean (the paper's ratio of means): elbow 6.89 vs 9.91 cm, wrist 8.45 vs
-    # 10.85 cm (medians 6.68 vs 9.88, 8.56 vs 11.19; the previous default's elbow median went the other way).
+    # UWB helps each joint, by the mean (the paper's ratio of means): elbow 7.07 vs 9.70 cm, wrist 8.49 vs
+    # 10.65 cm (medians 6.66 vs 9.49, 8.65 vs 10.98; stage 6's elbow median went the other way).
     assert full["elbow mean"] < 0.95 * imu["elbow mean"] and full["wrist mean"] < 0.95 * imu["wrist mean"], "UWB must help"
     assert np.isfinite(full["shoulder median"]) and full["shoulder median"] < 1.0
 
