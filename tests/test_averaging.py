@@ -3,6 +3,8 @@ refusals that keep an average meaningful (one config, one objective, no input tw
 
 from __future__ import annotations
 
+import os
+
 import pytest
 import torch
 from conftest import cli, perturbed_model
@@ -49,7 +51,7 @@ def test_cli_writes_the_average_with_its_inputs_named(pair, tmp_path):
     assert again.returncode == EXIT_USAGE and "--force" in again.stderr
 
 
-@pytest.mark.parametrize("case", ["one", "twice", "out_is_input", "imu_only", "config"])
+@pytest.mark.parametrize("case", ["one", "twice", "copy", "hard_link_out", "out_is_input", "imu_only", "unknown_objective", "config", "threads"])
 def test_refusals_are_one_line_usage_errors_that_write_nothing(pair, tmp_path, case):
     a, b = pair
     out = tmp_path / "out.pt"
@@ -57,8 +59,19 @@ def test_refusals_are_one_line_usage_errors_that_write_nothing(pair, tmp_path, c
         args = [str(a)]
     elif case == "twice":
         args = [str(a), str(a)]
+    elif case == "copy":  # the same weights through another file: counted once, by content
+        (tmp_path / "copy.pt").write_bytes(a.read_bytes())
+        args = [str(a), str(tmp_path / "copy.pt")]
+    elif case == "hard_link_out":
+        os.link(b, tmp_path / "link.pt")
+        args, out = [str(a), str(tmp_path / "link.pt")], b
     elif case == "out_is_input":
         args, out = [str(a), str(b)], b
+    elif case == "unknown_objective":  # a plain state_dict says nothing of imu_only: not mixed with one that does
+        torch.save(perturbed_model(3).state_dict(), tmp_path / "plain.pt")
+        args = [str(a), str(tmp_path / "plain.pt")]
+    elif case == "threads":
+        args = [str(a), str(b), "--validate", "--threads", "0"]
     elif case == "imu_only":
         other = save_checkpoint(perturbed_model(2), tmp_path / "imu.pt", meta={"imu_only": True})
         args = [str(a), str(other)]
@@ -67,11 +80,11 @@ def test_refusals_are_one_line_usage_errors_that_write_nothing(pair, tmp_path, c
         small = save_checkpoint(SmartPoser(ModelConfig(corrector_hidden=4, corrector_layers=1, pose_hidden=8)), tmp_path / "small.pt")
         args = [str(a), str(small)]
     before = b.read_bytes()
-    r = cli("average", *args, "--out", str(out), *(["--force"] if case == "out_is_input" else []))
+    r = cli("average", *args, "--out", str(out), *(["--force"] if case in ("out_is_input", "hard_link_out") else []))
     assert r.returncode == EXIT_USAGE, r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     assert b.read_bytes() == before
-    if case != "out_is_input":
+    if case not in ("out_is_input", "hard_link_out"):
         assert not out.exists()
 
 

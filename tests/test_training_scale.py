@@ -97,8 +97,9 @@ def test_cuda_without_cuda_is_a_one_line_usage_error(folder, capsys, tmp_path):
 
 
 @pytest.mark.parametrize("lr", ["0", "-1e-4", "nan", "0.5"])
-def test_a_step_size_out_of_range_is_refused_before_any_data_is_made(folder, capsys, tmp_path, lr):
-    assert main(["train", "--data", str(folder), f"--lr={lr}", "--out", str(tmp_path / "x.pt")]) == EXIT_USAGE
+def test_a_step_size_out_of_range_is_refused_before_any_data_is_made(capsys, tmp_path, lr):
+    # a folder that does not exist: the refusal names --lr, so it came before the data was looked at
+    assert main(["train", "--data", str(tmp_path / "no-such-folder"), f"--lr={lr}", "--out", str(tmp_path / "x.pt")]) == EXIT_USAGE
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"error: --lr {float(lr)}")
     assert not (tmp_path / "x.pt").exists()
@@ -119,20 +120,41 @@ def test_a_lower_step_size_moves_the_weights_less_and_is_recorded(folder, tmp_pa
     assert moved[3e-5] < 0.3 * moved[3e-4]
 
 
-def test_weight_averaging_validates_the_mean_and_keeps_the_better(folder, tmp_path):
-    """The mean over the last epoch alone is that epoch's weights (its validation error is the epoch's); over
-    all epochs it is validated too, and what is returned is whichever of it and the best epoch scored lower."""
+def test_weight_averaging_validates_the_mean_and_keeps_the_better(folder, prepared, tmp_path):
+    """The mean over the last epoch alone is that epoch's weights (its validation error is the epoch's). Over
+    four epochs at a large step (3e-3: the epochs scatter), the mean validates better than every epoch (on
+    this data 0.135 against 0.139-0.191 arm spans) and is what is written, named as such."""
+    from smartposer.export.checkpoint import load_checkpoint
+    from smartposer.training.train import validation_mpjpe
+
     last = run_training(folder, tmp_path / "last.pt", epochs=3, patience=9, threads=1, log=lambda _msg: None, average_from=2)
     assert last.average_val_mpjpe_span == pytest.approx(last.history[2]["val_mpjpe_span"], rel=1e-6)
-    every = run_training(folder, tmp_path / "all.pt", epochs=3, patience=9, threads=1, log=lambda _msg: None, average_from=0)
+    assert last.averaged_epochs == 0 and torch.load(tmp_path / "last.pt", weights_only=True)["meta"]["averaged_epochs"] == 0
+    every = run_training(folder, tmp_path / "all.pt", epochs=4, patience=9, threads=1, log=lambda _msg: None, average_from=0, lr=3e-3)
     epochs = [h["val_mpjpe_span"] for h in every.history]
-    assert all(abs(every.average_val_mpjpe_span - v) > 1e-7 for v in epochs)  # a new point, not one of the epochs
-    assert every.best_val_mpjpe_span == pytest.approx(min(min(epochs), every.average_val_mpjpe_span))
-    assert (every.averaged_epochs == 3) == (every.average_val_mpjpe_span < min(epochs))
-    meta = torch.load(tmp_path / "all.pt", weights_only=True)["meta"]
-    assert meta["command"].endswith("--average-from 0") and meta["averaged_epochs"] == every.averaged_epochs
-    with pytest.raises(UsageError, match="--average-from 3"):
-        run_training(folder, tmp_path / "x.pt", epochs=3, threads=1, log=lambda _msg: None, average_from=3)
+    assert every.averaged_epochs == 4 and every.average_val_mpjpe_span < min(epochs)
+    assert every.best_val_mpjpe_span == every.average_val_mpjpe_span
+    ck = load_checkpoint(tmp_path / "all.pt")
+    assert "--average-from 0" in ck.meta["command"] and ck.meta["averaged_epochs"] == 4 and ck.meta["best_epoch"] == "the mean of epochs 0-3"
+    held_out = {r.wearer for r in split_by_wearer(load_dir(folder), 0.2, 0)[1]}
+    val = [r for r in prepared if r.wearer in held_out]
+    assert validation_mpjpe(ck.model, val, imu_only=False) == pytest.approx(every.average_val_mpjpe_span, rel=1e-5)
+
+
+def test_averaging_asked_beyond_an_early_stop_says_so(folder, tmp_path):
+    lines = []
+    r = run_training(folder, tmp_path / "x.pt", epochs=10, patience=1, threads=1, log=lines.append, average_from=8, lr=1e-9)
+    assert r.epochs < 8 and r.averaged_epochs == 0 and r.average_val_mpjpe_span is None
+    assert any("before --average-from 8: nothing averaged" in m for m in lines)
+    assert torch.load(tmp_path / "x.pt", weights_only=True)["meta"]["averaged_epochs"] == 0
+
+
+@pytest.mark.parametrize("args", [["--average-from", "3"], ["--average-from=-1"], ["--epochs", "0"], ["--threads", "0"]])
+def test_averaging_and_counts_out_of_range_are_refused_before_any_data(capsys, tmp_path, args):
+    argv = ["train", "--data", str(tmp_path / "no-such-folder"), "--out", str(tmp_path / "x.pt"), "--epochs", "3", *args]
+    assert main(argv) == EXIT_USAGE
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --") and "no-such-folder" not in err[0]
 
 
 def test_streamed_training_runs_and_writes_cpu_weights(folder, prepared, tmp_path):

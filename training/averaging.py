@@ -11,6 +11,7 @@ share no parent gives a model worse than either, and the scores show it.
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -46,8 +47,11 @@ class AverageResult:
         return "\n".join(rows)
 
 
-def _imu_only(ck: LoadedCheckpoint) -> bool:
-    return bool(ck.meta.get("imu_only", False))
+def _imu_only(ck: LoadedCheckpoint) -> bool | None:
+    """The objective the checkpoint was trained for; None when it does not say (a plain ``state_dict`` or a
+    Lightning file carries no metadata)."""
+    v = ck.meta.get("imu_only")
+    return None if v is None else bool(v)
 
 
 def average_models(checkpoints: list[LoadedCheckpoint]) -> SmartPoser:
@@ -59,12 +63,20 @@ def average_models(checkpoints: list[LoadedCheckpoint]) -> SmartPoser:
     if len(checkpoints) < 2:
         raise UsageError(f"averaging needs at least 2 checkpoints, got {len(checkpoints)}")
     first = checkpoints[0]
+    seen: dict[str, Path] = {}
+    for ck in checkpoints:  # the same weights twice (a copy, a hard link) would count double
+        if ck.sha256 in seen:
+            raise UsageError(f"{ck.path}: the same file as {seen[ck.sha256]} (sha256 {ck.sha256[:16]}); each input counts once")
+        seen[ck.sha256] = ck.path
     for ck in checkpoints[1:]:
         if ck.config != first.config:
             raise UsageError(f"{ck.path}: model config {ck.config.to_dict()} differs from {first.path}'s {first.config.to_dict()}")
         if _imu_only(ck) != _imu_only(first):
-            raise UsageError(f"{ck.path}: imu_only {_imu_only(ck)} differs from {first.path}'s {_imu_only(first)}; "
-                             "the ablation and the UWB model are not averaged together")
+            def says(c: LoadedCheckpoint) -> str:
+                return "no imu_only in its metadata" if _imu_only(c) is None else f"imu_only {_imu_only(c)}"
+
+            raise UsageError(f"{ck.path}: {says(ck)}, {first.path}: {says(first)}; the ablation and the UWB model are not "
+                             "averaged together (nor one whose objective is unknown)")
     states = [ck.model.state_dict() for ck in checkpoints]
     mean = {k: (sum(s[k].double() for s in states) / len(states)).to(v.dtype) for k, v in states[0].items()}
     model = SmartPoser(first.config)
@@ -78,15 +90,22 @@ def run_average(inputs: list[Path], out: Path, force: bool = False, validate: bo
     every input and the mean on the default validation set, write ``out`` with its provenance."""
     if not 2 <= len(inputs) <= MAX_INPUTS:
         raise UsageError(f"average: {len(inputs)} checkpoints given; pass 2 to {MAX_INPUTS}")
-    if len({p.resolve() for p in inputs}) != len(inputs):
-        raise UsageError("average: the same checkpoint is given twice (that weights it double)")
+    if threads < 1:
+        raise UsageError(f"--threads {threads}: needs to be at least 1")
+    for k, p in enumerate(inputs):
+        for q in inputs[:k]:
+            if p.resolve() == q.resolve():
+                raise UsageError(f"average: {p} is given twice (as {q} too); each input counts once")
+        if out.exists() and p.exists() and os.path.samefile(out, p):
+            raise UsageError(f"--out {out}: is the input {p}; write the average to a new file")
     check_replaceable(out, force, load_checkpoint, "checkpoint", UsageError)
-    if any(p.resolve() == out.resolve() for p in inputs):
-        raise UsageError(f"--out {out}: is one of the inputs")
     checkpoints = [load_checkpoint(p) for p in inputs]
     model = average_models(checkpoints)
     imu_only = _imu_only(checkpoints[0])
-    result = AverageResult(out=out, inputs=list(inputs), imu_only=imu_only)
+    if validate and imu_only is None:
+        raise UsageError(f"--validate: {checkpoints[0].path} has no imu_only in its metadata (a plain state_dict or a Lightning "
+                         "file), so it is not known whether to score it with the distance input; average without --validate")
+    result = AverageResult(out=out, inputs=list(inputs), imu_only=bool(imu_only))
     if validate:
         from .data import default_validation_set, processed
         from .train import validation_mpjpe
@@ -99,14 +118,17 @@ def run_average(inputs: list[Path], out: Path, force: bool = False, validate: bo
         for ck in checkpoints:
             result.validation_cm[str(ck.path)] = validation_mpjpe(ck.model, val, imu_only) * to_cm
         result.validation_cm["average"] = validation_mpjpe(model, val, imu_only) * to_cm
+    # provenance says only what every input says: trained if all were, their data if they share it
+    data = sorted({str(ck.meta.get("data", "not recorded")) for ck in checkpoints})
     meta = {
-        "trained": "yes",
+        "trained": "yes" if all(ck.meta.get("trained") == "yes" for ck in checkpoints) else "not recorded for every input",
         "command": "smartposer average " + " ".join(str(p) for p in inputs) + (" --validate" if validate else ""),
         "averaged": "; ".join(f"{ck.path.name} sha256 {ck.sha256[:16]} ({ck.meta.get('command', 'no command recorded')})"
                               for ck in checkpoints),
-        "imu_only": imu_only,
-        "data": str(checkpoints[0].meta.get("data", "")),
+        "data": data[0] if len(data) == 1 else " | ".join(data),
     }
+    if imu_only is not None:
+        meta["imu_only"] = imu_only
     if validate:
         meta["best_val_mpjpe_cm_at_1p7m"] = round(result.validation_cm["average"], 2)
     save_checkpoint(model, out, meta=meta)

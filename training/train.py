@@ -36,6 +36,10 @@ class DatasetTooSmall(SmartPoserError):
     pass
 
 
+class TrainingDiverged(SmartPoserError):
+    """No epoch had a finite validation error: the weights blew up (a step size too large for the data)."""
+
+
 @dataclass
 class TrainResult:
     model: SmartPoser
@@ -48,8 +52,11 @@ class TrainResult:
     rank: int = 0
     #: with ``average_from``: how many epochs' weights the returned model averages (0: the best epoch's own)
     averaged_epochs: int = 0
-    #: with ``average_from``: the average's validation error (arm-span units), kept or not
+    #: with ``average_from``: the average's validation error (arm-span units), kept or not (None: the run
+    #: stopped before ``average_from``)
     average_val_mpjpe_span: float | None = None
+    #: the ``average_from`` asked for (None: no averaging asked)
+    average_from: int | None = None
 
 
 def mpjpe(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -279,7 +286,12 @@ def train(
                 say(f"early stop at epoch {epoch}: no validation improvement for {patience} epochs")
                 break
     seconds = time.perf_counter() - t_start
+    if best_state is None:
+        raise TrainingDiverged(f"training diverged: no epoch of {epoch + 1} had a finite validation error (step size {lr:g}; "
+                               f"try a lower --lr, the paper's is {LEARNING_RATE:g})")
     averaged, mean_val = 0, None
+    if average_from is not None and mean_state is None:
+        say(f"the run stopped at epoch {epoch}, before --average-from {average_from}: nothing averaged, the best epoch kept")
     if mean_state is not None:
         model.load_state_dict({k: v.to(best_state[k].dtype) for k, v in mean_state.items()})
         mean_val = validate(model)
@@ -291,17 +303,20 @@ def train(
     model.load_state_dict(best_state)
     model.cpu()
     return TrainResult(model.eval(), epoch + 1, best_epoch, best, seconds / max(epoch + 1, 1), history,
-                       averaged_epochs=averaged, average_val_mpjpe_span=mean_val)
+                       averaged_epochs=averaged, average_val_mpjpe_span=mean_val, average_from=average_from)
 
 
 def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
+    """``best_epoch`` names what the weights are: one epoch's, or (``--average-from``, when the mean won) the mean
+    of a range of epochs; ``averaged_epochs`` is how many (0: the best epoch kept) whenever averaging was asked."""
+    kept = result.best_epoch if not result.averaged_epochs else f"the mean of epochs {result.average_from}-{result.epochs - 1}"
     return save_checkpoint(result.model, out, meta=meta | {
         "trained": "yes",
         "epochs_run": result.epochs,
-        "best_epoch": result.best_epoch,
+        "best_epoch": kept,
         "best_val_mpjpe_cm_at_1p7m": round(result.best_val_mpjpe_span * layout.REPORT_ARM_SPAN_M * 100, 2),
         "seconds_per_epoch": round(result.seconds_per_epoch, 2),
-    } | ({"averaged_epochs": result.averaged_epochs} if result.average_val_mpjpe_span is not None else {}))
+    } | ({"averaged_epochs": result.averaged_epochs} if result.average_from is not None else {}))
 
 
 def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int = 25, seed: int = 0,
@@ -330,6 +345,8 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
     check_replaceable(out, force, load_checkpoint, "checkpoint", UsageError)  # before hours of training, not after
     buffer = DEFAULT_BUFFER if buffer is None else buffer
     lr = LEARNING_RATE if lr is None else lr
+    if epochs < 1 or threads < 1:
+        raise UsageError(f"--epochs {epochs} --threads {threads}: both need to be at least 1")
     if average_from is not None and not 0 <= average_from < epochs:
         raise UsageError(f"--average-from {average_from}: needs to be an epoch from 0 to --epochs - 1 ({epochs - 1})")
     if not 0 < lr <= MAX_LEARNING_RATE:
@@ -374,7 +391,7 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
             x for x in [f"--data {data}" if data else "", f"--epochs {epochs}", f"--patience {patience}",
                         f"--seed {seed}", "--imu-only" if imu_only else "", "" if mocap or data else "--procedural-only",
                         f"--init {init}" if init else "", f"--val-clips {','.join(val_clips)}" if val_clips else "",
-                        f"--batch-size {batch_size}" if batch_size != 32 else "", f"--lr {lr:g}" if lr != LEARNING_RATE else "",
+                        f"--batch-size {batch_size}" if batch_size != 32 else "", f"--lr {lr!r}" if lr != LEARNING_RATE else "",
                         f"--average-from {average_from}" if average_from is not None else "",
                         f"--stream --buffer {buffer}" if stream else ""] if x)
         if env.world_size > 1:
