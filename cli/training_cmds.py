@@ -59,6 +59,9 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--validate", action="store_true",
                    help="score every input and the average on the default validation set (as train selects epochs), print the table")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads for --validate (default 2)")
+    p.add_argument("--data", type=Path, default=None,
+                   help="with --validate: a folder of recordings; score on the wearers `train --data DIR --seed S` held out")
+    p.add_argument("--seed", type=int, default=0, help="with --data: the seed of the training runs' split (default 0)")
     p.set_defaults(func=run_average_cmd)
 
     p = sub.add_parser("evaluate", parents=[common], help="the paper's accuracy table on held-out wearers (streaming protocol)")
@@ -128,7 +131,8 @@ def run_train_cmd(args) -> int:
 def run_average_cmd(args) -> int:
     from smartposer.training.averaging import run_average
 
-    result = run_average(args.checkpoints, args.out, force=args.force, validate=args.validate, threads=args.threads)
+    result = run_average(args.checkpoints, args.out, force=args.force, validate=args.validate, threads=args.threads,
+                         data=args.data, seed=args.seed)
     if result.validation_cm:
         print(result.table())
     kind = "IMU-only " if result.imu_only else ""

@@ -110,3 +110,20 @@ def test_default_validation_set_is_the_one_default_training_validates_on(monkeyp
     _, val, _ = data.default_training_sets()
     assert data.default_validation_set() == val
     assert ("mocap", tuple(mocap_sets.MOCAP_VAL_SEEDS), ("roll", "run"), ()) in val
+
+
+def test_validate_on_a_folder_scores_the_wearers_training_held_out(pair, tmp_path):
+    from smartposer.training.data import load_dir, split_by_wearer, write_simulated
+
+    rec = tmp_path / "rec"
+    write_simulated(rec, wearers=5, seconds=20.0, seed=310, log=lambda _msg: None)
+    out = tmp_path / "soup.pt"
+    r = cli("average", str(pair[0]), str(pair[1]), "--out", str(out), "--validate", "--data", str(rec), "--seed", "1", "--threads", "1")
+    assert r.returncode == 0, r.stderr
+    val = processed(split_by_wearer(load_dir(rec), 0.2, 1)[1])
+    expect = validation_mpjpe(load_checkpoint(out).model, val, imu_only=False) * 170
+    row = next(line for line in r.stdout.splitlines() if line.startswith("average"))
+    assert float(row.split()[-1]) == pytest.approx(expect, abs=6e-4)
+    assert load_checkpoint(out).meta["command"].endswith(f"--validate --data {rec} --seed 1")
+    alone = cli("average", str(pair[0]), str(pair[1]), "--out", str(tmp_path / "x.pt"), "--data", str(rec))
+    assert alone.returncode == EXIT_USAGE and "--validate" in alone.stderr

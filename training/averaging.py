@@ -85,13 +85,18 @@ def average_models(checkpoints: list[LoadedCheckpoint]) -> SmartPoser:
 
 
 def run_average(inputs: list[Path], out: Path, force: bool = False, validate: bool = False, threads: int = 2,
-                log: Callable[[str], None] = print) -> AverageResult:
+                log: Callable[[str], None] = print, data: Path | None = None, seed: int = 0) -> AverageResult:
     """The ``smartposer average`` pipeline: load (untrusted, weights only), check, average, optionally score
-    every input and the mean on the default validation set, write ``out`` with its provenance."""
+    every input and the mean on a validation set, write ``out`` with its provenance.
+
+    The validation set is the default mix's (``data.default_validation_set``) or, with ``data``, the wearers
+    that ``smartposer train --data DATA --seed SEED`` held out of that folder (the same split)."""
     if not 2 <= len(inputs) <= MAX_INPUTS:
         raise UsageError(f"average: {len(inputs)} checkpoints given; pass 2 to {MAX_INPUTS}")
     if threads < 1:
         raise UsageError(f"--threads {threads}: needs to be at least 1")
+    if data is not None and not validate:
+        raise UsageError("--data names the validation recordings: it goes with --validate")
     for k, p in enumerate(inputs):
         for q in inputs[:k]:
             if p.resolve() == q.resolve():
@@ -107,25 +112,29 @@ def run_average(inputs: list[Path], out: Path, force: bool = False, validate: bo
                          "file), so it is not known whether to score it with the distance input; average without --validate")
     result = AverageResult(out=out, inputs=list(inputs), imu_only=bool(imu_only))
     if validate:
-        from .data import default_validation_set, processed
+        from .data import default_validation_set, load_dir, processed, split_by_wearer
         from .train import validation_mpjpe
 
         torch.set_num_threads(threads)
         t0 = time.perf_counter()
-        val = processed(default_validation_set())
-        log(f"validation: {len(val)} sessions of the default mix, prepared in {time.perf_counter() - t0:.1f} s")
+        if data is None:
+            val, where = processed(default_validation_set()), "of the default mix"
+        else:
+            val, where = processed(split_by_wearer(load_dir(data), 0.2, seed)[1]), f"held out of {data} (seed {seed})"
+        log(f"validation: {len(val)} sessions {where}, prepared in {time.perf_counter() - t0:.1f} s")
         to_cm = layout.REPORT_ARM_SPAN_M * 100
         for ck in checkpoints:
             result.validation_cm[str(ck.path)] = validation_mpjpe(ck.model, val, imu_only) * to_cm
         result.validation_cm["average"] = validation_mpjpe(model, val, imu_only) * to_cm
     # provenance says only what every input says: trained if all were, their data if they share it
-    data = sorted({str(ck.meta.get("data", "not recorded")) for ck in checkpoints})
+    sources = sorted({str(ck.meta.get("data", "not recorded")) for ck in checkpoints})
     meta = {
         "trained": "yes" if all(ck.meta.get("trained") == "yes" for ck in checkpoints) else "not recorded for every input",
-        "command": "smartposer average " + " ".join(str(p) for p in inputs) + (" --validate" if validate else ""),
+        "command": "smartposer average " + " ".join(str(p) for p in inputs) + (" --validate" if validate else "")
+                   + (f" --data {data} --seed {seed}" if data is not None else ""),
         "averaged": "; ".join(f"{ck.path.name} sha256 {ck.sha256[:16]} ({ck.meta.get('command', 'no command recorded')})"
                               for ck in checkpoints),
-        "data": data[0] if len(data) == 1 else " | ".join(data),
+        "data": sources[0] if len(sources) == 1 else " | ".join(sources),
     }
     if imu_only is not None:
         meta["imu_only"] = imu_only
