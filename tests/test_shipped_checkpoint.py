@@ -14,16 +14,16 @@ from smartposer.training.evaluate import constant_pose_baseline, evaluate
 # Two held-out simulated wearers (test seeds, never trained on), 60 s each, run through the checkpoint's
 # torch model (`export.torch_runtime`, what `smartposer evaluate` uses; runtime_ref agrees to 1e-7 arm
 # spans and is the runtime of the motion-capture test below). Measured with the shipped checkpoints on
-# this machine (the mean of three stage-12/13 checkpoints and the IMU-only mean of four, `smartposer average`),
-# with the sensor noise set against real IMU (real_imu): elbow+wrist median 7.55 cm full, 10.25 cm IMU-only
-# (mean 7.78 vs 10.18), UWB raw 18.6 -> corrected 5.1 cm. The bounds sit 10-18 % above, so the platform's
+# this machine (the mean of five stage-12-14 checkpoints and the IMU-only mean of four, `smartposer average`),
+# with the sensor noise set against real IMU (real_imu): elbow+wrist median 7.58 cm full, 10.25 cm IMU-only
+# (mean 7.84 vs 10.18), UWB raw 18.6 -> corrected 5.1 cm. The bounds sit 9-18 % above, so the platform's
 # float rounding passes and a real regression fails. (Stage 11, the previous default, measured 7.50 cm here
-# and 6.07 cm on all 8 test wearers; this one 6.11 cm on all 8: these two wearers are its harder ones.)
+# and 6.07 cm on all 8 test wearers: these two wearers are the harder ones.)
 SEEDS = (3000, 3001)
 BOUND_ELBOW_WRIST_MEDIAN_CM = 8.3
 BOUND_CORRECTED_UWB_CM = 6.0
 # Held-out motion capture (clips never trained on, with simulated sensors): one wearer each of walk and
-# punch, 25 s. Measured: elbow+wrist median 7.70 cm (runtime_ref, numpy; stage 11 7.24 cm, stage 6 8.14 cm,
+# punch, 25 s. Measured: elbow+wrist median 7.63 cm (runtime_ref, numpy; stage 11 7.24 cm, stage 6 8.14 cm,
 # stage 4 9.66 cm), the mean-pose constant 38.52 cm.
 BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM = 8.5
 
@@ -52,8 +52,8 @@ def test_shipped_checkpoint_accuracy_within_bound(recs):
     assert full["elbow+wrist median"] <= BOUND_ELBOW_WRIST_MEDIAN_CM
     assert full["uwb corrected mean"] <= BOUND_CORRECTED_UWB_CM
     assert full["uwb corrected mean"] < 0.5 * full["uwb raw mean"], "the corrector must clearly beat raw UWB"
-    # UWB helps each joint, by the mean (the paper's ratio of means): elbow 7.07 vs 9.70 cm, wrist 8.49 vs
-    # 10.65 cm (medians 6.66 vs 9.49, 8.65 vs 10.98; stage 6's elbow median went the other way).
+    # UWB helps each joint, by the mean (the paper's ratio of means): elbow 7.12 vs 9.70 cm, wrist 8.55 vs
+    # 10.65 cm (medians 6.75 vs 9.49, 8.77 vs 10.98; stage 6's elbow median went the other way).
     assert full["elbow mean"] < 0.95 * imu["elbow mean"] and full["wrist mean"] < 0.95 * imu["wrist mean"], "UWB must help"
     assert np.isfinite(full["shoulder median"]) and full["shoulder median"] < 1.0
 
