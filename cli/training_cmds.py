@@ -29,6 +29,8 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--epochs", type=int, default=200, help="maximum epochs (default 200)")
     p.add_argument("--patience", type=int, default=25, help="early stopping: epochs without validation improvement")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial weights, batch order and validation split")
+    p.add_argument("--split-seed", type=int, default=None,
+                   help="with --data: seed of the validation split alone (default --seed), so stages with other seeds validate on the same wearers")
     p.add_argument("--imu-only", action="store_true", help="the paper's ablation: no distance input, no corrector loss")
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
     p.add_argument("--init", type=Path, default=None, help="start from this checkpoint's weights (continue training)")
@@ -61,7 +63,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--threads", type=int, default=2, help="torch CPU threads for --validate (default 2)")
     p.add_argument("--data", type=Path, default=None,
                    help="with --validate: a folder of recordings; score on the wearers `train --data DIR --seed S` held out")
-    p.add_argument("--seed", type=int, default=0, help="with --data: the seed of the training runs' split (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="with --data: the seed of the training runs' split (train's --split-seed, else its --seed; default 0)")
     p.set_defaults(func=run_average_cmd)
 
     p = sub.add_parser("evaluate", parents=[common], help="the paper's accuracy table on held-out wearers (streaming protocol)")
@@ -118,7 +120,7 @@ def run_train_cmd(args) -> int:
 
     result = run_training(args.data, args.out, args.epochs, args.patience, args.seed, args.imu_only, args.threads,
                           mocap=not args.procedural_only, init=args.init, device=args.device, stream=args.stream,
-                          batch_size=args.batch_size, buffer=args.buffer, force=args.force, lr=args.lr, average_from=args.average_from,
+                          batch_size=args.batch_size, buffer=args.buffer, force=args.force, lr=args.lr, average_from=args.average_from, split_seed=args.split_seed,
                           val_clips=tuple(c.strip() for c in args.val_clips.split(",") if c.strip()))
     if result.rank != 0:  # under torchrun: rank 0 reports for the job
         return EXIT_OK

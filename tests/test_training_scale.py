@@ -157,6 +157,22 @@ def test_averaging_and_counts_out_of_range_are_refused_before_any_data(capsys, t
     assert len(err) == 1 and err[0].startswith("error: --") and "no-such-folder" not in err[0]
 
 
+def test_split_seed_fixes_the_held_out_wearers_whatever_the_seed(folder, prepared, tmp_path):
+    """Stages with other seeds validate on one split (so ``average --validate --data`` compares like with like)."""
+    from smartposer.export.checkpoint import load_checkpoint
+    from smartposer.training.train import validation_mpjpe
+
+    splits = {k: {r.wearer for r in split_by_wearer(load_dir(folder), 0.2, k)[1]} for k in (0, 5)}
+    assert splits[0] != splits[5]  # the two seeds would hold out different wearers
+    r = run_training(folder, tmp_path / "s5.pt", epochs=1, patience=5, seed=5, split_seed=0, threads=1, log=lambda _msg: None)
+    ck = load_checkpoint(tmp_path / "s5.pt")
+    assert "--seed 5" in ck.meta["command"] and "--split-seed 0" in ck.meta["command"] and "seed 0)" in ck.meta["data"]
+    val = [x for x in prepared if x.wearer in splits[0]]
+    assert validation_mpjpe(ck.model, val, imu_only=False) == pytest.approx(r.best_val_mpjpe_span, rel=1e-5)
+    with pytest.raises(UsageError, match="--split-seed"):
+        run_training(None, tmp_path / "x.pt", epochs=1, split_seed=0, threads=1, log=lambda _msg: None)
+
+
 def test_streamed_training_runs_and_writes_cpu_weights(folder, prepared, tmp_path):
     out = tmp_path / "stream.pt"
     result = run_training(folder, out, epochs=1, patience=5, threads=1, log=lambda _msg: None, stream=True, buffer=8, device="auto")

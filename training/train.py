@@ -323,7 +323,7 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
                  imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print, mocap: bool = True,
                  init: Path | None = None, device: str = "cpu", stream: bool = False, batch_size: int = 32,
                  buffer: int | None = None, force: bool = False, val_clips: tuple[str, ...] = (),
-                 lr: float | None = None, average_from: int | None = None) -> TrainResult:
+                 lr: float | None = None, average_from: int | None = None, split_seed: int | None = None) -> TrainResult:
     """The ``smartposer train`` pipeline: split by wearer, prepare, train, save with the data's provenance.
 
     ``data`` is a folder of recordings (20 % of its wearers held out for validation) or None for the
@@ -333,6 +333,8 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
     shuffle buffer of ``buffer`` windows (default ``stream.DEFAULT_BUFFER``) instead of loading it all (``stream.WindowStream``).
     ``device``: auto, cpu or cuda. Under torchrun (``WORLD_SIZE`` in the environment) every process runs
     this; they train together (``distributed.setup``) and rank 0 alone logs and writes ``out``.
+    ``split_seed``: the seed of ``data``'s wearer split (default ``seed``): fixed, stages with different seeds
+    validate on the same wearers, so their scores (and ``smartposer average``'s) compare.
     """
     import time
 
@@ -355,6 +357,9 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
         raise UsageError(f"--batch-size {batch_size} --buffer {buffer}: both need to be at least 1")
     if stream and not data:
         raise UsageError("--stream reads a folder of recordings: pass --data DIR")
+    split = seed if split_seed is None else split_seed
+    if split_seed is not None and not data:
+        raise UsageError("--split-seed draws the wearer split of --data DIR; the default mix's split is fixed")
     if val_clips and data:
         raise UsageError("--val-clips chooses among the default mix's DeepMimic clips: not with --data")
     torch.set_num_threads(threads)
@@ -365,16 +370,16 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
         t0 = time.perf_counter()
         W = ModelConfig().window
         if stream:
-            train_files, val_files = split_files_by_wearer(recording_files(data), 0.2, seed)
+            train_files, val_files = split_files_by_wearer(recording_files(data), 0.2, split)
             tr = WindowStream(train_files, W, buffer, env.rank, env.world_size)
             va = WindowStream(val_files, W, buffer, env.rank, env.world_size)
-            data_note = f"recordings in {data}, streamed (validation: 20% of wearers, seed {seed})"
+            data_note = f"recordings in {data}, streamed (validation: 20% of wearers, seed {split})"
             log(f"data: {len(train_files)} training and {len(val_files)} validation recordings, streamed through a "
                 f"{buffer}-window shuffle buffer")
         else:
             if data:
-                train_recs, val_recs = split_by_wearer(load_dir(data), 0.2, seed)
-                data_note = f"recordings in {data} (validation: 20% of wearers, seed {seed})"
+                train_recs, val_recs = split_by_wearer(load_dir(data), 0.2, split)
+                data_note = f"recordings in {data} (validation: 20% of wearers, seed {split})"
             else:
                 train_recs, val_recs, data_note = default_training_sets(mocap=mocap, val_clips=val_clips)
             tr, va = processed(train_recs), processed(val_recs)
@@ -393,6 +398,7 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
                         f"--init {init}" if init else "", f"--val-clips {','.join(val_clips)}" if val_clips else "",
                         f"--batch-size {batch_size}" if batch_size != 32 else "", f"--lr {lr!r}" if lr != LEARNING_RATE else "",
                         f"--average-from {average_from}" if average_from is not None else "",
+                        f"--split-seed {split_seed}" if split_seed is not None else "",
                         f"--stream --buffer {buffer}" if stream else ""] if x)
         if env.world_size > 1:
             command = f"torchrun --nproc_per_node {env.world_size} -m smartposer.cli {command.removeprefix('smartposer ')}"
