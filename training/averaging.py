@@ -97,10 +97,7 @@ def run_average(inputs: list[Path], out: Path, force: bool = False, validate: bo
         raise UsageError(f"--threads {threads}: needs to be at least 1")
     if data is not None and not validate:
         raise UsageError("--data names the validation recordings: it goes with --validate")
-    for k, p in enumerate(inputs):
-        for q in inputs[:k]:
-            if p.resolve() == q.resolve():
-                raise UsageError(f"average: {p} is given twice (as {q} too); each input counts once")
+    for p in inputs:  # an input given twice, by any path or as a copy, is refused by content in average_models
         if out.exists() and p.exists() and os.path.samefile(out, p):
             raise UsageError(f"--out {out}: is the input {p}; write the average to a new file")
     check_replaceable(out, force, load_checkpoint, "checkpoint", UsageError)
