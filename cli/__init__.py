@@ -12,9 +12,10 @@ import argparse
 import sys
 import traceback
 
-from smartposer.runtime_ref.errors import EXIT_INTERRUPTED, exit_code_of, install_hint
+from smartposer.runtime_ref.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, exit_code_of, install_hint
 
 from . import export_cmds, ios_cmds, live_cmds, training_cmds, validation_cmds
+from .output import configure_output
 
 GROUPS = (export_cmds, validation_cmds, training_cmds, live_cmds, ios_cmds)
 
@@ -50,16 +51,14 @@ def main(argv: list[str] | None = None, prog: str = "smartposer") -> int:
     args = parser.parse_args(argv)
     debug = getattr(args, "debug", False)
     args.verbose, args.quiet = getattr(args, "verbose", False), getattr(args, "quiet", False)
-    from smartposer.export.quiet import configure
-
-    configure(verbose=args.verbose)
+    configure_output(verbose=args.verbose, quiet=args.quiet)
     try:
-        if args.quiet:
-            import contextlib
-            import io
-
-            with contextlib.redirect_stdout(io.StringIO()):
-                return args.func(args)
+        from smartposer.export.quiet import configure
+    except ModuleNotFoundError:  # the core install: no converters to quiet
+        pass
+    else:
+        configure(verbose=args.verbose)
+    try:
         return args.func(args)
     except KeyboardInterrupt:
         print("interrupted; nothing was written", file=sys.stderr)
@@ -70,7 +69,7 @@ def main(argv: list[str] | None = None, prog: str = "smartposer") -> int:
             traceback.print_exc()
         if code is None:
             print(f"error: unexpected {type(exc).__name__}: {exc} (a bug: please report it with --debug output)", file=sys.stderr)
-            return 70
+            return EXIT_INTERNAL
         hint = f"; install it: {install_hint(exc)}" if isinstance(exc, ModuleNotFoundError) else ""
         print(f"error: {exc}{hint}", file=sys.stderr)
         return code

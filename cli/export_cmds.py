@@ -9,6 +9,8 @@ from pathlib import Path
 from smartposer.runtime_ref.errors import EXIT_OK, EXIT_PARITY
 from smartposer.runtime_ref.layout import REPORT_ARM_SPAN_M
 
+from .output import say
+
 TRUST_HELP = "allow a checkpoint that needs full unpickling; this RUNS CODE from the file"
 
 
@@ -59,26 +61,26 @@ def run_export_cmd(args) -> int:
             joints = [c for c in r.comparisons if c.output == "joints"]
             arts.append({"file": r.spec.filename, "size_bytes": r.size_bytes, "passed": r.passed,
                          "max_joint_error_mm": max(c.max_mm for c in joints), "min_psnr_db": min(c.psnr_db for c in joints)})
-        print(json.dumps({"out": str(result.out), "seconds": round(result.seconds, 1), "coreml_checked_by": result.coreml_checked_by,
+        say(json.dumps({"out": str(result.out), "seconds": round(result.seconds, 1), "coreml_checked_by": result.coreml_checked_by,
                           "artifacts": arts}))
         return EXIT_OK
-    print()
-    print(f"{'artifact':<40} {'size KiB':>9} {'max err mm':>11} {'PSNR dB':>8}  result")
+    say()
+    say(f"{'artifact':<40} {'size KiB':>9} {'max err mm':>11} {'PSNR dB':>8}  result")
     for r in result.artifacts:
         joints = [c for c in r.comparisons if c.output == "joints"]
         worst = max(joints, key=lambda c: c.max_mm)
         psnr = min(c.psnr_db for c in joints)
-        print(f"{r.spec.filename:<40} {r.size_bytes / 1024:9.1f} {worst.max_mm:11.5f} {psnr:8.1f}  {'pass' if r.passed else 'FAIL'}")
-    print(f"(max joint error vs runtime_ref in mm on a {REPORT_ARM_SPAN_M} m arm span, over every backend and input; "
+        say(f"{r.spec.filename:<40} {r.size_bytes / 1024:9.1f} {worst.max_mm:11.5f} {psnr:8.1f}  {'pass' if r.passed else 'FAIL'}")
+    say(f"(max joint error vs runtime_ref in mm on a {REPORT_ARM_SPAN_M} m arm span, over every backend and input; "
           f"Core ML checked by: {result.coreml_checked_by})")
-    print(f"wrote {result.out} in {result.seconds:.1f} s")
+    say(f"wrote {result.out} in {result.seconds:.1f} s")
     return EXIT_OK
 
 
 def run_bundle_cmd(args) -> int:
     from smartposer.export.checkpoint import write_bundle
 
-    print(f"wrote {write_bundle(args.checkpoint, args.out, trust_code=args.trust_checkpoint_code, force=args.force)}")
+    say(f"wrote {write_bundle(args.checkpoint, args.out, trust_code=args.trust_checkpoint_code, force=args.force)}")
     return EXIT_OK
 
 
@@ -89,13 +91,13 @@ def run_verify_cmd(args) -> int:
     problems = verify(args.dir, manifest)
     n = len(manifest.entries)
     if args.json:
-        print(json.dumps({"dir": str(args.dir), "files": n, "ok": not problems,
+        say(json.dumps({"dir": str(args.dir), "files": n, "ok": not problems,
                           "problems": [{"file": p.file, "problem": p.problem} for p in problems]}))
         return EXIT_PARITY if problems else EXIT_OK
     for p in problems:
-        print(f"FAIL {p}")
+        say(f"FAIL {p}")
     if problems:
-        print(f"{args.dir}: {len(problems)} problem(s) in {n} files; re-run `smartposer export --force` to rebuild")
+        say(f"{args.dir}: {len(problems)} problem(s) in {n} files; re-run `smartposer export --force` to rebuild")
         return EXIT_PARITY
-    print(f"{args.dir}: all {n} files match the manifest")
+    say(f"{args.dir}: all {n} files match the manifest")
     return EXIT_OK

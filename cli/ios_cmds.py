@@ -7,6 +7,8 @@ from pathlib import Path
 
 from smartposer.runtime_ref.errors import EXIT_OK
 
+from .output import say
+
 
 def register(sub, common: argparse.ArgumentParser) -> None:
     from smartposer.ios_bridge.fixtures import add_coreml_flags
@@ -22,5 +24,5 @@ def run_fixtures_cmd(args) -> int:
     from smartposer.ios_bridge.fixtures import write_fixtures
 
     for path in write_fixtures(args.out, args.checkpoint, with_coreml=args.coreml):
-        print(f"wrote {path}")
+        say(f"wrote {path}")
     return EXIT_OK

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from smartposer.runtime_ref.errors import EXIT_OK, UsageError
 
+from .output import say
+
 
 def register(sub, common: argparse.ArgumentParser) -> None:
     p = sub.add_parser("demo", parents=[common], help="the first run: a simulated session, the shipped model, the viewer page (opened)")
@@ -59,12 +61,12 @@ def run_view_cmd(args) -> int:
 
     rec = load_recording(args.recording)  # a bad recording fails here, before torch is loaded
     seconds = float(rec.phone_t[-1] - rec.phone_t[0]) if len(rec.phone_t) > 1 else 0.0
-    print(f"[1/2] predicting {args.recording.name} ({seconds:.0f} s) with {args.checkpoint or 'the shipped model'}", flush=True)
+    say(f"[1/2] predicting {args.recording.name} ({seconds:.0f} s) with {args.checkpoint or 'the shipped model'}", flush=True)
     runtime = load_runtime(args.checkpoint)
     out = args.out or args.recording.with_suffix(".html")
     data = page_data(args.recording, runtime)
     write_page(data, out)
-    print(f"[2/2] wrote {out} ({len(data['t'])} frames); open it in a browser (no network needed)")
+    say(f"[2/2] wrote {out} ({len(data['t'])} frames); open it in a browser (no network needed)")
     return EXIT_OK
 
 
@@ -78,14 +80,14 @@ def run_serve_cmd(args) -> int:
         server = LiveServer(load_runtime(args.checkpoint), args.host, args.port).start()
     except OSError as exc:
         raise UsageError(f"--host {args.host} --port {args.port}: cannot listen ({exc.strerror or exc})") from None
-    print(f"samples: tcp://{args.host}:{server.port} (JSON lines: smartposer/live/wire.py)")
-    print(f"token:   {server.token}   (senders: smartposer replay --token ..., or SMARTPOSER_TOKEN)")
-    print(f"page:    {server.page_url}")
+    say(f"samples: tcp://{args.host}:{server.port} (JSON lines: smartposer/live/wire.py)")
+    say(f"token:   {server.token}   (senders: smartposer replay --token ..., or SMARTPOSER_TOKEN)")
+    say(f"page:    {server.page_url}")
     try:
         while True:
             time.sleep(5)
             conn = server.current
-            print(f"stats: {conn.stats() if conn else 'no session yet'}; refused: {dict(server.refused)}", flush=True)
+            say(f"stats: {conn.stats() if conn else 'no session yet'}; refused: {dict(server.refused)}", flush=True)
     finally:
         server.stop()
 
@@ -104,5 +106,5 @@ def run_replay_cmd(args) -> int:
     if not token:
         raise UsageError("replay: no token; pass --token (printed by `smartposer serve`) or set SMARTPOSER_TOKEN")
     n = replay(args.recording, host, port, args.speed, token=token)
-    print(f"sent {n} lines to {args.to}")
+    say(f"sent {n} lines to {args.to}")
     return EXIT_OK

@@ -9,6 +9,8 @@ from pathlib import Path
 from smartposer.runtime_ref.errors import EXIT_OK, UsageError
 from smartposer.runtime_ref.layout import REPORT_ARM_SPAN_M
 
+from .output import say
+
 
 def register(sub, common: argparse.ArgumentParser) -> None:
     p = sub.add_parser("simulate", parents=[common], help="write simulated recordings (.npz, the documented recording format)")
@@ -47,10 +49,10 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--average-from", type=int, default=None, metavar="EPOCH",
                    help="also average the weights of every epoch from EPOCH on (stochastic weight averaging); the mean is kept "
                         "if its validation error beats the best epoch's")
-    p.add_argument("--stream", action="store_true",
+    p.add_argument("--from-disk", "--stream", dest="from_disk", action="store_true",
                    help="with --data: read one recording at a time through a shuffle buffer instead of loading the folder into memory")
     p.add_argument("--buffer", type=int, default=None,
-                   help="with --stream: how many windows the shuffle buffer holds, the memory bound (default 2048, about 36 MB)")
+                   help="with --from-disk: how many windows the shuffle buffer holds, the memory bound (default 2048, about 36 MB)")
     p.set_defaults(func=run_train_cmd)
 
     p = sub.add_parser("average", parents=[common],
@@ -111,21 +113,25 @@ def run_simulate_cmd(args) -> int:
         paths, frames, dt = write_from_motions(args.out, args.motion, args.wearers, args.seed, args.force)
     else:
         paths, frames, dt = write_simulated(args.out, args.wearers, args.seconds, args.seed, args.force)
-    print(f"wrote {len(paths)} recordings to {args.out}: {frames} frames in {dt:.1f} s ({frames / dt:,.0f} frames/s incl. writing)")
+    say(f"wrote {len(paths)} recordings to {args.out}: {frames} frames in {dt:.1f} s ({frames / dt:,.0f} frames/s incl. writing)")
     return EXIT_OK
 
 
 def run_train_cmd(args) -> int:
+    from smartposer.training.config import DEFAULT_BUFFER, LEARNING_RATE, TrainConfig
     from smartposer.training.train import run_training
 
-    result = run_training(args.data, args.out, args.epochs, args.patience, args.seed, args.imu_only, args.threads,
-                          mocap=not args.procedural_only, init=args.init, device=args.device, stream=args.stream,
-                          batch_size=args.batch_size, buffer=args.buffer, force=args.force, lr=args.lr, average_from=args.average_from, split_seed=args.split_seed,
-                          val_clips=tuple(c.strip() for c in args.val_clips.split(",") if c.strip()))
+    cfg = TrainConfig(data=args.data, out=args.out, epochs=args.epochs, patience=args.patience, seed=args.seed,
+                      imu_only=args.imu_only, threads=args.threads, mocap=not args.procedural_only, init=args.init,
+                      device=args.device, from_disk=args.from_disk, batch_size=args.batch_size,
+                      buffer=DEFAULT_BUFFER if args.buffer is None else args.buffer, force=args.force,
+                      lr=LEARNING_RATE if args.lr is None else args.lr, average_from=args.average_from,
+                      split_seed=args.split_seed, val_clips=tuple(c.strip() for c in args.val_clips.split(",") if c.strip()))
+    result = run_training(cfg)
     if result.rank != 0:  # under torchrun: rank 0 reports for the job
         return EXIT_OK
     which = f"the mean of {result.averaged_epochs} epochs' weights" if result.averaged_epochs else f"epoch {result.best_epoch}"
-    print(f"{result.epochs} epochs, {result.seconds_per_epoch:.2f} s per epoch; best validation MPJPE "
+    say(f"{result.epochs} epochs, {result.seconds_per_epoch:.2f} s per epoch; best validation MPJPE "
           f"{result.best_val_mpjpe_span * REPORT_ARM_SPAN_M * 100:.2f} cm ({REPORT_ARM_SPAN_M} m span): {which}; wrote {args.out}")
     return EXIT_OK
 
@@ -136,9 +142,9 @@ def run_average_cmd(args) -> int:
     result = run_average(args.checkpoints, args.out, force=args.force, validate=args.validate, threads=args.threads,
                          data=args.data, seed=args.seed)
     if result.validation_cm:
-        print(result.table())
+        say(result.table())
     kind = "IMU-only " if result.imu_only else ""
-    print(f"wrote {args.out}: the mean of {len(result.inputs)} {kind}checkpoints")
+    say(f"wrote {args.out}: the mean of {len(result.inputs)} {kind}checkpoints")
     return EXIT_OK
 
 
@@ -147,8 +153,8 @@ def run_evaluate_cmd(args) -> int:
 
     run = run_evaluation(args.checkpoint, args.ablation_checkpoint, args.data, args.out, args.source, args.measured_bones,
                          data_set=args.data_set, runtime=args.runtime)
-    print(run.report)
-    print(f"plots: {', '.join(str(p) for p in run.plots)}; summary: {run.json_path}")
+    say(run.report)
+    say(f"plots: {', '.join(str(p) for p in run.plots)}; summary: {run.json_path}")
     return EXIT_OK
 
 
@@ -170,14 +176,14 @@ def run_check_sensors_cmd(args) -> int:
     _counts(args)
     seeds = [SIM_SEEDS[0] + k for k in range(args.wearers)]
     run = run_sensor_check(_out_folder(args.out), seeds, args.seconds, args.extended, thigh_path=args.thigh)
-    print(run.check.table())
-    print(f"plot: {run.plot}; table: {run.json_path}")
+    say(run.check.table())
+    say(f"plot: {run.plot}; table: {run.json_path}")
     return EXIT_OK
 
 
 def run_coverage_cmd(args) -> int:
-    from smartposer.training import mocap_sets as ms
     from smartposer.training.coverage import plot_coverage_sources, source_coverage
+    from smartposer.training.simulator import mocap_sets as ms
 
     _counts(args)
     clips = None if args.no_mocap else ms.clips()  # read once: the histograms and the per-clip table
@@ -186,10 +192,10 @@ def run_coverage_cmd(args) -> int:
     path = args.out / "coverage.png"
     plot_coverage_sources(covs, path)
     for label, cov in covs.items():
-        print(f"== {label}\n{cov.table()}")
+        say(f"== {label}\n{cov.table()}")
     if clips is not None:
         from smartposer.training.coverage import clip_posture_table
 
-        print(f"== DeepMimic clips (motion capture), per clip\n{clip_posture_table(clips, ms.TEST_CLIPS)}")
-    print(f"plot: {path}")
+        say(f"== DeepMimic clips (motion capture), per clip\n{clip_posture_table(clips, ms.TEST_CLIPS)}")
+    say(f"plot: {path}")
     return EXIT_OK

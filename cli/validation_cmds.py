@@ -8,6 +8,8 @@ from pathlib import Path
 
 from smartposer.runtime_ref.errors import EXIT_OK, EXIT_PARITY
 
+from .output import say
+
 
 def register(sub, common: argparse.ArgumentParser) -> None:
     p = sub.add_parser("validate", parents=[common], help="every artifact of an export vs runtime_ref on every backend; writes parity.json",
@@ -37,13 +39,13 @@ def run_validate_cmd(args) -> int:
     rows, out = run_validate(args.dir, log=(lambda s: None) if args.json else print)
     failed = [r for r in rows if not r.passed]
     if args.json:
-        print(json.dumps({"dir": str(args.dir), "comparisons": len(rows), "failed": len(failed), "report": str(out),
+        say(json.dumps({"dir": str(args.dir), "comparisons": len(rows), "failed": len(failed), "report": str(out),
                           "failures": [r.to_dict() for r in failed]}))
         return EXIT_PARITY if failed else EXIT_OK
-    print(summary_table(rows))
-    print(f"{len(rows)} comparisons, {len(failed)} failed; report: {out} and {out.with_suffix('.md')}")
+    say(summary_table(rows))
+    say(f"{len(rows)} comparisons, {len(failed)} failed; report: {out} and {out.with_suffix('.md')}")
     if failed:
-        print(format_comparisons(failed))
+        say(format_comparisons(failed))
         return EXIT_PARITY
     return EXIT_OK
 
@@ -59,12 +61,9 @@ def run_bench_cmd(args) -> int:
     if args.recording_frames != 0 and args.recording_frames < 10:
         raise UsageError(f"--recording-frames {args.recording_frames}: 0 (skip) or at least 10 frames")
     if args.json:
-        import contextlib
-        import io
-
-        with contextlib.redirect_stdout(io.StringIO()):
-            report = run(args.dir, args.checkpoint, args.steps, args.warmup, args.out, args.recording_frames, args.throughput_seconds)
-        print(json.dumps(report))
+        report = run(args.dir, args.checkpoint, args.steps, args.warmup, args.out, args.recording_frames, args.throughput_seconds,
+                     log=lambda s: None)
+        say(json.dumps(report))
         return EXIT_OK
     run(args.dir, args.checkpoint, args.steps, args.warmup, args.out, args.recording_frames, args.throughput_seconds)
     return EXIT_OK

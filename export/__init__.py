@@ -1,3 +1,5 @@
 """SmartPoser export: the torch model, checkpoint I/O, streaming wrappers and the Core ML / ONNX converters."""
 
-__version__ = "0.1.0"
+from smartposer.runtime_ref.version import __version__
+
+__all__ = ["__version__"]

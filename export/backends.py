@@ -19,13 +19,7 @@ from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
 N9 = layout.N_OUTPUTS
 
 
-class WindowBackend(Protocol):
-    name: str
-
-    def run(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
-
-
-class StreamBackend(Protocol):
+class StepBackend(Protocol):
     name: str
 
     def reset(self) -> None: ...
@@ -33,7 +27,7 @@ class StreamBackend(Protocol):
     def step(self, frame: np.ndarray) -> dict[str, np.ndarray]: ...
 
 
-def run_stream(backend: StreamBackend, frames: np.ndarray) -> dict[str, np.ndarray]:
+def run_stream(backend: StepBackend, frames: np.ndarray) -> dict[str, np.ndarray]:
     """Every output of every step, stacked: {"joints": (T, 9), "distance": (T,), ["window_out": (T, 125, 25)]}.
 
     A backend with ``run_all(frames)`` replays the whole stream itself (the Core ML interpreter, batched);
@@ -55,7 +49,7 @@ class RuntimeRefWindow:
         return j.reshape(len(windows), -1, N9), d
 
 
-class RuntimeRefStream:
+class RuntimeRefStep:
     """Reference stream; during the first pushes (no n-5 frame yet) it reports NaN, which parity skips."""
 
     def __init__(self, runtime: SmartPoserRuntime) -> None:
@@ -95,27 +89,6 @@ class TorchWindow:
         return j.numpy(), d.numpy()
 
 
-class TorchStream:
-    def __init__(self, model) -> None:
-        from smartposer.export.wrappers import StatelessStreaming
-
-        self.name, self.module = "torch", StatelessStreaming(model).eval()
-        self.reset()
-
-    def reset(self) -> None:
-        import torch
-
-        self.window = torch.zeros(1, layout.WINDOW, layout.N_FEATURES)
-
-    def step(self, frame):
-        import torch
-
-        with torch.no_grad():
-            j, d, self.window = self.module(torch.as_tensor(frame, dtype=torch.float32)[None], self.window)
-        return {"joints": j.numpy()[0], "distance": float(d[0]), "window_out": self.window.numpy()[0]}
-
-
-# -- onnxruntime ---------------------------------------------------------------------------------------
 def ort_session(path: Path, threads: int = 1):
     import onnxruntime as ort
 
@@ -136,7 +109,7 @@ class OrtWindow:
         return j, d
 
 
-class OrtStream:
+class OrtStep:
     def __init__(self, path: Path, threads: int = 1) -> None:
         self.name = f"onnxruntime ({Path(path).suffix[1:]})"
         self.session = ort_session(path, threads)
@@ -164,7 +137,7 @@ class OnnxReferenceWindow:
         return j, d
 
 
-class OnnxReferenceStream(OrtStream):
+class OnnxReferenceStep(OrtStep):
     def __init__(self, path: Path) -> None:
         from .onnx_reference import reference_evaluator
 
@@ -189,7 +162,7 @@ class CoreMLInterpreterWindow:
 INTERPRETER_RUNS = 128
 
 
-class CoreMLInterpreterStream:
+class CoreMLInterpreterStep:
     def __init__(self, path: Path) -> None:
         from .coreml_interpreter import CoreMLProgram
 
@@ -223,20 +196,22 @@ class CoreMLInterpreterStream:
         from the true window. So each step always ran on the window stepping would have given it."""
         self.reset()
         frames = np.asarray(frames, np.float32)
-        carried = self.state[self.program.state_names[0]] if self.stateful else self.window
+        state: dict[str, np.ndarray] = self.state or {}
+        carried = state[self.program.state_names[0]] if self.stateful else self.window
         dtype = carried.dtype if self.stateful else np.float16  # the stateless window travels as fp16 values in fp32
-        T, outs, t = len(frames), {"joints": [], "distance": [], "window_out": []}, 0
+        outs: dict[str, list[np.ndarray]] = {"joints": [], "distance": [], "window_out": []}
+        T, t = len(frames), 0
         while t < T:
             end = min(T, t + INTERPRETER_RUNS)
             guesses = _rolling_windows(frames, dtype, t, end).astype(carried.dtype)  # guesses[k]: the window after step t + k
             incoming = np.concatenate([carried[None], guesses[:-1, None]])  # (R, 1, 125, 25)
             inputs = {"frame": frames[t:end, None]}
-            states = None
+            states: dict[str, np.ndarray] = {}
             if self.stateful:
                 states = {self.program.state_names[0]: incoming.copy()}
             else:
                 inputs["window_in"] = incoming
-            out = self.program.predict_batch(inputs, states)
+            out = self.program.predict_batch(inputs, states if self.stateful else None)
             outgoing = states[self.program.state_names[0]] if self.stateful else out["window_out"]
             same = np.all(outgoing[:, 0] == guesses, axis=(1, 2))
             keep = end - t if same.all() else int(np.argmin(same)) + 1  # steps up to the first mismatch ran on true windows
@@ -279,7 +254,7 @@ class CoreMLNativeWindow:
         return np.concatenate([o["joints"] for o in outs]), np.concatenate([o["distance"] for o in outs])
 
 
-class CoreMLNativeStream:
+class CoreMLNativeStep:
     def __init__(self, path: Path) -> None:
         import coremltools as ct
 
@@ -289,7 +264,7 @@ class CoreMLNativeStream:
 
     def reset(self) -> None:
         self.state = self.model.make_state() if self.stateful else None
-        self.window = np.zeros((1, layout.WINDOW, layout.N_FEATURES), np.float32)
+        self.window: np.ndarray = np.zeros((1, layout.WINDOW, layout.N_FEATURES), np.float32)
 
     def step(self, frame):
         inputs = {"frame": frame[None].astype(np.float32)}

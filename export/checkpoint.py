@@ -13,6 +13,7 @@ Our format (``format_version`` 1) is a dict::
 
 from __future__ import annotations
 
+import json
 import os
 import pickle
 from dataclasses import dataclass, field
@@ -95,6 +96,31 @@ def _is_tensor_dict(obj: Any) -> bool:
     return isinstance(obj, dict) and bool(obj) and all(isinstance(v, torch.Tensor) for v in obj.values())
 
 
+def _check_state(state: dict[Any, Any], path: Path) -> dict[str, torch.Tensor]:
+    """Weights as the model can take them: string keys, dense finite-size CPU float tensors (a meta-device,
+    sparse or integer tensor, or an integer key, is a malformed file, not a crash)."""
+    for key, value in state.items():
+        if not isinstance(key, str):
+            raise CheckpointError(f"{path}: state_dict key {key!r} is not a string")
+        if value.layout != torch.strided or value.device.type != "cpu" or not value.is_floating_point():
+            raise CheckpointError(f"{path}: state_dict[{key!r}] is not a dense CPU float tensor "
+                                  f"({value.layout}, {value.device.type}, {value.dtype})")
+    return state
+
+
+def _check_meta(meta: Any, path: Path) -> dict[str, Any]:
+    """A checkpoint's provenance: a mapping of string keys to JSON values (it is copied into manifests)."""
+    if meta is None:
+        return {}
+    if not isinstance(meta, dict) or not all(isinstance(k, str) for k in meta):
+        raise CheckpointError(f"{path}: field 'meta' must be a mapping with string keys, got {type(meta).__name__}")
+    try:
+        json.dumps(meta, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: field 'meta' holds a value that is not plain JSON ({exc})") from None
+    return dict(meta)
+
+
 def load_checkpoint(
     path: str | os.PathLike, config: ModelConfig | None = None, trust_code: bool = False
 ) -> LoadedCheckpoint:
@@ -111,7 +137,7 @@ def load_checkpoint(
         if version != CHECKPOINT_FORMAT_VERSION:
             raise CheckpointError(f"{path}: checkpoint format version {version!r}, this toolkit reads {CHECKPOINT_FORMAT_VERSION}")
         try:
-            file_config = ModelConfig.from_dict(obj.get("config"), where=f"{path}: field 'config'")
+            file_config = ModelConfig.from_dict(obj.get("config"), where=f"{path}: field 'config'")  # type: ignore[arg-type]
         except SmartPoserError as exc:
             raise CheckpointError(str(exc)) from None
         if file_config.layout_version != layout.LAYOUT_VERSION:
@@ -119,7 +145,7 @@ def load_checkpoint(
                 f"{path}: feature layout version {file_config.layout_version}, this toolkit uses {layout.LAYOUT_VERSION}; "
                 "re-train or convert it for the current layout"
             )
-        state, kind, meta = obj.get("state_dict"), "smartposer", dict(obj.get("meta") or {})
+        state, kind, meta = obj.get("state_dict"), "smartposer", _check_meta(obj.get("meta"), Path(path))
         config = file_config
     elif isinstance(obj, dict) and isinstance(obj.get("state_dict"), dict):
         state, kind = obj["state_dict"], "lightning"
@@ -132,8 +158,9 @@ def load_checkpoint(
             + ")"
         )
     config = config or ModelConfig()
-    if not _is_tensor_dict(state):
+    if not isinstance(state, dict) or not _is_tensor_dict(state):
         raise CheckpointError(f"{path}: field 'state_dict' does not hold tensors")
+    state = _check_state(state, Path(path))
     model = SmartPoser(config)
     expected = set(model.state_dict())
     if kind == "lightning":
@@ -176,7 +203,7 @@ def load_runtime(path: str | os.PathLike | None = None, trust_code: bool = False
     if backend == "torch":
         from .torch_runtime import TorchRuntime
 
-        return TorchRuntime(ckpt.model)
+        return TorchRuntime(ckpt.model, ckpt.sha256)
     if backend != "numpy":
         raise UsageError(f"runtime {backend!r}: choose numpy or torch")
     return SmartPoserRuntime(to_bundle(ckpt))

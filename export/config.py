@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from smartposer.runtime_ref import layout
+from smartposer.runtime_ref.enums import ArtifactFormat, ArtifactKind, Precision
 
 from . import __version__
 
@@ -103,8 +104,8 @@ class ArtifactSpec:
 
     key: str
     filename: str
-    format: str  # "coreml", "onnx", "ort"
-    kind: str  # "window", "streaming_stateful", "streaming_stateless"
+    format: ArtifactFormat
+    kind: ArtifactKind
     inputs: tuple[TensorSpec, ...]
     outputs: tuple[TensorSpec, ...]
     target: str
@@ -113,38 +114,38 @@ class ArtifactSpec:
 
 
 COREML_WINDOW = ArtifactSpec(
-    "coreml_window", "SmartPoser.mlpackage", "coreml", "window", (WINDOW_IN,), (JOINTS_ALL, DISTANCE_ALL), "iOS16",
+    "coreml_window", "SmartPoser.mlpackage", ArtifactFormat.COREML, ArtifactKind.WINDOW, (WINDOW_IN,), (JOINTS_ALL, DISTANCE_ALL), "iOS16",
     "SmartPoser arm pose: a 125-frame window in, every frame's joints and corrected UWB distance out",
 )
 COREML_STATEFUL = ArtifactSpec(
-    "coreml_streaming", "SmartPoserStreaming.mlpackage", "coreml", "streaming_stateful", (FRAME_IN,),
+    "coreml_streaming", "SmartPoserStreaming.mlpackage", ArtifactFormat.COREML, ArtifactKind.STREAMING_STATEFUL, (FRAME_IN,),
     (JOINTS_ONE, DISTANCE_ONE), "iOS18",
     "SmartPoser streaming: one 25 Hz frame in, the pose of frame n-5 out; the 125-frame window is a Core ML state",
     states=(TensorSpec("window", (1, layout.WINDOW, layout.N_FEATURES), "float16",
                        "rolling window (fp16 state); zeros (a new state) start a stream: the first frame fills it"),),
 )
 COREML_STATELESS = ArtifactSpec(
-    "coreml_streaming_stateless", "SmartPoserStreamingStateless.mlpackage", "coreml", "streaming_stateless",
+    "coreml_streaming_stateless", "SmartPoserStreamingStateless.mlpackage", ArtifactFormat.COREML, ArtifactKind.STREAMING_STATELESS,
     (FRAME_IN, WINDOW_STATE_IN), (JOINTS_ONE, DISTANCE_ONE, WINDOW_STATE_OUT), "iOS16",
     "SmartPoser streaming for iOS 16/17: one frame and the previous window in, the pose of frame n-5 and the new window out",
 )
 ONNX_WINDOW = ArtifactSpec(
-    "onnx_window", "smartposer.onnx", "onnx", "window", (_batch(WINDOW_IN),), (_batch(JOINTS_ALL), _batch(DISTANCE_ALL)),
+    "onnx_window", "smartposer.onnx", ArtifactFormat.ONNX, ArtifactKind.WINDOW, (_batch(WINDOW_IN),), (_batch(JOINTS_ALL), _batch(DISTANCE_ALL)),
     f"opset{ONNX_OPSET}", COREML_WINDOW.description,
 )
 ONNX_STREAMING = ArtifactSpec(
-    "onnx_streaming", "smartposer_streaming.onnx", "onnx", "streaming_stateless",
+    "onnx_streaming", "smartposer_streaming.onnx", ArtifactFormat.ONNX, ArtifactKind.STREAMING_STATELESS,
     (_batch(FRAME_IN), _batch(WINDOW_STATE_IN)), (_batch(JOINTS_ONE), _batch(DISTANCE_ONE), _batch(WINDOW_STATE_OUT)),
     f"opset{ONNX_OPSET}",
     "SmartPoser streaming: one frame and the previous window in (per stream, dynamic batch), the pose of frame n-5 "
     "and the new window out",
 )
 ORT_WINDOW = ArtifactSpec(
-    "ort_window", "smartposer.ort", "ort", "window", ONNX_WINDOW.inputs, ONNX_WINDOW.outputs, ONNX_WINDOW.target,
+    "ort_window", "smartposer.ort", ArtifactFormat.ORT, ArtifactKind.WINDOW, ONNX_WINDOW.inputs, ONNX_WINDOW.outputs, ONNX_WINDOW.target,
     ONNX_WINDOW.description,
 )
 ORT_STREAMING = ArtifactSpec(
-    "ort_streaming", "smartposer_streaming.ort", "ort", "streaming_stateless", ONNX_STREAMING.inputs, ONNX_STREAMING.outputs,
+    "ort_streaming", "smartposer_streaming.ort", ArtifactFormat.ORT, ArtifactKind.STREAMING_STATELESS, ONNX_STREAMING.inputs, ONNX_STREAMING.outputs,
     ONNX_STREAMING.target, ONNX_STREAMING.description,
 )
 
@@ -156,10 +157,9 @@ TARGETS: dict[str, tuple[ArtifactSpec, ...]] = {
     "onnx": (ONNX_WINDOW, ONNX_STREAMING),
     "ort": (ORT_WINDOW, ORT_STREAMING),
 }
-PRECISIONS = ("mixed", "fp16", "fp32")
+PRECISIONS: tuple[Precision, ...] = tuple(Precision)
 
 WEIGHTS_FILENAME = "weights.npz"
-MANIFEST_FILENAME = "manifest.json"
 
 
 def artifact_metadata() -> dict[str, str]:

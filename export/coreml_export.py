@@ -20,6 +20,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -52,7 +53,7 @@ def compute_precision(precision: str) -> object:
     if precision == "fp16":
         return ct.precision.FLOAT16
     if precision == "mixed":
-        keep: Callable[[object], bool] = lambda op: op.op_type not in MIXED_FP32_OPS  # noqa: E731
+        keep: Callable[[Any], bool] = lambda op: op.op_type not in MIXED_FP32_OPS  # noqa: E731
         return ct.transform.FP16ComputePrecision(op_selector=keep)
     raise ConversionError(f"unknown precision {precision!r}; choose one of mixed, fp16, fp32")
 
@@ -70,7 +71,7 @@ def convert_coreml(model: SmartPoser, spec: ArtifactSpec, precision: str, checkp
     """Convert ``spec`` and return the in-memory ``ct.models.MLModel`` with all metadata set."""
     ct = _ct()
     module = _module_for(spec, model)
-    examples = tuple(torch.zeros(t.shape) for t in spec.inputs)
+    examples = tuple(torch.zeros([int(d) for d in t.shape]) for t in spec.inputs)
     target = getattr(ct.target, spec.target)
     try:
         with warnings.catch_warnings(), torch.no_grad():

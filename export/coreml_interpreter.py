@@ -72,7 +72,7 @@ def _act(name: str) -> Callable[[np.ndarray], np.ndarray]:
     }
     if name not in acts:
         raise UnsupportedOpError(f"lstm activation {name!r}")
-    return acts[name]
+    return acts[name]  # type: ignore[return-value]  # lambdas of one argument
 
 
 def _index(shape, a: Mapping[str, Any]) -> tuple:
@@ -102,7 +102,7 @@ def _slices(shape, begin, end, stride, begin_mask, end_mask, squeeze_mask):
             continue
         b = None if begin_mask[i] else int(begin[i])
         e = None if end_mask[i] else int(end[i])
-        index.append(slice(b, e, int(stride[i])))
+        index.append(slice(b, e, int(stride[i])))  # type: ignore[arg-type]  # ints and slices
     return tuple(index)
 
 
@@ -232,6 +232,8 @@ def _shift_axes(axes, rank: int | None = None):
     """Axes of a per-run value, as axes of the batched value (a leading run axis): non-negative ones move up
     by one; negative ones count from the end and stay. ``None`` (all axes) becomes every per-run axis."""
     if axes is None:
+        if rank is None:
+            raise UnsupportedOpError("reduction over all axes of a value of unknown rank")
         return tuple(range(1, rank + 1))
     return tuple(int(a) + 1 if int(a) >= 0 else int(a) for a in np.atleast_1d(axes))
 
@@ -458,19 +460,21 @@ class CoreMLProgram:
             return var.val
         raise InterpreterError(f"var {var.name!r} used before it was computed")
 
-    def _run(self, op, env: dict[str, Any], state: dict[str, np.ndarray] | None) -> None:
+    def _run(self, op: Any, env: dict[str, Any], state: dict[str, np.ndarray] | None) -> None:
         kind = op.op_type
+        if kind in ("read_state", "coreml_update_state") and state is None:
+            raise UnsupportedOpError(f"{kind} in a program run without state")
         if kind == "const":
             env[op.outputs[0].name] = op.outputs[0].val
             return
         if kind == "read_state":
             name = op.inputs["input"].name
-            env[op.outputs[0].name] = state[name].copy()
+            env[op.outputs[0].name] = state[name].copy()  # type: ignore[index]  # checked above
             return
         if kind == "coreml_update_state":
             name = op.inputs["state"].name
-            value = self._value(op.inputs["value"], env).astype(state[name].dtype)
-            state[name] = value.copy()
+            value = self._value(op.inputs["value"], env).astype(state[name].dtype)  # type: ignore[index]
+            state[name] = value.copy()  # type: ignore[index]
             env[op.outputs[0].name] = value
             return
         float_in = _float32(self._args(op, env))

@@ -69,7 +69,7 @@ def export_onnx(model: SmartPoser, spec: ArtifactSpec, out: Path, checkpoint_sha
             torch.onnx.export(
                 module,
                 _example_inputs(spec),
-                buf,
+                buf,  # type: ignore[arg-type]  # torch.onnx.export writes to a file-like object too
                 input_names=[t.name for t in spec.inputs],
                 output_names=[t.name for t in spec.outputs],
                 dynamic_axes=_dynamic_axes(spec),

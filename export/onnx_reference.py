@@ -49,7 +49,7 @@ class LSTM(_OnnxLSTM):
             ["Sigmoid", "Tanh", "Tanh"], ["Sigmoid", "Tanh", "Tanh"] * 2,
         ):
             raise NotImplementedError(f"LSTM activations {activations}")
-        if (self.layout or 0) != 0:
+        if (getattr(self, "layout", 0) or 0) != 0:
             raise NotImplementedError("LSTM layout=1")
         direction = direction.decode() if isinstance(direction, bytes) else (direction or "forward")
         dirs = {"forward": [False], "reverse": [True], "bidirectional": [False, True]}[direction]

@@ -83,7 +83,7 @@ def _evaluate(node: onnx.NodeProto, values: dict, opset: list) -> list:
     inputs = [numpy_helper.from_array(values[i], name=i) for i in node.input if i]
     graph = onnx.helper.make_graph([node], "fold", [], [onnx.helper.make_tensor_value_info(o, 0, None) for o in node.output], inputs)
     model = onnx.helper.make_model(graph, opset_imports=opset)
-    return ReferenceEvaluator(model).run(None, {})
+    return list(ReferenceEvaluator(model).run(None, {}))
 
 
 def fold_constants(model: onnx.ModelProto) -> int:

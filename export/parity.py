@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -41,7 +42,7 @@ class ParityInputs:
             data = self.windows[label][:n]
             answer = B.RuntimeRefWindow(runtime).run(data)
         else:
-            answer = B.run_stream(B.RuntimeRefStream(runtime), self.streams[label][:n])
+            answer = B.run_stream(B.RuntimeRefStep(runtime), self.streams[label][:n])
         self._answers[key] = (runtime, answer)
         return answer
 
@@ -54,17 +55,17 @@ def standard_inputs(seed: int = 0, n_windows: int = 8, stream_len: int = 300) ->
     )
 
 
-def _backends(spec: ArtifactSpec, path: Path, slow_ok: bool):
+def _backends(spec: ArtifactSpec, path: Path, slow_ok: bool) -> list[tuple[Any, bool]]:
     """(backend, is_reduced) pairs for an artifact; reduced backends see a few inputs only (slow)."""
     if spec.format in ("onnx", "ort"):
-        out = [(B.OrtWindow(path) if spec.kind == "window" else B.OrtStream(path), False)]
+        out: list[tuple[Any, bool]] = [(B.OrtWindow(path) if spec.kind == "window" else B.OrtStep(path), False)]
         if spec.format == "onnx" and slow_ok:
-            out.append((B.OnnxReferenceWindow(path) if spec.kind == "window" else B.OnnxReferenceStream(path), True))
+            out.append((B.OnnxReferenceWindow(path) if spec.kind == "window" else B.OnnxReferenceStep(path), True))
         return out
     if spec.format == "coreml":
-        out = [(B.CoreMLInterpreterWindow(path) if spec.kind == "window" else B.CoreMLInterpreterStream(path), False)]
+        out = [(B.CoreMLInterpreterWindow(path) if spec.kind == "window" else B.CoreMLInterpreterStep(path), False)]  # noqa: E501
         if B.coreml_native_available():
-            out.append((B.CoreMLNativeWindow(path) if spec.kind == "window" else B.CoreMLNativeStream(path), False))
+            out.append((B.CoreMLNativeWindow(path) if spec.kind == "window" else B.CoreMLNativeStep(path), False))
         return out
     raise ValueError(f"no backend for format {spec.format!r}")
 

@@ -8,6 +8,7 @@ beside the output, which is moved into place only when every stage passed (``run
 from __future__ import annotations
 
 import datetime as _dt
+import logging
 import os
 import platform
 import tempfile
@@ -18,12 +19,14 @@ from pathlib import Path
 
 from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.runtime_ref.errors import ParityError, UsageError
-from smartposer.runtime_ref.files import atomic_dir, tree_sha256, tree_size
-from smartposer.runtime_ref.manifest import MANIFEST_FORMAT, MANIFEST_VERSION, Manifest
+from smartposer.runtime_ref.files import atomic_dir, check_replaceable, tree_sha256, tree_size
+from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, MANIFEST_FORMAT, MANIFEST_VERSION, Manifest
 
 from . import __version__
 from .checkpoint import DEFAULT_CHECKPOINT, LoadedCheckpoint, load_checkpoint, to_bundle
-from .config import DEFAULT_IDENTITY, MANIFEST_FILENAME, PRECISIONS, TARGETS, WEIGHTS_FILENAME, ArtifactIdentity, ArtifactSpec, artifact_metadata, tolerance
+from .config import DEFAULT_IDENTITY, PRECISIONS, TARGETS, WEIGHTS_FILENAME, ArtifactIdentity, ArtifactSpec, artifact_metadata, tolerance
+
+logger = logging.getLogger(__name__)
 
 
 @dataclass
@@ -81,18 +84,14 @@ def _convert(spec: ArtifactSpec, ckpt: LoadedCheckpoint, precision: str, folder:
     return save_coreml(convert_coreml(ckpt.model, spec, precision, ckpt.sha256, identity), path)
 
 
-def check_replaceable(out: Path) -> None:
-    """``--force`` replaces only what we made: an empty folder or one holding an export (its manifest), and
-    never the working directory or a folder above it. Anything else is a usage error; nothing is touched."""
+def check_replaceable_export(out: Path) -> None:
+    """``--force`` replaces only what we made: an empty folder or an earlier export (its manifest parses as
+    ours), and never the working directory or a folder above it. Anything else is a usage error."""
     resolved, cwd = out.resolve(), Path.cwd().resolve()
     if resolved == cwd or resolved in cwd.parents:
         raise UsageError(f"--out {out}: is the working directory or holds it; choose a folder of its own")
-    if out.is_symlink():
-        raise UsageError(f"--out {out}: is a symbolic link; give the folder itself")
-    entries = list(out.iterdir())
-    if entries and not (out / MANIFEST_FILENAME).is_file():
-        raise UsageError(f"--out {out}: holds files that are not a SmartPoser export (no {MANIFEST_FILENAME}); "
-                         "--force replaces only an empty folder or an earlier export: choose another --out")
+    check_replaceable(out, True, Manifest.read, "SmartPoser export (--force replaces only an empty folder or an "
+                      "earlier export: choose another --out)", UsageError, folder=True)
 
 
 def check_output(out: Path, force: bool) -> Path:
@@ -103,7 +102,7 @@ def check_output(out: Path, force: bool) -> Path:
     if out.exists() and not force:
         raise UsageError(f"--out {out}: already exists; pass --force to replace it")
     if out.exists():
-        check_replaceable(out)
+        check_replaceable_export(out)
     parent = out.resolve().parent
     try:  # probe: can the temporary build folder be made beside the output?
         parent.mkdir(parents=True, exist_ok=True)
@@ -180,7 +179,7 @@ def run_export(
     precision: str = "mixed",
     force: bool = False,
     trust_code: bool = False,
-    log: Callable[[str], None] = print,
+    log: Callable[[str], None] = logger.info,
     identity: ArtifactIdentity = DEFAULT_IDENTITY,
 ) -> ExportResult:
     """Run every stage in a temporary folder; raise on the first failure with nothing written.

@@ -14,29 +14,36 @@ import numpy as np
 import torch
 
 from smartposer.runtime_ref import layout
-from smartposer.runtime_ref.windows import recording_windows
+from smartposer.runtime_ref.enums import Backend
+from smartposer.runtime_ref.runtime import BatchedRuntime
 
 from .model import SmartPoser
 
 
-class TorchRuntime:
-    """``predict_recording`` as runtime_ref computes it (the window streaming sees at each frame, frame
-    ``output_index`` kept), on torch, ``chunk`` windows per forward pass."""
+class TorchRuntime(BatchedRuntime):
+    """``PoseRuntime`` on a checkpoint's torch model: the full network, batched (see module docstring)."""
 
-    backend = "torch"
+    backend = Backend.TORCH
 
-    def __init__(self, model: SmartPoser) -> None:
+    def __init__(self, model: SmartPoser, source_sha256: str = "") -> None:
         self.model = model.eval()
         self.config = model.config
+        self.source_sha256 = source_sha256
+
+    def _forward(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        with torch.no_grad():
+            j, d = self.model(torch.as_tensor(np.ascontiguousarray(windows), dtype=torch.float32))
+        return (j.numpy().reshape(windows.shape[0], windows.shape[1], layout.N_JOINTS, 3).astype(np.float64),
+                d.numpy().astype(np.float64))
+
+    def _windows(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self._forward(windows)
+
+    def _at_output(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        joints, distance = self._forward(windows)
+        idx = self.config.output_index
+        return joints[:, idx], distance[:, idx]
 
     def predict_recording(self, frames: Any, chunk: int = 512) -> tuple[np.ndarray, np.ndarray]:
-        views = recording_windows(frames, self.config)
-        idx = self.config.output_index
-        joints, distance = [], []
-        with torch.no_grad():
-            for start in range(0, len(views), chunk):
-                j, d = self.model(torch.as_tensor(np.ascontiguousarray(views[start : start + chunk]), dtype=torch.float32))
-                joints.append(j[:, idx].numpy())
-                distance.append(d[:, idx].numpy())
-        return (np.concatenate(joints).reshape(-1, layout.N_JOINTS, 3).astype(np.float64),
-                np.concatenate(distance).astype(np.float64))
+        """As ``BatchedRuntime.predict_recording``, 512 windows per forward pass by default."""
+        return super().predict_recording(frames, chunk)

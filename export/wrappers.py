@@ -116,6 +116,7 @@ class StatefulStreaming(nn.Module):
         self.register_buffer("window", torch.zeros(1, model.config.window, model.config.n_features))
 
     def forward(self, frame: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        new = roll_in(self.window, frame)
-        self.window[:, :, :] = new
-        return self.pruned(self.window)
+        window: torch.Tensor = self.window  # type: ignore[assignment]  # a registered buffer
+        new = roll_in(window, frame)
+        window[:, :, :] = new
+        return self.pruned(window)

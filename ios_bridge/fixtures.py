@@ -30,7 +30,7 @@ from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
 from smartposer.runtime_ref.assembler import FrameAssembler, assemble_streams
 from smartposer.runtime_ref.bundle import WeightsBundle, weights_digest
 from smartposer.runtime_ref.files import atomic_write
-from smartposer.runtime_ref.session import calibration_of, live_frames, process_recording, recording_events
+from smartposer.runtime_ref.recording_pipeline import calibration_of, live_frames, process_recording, recording_events
 
 TOLERANCES = {"features": 1e-6, "joints_span": 1e-5, "calibration": 1e-9}
 
@@ -99,7 +99,7 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     Apple-only Swift tests load; None (the default) writes them where those tests run (``coreml_runs_here``).
     Why not everywhere: converting them is two thirds of this command's time, for files nothing reads on Linux."""
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
-    from smartposer.training.simulator import simulate_session
+    from smartposer.training.simulator.procedural import simulate_session
 
     out.mkdir(parents=True, exist_ok=True)
     ck = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)

@@ -6,6 +6,7 @@ one is available (``--no-open`` to skip).
 
 from __future__ import annotations
 
+import logging
 import time
 import webbrowser
 from collections.abc import Callable
@@ -16,11 +17,13 @@ from smartposer.runtime_ref.errors import UsageError
 
 from .viewer import page_data, write_page
 
+logger = logging.getLogger(__name__)
+
 
 def run_demo(out: Path = Path("smartposer-demo"), seconds: float = 30.0, open_browser: bool = True, seed: int = 0,
-             log: Callable[[str], None] = print) -> Path:
+             log: Callable[[str], None] = logger.info) -> Path:
     """Simulate ``seconds`` of one wearer into ``out``, predict with the shipped default model, write the page."""
-    from smartposer.training.simulator import simulate_session
+    from smartposer.training.simulator.procedural import simulate_session
 
     if not 15 <= seconds <= 600:
         raise UsageError(f"--seconds {seconds}: choose 15-600 (the first 8 s are calibration)")

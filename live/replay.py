@@ -8,7 +8,7 @@ from pathlib import Path
 
 from smartposer.runtime_ref import SmartPoserError
 from smartposer.runtime_ref.recording import load_recording
-from smartposer.runtime_ref.session import recording_events
+from smartposer.runtime_ref.recording_pipeline import recording_events
 
 from .wire import event_line, hello_line
 

@@ -24,7 +24,7 @@ import numpy as np
 from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.runtime_ref.files import atomic_write
 from smartposer.runtime_ref.recording import load_recording
-from smartposer.runtime_ref.session import process_recording
+from smartposer.runtime_ref.recording_pipeline import process_recording
 
 _PAGE = r"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8">

@@ -28,18 +28,11 @@ from typing import Any
 import numpy as np
 
 from smartposer.runtime_ref.checks import json_depth
+from smartposer.runtime_ref.errors import WireError
 
 MAX_LINE = 4096
 MAX_DEPTH = 4
 MAX_INT_DIGITS = 20
-
-
-class WireError(ValueError):
-    """A line that is not a well-formed message; ``reason`` is its counter's name."""
-
-    def __init__(self, reason: str, detail: str) -> None:
-        super().__init__(detail)
-        self.reason = reason
 
 
 @dataclass(frozen=True)

@@ -8,17 +8,31 @@ from . import layout
 from .bones import BoneLengths
 from .bundle import WeightsBundle, load_bundle
 from .config import ModelConfig
+from .enums import ArtifactFormat, ArtifactKind, Backend, Phase, Precision, SampleKind
 from .errors import BundleError, CheckpointError, InputError, RecordingError, SmartPoserError
 from .features import build_frame, build_frames
+from .live_session import SessionStats, SmartPoserSession
+from .loading import load_runtime
 from .model import SmartPoserRuntime
-from .streaming import StreamingPoser, StreamPose
+from .runtime import PoseRuntime
+from .streaming_poser import StreamingPoser, StreamPose
 
 __all__ = [
     "layout",
     "ModelConfig",
     "WeightsBundle",
     "load_bundle",
+    "PoseRuntime",
+    "load_runtime",
+    "Backend",
     "SmartPoserRuntime",
+    "SmartPoserSession",
+    "SessionStats",
+    "Phase",
+    "SampleKind",
+    "Precision",
+    "ArtifactFormat",
+    "ArtifactKind",
     "StreamingPoser",
     "StreamPose",
     "BoneLengths",

@@ -112,7 +112,7 @@ class WeightsBundle:
         payload["__weights_digest__"] = np.array(weights_digest({k: payload[k] for k in self.arrays}))
         def write(tmp: Path) -> None:
             with open(tmp, "wb") as fh:
-                np.savez(fh, **payload)
+                np.savez(fh, **payload)  # type: ignore[arg-type]  # numpy stubs type **kwds as allow_pickle
 
         return atomic_write(path, write, check=load_bundle)  # what we wrote must load back
 

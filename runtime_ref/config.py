@@ -61,8 +61,14 @@ class ModelConfig:
     def from_dict(cls, data: dict[str, Any], where: str = "config") -> ModelConfig:
         if not isinstance(data, dict):
             raise SmartPoserError(f"{where}: expected a mapping of config fields, got {type(data).__name__}")
+        bad_keys = [k for k in data if not isinstance(k, str)]
+        if bad_keys:
+            raise SmartPoserError(f"{where}: field names must be strings, got {bad_keys[:4]!r}")
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - known)
         if unknown:
             raise SmartPoserError(f"{where}: unknown model config field(s) {unknown}; known: {sorted(known)}")
-        return cls(**data)
+        try:
+            return cls(**data)
+        except (TypeError, ValueError, OverflowError) as exc:
+            raise SmartPoserError(f"{where}: {exc}") from None

@@ -1,22 +1,27 @@
 """The project's one errors module: every error raised on purpose is one of these, and knows its exit code.
 
 They subclass ``ValueError`` so callers that only know the standard library can still catch them. The CLI
-turns any of them into one line and ``exit_code`` (a single lookup; the table is in the README):
-
-====  ===========================================================================
-0     success
-1     a parity check failed (nothing written), or ``verify`` found a problem
-2     usage: unknown option, target or precision; output folder exists / is a file / not writable
-3     bad input: checkpoint, bundle, recording or manifest missing, corrupt or unsafe
-4     a converter failed (coremltools, torch.onnx, onnxruntime's .ort tool)
-5     a dependency is missing (e.g. coremltools not installed)
-====  ===========================================================================
+turns any of them into one line and ``exit_code`` (a single lookup). ``EXIT_CODES`` is the table the README
+prints (a test holds the two equal).
 """
 
 from __future__ import annotations
 
-EXIT_OK, EXIT_PARITY, EXIT_USAGE, EXIT_INPUT, EXIT_CONVERSION, EXIT_DEPENDENCY = 0, 1, 2, 3, 4, 5
-EXIT_INTERRUPTED = 130
+EXIT_OK = 0
+EXIT_PARITY = 1
+EXIT_USAGE = 2
+EXIT_INPUT = 3
+EXIT_CONVERSION = 4
+EXIT_DEPENDENCY = 5
+EXIT_INTERNAL = 70  # BSD sysexits' EX_SOFTWARE: an error no class here describes, i.e. a bug
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it; also used for SIGTERM
+
+#: name -> code, every exit the command line can end with
+EXIT_CODES: dict[str, int] = {
+    "EXIT_OK": EXIT_OK, "EXIT_PARITY": EXIT_PARITY, "EXIT_USAGE": EXIT_USAGE, "EXIT_INPUT": EXIT_INPUT,
+    "EXIT_CONVERSION": EXIT_CONVERSION, "EXIT_DEPENDENCY": EXIT_DEPENDENCY, "EXIT_INTERNAL": EXIT_INTERNAL,
+    "EXIT_INTERRUPTED": EXIT_INTERRUPTED,
+}
 
 
 class SmartPoserError(ValueError):
@@ -67,6 +72,23 @@ class DependencyError(SmartPoserError):
     """An optional dependency is missing; the message names the extra to install."""
 
     exit_code = EXIT_DEPENDENCY
+
+
+class DatasetTooSmall(SmartPoserError):
+    """Training data that yields too few training or validation windows to train on."""
+
+
+class TrainingDiverged(SmartPoserError):
+    """No epoch had a finite validation error: the weights blew up (a step size too large for the data)."""
+
+
+class WireError(SmartPoserError):
+    """A live-receiver line that is not a well-formed message; ``reason`` is its drop counter's name. The
+    receiver counts and drops it; it never reaches the command line."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(detail)
+        self.reason = reason
 
 
 #: which ``pip install "smartposer-deploy[...]"`` brings a missing module

@@ -110,17 +110,25 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None], check: 
     return path
 
 
-def check_replaceable(path: str | os.PathLike, force: bool, loads: Callable[[Path], object], what: str,
-                      error: type[Exception]) -> None:
+def check_replaceable(path: str | os.PathLike[str], force: bool, loads: Callable[[Path], object], what: str,
+                      error: type[Exception], folder: bool = False) -> None:
     """Before any work is spent: an existing ``path`` is refused (``error``, naming ``--force``); with ``force``
-    it is replaced only if it is a regular file that ``loads`` accepts, i.e. a ``what`` written earlier, never a
-    file we did not create. ``loads`` raises on anything else."""
+    it is replaced only if ``loads`` accepts it, i.e. it is a ``what`` written earlier, never something we did
+    not create. ``loads`` raises on anything else. A file must be a regular file; with ``folder``, a folder
+    (not a link to one) that is empty or that ``loads`` accepts (an export, by its manifest's content)."""
     path = Path(path)
     if not (path.is_symlink() or path.exists()):
         return
     if not force:
         raise error(f"{path}: already exists; pass --force to replace an earlier {what}")
-    if path.is_symlink() or not path.is_file():
+    if path.is_symlink():
+        raise error(f"{path}: is a symbolic link; refusing to replace it")
+    if folder:
+        if not path.is_dir():
+            raise error(f"{path}: exists and is not a folder; refusing to replace it")
+        if not any(path.iterdir()):
+            return
+    elif not path.is_file():
         raise error(f"{path}: not a regular file; refusing to replace it")
     try:
         loads(path)

@@ -1,6 +1,7 @@
 """A live session, the Python twin of Swift's ``SmartPoserSession``: raw phone, watch and UWB samples in, tagged
-with their calibration phase; poses out. The live receiver (``smartposer.live``) parses its wire format into
-calls of ``push``; an app embedding runtime_ref can call it directly.
+with their calibration phase; poses out. An app embedding runtime_ref calls ``push_phone``, ``push_watch`` and
+``push_uwb``; the live receiver (``smartposer.live``) parses its wire format into calls of ``push``, which takes
+the sample's kind as data.
 
 Everything is bounded and nothing one sample does can stop the session:
 
@@ -26,15 +27,16 @@ from typing import Any
 
 import numpy as np
 
-from .assembler import FrameAssembler
+from .assembler import AssembledFrame, FrameAssembler
 from .calibration import Calibration, calibrate
+from .enums import CALIBRATION_PHASES, Phase, SampleKind
 from .errors import SmartPoserError
-from .model import SmartPoserRuntime
-from .session import frame_features
-from .streaming import StreamingPoser, StreamPose
+from .recording_pipeline import frame_features
+from .runtime import PoseRuntime
+from .streaming_poser import StreamingPoser, StreamPose
 
-PHASES = ("still", "tpose", "live", "idle")
-KINDS = ("phone", "watch", "uwb")
+PHASES = tuple(Phase)
+KINDS = tuple(SampleKind)
 QUAT_NORM_RANGE = (0.9, 1.1)
 MAX_ACC_G = 16.0  # a watch's accelerometer range; beyond it a value is not a measurement
 MAX_DISTANCE_M = 20.0  # Nearby Interaction's useful range is ~9 m; a reading beyond this is not a distance
@@ -49,7 +51,7 @@ class SessionStats:
     """Counters of one session. Every pushed sample is counted once: ``accepted`` or ``dropped[reason]``."""
 
     accepted: int = 0
-    dropped: Counter = field(default_factory=Counter)
+    dropped: Counter[str] = field(default_factory=Counter)
     stale_frames: int = 0  # assembled frames whose watch or UWB data was stale (not pushed into the window)
     refused_frames: int = 0  # frames whose features the runtime refused (e.g. a distance far beyond the arm)
     calibrations_failed: int = 0
@@ -74,7 +76,7 @@ def _finite_vec(v: Any, n: int) -> np.ndarray | None:
 class SmartPoserSession:
     """One wearer's live session: calibrate from the tagged phases, then stream poses (metres, n-5th frame)."""
 
-    def __init__(self, runtime: SmartPoserRuntime, arm_span: float, upper_arm_m: float | None = None,
+    def __init__(self, runtime: PoseRuntime, arm_span: float, upper_arm_m: float | None = None,
                  forearm_m: float | None = None, history: int = HISTORY) -> None:
         self.runtime = runtime
         self.stream = StreamingPoser(runtime, arm_span, upper_arm_m, forearm_m)  # checks the span and bones
@@ -82,9 +84,12 @@ class SmartPoserSession:
         self.stats = SessionStats()
         self.poses: deque[StreamPose] = deque(maxlen=history)
         self.calibration: Calibration | None = None
-        self._phase = {p: {"phone": deque(maxlen=MAX_PHASE_SAMPLES), "watch": deque(maxlen=MAX_PHASE_SAMPLES)} for p in ("still", "tpose")}
+        self._phase: dict[str, dict[str, deque[tuple[Any, ...]]]] = {
+            p: {SampleKind.PHONE: deque(maxlen=MAX_PHASE_SAMPLES), SampleKind.WATCH: deque(maxlen=MAX_PHASE_SAMPLES)}
+            for p in CALIBRATION_PHASES
+        }
         self._assembler = FrameAssembler()
-        self._waiting: deque[tuple[str, tuple]] = deque()
+        self._waiting: deque[tuple[str, tuple[Any, ...]]] = deque()
         self._live_seen: set[str] = set()
         self._latest: dict[str, float] = {}
         self._jump: tuple[str, float] | None = None
@@ -107,11 +112,25 @@ class SmartPoserSession:
         self._jump = (kind, t)
         return False
 
-    def push(self, kind: str, t: Any, q: Any = None, a: Any = None, d: Any = None, phase: str = "live") -> list[StreamPose]:
-        """One sample; returns the poses it completed (often none). Never raises for a bad sample."""
-        if kind not in KINDS:
+    def push_phone(self, t: float, q: Any, a: Any, phase: Phase | str = Phase.LIVE) -> list[StreamPose]:
+        """One phone sample: time (s), attitude quaternion (w, x, y, z), user acceleration (g); the poses it completed."""
+        return self.push(SampleKind.PHONE, t, q=q, a=a, phase=phase)
+
+    def push_watch(self, t: float, q: Any, a: Any, phase: Phase | str = Phase.LIVE) -> list[StreamPose]:
+        """One watch sample, as ``push_phone``."""
+        return self.push(SampleKind.WATCH, t, q=q, a=a, phase=phase)
+
+    def push_uwb(self, t: float, d: float | None, phase: Phase | str = Phase.LIVE) -> list[StreamPose]:
+        """One UWB reading: time (s) and phone-watch distance (m), or None for no reading."""
+        return self.push(SampleKind.UWB, t, d=d, phase=phase)
+
+    def push(self, kind: SampleKind | str, t: Any, q: Any = None, a: Any = None, d: Any = None,
+             phase: Phase | str = Phase.LIVE) -> list[StreamPose]:
+        """One sample of any kind (the receiver's form: the kind comes from the wire); returns the poses it
+        completed (often none). Never raises for a bad sample: it is counted in ``stats.dropped`` by reason."""
+        if not isinstance(kind, str) or kind not in KINDS:
             return self._drop("unknown_kind")
-        if phase not in PHASES:
+        if not isinstance(phase, str) or phase not in PHASES:
             return self._drop("unknown_phase")
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or abs(t) > 1e12:
             return self._drop("bad_timestamp")
@@ -120,7 +139,7 @@ class SmartPoserSession:
             if d is not None and (isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d)
                                   or not 0.0 <= d <= MAX_DISTANCE_M):
                 return self._drop("bad_distance")
-            sample: tuple = (t, None if d is None else float(d))
+            sample: tuple[Any, ...] = (t, None if d is None else float(d))
         else:
             qv, av = _finite_vec(q, 4), _finite_vec(a, 3)
             if qv is None or not QUAT_NORM_RANGE[0] <= float(np.linalg.norm(qv)) <= QUAT_NORM_RANGE[1]:
@@ -131,7 +150,7 @@ class SmartPoserSession:
         if phase == "idle":
             self.stats.accepted += 1
             return []
-        if phase in ("still", "tpose"):
+        if phase in CALIBRATION_PHASES:
             if kind != "uwb":
                 self._phase[phase][kind].append(sample)
             self.stats.accepted += 1
@@ -153,7 +172,7 @@ class SmartPoserSession:
         return self._feed(kind, sample, counted=False)
 
     def _calibrate_and_replay(self) -> list[StreamPose]:
-        def stack(samples, k: int, width: int) -> np.ndarray:
+        def stack(samples: deque[tuple[Any, ...]], k: int, width: int) -> np.ndarray:
             return np.array([s[k] for s in samples], float).reshape(-1, width)
 
         sp, sw = self._phase["still"]["phone"], self._phase["still"]["watch"]
@@ -174,7 +193,7 @@ class SmartPoserSession:
             out += self._feed(kind, sample, counted=True)
         return out
 
-    def _feed(self, kind: str, sample: tuple, counted: bool) -> list[StreamPose]:
+    def _feed(self, kind: str, sample: tuple[Any, ...], counted: bool) -> list[StreamPose]:
         try:
             if kind == "phone":
                 frames = self._assembler.push_phone(*sample)
@@ -195,8 +214,10 @@ class SmartPoserSession:
         """The sender is done: assemble the frames still waiting for watch samples."""
         return self._frames(self._assembler.flush()) if self.calibration is not None else []
 
-    def _frames(self, frames) -> list[StreamPose]:
-        out = []
+    def _frames(self, frames: list[AssembledFrame]) -> list[StreamPose]:
+        out: list[StreamPose] = []
+        if self.calibration is None:
+            return out
         for f in frames:
             if not np.isfinite(f.distance_m):
                 continue

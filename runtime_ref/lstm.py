@@ -16,6 +16,7 @@ maths is torch's ``nn.LSTM`` (gate order i, f, g, o; ``c' = f*c + i*g``, ``h' = 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -44,7 +45,7 @@ class PackedLayer:
     w_h: np.ndarray  # (n_dirs * H, 4 * n_dirs * H), block diagonal over directions
 
 
-def pack(directions: list[DirectionWeights], dtype: np.dtype = np.float64) -> PackedLayer:
+def pack(directions: list[DirectionWeights], dtype: np.dtype[Any] | type[np.floating[Any]] = np.float64) -> PackedLayer:
     """Pack the given directions (forward first) into one stepping layout, in ``dtype``."""
     H = directions[0].w_hh.shape[1]
     n = len(directions)

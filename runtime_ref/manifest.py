@@ -46,7 +46,7 @@ def check_member(folder: Path, name: object, where: str) -> Path:
     """The one check every reader of an export folder applies to a file the manifest names: a plain name
     (no path separators, no ``..``, not absolute, not hidden) of a regular file, or of a folder (an
     ``.mlpackage``) holding only regular files and folders, inside ``folder``; never a symbolic link."""
-    if not _plain(name):
+    if not isinstance(name, str) or not _plain(name):
         raise ManifestError(f"{where}: file name {name!r} is not a plain file name inside the export folder")
     path = folder / name
     if path.is_symlink():

@@ -22,11 +22,11 @@ import numpy as np
 
 from . import layout
 from .bundle import WeightsBundle, load_bundle
-from .checks import check_feature_frames
 from .config import ModelConfig
+from .enums import Backend
 from .errors import InputError
 from .lstm import DirectionWeights, PackedLayer, bilstm_layer, bilstm_layer_at, pack
-from .windows import recording_windows
+from .runtime import BatchedRuntime, PoseRuntime
 
 
 def project_bones(joints: np.ndarray) -> np.ndarray:
@@ -79,11 +79,16 @@ class _Net:
         return last @ self.head_w + self.head_b
 
 
-class SmartPoserRuntime:
-    """The reference runtime of one set of weights (see module docstring)."""
+class SmartPoserRuntime(BatchedRuntime):
+    """The reference runtime of one set of weights (see module docstring); a ``PoseRuntime``."""
 
-    def __init__(self, bundle: WeightsBundle, dtype: str | np.dtype = "float64") -> None:
-        self.dtype = np.dtype(dtype)
+    backend = Backend.NUMPY
+
+    def __init__(self, bundle: WeightsBundle, dtype: str | np.dtype[Any] = "float64") -> None:
+        try:
+            self.dtype = np.dtype(dtype)
+        except TypeError:
+            raise InputError(f"dtype: expected float32 or float64, got {dtype!r}") from None
         if self.dtype not in (np.dtype(np.float32), np.dtype(np.float64)):
             raise InputError(f"dtype: expected float32 or float64, got {self.dtype}")
         self.config: ModelConfig = bundle.config
@@ -93,29 +98,33 @@ class SmartPoserRuntime:
         self._pose = _Net(bundle.arrays, "pose", cfg.pose_layers, self.dtype)
 
     @classmethod
-    def from_bundle(cls, path: str | os.PathLike | None = None, dtype: str | np.dtype = "float64") -> SmartPoserRuntime:
+    def from_bundle(cls, path: str | os.PathLike[str] | None = None, dtype: str | np.dtype[Any] = "float64") -> SmartPoserRuntime:
         """A runtime from a weights bundle; with no path, the shipped default model (package data)."""
         from .bundle import DEFAULT_BUNDLE
 
         return cls(load_bundle(DEFAULT_BUNDLE if path is None else path), dtype)
 
     @classmethod
-    def from_export(cls, folder: str | os.PathLike, backend: str = "numpy", dtype: str | np.dtype = "float64", threads: int = 1):
-        """A runtime for an export folder (verified against its manifest): ``backend="numpy"`` (the reference)
-        runs its ``weights.npz``; ``backend="onnxruntime"`` its ONNX models behind the same API
-        (``runtime_ref.ort_backend``; onnxruntime optional), for ~10x faster streaming steps."""
+    def from_export(cls, folder: str | os.PathLike[str], backend: Backend | str = Backend.NUMPY,
+                    dtype: str | np.dtype[Any] = "float64", threads: int = 1) -> PoseRuntime:
+        """A runtime for an export folder (verified against its manifest): ``Backend.NUMPY`` (this class, the
+        reference) runs its ``weights.npz``; ``Backend.ONNXRUNTIME`` its ONNX models behind the same API
+        (``runtime_ref.ort_runtime``; onnxruntime optional), for ~10x faster streaming steps."""
         from .manifest import Manifest, verified_path
 
-        if backend == "numpy":
+        try:
+            chosen = Backend(backend)
+        except ValueError:
+            raise InputError(f"backend {backend!r}: choose numpy or onnxruntime") from None
+        if chosen is Backend.NUMPY:
             manifest = Manifest.read(folder)
             return cls(load_bundle(verified_path(folder, manifest.weights.file, manifest)), dtype)
-        if backend == "onnxruntime":
-            from .ort_backend import OrtRuntime
+        if chosen is Backend.ONNXRUNTIME:
+            from .ort_runtime import OrtRuntime
 
             return OrtRuntime(folder, threads=threads)
-        raise InputError(f"backend {backend!r}: choose numpy or onnxruntime")
+        raise InputError(f"backend {backend!r}: an export folder runs on numpy or onnxruntime (torch runs checkpoints)")
 
-    # -- shared front half ---------------------------------------------------------------------------
     def _joints(self, raw: np.ndarray) -> np.ndarray:
         return project_bones(raw) if self.config.project_bones else raw
 
@@ -126,48 +135,13 @@ class SmartPoserRuntime:
         x[..., 0] = distance
         return x, distance
 
-    def _check(self, windows: Any, field: str, batched: bool) -> np.ndarray:
-        arr = np.asarray(windows)
-        if batched and arr.ndim != 3:
-            raise InputError(f"{field}: expected shape (N, {self.config.window}, {layout.N_FEATURES}), got {arr.shape}")
-        return check_feature_frames(arr, field, window=self.config.window)
-
-    # -- public API ----------------------------------------------------------------------------------
-    def predict_windows(self, windows: Any, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 125, 25) -> joints (N, 125, 3, 3) in arm-span units, corrected distance (N, 125)."""
-        w = self._check(windows, "windows", batched=True) if check else np.asarray(windows, dtype=np.float64)
-        x, distance = self._pose_input(w)
-        joints = self._joints(self._pose.run(x).reshape(w.shape[0], w.shape[1], layout.N_JOINTS, 3))
+    def _windows(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x, distance = self._pose_input(windows)
+        joints = self._joints(self._pose.run(x).reshape(windows.shape[0], windows.shape[1], layout.N_JOINTS, 3))
         return joints.astype(np.float64), distance.astype(np.float64)
 
-    def predict_window(self, window: Any) -> tuple[np.ndarray, np.ndarray]:
-        """(125, 25) -> joints (125, 3, 3) in arm-span units, corrected distance (125,)."""
-        arr = np.asarray(window)
-        if arr.ndim != 2:
-            raise InputError(f"window: expected shape ({self.config.window}, {layout.N_FEATURES}), got {arr.shape}")
-        joints, distance = self.predict_windows(self._check(arr, "window", batched=False)[None], check=False)
-        return joints[0], distance[0]
-
-    def predict_at_output(self, windows: Any, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 125, 25) -> joints (N, 3, 3) and corrected distance (N,) of frame ``output_index`` only."""
-        w = self._check(windows, "windows", batched=True) if check else np.asarray(windows, dtype=np.float64)
-        x, distance = self._pose_input(w)
+    def _at_output(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        x, distance = self._pose_input(windows)
         idx = self.config.output_index
-        joints = self._joints(self._pose.run_at(x, idx).reshape(w.shape[0], layout.N_JOINTS, 3))
+        joints = self._joints(self._pose.run_at(x, idx).reshape(windows.shape[0], layout.N_JOINTS, 3))
         return joints.astype(np.float64), distance[:, idx].astype(np.float64)
-
-    def predict_recording(self, frames: Any, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
-        """Every overlapping window of a recording, as streaming sees it (the paper's test protocol).
-
-        ``frames`` (T, 25) -> joints (T - lag, 3, 3) and distance (T - lag,): row k is frame k, predicted
-        when frame k + lag arrived, with the window padded at the start by repeating frame 0 exactly as
-        ``StreamingPoser`` does. Windows are built as strided views and processed ``chunk`` at a time.
-        """
-        views = recording_windows(frames, self.config)
-        joints = np.empty((views.shape[0], layout.N_JOINTS, 3))
-        distance = np.empty(views.shape[0])
-        for start in range(0, views.shape[0], chunk):
-            j, d = self.predict_at_output(views[start : start + chunk], check=False)
-            joints[start : start + chunk] = j
-            distance[start : start + chunk] = d
-        return joints, distance

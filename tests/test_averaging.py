@@ -100,7 +100,8 @@ def test_validation_error_is_the_one_training_selects_by():
 
 def test_default_validation_set_is_the_one_default_training_validates_on(monkeypatch):
     """Scored on what training selected by: the same calls, in the same order (stand-ins record them)."""
-    from smartposer.training import data, mocap_sets
+    from smartposer.training import data
+    from smartposer.training.simulator import mocap_sets
 
     monkeypatch.setattr(data, "simulated", lambda seeds, duration_s=data.SESSION_S, extended=False: [("proc", tuple(seeds), duration_s, extended)])
     monkeypatch.setattr(mocap_sets, "clips", lambda: {"walk": 0, "run": 1, "roll": 2})

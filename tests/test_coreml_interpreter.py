@@ -216,7 +216,7 @@ def test_batched_stream_replay_is_stepping(tmp_path, model, kind, monkeypatch):
     spec = COREML_STATELESS if kind == "streaming_stateless" else COREML_STATEFUL
     path = save_coreml(convert_coreml(model, spec, "mixed", "x"), tmp_path / "m.mlpackage")
     frames = random_frames(np.random.default_rng(4), 40)
-    backend = B.CoreMLInterpreterStream(path)
+    backend = B.CoreMLInterpreterStep(path)
     stepped = [backend.step(f) for f in frames]
     want = {k: np.stack([np.asarray(o[k]) for o in stepped]) for k in stepped[0]}
     monkeypatch.setattr(B, "INTERPRETER_RUNS", 16)  # several batches, one partial

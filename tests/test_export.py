@@ -12,10 +12,10 @@ import onnx
 import pytest
 from conftest import REPO, cli
 
-from smartposer.export.config import ARTIFACTS, MANIFEST_FILENAME, ONNX_OPSET, WEIGHTS_FILENAME
+from smartposer.export.config import ARTIFACTS, ONNX_OPSET, WEIGHTS_FILENAME
 from smartposer.export.pipeline import run_export
 from smartposer.runtime_ref import SmartPoserRuntime, layout, load_bundle
-from smartposer.runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
+from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, ManifestError, read_manifest, verified_path, verify
 from smartposer.runtime_ref.synthetic import random_windows
 
 
@@ -214,9 +214,9 @@ def test_bench_and_soak_commands_run(export_dir, tmp_path):
 def test_onnxruntime_backend_behind_runtime_ref_api_matches_numpy_on_every_path(export_dir):
     """SmartPoserRuntime.from_export(DIR, backend="onnxruntime") serves the same calls, StreamingPoser included."""
     from smartposer.runtime_ref import StreamingPoser
-    from smartposer.runtime_ref.session import process_recording
+    from smartposer.runtime_ref.recording_pipeline import process_recording
     from smartposer.runtime_ref.synthetic import random_frames
-    from smartposer.training.simulator import simulate_session
+    from smartposer.training.simulator.procedural import simulate_session
 
     ref = SmartPoserRuntime.from_export(export_dir)
     ort_rt = SmartPoserRuntime.from_export(export_dir, backend="onnxruntime")

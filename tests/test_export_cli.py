@@ -13,10 +13,9 @@ import pytest
 from conftest import REPO, cli
 
 from smartposer.export.checkpoint import DEFAULT_CHECKPOINT
-from smartposer.export.config import MANIFEST_FILENAME
 from smartposer.export.pipeline import run_export
 from smartposer.runtime_ref.errors import ParityError, UsageError
-from smartposer.runtime_ref.manifest import read_manifest
+from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, read_manifest
 
 _cli = cli
 

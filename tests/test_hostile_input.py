@@ -172,7 +172,7 @@ def test_malformed_user_input_is_one_line_with_its_exit_code(tiny_export, tmp_pa
     deep.mkdir()
     (deep / MANIFEST_FILENAME).write_text("[" * 100_000 + "]" * 100_000)
     cases.append((("verify", str(deep)), 3, "nested deeper"))
-    from smartposer.training.simulator import simulate_session
+    from smartposer.training.simulator.procedural import simulate_session
 
     rec = simulate_session(5, 12.0)
     path = rec.save(tmp_path / "r.npz")
@@ -202,7 +202,7 @@ def test_viewer_escapes_a_hostile_file_name_in_chromium(runtime, tmp_path):
     from test_see_it import _chromium
 
     from smartposer.live.viewer import page_data, write_page
-    from smartposer.training.simulator import simulate_session
+    from smartposer.training.simulator.procedural import simulate_session
 
     name = 'a<img src=x onerror="document.body.dataset.pwned=1">__DATA__.npz'
     path = simulate_session(8, 14.0).save(tmp_path / name)
@@ -291,8 +291,8 @@ def test_one_line_never_ends_the_session_and_every_line_is_counted(server):
 
 def test_bad_samples_are_dropped_alone_calibration_uses_the_good_ones_and_a_clock_jump_is_refused(runtime):
     from smartposer.runtime_ref.live_session import SmartPoserSession
-    from smartposer.runtime_ref.session import recording_events
-    from smartposer.training.simulator import simulate_session
+    from smartposer.runtime_ref.recording_pipeline import recording_events
+    from smartposer.training.simulator.procedural import simulate_session
 
     rec = simulate_session(21, 18.0)  # calibration, then about 11 s live
     events = recording_events(rec)

@@ -17,7 +17,7 @@ def test_bundled_weights_are_the_shipped_checkpoints(tmp_path):
     # the bundled Core ML models: the same weights, and numerically the same outputs on a stream
     import numpy as np
 
-    from smartposer.export.backends import CoreMLInterpreterStream, run_stream
+    from smartposer.export.backends import CoreMLInterpreterStep, run_stream
     from smartposer.runtime_ref.synthetic import random_frames
 
     frames = random_frames(np.random.default_rng(4), 12)
@@ -25,7 +25,7 @@ def test_bundled_weights_are_the_shipped_checkpoints(tmp_path):
         fresh, shipped = tmp_path / spec.filename, resources.DEFAULT_FOLDER / spec.filename
         weights = "Data/com.apple.CoreML/weights/weight.bin"
         assert (fresh / weights).read_bytes() == (shipped / weights).read_bytes(), f"{spec.filename}: stale weights"
-        a, b = run_stream(CoreMLInterpreterStream(fresh), frames), run_stream(CoreMLInterpreterStream(shipped), frames)
+        a, b = run_stream(CoreMLInterpreterStep(fresh), frames), run_stream(CoreMLInterpreterStep(shipped), frames)
         for k in a:
             assert np.array_equal(np.nan_to_num(a[k]), np.nan_to_num(b[k])), f"{spec.filename}: {k} differs; rerun resources"
 

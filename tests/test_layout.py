@@ -24,7 +24,7 @@ LEGACY_TOP_LEVEL = set(FLOORS)
 def _imports(path: Path) -> list[tuple[int, str]]:
     """(line, absolute module name) of every import in a file; relative imports resolved against its package."""
     tree = ast.parse(path.read_text(), filename=str(path))
-    package = ["smartposer", path.parent.name]
+    package = ["smartposer", *path.parent.relative_to(REPO).parts]
     out = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -40,7 +40,8 @@ def _imports(path: Path) -> list[tuple[int, str]]:
 
 
 def _modules() -> dict[str, Path]:
-    return {f"smartposer.{p.parent.name}.{p.stem}": p for folder in FLOORS for p in sorted((REPO / folder).glob("*.py"))}
+    return {".".join(["smartposer", *p.relative_to(REPO).with_suffix("").parts]): p
+            for folder in FLOORS for p in sorted((REPO / folder).rglob("*.py")) if ".build" not in p.parts}
 
 
 def test_no_import_runs_up_a_floor_and_every_import_uses_the_namespace():
@@ -48,19 +49,20 @@ def test_no_import_runs_up_a_floor_and_every_import_uses_the_namespace():
     for path in _modules().values():
         if path.name == "__main__.py":  # entry points: nothing imports them (python -m only)
             continue
-        own = FLOORS[path.parent.name]
+        top = path.relative_to(REPO).parts[0]
+        own = FLOORS[top]
         for line, name in _imports(path):
             parts = name.split(".")
             where = f"{path.relative_to(REPO)}:{line}"
             if parts[0] in LEGACY_TOP_LEVEL:
                 bad.append(f"{where}: `{name}` outside the smartposer namespace")
             elif parts[0] == "smartposer" and len(parts) > 1 and FLOORS.get(parts[1], -1) > own:
-                bad.append(f"{where}: {path.parent.name} (floor {own}) imports {name} (floor {FLOORS[parts[1]]})")
+                bad.append(f"{where}: {top} (floor {own}) imports {name} (floor {FLOORS[parts[1]]})")
     assert not bad, "\n".join(bad)
 
 
 def test_runtime_ref_needs_numpy_only():
-    # onnxruntime: the optional backend (runtime_ref/ort_backend.py), imported only when asked for
+    # onnxruntime: the optional backend (runtime_ref/ort_runtime.py), imported only when asked for
     allowed = {"numpy", "smartposer", "onnxruntime"} | set(sys.stdlib_module_names)
     bad = [f"{p.name}:{line}: {name}" for p in (REPO / "runtime_ref").glob("*.py") for line, name in _imports(p)
            if name.split(".")[0] not in allowed or (name.startswith("smartposer.") and not name.startswith("smartposer.runtime_ref"))]

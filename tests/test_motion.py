@@ -8,17 +8,9 @@ from scipy.spatial.transform import Rotation
 
 from smartposer.runtime_ref import RecordingError
 from smartposer.runtime_ref.errors import InputError, UsageError
-from smartposer.runtime_ref.session import process_recording
+from smartposer.runtime_ref.recording_pipeline import process_recording
 from smartposer.training.coverage import coverage, plot_coverage
-from smartposer.training.mocap import (
-    bvh_forward_kinematics,
-    deepmimic_clips,
-    load_motions,
-    read_bvh,
-    read_deepmimic,
-    read_npz_motion,
-)
-from smartposer.training.motion import (
+from smartposer.training.simulator.kinematics import (
     REQUIRED_JOINTS,
     Motion,
     chain,
@@ -31,9 +23,17 @@ from smartposer.training.motion import (
     time_warp,
     transplant_arm,
 )
-from smartposer.training.phases import FS, TPOSE_PHASE, clip_time
-from smartposer.training.simulator import Wearer, procedural_motion, simulate_motion
-from smartposer.training.trajectories import body_frame, body_joints, device_trajectories, forearm_frames, thigh_frames
+from smartposer.training.simulator.mocap import (
+    bvh_forward_kinematics,
+    deepmimic_clips,
+    load_motions,
+    read_bvh,
+    read_deepmimic,
+    read_npz_motion,
+)
+from smartposer.training.simulator.phases import FS, TPOSE_PHASE, clip_time
+from smartposer.training.simulator.procedural import Wearer, procedural_motion, simulate_motion
+from smartposer.training.simulator.trajectories import body_frame, body_joints, device_trajectories, forearm_frames, thigh_frames
 
 
 @pytest.fixture(scope="module")
@@ -143,7 +143,7 @@ def test_transplant_arm_puts_one_clips_arm_on_anothers_body(walk):
 
 def test_twist_torso_turns_the_shoulders_about_the_spine_and_leaves_the_hips(walk):
     from smartposer.training.coverage import clip_postures
-    from smartposer.training.motion import twist_torso
+    from smartposer.training.simulator.kinematics import twist_torso
 
     out = twist_torso(walk, np.full(walk.n_frames, np.radians(25.0)))
     for k in ("pelvis", "left_hip", "right_hip", "left_knee"):
@@ -180,7 +180,7 @@ def test_extended_procedural_thigh_turns_about_its_axis_as_real_thighs_do(wearer
 
 def test_extended_procedural_torso_twists_and_lies_down_with_arms_above_the_floor(wearer):
     from smartposer.training.coverage import clip_postures
-    from smartposer.training.simulator import FLOOR_CLEARANCE_M, TRUNK_TWIST_MAX_DEG
+    from smartposer.training.simulator.procedural import FLOOR_CLEARANCE_M, TRUNK_TWIST_MAX_DEG
 
     plain, _ = procedural_motion(np.random.default_rng(9), 60.0, wearer)
     assert clip_postures(plain)["torso_twist_p90_deg"] < 1e-6  # the study's program: shoulders square to the hips
@@ -401,7 +401,7 @@ def test_npz_motion_refuses_bad_inputs(tmp_path, monkeypatch):
         read_npz_motion(tmp_path / "text.npz")
     with pytest.raises(RecordingError, match="not a regular file"):
         read_npz_motion(tmp_path)
-    monkeypatch.setattr("smartposer.training.mocap.MAX_NPZ_BYTES", 1000)
+    monkeypatch.setattr("smartposer.training.simulator.mocap.MAX_NPZ_BYTES", 1000)
     with pytest.raises(RecordingError, match="declares .* bytes uncompressed"):
         read_npz_motion(write())
 
@@ -449,7 +449,7 @@ def test_chained_clips_make_a_long_smooth_session(walk, wearer):
 
 
 def test_mocap_split_holds_test_clips_out_of_training_entirely():
-    from smartposer.training import mocap_sets as ms
+    from smartposer.training.simulator import mocap_sets as ms
 
     train, test = ms.split(ms.clips())
     assert set(test) == set(ms.TEST_CLIPS) and not set(train) & set(test) and len(train) + len(test) == 15
@@ -469,7 +469,7 @@ def test_ceiling_trains_on_the_held_out_clips_and_says_so(monkeypatch):
     """The analysis-only ceiling adds sessions of exactly the held-out test clips, on seeds no test wearer
     has, and its provenance note says it must not ship (simulators replaced by recorders)."""
     from smartposer.training import ceiling, data
-    from smartposer.training import mocap_sets as ms
+    from smartposer.training.simulator import mocap_sets as ms
 
     calls = []
     monkeypatch.setattr(data, "default_training_sets", lambda: (["default-train"], ["default-val"], "the default mix"))
@@ -508,7 +508,7 @@ def test_reading_deepmimic_prints_nothing_of_pybullets_own():
     import subprocess
     import sys
 
-    code = ("from smartposer.training.mocap import deepmimic_clips, read_deepmimic\n"
+    code = ("from smartposer.training.simulator.mocap import deepmimic_clips, read_deepmimic\n"
             "m = read_deepmimic(next(p for p in deepmimic_clips() if p.stem == 'humanoid3d_walk'))\n"
             "print('read', m.name, m.n_frames > 0)\n")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

@@ -32,3 +32,11 @@ def test_readme_python_snippets_run_as_written(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     for k, code in enumerate(blocks):
         exec(compile(code, f"README.md python block {k}", "exec"), {"__name__": f"readme_block_{k}"})
+
+
+def test_readme_exit_code_table_is_errors_py():
+    from smartposer.runtime_ref.errors import EXIT_CODES
+
+    section = (REPO / "README.md").read_text().split("## Exit codes\n", 1)[1].split("\n## ", 1)[0]
+    rows = re.findall(r"^\| (\d+) \| `(EXIT_\w+)` \|", section, flags=re.M)
+    assert {name: int(code) for code, name in rows} == EXIT_CODES

@@ -29,7 +29,7 @@ from smartposer.training.real_imu import (
     read_xsens_text,
     simulated_sets,
 )
-from smartposer.training.simulator import simulate_session
+from smartposer.training.simulator.procedural import simulate_session
 
 XSENS_HEAD = "// Start Time: 0\n// Sample rate: {rate}Hz\n// Scenario: 5.9\n// Firmware Version: 2.5.1\nCounter\tAcc_X\tAcc_Y\tAcc_Z\tGyr_X\tGyr_Y\tGyr_Z\t\n"
 
@@ -191,7 +191,7 @@ def test_coverage_sources_include_mocap():
 def test_noise_model_matches_the_real_sensors(thigh):
     """The sensor stage's noise as measured against the real thigh walk (training/sensors.py's figures):
     the still floor within 2x of the Xsens's, and the walking 6-12 Hz band within 2x (it was 9x short)."""
-    from smartposer.training.sensors import ACC_NOISE_G, VIBRATION
+    from smartposer.training.simulator.sensors import ACC_NOISE_G, VIBRATION
 
     check = compare([thigh], [simulated_sets([900, 901], 120.0)[2]])
     real, sim = check.rows

@@ -13,8 +13,8 @@ import pytest
 
 from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.runtime_ref.recording import load_recording
-from smartposer.runtime_ref.session import calibration_of, live_frames
-from smartposer.training.simulator import simulate_session
+from smartposer.runtime_ref.recording_pipeline import calibration_of, live_frames
+from smartposer.training.simulator.procedural import simulate_session
 
 REPO = Path(__file__).resolve().parents[1]
 ARTEFACTS = REPO / ".build" / "test-artifacts"

@@ -10,8 +10,8 @@ from smartposer.runtime_ref import InputError, RecordingError
 from smartposer.runtime_ref.assembler import FrameAssembler
 from smartposer.runtime_ref.calibration import TPOSE_FOREARM, calibrate
 from smartposer.runtime_ref.recording import load_recording
-from smartposer.runtime_ref.session import process_recording
-from smartposer.training.simulator import simulate_session
+from smartposer.runtime_ref.recording_pipeline import process_recording
+from smartposer.training.simulator.procedural import simulate_session
 
 Q_ID = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -174,12 +174,14 @@ def test_processed_recording_is_calibrated(rec):
 
 
 def test_training_refuses_too_little_data(tmp_path):
+    from smartposer.runtime_ref.errors import DatasetTooSmall
+    from smartposer.training.config import TrainConfig
     from smartposer.training.data import load_dir, processed, simulated
-    from smartposer.training.train import DatasetTooSmall, train
+    from smartposer.training.train import train
 
     short = processed(simulated([11, 12], 20.0))
     with pytest.raises(DatasetTooSmall, match=r"training data has \d+ windows of 125 frames; need at least 32 \(about 2.7 minutes"):
-        train(short, short, epochs=1, progress=False)
+        train(short, short, TrainConfig(epochs=1), progress=False)
     with pytest.raises(RecordingError, match="no .npz recordings"):
         load_dir(tmp_path)
     with pytest.raises(RecordingError, match="data folder not found"):

@@ -60,7 +60,7 @@ def test_shipped_checkpoint_accuracy_within_bound(recs):
 
 def test_shipped_checkpoint_on_held_out_motion_capture():
     """Motion capture with simulated sensors, clips held out of training: well below a constant pose."""
-    from smartposer.training import mocap_sets as ms
+    from smartposer.training.simulator import mocap_sets as ms
 
     _, test = ms.split(ms.clips())
     recs = processed(ms.test_sessions(seeds=[7000], duration_s=25.0, test_clips={k: test[k] for k in ("walk", "punch")}))

@@ -18,9 +18,10 @@ import torch
 
 from smartposer.cli import main
 from smartposer.runtime_ref.errors import EXIT_USAGE, UsageError
+from smartposer.training.config import TrainConfig
 from smartposer.training.data import load_dir, processed, recording_files, split_by_wearer, windows, write_simulated
 from smartposer.training.distributed import resolve_device, shard_sizes
-from smartposer.training.stream import WindowStream, split_files_by_wearer
+from smartposer.training.folder_windows import WindowStream, split_files_by_wearer
 from smartposer.training.train import run_training
 
 W = 125
@@ -109,11 +110,11 @@ def test_a_lower_step_size_moves_the_weights_less_and_is_recorded(folder, tmp_pa
     """One epoch from the same start and seed: the step size is what Adam uses (its first steps move each
     weight by about lr), and the command in the checkpoint names it."""
     start = tmp_path / "start.pt"
-    run_training(folder, start, epochs=1, patience=5, threads=1, log=lambda _msg: None)
+    run_training(TrainConfig(data=folder, out=start, epochs=1, patience=5, threads=1), log=lambda _msg: None)
     moved = {}
     for lr in (3e-4, 3e-5):
         out = tmp_path / f"lr{lr:g}.pt"
-        run_training(folder, out, epochs=1, patience=5, threads=1, log=lambda _msg: None, init=start, lr=lr)
+        run_training(TrainConfig(data=folder, out=out, epochs=1, patience=5, threads=1, init=start, lr=lr), log=lambda _msg: None)
         a, b = torch.load(start, weights_only=True), torch.load(out, weights_only=True)
         moved[lr] = max(float((b["state_dict"][k] - v).abs().max()) for k, v in a["state_dict"].items())
         assert ("--lr 3e-05" in b["meta"]["command"]) == (lr == 3e-5)
@@ -127,10 +128,10 @@ def test_weight_averaging_validates_the_mean_and_keeps_the_better(folder, prepar
     from smartposer.export.checkpoint import load_checkpoint
     from smartposer.training.train import validation_mpjpe
 
-    last = run_training(folder, tmp_path / "last.pt", epochs=3, patience=9, threads=1, log=lambda _msg: None, average_from=2)
+    last = run_training(TrainConfig(data=folder, out=tmp_path / "last.pt", epochs=3, patience=9, threads=1, average_from=2), log=lambda _msg: None)
     assert last.average_val_mpjpe_span == pytest.approx(last.history[2]["val_mpjpe_span"], rel=1e-6)
     assert last.averaged_epochs == 0 and torch.load(tmp_path / "last.pt", weights_only=True)["meta"]["averaged_epochs"] == 0
-    every = run_training(folder, tmp_path / "all.pt", epochs=4, patience=9, threads=1, log=lambda _msg: None, average_from=0, lr=3e-3)
+    every = run_training(TrainConfig(data=folder, out=tmp_path / "all.pt", epochs=4, patience=9, threads=1, average_from=0, lr=3e-3), log=lambda _msg: None)
     epochs = [h["val_mpjpe_span"] for h in every.history]
     assert every.averaged_epochs == 4 and every.average_val_mpjpe_span < min(epochs)
     assert every.best_val_mpjpe_span == every.average_val_mpjpe_span
@@ -143,7 +144,7 @@ def test_weight_averaging_validates_the_mean_and_keeps_the_better(folder, prepar
 
 def test_averaging_asked_beyond_an_early_stop_says_so(folder, tmp_path):
     lines = []
-    r = run_training(folder, tmp_path / "x.pt", epochs=10, patience=1, threads=1, log=lines.append, average_from=8, lr=1e-9)
+    r = run_training(TrainConfig(data=folder, out=tmp_path / "x.pt", epochs=10, patience=1, threads=1, average_from=8, lr=1e-9), log=lines.append)
     assert r.epochs < 8 and r.averaged_epochs == 0 and r.average_val_mpjpe_span is None
     assert any("before --average-from 8: nothing averaged" in m for m in lines)
     assert torch.load(tmp_path / "x.pt", weights_only=True)["meta"]["averaged_epochs"] == 0
@@ -164,21 +165,21 @@ def test_split_seed_fixes_the_held_out_wearers_whatever_the_seed(folder, prepare
 
     splits = {k: {r.wearer for r in split_by_wearer(load_dir(folder), 0.2, k)[1]} for k in (0, 5)}
     assert splits[0] != splits[5]  # the two seeds would hold out different wearers
-    r = run_training(folder, tmp_path / "s5.pt", epochs=1, patience=5, seed=5, split_seed=0, threads=1, log=lambda _msg: None)
+    r = run_training(TrainConfig(data=folder, out=tmp_path / "s5.pt", epochs=1, patience=5, seed=5, split_seed=0, threads=1), log=lambda _msg: None)
     ck = load_checkpoint(tmp_path / "s5.pt")
     assert "--seed 5" in ck.meta["command"] and "--split-seed 0" in ck.meta["command"] and "seed 0)" in ck.meta["data"]
     val = [x for x in prepared if x.wearer in splits[0]]
     assert validation_mpjpe(ck.model, val, imu_only=False) == pytest.approx(r.best_val_mpjpe_span, rel=1e-5)
     with pytest.raises(UsageError, match="--split-seed"):
-        run_training(None, tmp_path / "x.pt", epochs=1, split_seed=0, threads=1, log=lambda _msg: None)
+        run_training(TrainConfig(data=None, out=tmp_path / "x.pt", epochs=1, split_seed=0, threads=1), log=lambda _msg: None)
 
 
 def test_streamed_training_runs_and_writes_cpu_weights(folder, prepared, tmp_path):
     out = tmp_path / "stream.pt"
-    result = run_training(folder, out, epochs=1, patience=5, threads=1, log=lambda _msg: None, stream=True, buffer=8, device="auto")
+    result = run_training(TrainConfig(data=folder, out=out, epochs=1, patience=5, threads=1, from_disk=True, buffer=8, device="auto"), log=lambda _msg: None)
     ckpt = torch.load(out, weights_only=True)
     assert all(v.device.type == "cpu" for v in ckpt["state_dict"].values())
-    assert ckpt["meta"]["command"].endswith("--stream --buffer 8")
+    assert ckpt["meta"]["command"].endswith("--from-disk --buffer 8")
     held_out = {r.wearer for r in split_by_wearer(load_dir(folder), 0.2, 0)[1]}
     frames = [len(r.t) for r in prepared if r.wearer not in held_out]
     per_offset = [sum(max(0, (T - k - W) // W + 1) for T in frames) for k in range(W)]  # what data.windows cuts at offset k
@@ -188,8 +189,9 @@ def test_streamed_training_runs_and_writes_cpu_weights(folder, prepared, tmp_pat
 _WORKER = """
 import json, sys
 from pathlib import Path
+from smartposer.training.config import TrainConfig
 from smartposer.training.train import run_training
-r = run_training(Path(sys.argv[1]), Path(sys.argv[2]), epochs=3, patience=5, seed=4, threads=1, batch_size=int(sys.argv[3]), log=lambda _m: None)
+r = run_training(TrainConfig(data=Path(sys.argv[1]), out=Path(sys.argv[2]), epochs=3, patience=5, seed=4, threads=1, batch_size=int(sys.argv[3])), log=lambda _m: None)
 if r.rank == 0:
     Path(sys.argv[2]).with_suffix(".json").write_text(json.dumps(r.history))
 """
@@ -206,7 +208,7 @@ def test_two_torchrun_processes_train_the_weights_one_process_trains(folder, tmp
     """Same global batch (17, split 9/8 over the ranks; an epoch of 35 windows ends in a batch of one, which
     leaves rank 1 an empty share), same seed: the same loss history and weights within float tolerance."""
     batch = 17
-    one = run_training(folder, tmp_path / "one.pt", epochs=3, patience=5, seed=4, threads=1, batch_size=batch, log=lambda _m: None)
+    one = run_training(TrainConfig(data=folder, out=tmp_path / "one.pt", epochs=3, patience=5, seed=4, threads=1, batch_size=batch), log=lambda _m: None)
     assert any(h["windows"] % batch == 1 for h in one.history), "no epoch exercised an empty share; pick another batch size"
     worker = tmp_path / "worker.py"
     worker.write_text(textwrap.dedent(_WORKER))

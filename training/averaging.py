@@ -11,6 +11,7 @@ share no parent gives a model worse than either, and the scores show it.
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 from collections.abc import Callable
@@ -24,6 +25,8 @@ from smartposer.export.model import SmartPoser
 from smartposer.runtime_ref import layout
 from smartposer.runtime_ref.errors import UsageError
 from smartposer.runtime_ref.files import check_replaceable
+
+logger = logging.getLogger(__name__)
 
 #: a mean of one checkpoint is that checkpoint; more than this many is a typo or a glob gone wide
 MAX_INPUTS = 16
@@ -85,7 +88,7 @@ def average_models(checkpoints: list[LoadedCheckpoint]) -> SmartPoser:
 
 
 def run_average(inputs: list[Path], out: Path, force: bool = False, validate: bool = False, threads: int = 2,
-                log: Callable[[str], None] = print, data: Path | None = None, seed: int = 0) -> AverageResult:
+                log: Callable[[str], None] = logger.info, data: Path | None = None, seed: int = 0) -> AverageResult:
     """The ``smartposer average`` pipeline: load (untrusted, weights only), check, average, optionally score
     every input and the mean on a validation set, write ``out`` with its provenance.
 

@@ -25,8 +25,8 @@ CEILING_SEEDS = range(6200, 6245)
 def ceiling_training_sets():
     """(training, validation recordings, note): the default mix plus ``CEILING_SEEDS`` sessions chaining the
     held-out clips (augmented, half with a transplanted arm). Validation is the default's."""
-    from . import mocap_sets as ms
     from .data import default_training_sets
+    from .simulator import mocap_sets as ms
 
     train, val, note = default_training_sets()
     _, test_clips = ms.split(ms.clips())
@@ -41,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from smartposer.export.checkpoint import load_checkpoint
 
+    from .config import TrainConfig
     from .data import processed
     from .train import save_trained, train
 
@@ -59,8 +60,8 @@ def main(argv: list[str] | None = None) -> int:
     train_recs, val_recs, note = ceiling_training_sets()
     tr, va = processed(train_recs), processed(val_recs)
     print(f"data: {len(tr)} training and {len(va)} validation sessions, prepared in {time.perf_counter() - t0:.1f} s", flush=True)
-    result = train(tr, va, epochs=args.epochs, seed=args.seed, patience=args.patience, init=load_checkpoint(args.init).model,
-                   log=lambda m: print(m, flush=True))
+    result = train(tr, va, TrainConfig(epochs=args.epochs, seed=args.seed, patience=args.patience),
+                   init=load_checkpoint(args.init).model, log=lambda m: print(m, flush=True))
     save_trained(result, args.out, {"command": f"python -m smartposer.training.ceiling --init {args.init} --epochs {args.epochs} "
                                                f"--patience {args.patience} --seed {args.seed}",
                                     "seed": args.seed, "data": note, "imu_only": False,

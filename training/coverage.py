@@ -20,8 +20,8 @@ import numpy as np
 
 from smartposer.runtime_ref.recording import Recording
 
-from .motion import Motion, line_heading
-from .trajectories import body_frame
+from .simulator.kinematics import Motion, line_heading
+from .simulator.trajectories import body_frame
 
 ARM_BINS = np.arange(0.0, 181.0, 10.0)
 THIGH_BINS = np.arange(-60.0, 131.0, 10.0)
@@ -158,8 +158,8 @@ def source_coverage(wearers: int = 3, seconds: float = 120.0, seed: int = 0, moc
     shipped checkpoint was trained, and ``extended``) over ``wearers`` sessions of ``seconds``, and the
     DeepMimic training clips (``mocap_sets.split``; needs pybullet) as recorded. Motions, not recordings,
     so the thigh pitch is there too. ``all_clips``: ``mocap_sets.clips()`` if the caller already read them."""
-    from .simulator import procedural_motion
-    from .wearer import Wearer
+    from .simulator.procedural import procedural_motion
+    from .simulator.wearer import Wearer
 
     out: dict[str, Coverage] = {}
     for label, extended in ((SOURCE_PROCEDURAL, False), (SOURCE_PROCEDURAL_EXTENDED, True)):
@@ -169,7 +169,7 @@ def source_coverage(wearers: int = 3, seconds: float = 120.0, seed: int = 0, moc
             motions.append(procedural_motion(rng, seconds, Wearer.random(rng), extended)[0])
         out[label] = coverage(motions)
     if mocap:
-        from .mocap_sets import clips, split
+        from .simulator.mocap_sets import clips, split
 
         out[SOURCE_MOCAP] = coverage(list(split(all_clips if all_clips is not None else clips())[0].values()))
     return out

@@ -6,6 +6,7 @@ leave-one-participant-out spirit: no test wearer in training).
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -17,9 +18,11 @@ import numpy as np
 from smartposer.runtime_ref import layout
 from smartposer.runtime_ref.errors import RecordingError
 from smartposer.runtime_ref.recording import Recording, load_recording
-from smartposer.runtime_ref.session import ProcessedRecording, process_recording
+from smartposer.runtime_ref.recording_pipeline import ProcessedRecording, process_recording
 
-from .simulator import simulate_session
+from .simulator.procedural import simulate_session
+
+logger = logging.getLogger(__name__)
 
 #: Default simulated sets: disjoint seed ranges, so no simulated wearer is in two splits.
 TRAIN_SEEDS = range(1000, 1036)
@@ -64,7 +67,7 @@ def default_validation_set(mocap: bool = True) -> list[Recording]:
     without simulating the training sessions: what ``smartposer average --validate`` scores checkpoints on."""
     val = _procedural_validation()
     if mocap:
-        from . import mocap_sets as ms
+        from .simulator import mocap_sets as ms
 
         train_clips, _ = ms.split(ms.clips())
         val += ms.training_sessions(ms.MOCAP_VAL_SEEDS, train_clips=train_clips)
@@ -85,7 +88,7 @@ def default_training_sets(mocap: bool = True, val_clips: tuple[str, ...] = ()) -
 
         raise UsageError("--val-clips needs the motion-capture sessions (drop --procedural-only)")
     if mocap:
-        from . import mocap_sets as ms
+        from .simulator import mocap_sets as ms
 
         train_clips, _ = ms.split(ms.clips())
         # names checked before any simulation; validation by clip: those clips' sessions are all of it
@@ -183,7 +186,7 @@ def _write_recordings(out: Path, jobs: list, force: bool, log, note: str = "") -
 
 
 def write_simulated(out: Path, wearers: int, seconds: float, seed: int = 0, force: bool = False,
-                    log=print) -> tuple[list[Path], int, float]:
+                    log: Callable[[str], None] = logger.info) -> tuple[list[Path], int, float]:
     """``smartposer simulate``: ``wearers`` simulated sessions as recordings in ``out`` (one line each).
 
     An existing recording is replaced only with ``force``, and only a file we name ``wearer_*.npz``.
@@ -194,17 +197,17 @@ def write_simulated(out: Path, wearers: int, seconds: float, seed: int = 0, forc
 
 
 def write_from_motions(out: Path, motion_path: Path, wearers: int = 1, seed: int = 0, force: bool = False,
-                       min_seconds: float = 30.0, log=print) -> tuple[list[Path], int, float]:
+                       min_seconds: float = 30.0, log: Callable[[str], None] = logger.info) -> tuple[list[Path], int, float]:
     """``smartposer simulate --motion``: recordings from motion files (``.bvh``, ``.npz``; a file or a folder),
     or from ``deepmimic`` (every clip pybullet ships). Each motion, for each of ``wearers`` simulated
     wearers: repeated (chained) to at least ``min_seconds``, retargeted to the wearer, behind the calibration
     phases, through the sensor stages. Files are named ``<motion>_<seed>.npz``; existing ones need ``force``."""
-    from .mocap import load_motions
-    from .motion import chain, lowpass
-    from .simulator import simulate_motion
+    from .simulator.kinematics import chain, lowpass
+    from .simulator.mocap import load_motions
+    from .simulator.procedural import simulate_motion
 
     if str(motion_path) == "deepmimic":
-        from . import mocap_sets
+        from .simulator import mocap_sets
 
         motions = list(mocap_sets.clips().values())
     else:

@@ -21,7 +21,7 @@ import numpy as np
 from smartposer.runtime_ref import SmartPoserRuntime, layout
 from smartposer.runtime_ref.bones import BoneLengths, joints_in_metres
 from smartposer.runtime_ref.recording import FAMILIES
-from smartposer.runtime_ref.session import ProcessedRecording
+from smartposer.runtime_ref.recording_pipeline import ProcessedRecording
 
 PAPER = {  # SmartPoser (UIST '23), median errors in cm
     "shoulder": 0.17, "elbow": 8.7, "wrist": 13.3, "elbow+wrist": 11.0,
@@ -298,7 +298,7 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
         label = SOURCES[source] if source else f"recordings in {data} (source not stated: pass --source)"
         recs = processed(load_dir(data))
     elif data_set == "mocap":
-        from . import mocap_sets
+        from .simulator import mocap_sets
 
         label = SOURCES["mocap"] + f": held-out DeepMimic clips {', '.join(mocap_sets.TEST_CLIPS)}"
         recs = processed(mocap_sets.test_sessions())

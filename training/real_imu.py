@@ -60,11 +60,11 @@ from smartposer.runtime_ref.errors import RecordingError
 from smartposer.runtime_ref.layout import GRAVITY_M_S2, RATE_HZ
 from smartposer.runtime_ref.recording import Recording
 
-from .phases import FS
-from .sensors import sensor_streams
-from .simulator import procedural_motion
-from .trajectories import device_trajectories
-from .wearer import Wearer
+from .simulator.phases import FS
+from .simulator.procedural import procedural_motion
+from .simulator.sensors import sensor_streams
+from .simulator.trajectories import device_trajectories
+from .simulator.wearer import Wearer
 
 SOURCE_REAL = "real sensors"
 SOURCE_SIM = "procedural simulation"

@@ -7,6 +7,7 @@
 from __future__ import annotations
 
 import itertools
+import logging
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -19,25 +20,18 @@ from smartposer.export.checkpoint import save_checkpoint
 from smartposer.export.model import SmartPoser
 from smartposer.runtime_ref import layout
 from smartposer.runtime_ref.config import ModelConfig
-from smartposer.runtime_ref.errors import SmartPoserError, UsageError
-from smartposer.runtime_ref.session import ProcessedRecording
+from smartposer.runtime_ref.errors import DatasetTooSmall, TrainingDiverged, UsageError
+from smartposer.runtime_ref.recording_pipeline import ProcessedRecording
 
+from .config import LEARNING_RATE, TrainConfig
 from .data import windows
 from .distributed import DistEnv, all_sum, current, from_rank0, setup, shard_sizes, teardown
-from .stream import DEFAULT_BUFFER, WindowStream, stack
+from .folder_windows import WindowStream, stack
 
-LEARNING_RATE = 3e-4
-MAX_LEARNING_RATE = 0.1  # over 300x the paper's step: a typo, refused before the data is made
+logger = logging.getLogger(__name__)
+
 MIN_TRAIN_WINDOWS = 32
 MIN_VAL_WINDOWS = 4
-
-
-class DatasetTooSmall(SmartPoserError):
-    pass
-
-
-class TrainingDiverged(SmartPoserError):
-    """No epoch had a finite validation error: the weights blew up (a step size too large for the data)."""
 
 
 @dataclass
@@ -149,21 +143,16 @@ def validation_mpjpe(model: SmartPoser, recs: list[ProcessedRecording], imu_only
 def train(
     train_recs: list[ProcessedRecording] | WindowStream,
     val_recs: list[ProcessedRecording] | WindowStream,
-    epochs: int = 60,
-    seed: int = 0,
-    batch_size: int = 32,
-    patience: int = 12,
-    imu_only: bool = False,
+    options: TrainConfig = TrainConfig(epochs=60, patience=12),
     config: ModelConfig | None = None,
     progress: bool = True,
-    log: Callable[[str], None] = print,
+    log: Callable[[str], None] = logger.info,
     init: SmartPoser | None = None,
     device: str | torch.device = "cpu",
     env: DistEnv | None = None,
-    lr: float = LEARNING_RATE,
-    average_from: int | None = None,
 ) -> TrainResult:
-    """Adam at the paper's learning rate on non-overlapping windows (a new phase each epoch), early stopping on
+    """``options`` (``TrainConfig``) gives epochs, patience, seed, batch size, step size (``lr``), the IMU-only
+    objective and ``average_from``; ``config`` the model's sizes. Adam at the paper's learning rate on non-overlapping windows (a new phase each epoch), early stopping on
     validation MPJPE; the best epoch's weights are returned, on the CPU. ``init``: start from these weights
     (continue a run whose validation error was still falling) instead of a fresh initialisation. ``lr``: Adam's
     step size (the paper's 3e-4 by default; a lower one for a last stage that settles a continued run).
@@ -182,6 +171,8 @@ def train(
     smaller batch, and for a rank whose share is empty). Validation sums are added over ranks and rank 0's
     result is sent to all, so every rank stops at the same epoch.
     """
+    epochs, seed, batch_size, patience = options.epochs, options.seed, options.batch_size, options.patience
+    imu_only, lr, average_from = options.imu_only, options.lr, options.average_from
     config = config or ModelConfig()
     env = env or current(device)
     device = env.device
@@ -319,22 +310,17 @@ def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
     } | ({"averaged_epochs": result.averaged_epochs} if result.average_from is not None else {}))
 
 
-def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int = 25, seed: int = 0,
-                 imu_only: bool = False, threads: int = 2, log: Callable[[str], None] = print, mocap: bool = True,
-                 init: Path | None = None, device: str = "cpu", stream: bool = False, batch_size: int = 32,
-                 buffer: int | None = None, force: bool = False, val_clips: tuple[str, ...] = (),
-                 lr: float | None = None, average_from: int | None = None, split_seed: int | None = None) -> TrainResult:
+def run_training(cfg: TrainConfig, log: Callable[[str], None] = logger.info) -> TrainResult:
     """The ``smartposer train`` pipeline: split by wearer, prepare, train, save with the data's provenance.
 
-    ``data`` is a folder of recordings (20 % of its wearers held out for validation) or None for the
-    default mix (``data.default_training_sets``: procedural wearers and motion-capture sessions; ``mocap``
-    False for the procedural wearers alone; ``val_clips``: validate on these DeepMimic training clips, held out
-    of training). ``stream``: read ``data`` one recording at a time through a
-    shuffle buffer of ``buffer`` windows (default ``stream.DEFAULT_BUFFER``) instead of loading it all (``stream.WindowStream``).
-    ``device``: auto, cpu or cuda. Under torchrun (``WORLD_SIZE`` in the environment) every process runs
-    this; they train together (``distributed.setup``) and rank 0 alone logs and writes ``out``.
-    ``split_seed``: the seed of ``data``'s wearer split (default ``seed``): fixed, stages with different seeds
-    validate on the same wearers, so their scores (and ``smartposer average``'s) compare.
+    ``cfg.data`` is a folder of recordings (20 % of its wearers held out for validation) or None for the
+    default mix (``data.default_training_sets``: procedural wearers and motion-capture sessions; ``cfg.mocap``
+    False for the procedural wearers alone; ``cfg.val_clips``: validate on these DeepMimic training clips, held
+    out of training). ``cfg.from_disk``: read ``data`` one recording at a time through a shuffle buffer of
+    ``cfg.buffer`` windows (``folder_windows.WindowStream``) instead of loading it all. Under torchrun
+    (``WORLD_SIZE`` in the environment) every process runs this; they train together (``distributed.setup``)
+    and rank 0 alone logs and writes ``cfg.out``. ``cfg.split_seed`` fixes the wearer split, so stages with
+    different seeds validate on the same wearers and their scores (and ``smartposer average``'s) compare.
     """
     import time
 
@@ -342,34 +328,20 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
     from smartposer.runtime_ref.files import check_replaceable
 
     from .data import default_training_sets, load_dir, processed, recording_files, split_by_wearer
-    from .stream import split_files_by_wearer
+    from .folder_windows import split_files_by_wearer
 
-    check_replaceable(out, force, load_checkpoint, "checkpoint", UsageError)  # before hours of training, not after
-    buffer = DEFAULT_BUFFER if buffer is None else buffer
-    lr = LEARNING_RATE if lr is None else lr
-    if epochs < 1 or threads < 1:
-        raise UsageError(f"--epochs {epochs} --threads {threads}: both need to be at least 1")
-    if average_from is not None and not 0 <= average_from < epochs:
-        raise UsageError(f"--average-from {average_from}: needs to be an epoch from 0 to --epochs - 1 ({epochs - 1})")
-    if not 0 < lr <= MAX_LEARNING_RATE:
-        raise UsageError(f"--lr {lr}: needs to be above 0 and at most {MAX_LEARNING_RATE}")
-    if batch_size < 1 or buffer < 1:
-        raise UsageError(f"--batch-size {batch_size} --buffer {buffer}: both need to be at least 1")
-    if stream and not data:
-        raise UsageError("--stream reads a folder of recordings: pass --data DIR")
-    split = seed if split_seed is None else split_seed
-    if split_seed is not None and not data:
-        raise UsageError("--split-seed draws the wearer split of --data DIR; the default mix's split is fixed")
-    if val_clips and data:
-        raise UsageError("--val-clips chooses among the default mix's DeepMimic clips: not with --data")
-    torch.set_num_threads(threads)
-    env = setup(device)
+    cfg.check()
+    check_replaceable(cfg.out, cfg.force, load_checkpoint, "checkpoint", UsageError)  # before hours of training
+    data, out, split, buffer = cfg.data, cfg.out, cfg.wearer_split_seed, cfg.buffer
+    torch.set_num_threads(cfg.threads)
+    env = setup(cfg.device)
     try:
         if not env.is_main:
             log = lambda _msg: None  # noqa: E731 - one voice in the job's output: rank 0's
         t0 = time.perf_counter()
         W = ModelConfig().window
-        if stream:
+        if cfg.from_disk:
+            assert data is not None  # cfg.check: --from-disk needs --data
             train_files, val_files = split_files_by_wearer(recording_files(data), 0.2, split)
             tr = WindowStream(train_files, W, buffer, env.rank, env.world_size)
             va = WindowStream(val_files, W, buffer, env.rank, env.world_size)
@@ -381,30 +353,22 @@ def run_training(data: Path | None, out: Path, epochs: int = 200, patience: int 
                 train_recs, val_recs = split_by_wearer(load_dir(data), 0.2, split)
                 data_note = f"recordings in {data} (validation: 20% of wearers, seed {split})"
             else:
-                train_recs, val_recs, data_note = default_training_sets(mocap=mocap, val_clips=val_clips)
+                train_recs, val_recs, data_note = default_training_sets(mocap=cfg.mocap, val_clips=cfg.val_clips)
             tr, va = processed(train_recs), processed(val_recs)
             log(f"data: {len(tr)} training and {len(va)} validation sessions, {sum(len(r.t) for r in tr)} training frames, "
                 f"prepared in {time.perf_counter() - t0:.1f} s")
         if env.world_size > 1:
-            log(f"{env.world_size} processes ({env.device.type}), global batch {batch_size}")
+            log(f"{env.world_size} processes ({env.device.type}), global batch {cfg.batch_size}")
         init_model = None
-        if init is not None:
-            init_model = load_checkpoint(init).model
-        result = train(tr, va, epochs=epochs, seed=seed, batch_size=batch_size, patience=patience, imu_only=imu_only, log=log,
-                       init=init_model, env=env, lr=lr, average_from=average_from)
-        command = "smartposer train " + " ".join(
-            x for x in [f"--data {data}" if data else "", f"--epochs {epochs}", f"--patience {patience}",
-                        f"--seed {seed}", "--imu-only" if imu_only else "", "" if mocap or data else "--procedural-only",
-                        f"--init {init}" if init else "", f"--val-clips {','.join(val_clips)}" if val_clips else "",
-                        f"--batch-size {batch_size}" if batch_size != 32 else "", f"--lr {lr!r}" if lr != LEARNING_RATE else "",
-                        f"--average-from {average_from}" if average_from is not None else "",
-                        f"--split-seed {split_seed}" if split_seed is not None else "",
-                        f"--stream --buffer {buffer}" if stream else ""] if x)
+        if cfg.init is not None:
+            init_model = load_checkpoint(cfg.init).model
+        result = train(tr, va, cfg, log=log, init=init_model, env=env)
+        command = cfg.command()
         if env.world_size > 1:
             command = f"torchrun --nproc_per_node {env.world_size} -m smartposer.cli {command.removeprefix('smartposer ')}"
         extra = {} if env.world_size == 1 and env.device.type == "cpu" else {"device": env.device.type, "processes": env.world_size}
         if env.is_main:
-            save_trained(result, out, {"command": command, "seed": seed, "data": data_note, "imu_only": bool(imu_only),
+            save_trained(result, out, {"command": command, "seed": cfg.seed, "data": data_note, "imu_only": bool(cfg.imu_only),
                                        "train_seconds": round(time.perf_counter() - t0, 1)} | extra)
         result.rank = env.rank
         return result

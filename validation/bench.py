@@ -15,9 +15,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +28,8 @@ from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
 from smartposer.runtime_ref.synthetic import random_frames, random_windows
 
 from .timing import BUDGET_MS, Latency, format_table, time_calls
+
+logger = logging.getLogger(__name__)
 
 
 def bench_runtime_ref(runtime, frames: np.ndarray, warmup: int) -> Latency:
@@ -52,10 +56,10 @@ def bench_torch_eager(model, frames: np.ndarray, warmup: int) -> Latency:
 
 def bench_ort_stream(path: Path, frames: np.ndarray, warmup: int, threads: int) -> tuple[Latency, float]:
     """One step of the stateless streaming model through the same backend the parity checks use."""
-    from smartposer.export.backends import OrtStream
+    from smartposer.export.backends import OrtStep
 
     t0 = time.perf_counter()
-    backend = OrtStream(path, threads)
+    backend = OrtStep(path, threads)
     load_s = time.perf_counter() - t0
     label = f"onnxruntime {path.name}, {'1 thread' if threads == 1 else f'{threads} threads'}"
     return time_calls(label, backend.step, list(frames), warmup), load_s
@@ -138,7 +142,7 @@ DEFAULT_OUT = Path("smartposer-bench")  # ignored by git: benchmark outputs are 
 
 
 def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: int = 2000, warmup: int = 200,
-        out: Path | None = None, recording_frames: int = 1500, throughput_seconds: float = 1.5, log=print) -> dict:
+        out: Path | None = None, recording_frames: int = 1500, throughput_seconds: float = 1.5, log: Callable[[str], None] = logger.info) -> dict:
     """Benchmark every backend here; print the tables, write ``bench.json`` and ``bench.png`` to ``out``.
 
     ``export_dir`` adds its ONNX / .ort artifacts; ``out`` defaults to ``./smartposer-bench``.
@@ -197,20 +201,20 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
         if export_dir and manifest.entry("smartposer_streaming.onnx") and manifest.entry("smartposer.onnx"):
             offline["runtime_ref onnxruntime backend"] = offline_recording(SmartPoserRuntime.from_export(export_dir, backend="onnxruntime"), rec)
     info = machine()
-    print(f"machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; budget {BUDGET_MS:.0f} ms per frame")
-    print("one streaming step, one thread unless stated:")
-    print(format_table(rows))
+    log(f"machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; budget {BUDGET_MS:.0f} ms per frame")
+    log("one streaming step, one thread unless stated:")
+    log(format_table(rows))
     base = rows[1]  # torch eager
     for r in rows:
-        print(f"  {r.name}: p50 {r.p50 / base.p50:.2f}x the time of torch eager's full-window step (same run)")
-    print("model load (s): " + ", ".join(f"{k} {v:.3f}" for k, v in loads.items()))
-    print("window-model throughput, one thread (windows/s; runtime_ref computes frame 119 only):")
+        log(f"  {r.name}: p50 {r.p50 / base.p50:.2f}x the time of torch eager's full-window step (same run)")
+    log("model load (s): " + ", ".join(f"{k} {v:.3f}" for k, v in loads.items()))
+    log("window-model throughput, one thread (windows/s; runtime_ref computes frame 119 only):")
     for name, by_batch in tput.items():
-        print(f"  {name}: " + ", ".join(f"batch {b}: {v:,.0f}" for b, v in by_batch.items()))
+        log(f"  {name}: " + ", ".join(f"batch {b}: {v:,.0f}" for b, v in by_batch.items()))
     if offline:
-        print(f"offline predict_recording, one thread ({recording_frames:,} frames; a day is {DAY_FRAMES:,}):")
+        log(f"offline predict_recording, one thread ({recording_frames:,} frames; a day is {DAY_FRAMES:,}):")
         for name, r in offline.items():
-            print(f"  {name}: {r['predict_recording_fps']:,.0f} frames/s (a day in {DAY_FRAMES / r['predict_recording_fps'] / 60:,.1f} min); "
+            log(f"  {name}: {r['predict_recording_fps']:,.0f} frames/s (a day in {DAY_FRAMES / r['predict_recording_fps'] / 60:,.1f} min); "
                   f"full network per window {r['full_network_fps']:,.0f} frames/s ({r['predict_recording_fps'] / r['full_network_fps']:.1f}x)")
     out_dir = Path(out) if out else DEFAULT_OUT
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -226,7 +230,7 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
     }
     (out_dir / "bench.json").write_text(json.dumps(report, indent=2))
     _plot(rows, out_dir / "bench.png")
-    print(f"wrote {out_dir / 'bench.json'} and {out_dir / 'bench.png'}")
+    log(f"wrote {out_dir / 'bench.json'} and {out_dir / 'bench.png'}")
     return report
 
 

@@ -48,9 +48,9 @@ def main(argv: list[str] | None = None) -> int:
                         errs.append(np.abs(got - ref).ravel())
                     lstm = be.program.op_types()["lstm"]
                 else:
-                    be = B.CoreMLInterpreterStream(path)
+                    be = B.CoreMLInterpreterStep(path)
                     for f in (std.streams["random stream"], sim.streams["simulated stream"][:400]):
-                        ref = B.run_stream(B.RuntimeRefStream(runtime), f)
+                        ref = B.run_stream(B.RuntimeRefStep(runtime), f)
                         got = B.run_stream(be, f)
                         ok = np.isfinite(ref["distance"])
                         errs.append(np.abs(got["joints"][ok] - ref["joints"][ok]).ravel())

@@ -9,13 +9,17 @@ whether the pose at every sampled step is identical to a fresh prediction of the
 from __future__ import annotations
 
 import argparse
+import logging
 import resource
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+
+logger = logging.getLogger(__name__)
 
 
 def rss_mib() -> float:
@@ -27,7 +31,7 @@ def rss_mib() -> float:
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def soak(runtime: SmartPoserRuntime, frames: np.ndarray, n: int, sample_every: int, log=print) -> dict:
+def soak(runtime: SmartPoserRuntime, frames: np.ndarray, n: int, sample_every: int, log: Callable[[str], None] = logger.info) -> dict:
     stream = StreamingPoser(runtime, layout.REPORT_ARM_SPAN_M)
     W = layout.WINDOW
     mismatches, checked = 0, 0
@@ -59,8 +63,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="with --export: runtime_ref's numpy reference or its onnxruntime backend (about 10x faster steps)")
     args = p.parse_args(argv)
     from smartposer.export.checkpoint import load_runtime
-    from smartposer.runtime_ref.session import process_recording
-    from smartposer.training.simulator import simulate_session
+    from smartposer.runtime_ref.recording_pipeline import process_recording
+    from smartposer.training.simulator.procedural import simulate_session
 
     if args.backend != "numpy" and args.export is None:
         p.error("--backend onnxruntime needs --export DIR")

@@ -12,6 +12,8 @@ simulated recording. Tolerances are the ones recorded in the manifest. Writes ``
 from __future__ import annotations
 
 import json
+import logging
+from collections.abc import Callable
 from pathlib import Path
 
 from smartposer.export import backends as B
@@ -22,11 +24,13 @@ from smartposer.runtime_ref import SmartPoserRuntime, load_bundle
 from smartposer.runtime_ref.files import atomic_write
 from smartposer.runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
 
+logger = logging.getLogger(__name__)
+
 
 def simulated_inputs(seed: int = 3000, seconds: float = 45.0) -> ParityInputs:
     """A held-out simulated wearer (test seeds): its stream from the first frame, and its windows."""
-    from smartposer.runtime_ref.session import process_recording
-    from smartposer.training.simulator import simulate_session
+    from smartposer.runtime_ref.recording_pipeline import process_recording
+    from smartposer.training.simulator.procedural import simulate_session
 
     feats = process_recording(simulate_session(seed, seconds)).features
     n = len(feats) // 125
@@ -46,7 +50,7 @@ def _torch_from_bundle(bundle):
     return model.eval()
 
 
-def run_validate(folder: Path, log=print) -> tuple[list[Comparison], Path]:
+def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tuple[list[Comparison], Path]:
     folder = Path(folder)
     manifest = read_manifest(folder)
     problems = verify(folder, manifest)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .motions import ACTIVITIES
+from .activities import ACTIVITIES
 
 
 @dataclass(frozen=True)

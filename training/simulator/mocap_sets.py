@@ -19,9 +19,9 @@ import numpy as np
 
 from smartposer.runtime_ref.recording import Recording
 
+from .kinematics import Motion, chain, lowpass, mirror, rotate_heading, time_warp, transplant_arm, twist_torso
 from .mocap import deepmimic_motions
-from .motion import Motion, chain, lowpass, mirror, rotate_heading, time_warp, transplant_arm, twist_torso
-from .simulator import simulate_motion, trunk_twist
+from .procedural import simulate_motion, trunk_twist
 
 #: held out of training: one clip each of walking, reaching (punch), a dance, kicking and getting up
 TEST_CLIPS = ("walk", "punch", "dance_a", "kick", "getup_faceup")

@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 from smartposer.runtime_ref.layout import GRAVITY_M_S2, RATE_HZ
 from smartposer.runtime_ref.recording import Recording
 
-from .motions import min_jerk
+from .activities import min_jerk
 from .phases import FS, STILL, TPOSE_PHASE
 from .trajectories import DeviceTrajectories
 

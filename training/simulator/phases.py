@@ -13,8 +13,8 @@ from scipy.spatial.transform import Rotation
 
 from smartposer.runtime_ref.calibration import TPOSE_FOREARM
 
-from .motion import Motion, arc_rotvec, body_frame, concat, sample
-from .motions import min_jerk
+from .activities import min_jerk
+from .kinematics import Motion, arc_rotvec, body_frame, concat, sample
 
 FS = 200.0  # internal simulation rate, Hz
 STILL = (0.0, 2.0)

@@ -12,11 +12,13 @@ after the gap is reported 5 frames after it; ``gaps`` counts such restarts. A ti
 increase is refused.
 
 The buffer is stored twice over (2 x 125 rows) so the current window is always one contiguous slice:
-no ``np.roll`` or copy per step.
+no ``np.roll`` or copy per step. A lock makes each push atomic, so several threads may share one poser
+(frames are then taken in the order the lock is granted).
 """
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -26,7 +28,7 @@ from . import layout
 from .bones import BoneLengths, joints_in_metres
 from .checks import check_arm_span, check_feature_frames
 from .errors import InputError
-from .model import SmartPoserRuntime
+from .runtime import PoseRuntime, check_chunk
 
 
 @dataclass(frozen=True)
@@ -53,10 +55,11 @@ class StreamingPoser:
     MAX_GAP_S: float = 0.5
     """A silence longer than this (12.5 frames at 25 Hz) restarts the warm-up."""
 
-    def __init__(self, runtime: SmartPoserRuntime, arm_span: float, upper_arm_m: float | None = None,
+    def __init__(self, runtime: PoseRuntime, arm_span: float, upper_arm_m: float | None = None,
                  forearm_m: float | None = None) -> None:
         """``upper_arm_m`` / ``forearm_m``: the wearer's measured bone lengths (default: from the arm span)."""
         self.runtime = runtime
+        self._lock = threading.RLock()
         self.arm_span = check_arm_span(arm_span)
         self.bones = BoneLengths.for_wearer(self.arm_span, upper_arm_m, forearm_m)
         cfg = runtime.config
@@ -69,6 +72,10 @@ class StreamingPoser:
 
     def reset(self) -> None:
         """Forget the stream; the next push starts a new warm-up."""
+        with self._lock:
+            self._reset()
+
+    def _reset(self) -> None:
         self._count = 0
         self._head = 0  # the current window is self._buf[self._head : self._head + window]
         self._last_t: float | None = None
@@ -90,6 +97,10 @@ class StreamingPoser:
         A bad frame raises ``InputError`` naming the field and frame index and leaves the stream as it was,
         so the caller can drop it and push the next one.
         """
+        with self._lock:
+            return self._push(frame, timestamp)
+
+    def _push(self, frame: Any, timestamp: float | None) -> StreamPose | None:
         n = self._count
         arr = np.asarray(frame)
         if arr.shape != (layout.N_FEATURES,):
@@ -112,6 +123,12 @@ class StreamingPoser:
         its index and leaves the stream as it was. ``windows_out``, if given, receives a copy of the window
         after each push (what ``current_window`` would return): the reference for artifacts that pass their
         window in and out."""
+        step = check_chunk(chunk)
+        with self._lock:
+            return self._push_many(frames, timestamps, step, windows_out)
+
+    def _push_many(self, frames: Any, timestamps: Any, chunk: int,
+                   windows_out: list[np.ndarray] | None) -> list[StreamPose | None]:
         arr = np.asarray(frames)
         n0 = self._count
         if arr.ndim != 2 or arr.shape[1] != layout.N_FEATURES:
@@ -135,15 +152,18 @@ class StreamingPoser:
         idx = [k for k, d in enumerate(dues) if d is not None]
         for start in range(0, len(idx), chunk):
             part = idx[start : start + chunk]
-            joints, distance = self.runtime.predict_at_output(np.stack([dues[k][0] for k in part]), check=False)
-            for row, k in enumerate(part):
-                out[k] = self._pose(dues[k], joints[row], float(distance[row]))
+            batch = [d for d in (dues[k] for k in part) if d is not None]
+            joints, distance = self.runtime.predict_at_output(np.stack([d[0] for d in batch]), check=False)
+            for row, (k, d) in enumerate(zip(part, batch)):
+                out[k] = self._pose(d, joints[row], float(distance[row]))
         return out
 
     @staticmethod
     def _check_timestamp(timestamp: Any, n: int, last: float | None) -> float | None:
         if timestamp is None:
             return None
+        if isinstance(timestamp, bool | str | bytes):
+            raise InputError(f"timestamp at frame {n}: expected a number of seconds, got {timestamp!r}")
         try:
             timestamp = float(timestamp)
         except (TypeError, ValueError):
@@ -154,7 +174,7 @@ class StreamingPoser:
             raise InputError(f"timestamp at frame {n}: {timestamp!r} s is not after the previous frame's {last!r} s")
         return timestamp
 
-    def _advance(self, f: np.ndarray, timestamp: float | None):
+    def _advance(self, f: np.ndarray, timestamp: float | None) -> tuple[np.ndarray, int, float | None, bool] | None:
         """Take one checked frame into the buffer; (window, frame index, timestamp, ready) when a pose is
         due, else None. The window is a view of the buffer, valid until the next frame (``push`` predicts at
         once; ``push_many`` copies it)."""
@@ -185,7 +205,7 @@ class StreamingPoser:
         out_slot = (self._head + self.runtime.config.output_index) % W
         return self._buf[self._head : self._head + W], n - self.lag, self._stamps[out_slot], k >= W - 1
 
-    def _pose(self, due, joints: np.ndarray, distance: float) -> StreamPose:
+    def _pose(self, due: tuple[np.ndarray, int, float | None, bool], joints: np.ndarray, distance: float) -> StreamPose:
         _, frame_index, timestamp, ready = due
         return StreamPose(
             frame_index=frame_index,

@@ -24,7 +24,7 @@ from scipy.spatial.transform import Rotation, RotationSpline
 from smartposer.runtime_ref.errors import InputError, RecordingError
 from smartposer.runtime_ref.files import read_npz
 
-from .motion import REQUIRED_JOINTS, Motion
+from .kinematics import REQUIRED_JOINTS, Motion
 
 #: DeepMimic's Y-up frame (x forward, y up, z to the body's right) -> ours (x forward, y left, z up).
 DEEPMIMIC_TO_OURS = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])

@@ -1,4 +1,4 @@
-"""An onnxruntime backend behind runtime_ref's API: ``SmartPoserRuntime.from_export(DIR, backend="onnxruntime")``.
+"""An onnxruntime backend behind runtime_ref's API: ``load_runtime(DIR, Backend.ONNXRUNTIME)``.
 
 The same calls (``predict_window``, ``predict_windows``, ``predict_at_output``, ``predict_recording``) and the
 same ``StreamingPoser`` on top, run by the export's ONNX models instead of numpy: the window model for whole
@@ -15,28 +15,33 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from . import layout
 from .bundle import load_bundle
-from .checks import check_feature_frames
 from .config import ModelConfig
+from .enums import Backend
 from .errors import DependencyError, InputError
 from .manifest import Manifest, verified_path
-from .windows import recording_windows
+from .runtime import BatchedRuntime
 
 WINDOW_ONNX = "smartposer.onnx"
 STREAMING_ONNX = "smartposer_streaming.onnx"
 
 
-class OrtRuntime:
-    """``SmartPoserRuntime``'s interface over an export folder's ONNX models (see module docstring)."""
+#: the most intra-op threads a session may ask for (each holds its own buffers)
+MAX_THREADS = 64
 
-    backend = "onnxruntime"
 
-    def __init__(self, folder: str | os.PathLike, threads: int = 1) -> None:
+class OrtRuntime(BatchedRuntime):
+    """``PoseRuntime`` over an export folder's ONNX models (see module docstring)."""
+
+    backend = Backend.ONNXRUNTIME
+
+    def __init__(self, folder: str | os.PathLike[str], threads: int = 1) -> None:
+        if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= MAX_THREADS:
+            raise InputError(f"threads: expected an integer in 1..{MAX_THREADS}, got {threads!r}")
         try:
             import onnxruntime as ort
         except ModuleNotFoundError:
@@ -50,39 +55,16 @@ class OrtRuntime:
         providers = ["CPUExecutionProvider"]  # the CoreML EP has no LSTM; the CPU EP runs the whole graph
         self._window = ort.InferenceSession(str(verified_path(folder, WINDOW_ONNX, manifest)), opts, providers=providers)
         self._stream = ort.InferenceSession(str(verified_path(folder, STREAMING_ONNX, manifest)), opts, providers=providers)
-        self.source_sha256 = (manifest.fields.get("source_checkpoint") or {}).get("sha256", "")
+        source = manifest.fields.get("source_checkpoint")
+        self.source_sha256 = str(source.get("sha256", "")) if isinstance(source, dict) else ""
 
-    def _windows(self, windows: Any, check: bool) -> np.ndarray:
-        arr = np.asarray(windows)
-        if arr.ndim != 3:
-            raise InputError(f"windows: expected shape (N, {self.config.window}, {layout.N_FEATURES}), got {arr.shape}")
-        if check:
-            check_feature_frames(arr, "windows", window=self.config.window)
-        return np.ascontiguousarray(arr, dtype=np.float32)
-
-    def predict_windows(self, windows: Any, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        w = self._windows(windows, check)
+    def _windows(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w = np.ascontiguousarray(windows, dtype=np.float32)
         joints, distance = self._window.run(None, {"window": w})
         return joints.reshape(w.shape[0], w.shape[1], layout.N_JOINTS, 3).astype(np.float64), distance.astype(np.float64)
 
-    def predict_window(self, window: Any) -> tuple[np.ndarray, np.ndarray]:
-        arr = np.asarray(window)
-        if arr.ndim != 2:
-            raise InputError(f"window: expected shape ({self.config.window}, {layout.N_FEATURES}), got {arr.shape}")
-        j, d = self.predict_windows(arr[None])
-        return j[0], d[0]
-
-    def predict_at_output(self, windows: Any, check: bool = True) -> tuple[np.ndarray, np.ndarray]:
-        w = self._windows(windows, check)
+    def _at_output(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        w = np.ascontiguousarray(windows, dtype=np.float32)
         window_in = np.concatenate([w[:, :1], w[:, :-1]], axis=1)
         joints, distance, _ = self._stream.run(None, {"frame": np.ascontiguousarray(w[:, -1]), "window_in": window_in})
         return joints.reshape(w.shape[0], layout.N_JOINTS, 3).astype(np.float64), distance.astype(np.float64)
-
-    def predict_recording(self, frames: Any, chunk: int = 256) -> tuple[np.ndarray, np.ndarray]:
-        views = recording_windows(frames, self.config)
-        joints = np.empty((views.shape[0], layout.N_JOINTS, 3))
-        distance = np.empty(views.shape[0])
-        for start in range(0, views.shape[0], chunk):
-            j, d = self.predict_at_output(views[start : start + chunk], check=False)
-            joints[start : start + chunk], distance[start : start + chunk] = j, d
-        return joints, distance

@@ -27,7 +27,7 @@ from scipy.spatial.transform import Rotation, RotationSpline
 
 from smartposer.runtime_ref.errors import InputError
 
-from .motions import min_jerk
+from .activities import min_jerk
 
 REQUIRED_JOINTS: tuple[str, ...] = (
     "pelvis", "left_hip", "right_hip", "left_knee", "left_shoulder", "right_shoulder", "left_elbow", "left_wrist",

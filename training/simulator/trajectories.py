@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .motion import Motion, body_frame, resample
+from .kinematics import Motion, body_frame, resample
 from .phases import FS
 from .wearer import Wearer
 

@@ -23,10 +23,9 @@ from smartposer.runtime_ref import layout
 from smartposer.runtime_ref.errors import RecordingError
 from smartposer.runtime_ref.recording import load_recording
 
+from .config import DEFAULT_BUFFER
 from .data import processed, windows
 
-#: default shuffle buffer: 2,048 windows of 125 frames (about 2.8 hours of motion, ~36 MB in float32)
-DEFAULT_BUFFER = 2048
 _MAX_WEARER_BYTES = 4096
 
 

@@ -22,8 +22,8 @@ from scipy.spatial.transform import Rotation
 
 from smartposer.runtime_ref.recording import Recording
 
-from .motion import Motion, arc_rotvec, resample, retarget
-from .motions import ACTIVITIES, EXTRA_POSES, IDLE, TERMINAL_POSES, TPOSE, clip_angles, min_jerk
+from .activities import ACTIVITIES, EXTRA_POSES, IDLE, TERMINAL_POSES, TPOSE, clip_angles, min_jerk
+from .kinematics import Motion, arc_rotvec, resample, retarget
 from .phases import FS, MOTION_START, STILL, TPOSE_PHASE, with_calibration_prefix
 from .sensors import sensor_streams
 from .trajectories import complete_orientations, device_trajectories
