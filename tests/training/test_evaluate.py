@@ -6,8 +6,12 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from smartposer.training.data import write_simulated
 from smartposer.training.evaluate import run_evaluation
+
+pytestmark = [pytest.mark.slow]
 
 
 def test_evaluate_on_a_data_folder_labels_its_source_and_writes_only_into_out(tmp_path, monkeypatch):

@@ -372,11 +372,10 @@ def test_npz_motion_and_folder_loading(tmp_path):
         load_motions(tmp_path / "none")
 
 
-def test_npz_motion_refuses_bad_inputs(tmp_path, monkeypatch):
+def test_npz_motion_refuses_bad_inputs(npz_with_changes, tmp_path, monkeypatch):
     good = {"rate_hz": np.array(100.0), **_npz_joints()}
 
     def write(**changes):
-        from conftest import npz_with_changes
 
         return npz_with_changes(tmp_path / "bad.npz", good, **changes)
 

@@ -3,10 +3,8 @@
 from __future__ import annotations
 
 import re
-import shutil
 import subprocess
 import urllib.request
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,9 +13,6 @@ from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.runtime_ref.recording import load_recording
 from smartposer.runtime_ref.recording_pipeline import calibration_of, live_frames
 from smartposer.training.simulator.procedural import simulate_session
-
-REPO = Path(__file__).resolve().parents[1]
-ARTEFACTS = REPO / ".build" / "test-artifacts"
 
 
 @pytest.fixture(scope="module")
@@ -32,20 +27,16 @@ def recording(tmp_path_factory):
     return simulate_session(3004, 30.0).save(tmp_path_factory.mktemp("rec") / "session.npz")
 
 
-def _chromium() -> str:
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
-    assert exe, "Debian's chromium package is needed for this test (.ci/run installs it: apt-get install chromium)"
-    return exe
-
-
-def test_viewer_plays_in_headless_chromium(recording, shipped_runtime, tmp_path):
+@pytest.mark.browser
+@pytest.mark.slow
+def test_viewer_plays_in_headless_chromium(chromium, repo, recording, shipped_runtime, tmp_path):
     from smartposer.live.viewer import page_data, write_page
 
     page = write_page(page_data(recording, shipped_runtime), tmp_path / "view.html")
     html = page.read_text()
     assert "http://" not in html and "https://" not in html, "the page must not reach the network"
     flags = ["--headless=new", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr", "--v=0"]
-    res = subprocess.run([_chromium(), *flags, "--virtual-time-budget=4000", "--dump-dom", f"file://{page}#selftest"],
+    res = subprocess.run([chromium, *flags, "--virtual-time-budget=4000", "--dump-dom", f"file://{page}#selftest"],
                          capture_output=True, text=True, timeout=120)
     body = re.search(r"<body([^>]*)>", res.stdout)
     assert body, res.stderr[-2000:]
@@ -55,9 +46,10 @@ def test_viewer_plays_in_headless_chromium(recording, shipped_runtime, tmp_path)
     assert int(attrs["played"]) > 0 and float(attrs["wrist-moved-px"]) > 1
     console_errors = [ln for ln in res.stderr.splitlines() if "CONSOLE" in ln and ("Uncaught" in ln or "Error" in ln)]
     assert not console_errors, console_errors
-    ARTEFACTS.mkdir(parents=True, exist_ok=True)
-    shot = ARTEFACTS / "viewer.png"
-    subprocess.run([_chromium(), *flags[:3], "--window-size=960,660", "--virtual-time-budget=1500", f"--screenshot={shot}",
+    artefacts = repo / ".build" / "test-artifacts"
+    artefacts.mkdir(parents=True, exist_ok=True)
+    shot = artefacts / "viewer.png"
+    subprocess.run([chromium, *flags[:3], "--window-size=960,660", "--virtual-time-budget=1500", f"--screenshot={shot}",
                     f"file://{page}#frame=300"], capture_output=True, timeout=120)
     assert shot.exists() and shot.stat().st_size > 10_000
 

@@ -6,7 +6,6 @@ import tracemalloc
 
 import numpy as np
 import pytest
-from conftest import perturbed_model
 
 from smartposer.export.checkpoint import bundle_from_model
 from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser
@@ -14,7 +13,7 @@ from smartposer.runtime_ref.synthetic import random_frames
 
 
 @pytest.fixture(scope="module")
-def runtime():
+def runtime(perturbed_model):
     """One model is enough here: these tests are about the stream's state, not the weights."""
     return SmartPoserRuntime(bundle_from_model(perturbed_model(0), "0" * 64))
 

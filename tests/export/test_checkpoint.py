@@ -6,7 +6,6 @@ import os
 import subprocess
 import sys
 import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,8 +14,6 @@ import torch
 from smartposer.export.checkpoint import TRUST_FLAG, load_checkpoint, save_checkpoint, to_bundle, write_bundle
 from smartposer.export.model import SmartPoser
 from smartposer.runtime_ref import BundleError, CheckpointError, ModelConfig, SmartPoserRuntime, load_bundle
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def _same_weights(a: SmartPoser, b: SmartPoser) -> None:
@@ -156,7 +153,7 @@ def test_tampered_and_truncated_bundle(model, tmp_path):
         load_bundle(tmp_path / "none.npz")
 
 
-def test_runtime_ref_imports_and_runs_without_torch(model, tmp_path):
+def test_runtime_ref_imports_and_runs_without_torch(repo, model, tmp_path):
     """runtime_ref in a process where `import torch` (and onnx, coremltools) is made to fail."""
     bundle = to_bundle(load_checkpoint(save_checkpoint(model, tmp_path / "m.pt"))).save(tmp_path / "w.npz")
     script = textwrap.dedent(
@@ -178,6 +175,6 @@ def test_runtime_ref_imports_and_runs_without_torch(model, tmp_path):
         print('ok')
         """
     )
-    res = subprocess.run([sys.executable, "-c", script], cwd=REPO, capture_output=True, text=True, timeout=120)
+    res = subprocess.run([sys.executable, "-c", script], cwd=repo, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "ok"

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import torch_predict
 
 from smartposer.runtime_ref import StreamingPoser
 from smartposer.runtime_ref.synthetic import random_frames
@@ -12,7 +11,7 @@ from smartposer.runtime_ref.synthetic import random_frames
 TOL = 1e-5
 
 
-def test_window_parity_every_frame_both_outputs(model, runtime, windows):
+def test_window_parity_every_frame_both_outputs(torch_predict, model, runtime, windows):
     tj, td = torch_predict(model, windows)
     for w, j_ref, d_ref in zip(windows, tj, td):
         joints, distance = runtime.predict_window(w)
@@ -25,7 +24,7 @@ def test_window_parity_every_frame_both_outputs(model, runtime, windows):
     assert np.abs(tj).max() > 0.05 and np.std(td) > 1e-3
 
 
-def test_float32_runtime_parity(model, runtime, windows):
+def test_float32_runtime_parity(torch_predict, model, runtime, windows):
     """The float32 runtime (for apps: faster) still holds 1e-5 against torch on every frame and output."""
     from smartposer.export.checkpoint import bundle_from_model
     from smartposer.runtime_ref import SmartPoserRuntime

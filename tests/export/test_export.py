@@ -10,13 +10,14 @@ from pathlib import Path
 import numpy as np
 import onnx
 import pytest
-from conftest import REPO, cli
 
 from smartposer.export.config import ARTIFACTS, ONNX_OPSET, WEIGHTS_FILENAME
 from smartposer.export.pipeline import run_export
 from smartposer.runtime_ref import SmartPoserRuntime, layout, load_bundle
 from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, ManifestError, read_manifest, verified_path, verify
 from smartposer.runtime_ref.synthetic import random_windows
+
+pytestmark = [pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
@@ -127,7 +128,7 @@ def test_mixed_precision_keeps_lstms_fp32(export_dir):
         assert "float16" in types["slice_by_index"] or "float16" in types.get("concat", set()), name
 
 
-def test_verify_detects_altered_truncated_missing(export_dir, tmp_path):
+def test_verify_detects_altered_truncated_missing(repo, export_dir, tmp_path):
     import shutil
 
     copy = tmp_path / "copy"
@@ -144,13 +145,12 @@ def test_verify_detects_altered_truncated_missing(export_dir, tmp_path):
     assert problems["SmartPoserStreaming.mlpackage"] == "missing"
     with pytest.raises(ManifestError, match="does not match"):
         verified_path(copy, "smartposer.onnx")
-    res = subprocess.run([sys.executable, "-m", "smartposer.cli", "verify", str(copy)], capture_output=True, text=True, cwd=REPO)
+    res = subprocess.run([sys.executable, "-m", "smartposer.cli", "verify", str(copy)], capture_output=True, text=True, cwd=repo)
     assert res.returncode == 1 and "3 problem(s)" in res.stdout
     with pytest.raises(ManifestError, match="no manifest.json"):
         verify(tmp_path)
 
 
-_cli = cli
 
 
 def test_validate_every_backend_on_the_export(export_dir):
@@ -169,7 +169,7 @@ def test_validate_every_backend_on_the_export(export_dir):
     assert verify(export_dir) == [], "validate must not disturb the export"
 
 
-def test_validate_refuses_bad_folders(export_dir, tmp_path):
+def test_validate_refuses_bad_folders(cli, export_dir, tmp_path):
     import shutil
 
     from smartposer.validation.validate import run_validate
@@ -188,13 +188,13 @@ def test_validate_refuses_bad_folders(export_dir, tmp_path):
     (copy / "weights.npz").write_bytes((copy / "weights.npz").read_bytes()[:-5] + b"xxxxx")
     with pytest.raises(ManifestError, match="weights.npz: sha256"):
         run_validate(copy)
-    res = _cli("validate", str(copy))
+    res = cli("validate", str(copy))
     assert res.returncode == 3 and "do not match the manifest" in res.stderr
 
 
-def test_bench_and_soak_commands_run(export_dir, tmp_path):
+def test_bench_and_soak_commands_run(cli, repo, export_dir, tmp_path):
     """The benchmark scripts work end to end (figures printed, JSON and PNG written); no timing is asserted."""
-    res = _cli("bench", str(export_dir), "--steps", "40", "--warmup", "5", "--recording-frames", "60", "--throughput-seconds", "0.05", "--out", str(tmp_path / "bench"))
+    res = cli("bench", str(export_dir), "--steps", "40", "--warmup", "5", "--recording-frames", "60", "--throughput-seconds", "0.05", "--out", str(tmp_path / "bench"))
     assert res.returncode == 0, res.stderr[-2000:]
     assert "onnxruntime smartposer_streaming.onnx, 1 thread" in res.stdout and "p99/40ms" in res.stdout
     report = json.loads((tmp_path / "bench" / "bench.json").read_text())
@@ -203,11 +203,11 @@ def test_bench_and_soak_commands_run(export_dir, tmp_path):
     assert report["artifact_sha256"]["smartposer.onnx"] and (tmp_path / "bench" / "bench.png").stat().st_size > 5_000
     assert verify(export_dir) == [] and not (export_dir / "bench.json").exists()  # never written into the export
     soak = subprocess.run([sys.executable, "-m", "smartposer.validation.soak", "--frames", "400", "--sample-every", "100"],
-                          capture_output=True, text=True, cwd=REPO)
+                          capture_output=True, text=True, cwd=repo)
     assert soak.returncode == 0, soak.stderr[-2000:]
     assert "0 differ from a fresh window prediction" in soak.stdout
     soak = subprocess.run([sys.executable, "-m", "smartposer.validation.soak", "--frames", "400", "--sample-every", "100",
-                           "--export", str(export_dir), "--backend", "onnxruntime"], capture_output=True, text=True, cwd=REPO)
+                           "--export", str(export_dir), "--backend", "onnxruntime"], capture_output=True, text=True, cwd=repo)
     assert soak.returncode == 0 and "onnxruntime backend" in soak.stdout and "0 differ" in soak.stdout, soak.stderr[-2000:]
 
 

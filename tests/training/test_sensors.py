@@ -34,7 +34,7 @@ def test_simulator_is_seeded_and_plausible(rec):
     assert reach.max() < 0.40 * rec.arm_span_m and reach.min() > 0.05
 
 
-def test_recording_roundtrip_and_errors(rec, tmp_path):
+def test_recording_roundtrip_and_errors(npz_with_changes, rec, tmp_path):
     path = rec.save(tmp_path / "r.npz")
     back = load_recording(path)
     np.testing.assert_array_equal(back.watch_acc_g, rec.watch_acc_g)
@@ -42,7 +42,6 @@ def test_recording_roundtrip_and_errors(rec, tmp_path):
     data = dict(np.load(path))
 
     def bad(**changes):
-        from conftest import npz_with_changes
 
         return npz_with_changes(tmp_path / "bad.npz", data, **changes)
 

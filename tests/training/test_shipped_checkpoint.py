@@ -11,6 +11,8 @@ from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.training.data import processed, simulated
 from smartposer.training.evaluate import constant_pose_baseline, evaluate
 
+pytestmark = [pytest.mark.slow]
+
 # Two held-out simulated wearers (test seeds, never trained on), 60 s each, run through the checkpoint's
 # torch model (`export.torch_runtime`, what `smartposer evaluate` uses; runtime_ref agrees to 1e-7 arm
 # spans and is the runtime of the motion-capture test below). Measured with the shipped checkpoints on

@@ -176,8 +176,7 @@ def test_unknown_op_is_an_error_naming_it(tmp_path):
         CoreMLProgram(tmp_path / "relu.mlpackage")
 
 
-def test_our_models_at_fp32_match_torch(tmp_path, model, windows):
-    from conftest import torch_predict
+def test_our_models_at_fp32_match_torch(torch_predict, tmp_path, model, windows):
 
     from smartposer.export.config import COREML_STATELESS, COREML_WINDOW
     from smartposer.export.coreml_export import convert_coreml, save_coreml

@@ -24,6 +24,8 @@ from smartposer.training.distributed import resolve_device, shard_sizes
 from smartposer.training.folder_windows import WindowStream, split_files_by_wearer
 from smartposer.training.train import run_training
 
+pytestmark = [pytest.mark.slow]
+
 W = 125
 
 

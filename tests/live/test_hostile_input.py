@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import cli
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -26,8 +25,6 @@ from smartposer.runtime_ref.errors import ManifestError, RecordingError, UsageEr
 from smartposer.runtime_ref.files import OWNER_FILE, atomic_dir
 from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, verified_path, verify
 
-_cli = cli
-
 
 @pytest.fixture(scope="module")
 def runtime() -> SmartPoserRuntime:
@@ -35,13 +32,12 @@ def runtime() -> SmartPoserRuntime:
 
 
 @pytest.fixture
-def tiny_export(tmp_path) -> Path:
+def tiny_export(make_tiny_export, tmp_path) -> Path:
     """An export folder (weights + one artifact + manifest) made without torch, as the layout test does."""
-    from test_layout import _tiny_export
 
     folder = tmp_path / "exp"
     folder.mkdir()
-    _tiny_export(folder, DEFAULT_BUNDLE)
+    make_tiny_export(folder, DEFAULT_BUNDLE)
     return folder
 
 
@@ -52,7 +48,7 @@ def _rewrite(folder: Path, change) -> None:
 
 
 # -- 1, 2: --force and interrupted exports --------------------------------------------------------------
-def test_force_replaces_only_an_empty_folder_or_an_export(tmp_path, monkeypatch):
+def test_force_replaces_only_an_empty_folder_or_an_export(cli, tmp_path, monkeypatch):
     from smartposer.export.pipeline import check_output
 
     mine = tmp_path / "u"
@@ -69,7 +65,7 @@ def test_force_replaces_only_an_empty_folder_or_an_export(tmp_path, monkeypatch)
     empty = tmp_path / "empty"
     empty.mkdir()
     assert check_output(empty, force=True) == empty
-    res = _cli("export", "--out", str(mine), "--targets", "onnx", "--force", cwd=tmp_path)
+    res = cli("export", "--out", str(mine), "--targets", "onnx", "--force", cwd=tmp_path)
     assert res.returncode == 2 and "not a SmartPoser export" in res.stderr and "Traceback" not in res.stderr
     assert (mine / "thesis.txt").exists()
 
@@ -119,18 +115,18 @@ def test_manifest_entries_must_be_regular_files_inside_the_folder(tiny_export, t
         verified_path(tiny_export, "weights.npz")
 
 
-def test_a_manifest_that_names_no_model_is_invalid_and_unlisted_files_are_reported(tiny_export):
+def test_a_manifest_that_names_no_model_is_invalid_and_unlisted_files_are_reported(cli, tiny_export):
     (tiny_export / "notes.txt").write_text("left here")
     assert {p.file: p.problem for p in verify(tiny_export)}["notes.txt"] == "in the folder but not listed in the manifest"
     _rewrite(tiny_export, lambda d: d.update(artifacts=[], weights=None))
     with pytest.raises(ManifestError, match="at least one model file"):
         verify(tiny_export)
-    res = _cli("verify", str(tiny_export))
+    res = cli("verify", str(tiny_export))
     assert res.returncode == 3 and "at least one model file" in res.stderr
 
 
 # -- 5, 6: small files that force huge memory; exit 70 from user input -----------------------------------
-def test_a_small_npz_declaring_a_huge_array_is_refused_before_loading(tmp_path):
+def test_a_small_npz_declaring_a_huge_array_is_refused_before_loading(cli, tmp_path):
     path = tmp_path / "bomb.npz"
     with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=1) as zf:  # level 1: 2 s, not 7
         with zf.open("phone_t.npy", "w", force_zip64=True) as fh:
@@ -145,11 +141,11 @@ def test_a_small_npz_declaring_a_huge_array_is_refused_before_loading(tmp_path):
     with pytest.raises(RecordingError, match="declares .* bytes uncompressed"):
         load_recording(path)
     assert time.perf_counter() - t0 < 2.0
-    res = _cli("view", str(path))
+    res = cli("view", str(path))
     assert res.returncode == 3 and "declares" in res.stderr and "Traceback" not in res.stderr
 
 
-def test_checkpoint_configs_outside_their_documented_ranges_are_refused_before_allocating(tmp_path):
+def test_checkpoint_configs_outside_their_documented_ranges_are_refused_before_allocating(cli, tmp_path):
     import torch
 
     for hidden in (4000, 10**6):
@@ -159,12 +155,12 @@ def test_checkpoint_configs_outside_their_documented_ranges_are_refused_before_a
         torch.save({"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_FORMAT_VERSION, "config": {"pose_hidden": hidden},
                     "state_dict": {}}, path)
         t0 = time.perf_counter()
-        res = _cli("bundle", str(path), str(tmp_path / "b.npz"))
+        res = cli("bundle", str(path), str(tmp_path / "b.npz"))
         assert res.returncode == 3 and "pose_hidden" in res.stderr and "1..256" in res.stderr, res.stderr
         assert time.perf_counter() - t0 < 30
 
 
-def test_malformed_user_input_is_one_line_with_its_exit_code(tiny_export, tmp_path):
+def test_malformed_user_input_is_one_line_with_its_exit_code(cli, tiny_export, tmp_path):
     cases = []
     _rewrite(tiny_export, lambda d: d.update(artifacts=[1]))
     cases.append((("verify", str(tiny_export)), 3, "expected an object"))
@@ -190,7 +186,7 @@ def test_malformed_user_input_is_one_line_with_its_exit_code(tiny_export, tmp_pa
     cases.append((("serve", "--port", str(busy.getsockname()[1])), 2, "cannot listen"))
     try:
         for args, code, text in cases:
-            res = _cli(*args)
+            res = cli(*args)
             assert res.returncode == code, (args, res.returncode, res.stderr[-500:])
             assert text in res.stderr and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1, (args, res.stderr)
     finally:
@@ -198,8 +194,7 @@ def test_malformed_user_input_is_one_line_with_its_exit_code(tiny_export, tmp_pa
 
 
 # -- 7: the viewer ----------------------------------------------------------------------------------------
-def test_viewer_escapes_a_hostile_file_name_in_chromium(runtime, tmp_path):
-    from test_see_it import _chromium
+def test_viewer_escapes_a_hostile_file_name_in_chromium(chromium, runtime, tmp_path):
 
     from smartposer.live.viewer import page_data, write_page
     from smartposer.training.simulator.procedural import simulate_session
@@ -209,7 +204,7 @@ def test_viewer_escapes_a_hostile_file_name_in_chromium(runtime, tmp_path):
     page = write_page(page_data(path, runtime), tmp_path / "hostile.html")
     text = page.read_text()
     assert "<img" not in text and "Content-Security-Policy" in text and "connect-src" not in text
-    res = subprocess.run([_chromium(), "--headless=new", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=3000", "--dump-dom",
+    res = subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=3000", "--dump-dom",
                           page.as_uri() + "#selftest"], capture_output=True, text=True, timeout=120)
     assert 'data-status="ok"' in res.stdout and "data-pwned" not in res.stdout, res.stdout[-2000:]
     assert "&lt;img" in res.stdout  # shown as text

@@ -10,14 +10,11 @@ import sys
 
 import onnx
 import pytest
-from conftest import REPO, cli
 
 from smartposer.export.checkpoint import DEFAULT_CHECKPOINT
 from smartposer.export.pipeline import run_export
 from smartposer.runtime_ref.errors import ParityError, UsageError
 from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, read_manifest
-
-_cli = cli
 
 
 def test_existing_output_kept_and_failures_write_nothing(tmp_path, monkeypatch, small_checkpoint):
@@ -70,7 +67,7 @@ def _cli_here(capsys, *args) -> tuple[int, str]:
     return code, capsys.readouterr().err
 
 
-def test_cli_errors_are_one_line_with_exit_codes(tmp_path, capsys):
+def test_cli_errors_are_one_line_with_exit_codes(cli, tmp_path, capsys):
     a_file = tmp_path / "file"
     a_file.write_text("x")
     cases = [
@@ -107,18 +104,18 @@ def test_cli_errors_are_one_line_with_exit_codes(tmp_path, capsys):
     assert _cli_here(capsys, "bundle", str(DEFAULT_CHECKPOINT), str(bundle))[0] == 0
     assert _cli_here(capsys, "bundle", str(DEFAULT_CHECKPOINT), str(bundle))[0] == 2
     assert _cli_here(capsys, "bundle", str(DEFAULT_CHECKPOINT), str(bundle), "--force")[0] == 0
-    res = _cli(*cases[0][0])  # and once through the installed entry point, as a shell runs it
+    res = cli(*cases[0][0])  # and once through the installed entry point, as a shell runs it
     assert res.returncode == 2 and "unknown precision 'int4'" in res.stderr and "Traceback" not in res.stderr
 
 
-def test_python_m_export_is_the_export_command(tmp_path):
+def test_python_m_export_is_the_export_command(repo, tmp_path):
     res = subprocess.run([sys.executable, "-m", "smartposer.export", "--out", str(tmp_path / "o"), "--precision", "x"],
-                         capture_output=True, text=True, cwd=REPO)
+                         capture_output=True, text=True, cwd=repo)
     assert res.returncode == 2 and "unknown precision" in res.stderr
 
 
-def test_cli_unwritable_output_and_missing_dependency(tmp_path):
-    res = _cli("export", "--out", "/proc/smartposer-out", "--targets", "onnx")
+def test_cli_unwritable_output_and_missing_dependency(cli, repo, tmp_path):
+    res = cli("export", "--out", "/proc/smartposer-out", "--targets", "onnx")
     assert res.returncode == 2 and "cannot write in /proc" in res.stderr and "Traceback" not in res.stderr
     # coremltools missing: one line naming the package and how to install it, exit code 5
     blocker = (
@@ -130,7 +127,7 @@ def test_cli_unwritable_output_and_missing_dependency(tmp_path):
         "from smartposer.cli import main\n"
         f"raise SystemExit(main(['export', '--out', {str(tmp_path / 'o')!r}, '--targets', 'coreml']))\n"
     )
-    res = subprocess.run([sys.executable, "-c", blocker], capture_output=True, text=True, cwd=REPO)
+    res = subprocess.run([sys.executable, "-c", blocker], capture_output=True, text=True, cwd=repo)
     lines = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
     assert res.returncode == 5, res.stderr[-1500:]
     assert len(lines) == 1 and "coremltools" in lines[0] and "pip install" in lines[0] and "Traceback" not in res.stderr
@@ -153,9 +150,9 @@ def test_converter_failure_is_one_error_and_writes_nothing(tmp_path, monkeypatch
     assert list(tmp_path.iterdir()) == []
 
 
-def test_a_team_ships_the_export_as_its_own(tmp_path, small_checkpoint):
+def test_a_team_ships_the_export_as_its_own(cli, tmp_path, small_checkpoint):
     """--author / --license / --model-version reach the artifacts; ONNX names the toolkit as its producer."""
-    res = _cli("export", "--out", str(tmp_path / "ours"), "--checkpoint", str(small_checkpoint), "--targets", "onnx",
+    res = cli("export", "--out", str(tmp_path / "ours"), "--checkpoint", str(small_checkpoint), "--targets", "onnx",
                "--author", "Lab X", "--license", "Apache-2.0",
                "--model-version", "2.1.3", "--json")
     assert res.returncode == 0, res.stderr[-2000:]
@@ -170,5 +167,5 @@ def test_a_team_ships_the_export_as_its_own(tmp_path, small_checkpoint):
         assert model.producer_name == "smartposer-deploy" and model.producer_version == __version__
         assert model.model_version == 2_001_003 and "iOS" not in model.doc_string
     assert read_manifest(tmp_path / "ours")["identity"]["author"] == "Lab X"
-    bad = _cli("export", "--out", str(tmp_path / "x"), "--targets", "onnx", "--model-version", "v2!")
+    bad = cli("export", "--out", str(tmp_path / "x"), "--targets", "onnx", "--model-version", "v2!")
     assert bad.returncode == 2 and "--model-version" in bad.stderr

@@ -7,7 +7,6 @@ import os
 
 import pytest
 import torch
-from conftest import cli, perturbed_model
 
 from smartposer.export.checkpoint import load_checkpoint, save_checkpoint
 from smartposer.export.model import SmartPoser
@@ -17,9 +16,11 @@ from smartposer.training.averaging import average_models
 from smartposer.training.data import processed, simulated, windows
 from smartposer.training.train import mpjpe, validation_mpjpe
 
+pytestmark = [pytest.mark.slow]
+
 
 @pytest.fixture(scope="module")
-def pair(tmp_path_factory):
+def pair(perturbed_model, tmp_path_factory):
     d = tmp_path_factory.mktemp("avg")
     a = save_checkpoint(perturbed_model(0), d / "a.pt", meta={"command": "train a", "imu_only": False})
     b = save_checkpoint(perturbed_model(1), d / "b.pt", meta={"command": "train b", "imu_only": False})
@@ -37,7 +38,7 @@ def test_average_is_the_elementwise_mean_of_every_weight(pair):
     assert not torch.equal(mean[k], sa[k]) and not torch.equal(mean[k], sb[k])
 
 
-def test_cli_writes_the_average_with_its_inputs_named(pair, tmp_path):
+def test_cli_writes_the_average_with_its_inputs_named(cli, pair, tmp_path):
     out = tmp_path / "soup.pt"
     r = cli("average", str(pair[0]), str(pair[1]), "--out", str(out))
     assert r.returncode == 0, r.stderr
@@ -52,7 +53,7 @@ def test_cli_writes_the_average_with_its_inputs_named(pair, tmp_path):
 
 
 @pytest.mark.parametrize("case", ["one", "twice", "copy", "hard_link_out", "out_is_input", "imu_only", "unknown_objective", "config", "threads"])
-def test_refusals_are_one_line_usage_errors_that_write_nothing(pair, tmp_path, case):
+def test_refusals_are_one_line_usage_errors_that_write_nothing(cli, perturbed_model, pair, tmp_path, case):
     a, b = pair
     out = tmp_path / "out.pt"
     if case == "one":
@@ -88,7 +89,7 @@ def test_refusals_are_one_line_usage_errors_that_write_nothing(pair, tmp_path, c
         assert not out.exists()
 
 
-def test_validation_error_is_the_one_training_selects_by():
+def test_validation_error_is_the_one_training_selects_by(perturbed_model):
     recs = processed(simulated([4100], duration_s=30.0))
     model = perturbed_model(0)
     data = windows(recs, model.config.window)
@@ -113,7 +114,7 @@ def test_default_validation_set_is_the_one_default_training_validates_on(monkeyp
     assert ("mocap", tuple(mocap_sets.MOCAP_VAL_SEEDS), ("roll", "run"), ()) in val
 
 
-def test_validate_on_a_folder_scores_the_wearers_training_held_out(pair, tmp_path):
+def test_validate_on_a_folder_scores_the_wearers_training_held_out(cli, pair, tmp_path):
     from smartposer.training.data import load_dir, split_by_wearer, write_simulated
 
     rec = tmp_path / "rec"

@@ -13,18 +13,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-
 #: folder -> floor. An import may go down or sideways, never up; on floor 1 export is below training
 #: (training imports the torch model and checkpoints from export; export never imports training).
 FLOORS = {"runtime_ref": 0, "export": 1, "training": 1.5, "validation": 2, "live": 2, "ios_bridge": 2, "cli": 3}
 LEGACY_TOP_LEVEL = set(FLOORS)
 
 
-def _imports(path: Path) -> list[tuple[int, str]]:
+def _imports(repo, path: Path) -> list[tuple[int, str]]:
     """(line, absolute module name) of every import in a file; relative imports resolved against its package."""
     tree = ast.parse(path.read_text(), filename=str(path))
-    package = ["smartposer", *path.parent.relative_to(REPO).parts]
+    package = ["smartposer", *path.parent.relative_to(repo).parts]
     out = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -39,21 +37,21 @@ def _imports(path: Path) -> list[tuple[int, str]]:
     return out
 
 
-def _modules() -> dict[str, Path]:
-    return {".".join(["smartposer", *p.relative_to(REPO).with_suffix("").parts]): p
-            for folder in FLOORS for p in sorted((REPO / folder).rglob("*.py")) if ".build" not in p.parts}
+def _modules(repo) -> dict[str, Path]:
+    return {".".join(["smartposer", *p.relative_to(repo).with_suffix("").parts]): p
+            for folder in FLOORS for p in sorted((repo / folder).rglob("*.py")) if ".build" not in p.parts}
 
 
-def test_no_import_runs_up_a_floor_and_every_import_uses_the_namespace():
+def test_no_import_runs_up_a_floor_and_every_import_uses_the_namespace(repo):
     bad = []
-    for path in _modules().values():
+    for path in _modules(repo).values():
         if path.name == "__main__.py":  # entry points: nothing imports them (python -m only)
             continue
-        top = path.relative_to(REPO).parts[0]
+        top = path.relative_to(repo).parts[0]
         own = FLOORS[top]
-        for line, name in _imports(path):
+        for line, name in _imports(repo, path):
             parts = name.split(".")
-            where = f"{path.relative_to(REPO)}:{line}"
+            where = f"{path.relative_to(repo)}:{line}"
             if parts[0] in LEGACY_TOP_LEVEL:
                 bad.append(f"{where}: `{name}` outside the smartposer namespace")
             elif parts[0] == "smartposer" and len(parts) > 1 and FLOORS.get(parts[1], -1) > own:
@@ -61,19 +59,19 @@ def test_no_import_runs_up_a_floor_and_every_import_uses_the_namespace():
     assert not bad, "\n".join(bad)
 
 
-def test_runtime_ref_needs_numpy_only():
+def test_runtime_ref_needs_numpy_only(repo):
     # onnxruntime: the optional backend (runtime_ref/ort_runtime.py), imported only when asked for
     allowed = {"numpy", "smartposer", "onnxruntime"} | set(sys.stdlib_module_names)
-    bad = [f"{p.name}:{line}: {name}" for p in (REPO / "runtime_ref").glob("*.py") for line, name in _imports(p)
+    bad = [f"{p.name}:{line}: {name}" for p in (repo / "runtime_ref").glob("*.py") for line, name in _imports(repo, p)
            if name.split(".")[0] not in allowed or (name.startswith("smartposer.") and not name.startswith("smartposer.runtime_ref"))]
     assert not bad, bad
 
 
-def test_no_import_circle_between_modules():
-    mods = _modules()
+def test_no_import_circle_between_modules(repo):
+    mods = _modules(repo)
     graph = {m: set() for m in mods}
     for m, path in mods.items():
-        for _, name in _imports(path):
+        for _, name in _imports(repo, path):
             for cand in (name, name.rsplit(".", 1)[0]):
                 if cand in mods and cand != m:
                     graph[m].add(cand)
@@ -104,9 +102,9 @@ def test_no_import_circle_between_modules():
             visit(m)
 
 
-def test_git_tracks_nothing_large_but_the_checkpoints():
-    files = subprocess.run(["git", "ls-files", "-z"], cwd=REPO, capture_output=True, check=True).stdout.decode().split("\0")
-    big = [f for f in files if f and (REPO / f).is_file() and (REPO / f).stat().st_size > 1024 * 1024
+def test_git_tracks_nothing_large_but_the_checkpoints(repo):
+    files = subprocess.run(["git", "ls-files", "-z"], cwd=repo, capture_output=True, check=True).stdout.decode().split("\0")
+    big = [f for f in files if f and (repo / f).is_file() and (repo / f).stat().st_size > 1024 * 1024
            and not f.startswith("export/default_checkpoint/")]
     assert not big, f"generated or large files tracked: {big}"
     generated = [f for f in files if f.endswith(("bench.json", "bench.png", "parity.json")) or "onnxruntime_profile" in f]
@@ -125,17 +123,18 @@ def test_shipped_default_weights_match_the_shipped_checkpoint():
 
 
 @pytest.fixture(scope="module")
-def fresh_venv(tmp_path_factory) -> Path:
+def fresh_venv(repo, tmp_path_factory) -> Path:
     """The project installed (not editable) into a new venv with nothing else: the core install, numpy only."""
     root = tmp_path_factory.mktemp("venv")
     venv.create(root / "env", with_pip=True)
     py = root / "env" / "bin" / "python"
-    res = subprocess.run([str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", "-c", str(REPO / "constraints.txt"), str(REPO)],
+    res = subprocess.run([str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", "-c", str(repo / "constraints.txt"), str(repo)],
                          capture_output=True, text=True, cwd=root)
     assert res.returncode == 0, res.stderr[-3000:]
     return py
 
 
+@pytest.mark.network
 def test_installed_namespace_survives_an_apps_own_modules(fresh_venv, tmp_path):
     """From a folder holding its own export.py, validation.py, training.py and runtime_ref.py (each raising on
     import), the installed toolkit still imports, runs the default model and verifies an export."""
@@ -159,7 +158,8 @@ def test_installed_namespace_survives_an_apps_own_modules(fresh_venv, tmp_path):
     assert '"finite": true' in res.stdout and '"shape": [125, 3, 3]' in res.stdout and '"torch": false' in res.stdout
 
 
-def test_installed_cli_verifies_an_export_with_numpy_only(fresh_venv, tmp_path):
+@pytest.mark.network
+def test_installed_cli_verifies_an_export_with_numpy_only(make_tiny_export, fresh_venv, tmp_path):
     from smartposer.runtime_ref.bundle import DEFAULT_BUNDLE
 
     app = tmp_path / "app"
@@ -167,7 +167,7 @@ def test_installed_cli_verifies_an_export_with_numpy_only(fresh_venv, tmp_path):
     (app / "validation.py").write_text("raise RuntimeError('shadowed')\n")
     folder = app / "exp"
     folder.mkdir()
-    _tiny_export(folder, DEFAULT_BUNDLE)
+    make_tiny_export(folder, DEFAULT_BUNDLE)
     smartposer = fresh_venv.parent / "smartposer"
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     res = subprocess.run([str(smartposer), "verify", "exp"], capture_output=True, text=True, cwd=app, env=env)
@@ -179,22 +179,18 @@ def test_installed_cli_verifies_an_export_with_numpy_only(fresh_venv, tmp_path):
     assert res.returncode == 5 and 'smartposer-deploy[export]' in res.stderr and "Traceback" not in res.stderr, res.stderr
 
 
-def _tiny_export(folder: Path, bundle: Path) -> None:
-    """A minimal export folder (weights + manifest) as the pipeline writes it, made without torch."""
-    import json
-    import shutil
 
-    from smartposer.runtime_ref import layout
-    from smartposer.runtime_ref.files import tree_sha256 as sha256_file
-    from smartposer.runtime_ref.manifest import MANIFEST_FORMAT, MANIFEST_VERSION
 
-    shutil.copy(bundle, folder / "weights.npz")
-    fake = folder / "smartposer.onnx"
-    fake.write_bytes(b"not really onnx, but verify only checks sizes and hashes")
-    entry = {"file": "smartposer.onnx", "format": "onnx", "kind": "window", "sha256": sha256_file(fake), "size_bytes": fake.stat().st_size}
-    manifest = {"format": MANIFEST_FORMAT, "format_version": MANIFEST_VERSION,
-                "metadata": {layout.METADATA_PREFIX + "layout_version": str(layout.LAYOUT_VERSION)},
-                "weights": {"file": "weights.npz", "sha256": sha256_file(folder / "weights.npz"),
-                            "size_bytes": (folder / "weights.npz").stat().st_size},
-                "artifacts": [entry]}
-    (folder / "manifest.json").write_text(json.dumps(manifest))
+@pytest.mark.network
+@pytest.mark.slow
+def test_numpy_only_tests_run_on_the_core_install(repo, fresh_venv, tmp_path):
+    """tests/runtime_ref needs the core install alone (numpy) plus the test tools: nothing imports torch."""
+    res = subprocess.run([str(fresh_venv), "-m", "pip", "install", "-q", "--disable-pip-version-check", "-c",
+                          str(repo / "constraints.txt"), "pytest", "hypothesis"], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-3000:]
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    res = subprocess.run([str(fresh_venv), "-m", "pytest", "-q", "-o", "addopts=", "-p", "no:cacheprovider",
+                          str(repo / "tests" / "runtime_ref")], capture_output=True, text=True, cwd=tmp_path, env=env,
+                         timeout=600)
+    assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
+    assert " passed" in res.stdout and "torch" not in res.stdout
