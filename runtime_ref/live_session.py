@@ -6,7 +6,8 @@ Everything is bounded and nothing one sample does can stop the session:
 
 * Each sample is either accepted or dropped and counted by reason (``SessionStats.dropped``); a dropped
   sample leaves the session as it was. Values are checked before they are kept: a quaternion must be
-  finite with a norm within ``QUAT_NORM_RANGE`` (it is normalised), an acceleration finite and within
+  finite with a norm within ``QUAT_NORM_RANGE``, 1 +- ``layout.QUATERNION_NORM_TOLERANCE`` (the one rule of
+  every quaternion check, the Swift session's included; it is normalised), an acceleration finite and within
   ``MAX_ACC_G``, a distance finite and within ``MAX_DISTANCE_M`` (or None: no reading).
 * Calibration keeps at most ``MAX_PHASE_SAMPLES`` per device and phase (the latest), uses only good
   samples, and runs once live samples of both devices are in (the watch's arrive late); live samples wait
@@ -26,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from . import layout
 from .assembler import FrameAssembler
 from .calibration import Calibration, calibrate
 from .errors import SmartPoserError
@@ -35,7 +37,7 @@ from .streaming import StreamingPoser, StreamPose
 
 PHASES = ("still", "tpose", "live", "idle")
 KINDS = ("phone", "watch", "uwb")
-QUAT_NORM_RANGE = (0.9, 1.1)
+QUAT_NORM_RANGE = (1.0 - layout.QUATERNION_NORM_TOLERANCE, 1.0 + layout.QUATERNION_NORM_TOLERANCE)
 MAX_ACC_G = 16.0  # a watch's accelerometer range; beyond it a value is not a measurement
 MAX_DISTANCE_M = 20.0  # Nearby Interaction's useful range is ~9 m; a reading beyond this is not a distance
 MAX_PHASE_SAMPLES = 1500  # 60 s at 25 Hz per device and calibration phase
