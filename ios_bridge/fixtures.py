@@ -9,8 +9,15 @@ the same tolerances (``TOLERANCES`` below, also written into every file):
 * ``assembler.json``: raw phone / watch / UWB samples in arrival order (with a watch gap, UWB dropouts
   and out-of-order watch samples) and every assembled frame's decisions (nearest watch sample, UWB hold
   and age, staleness).
-* ``stream.json``: feature frames and runtime_ref's streaming outputs (None during the first 5 pushes).
+* ``stream.json``: feature frames and runtime_ref's streaming outputs (None during the first 5 pushes), and
+  the Core ML streaming models' tolerance (``export.config.tolerance``, mixed precision) per package.
 * ``session.json``: raw samples of a whole simulated session and the poses runtime_ref gives end to end.
+* ``layout.json``: ``runtime_ref.layout.layout_metadata()`` and every layout constant behind it (and the
+  bone-length range of ``runtime_ref.bones``), which the Swift ``Layout`` is tested equal to.
+* ``conformance.json``: one event stream for both live sessions (runtime_ref's ``SmartPoserSession`` and
+  the Swift one): calibration (a failed attempt first), good samples and every kind of bad one, each drop
+  reason the session counts at least once, and the poses and counters runtime_ref gives
+  (``conformance_fixture``; the rules are in docs/frame_layout.md, "Live sessions").
 * ``io_spec.json``: every export artifact's I/O (names, shapes, row-major strides, dtypes) from
   ``smartposer.export.config``, which the Swift Core ML adapter's tests compare with what it sends and reads.
 * ``SmartPoserStreaming(Stateless).mlpackage``: the streaming Core ML models of the same checkpoint, which
@@ -21,13 +28,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
-from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout, live_session
 from smartposer.runtime_ref.assembler import FrameAssembler, assemble_streams
+from smartposer.runtime_ref.bones import BONE_RANGE_M
+from smartposer.runtime_ref.live_session import KINDS
 from smartposer.runtime_ref.bundle import WeightsBundle, weights_digest
 from smartposer.runtime_ref.files import atomic_write
 from smartposer.runtime_ref.session import calibration_of, live_frames, process_recording, recording_events
@@ -66,6 +76,178 @@ def io_spec_json() -> dict:
         "artifacts": {a.key: {"filename": a.filename, "format": a.format, "kind": a.kind, "target": a.target,
                               "inputs": [tensor(t) for t in a.inputs], "outputs": [tensor(t) for t in a.outputs],
                               "states": [tensor(t) for t in a.states]} for a in ARTIFACTS},
+    }
+
+
+def layout_json() -> dict:
+    """``layout_metadata()`` and the constants behind it, as the Swift ``Layout`` names them."""
+    slices = {"distance": layout.DISTANCE, "phone_rot": layout.PHONE_ROT, "watch_rel_rot": layout.WATCH_REL_ROT,
+              "phone_acc": layout.PHONE_ACC, "watch_rel_acc": layout.WATCH_REL_ACC}
+    return {
+        "format": "smartposer-layout", "format_version": 1,
+        "metadata": layout.layout_metadata(),
+        "metadata_prefix": layout.METADATA_PREFIX,
+        "constants": {
+            "layout_version": layout.LAYOUT_VERSION, "window": layout.WINDOW, "rate_hz": layout.RATE_HZ,
+            "output_lag": layout.OUTPUT_LAG, "output_index": layout.OUTPUT_INDEX, "acc_scale": layout.ACC_SCALE,
+            "arm_span_range_m": list(layout.ARM_SPAN_RANGE_M), "rotation_tolerance": layout.ROTATION_TOLERANCE,
+            "quaternion_norm_tolerance": layout.QUATERNION_NORM_TOLERANCE, "max_feature_abs": layout.MAX_FEATURE_ABS,
+            "gravity_m_s2": layout.GRAVITY_M_S2, "n_features": layout.N_FEATURES, "n_joints": layout.N_JOINTS,
+            "n_outputs": layout.N_OUTPUTS, "upper_arm_per_span": layout.UPPER_ARM_PER_SPAN,
+            "forearm_per_span": layout.FOREARM_PER_SPAN, "bone_eps": layout.BONE_EPS, "joints": list(layout.JOINTS),
+            "feature_names": list(layout.FEATURE_NAMES), "bone_range_m": list(BONE_RANGE_M),
+            "slices": {k: [v.start, v.stop] for k, v in slices.items()},
+        },
+    }
+
+
+#: Every reason runtime_ref's live session drops a sample for (``SessionStats.dropped``); the conformance
+#: fixture has each at least once (tests/ios_bridge/test_conformance.py checks this list against the session).
+DROP_REASONS = ("unknown_kind", "unknown_phase", "bad_timestamp", "bad_distance", "bad_quaternion", "bad_acceleration",
+                "future_timestamp", "waiting_overflow", "calibration_failed", "refused")
+
+
+def json_number(v) -> float | str | None:
+    """A float for JSON: non-finite values as the strings "nan", "inf", "-inf" (JSON has none); the Swift
+    test decodes them with ``JSONDecoder``'s ``convertFromString`` strategy, ``from_json_number`` here."""
+    if v is None:
+        return None
+    v = float(v)
+    if math.isnan(v):
+        return "nan"
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return v
+
+
+def from_json_number(v) -> float | None:
+    return float(v) if isinstance(v, str) else v
+
+
+def push_event(session, e: dict) -> list:
+    """One conformance event (the wire format's keys) into a runtime_ref ``SmartPoserSession``."""
+    vec = (lambda k: None if e.get(k) is None else [from_json_number(x) for x in e[k]])
+    return session.push(e["type"], from_json_number(e["t"]), vec("q"), vec("a"), from_json_number(e.get("d")), e.get("phase", "live"))
+
+
+def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list[dict], float]:
+    """The conformance event stream (wire keys ``type, t, q, a, d, phase``; ``expect``: the reason an
+    injected sample is dropped for, at once) and the wearer's arm span.
+
+    A simulated session in arrival order: the side-by-side phase; a few live samples before any T-pose
+    sample (calibration fails: ``calibration_failed``); the T-pose; 500+ live UWB readings before the first
+    live phone and watch samples (``waiting_overflow``, one repeated: ``refused`` on replay); ~7 s live with
+    bad samples injected (each value check, a lone clock jump, repeated and backwards timestamps, unknown
+    kind and phase, an idle sample, a quaternion 0.5 % off unit that is kept), a watch gap and a UWB silence
+    (stale frames); then a real pause: the last 1.5 s again 30 s later (its first sample is refused as
+    ``future_timestamp`` until a second stream confirms the new time)."""
+    from smartposer.runtime_ref.session import recording_events
+    from smartposer.training.simulator import simulate_session
+
+    rec = simulate_session(seed, duration_s)
+
+    def wire(e, phase=None, **changes) -> dict:
+        if e.kind == "uwb":
+            d = {"type": "uwb", "t": e.t, "d": e.distance_m, "phase": phase or e.phase}
+        else:
+            d = {"type": e.kind, "t": e.t, "q": [float(x) for x in e.quat], "a": [float(x) for x in e.acc_g], "phase": phase or e.phase}
+        d.update(changes)
+        return d
+
+    base = recording_events(rec)
+    live = [e for e in base if e.phase == "live"]
+    early = [e for e in base if e.phase == "idle" and 2.5 <= e.t < 2.7]  # between the phases
+    events: list[dict] = []
+    for e in base:
+        if e.phase in ("still", "idle") and e not in early:
+            events.append(wire(e))
+    events += [wire(e, phase="live") for e in early]  # no T-pose yet: calibration fails
+    events += [wire(e) for e in base if e.phase == "tpose"]
+    d0 = next(e.distance_m for e in live if e.kind == "uwb" and e.distance_m is not None)
+    t_live = live[0].t
+    flood = [{"type": "uwb", "t": t_live - 1.0 + k * 0.0019, "d": d0, "phase": "live"} for k in range(505)]
+    flood.insert(300, dict(flood[299]))  # a repeated timestamp: refused when the queue is replayed
+    events += flood
+
+    gap_w = (10.0, 10.4)  # watch silent: watch-stale frames
+    gap_u = (11.6, 13.0)  # UWB silent: UWB-stale frames after 1 s
+    kept = [e for e in live if not (e.kind == "watch" and gap_w[0] <= e.t < gap_w[1]) and not (e.kind == "uwb" and gap_u[0] <= e.t < gap_u[1])]
+    phones = [e for e in kept if e.kind == "phone"]
+    watches = [e for e in kept if e.kind == "watch"]
+    uwbs = [e for e in kept if e.kind == "uwb" and e.distance_m is not None]
+    nan = float("nan")
+    inject: dict[int, list[dict]] = {}
+
+    def at(k: int, *items: dict) -> None:
+        inject.setdefault(k, []).extend(items)
+
+    p, w, u = phones[40], watches[45], uwbs[8]
+    at(60, wire(p, t=p.t + 1e-4, q=[nan, 0.0, 0.0, 1.0], expect="bad_quaternion"),
+       wire(w, t=w.t + 1e-4, q=[0.0, 0.0, 0.0, 0.0], expect="bad_quaternion"),
+       wire(p, t=p.t + 2e-4, q=[x * 0.95 for x in p.quat], expect="bad_quaternion"),
+       wire(w, t=w.t + 2e-4, q=[x * 1.05 for x in w.quat], expect="bad_quaternion"),  # 0.9-1.1 was kept before
+       wire(p, t=p.t + 3e-4, q=[0.0, 0.0, 1.0], expect="bad_quaternion"),
+       wire(w, t=w.t + 3e-4, q=None, expect="bad_quaternion"))
+    at(70, wire(p, t=p.t + 4e-4, a=[nan, 0.0, 0.0], expect="bad_acceleration"),
+       wire(w, t=w.t + 4e-4, a=[20.0, 0.0, 0.0], expect="bad_acceleration"),
+       wire(p, t=p.t + 5e-4, a=[0.0, -math.inf, 0.0], expect="bad_acceleration"),
+       wire(w, t=w.t + 5e-4, a=[0.0, 0.0], expect="bad_acceleration"))
+    at(80, wire(u, t=u.t + 1e-4, d=-0.1, expect="bad_distance"), wire(u, t=u.t + 2e-4, d=25.0, expect="bad_distance"),
+       wire(u, t=u.t + 3e-4, d=math.inf, expect="bad_distance"), wire(u, t=u.t + 4e-4, d=nan, expect="bad_distance"),
+       {"type": "uwb", "t": u.t + 5e-4, "d": None, "phase": "live"})  # no reading: accepted, the hold stays
+    at(90, wire(p, t=nan, expect="bad_timestamp"), wire(w, t=math.inf, expect="bad_timestamp"),
+       wire(u, t=1e13, expect="bad_timestamp"), wire(p, t=-1e13, expect="bad_timestamp"),
+       {**wire(p, t=p.t + 6e-4), "type": "gyro", "expect": "unknown_kind"},
+       wire(p, t=p.t + 7e-4, phase="walking", expect="unknown_phase"),
+       wire(p, t=p.t + 8e-4, phase="idle"))  # accepted and ignored
+    at(100, wire(phones[55], t=phones[55].t + 100.0, expect="future_timestamp"))  # a lone clock jump
+    before = kept[:121]
+    last = {kind: [e for e in before if e.kind == kind and (kind != "uwb" or e.distance_m is not None)] for kind in KINDS}
+    at(120, wire(last["phone"][-1], expect="refused"),  # the phone sample just pushed, again
+       wire(last["phone"][-3], expect="refused"),  # backwards
+       wire(last["watch"][-2], expect="refused"),  # a watch timestamp already held
+       wire(last["uwb"][-1], expect="refused"))
+    scaled = phones[30]
+    live_events: list[dict] = []
+    for k, e in enumerate(kept):
+        if e is scaled:
+            live_events.append(wire(e, q=[x * 1.005 for x in e.quat]))  # within the tolerance: kept, normalised
+        else:
+            live_events.append(wire(e))
+        live_events += inject.get(k, [])
+    events += live_events
+    tail = [e for e in kept if e.t >= kept[-1].t - 1.5]
+    events += [wire(e, t=e.t + 30.0) for e in tail]  # a real pause of the whole session
+    return [{k: json_number(v) if k in ("t", "d") else ([json_number(x) for x in v] if k in ("q", "a") and v is not None else v)
+             for k, v in e.items()} for e in events], rec.arm_span_m
+
+
+def conformance_fixture(runtime: SmartPoserRuntime, seed: int = 9090, duration_s: float = 14.0) -> dict:
+    """``conformance.json``: the events, runtime_ref's session limits, and what runtime_ref's
+    ``SmartPoserSession`` gives for them: every pose (of each ``push``, then ``finish``) and the counters,
+    also after every 100th event (``checkpoints``) to find where a twin first differs."""
+    events, arm_span = conformance_events(seed, duration_s)
+    session = live_session.SmartPoserSession(runtime, arm_span)
+    poses, checkpoints = [], []
+    for k, e in enumerate(events):
+        poses += push_event(session, e)
+        if (k + 1) % 100 == 0:
+            checkpoints.append({"after_event": k, **session.stats.to_dict()})
+    poses += session.finish()
+    return {
+        "format": "smartposer-conformance", "format_version": 1,
+        "arm_span": arm_span,
+        "limits": {"quaternion_norm_tolerance": layout.QUATERNION_NORM_TOLERANCE, "max_acc_g": live_session.MAX_ACC_G,
+                   "max_distance_m": live_session.MAX_DISTANCE_M, "max_abs_timestamp_s": 1e12,
+                   "max_phase_samples": live_session.MAX_PHASE_SAMPLES, "max_waiting": live_session.MAX_WAITING,
+                   "max_lead_s": live_session.MAX_LEAD_S, "max_gap_s": StreamingPoser.MAX_GAP_S},
+        "drop_reasons": list(DROP_REASONS),
+        "events": events,
+        "expected": session.stats.to_dict(),
+        "checkpoints": checkpoints,
+        "poses": [{"frame_index": o.frame_index, "timestamp": o.timestamp, "ready": o.ready, "joints_m": o.joints_m.ravel().tolist(),
+                   "distance_m": o.distance_m} for o in poses],
+        "tolerance_joints_m": TOLERANCES["joints_span"] * arm_span,
     }
 
 
@@ -173,7 +355,14 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     for o in StreamingPoser(runtime, rec.arm_span_m).push_many(feats):
         outs.append(None if o is None else {"frame_index": o.frame_index, "joints_span": o.joints_span.ravel().tolist(),
                                             "distance_span": o.distance_m / rec.arm_span_m, "ready": o.ready})
-    files["stream.json"] = {"frames": feats.tolist(), "outputs": outs, "tolerance_joints": TOLERANCES["joints_span"]}
+    from smartposer.export.config import COREML_STATEFUL, COREML_STATELESS, tolerance
+
+    files["stream.json"] = {"frames": feats.tolist(), "outputs": outs, "tolerance_joints": TOLERANCES["joints_span"],
+                            # what CoreMLModelTests allows the mixed-precision streaming packages (arm-span units)
+                            "tolerance_coreml_joints": {spec.filename: tolerance(spec, "mixed", "joints")
+                                                        for spec in (COREML_STATEFUL, COREML_STATELESS)}}
+    files["layout.json"] = layout_json()
+    files["conformance.json"] = conformance_fixture(runtime)
     # session: the samples after the T-pose, end to end, as the Swift session sees them: assembled from
     # those samples only, frames before the first UWB reading and stale frames skipped
     start = float(rec.calib_tpose[1]) + 1e-9
