@@ -11,15 +11,23 @@ let package = Package(
         .library(name: "SmartPoserKit", targets: ["SmartPoserKit"]),
     ],
     targets: [
+        // Signature-level stand-ins of Core ML, Core Motion, Nearby Interaction and WatchConnectivity, so the
+        // Apple adapters compile and are tested on Linux. Linked on Linux only: the shipping library on Apple
+        // platforms never contains them.
+        .target(name: "AppleStandIns", path: "ios_bridge/Sources/AppleStandIns"),
         .target(
-            name: "SmartPoserKit", path: "ios_bridge/Sources/SmartPoserKit",
+            name: "SmartPoserKit",
+            dependencies: [.target(name: "AppleStandIns", condition: .when(platforms: [.linux]))],
+            path: "ios_bridge/Sources/SmartPoserKit",
             // the shipped checkpoint's weights (and, when bundled, its Core ML model):
             // regenerate with `python -m smartposer.ios_bridge.resources`
             resources: [.copy("Resources/DefaultModel")]
         ),
         .executableTarget(name: "SmartPoserBench", dependencies: ["SmartPoserKit"], path: "ios_bridge/Sources/SmartPoserBench"),
         .testTarget(
-            name: "SmartPoserKitTests", dependencies: ["SmartPoserKit"], path: "ios_bridge/Tests/SmartPoserKitTests"
+            name: "SmartPoserKitTests",
+            dependencies: ["SmartPoserKit", .target(name: "AppleStandIns", condition: .when(platforms: [.linux]))],
+            path: "ios_bridge/Tests/SmartPoserKitTests"
         ),
     ]
 )

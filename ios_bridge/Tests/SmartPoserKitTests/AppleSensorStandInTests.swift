@@ -3,6 +3,9 @@ import Foundation
 import XCTest
 
 @testable import SmartPoserKit
+#if os(Linux)
+@testable import AppleStandIns
+#endif
 
 #if !canImport(Darwin)
 final class CoreMotionStandInTests: XCTestCase {

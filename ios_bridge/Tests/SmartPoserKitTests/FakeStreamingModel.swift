@@ -2,6 +2,9 @@
 import Foundation
 
 @testable import SmartPoserKit
+#if os(Linux)
+@testable import AppleStandIns
+#endif
 
 /// A fake exported streaming model behind the Core ML stand-in. It keeps the 125-frame window the way the
 /// export does (zeros = empty: the first frame fills it; then shift and append the new frame) and

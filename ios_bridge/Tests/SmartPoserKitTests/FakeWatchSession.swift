@@ -2,6 +2,9 @@
 import Foundation
 
 @testable import SmartPoserKit
+#if os(Linux)
+@testable import AppleStandIns
+#endif
 
 /// A WatchConnectivity session stand-in connected to a peer: `sendMessageData` delivers the data to the
 /// peer's delegate (`session(_:didReceiveMessageData:)`), as a paired phone would, or fails on demand.
@@ -13,7 +16,7 @@ final class FakeWatchSession: WCSession {
     override func sendMessageData(_ data: Data, replyHandler: ((Data) -> Void)?, errorHandler: ((Error) -> Void)? = nil) {
         sent.append(data)
         guard !failing, let peer, peer.activationState == .activated else {
-            errorHandler?(SmartPoserError.platformUnavailable("fake: counterpart not reachable"))
+            errorHandler?(StandInError.unavailable("fake: counterpart not reachable"))
             return
         }
         peer.delegate?.session(peer, didReceiveMessageData: data)

@@ -15,7 +15,7 @@ public final class MLDictionaryFeatureProvider: MLFeatureProvider {
         var d: [String: MLFeatureValue] = [:]
         for (k, v) in dictionary {
             if let f = v as? MLFeatureValue { d[k] = f } else if let a = v as? MLMultiArray { d[k] = MLFeatureValue(multiArray: a) } else {
-                throw SmartPoserError.invalidSample(field: k, index: nil, reason: "not representable as an MLFeatureValue")
+                throw StandInError.invalidArgument("\(k): not representable as an MLFeatureValue")
             }
         }
         self.dictionary = d

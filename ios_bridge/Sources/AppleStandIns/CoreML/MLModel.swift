@@ -26,7 +26,7 @@ public final class MLModel {
     /// `convenience init(contentsOf url: URL, configuration: MLModelConfiguration) throws`
     public convenience init(contentsOf url: URL, configuration: MLModelConfiguration) throws {
         guard let load = MLModel.standInLoader else {
-            throw SmartPoserError.platformUnavailable("Core ML: cannot load \(url.lastPathComponent)")
+            throw StandInError.unavailable("Core ML: cannot load \(url.lastPathComponent)")
         }
         self.init(standIn: try load(url, configuration), configuration: configuration)
     }
@@ -50,7 +50,7 @@ public final class MLModel {
 
     /// `class func compileModel(at modelURL: URL) throws -> URL`: not possible off Apple platforms.
     public class func compileModel(at modelURL: URL) throws -> URL {
-        throw SmartPoserError.platformUnavailable("Core ML: cannot compile \(modelURL.lastPathComponent)")
+        throw StandInError.unavailable("Core ML: cannot compile \(modelURL.lastPathComponent)")
     }
 }
 #endif

@@ -19,10 +19,10 @@ public final class MLMultiArray {
     public init(shape: [NSNumber], dataType: MLMultiArrayDataType) throws {
         let dims = shape.map { $0.intValue }
         guard !dims.isEmpty, dims.allSatisfy({ $0 > 0 }) else {
-            throw SmartPoserError.invalidSample(field: "MLMultiArray.shape", index: nil, reason: "\(dims) is not a valid shape")
+            throw StandInError.invalidArgument("MLMultiArray.shape \(dims) is not a valid shape")
         }
         self.shape = shape
-        strides = ExportIO.rowMajorStrides(dims).map { NSNumber(value: $0) }
+        strides = dims.indices.map { k in NSNumber(value: dims[(k + 1)...].reduce(1, *)) }  // row-major (C order)
         self.dataType = dataType
         storage = [Double](repeating: 0, count: dims.reduce(1, *))
     }

@@ -28,7 +28,7 @@ public class WCSession: NSObject {
 
     /// `func sendMessageData(_ data: Data, replyHandler: ((Data) -> Void)?, errorHandler: ((any Error) -> Void)? = nil)`
     public func sendMessageData(_ data: Data, replyHandler: ((Data) -> Void)?, errorHandler: ((Error) -> Void)? = nil) {
-        errorHandler?(SmartPoserError.platformUnavailable("WatchConnectivity: no paired device"))
+        errorHandler?(StandInError.unavailable("WatchConnectivity: no paired device"))
     }
 }
 #endif

@@ -31,7 +31,7 @@ public final class CompiledModelCache {
         #if os(watchOS)
         throw SmartPoserError.platformUnavailable("Core ML model compilation on watchOS (bundle a compiled .mlmodelc)")
         #else
-        return try MLModel.compileModel(at: url)
+        do { return try MLModel.compileModel(at: url) } catch { throw SmartPoserError.fromPlatform(error) }
         #endif
     }
 
