@@ -1,5 +1,7 @@
-// The frame layout, copied one to one from runtime_ref/layout.py and docs/frame_layout.md (layout v1).
-// A model whose metadata disagrees with these numbers is refused (see PoseModel / ModelMetadata).
+// The frame layout of runtime_ref/layout.py and docs/frame_layout.md (layout v1). LayoutFixtureTests compares
+// every constant here with the `layout.json` that `python -m smartposer.ios_bridge.fixtures` writes from
+// runtime_ref (`layout_metadata()` and the constants behind it), so a change on either side fails the tests.
+// A model whose metadata disagrees with these numbers is refused (see ModelMetadata).
 
 /// The numbers of the frame layout (layout version 1): window, rate, lag, feature offsets, tolerances.
 public enum Layout {
@@ -19,8 +21,11 @@ public enum Layout {
     public static let armSpanRange: ClosedRange<Double> = 1.0...2.5
     /// Max abs entry of R^T R - I and |det R - 1| for a rotation.
     public static let rotationTolerance = 1e-3
-    /// Max | |q| - 1 | before a quaternion is refused (else renormalised).
+    /// Max | |q| - 1 | before a quaternion is refused (else renormalised): the one rule of every check, the
+    /// session's included (runtime_ref `layout.QUATERNION_NORM_TOLERANCE`).
     public static let quaternionNormTolerance = 1e-2
+    /// Largest plausible |feature|; a frame beyond it is refused (runtime_ref `layout.MAX_FEATURE_ABS`).
+    public static let maxFeatureAbs = 100.0
     /// m/s^2 per g: Core Motion user acceleration is in g.
     public static let gravity = 9.80665
     /// Features per frame.
@@ -35,8 +40,15 @@ public enum Layout {
     public static let forearmPerSpan = 0.146
     /// Keeps the bone projection finite for a zero-length segment (sqrt(|v|^2 + eps^2)).
     public static let boneEps = 1e-3
+    /// A wearer's measured upper arm or forearm in metres must lie here (runtime_ref `bones.BONE_RANGE_M`).
+    public static let boneLengthRange: ClosedRange<Double> = 0.1...0.6
     /// Joint order of the output.
     public static let joints = ["shoulder", "elbow", "wrist"]
+
+    /// The 25 feature names, in frame order (`com.smartposer.feature_names`).
+    public static let featureNames: [String] = ["distance"]
+        + ["phone_rot", "watch_rel_rot"].flatMap { b in (0..<3).flatMap { r in (0..<3).map { c in "\(b)_\(r)\(c)" } } }
+        + ["phone_acc", "watch_rel_acc"].flatMap { b in ["x", "y", "z"].map { "\(b)_\($0)" } }
 
     /// Feature offsets (docs/frame_layout.md).
     public static let distance = 0..<1

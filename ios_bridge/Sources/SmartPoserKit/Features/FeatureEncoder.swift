@@ -32,6 +32,10 @@ public struct FeatureEncoder: FeatureEncoding, Sendable {
         f.replaceSubrange(Layout.watchRelRot, with: (pT * watchRot).m)
         f.replaceSubrange(Layout.phoneAcc, with: (phoneAcc * Layout.accScale).array)
         f.replaceSubrange(Layout.watchRelAcc, with: ((pT * (watchAcc - phoneAcc)) * Layout.accScale).array)
+        if let j = f.firstIndex(where: { abs($0) > Layout.maxFeatureAbs }) {
+            throw SmartPoserError.invalidSample(field: Layout.featureNames[j], index: index,
+                                                reason: "\(f[j]) is beyond the plausible magnitude \(Layout.maxFeatureAbs)")
+        }
         return f
     }
 }

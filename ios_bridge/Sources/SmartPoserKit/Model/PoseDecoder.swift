@@ -12,8 +12,9 @@ public struct PoseDecoder: PoseDecoding, Sendable {
     /// - Parameters: upperArm / forearm: measured lengths in metres (default: the arm span's proportions).
     public init(armSpan: Double, upperArm: Double? = nil, forearm: Double? = nil) throws {
         for (name, v) in [("upperArm", upperArm), ("forearm", forearm)] {
-            if let v, !(v.isFinite && (0.1...0.6).contains(v)) {
-                throw SmartPoserError.invalidSample(field: name, index: nil, reason: "\(v) m is outside 0.1-0.6 m")
+            if let v, !(v.isFinite && Layout.boneLengthRange.contains(v)) {
+                let r = Layout.boneLengthRange
+                throw SmartPoserError.invalidSample(field: name, index: nil, reason: "\(v) m is outside \(r.lowerBound)-\(r.upperBound) m")
             }
         }
         self.armSpan = armSpan
