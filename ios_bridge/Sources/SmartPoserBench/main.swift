@@ -12,17 +12,14 @@ guard args.count >= 2 else {
 let dir = URL(fileURLWithPath: args[1])
 let steps = args.count > 2 ? Int(args[2]) ?? 2000 : 2000
 do {
-    let model = try ReferencePoseModel(url: dir.appendingPathComponent("weights.json"))
+    let model = try ReferencePoseModel(url: dir.appendingPathComponent("weights.json")).streaming()
     let stream = try BenchStream.load(dir.appendingPathComponent("stream.json"))
-    var rolling = RollingWindow()
     var times: [Double] = []
     let warmup = 200
     for k in 0..<(steps + warmup) {
         let frame = stream.frames[k % stream.frames.count]
         let t0 = DispatchTime.now().uptimeNanoseconds
-        if try rolling.push(frame, timestamp: Double(k) * 0.04) != nil {
-            _ = try model.predict(window: rolling.current)
-        }
+        _ = try model.push(frame: frame)
         let dt = Double(DispatchTime.now().uptimeNanoseconds - t0) / 1e6
         if k >= warmup { times.append(dt) }
     }

@@ -18,19 +18,20 @@ final class CoreMLModelTests: XCTestCase {
         var worst = 0.0
         var firstRun: [[Double]] = []
         for pass in 0..<2 {  // the second pass after reset() must start from an empty window again
-            var rolling = RollingWindow()
             for (n, (frame, want)) in zip(s.frames, s.outputs).enumerated() {
-                _ = try rolling.push(frame, timestamp: Double(n))
-                let (joints, _) = try model.predict(window: rolling.current)  // every frame, in order: the model keeps its window
-                if pass == 0 { firstRun.append(joints) } else if n < 20 { XCTAssertEqual(joints, firstRun[n], "push \(n) after reset") }
+                let out = try model.push(frame: frame)  // every frame, in order: the model keeps its window
+                XCTAssertEqual(out == nil, want == nil, "push \(n): warm-up differs")
+                guard let joints = out?.joints else { continue }
+                if pass == 0 { firstRun.append(joints) } else if n < 20 { XCTAssertEqual(joints, firstRun[n - Layout.outputLag], "push \(n) after reset") }
                 guard let w = want, pass == 0 else { continue }
                 worst = max(worst, zip(joints, w.jointsSpan).map { abs($0 - $1) }.max()!)
             }
             if pass == 1 { break }
             model.reset()
         }
-        // the mixed-precision tolerance of export/config.py (6e-4 arm spans)
-        XCTAssertLessThanOrEqual(worst, 6e-4, "\(name) vs runtime_ref: \(worst)")
+        // the mixed-precision tolerance of export/config.py for this package, as the fixture carries it
+        let tolerance = try XCTUnwrap(s.toleranceCoreMLJoints[name], "stream.json has no Core ML tolerance for \(name)")
+        XCTAssertLessThanOrEqual(worst, tolerance, "\(name) vs runtime_ref: \(worst)")
     }
 
     func testStatelessStreamingModel() throws { try run("SmartPoserStreamingStateless.mlpackage") }

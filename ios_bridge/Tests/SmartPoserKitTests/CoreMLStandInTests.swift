@@ -5,6 +5,9 @@ import Foundation
 import XCTest
 
 @testable import SmartPoserKit
+#if os(Linux)
+@testable import AppleStandIns
+#endif
 
 final class CoreMLStandInTests: XCTestCase {
     /// Frame n of a test stream: feature k = n + k / 128 (exact in float32).
@@ -36,13 +39,9 @@ final class CoreMLStandInTests: XCTestCase {
         expectMismatch(reshaped, "joints of every frame")
     }
 
-    /// Push frames 0..<count through a RollingWindow into the model; returns the joints of every call.
-    func stream(_ model: CoreMLPoseModel, _ frames: Range<Int>) throws -> [[Double]] {
-        var rolling = RollingWindow()
-        return try frames.map { n in
-            _ = try rolling.push(frame(n), timestamp: Double(n))
-            return try model.predict(window: rolling.current).joints
-        }
+    /// Push `frames` into the model; returns the joints of every push (nil for the first five).
+    func stream(_ model: CoreMLPoseModel, _ frames: Range<Int>) throws -> [[Double]?] {
+        try frames.map { try model.push(frame: frame($0))?.joints }
     }
 
     func testStatefulPathKeepsAndResetsItsState() throws {
@@ -51,14 +50,15 @@ final class CoreMLStandInTests: XCTestCase {
         XCTAssertTrue(model.isStateful)
         let out = try stream(model, 0..<140)
         for (n, joints) in out.enumerated() {
-            XCTAssertEqual(joints, Array(frame(max(0, n - Layout.outputLag))[0..<9]), "push \(n): the state must hold frame n-5 at index 119")
+            if n < Layout.outputLag { XCTAssertNil(joints, "push \(n): frame n-5 does not exist yet"); continue }
+            XCTAssertEqual(joints, Array(frame(n - Layout.outputLag)[0..<9]), "push \(n): the state must hold frame n-5 at index 119")
         }
+        XCTAssertEqual(fake.calls.count, 140, "the model runs on every push, the first five included")
         XCTAssertTrue(fake.calls.allSatisfy { Set($0.keys) == [ExportIO.frame] }, "a stateful model gets only the frame")
         model.reset()
-        var rolling = RollingWindow()
-        _ = try rolling.push(frame(500), timestamp: 0)
-        XCTAssertEqual(try model.predict(window: rolling.current).joints, Array(frame(500)[0..<9]),
-                       "after reset the first frame fills a fresh state")
+        let again = try stream(model, 500..<506)
+        XCTAssertEqual(again.prefix(5).compactMap { $0 }.count, 0, "after reset the warm-up starts again")
+        XCTAssertEqual(again[5], Array(frame(500)[0..<9]), "after reset the first frame fills a fresh state")
     }
 
     func testStatelessPathPassesTheWindowInAndOut() throws {
@@ -66,7 +66,7 @@ final class CoreMLStandInTests: XCTestCase {
         let model = try CoreMLPoseModel(model: fake.model())
         XCTAssertFalse(model.isStateful)
         let out = try stream(model, 0..<130)
-        for (n, joints) in out.enumerated() { XCTAssertEqual(joints, Array(frame(max(0, n - 5))[0..<9]), "push \(n)") }
+        for (n, joints) in out.enumerated() { XCTAssertEqual(joints, n < 5 ? nil : Array(frame(n - 5)[0..<9]), "push \(n)") }
         let first = try XCTUnwrap(fake.calls.first?[ExportIO.windowIn])
         XCTAssertTrue((0..<first.count).allSatisfy { first[$0].doubleValue == 0 }, "the first call starts from zeros")
         for k in 1..<fake.calls.count {
@@ -188,7 +188,7 @@ final class CoreMLStandInTests: XCTestCase {
         // without a loader (a real Linux box) loading is a package error, not a crash
         MLModel.standInLoader = nil
         XCTAssertThrowsError(try CoreMLPoseModel(url: pkg, cache: cache)) { e in
-            guard case SmartPoserError.platformUnavailable = e else { return XCTFail("\(e)") }
+            guard case SmartPoserError.platformUnavailable = e else { return XCTFail("\(e)") }  // the stand-in's error, mapped
         }
     }
 }

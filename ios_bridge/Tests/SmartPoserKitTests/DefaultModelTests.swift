@@ -8,18 +8,16 @@ final class DefaultModelTests: XCTestCase {
     func testBundledDefaultModelGivesAPlausibleArm() throws {
         let model = try SmartPoserKit.defaultModel()
         #if !canImport(CoreML)
-        XCTAssertTrue(model is ReferencePoseModel, "off Apple platforms the default is the pure-Swift model")
+        XCTAssertTrue((model as? RollingWindowModel)?.base is ReferencePoseModel, "off Apple platforms the default is the pure-Swift model")
         #endif
         XCTAssertEqual(model.window, Layout.window)
-        XCTAssertEqual(model.outputIndex, Layout.outputIndex)
+        XCTAssertEqual(model.outputLag, Layout.outputLag)
         // a wearer standing still: phone and watch level, no acceleration, the wrist 0.6 m from the pocket
         let enc = try FeatureEncoder(armSpan: 1.7)
         let frame = try enc.encode(phoneRot: .identity, watchRot: .identity, phoneAcc: .zero, watchAcc: .zero, distance: 0.6, index: nil)
-        var rolling = RollingWindow()
-        var last: (joints: [Double], distance: Double) = ([], 0)
-        for n in 0..<Layout.window {
-            _ = try rolling.push(frame, timestamp: Double(n) / 25)
-            last = try model.predict(window: rolling.current)  // every frame: a Core ML model keeps its window
+        var last: ModelOutput = ([], 0)
+        for _ in 0..<Layout.window {
+            if let out = try model.push(frame: frame) { last = out }  // every frame: the model keeps its window
         }
         let j = last.joints
         XCTAssertEqual(j.count, 9)

@@ -18,9 +18,11 @@ struct StreamFixture: Decodable {
     var frames: [[Double]]
     var outputs: [Output?]
     var toleranceJoints: Double
+    /// The Core ML streaming packages' tolerance (arm spans), by file name (export/config.py, mixed precision).
+    var toleranceCoreMLJoints: [String: Double]
 
     enum CodingKeys: String, CodingKey {
-        case frames, outputs, toleranceJoints = "tolerance_joints"
+        case frames, outputs, toleranceJoints = "tolerance_joints", toleranceCoreMLJoints = "tolerance_coreml_joints"
     }
 
     static func load(_ url: URL) throws -> StreamFixture {

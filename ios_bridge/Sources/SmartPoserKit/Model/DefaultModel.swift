@@ -9,11 +9,11 @@ import CoreML
 /// On Apple platforms, a `CoreMLPoseModel` on the CPU from the bundled `.mlmodelc` or `.mlpackage` (the
 /// latter compiled once into the caches directory): `SmartPoserStreaming` (stateful) on iOS 18 / macOS 15 /
 /// watchOS 11 and later, `SmartPoserStreamingStateless` before; otherwise, and on Linux, the pure-Swift
-/// `ReferencePoseModel` from the bundled `weights.json`.
-public func defaultModel() throws -> PoseModel {
+/// `ReferencePoseModel` from the bundled `weights.json`, made streaming (`RollingWindowModel`).
+public func defaultModel() throws -> StreamingPoseModel {
     #if canImport(CoreML)
     var names = ["SmartPoserStreamingStateless"]
-    if #available(iOS 18.0, macOS 15.0, watchOS 11.0, tvOS 18.0, *) { names.insert("SmartPoserStreaming", at: 0) }
+    if Availability.statefulCoreML != nil { names.insert("SmartPoserStreaming", at: 0) }
     for name in names {
         for ext in ["mlmodelc", "mlpackage"] {
             let url = DefaultModelResources.folder.appendingPathComponent(name + "." + ext)
@@ -21,7 +21,7 @@ public func defaultModel() throws -> PoseModel {
         }
     }
     #endif
-    return try ReferencePoseModel.bundled()
+    return try ReferencePoseModel.bundled().streaming()
 }
 
 extension ReferencePoseModel {

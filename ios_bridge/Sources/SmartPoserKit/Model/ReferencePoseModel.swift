@@ -1,9 +1,10 @@
 import Foundation
 
 /// Pure-Swift SmartPoser (the reference runtime's maths), so the whole pipeline runs and is tested on Linux.
+/// A stateless `WindowPoseModel`; `streaming()` makes it a `StreamingPoseModel` for `SmartPoserSession`.
 /// Like runtime_ref, it computes only what frame `outputIndex` needs: the corrector and the pose network's
 /// lower layers in full, the last layer forward over 0...index and backward over index..<T.
-public final class ReferencePoseModel: PoseModel {
+public final class ReferencePoseModel: WindowPoseModel {
     public let window: Int
     public let outputIndex: Int
     let corrector: [(LSTMDirection, LSTMDirection)]
@@ -46,7 +47,7 @@ public final class ReferencePoseModel: PoseModel {
         return out
     }
 
-    public func predict(window w: ArraySlice<Double>) throws -> (joints: [Double], distance: Double) {
+    public func predict(window w: ArraySlice<Double>) throws -> ModelOutput {
         let T = window, F = config.nFeatures
         guard w.count == T * F else { throw SmartPoserError.invalidSample(field: "window", index: nil, reason: "expected \(T * F) values, got \(w.count)") }
         var x = Swift.Array(w)

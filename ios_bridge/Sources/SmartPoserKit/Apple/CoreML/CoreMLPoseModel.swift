@@ -6,16 +6,16 @@ import CoreML
 /// Runs an exported streaming Core ML model: `SmartPoserStreaming` (stateful, iOS 18+ / macOS 15+) or
 /// `SmartPoserStreamingStateless` (iOS 16/17: the 125-frame window travels in and out).
 ///
-/// Each call consumes the newest frame of the window it is given; the model keeps its own rolling window,
-/// so call it once per frame, in order (SmartPoserSession does), and `reset()` before a new stream.
+/// A `StreamingPoseModel`: the model keeps its own rolling window (a Core ML state, or the window passed in
+/// and out), so push every frame once, in order (SmartPoserSession does), and `reset()` before a new stream.
 ///
 /// On load the model's `com.smartposer.*` metadata must match this package's layout (window, rate, lag,
 /// layout version) and its inputs and outputs must be the names and shapes of `ExportIO`; otherwise
 /// `SmartPoserError.modelMismatch` is thrown. On Linux the same code compiles against a stand-in of
 /// Core ML (Apple/StandIns) and is tested with fake models.
-public final class CoreMLPoseModel: PoseModel {
+public final class CoreMLPoseModel: StreamingPoseModel {
     public let window = Layout.window
-    public let outputIndex = Layout.outputIndex
+    public let outputLag = Layout.outputLag
     /// The checked `com.smartposer.*` metadata.
     public let metadata: ModelMetadata
     /// True for the stateful model (its window is a Core ML state).
@@ -24,6 +24,7 @@ public final class CoreMLPoseModel: PoseModel {
     public let model: MLModel
     private var state: AnyObject?  // MLState (iOS 18+)
     private var windowIn: MLMultiArray
+    private var pushed = 0
 
     /// A fresh configuration with `computeUnits = .cpuOnly`: Core ML runs LSTMs on the CPU (BNNS) anyway,
     /// and CPU-only avoids a GPU / Neural Engine hand-off per 25 Hz frame. Pass your own to choose otherwise.
@@ -53,7 +54,9 @@ public final class CoreMLPoseModel: PoseModel {
         guard let own = configuration.copy() as? MLModelConfiguration else {
             throw SmartPoserError.modelMismatch("could not copy the model configuration")
         }
-        try self.init(model: try MLModel(contentsOf: compiled, configuration: own))
+        let model: MLModel
+        do { model = try MLModel(contentsOf: compiled, configuration: own) } catch { throw SmartPoserError.fromPlatform(error) }
+        try self.init(model: model)
     }
 
     /// Wrap a model the app loaded itself; checks its metadata and I/O like `init(url:)`.
@@ -62,15 +65,12 @@ public final class CoreMLPoseModel: PoseModel {
         let user = model.modelDescription.metadata[MLModelMetadataKey.creatorDefinedKey] as? [String: String] ?? [:]
         metadata = try ModelMetadata(creatorDefined: user)
         try metadata.check()
-        var stateful = false
-        if #available(iOS 18.0, macOS 15.0, watchOS 11.0, tvOS 18.0, *) {
-            stateful = !model.modelDescription.stateDescriptionsByName.isEmpty
-        }
+        let stateful = Availability.statefulCoreML?.isStateful(model) ?? false
         isStateful = stateful
         try Self.checkIO(model.modelDescription.inputDescriptionsByName, ExportIO.inputs(stateful: stateful), "input")
         try Self.checkIO(model.modelDescription.outputDescriptionsByName, ExportIO.outputs(stateful: stateful), "output")
         windowIn = try Self.zeroWindow()
-        if stateful, #available(iOS 18.0, macOS 15.0, watchOS 11.0, tvOS 18.0, *) { state = model.makeState() }
+        if stateful { state = Availability.statefulCoreML?.makeState(model) }
     }
 
     private static func checkIO(_ have: [String: MLFeatureDescription], _ want: [String: [Int]], _ kind: String) throws {
@@ -92,24 +92,26 @@ public final class CoreMLPoseModel: PoseModel {
 
     /// Start a new stream: a fresh state (stateful) or an all-zero window (stateless).
     public func reset() {
-        if isStateful, #available(iOS 18.0, macOS 15.0, watchOS 11.0, tvOS 18.0, *) { state = model.makeState() }
+        if isStateful { state = Availability.statefulCoreML?.makeState(model) }
         if let w = try? Self.zeroWindow() { windowIn = w }
+        pushed = 0
     }
 
-    public func predict(window w: ArraySlice<Double>) throws -> (joints: [Double], distance: Double) {
+    /// Push frame n: runs the model on it (its window advances); returns the output of frame n - 5, nil for
+    /// pushes 0-4 (the model's output then is of a warm-up copy of frame 0, as in `RollingWindow`).
+    public func push(frame values: [Double]) throws -> ModelOutput? {
         let n = Layout.nFeatures
-        guard w.count >= n else {
-            throw SmartPoserError.invalidSample(field: "window", index: nil, reason: "expected at least \(n) values, got \(w.count)")
+        guard values.count == n else {
+            throw SmartPoserError.invalidSample(field: "frame", index: pushed, reason: "expected \(n) features, got \(values.count)")
         }
         let frame = try MLMultiArray(shape: ExportIO.frameShape.map { NSNumber(value: $0) }, dataType: .float32)
-        let newest = w.index(w.endIndex, offsetBy: -n)
-        for k in 0..<n { frame[[0, NSNumber(value: k)]] = NSNumber(value: w[newest + k]) }
+        for k in 0..<n { frame[[0, NSNumber(value: k)]] = NSNumber(value: values[k]) }
         var inputs: [String: Any] = [ExportIO.frame: MLFeatureValue(multiArray: frame)]
         if !isStateful { inputs[ExportIO.windowIn] = MLFeatureValue(multiArray: windowIn) }
         let provider = try MLDictionaryFeatureProvider(dictionary: inputs)
         var out: MLFeatureProvider?
-        if isStateful, #available(iOS 18.0, macOS 15.0, watchOS 11.0, tvOS 18.0, *), let s = state as? MLState {
-            out = try model.prediction(from: provider, using: s)
+        if isStateful, let support = Availability.statefulCoreML, let s = state {
+            out = try support.prediction(model, from: provider, using: s)
         }
         if out == nil {
             let o = try model.prediction(from: provider)
@@ -128,6 +130,7 @@ public final class CoreMLPoseModel: PoseModel {
         }
         // read through the arrays' strides: Core ML may return non-contiguous outputs
         let joints = (0..<Layout.nOutputs).map { j[[0, NSNumber(value: $0)]].doubleValue }
-        return (joints, d[[0]].doubleValue)
+        pushed += 1
+        return pushed > outputLag ? (joints, d[[0]].doubleValue) : nil
     }
 }
