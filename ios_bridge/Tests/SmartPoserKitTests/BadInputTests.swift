@@ -59,21 +59,61 @@ final class BadInputTests: XCTestCase {
         }
     }
 
-    func testSessionNeedsCalibrationAndRefusesMismatchingModel() throws {
-        struct Fake: PoseModel {
-            var window = 100
-            var outputIndex = 94
-            func predict(window: ArraySlice<Double>) throws -> (joints: [Double], distance: Double) { ([Double](repeating: 0, count: 9), 0) }
-        }
-        XCTAssertThrowsError(try SmartPoserSession(model: Fake(), armSpan: 1.7)) { e in
+    struct FakeWindowModel: WindowPoseModel {
+        var window = 100
+        var outputIndex = 94
+        func predict(window: ArraySlice<Double>) throws -> ModelOutput { ([Double](repeating: 0, count: 9), 0) }
+    }
+
+    func testSessionRefusesAMismatchingModelAndDropsSamplesItCannotCalibrateFor() throws {
+        XCTAssertThrowsError(try SmartPoserSession(model: FakeWindowModel(), armSpan: 1.7)) { e in
             guard case SmartPoserError.modelMismatch = e else { return XCTFail("\(e)") }
         }
-        let s = try SmartPoserSession(model: Fake(window: 125, outputIndex: 119), armSpan: 1.7)
-        _ = try s.feed(uwb: UWBSample(timestamp: 0, distance: 0.5))
-        _ = try s.feed(watch: DeviceSample(timestamp: 0.01, attitude: id, userAccelerationG: .zero))
-        XCTAssertThrowsError(try s.feed(phone: DeviceSample(timestamp: 0.0, attitude: id, userAccelerationG: .zero))) { e in
-            XCTAssertEqual(e as? SmartPoserError, .notCalibrated)
+        XCTAssertThrowsError(try SmartPoserSession(model: FakeWindowModel(window: 125, outputIndex: 118).streaming(), armSpan: 1.7)) { e in
+            guard case SmartPoserError.modelMismatch = e else { return XCTFail("\(e)") }
         }
+        XCTAssertThrowsError(try SmartPoserSession(model: FakeWindowModel(window: 125, outputIndex: 119), armSpan: 1.7, upperArm: 0.8))
+        let s = try SmartPoserSession(model: FakeWindowModel(window: 125, outputIndex: 119), armSpan: 1.7)
+        // live samples without any still or T-pose sample: calibration fails, they are counted and dropped
+        XCTAssertEqual(s.push(uwb: UWBSample(timestamp: 0, distance: 0.5)), [])
+        XCTAssertEqual(s.push(watch: DeviceSample(timestamp: 0.01, attitude: id, userAccelerationG: .zero)), [])
+        XCTAssertEqual(s.push(phone: DeviceSample(timestamp: 0.0, attitude: id, userAccelerationG: .zero)), [])
+        XCTAssertNil(s.calibration)
+        XCTAssertEqual(s.stats.calibrationsFailed, 1)
+        XCTAssertEqual(s.stats.dropped(.calibrationFailed), 3)
+        XCTAssertEqual(s.stats.accepted, 0)
+        // a bad sample is counted by reason and never throws
+        XCTAssertEqual(s.push(phone: DeviceSample(timestamp: .nan, attitude: id, userAccelerationG: .zero)), [])
+        XCTAssertEqual(s.push(phone: DeviceSample(timestamp: 1, attitude: Quaternion(x: 0, y: 0, z: 0, w: 1.05), userAccelerationG: .zero)), [])
+        XCTAssertEqual(s.push(SampleEvent(kind: "gyro", t: 1)), [])
+        XCTAssertEqual(s.stats.dropped, [.calibrationFailed: 3, .badTimestamp: 1, .badQuaternion: 1, .unknownKind: 1])
+    }
+
+    func testInjectedStagesAreTheOnesTheSessionRuns() throws {
+        struct Recorder: PoseDecoding {
+            func decode(joints: [Double], distance: Double, frameIndex: Int, timestamp: Double, ready: Bool) -> Pose {
+                Pose(frameIndex: frameIndex, timestamp: timestamp, shoulder: .zero, elbow: .zero, wrist: Vec3(9, 9, 9), distance: distance, ready: ready)
+            }
+        }
+        var strict = FrameAssembler()
+        strict.watchStaleLimit = 0.01
+        let cal = Calibration(watchAlignment: .identity, globalFromPhoneRef: .identity, phoneOffset: .identity,
+                              watchOffset: .identity, phoneAccBias: .zero, watchAccBias: .zero)
+        XCTAssertThrowsError(try SmartPoserSession(model: FakeWindowModel(window: 125, outputIndex: 119), armSpan: 1.7,
+                                                   encoder: try FeatureEncoder(armSpan: 1.8)), "an encoder of another arm span")
+        let s = try SmartPoserSession(model: FakeWindowModel(window: 125, outputIndex: 119), armSpan: 1.7, calibration: cal,
+                                      assembler: strict, decoder: Recorder())
+        var poses: [Pose] = []
+        for k in 0..<20 {
+            let t = Double(k) * 0.04
+            poses += s.push(uwb: UWBSample(timestamp: t + 0.001, distance: 0.5))
+            poses += s.push(watch: DeviceSample(timestamp: t + (k < 10 ? 0.05 : 0.002), attitude: id, userAccelerationG: .zero))
+            poses += s.push(phone: DeviceSample(timestamp: t + 0.002, attitude: id, userAccelerationG: .zero))
+        }
+        poses += s.finish()
+        XCTAssertGreaterThan(s.stats.staleFrames, 0, "the injected assembler's 10 ms watch limit")
+        XCTAssertFalse(poses.isEmpty)
+        XCTAssertTrue(poses.allSatisfy { $0.wrist == Vec3(9, 9, 9) }, "the injected decoder")
     }
 
     func testWeightsOfAnotherLayoutAreRefused() throws {

@@ -131,9 +131,10 @@ final class GoldenFixtureTests: XCTestCase {
         let (cal, _) = try calibrationFromFixture()
         let model = try ReferencePoseModel(url: Self.dir.appendingPathComponent("weights.json"))
         let session = try SmartPoserSession(model: model, armSpan: j["arm_span"] as! Double, calibration: cal)
-        var poses = try Self.replay(j["events"], phone: { try session.feed(phone: $0) }, watch: { try session.feed(watch: $0) },
-                                    uwb: { try session.feed(uwb: $0) })
-        poses += try session.finish()
+        var poses = try Self.replay(j["events"], phone: { session.push(phone: $0) }, watch: { session.push(watch: $0) },
+                                    uwb: { session.push(uwb: $0) })
+        poses += session.finish()
+        XCTAssertEqual(session.stats.droppedTotal, 0, "\(session.stats)")
         let want = j["poses"] as! [[String: Any]]
         let tol = j["tolerance_joints_m"] as! Double
         XCTAssertEqual(poses.count, want.count)

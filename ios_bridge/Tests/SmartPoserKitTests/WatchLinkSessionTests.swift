@@ -5,6 +5,9 @@ import Foundation
 import XCTest
 
 @testable import SmartPoserKit
+#if os(Linux)
+@testable import AppleStandIns
+#endif
 
 final class WatchLinkSessionTests: XCTestCase {
     let id = Quaternion(x: 0, y: 0, z: 0, w: 1)
@@ -66,13 +69,17 @@ final class WatchLinkSessionTests: XCTestCase {
         XCTAssertEqual(batches, 1, "the link goes on after errors")
     }
 
-    final class ZeroModel: PoseModel {
-        let window = Layout.window, outputIndex = Layout.outputIndex
+    /// A streaming model that returns a fixed arm and the distance feature of frame n-5.
+    final class ZeroModel: StreamingPoseModel {
+        let window = Layout.window, outputLag = Layout.outputLag
         var resets = 0
-        func predict(window: ArraySlice<Double>) throws -> (joints: [Double], distance: Double) {
-            ([0, 0, 0, 0, -0.15, -0.1, 0, -0.3, -0.2], window[window.startIndex + Layout.outputIndex * Layout.nFeatures])
+        private var distances: [Double] = []
+        func push(frame: [Double]) throws -> ModelOutput? {
+            distances.append(frame[0])
+            guard distances.count > outputLag else { return nil }
+            return ([0, 0, 0, 0, -0.15, -0.1, 0, -0.3, -0.2], distances[distances.count - 1 - outputLag])
         }
-        func reset() { resets += 1 }
+        func reset() { resets += 1; distances = [] }
     }
 
     func testReceiverFeedsTheSessionWhichTakesLateWatchBatches() throws {
@@ -88,18 +95,19 @@ final class WatchLinkSessionTests: XCTestCase {
         receiver.activate()
         let sender = WatchLinkSender(session: watch)
         sender.activate()
-        try queue.sync { poses += try session.feed(uwb: UWBSample(timestamp: 0, distance: 0.5)) }
+        queue.sync { poses += session.push(uwb: UWBSample(timestamp: 0, distance: 0.5)) }
         for k in 0..<60 {
             if k % 5 == 4 {  // UWB at 5 Hz (a reading held longer than 1 s makes frames stale)
-                try queue.sync { poses += try session.feed(uwb: UWBSample(timestamp: Double(k) * 0.04, distance: 0.5)) }
+                queue.sync { poses += session.push(uwb: UWBSample(timestamp: Double(k) * 0.04, distance: 0.5)) }
             }
-            try queue.sync { poses += try session.feed(phone: DeviceSample(timestamp: Double(k) * 0.04, attitude: id, userAccelerationG: .zero)) }
+            queue.sync { poses += session.push(phone: DeviceSample(timestamp: Double(k) * 0.04, attitude: id, userAccelerationG: .zero)) }
             sender.send(watchSample(k))  // arrives in batches of 5, up to 160 ms late
         }
         sender.flush()
-        try queue.sync { poses += try session.finish() }
+        queue.sync { poses += session.finish() }
         XCTAssertEqual(receiver.receivedBatches, 12)
         XCTAssertTrue(errors.isEmpty, "\(errors)")
+        XCTAssertEqual(session.stats.droppedTotal, 0, "\(session.stats)")
         XCTAssertEqual(poses.count, 60 - Layout.outputLag - session.staleFrames)
         XCTAssertLessThanOrEqual(session.staleFrames, 4, "only the frames before the first batch lack watch data")
         XCTAssertTrue(poses.allSatisfy { abs($0.distance - 0.5) < 1e-12 }, "the held UWB distance reaches the model")

@@ -47,9 +47,7 @@ public struct FrameAssembler: FrameAssembling {
         v.attitude = try s.attitude.validated(field: "watch_quat", index: i)
         _ = try checkedVector(s.userAccelerationG, field: "watch_acc", index: i)
         counts.watch += 1
-        let k = watch.firstIndex(where: { $0.timestamp > t }) ?? watch.count
-        watch.insert(v, at: k)
-        if watch.count > Self.capacity { watch.removeFirst() }
+        Self.insertSorted(&watch, v, at: watch.firstIndex(where: { $0.timestamp > t }) ?? watch.count)
         return drain(phoneNow: lastPhone)
     }
 
@@ -61,11 +59,20 @@ public struct FrameAssembler: FrameAssembling {
         }
         counts.uwb += 1
         if let d = s.distance, !d.isNaN {
-            let k = uwb.firstIndex(where: { $0.t > t }) ?? uwb.count
-            uwb.insert((t, d), at: k)
-            if uwb.count > Self.capacity { uwb.removeFirst() }
+            Self.insertSorted(&uwb, (t, d), at: uwb.firstIndex(where: { $0.t > t }) ?? uwb.count)
         }
         return drain(phoneNow: lastPhone)
+    }
+
+    /// Insert at `k` in a buffer of at most `capacity`, as runtime_ref's `_insert_sorted`: when full, the
+    /// oldest held sample goes first, so a late sample older than all of them is still kept.
+    private static func insertSorted<T>(_ buffer: inout [T], _ item: T, at k: Int) {
+        var k = k
+        if buffer.count >= capacity {
+            buffer.removeFirst()
+            k -= 1
+        }
+        buffer.insert(item, at: max(k, 0))
     }
 
     /// A watch or UWB timestamp: finite, and not one already held (these streams may arrive out of order).
@@ -75,6 +82,15 @@ public struct FrameAssembler: FrameAssembling {
             throw SmartPoserError.invalidSample(field: "\(stream).timestamp", index: index, reason: "repeats an earlier sample (\(t) s)")
         }
         return t
+    }
+
+    /// Forget every sample (a new stream); the limits stay.
+    public mutating func reset() {
+        pending = []
+        watch = []
+        uwb = []
+        lastPhone = -.infinity
+        counts = (0, 0, 0)
     }
 
     /// Assemble every waiting frame with what has arrived (end of a stream).

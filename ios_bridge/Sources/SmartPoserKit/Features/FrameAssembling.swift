@@ -9,4 +9,6 @@ public protocol FrameAssembling {
     mutating func push(uwb: UWBSample) throws -> [AssembledFrame]
     /// Every waiting frame, with what has arrived (end of a stream).
     mutating func flush() -> [AssembledFrame]
+    /// Forget every sample (a new stream), keeping the configuration (limits).
+    mutating func reset()
 }

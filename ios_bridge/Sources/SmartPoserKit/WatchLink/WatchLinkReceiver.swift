@@ -6,7 +6,7 @@ import WatchConnectivity
 
 /// Phone side of the watch link: decodes `WatchSampleCodec` batches that arrive through
 /// `WCSessionDelegate.session(_:didReceiveMessageData:)` and hands the samples on, for example to
-/// `SmartPoserSession.feed(watch:)` (which expects watch samples to arrive late and in batches).
+/// `SmartPoserSession.push(watch:phase:)` (which expects watch samples to arrive late and in batches).
 ///
 /// A message that is not a valid batch is counted in `rejectedMessages` and reported to `onError`; the
 /// link goes on.
@@ -28,18 +28,17 @@ public final class WatchLinkReceiver: NSObject, WCSessionDelegate {
         super.init()
     }
 
-    /// Feed every received watch sample into `sink` (a `SmartPoserSession`) on `queue`, which must be the
-    /// serial queue the app feeds phone and UWB samples on; `onPoses` gets the poses those samples completed.
+    /// Push every received watch sample into `sink` (a `SmartPoserSession`) on `queue`, which must be the
+    /// serial queue the app pushes phone and UWB samples on, tagged with `phase()` (read on `queue`: the
+    /// app's current calibration phase; the watch link carries none). `onPoses` gets the poses those samples
+    /// completed; samples the session drops are counted in its `stats`.
     public convenience init(session: WCSession = .default, feeding sink: SampleSink, on queue: DispatchQueue,
+                            phase: @escaping () -> LivePhase = { .live },
                             onPoses: @escaping ([Pose]) -> Void, onError: @escaping (SmartPoserError) -> Void = { _ in }) {
         self.init(session: session, onError: onError) { samples in
             queue.async {
-                var poses: [Pose] = []
-                for s in samples {
-                    do { poses += try sink.feed(watch: s) } catch {
-                        onError(error as? SmartPoserError ?? .watchLink("\(error)"))
-                    }
-                }
+                let p = phase()
+                let poses = samples.flatMap { sink.push(watch: $0, phase: p) }
                 if !poses.isEmpty { onPoses(poses) }
             }
         }
