@@ -37,9 +37,9 @@ import numpy as np
 from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout, live_session
 from smartposer.runtime_ref.assembler import FrameAssembler, assemble_streams
 from smartposer.runtime_ref.bones import BONE_RANGE_M
-from smartposer.runtime_ref.live_session import KINDS
 from smartposer.runtime_ref.bundle import WeightsBundle, weights_digest
 from smartposer.runtime_ref.files import atomic_write
+from smartposer.runtime_ref.live_session import KINDS
 from smartposer.runtime_ref.session import calibration_of, live_frames, process_recording, recording_events
 
 TOLERANCES = {"features": 1e-6, "joints_span": 1e-5, "calibration": 1e-9}
@@ -141,7 +141,6 @@ def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list
     kind and phase, an idle sample, a quaternion 0.5 % off unit that is kept), a watch gap and a UWB silence
     (stale frames); then a real pause: the last 1.5 s again 30 s later (its first sample is refused as
     ``future_timestamp`` until a second stream confirms the new time)."""
-    from smartposer.runtime_ref.session import recording_events
     from smartposer.training.simulator import simulate_session
 
     rec = simulate_session(seed, duration_s)
