@@ -37,7 +37,7 @@ final class CoreMLModelTests: XCTestCase {
     func testStatelessStreamingModel() throws { try run("SmartPoserStreamingStateless.mlpackage") }
 
     func testStatefulStreamingModel() throws {
-        guard #available(iOS 18.0, macOS 15.0, *) else { throw XCTSkip("stateful Core ML needs iOS 18 / macOS 15") }
+        guard Availability.statefulCoreML != nil else { throw XCTSkip("stateful Core ML needs iOS 18 / macOS 15") }
         try run("SmartPoserStreaming.mlpackage")
     }
 }

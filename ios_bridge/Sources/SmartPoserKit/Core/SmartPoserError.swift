@@ -11,8 +11,6 @@ public enum SmartPoserError: Error, Equatable, CustomStringConvertible, Localize
     case timestampNotIncreasing(stream: String, index: Int, time: Double, previous: Double)
     /// Side-by-side or T-pose calibration failed (too few samples, moved, forearm not horizontal).
     case calibration(String)
-    /// Motion samples were fed before the session was calibrated.
-    case notCalibrated
     /// A model whose layout, window, rate, lag or I/O differs from this package's.
     case modelMismatch(String)
     /// A weights bundle (`weights.json`) that cannot be read.
@@ -31,7 +29,6 @@ public enum SmartPoserError: Error, Equatable, CustomStringConvertible, Localize
         case let .timestampNotIncreasing(stream, index, time, previous):
             return "\(stream) sample \(index): timestamp \(time) s is not after the previous one (\(previous) s)"
         case let .calibration(why): return "calibration: \(why)"
-        case .notCalibrated: return "session: calibrate before feeding motion samples"
         case let .modelMismatch(why): return "model refused: \(why)"
         case let .weights(why): return "weights bundle: \(why)"
         case let .fixture(why): return "fixture: \(why)"

@@ -83,11 +83,18 @@ public final class SmartPoserSession: SampleSink {
 
     // MARK: - input
 
+    /// A phone sample; returns the poses it completed (often none).
+    @discardableResult
     public func push(phone: PhoneSample, phase: LivePhase = .live) -> [Pose] { accept(.phone, .device(phone), phase) }
+    /// A watch sample (late and out of order is expected); returns the poses it completed.
+    @discardableResult
     public func push(watch: WatchSample, phase: LivePhase = .live) -> [Pose] { accept(.watch, .device(watch), phase) }
+    /// A UWB reading (nil distance: no reading); returns the poses it completed.
+    @discardableResult
     public func push(uwb: UWBSample, phase: LivePhase = .live) -> [Pose] { accept(.uwb, .uwb(uwb), phase) }
 
     /// An untyped sample (a recording, the wire format): an unknown kind or phase is dropped and counted.
+    @discardableResult
     public func push(_ event: SampleEvent) -> [Pose] {
         guard let kind = SampleKind(rawValue: event.kind) else { return drop(.unknownKind) }
         guard let phase = LivePhase(rawValue: event.phase) else { return drop(.unknownPhase) }
