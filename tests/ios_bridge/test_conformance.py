@@ -15,7 +15,7 @@ import pytest
 from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
 from smartposer.ios_bridge import fixtures
 from smartposer.runtime_ref import SmartPoserRuntime, layout, live_session
-from smartposer.runtime_ref.streaming import StreamingPoser
+from smartposer.runtime_ref.streaming_poser import StreamingPoser
 
 
 @pytest.fixture(scope="module")
