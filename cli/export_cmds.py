@@ -85,9 +85,9 @@ def run_bundle_cmd(args) -> int:
 
 
 def run_verify_cmd(args) -> int:
-    from smartposer.runtime_ref.manifest import read_manifest, verify
+    from smartposer.runtime_ref.manifest import Manifest, verify
 
-    manifest = read_manifest(args.dir)
+    manifest = Manifest.read(args.dir)
     problems = verify(args.dir, manifest)
     n = len(manifest.entries)
     if args.json:

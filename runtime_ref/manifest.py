@@ -191,10 +191,6 @@ class Manifest:
         return path
 
 
-def read_manifest(folder: str | os.PathLike) -> Manifest:
-    return Manifest.read(folder)
-
-
 def verify(folder: str | os.PathLike, manifest: Manifest | None = None) -> list[VerifyProblem]:
     """Every listed file a regular file inside the folder with its recorded size and sha256; files in the
     folder that the manifest does not list are reported too (``validate``'s reports excepted)."""

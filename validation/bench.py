@@ -172,9 +172,9 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
     }
     if export_dir:
         from smartposer.export.backends import ort_session
-        from smartposer.runtime_ref.manifest import read_manifest, verified_path
+        from smartposer.runtime_ref.manifest import Manifest, verified_path
 
-        manifest = read_manifest(export_dir)
+        manifest = Manifest.read(export_dir)
         log(f"[3/4] the export's ONNX and .ort artifacts: {export_dir}")
         if manifest.entry("smartposer_streaming.onnx") and manifest.entry("smartposer.onnx"):
             rows.append(bench_runtime_ref(SmartPoserRuntime.from_export(export_dir, backend="onnxruntime"), frames, warmup))

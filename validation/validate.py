@@ -22,7 +22,7 @@ from smartposer.export.metrics import Comparison, compare
 from smartposer.export.parity import ParityInputs, check_artifact, standard_inputs
 from smartposer.runtime_ref import SmartPoserRuntime, load_bundle
 from smartposer.runtime_ref.files import atomic_write
-from smartposer.runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
+from smartposer.runtime_ref.manifest import Manifest, ManifestError, verified_path, verify
 
 logger = logging.getLogger(__name__)
 
@@ -52,7 +52,7 @@ def _torch_from_bundle(bundle):
 
 def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tuple[list[Comparison], Path]:
     folder = Path(folder)
-    manifest = read_manifest(folder)
+    manifest = Manifest.read(folder)
     problems = verify(folder, manifest)
     if problems:
         raise ManifestError(f"{folder}: files do not match the manifest: " + "; ".join(map(str, problems)))

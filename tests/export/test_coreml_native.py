@@ -18,10 +18,10 @@ pytestmark = [
 
 def test_native_coreml_matches_runtime_ref(tmp_path):
     from smartposer.export.pipeline import run_export
-    from smartposer.runtime_ref.manifest import read_manifest
+    from smartposer.runtime_ref.manifest import Manifest
 
     run_export(tmp_path / "out", targets=["coreml"], log=lambda s: None)
-    rows = [c for a in read_manifest(tmp_path / "out").to_dict()["artifacts"] for c in a["parity"]]
+    rows = [c for a in Manifest.read(tmp_path / "out").to_dict()["artifacts"] for c in a["parity"]]
     native = [c for c in rows if c["backend"] == "coreml (native)"]
     assert {c["artifact"] for c in native} == {"SmartPoser.mlpackage", "SmartPoserStreaming.mlpackage", "SmartPoserStreamingStateless.mlpackage"}
     assert all(c["passed"] for c in native)

@@ -14,7 +14,7 @@ import pytest
 from smartposer.export.config import ARTIFACTS, ONNX_OPSET, WEIGHTS_FILENAME
 from smartposer.export.pipeline import run_export
 from smartposer.runtime_ref import SmartPoserRuntime, layout, load_bundle
-from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, ManifestError, read_manifest, verified_path, verify
+from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, Manifest, ManifestError, verified_path, verify
 from smartposer.runtime_ref.synthetic import random_windows
 
 pytestmark = [pytest.mark.slow]
@@ -28,7 +28,7 @@ def export_dir(tmp_path_factory) -> Path:
 
 
 def test_every_artifact_written_and_listed(export_dir):
-    manifest = read_manifest(export_dir).to_dict()
+    manifest = Manifest.read(export_dir).to_dict()
     files = {a["file"] for a in manifest["artifacts"]}
     assert files == {a.filename for a in ARTIFACTS}
     for f in files | {WEIGHTS_FILENAME, MANIFEST_FILENAME}:
@@ -66,7 +66,7 @@ def test_onnx_artifacts(export_dir):
 
 
 def test_ort_files_keep_their_required_operators(export_dir):
-    manifest = read_manifest(export_dir)
+    manifest = Manifest.read(export_dir)
     for ort_file in ("smartposer.ort", "smartposer_streaming.ort"):
         entry = manifest.companion(ort_file, "ort_required_operators")
         assert entry is not None, f"{ort_file}: no required_operators.config listed"

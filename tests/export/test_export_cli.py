@@ -14,7 +14,7 @@ import pytest
 from smartposer.export.checkpoint import DEFAULT_CHECKPOINT
 from smartposer.export.pipeline import run_export
 from smartposer.runtime_ref.errors import ParityError, UsageError
-from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, read_manifest
+from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, Manifest
 
 
 def test_existing_output_kept_and_failures_write_nothing(tmp_path, monkeypatch, small_checkpoint):
@@ -166,6 +166,6 @@ def test_a_team_ships_the_export_as_its_own(cli, tmp_path, small_checkpoint):
         assert meta["author"] == "Lab X" and meta["license"] == "Apache-2.0" and meta["model_version"] == "2.1.3"
         assert model.producer_name == "smartposer-deploy" and model.producer_version == __version__
         assert model.model_version == 2_001_003 and "iOS" not in model.doc_string
-    assert read_manifest(tmp_path / "ours")["identity"]["author"] == "Lab X"
+    assert Manifest.read(tmp_path / "ours")["identity"]["author"] == "Lab X"
     bad = cli("export", "--out", str(tmp_path / "x"), "--targets", "onnx", "--model-version", "v2!")
     assert bad.returncode == 2 and "--model-version" in bad.stderr

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 
-ANGLE_NAMES = ("az", "el", "tw", "flex", "pro")
 LIMITS = np.array([[-50.0, 160.0], [-88.0, 88.0], [-90.0, 90.0], [0.0, 145.0], [-90.0, 90.0]])
 
 IDLE = np.array([80.0, -82.0, 0.0, 10.0, 60.0])
