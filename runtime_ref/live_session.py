@@ -115,7 +115,7 @@ class SmartPoserSession:
         return False
 
     def push_phone(self, t: float, q: Any, a: Any, phase: Phase | str = Phase.LIVE) -> list[StreamPose]:
-        """One phone sample: time (s), attitude quaternion (w, x, y, z), user acceleration (g); the poses it completed."""
+        """One phone sample: time (s), Core Motion attitude quaternion (x, y, z, w), user acceleration (g); the poses it completed."""
         return self.push(SampleKind.PHONE, t, q=q, a=a, phase=phase)
 
     def push_watch(self, t: float, q: Any, a: Any, phase: Phase | str = Phase.LIVE) -> list[StreamPose]:
