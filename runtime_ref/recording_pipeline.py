@@ -9,6 +9,7 @@ import numpy as np
 
 from .assembler import AssembledFrame, FrameAssembler, assemble_streams
 from .calibration import Calibration, calibrate
+from .enums import Phase, SampleKind
 from .errors import InputError, RecordingError
 from .features import build_frames
 from .recording import Recording
@@ -105,12 +106,12 @@ class SampleEvent:
     """One raw sample as the phone receives it: when it arrived, which stream, its values and its phase."""
 
     arrival: float
-    kind: str  # "phone", "watch" or "uwb"
+    kind: SampleKind
     t: float
     quat: np.ndarray | None = None  # x, y, z, w
     acc_g: np.ndarray | None = None
     distance_m: float | None = None  # None: no reading (NaN in the recording)
-    phase: str = "live"  # "still", "tpose", "live" or "idle" (between and before the phases)
+    phase: Phase = Phase.LIVE  # IDLE: between and before the calibration phases
 
 
 def recording_events(rec: Recording, start: float = -np.inf, end: float = np.inf) -> list[SampleEvent]:
@@ -118,27 +119,27 @@ def recording_events(rec: Recording, start: float = -np.inf, end: float = np.inf
     UWB at equal arrival times), each tagged with its calibration phase. The one source of the event
     streams that ``smartposer replay`` sends and the Swift fixtures replay."""
 
-    def phase(t: float) -> str:
+    def phase(t: float) -> Phase:
         if rec.calib_still[0] <= t <= rec.calib_still[1]:
-            return "still"
+            return Phase.STILL
         if rec.calib_tpose[0] <= t <= rec.calib_tpose[1]:
-            return "tpose"
-        return "live" if t > rec.calib_tpose[1] else "idle"
+            return Phase.TPOSE
+        return Phase.LIVE if t > rec.calib_tpose[1] else Phase.IDLE
 
     ev: list[tuple[float, int, SampleEvent]] = []
     for k, t in enumerate(rec.phone_t):
         if start <= t < end:
-            ev.append((float(t), 0, SampleEvent(float(t), "phone", float(t), rec.phone_quat[k], rec.phone_acc_g[k], phase=phase(t))))
+            ev.append((float(t), 0, SampleEvent(float(t), SampleKind.PHONE, float(t), rec.phone_quat[k], rec.phone_acc_g[k], phase=phase(t))))
     arr_w = rec.watch_arrival_t if rec.watch_arrival_t is not None else rec.watch_t
     for k, t in enumerate(rec.watch_t):
         if start <= t < end:
-            ev.append((float(arr_w[k]), 1, SampleEvent(float(arr_w[k]), "watch", float(t), rec.watch_quat[k], rec.watch_acc_g[k],
+            ev.append((float(arr_w[k]), 1, SampleEvent(float(arr_w[k]), SampleKind.WATCH, float(t), rec.watch_quat[k], rec.watch_acc_g[k],
                                                        phase=phase(t))))
     arr_u = rec.uwb_arrival_t if rec.uwb_arrival_t is not None else rec.uwb_t
     for k, t in enumerate(rec.uwb_t):
         if start <= t < end:
             d = rec.uwb_distance_m[k]
-            ev.append((float(arr_u[k]), 2, SampleEvent(float(arr_u[k]), "uwb", float(t), distance_m=None if np.isnan(d) else float(d),
+            ev.append((float(arr_u[k]), 2, SampleEvent(float(arr_u[k]), SampleKind.UWB, float(t), distance_m=None if np.isnan(d) else float(d),
                                                        phase=phase(t))))
     ev.sort(key=lambda e: (e[0], e[1]))
     return [e[2] for e in ev]

@@ -184,9 +184,9 @@ def test_installed_cli_verifies_an_export_with_numpy_only(make_tiny_export, fres
 @pytest.mark.network
 @pytest.mark.slow
 def test_numpy_only_tests_run_on_the_core_install(repo, fresh_venv, tmp_path):
-    """tests/runtime_ref needs the core install alone (numpy) plus the test tools: nothing imports torch."""
+    """tests/runtime_ref needs the core install (numpy) plus the test tools (pytest, hypothesis, scipy as an oracle): no torch."""
     res = subprocess.run([str(fresh_venv), "-m", "pip", "install", "-q", "--disable-pip-version-check", "-c",
-                          str(repo / "constraints.txt"), "pytest", "hypothesis"], capture_output=True, text=True)
+                          str(repo / "constraints.txt"), "pytest", "hypothesis", "scipy"], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-3000:]
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     res = subprocess.run([str(fresh_venv), "-m", "pytest", "-q", "-o", "addopts=", "-p", "no:cacheprovider",
