@@ -42,6 +42,15 @@ class CheckpointError(SmartPoserError):
     """A checkpoint that is missing, corrupt, unsafe to load or does not fit the model config."""
 
 
+class CalibrationError(InputError):
+    """A calibration phase whose samples cannot calibrate (too few, or too many moved); ``phase`` names it
+    (``"still"`` or ``"tpose"``) so a live session can ask for that phase again."""
+
+    def __init__(self, phase: str, detail: str) -> None:
+        super().__init__(detail)
+        self.phase = phase
+
+
 class RecordingError(SmartPoserError):
     """A recording file with missing arrays, wrong lengths, bad timestamps or bad values."""
 
