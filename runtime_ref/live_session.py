@@ -11,18 +11,33 @@ Everything is bounded and nothing one sample does can stop the session:
   every quaternion check, the Swift session's included; it is normalised), an acceleration finite and within
   ``MAX_ACC_G``, a distance finite and within ``MAX_DISTANCE_M`` (or None: no reading).
 * Calibration keeps at most ``MAX_PHASE_SAMPLES`` per device and phase (the latest), uses only good
-  samples, and runs once live samples of both devices are in (the watch's arrive late); live samples wait
-  for it in a queue of at most ``MAX_WAITING``.
+  samples, leaves out outliers (``calibration``: one sample off by more than the still spread cannot fail
+  it; ``stats.calibration_outliers``), and runs once live samples of both devices are in (the watch's
+  arrive late); live samples wait for it in a queue of at most ``MAX_WAITING``.
+* A failed calibration is not final: the failed phase's samples are forgotten (``stats.calibration_error``
+  says which and why), live samples are dropped (``calibration_failed``) until new samples of a
+  calibration phase arrive (the user repeats it), and then calibration runs again.
 * A timestamp more than ``MAX_LEAD_S`` ahead of every stream's latest is refused alone (``future``),
   unless a second stream confirms the new time (a real pause of the whole session): one bad clock value
   cannot move the session's clock and lock the other samples out.
 * Poses are kept in a ring of ``HISTORY`` (a day at 25 Hz would be ~1.5 GiB).
+
+Real time (``realtime=True``, the live receiver's mode): a push never runs the model. The window that a
+push makes due is kept as the one pending window (the newest; one it replaces is counted in
+``stats.skipped_windows``), and another thread calls ``predict_pending``: when the model cannot keep up,
+the newest window is predicted and stale ones are skipped, so latency stays bounded on a starved CPU.
+Either way ``stats.latency`` holds, for the last ``LATENCY_HISTORY`` poses, the time from the push that
+made a window due to its pose (the session's ``clock``, injectable) as p50 / p99. A lock makes each push,
+``predict_pending`` and ``snapshot`` atomic: one thread pushes, one predicts, any may read.
 """
 
 from __future__ import annotations
 
 import math
+import threading
+import time
 from collections import Counter, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -32,10 +47,10 @@ from . import layout
 from .assembler import AssembledFrame, FrameAssembler
 from .calibration import Calibration, calibrate
 from .enums import CALIBRATION_PHASES, Phase, SampleKind
-from .errors import SmartPoserError
+from .errors import CalibrationError, SmartPoserError
 from .recording_pipeline import frame_features
 from .runtime import PoseRuntime
-from .streaming_poser import StreamingPoser, StreamPose
+from .streaming_poser import DueWindow, StreamingPoser, StreamPose
 
 PHASES = tuple(Phase)
 KINDS = tuple(SampleKind)
@@ -46,6 +61,7 @@ MAX_PHASE_SAMPLES = 1500  # 60 s at 25 Hz per device and calibration phase
 MAX_WAITING = 500  # live samples waiting for calibration (~7 s of all three streams)
 MAX_LEAD_S = 5.0
 HISTORY = 1500  # poses kept: the last minute
+LATENCY_HISTORY = 1500  # latencies kept for p50 / p99: the last minute of poses
 
 
 @dataclass
@@ -57,12 +73,26 @@ class SessionStats:
     stale_frames: int = 0  # assembled frames whose watch or UWB data was stale (not pushed into the window)
     refused_frames: int = 0  # frames whose features the runtime refused (e.g. a distance far beyond the arm)
     calibrations_failed: int = 0
+    calibration_error: str | None = None  # why the last calibration failed (None once one succeeded)
+    calibration_outliers: Counter[str] = field(default_factory=Counter)  # samples left out, by phase and device
     poses: int = 0
+    windows_due: int = 0  # windows whose pose was due: poses + skipped_windows (+ one pending)
+    skipped_windows: int = 0  # real time: due windows replaced by a newer one before the model got to them
+    latencies_s: deque[float] = field(default_factory=lambda: deque(maxlen=LATENCY_HISTORY))
+
+    def latency(self) -> dict[str, Any]:
+        """p50 / p99 (seconds) of the last ``LATENCY_HISTORY`` poses' latencies, and how many there are."""
+        if not self.latencies_s:
+            return {"p50_s": None, "p99_s": None, "n": 0}
+        p50, p99 = np.percentile(np.asarray(self.latencies_s), [50, 99])
+        return {"p50_s": round(float(p50), 6), "p99_s": round(float(p99), 6), "n": len(self.latencies_s)}
 
     def to_dict(self) -> dict[str, Any]:
         return {"accepted": self.accepted, "dropped": dict(self.dropped), "dropped_total": sum(self.dropped.values()),
                 "stale_frames": self.stale_frames, "refused_frames": self.refused_frames,
-                "calibrations_failed": self.calibrations_failed, "poses": self.poses}
+                "calibrations_failed": self.calibrations_failed, "calibration_error": self.calibration_error,
+                "calibration_outliers": dict(self.calibration_outliers), "poses": self.poses,
+                "windows_due": self.windows_due, "skipped_windows": self.skipped_windows, "latency": self.latency()}
 
 
 def _finite_vec(v: Any, n: int) -> np.ndarray | None:
@@ -79,8 +109,18 @@ class SmartPoserSession:
     """One wearer's live session: calibrate from the tagged phases, then stream poses (metres, n-5th frame)."""
 
     def __init__(self, runtime: PoseRuntime, arm_span: float, upper_arm_m: float | None = None,
-                 forearm_m: float | None = None, history: int = HISTORY) -> None:
+                 forearm_m: float | None = None, history: int = HISTORY, realtime: bool = False,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        """``realtime``: pushes only take windows, ``predict_pending`` predicts the newest (module docstring);
+        ``clock``: seconds, for the latencies."""
         self.runtime = runtime
+        self.realtime = realtime
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._pending: tuple[DueWindow, float] | None = None
+        self._arrival = 0.0  # the clock at the current push
+        self._generation = 0  # calibration-phase samples taken so far
+        self._failed_at: int | None = None  # _generation when calibration last failed
         self.stream = StreamingPoser(runtime, arm_span, upper_arm_m, forearm_m)  # checks the span and bones
         self.arm_span = self.stream.arm_span
         self.stats = SessionStats()
@@ -129,7 +169,13 @@ class SmartPoserSession:
     def push(self, kind: SampleKind | str, t: Any, q: Any = None, a: Any = None, d: Any = None,
              phase: Phase | str = Phase.LIVE) -> list[StreamPose]:
         """One sample of any kind (the receiver's form: the kind comes from the wire); returns the poses it
-        completed (often none). Never raises for a bad sample: it is counted in ``stats.dropped`` by reason."""
+        completed (often none; always none in real-time mode). Never raises for a bad sample: it is counted
+        in ``stats.dropped`` by reason."""
+        with self._lock:
+            self._arrival = self._clock()
+            return self._push(kind, t, q, a, d, phase)
+
+    def _push(self, kind: Any, t: Any, q: Any, a: Any, d: Any, phase: Any) -> list[StreamPose]:
         if not isinstance(kind, str) or kind not in KINDS:
             return self._drop("unknown_kind")
         if not isinstance(phase, str) or phase not in PHASES:
@@ -155,11 +201,14 @@ class SmartPoserSession:
         if phase in CALIBRATION_PHASES:
             if kind != "uwb":
                 self._phase[phase][kind].append(sample)
+                self._generation += 1
             self.stats.accepted += 1
             return []
         if not self._clock_ok(kind, t):
             return self._drop("future_timestamp")
         if self.calibration is None:
+            if self._failed_at is not None and self._failed_at == self._generation:
+                return self._drop("calibration_failed")  # until a calibration phase is repeated
             if len(self._waiting) >= MAX_WAITING:
                 self._waiting.popleft()
                 self.stats.dropped["waiting_overflow"] += 1
@@ -179,16 +228,25 @@ class SmartPoserSession:
 
         sp, sw = self._phase["still"]["phone"], self._phase["still"]["watch"]
         tp, tw = self._phase["tpose"]["phone"], self._phase["tpose"]["watch"]
+        outliers: dict[str, int] = {}
         try:
             self.calibration = calibrate(stack(sp, 1, 4), stack(sp, 2, 3), stack(sw, 1, 4), stack(sw, 2, 3),
-                                         stack(tp, 1, 4), stack(tw, 1, 4))
-        except SmartPoserError:
+                                         stack(tp, 1, 4), stack(tw, 1, 4), outliers=outliers)
+        except SmartPoserError as exc:
             self.stats.calibrations_failed += 1
+            self.stats.calibration_error = str(exc)
             self.stats.dropped["calibration_failed"] += len(self._waiting)
             self.stats.accepted -= len(self._waiting)
             self._waiting.clear()
             self._live_seen.clear()
+            failed = [exc.phase] if isinstance(exc, CalibrationError) else list(CALIBRATION_PHASES)
+            for phase in failed:  # that phase must be repeated: its samples are forgotten
+                for samples in self._phase[phase].values():
+                    samples.clear()
+            self._failed_at = self._generation
             return []
+        self.stats.calibration_error = None
+        self.stats.calibration_outliers.update({k: v for k, v in outliers.items() if v})
         out: list[StreamPose] = []
         while self._waiting:
             kind, sample = self._waiting.popleft()
@@ -214,7 +272,40 @@ class SmartPoserSession:
 
     def finish(self) -> list[StreamPose]:
         """The sender is done: assemble the frames still waiting for watch samples."""
-        return self._frames(self._assembler.flush()) if self.calibration is not None else []
+        with self._lock:
+            self._arrival = self._clock()
+            return self._frames(self._assembler.flush()) if self.calibration is not None else []
+
+    def predict_pending(self) -> StreamPose | None:
+        """Real-time mode: predict the newest due window, if any (the model runs outside the lock, so pushes
+        go on meanwhile); its pose, or None when nothing was pending."""
+        with self._lock:
+            item, self._pending = self._pending, None
+        if item is None:
+            return None
+        due, arrival = item
+        pose = self.stream.predict_due(due)
+        with self._lock:
+            self._publish(pose, arrival)
+        return pose
+
+    @property
+    def has_pending(self) -> bool:
+        return self._pending is not None
+
+    def snapshot(self) -> dict[str, Any]:
+        """``stats.to_dict()``, taken atomically (safe while another thread pushes or predicts)."""
+        with self._lock:
+            return self.stats.to_dict()
+
+    def latest_pose(self) -> StreamPose | None:
+        with self._lock:
+            return self.poses[-1] if self.poses else None
+
+    def _publish(self, pose: StreamPose, arrival: float) -> None:
+        self.poses.append(pose)
+        self.stats.poses += 1
+        self.stats.latencies_s.append(max(0.0, self._clock() - arrival))
 
     def _frames(self, frames: list[AssembledFrame]) -> list[StreamPose]:
         out: list[StreamPose] = []
@@ -228,12 +319,21 @@ class SmartPoserSession:
                 continue
             try:
                 feats = frame_features([f], self.calibration, self.arm_span)[0]
-                pose = self.stream.push(feats, timestamp=f.t)
+                if self.realtime:
+                    due = self.stream.advance(feats, timestamp=f.t)
+                else:
+                    pose = self.stream.push(feats, timestamp=f.t)
             except SmartPoserError:
                 self.stats.refused_frames += 1
                 continue
-            if pose is not None:
-                self.poses.append(pose)
-                self.stats.poses += 1
+            if self.realtime:
+                if due is not None:
+                    self.stats.windows_due += 1
+                    if self._pending is not None:
+                        self.stats.skipped_windows += 1  # stale: the model has not got to it, and never will
+                    self._pending = (due, self._arrival)
+            elif pose is not None:
+                self.stats.windows_due += 1
+                self._publish(pose, self._arrival)
                 out.append(pose)
         return out

@@ -11,6 +11,11 @@ the buffer again), so ``ready`` is false until 125 frames after the gap have arr
 after the gap is reported 5 frames after it; ``gaps`` counts such restarts. A timestamp that does not
 increase is refused.
 
+Deferred prediction: ``advance`` takes a frame like ``push`` but returns the window that is due (a
+``DueWindow``, a copy) instead of predicting it; ``predict_due`` predicts one later. A live receiver whose
+model cannot keep up predicts only the newest due window and skips the stale ones (``SmartPoserSession``'s
+real-time mode); every pose equals ``push``'s for the same frame.
+
 The buffer is stored twice over (2 x 125 rows) so the current window is always one contiguous slice:
 no ``np.roll`` or copy per step. A lock makes each push atomic, so several threads may share one poser
 (frames are then taken in the order the lock is granted).
@@ -47,6 +52,17 @@ class StreamPose:
     """The corrected phone-watch distance of that frame, metres."""
     ready: bool
     """True once the window holds 125 real frames (no warm-up padding left)."""
+
+
+@dataclass(frozen=True)
+class DueWindow:
+    """A window whose pose is due, taken by ``StreamingPoser.advance`` and predicted by ``predict_due``."""
+
+    window: np.ndarray
+    """(125, 25) feature frames, a copy (the poser's buffer moves on)."""
+    frame_index: int
+    timestamp: float | None
+    ready: bool
 
 
 class StreamingPoser:
@@ -101,17 +117,32 @@ class StreamingPoser:
             return self._push(frame, timestamp)
 
     def _push(self, frame: Any, timestamp: float | None) -> StreamPose | None:
+        due = self._take(frame, timestamp)
+        if due is None:
+            return None
+        joints, distance = self.runtime.predict_at_output(due[0][None], check=False)
+        return self._pose(due, joints[0], float(distance[0]))
+
+    def _take(self, frame: Any, timestamp: float | None) -> tuple[np.ndarray, int, float | None, bool] | None:
         n = self._count
         arr = np.asarray(frame)
         if arr.shape != (layout.N_FEATURES,):
             raise InputError(f"frame at frame {n}: expected shape ({layout.N_FEATURES},), got {arr.shape}")
         f = check_feature_frames(arr[None], "frame", first_index=n)[0]
         timestamp = self._check_timestamp(timestamp, n, self._last_t)
-        due = self._advance(f, timestamp)
-        if due is None:
-            return None
-        joints, distance = self.runtime.predict_at_output(due[0][None], check=False)
-        return self._pose(due, joints[0], float(distance[0]))
+        return self._advance(f, timestamp)
+
+    def advance(self, frame: Any, timestamp: float | None = None) -> DueWindow | None:
+        """``push`` without the prediction: the frame is checked and taken, and the window whose pose is now
+        due is returned (a copy; None during the first 5 pushes) for ``predict_due``."""
+        with self._lock:
+            due = self._take(frame, timestamp)
+            return None if due is None else DueWindow(due[0].copy(), due[1], due[2], due[3])
+
+    def predict_due(self, due: DueWindow) -> StreamPose:
+        """The pose of a window ``advance`` returned (thread-safe: it reads only the copy)."""
+        joints, distance = self.runtime.predict_at_output(due.window[None], check=False)
+        return self._pose((due.window, due.frame_index, due.timestamp, due.ready), joints[0], float(distance[0]))
 
     def push_many(self, frames: Any, timestamps: Any = None, chunk: int = 256,
                   windows_out: list[np.ndarray] | None = None) -> list[StreamPose | None]:
