@@ -1,100 +1,265 @@
 """The paper's laptop receiver: phone, watch and UWB samples in over TCP (``live.wire``'s JSON lines), the arm
 out on a live page.
 
-Security and bounds (a phone on the same Wi-Fi reaches it with ``--host 0.0.0.0``, so does anyone else):
+Security and bounds (a phone on the same Wi-Fi reaches it with ``--host 0.0.0.0``, so does anyone else; the
+rule: nothing a peer without the token sends can keep the phone out):
 
 * A random token is made at start (or given); ``hello`` must carry it, and the page, ``/pose`` and
   ``/stats`` need it as ``?token=`` (the URL ``smartposer serve`` prints carries it) or an
   ``Authorization: Bearer`` header. A wrong or missing token is refused and counted.
-* HTTP requests whose ``Host`` is neither the bound address nor ``localhost`` / ``127.0.0.1`` are refused
-  (DNS rebinding: a web page cannot talk to the receiver through a name it controls).
+* HTTP requests whose ``Host`` is neither the bound address nor ``localhost`` / ``127.0.0.1`` / ``[::1]``
+  are refused (DNS rebinding: a web page cannot talk to the receiver through a name it controls).
+* A connection must send a valid ``hello`` as its first line, within ``HELLO_TIMEOUT_S`` of connecting
+  (however slowly it drips bytes); anything else closes it. Until then it holds no session slot, and at
+  most ``MAX_CONNECTIONS`` such connections are kept: one more evicts the oldest. Idle or garbage
+  connections cannot lock the phone out; the listen backlog is ``BACKLOG``.
 * One session at a time: a second authenticated sender is refused while the first is active, unless the
-  first has sent nothing for ``SESSION_IDLE_S``. ``/stats`` shows the current session's counters, or the
-  last one's once it ended.
-* At most ``MAX_CONNECTIONS`` connections (TCP and HTTP each); a connection idle for ``IDLE_TIMEOUT_S`` is
-  closed; the listen backlog is ``BACKLOG``. Lines are bounded (``wire.MAX_LINE``), parsed with a depth
-  limit, and every one is counted; the session (``runtime_ref.live_session``) bounds its own memory.
+  first has sent nothing for ``SESSION_IDLE_S``. A session ends when its sender disconnects (or is silent
+  for ``IDLE_TIMEOUT_S``); ``/stats`` shows the current session's counters, or the last one's once it ended.
+* HTTP: at most ``MAX_CONNECTIONS`` connections, counted at accept (before a thread exists); one more
+  evicts the oldest. A client that hangs up early is not an error.
+* Lines are bounded (``wire.MAX_LINE``), parsed with a depth limit, and every one is counted once whatever
+  its bytes; the session (``runtime_ref.live_session``) bounds its own memory.
+
+Real time: the connection's thread only parses and pushes (the session in real-time mode never runs the
+model in a push); a second thread per session predicts the newest due window, so a model slower than the
+samples skips stale windows (``skipped_windows``) instead of falling behind. ``/stats`` gives the
+latency from a sample's arrival to its pose, p50 and p99.
 """
 
 from __future__ import annotations
 
 import hmac
 import json
+import logging
 import secrets
+import socket
 import socketserver
 import threading
 import time
-from collections import Counter
+from collections import Counter, OrderedDict
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-from urllib.parse import parse_qs, urlsplit
+from urllib.parse import parse_qs, quote, urlsplit
 
 from smartposer.runtime_ref import SmartPoserError, SmartPoserRuntime
+from smartposer.runtime_ref.errors import UsageError, WireError
 from smartposer.runtime_ref.live_session import SmartPoserSession
 
-from .wire import MAX_LINE, Hello, WireError, parse_line
+from .wire import MAX_LINE, Hello, parse_line
 
-MAX_CONNECTIONS = 8
+logger = logging.getLogger(__name__)
+
+MAX_CONNECTIONS = 8  # connections without a session (TCP), and HTTP connections; one more evicts the oldest
+MAX_THREADS = 4 * MAX_CONNECTIONS  # hard cap on each server's handler threads (evicted ones still exiting)
+HELLO_TIMEOUT_S = 5.0
 IDLE_TIMEOUT_S = 30.0
 SESSION_IDLE_S = 10.0
 BACKLOG = 64
+OVERSIZED = b"\0oversized"  # the line reader's marker for a line longer than MAX_LINE
+
+
+def same_token(given: str, token: str) -> bool:
+    """Constant-time comparison of two texts, whatever they hold (lone surrogates included)."""
+    return hmac.compare_digest(given.encode("utf-8", "surrogatepass"), token.encode("utf-8", "surrogatepass"))
+
+
+def url_host(host: str) -> str:
+    """``host`` as it goes into a URL (IPv6 addresses in brackets)."""
+    return f"[{host}]" if ":" in host else host
+
+
+class LineReader:
+    """Lines from a socket, at most ``MAX_LINE`` bytes each, with a deadline as well as an idle timeout (a
+    sender that drips one byte at a time still meets the deadline)."""
+
+    def __init__(self, sock: socket.socket) -> None:
+        self.sock = sock
+        self._buf = bytearray()
+        self._pos = 0
+        self._skipping = False
+
+    def readline(self, timeout: float, deadline: float | None = None) -> bytes | None:
+        """The next line, stripped (``OVERSIZED`` for one longer than ``MAX_LINE``, reported once); None at
+        the end of the stream. Raises ``TimeoutError`` after ``timeout`` s without data, or at ``deadline``
+        (``time.monotonic()``)."""
+        while True:
+            i = self._buf.find(b"\n", self._pos)
+            if i >= 0:
+                line = bytes(self._buf[self._pos : i])
+                self._pos = i + 1
+                if self._skipping:
+                    self._skipping = False
+                    continue
+                return OVERSIZED if len(line) > MAX_LINE else line.strip()
+            if len(self._buf) - self._pos > MAX_LINE:
+                del self._buf[:]
+                self._pos = 0
+                if not self._skipping:
+                    self._skipping = True
+                    return OVERSIZED
+            if self._pos:
+                del self._buf[: self._pos]
+                self._pos = 0
+            wait = timeout if deadline is None else min(timeout, deadline - time.monotonic())
+            if wait <= 0:
+                raise TimeoutError("deadline")
+            self.sock.settimeout(wait)
+            chunk = self.sock.recv(65536)
+            if not chunk:
+                rest, self._buf = bytes(self._buf), bytearray()
+                if self._skipping or not rest.strip():
+                    return None
+                return OVERSIZED if len(rest) > MAX_LINE else rest.strip()  # a last line without its newline
+            self._buf += chunk
+
+
+class Slots:
+    """At most ``cap`` evictable connections: admitting one more shuts the oldest down (its thread then ends),
+    so no number of idle peers keeps a new one out. ``MAX_THREADS`` bounds the threads still exiting."""
+
+    def __init__(self, cap: int, refused: Counter, name: str) -> None:
+        self.cap = cap
+        self.refused = refused
+        self.name = name
+        self._live: OrderedDict[int, socket.socket] = OrderedDict()
+        self._threads = 0
+        self._lock = threading.Lock()
+
+    def admit(self, sock: socket.socket) -> bool:
+        with self._lock:
+            if self._threads >= MAX_THREADS:
+                self.refused[f"{self.name}too_many_connections"] += 1
+                return False
+            while len(self._live) >= self.cap:
+                _, old = self._live.popitem(last=False)
+                self.refused[f"{self.name}evicted"] += 1
+                _shutdown(old)
+            self._live[id(sock)] = sock
+            self._threads += 1
+            return True
+
+    def promote(self, sock: socket.socket) -> None:
+        """``sock`` has earned its place (a session): it is no longer evictable."""
+        with self._lock:
+            self._live.pop(id(sock), None)
+
+    def release(self, sock: socket.socket) -> None:
+        with self._lock:
+            self._live.pop(id(sock), None)
+            self._threads -= 1
+
+    @property
+    def threads(self) -> int:
+        return self._threads
+
+    def close_all(self) -> None:
+        with self._lock:
+            for sock in self._live.values():
+                _shutdown(sock)
+            self._live.clear()
+
+
+def _shutdown(sock: socket.socket) -> None:
+    try:
+        sock.shutdown(socket.SHUT_RDWR)
+    except OSError:
+        pass
+
+
+class _Capped:
+    """Server mixin: ``Slots`` at accept (before a handler thread exists); errors logged, never printed."""
+
+    slots: Slots
+
+    def process_request(self, request, client_address) -> None:
+        if not self.slots.admit(request):
+            self.shutdown_request(request)  # type: ignore[attr-defined]
+            return
+        try:
+            super().process_request(request, client_address)  # type: ignore[misc]
+        except BaseException:
+            self.slots.release(request)
+            raise
+
+    def process_request_thread(self, request, client_address) -> None:
+        try:
+            super().process_request_thread(request, client_address)  # type: ignore[misc]
+        finally:
+            self.slots.release(request)
+
+    def handle_error(self, request, client_address) -> None:
+        import sys
+
+        exc = sys.exc_info()[1]
+        if isinstance(exc, OSError):  # the peer hung up early (BrokenPipe, reset) or went silent
+            logger.debug("connection from %s ended: %s", client_address, exc)
+        else:
+            logger.warning("connection from %s: %s: %s (a bug; -v shows the traceback)", client_address, type(exc).__name__, exc)
+            logger.debug("traceback", exc_info=True)
 
 
 class Connection:
     """One sender's connection: its counters (every line once) and, after a valid hello, its session."""
 
-    def __init__(self) -> None:
+    def __init__(self, sock: socket.socket | None = None) -> None:
+        self.sock = sock
         self.lines = 0
         self.hello = 0
-        self.dropped: Counter = Counter()  # line-level: malformed, oversized, unauthenticated, ...
+        self.dropped: Counter = Counter()  # line-level: malformed, oversized, blank, unauthenticated, ...
         self.session: SmartPoserSession | None = None
         self.last_seen = time.monotonic()
-        self.done = threading.Event()
+        self.done = threading.Event()  # the sender is gone: the session slot is free
+        self.drained = threading.Event()  # and every pending prediction is made
+        self.wake = threading.Event()  # a window is pending, or the sender is gone
 
     def stats(self) -> dict:
-        s = self.session.stats.to_dict() if self.session else {"accepted": 0, "dropped": {}, "poses": 0}
+        s = self.session.snapshot() if self.session else {"accepted": 0, "dropped": {}, "poses": 0}
         dropped = Counter(self.dropped)
         dropped.update(s.get("dropped", {}))
         return {**s, "lines": self.lines, "hello": self.hello, "dropped": dict(dropped), "dropped_total": sum(dropped.values()),
-                "active": not self.done.is_set()}
+                "active": not self.done.is_set(), "predicting": self.session is not None and not self.drained.is_set()}
 
 
 class LiveServer:
-    """A TCP sample receiver and an HTTP page, on loopback by default, behind one token."""
+    """A TCP sample receiver and an HTTP page, on loopback by default, behind one token. ``host`` may be an
+    IPv4 or IPv6 address or a name; ``""`` (every interface, implicitly) is refused: say ``0.0.0.0`` or ``::``.
+    ``realtime``: predictions on their own thread, newest window first (module docstring)."""
 
     def __init__(self, runtime: SmartPoserRuntime, host: str = "127.0.0.1", port: int = 9000, http_port: int | None = None,
-                 token: str | None = None) -> None:
+                 token: str | None = None, realtime: bool = True) -> None:
+        if not host:
+            raise UsageError("--host '': name the address to bind: 127.0.0.1 (this machine), 0.0.0.0 (every IPv4 "
+                             "interface) or :: (every interface)")
+        if token is not None and not token:
+            raise UsageError("--token '': the token must not be empty")
         self.runtime = runtime
         self.host = host
         self.token = token or secrets.token_urlsafe(16)
+        self.realtime = realtime
         self.current: Connection | None = None  # the session being shown: the active one, or the last one
-        self.refused: Counter = Counter()  # connections and requests refused (bad token, busy, host, too many)
+        self.refused: Counter = Counter()  # connections and requests refused (bad token, busy, host, evicted...)
         self._lock = threading.Lock()
-        self._slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
-        self._http_slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
+        family = socket.getaddrinfo(host, None, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE)[0][0]
         server = self
 
-        class Handler(socketserver.StreamRequestHandler):
-            timeout = IDLE_TIMEOUT_S
-
+        class Handler(socketserver.BaseRequestHandler):
             def handle(self) -> None:
-                if not server._slots.acquire(blocking=False):
-                    server.refused["too_many_connections"] += 1
-                    return
-                try:
-                    server._serve(self.rfile, self.wfile)
-                except (OSError, TimeoutError):
-                    pass  # the sender went away or fell silent: its session ends below
-                finally:
-                    server._slots.release()
+                server._serve(self.request)
 
-        class Threaded(socketserver.ThreadingMixIn, socketserver.TCPServer):
+        class Threaded(_Capped, socketserver.ThreadingMixIn, socketserver.TCPServer):
+            address_family = family
             allow_reuse_address = True
             daemon_threads = True
+            block_on_close = False
             request_queue_size = BACKLOG
 
-        class HttpThreaded(ThreadingHTTPServer):
+        class HttpThreaded(_Capped, ThreadingHTTPServer):
+            address_family = family
+            block_on_close = False
             request_queue_size = BACKLOG
 
+        Threaded.slots = self.tcp_slots = Slots(MAX_CONNECTIONS, self.refused, "")
+        HttpThreaded.slots = self.http_slots = Slots(MAX_CONNECTIONS, self.refused, "http_")
         self.tcp = Threaded((host, port), Handler)
         try:
             self.http = HttpThreaded((host, self.tcp.server_address[1] + 1 if http_port is None else http_port), self._http_handler())
@@ -115,66 +280,115 @@ class LiveServer:
             if cur is not None and not cur.done.is_set() and time.monotonic() - cur.last_seen < SESSION_IDLE_S:
                 return False
             if cur is not None and not cur.done.is_set():
-                cur.done.set()  # the idle one is superseded
+                cur.done.set()  # the idle one is superseded: its connection is closed
+                cur.wake.set()
+                if cur.sock is not None:
+                    _shutdown(cur.sock)
             self.current = conn
             return True
 
-    def _serve(self, rfile, wfile) -> None:
-        conn = Connection()
+    def _serve(self, sock: socket.socket) -> None:
+        conn = Connection(sock)
+        reader = LineReader(sock)
+        deadline = time.monotonic() + HELLO_TIMEOUT_S
         try:
             while True:
-                line = rfile.readline(MAX_LINE + 2)
-                if not line:
+                try:
+                    line = reader.readline(IDLE_TIMEOUT_S, None if conn.session else deadline)
+                except TimeoutError:
+                    if conn.session is None:
+                        self.refused["hello_timeout"] += 1
                     break
-                if len(line) > MAX_LINE and not line.endswith(b"\n"):
-                    conn.lines += 1
-                    conn.dropped["oversized"] += 1
-                    while line and not line.endswith(b"\n"):  # skip the rest of the long line
-                        line = rfile.readline(MAX_LINE + 2)
-                    continue
-                line = line.strip()
-                if not line:
-                    continue
+                if line is None:
+                    if conn.session is None and conn.lines == 0:
+                        self.refused["no_hello"] += 1
+                    break
                 conn.lines += 1
                 conn.last_seen = time.monotonic()
+                had_session = conn.session is not None
                 if not self._line(conn, line):
                     break
+                if conn.session is not None and not had_session:
+                    self.tcp_slots.promote(sock)
+                    if self.realtime:
+                        threading.Thread(target=self._predict, args=(conn,), daemon=True, name="smartposer-predict").start()
+                elif self.realtime and conn.session is not None and conn.session.has_pending:
+                    conn.wake.set()
+        except OSError:
+            pass  # the sender went away: its session ends below
         finally:
             if conn.session is not None:
                 conn.session.finish()
             conn.done.set()
+            conn.wake.set()
+            if conn.session is None or not self.realtime:
+                conn.drained.set()
+
+    def _predict(self, conn: Connection) -> None:
+        """One session's predictions: the newest pending window each time, until the sender is gone."""
+        sess = conn.session
+        assert sess is not None
+        try:
+            while True:
+                conn.wake.wait()
+                conn.wake.clear()
+                while sess.has_pending:
+                    sess.predict_pending()
+                if conn.done.is_set() and not sess.has_pending:
+                    break
+        except Exception:  # noqa: BLE001 - a bug must not pass silently, nor kill the receiver
+            logger.exception("predictions stopped")
+        finally:
+            conn.drained.set()
 
     def _line(self, conn: Connection, line: bytes) -> bool:
-        """Handle one line; False ends the connection (no valid hello first, or the session is taken)."""
+        """Handle one line (stripped; ``OVERSIZED`` for one too long); False ends the connection (no valid
+        hello first, or the session is taken). Every line lands in exactly one counter."""
         try:
+            if line == OVERSIZED:
+                raise WireError("oversized", f"a line of more than {MAX_LINE} bytes")
+            if not line:
+                raise WireError("blank", "an empty line")
             msg = parse_line(line)
         except WireError as exc:
             conn.dropped[exc.reason] += 1
-            return conn.session is not None  # before a hello, garbage ends the connection
-        if isinstance(msg, Hello):
-            if conn.session is not None:
-                conn.dropped["second_hello"] += 1
-                return True
-            if not hmac.compare_digest(msg.token.encode(), self.token.encode()):
-                conn.dropped["unauthenticated"] += 1
-                self.refused["bad_token"] += 1
+            if conn.session is None:  # before a hello, anything else ends the connection
+                self.refused["no_hello"] += 1
                 return False
-            try:
-                session = SmartPoserSession(self.runtime, msg.arm_span, msg.upper_arm, msg.forearm)
-            except SmartPoserError:
-                conn.dropped["bad_hello"] += 1
-                return False
-            if not self._claim(conn):
-                conn.dropped["busy"] += 1
-                self.refused["busy"] += 1
-                return False
-            conn.session = session
-            conn.hello += 1
             return True
+        if isinstance(msg, Hello):
+            return self._hello(conn, msg)
         if conn.session is None:
             conn.dropped["no_hello"] += 1
+            self.refused["no_hello"] += 1
             return False
-        conn.session.push(msg.kind, msg.t, msg.q, msg.a, msg.d, msg.phase)
+        try:
+            conn.session.push(msg.kind, msg.t, msg.q, msg.a, msg.d, msg.phase)
+        except Exception:  # noqa: BLE001 - push never raises for a sample; if it does, the line is still counted
+            conn.dropped["internal_error"] += 1
+            logger.exception("a sample the session could not take")
+        return True
+
+    def _hello(self, conn: Connection, msg: Hello) -> bool:
+        if conn.session is not None:
+            conn.dropped["second_hello"] += 1
+            return True
+        if not same_token(msg.token, self.token):
+            conn.dropped["unauthenticated"] += 1
+            self.refused["bad_token"] += 1
+            return False
+        try:
+            session = SmartPoserSession(self.runtime, msg.arm_span, msg.upper_arm, msg.forearm, realtime=self.realtime)
+        except SmartPoserError:
+            conn.dropped["bad_hello"] += 1
+            self.refused["bad_hello"] += 1
+            return False
+        if not self._claim(conn):
+            conn.dropped["busy"] += 1
+            self.refused["busy"] += 1
+            return False
+        conn.session = session
+        conn.hello += 1
         return True
 
     # -- the page --------------------------------------------------------------------------------------
@@ -187,11 +401,15 @@ class LiveServer:
         return self.http.server_address[1]
 
     @property
+    def sample_url(self) -> str:
+        return f"tcp://{url_host(self.host)}:{self.port}"
+
+    @property
     def page_url(self) -> str:
-        return f"http://{self.host}:{self.http_port}/?token={self.token}"
+        return f"http://{url_host(self.host)}:{self.http_port}/?token={quote(self.token, safe='')}"
 
     def _allowed_hosts(self) -> set[str]:
-        names = {self.host, "localhost", "127.0.0.1", "[::1]"}
+        names = {url_host(self.host), "localhost", "127.0.0.1", "[::1]"}
         return {f"{n}:{self.http_port}" for n in names} | names
 
     def _http_handler(self):
@@ -217,18 +435,9 @@ class LiveServer:
                 auth = self.headers.get("Authorization", "")
                 if auth.startswith("Bearer "):
                     given = auth[7:]
-                return hmac.compare_digest(given.encode(), server.token.encode())
+                return same_token(given, server.token)
 
             def do_GET(self) -> None:
-                if not server._http_slots.acquire(blocking=False):
-                    server.refused["too_many_requests"] += 1
-                    return
-                try:
-                    self._get()
-                finally:
-                    server._http_slots.release()
-
-            def _get(self) -> None:
                 if self.headers.get("Host", "") not in server._allowed_hosts():
                     server.refused["bad_host"] += 1
                     self._send(403, b"forbidden host\n", "text/plain")
@@ -240,7 +449,7 @@ class LiveServer:
                     return
                 conn = server.current
                 if url.path == "/pose":
-                    p = conn.session.poses[-1] if conn and conn.session and conn.session.poses else None
+                    p = conn.session.latest_pose() if conn and conn.session else None
                     body = {"pose": None} if p is None else {"pose": {"t": p.timestamp, "frame": p.frame_index, "ready": p.ready,
                                                                        "joints_m": p.joints_m.tolist(), "distance_m": p.distance_m}}
                     self._send(200, json.dumps(body).encode(), "application/json")
@@ -265,6 +474,11 @@ class LiveServer:
         for srv in (self.tcp, self.http):
             srv.shutdown()
             srv.server_close()
+        self.tcp_slots.close_all()
+        self.http_slots.close_all()
+        conn = self.current
+        if conn is not None and conn.sock is not None:
+            _shutdown(conn.sock)
 
 
 LIVE_PAGE = """<!doctype html><html><head><meta charset="utf-8"><title>SmartPoser live</title></head>

@@ -46,5 +46,5 @@ def replay(recording: Path, host: str, port: int, speed: float = 1.0, token: str
                         sent += 1
         except OSError as exc:
             raise SmartPoserError(f"--to {host}:{port}: the receiver closed the connection after {sent} lines "
-                                  f"({exc.strerror or exc}); a wrong --token, or another session is active") from None
+                                  f"({exc.strerror or exc}); a wrong token, or another session is active") from None
     return sent

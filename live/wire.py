@@ -15,7 +15,8 @@ device frame. ``phase``: ``"still"`` (side by side), ``"tpose"``, ``"live"``, or
 are JSON numbers (``true`` is not 1; integers of more than ``MAX_INT_DIGITS`` digits and NaN are refused).
 
 Each line is parsed with bounds before ``json.loads`` (size, then nesting depth ``MAX_DEPTH``), and every
-line is counted once: a sample accepted by the session, or dropped by reason (``Dropped``).
+line is counted once, whatever its bytes (not UTF-8, lone surrogates, blank): a sample accepted by the
+session, or dropped by reason.
 """
 
 from __future__ import annotations
@@ -98,6 +99,10 @@ def parse_line(line: bytes) -> Hello | Sample:
         token = msg.get("token", "")
         if not isinstance(token, str):
             raise WireError("malformed", "field 'token' must be text")
+        try:
+            token.encode("utf-8")
+        except UnicodeEncodeError:  # JSON's \ud800 escapes: text that is not Unicode
+            raise WireError("malformed", "field 'token' is not valid Unicode text") from None
         bones = [None if msg.get(k) is None else _number(msg.get(k), k) for k in ("upper_arm", "forearm")]
         return Hello(span, token, *bones)
     if kind not in ("phone", "watch", "uwb"):
