@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 import time
 from pathlib import Path
 
@@ -26,22 +28,33 @@ def register(sub, common: argparse.ArgumentParser) -> None:
 
     p = sub.add_parser("serve", parents=[common], help="live receiver: samples in over TCP JSON lines, the arm on a live page")
     p.add_argument("--port", type=int, default=9000, help="TCP port for samples (the page is on PORT+1; default 9000)")
-    p.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback; 0.0.0.0 for a phone on the same Wi-Fi)")
-    p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
-    p.add_argument("--token", default=None, help="the token senders and the page must present (default: a random one, printed)")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind, IPv4 or IPv6 (default loopback; 0.0.0.0 or :: for a phone on the same Wi-Fi)")
+    p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model (numpy, no torch needed)")
+    p.add_argument("--token", default=None,
+                   help=f"the token senders and the page must present (default: ${TOKEN_ENV}, else a random one, printed)")
     p.set_defaults(func=run_serve_cmd)
 
     p = sub.add_parser("replay", parents=[common], help="stream a recording to a receiver at real speed, as a phone would")
     p.add_argument("recording", type=Path, help="a recording (.npz)")
-    p.add_argument("--to", required=True, help="HOST:PORT of `smartposer serve`")
+    p.add_argument("--to", required=True, help="HOST:PORT of `smartposer serve` ([ADDRESS]:PORT for IPv6)")
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1; > 0)")
-    p.add_argument("--token", default=None, help="the receiver's token (default: $SMARTPOSER_TOKEN)")
+    p.add_argument("--token", default=None,
+                   help=f"the receiver's token (prefer ${TOKEN_ENV}: a token in the arguments is visible to every user in ps)")
     p.set_defaults(func=run_replay_cmd)
 
 
+TOKEN_ENV = "SMARTPOSER_TOKEN"
+SHORT_TOKEN = 12  # characters; a shorter token is easy to guess
+
+
 def parse_host_port(text: str, option: str = "--to") -> tuple[str, int]:
-    """``HOST:PORT`` with a port in 1-65535 (a usage error otherwise)."""
+    """``HOST:PORT`` (``[ADDRESS]:PORT`` for IPv6) with a port in 1-65535 (a usage error otherwise)."""
     host, _, port = text.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]
+    elif ":" in host:
+        raise UsageError(f"{option} {text!r}: put an IPv6 address in brackets, e.g. [::1]:9000")
     if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
         raise UsageError(f"{option} {text!r}: expected HOST:PORT with a port in 1-65535")
     return host, int(port)
@@ -70,19 +83,40 @@ def run_view_cmd(args) -> int:
     return EXIT_OK
 
 
-def run_serve_cmd(args) -> int:
+def _serve_runtime(checkpoint: Path | None):
+    if checkpoint is None:  # the shipped checkpoint's numpy bundle (package data): no torch to load
+        from smartposer.runtime_ref import SmartPoserRuntime
+
+        return SmartPoserRuntime.from_bundle()
     from smartposer.export.checkpoint import load_runtime
+
+    return load_runtime(checkpoint)
+
+
+def run_serve_cmd(args) -> int:
     from smartposer.live.receiver import LiveServer
 
     if not 1 <= args.port <= 65534:
         raise UsageError(f"--port {args.port}: expected 1-65534 (the page takes PORT+1)")
+    if not args.host.strip():
+        raise UsageError(f"--host {args.host!r}: name the address to bind: 127.0.0.1 (this machine), "
+                         "0.0.0.0 (every IPv4 interface) or :: (every interface)")
+    token = args.token if args.token is not None else os.environ.get(TOKEN_ENV) or None
+    if token is not None and not token.strip():
+        raise UsageError(f"--token / ${TOKEN_ENV}: the token must not be empty or blank")
+    runtime = _serve_runtime(args.checkpoint)
     try:
-        server = LiveServer(load_runtime(args.checkpoint), args.host, args.port).start()
+        server = LiveServer(runtime, args.host, args.port, token=token).start()
     except OSError as exc:
         raise UsageError(f"--host {args.host} --port {args.port}: cannot listen ({exc.strerror or exc})") from None
-    say(f"samples: tcp://{args.host}:{server.port} (JSON lines: smartposer/live/wire.py)")
-    say(f"token:   {server.token}   (senders: smartposer replay --token ..., or SMARTPOSER_TOKEN)")
-    say(f"page:    {server.page_url}")
+    say(f"samples: {server.sample_url} (JSON lines: smartposer/live/wire.py)")
+    say(f"token:   {server.token}")
+    say(f"senders: {TOKEN_ENV}=<the token> smartposer replay RECORDING --to {server.sample_url[6:]}   "
+        f"(the environment, not --token: arguments are visible to every user in ps)")
+    if len(server.token) < SHORT_TOKEN:
+        say(f"note:    a token of {len(server.token)} characters is easy to guess; anyone who can reach the port "
+            f"may try (the default is 22 random characters)")
+    say(f"page:    {server.page_url}", flush=True)
     try:
         while True:
             time.sleep(5)
@@ -100,11 +134,11 @@ def run_replay_cmd(args) -> int:
     host, port = parse_host_port(args.to)
     if not (math.isfinite(args.speed) and args.speed > 0):
         raise UsageError(f"--speed {args.speed}: expected a positive number")
-    import os
-
-    token = args.token if args.token is not None else os.environ.get("SMARTPOSER_TOKEN", "")
+    token = args.token if args.token is not None else os.environ.get(TOKEN_ENV, "")
     if not token:
-        raise UsageError("replay: no token; pass --token (printed by `smartposer serve`) or set SMARTPOSER_TOKEN")
+        raise UsageError(f"replay: no token; set {TOKEN_ENV} to the one `smartposer serve` printed")
+    if args.token is not None:
+        say(f"note: --token is visible to every user of this machine (ps); prefer {TOKEN_ENV}", file=sys.stderr)
     n = replay(args.recording, host, port, args.speed, token=token)
     say(f"sent {n} lines to {args.to}")
     return EXIT_OK
