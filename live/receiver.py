@@ -122,6 +122,7 @@ class Slots:
         self.refused = refused
         self.name = name
         self._live: OrderedDict[int, socket.socket] = OrderedDict()
+        self._evicted: set[int] = set()
         self._threads = 0
         self._lock = threading.Lock()
 
@@ -131,7 +132,8 @@ class Slots:
                 self.refused[f"{self.name}too_many_connections"] += 1
                 return False
             while len(self._live) >= self.cap:
-                _, old = self._live.popitem(last=False)
+                key, old = self._live.popitem(last=False)
+                self._evicted.add(key)
                 self.refused[f"{self.name}evicted"] += 1
                 _shutdown(old)
             self._live[id(sock)] = sock
@@ -146,7 +148,13 @@ class Slots:
     def release(self, sock: socket.socket) -> None:
         with self._lock:
             self._live.pop(id(sock), None)
+            self._evicted.discard(id(sock))
             self._threads -= 1
+
+    def evicted(self, sock: socket.socket) -> bool:
+        """Whether ``sock`` was shut down to make room (and so is already counted)."""
+        with self._lock:
+            return id(sock) in self._evicted
 
     @property
     def threads(self) -> int:
@@ -300,7 +308,7 @@ class LiveServer:
                         self.refused["hello_timeout"] += 1
                     break
                 if line is None:
-                    if conn.session is None and conn.lines == 0:
+                    if conn.session is None and conn.lines == 0 and not self.tcp_slots.evicted(sock):
                         self.refused["no_hello"] += 1
                     break
                 conn.lines += 1

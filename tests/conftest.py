@@ -20,11 +20,14 @@ from smartposer.runtime_ref.synthetic import random_windows
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_cli(*args: str, cwd: Path | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
+def run_cli(*args: str, cwd: Path | None = None, timeout: float = 120, env: dict | None = None) -> subprocess.CompletedProcess:
     """``smartposer ARGS`` as a shell runs it: a new interpreter through ``python -m smartposer.cli``, in
-    ``cwd`` (default: the repository), killed after ``timeout`` seconds so a hang fails instead of stalling."""
+    ``cwd`` (default: the repository), killed after ``timeout`` seconds so a hang fails instead of stalling;
+    ``env``: variables set on top of this process's environment."""
+    import os
+
     return subprocess.run([sys.executable, "-m", "smartposer.cli", *args], capture_output=True, text=True,
-                          cwd=cwd or REPO_ROOT, timeout=timeout)
+                          cwd=cwd or REPO_ROOT, timeout=timeout, env=None if env is None else {**os.environ, **env})
 
 
 @pytest.fixture(scope="session")

@@ -64,7 +64,7 @@ def test_live_receiver_over_loopback(recording, shipped_runtime):
                    b'{"type": "phone", "t": 0.0, "q": [0, 0, 0, 1], "a": [0, 0, 0], "phase": "live"}\n',  # backwards
                    b"x" * 10_000 + b"\n"]
         sent = replay(recording, "127.0.0.1", server.port, speed=200.0, token=server.token, extra_lines=garbage)
-        assert server.session.done.wait(30), "the receiver did not finish the session"
+        assert server.session.drained.wait(600), "the receiver hung"  # a hang guard, not a deadline
         stats = server.session.stats()
         q = f"?token={server.token}"
         page = urllib.request.urlopen(f"http://127.0.0.1:{server.http_port}/{q}", timeout=5).read().decode()
@@ -74,15 +74,17 @@ def test_live_receiver_over_loopback(recording, shipped_runtime):
     assert "SmartPoser live" in page and '"joints_m"' in pose
     assert stats["dropped"]["malformed"] == 4 and stats["dropped"]["oversized"] == 1 and stats["dropped"]["refused"] >= 1, stats
     assert stats["lines"] == sent == stats["hello"] + stats["accepted"] + stats["dropped_total"], stats
-    # the published poses are runtime_ref's offline result for the same samples
+    # the published poses are runtime_ref's offline result for the same frames; at 200 x real time the
+    # receiver predicts the newest window and skips the stale ones (how many depends on the machine's load)
     rec = load_recording(recording)
     used, feats = live_frames(rec, calibration_of(rec), float(rec.calib_tpose[1]) + 1e-9)
     from smartposer.runtime_ref import StreamingPoser
 
     ref = StreamingPoser(shipped_runtime, rec.arm_span_m)
-    want = [o for o in (ref.push(f, timestamp=u.t) for f, u in zip(feats, used)) if o is not None]
+    want = {o.frame_index: o for o in (ref.push(f, timestamp=u.t) for f, u in zip(feats, used)) if o is not None}
     got = list(server.session.session.poses)
-    assert stats["poses"] == len(want) > 500 and len(got) == min(len(want), server.session.session.poses.maxlen)
-    want = want[-len(got):]  # the session keeps a ring of the latest poses
-    assert max(np.abs(g.joints_m - w.joints_m).max() for g, w in zip(got, want)) < 1e-9
-    assert [g.timestamp for g in got] == [w.timestamp for w in want]
+    assert stats["windows_due"] == len(want) > 500 and stats["poses"] + stats["skipped_windows"] == len(want), stats
+    assert got and len(got) == min(stats["poses"], server.session.session.poses.maxlen)
+    assert max(np.abs(g.joints_m - want[g.frame_index].joints_m).max() for g in got) < 1e-9
+    assert all(g.timestamp == want[g.frame_index].timestamp for g in got)
+    assert got[-1].frame_index == max(want)  # the newest window is always predicted
