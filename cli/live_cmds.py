@@ -42,10 +42,38 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--token", default=None,
                    help=f"the receiver's token (prefer ${TOKEN_ENV}: a token in the arguments is visible to every user in ps)")
     p.set_defaults(func=run_replay_cmd)
+    _register_bench(sub, common)
 
 
 TOKEN_ENV = "SMARTPOSER_TOKEN"
 SHORT_TOKEN = 12  # characters; a shorter token is easy to guess
+
+
+def _register_bench(sub, common: argparse.ArgumentParser) -> None:
+    p = sub.add_parser("bench-live", parents=[common],
+                       help="does the live receiver keep real time with every core busy? (25 Hz over loopback, latency p50/p99)")
+    p.add_argument("--seconds", type=float, default=40.0, help="length of the simulated session (default 40; 8 s calibration)")
+    p.add_argument("--busy", type=int, default=None, help="spinning processes beside the receiver (default: one per core)")
+    p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model (numpy)")
+    p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
+    p.set_defaults(func=run_bench_live_cmd)
+
+
+def run_bench_live_cmd(args) -> int:
+    import json
+
+    from smartposer.live.latency import GOAL_FRACTION, GOAL_P99_S, live_latency
+
+    r = live_latency(_serve_runtime(args.checkpoint), args.seconds, args.busy)
+    if args.json:
+        say(json.dumps(r))
+        return EXIT_OK
+    p50, p99 = r["latency_p50_s"], r["latency_p99_s"]
+    say(f"{r['busy_processes']} busy process(es) on {r['cores']} core(s), {r['seconds']:.0f} s at 25 Hz over loopback: "
+        f"{r['poses']} poses of {r['windows_due']} due windows ({100 * r['pose_fraction']:.1f} %; {r['skipped_windows']} skipped "
+        f"as stale), latency p50 {1000 * (p50 or 0):.1f} ms, p99 {1000 * (p99 or 0):.1f} ms")
+    say(f"goal (>= {100 * GOAL_FRACTION:.0f} % of poses, p99 <= {1000 * GOAL_P99_S:.0f} ms): {'met' if r['goal_met'] else 'NOT met'}")
+    return EXIT_OK
 
 
 def parse_host_port(text: str, option: str = "--to") -> tuple[str, int]:
