@@ -88,11 +88,16 @@ class SessionStats:
         return {"p50_s": round(float(p50), 6), "p99_s": round(float(p99), 6), "n": len(self.latencies_s)}
 
     def to_dict(self) -> dict[str, Any]:
+        """The counters the Swift session keeps too (the conformance fixture compares them)."""
         return {"accepted": self.accepted, "dropped": dict(self.dropped), "dropped_total": sum(self.dropped.values()),
                 "stale_frames": self.stale_frames, "refused_frames": self.refused_frames,
-                "calibrations_failed": self.calibrations_failed, "calibration_error": self.calibration_error,
-                "calibration_outliers": dict(self.calibration_outliers), "poses": self.poses,
-                "windows_due": self.windows_due, "skipped_windows": self.skipped_windows, "latency": self.latency()}
+                "calibrations_failed": self.calibrations_failed, "poses": self.poses}
+
+    def to_full_dict(self) -> dict[str, Any]:
+        """``to_dict`` and this side's own: calibration details, real-time counters and latency."""
+        return {**self.to_dict(), "calibration_error": self.calibration_error,
+                "calibration_outliers": dict(self.calibration_outliers), "windows_due": self.windows_due,
+                "skipped_windows": self.skipped_windows, "latency": self.latency()}
 
 
 def _finite_vec(v: Any, n: int) -> np.ndarray | None:
@@ -294,9 +299,9 @@ class SmartPoserSession:
         return self._pending is not None
 
     def snapshot(self) -> dict[str, Any]:
-        """``stats.to_dict()``, taken atomically (safe while another thread pushes or predicts)."""
+        """``stats.to_full_dict()``, taken atomically (safe while another thread pushes or predicts)."""
         with self._lock:
-            return self.stats.to_dict()
+            return self.stats.to_full_dict()
 
     def latest_pose(self) -> StreamPose | None:
         with self._lock:
