@@ -32,7 +32,8 @@ def register(sub, common: argparse.ArgumentParser) -> None:
                    help="address to bind, IPv4 or IPv6 (default loopback; 0.0.0.0 or :: for a phone on the same Wi-Fi)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model (numpy, no torch needed)")
     p.add_argument("--token", default=None,
-                   help=f"the token senders and the page must present (default: ${TOKEN_ENV}, else a random one, printed)")
+                   help=f"the token senders and the page must present (default: ${TOKEN_ENV}, "
+                        "else a random one, printed)")
     p.set_defaults(func=run_serve_cmd)
 
     p = sub.add_parser("replay", parents=[common], help="stream a recording to a receiver at real speed, as a phone would")
@@ -40,7 +41,8 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--to", required=True, help="HOST:PORT of `smartposer serve` ([ADDRESS]:PORT for IPv6)")
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1; > 0)")
     p.add_argument("--token", default=None,
-                   help=f"the receiver's token (prefer ${TOKEN_ENV}: a token in the arguments is visible to every user in ps)")
+                   help=f"the receiver's token (prefer ${TOKEN_ENV}: a token in the arguments is visible "
+                        "to every user in ps)")
     p.set_defaults(func=run_replay_cmd)
     _register_bench(sub, common)
 
@@ -51,9 +53,12 @@ SHORT_TOKEN = 12  # characters; a shorter token is easy to guess
 
 def _register_bench(sub, common: argparse.ArgumentParser) -> None:
     p = sub.add_parser("bench-live", parents=[common],
-                       help="does the live receiver keep real time with every core busy? (25 Hz over loopback, latency p50/p99)")
-    p.add_argument("--seconds", type=float, default=40.0, help="length of the simulated session (default 40; 8 s calibration)")
-    p.add_argument("--busy", type=int, default=None, help="spinning processes beside the receiver (default: one per core)")
+                       help="does the live receiver keep real time with every core busy? "
+                            "(25 Hz over loopback, latency p50/p99)")
+    p.add_argument("--seconds", type=float, default=40.0,
+                   help="length of the simulated session (default 40; 8 s calibration)")
+    p.add_argument("--busy", type=int, default=None,
+                   help="spinning processes beside the receiver (default: one per core)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model (numpy)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.set_defaults(func=run_bench_live_cmd)
@@ -70,9 +75,11 @@ def run_bench_live_cmd(args) -> int:
         return EXIT_OK
     p50, p99 = r["latency_p50_s"], r["latency_p99_s"]
     say(f"{r['busy_processes']} busy process(es) on {r['cores']} core(s), {r['seconds']:.0f} s at 25 Hz over loopback: "
-        f"{r['poses']} poses of {r['windows_due']} due windows ({100 * r['pose_fraction']:.1f} %; {r['skipped_windows']} skipped "
-        f"as stale), latency p50 {1000 * (p50 or 0):.1f} ms, p99 {1000 * (p99 or 0):.1f} ms")
-    say(f"goal (>= {100 * GOAL_FRACTION:.0f} % of poses, p99 <= {1000 * GOAL_P99_S:.0f} ms): {'met' if r['goal_met'] else 'NOT met'}")
+        f"{r['poses']} poses of {r['windows_due']} due windows ({100 * r['pose_fraction']:.1f} %; "
+        f"{r['skipped_windows']} skipped as stale), latency p50 {1000 * (p50 or 0):.1f} ms, "
+        f"p99 {1000 * (p99 or 0):.1f} ms")
+    verdict = "met" if r["goal_met"] else "NOT met"
+    say(f"goal (>= {100 * GOAL_FRACTION:.0f} % of poses, p99 <= {1000 * GOAL_P99_S:.0f} ms): {verdict}")
     return EXIT_OK
 
 

@@ -202,7 +202,8 @@ class _Capped:
         if isinstance(exc, OSError):  # the peer hung up early (BrokenPipe, reset) or went silent
             logger.debug("connection from %s ended: %s", client_address, exc)
         else:
-            logger.warning("connection from %s: %s: %s (a bug; -v shows the traceback)", client_address, type(exc).__name__, exc)
+            logger.warning("connection from %s: %s: %s (a bug; -v shows the traceback)", client_address,
+                           type(exc).__name__, exc)
             logger.debug("traceback", exc_info=True)
 
 
@@ -319,7 +320,8 @@ class LiveServer:
                 if conn.session is not None and not had_session:
                     self.tcp_slots.promote(sock)
                     if self.realtime:
-                        threading.Thread(target=self._predict, args=(conn,), daemon=True, name="smartposer-predict").start()
+                        threading.Thread(target=self._predict, args=(conn,), daemon=True,
+                                         name="smartposer-predict").start()
                 elif self.realtime and conn.session is not None and conn.session.has_pending:
                     conn.wake.set()
         except OSError:

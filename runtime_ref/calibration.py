@@ -113,8 +113,8 @@ def _inliers(q: np.ndarray, limit_deg: float) -> np.ndarray:
 def _enough(phase: str, field: str, keep: np.ndarray, what: str) -> None:
     n, k = keep.shape[0], int(keep.sum())
     if k < MIN_CALIBRATION_SAMPLES or k < MIN_INLIER_FRACTION * n:
-        raise CalibrationError(phase, f"{field}: moved during the {_PHASE_NAMES[phase]} phase ({n - k} of {n} samples {what}); "
-                                      "keep still and repeat that phase")
+        raise CalibrationError(phase, f"{field}: moved during the {_PHASE_NAMES[phase]} phase "
+                                      f"({n - k} of {n} samples {what}); keep still and repeat that phase")
 
 
 _PHASE_NAMES = {"still": "side-by-side", "tpose": "T-pose"}
@@ -141,8 +141,8 @@ def _still(field: str, q: Any, acc_g: Any, outliers: dict[str, int] | None = Non
     spread = np.degrees(np.arccos(np.clip((np.trace(mean.T @ R, axis1=-2, axis2=-1) - 1) / 2, -1, 1))).max()
     if spread > MAX_STILL_ROTATION_SPREAD_DEG:
         raise CalibrationError(
-            "still", f"{field}: moved during the side-by-side phase ({spread:.1f} deg > {MAX_STILL_ROTATION_SPREAD_DEG} deg); "
-            "keep both devices still and repeat"
+            "still", f"{field}: moved during the side-by-side phase "
+            f"({spread:.1f} deg > {MAX_STILL_ROTATION_SPREAD_DEG} deg); keep both devices still and repeat"
         )
     if outliers is not None:
         outliers[f"still_{field}"] = int((~keep).sum())

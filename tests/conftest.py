@@ -20,7 +20,8 @@ from smartposer.runtime_ref.synthetic import random_windows
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_cli(*args: str, cwd: Path | None = None, timeout: float = 120, env: dict | None = None) -> subprocess.CompletedProcess:
+def run_cli(*args: str, cwd: Path | None = None, timeout: float = 120,
+            env: dict | None = None) -> subprocess.CompletedProcess:
     """``smartposer ARGS`` as a shell runs it: a new interpreter through ``python -m smartposer.cli``, in
     ``cwd`` (default: the repository), killed after ``timeout`` seconds so a hang fails instead of stalling;
     ``env``: variables set on top of this process's environment."""

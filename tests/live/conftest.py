@@ -134,8 +134,9 @@ def serve(tmp_path) -> Iterator[Callable[..., Served]]:
         full_env.update(env or {})
         for _ in range(3):  # a port taken between the probe and the bind: try another
             port = free_port_pair(host)
-            proc = subprocess.Popen([sys.executable, "-c", BOOT, str(gate or ""), "--host", host, "--port", str(port), *args],
-                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO_ROOT, env=full_env)
+            argv = [sys.executable, "-c", BOOT, str(gate or ""), "--host", host, "--port", str(port), *args]
+            proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO_ROOT,
+                                    env=full_env)
             printed = []
             for line in proc.stdout:
                 printed.append(line.rstrip("\n"))

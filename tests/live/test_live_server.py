@@ -35,12 +35,22 @@ def _closed(sock: socket.socket) -> bool:
 
 
 def _replay(cli, served, recording, speed: float = 20.0, **env):
-    return cli("replay", str(recording), "--to", served.to, "--speed", str(speed), env={"SMARTPOSER_TOKEN": served.token, **env})
+    return cli("replay", str(recording), "--to", served.to, "--speed", str(speed),
+               env={"SMARTPOSER_TOKEN": served.token, **env})
 
 
 def _sent(res) -> int:
     assert res.returncode == 0, res.stderr
     return int(res.stdout.split()[1])
+
+
+def _ended(n: int | None = None):
+    """A /stats condition: the session has read ``n`` lines (if given) and made its last prediction."""
+    def cond(st: dict) -> bool:
+        s = st["session"]
+        return bool(s) and (n is None or s["lines"] == n) and not s["predicting"]
+
+    return cond
 
 
 def _balanced(session: dict) -> bool:
@@ -108,8 +118,7 @@ def test_idle_and_garbage_connections_never_keep_the_phone_out(cli, serve, recor
     for s in blank + [garbage]:
         assert _closed(s), "a connection without a hello as its first line is closed at once"
     n = _sent(_replay(cli, served, recording_file, speed=40))  # the phone gets in at once
-    stats = served.wait_for(lambda st: st["session"] and st["session"]["lines"] == n and not st["session"]["predicting"],
-                            "the phone's session")
+    stats = served.wait_for(_ended(n), "the phone's session")
     assert stats["session"]["hello"] == 1 and stats["session"]["lines"] == n and "busy" not in stats["refused"], stats
     for s in silent + [drip]:  # no slot held: evicted by newer ones, or closed at the hello deadline
         s.settimeout(120)
@@ -177,8 +186,7 @@ def _outlier_recording(recording_file, tmp_path):
 def test_one_still_phase_outlier_does_not_stop_the_session(cli, serve, recording_file, tmp_path):
     served = serve()
     n = _sent(_replay(cli, served, _outlier_recording(recording_file, tmp_path), speed=10))
-    stats = served.wait_for(lambda st: st["session"] and st["session"]["lines"] == n and not st["session"]["predicting"],
-                            "the session ends")
+    stats = served.wait_for(_ended(n), "the session ends")
     session = stats["session"]
     assert session["calibrations_failed"] == 0 and session["calibration_outliers"] == {"still_phone": 1}, session
     assert session["poses"] > 0 and _balanced(session)
@@ -198,20 +206,23 @@ def test_a_failed_calibration_phase_can_be_repeated(serve, recording_file, hello
         if e.phase != "still" or e.kind != "phone":
             return event_line(e)
         q = rng.normal(size=4)
-        return json.dumps({"type": "phone", "t": e.t, "q": (q / np.linalg.norm(q)).tolist(), "a": [0, 0, 0], "phase": "still"}).encode() + b"\n"
+        msg = {"type": "phone", "t": e.t, "q": (q / np.linalg.norm(q)).tolist(), "a": [0, 0, 0], "phase": "still"}
+        return json.dumps(msg).encode() + b"\n"
 
     served = serve()
     s = _connect(served)
     s.sendall(hello(served.token) + b"".join(moved(e) for e in calib) + b"".join(event_line(e) for e in live[:150]))
-    stats = served.wait_for(lambda st: st["session"] and st["session"]["lines"] == 1 + len(calib) + 150, "the first try")
+    first_lines = 1 + len(calib) + 150
+    stats = served.wait_for(lambda st: st["session"] and st["session"]["lines"] == first_lines, "the first try")
     first = stats["session"]
     assert first["calibrations_failed"] == 1 and "side-by-side" in first["calibration_error"] and first["poses"] == 0
     s.sendall(b"".join(event_line(e) for e in calib) + b"".join(event_line(e) for e in live[150:]))  # the phases again
     s.close()
     total = 1 + 2 * len(calib) + len(live)
-    stats = served.wait_for(lambda st: st["session"]["lines"] == total and not st["session"]["predicting"], "the second try")
+    stats = served.wait_for(_ended(total), "the second try")
     session = stats["session"]
-    assert session["calibrations_failed"] == 1 and session["calibration_error"] is None and session["poses"] > 0, session
+    assert session["calibrations_failed"] == 1 and session["calibration_error"] is None, session
+    assert session["poses"] > 0, session
     assert _balanced(session)
 
 
@@ -224,7 +235,8 @@ def test_a_slowed_model_predicts_the_newest_window_and_counts_the_skipped(cli, s
     # the model was stuck on one window while the rest came in: it then predicts only the newest
     assert session["windows_due"] > 300 and session["poses"] <= 3, session
     assert session["windows_due"] == session["poses"] + session["skipped_windows"], session
-    assert session["latency"]["n"] == session["poses"] and session["latency"]["p99_s"] >= session["latency"]["p50_s"] > 0
+    latency = session["latency"]
+    assert latency["n"] == session["poses"] and latency["p99_s"] >= latency["p50_s"] > 0
     pose = json.loads(served.get("/pose")[1])["pose"]
     assert pose["t"] >= float(np.load(recording_file)["phone_t"][-1]) - 0.5  # the newest frame, not a stale one
 
@@ -244,7 +256,7 @@ def test_ipv6_works_and_an_empty_host_is_refused(cli, serve, recording_file):
     assert any(ln.startswith(f"samples: tcp://[::1]:{served.port}") for ln in served.printed), served.printed
     assert f"http://[::1]:{served.http_port}/" in served.printed[-1]
     n = _sent(_replay(cli, served, recording_file, speed=40))
-    stats = served.wait_for(lambda st: st["session"] and st["session"]["lines"] == n and not st["session"]["predicting"], "v6 session")
+    stats = served.wait_for(_ended(n), "v6 session")
     assert stats["session"]["poses"] > 0
 
 
