@@ -122,7 +122,8 @@ def _serve_runtime(checkpoint: Path | None):
     if checkpoint is None:  # the shipped checkpoint's numpy bundle (package data): no torch to load
         from smartposer.runtime_ref import SmartPoserRuntime
 
-        return SmartPoserRuntime.from_bundle()
+        # float32: the same maths ~1e-6 from float64, and about a third of its time per step (docs/benchmarks.md)
+        return SmartPoserRuntime.from_bundle(dtype="float32")
     from smartposer.export.checkpoint import load_runtime
 
     return load_runtime(checkpoint)
