@@ -95,6 +95,14 @@ def runtime(model) -> Any:
     return SmartPoserRuntime(bundle_from_model(model, "0" * 64))
 
 
+@pytest.fixture(scope="session")
+def shipped_runtime() -> Any:
+    """The reference runtime of the shipped default model (its numpy bundle: no torch)."""
+    from smartposer.runtime_ref import SmartPoserRuntime
+
+    return SmartPoserRuntime.from_bundle()
+
+
 def _npz_with_changes(path: Path, data: dict, **changes: Any) -> Path:
     d = dict(data)
     for k, v in changes.items():

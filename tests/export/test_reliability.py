@@ -13,7 +13,7 @@ from smartposer.runtime_ref.synthetic import random_frames
 
 
 @pytest.fixture(scope="module")
-def runtime(perturbed_model):
+def one_runtime(perturbed_model):
     """One model is enough here: these tests are about the stream's state, not the weights."""
     return SmartPoserRuntime(bundle_from_model(perturbed_model(0), "0" * 64))
 
@@ -32,13 +32,13 @@ class _SampledRuntime:
         return np.zeros((1, 3, 3)), np.zeros(1)
 
 
-def test_15k_frames_no_drift_no_growth(runtime):
+def test_15k_frames_no_drift_no_growth(one_runtime):
     """15,000 frames (10 minutes of data, 120 laps of the ring buffer): sampled steps equal fresh predictions and
     traced memory does not grow. 30,000 and 100,000 frames found nothing more; the 24-hour soak
     (``validation.soak``, 2.16 M frames) is where a day is checked."""
     frames = random_frames(np.random.default_rng(9), 997)  # a prime length: windows never repeat in phase
     every = 1_499
-    proxy = _SampledRuntime(runtime, lambda s: s % every == 0)
+    proxy = _SampledRuntime(one_runtime, lambda s: s % every == 0)
     stream = StreamingPoser(proxy, 1.7)
     tracemalloc.start()
     checked = 0
@@ -48,7 +48,7 @@ def test_15k_frames_no_drift_no_growth(runtime):
             base, _ = tracemalloc.get_traced_memory()
         if out is not None and proxy.step % every == 0:
             idx = np.arange(k - 124, k + 1) % len(frames)
-            j, _ = runtime.predict_at_output(frames[idx][None])  # a fresh prediction of the same window
+            j, _ = one_runtime.predict_at_output(frames[idx][None])  # a fresh prediction of the same window
             np.testing.assert_array_equal(out.joints_span, j[0])
             assert out.frame_index == k - 5 and out.timestamp == (k - 5) * 0.04
             checked += 1
@@ -59,9 +59,9 @@ def test_15k_frames_no_drift_no_growth(runtime):
     assert end - base < 64 * 1024, "the stream must not grow"
 
 
-def test_recovery_after_a_gap(runtime):
+def test_recovery_after_a_gap(one_runtime):
     frames = random_frames(np.random.default_rng(4), 400)
-    stream = StreamingPoser(runtime, 1.7)
+    stream = StreamingPoser(one_runtime, 1.7)
     t = 0.0
     for f in frames[:200]:
         last = stream.push(f, timestamp=t)
@@ -80,7 +80,7 @@ def test_recovery_after_a_gap(runtime):
     print(f"after a 3 s gap: first pose {first} frames ({first * 0.04:.2f} s) after the data resumed, ready after "
           f"{ready} frames ({ready * 0.04:.2f} s)")
     # the recovered stream equals a fresh stream started at the first frame after the gap
-    fresh = StreamingPoser(runtime, 1.7)
+    fresh = StreamingPoser(one_runtime, 1.7)
     for k, f in enumerate(frames[200:]):
         ref = fresh.push(f)
         if ref is not None:

@@ -17,8 +17,6 @@ from pathlib import Path
 
 import pytest
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-
 #: ``smartposer serve`` behind a model whose predictions wait until the file GATE exists (if given)
 BOOT = """
 import os, sys, time
@@ -120,7 +118,7 @@ class Served:
 
 
 @pytest.fixture
-def serve(tmp_path) -> Iterator[Callable[..., Served]]:
+def serve(repo, tmp_path) -> Iterator[Callable[..., Served]]:
     """``serve(*args, env=None, slowed=False, host="127.0.0.1")``: start ``smartposer serve`` and wait for the
     lines it prints; ``slowed``: its model's predictions wait until ``Served.open_gate()``. Stopped after
     the test."""
@@ -135,7 +133,7 @@ def serve(tmp_path) -> Iterator[Callable[..., Served]]:
         for _ in range(3):  # a port taken between the probe and the bind: try another
             port = free_port_pair(host)
             argv = [sys.executable, "-c", BOOT, str(gate or ""), "--host", host, "--port", str(port), *args]
-            proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO_ROOT,
+            proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=repo,
                                     env=full_env)
             printed = []
             for line in proc.stdout:

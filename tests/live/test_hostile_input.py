@@ -19,16 +19,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.runtime_ref.bundle import DEFAULT_BUNDLE
 from smartposer.runtime_ref.errors import ManifestError, RecordingError, UsageError
 from smartposer.runtime_ref.files import OWNER_FILE, atomic_dir
 from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, verified_path, verify
-
-
-@pytest.fixture(scope="module")
-def runtime() -> SmartPoserRuntime:
-    return SmartPoserRuntime.from_bundle()
 
 
 @pytest.fixture
@@ -194,14 +188,14 @@ def test_malformed_user_input_is_one_line_with_its_exit_code(cli, tiny_export, t
 
 
 # -- 7: the viewer ----------------------------------------------------------------------------------------
-def test_viewer_escapes_a_hostile_file_name_in_chromium(chromium, runtime, tmp_path):
+def test_viewer_escapes_a_hostile_file_name_in_chromium(chromium, shipped_runtime, tmp_path):
 
     from smartposer.live.viewer import page_data, write_page
     from smartposer.training.simulator.procedural import simulate_session
 
     name = 'a<img src=x onerror="document.body.dataset.pwned=1">__DATA__.npz'
     path = simulate_session(8, 14.0).save(tmp_path / name)
-    page = write_page(page_data(path, runtime), tmp_path / "hostile.html")
+    page = write_page(page_data(path, shipped_runtime), tmp_path / "hostile.html")
     text = page.read_text()
     assert "<img" not in text and "Content-Security-Policy" in text and "connect-src" not in text
     res = subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=3000", "--dump-dom",
@@ -212,10 +206,10 @@ def test_viewer_escapes_a_hostile_file_name_in_chromium(chromium, runtime, tmp_p
 
 # -- 8-13: the live receiver --------------------------------------------------------------------------------
 @pytest.fixture
-def server(runtime):
+def server(shipped_runtime):
     from smartposer.live.receiver import LiveServer
 
-    srv = LiveServer(runtime, "127.0.0.1", 0, http_port=0).start()
+    srv = LiveServer(shipped_runtime, "127.0.0.1", 0, http_port=0).start()
     yield srv
     srv.stop()
 
@@ -284,7 +278,7 @@ def test_one_line_never_ends_the_session_and_every_line_is_counted(server):
     assert stats["accepted"] == 2 and server.current.session.arm_span == 1.7  # the second hello changed nothing
 
 
-def test_bad_samples_are_dropped_alone_calibration_uses_the_good_ones_and_a_clock_jump_is_refused(runtime):
+def test_bad_samples_are_dropped_alone_calibration_uses_the_good_ones_and_a_clock_jump_is_refused(shipped_runtime):
     from smartposer.runtime_ref.live_session import SmartPoserSession
     from smartposer.runtime_ref.recording_pipeline import recording_events
     from smartposer.training.simulator.procedural import simulate_session
@@ -293,7 +287,7 @@ def test_bad_samples_are_dropped_alone_calibration_uses_the_good_ones_and_a_cloc
     events = recording_events(rec)
 
     def run(inject):
-        sess = SmartPoserSession(runtime, rec.arm_span_m)
+        sess = SmartPoserSession(shipped_runtime, rec.arm_span_m)
         for k, e in enumerate(events):
             inject(sess, k, e)
             sess.push(e.kind, e.t, e.quat, e.acc_g, e.distance_m, e.phase)
@@ -323,10 +317,10 @@ def test_bad_samples_are_dropped_alone_calibration_uses_the_good_ones_and_a_cloc
     assert jumped.stats.poses == clean.stats.poses, "later phone samples are not locked out"
 
 
-def test_session_memory_is_bounded(runtime):
+def test_session_memory_is_bounded(shipped_runtime):
     from smartposer.runtime_ref.live_session import MAX_PHASE_SAMPLES, MAX_WAITING, SmartPoserSession
 
-    sess = SmartPoserSession(runtime, 1.7)
+    sess = SmartPoserSession(shipped_runtime, 1.7)
     for k in range(20_000):
         sess.push("phone", k * 0.04, [0, 0, 0, 1], [0, 0, 0], phase="still")
     assert len(sess._phase["still"]["phone"]) == MAX_PHASE_SAMPLES
@@ -350,11 +344,11 @@ def test_connections_without_a_hello_are_capped_by_evicting_the_oldest(server):
 
 
 @pytest.fixture(scope="module")
-def line_server(runtime):
+def line_server(shipped_runtime):
     """A receiver whose line handler the fuzzer drives directly (its sockets are bound, never served)."""
     from smartposer.live.receiver import LiveServer
 
-    srv = LiveServer(runtime, "127.0.0.1", 0, http_port=0)
+    srv = LiveServer(shipped_runtime, "127.0.0.1", 0, http_port=0)
     yield srv
     srv.tcp.server_close()
     srv.http.server_close()

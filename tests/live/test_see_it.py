@@ -9,17 +9,9 @@ import urllib.request
 import numpy as np
 import pytest
 
-from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.runtime_ref.recording import load_recording
 from smartposer.runtime_ref.recording_pipeline import calibration_of, live_frames
 from smartposer.training.simulator.procedural import simulate_session
-
-
-@pytest.fixture(scope="module")
-def shipped_runtime():
-    from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
-
-    return SmartPoserRuntime(to_bundle(load_checkpoint(DEFAULT_CHECKPOINT)))
 
 
 @pytest.fixture(scope="module")
