@@ -15,7 +15,7 @@ import traceback
 from smartposer.runtime_ref.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, exit_code_of, install_hint
 
 from . import export_cmds, ios_cmds, live_cmds, training_cmds, validation_cmds
-from .output import configure_output
+from .output import configure_output, printable
 
 GROUPS = (export_cmds, validation_cmds, training_cmds, live_cmds, ios_cmds)
 
@@ -29,6 +29,18 @@ def _version() -> str:
         from smartposer.export import __version__
 
         return __version__
+
+
+def interrupted_line(exc: KeyboardInterrupt) -> str:
+    """The last line of an interrupted command, true to what it had written (``files.WRITTEN``): the
+    output in progress is never left behind, but earlier ones of the same run are kept."""
+    from smartposer.runtime_ref.files import WRITTEN
+
+    how = str(exc) or "interrupted"
+    if not WRITTEN:
+        return f"{how}; nothing was written"
+    return (f"{how}; {len(WRITTEN)} output(s) written before it are kept (the last: {WRITTEN[-1]}); "
+            "the one in progress was not written")
 
 
 def build_parser(prog: str = "smartposer") -> argparse.ArgumentParser:
@@ -60,8 +72,8 @@ def main(argv: list[str] | None = None, prog: str = "smartposer") -> int:
         configure(verbose=args.verbose)
     try:
         return args.func(args)
-    except KeyboardInterrupt:
-        print("interrupted; nothing was written", file=sys.stderr)
+    except KeyboardInterrupt as exc:
+        print(interrupted_line(exc), file=sys.stderr)
         return EXIT_INTERRUPTED
     except Exception as exc:  # noqa: BLE001 - the one place that turns errors into a line and an exit code
         code = exit_code_of(exc)
@@ -71,5 +83,5 @@ def main(argv: list[str] | None = None, prog: str = "smartposer") -> int:
             print(f"error: unexpected {type(exc).__name__}: {exc} (a bug: please report it with --debug output)", file=sys.stderr)
             return EXIT_INTERNAL
         hint = f"; install it: {install_hint(exc)}" if isinstance(exc, ModuleNotFoundError) else ""
-        print(f"error: {exc}{hint}", file=sys.stderr)
+        print(printable(f"error: {exc}{hint}", keep_newlines=True), file=sys.stderr)
         return code

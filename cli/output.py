@@ -22,6 +22,23 @@ def configure_output(verbose: bool = False, quiet: bool = False) -> None:
     root.propagate = False
 
 
+def printable(text: str, keep_newlines: bool = False) -> str:
+    """``text`` safe for a terminal: control characters (an escape sequence in a file name or a manifest
+    field could move the cursor, recolour or retitle the terminal) shown as ``\\x1b``-style escapes, and
+    undecodable bytes of a file name (surrogate escapes) as ``\\udcXX``. ``keep_newlines``: for a message
+    of several lines (a parity table)."""
+    out = []
+    for ch in text:
+        code = ord(ch)
+        if keep_newlines and ch == "\n":
+            out.append(ch)
+        elif code < 0x20 or 0x7F <= code < 0xA0 or 0xD800 <= code < 0xE000 or code in (0x2028, 0x2029):
+            out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}")
+        else:
+            out.append(ch)
+    return "".join(out)
+
+
 def say(*args: Any, **kwargs: Any) -> None:
     """``print`` for a command's results; nothing under ``-q``."""
     if not _state["quiet"]:

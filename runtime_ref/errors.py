@@ -7,6 +7,8 @@ prints (a test holds the two equal).
 
 from __future__ import annotations
 
+import errno
+
 EXIT_OK = 0
 EXIT_PARITY = 1
 EXIT_USAGE = 2
@@ -99,6 +101,11 @@ EXTRA_OF_MODULE = {
 }
 
 
+#: OSError numbers that describe where an output goes, not the program: read-only file system, no space
+#: left, quota exceeded, file too large
+_OUTPUT_ERRNOS = frozenset({errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+
+
 def exit_code_of(exc: BaseException) -> int | None:
     """The documented exit code of an exception, or None for one that is a bug."""
     if isinstance(exc, SmartPoserError):
@@ -109,6 +116,8 @@ def exit_code_of(exc: BaseException) -> int | None:
         return EXIT_USAGE
     if isinstance(exc, (FileNotFoundError, IsADirectoryError, NotADirectoryError)):
         return EXIT_INPUT
+    if isinstance(exc, OSError) and exc.errno in _OUTPUT_ERRNOS:  # a disk, not a bug: name it as a usage error
+        return EXIT_USAGE
     return None
 
 
