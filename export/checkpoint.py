@@ -60,7 +60,14 @@ def save_checkpoint(model: SmartPoser, path: str | os.PathLike, meta: dict[str, 
         "state_dict": {k: v.detach().cpu().clone() for k, v in model.state_dict().items()},
         "meta": dict(meta or {}),
     }
-    return atomic_write(path, lambda tmp: torch.save(payload, tmp), check=load_checkpoint)
+
+    def write(tmp: Path) -> None:
+        try:
+            torch.save(payload, tmp)
+        except RuntimeError as exc:  # torch's zip writer reports a full disk as a RuntimeError
+            raise UsageError(f"{path}: cannot write it ({str(exc)[:200]}); nothing was replaced") from None
+
+    return atomic_write(path, write, check=load_checkpoint, replaces=load_checkpoint, what="checkpoint")
 
 
 def _torch_load(path: Path, trust_code: bool) -> Any:

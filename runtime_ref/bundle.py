@@ -114,7 +114,8 @@ class WeightsBundle:
             with open(tmp, "wb") as fh:
                 np.savez(fh, **payload)  # type: ignore[arg-type]  # numpy stubs type **kwds as allow_pickle
 
-        return atomic_write(path, write, check=load_bundle)  # what we wrote must load back
+        # what we wrote must load back; what it replaces must be a bundle too (checked again at the rename)
+        return atomic_write(path, write, check=load_bundle, replaces=load_bundle, what="weights bundle")
 
 
 def load_bundle(path: str | os.PathLike) -> WeightsBundle:

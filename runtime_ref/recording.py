@@ -45,6 +45,9 @@ RECORDING_FORMAT = "smartposer-recording"
 RECORDING_VERSION = 1
 FAMILIES = ("calibration", "daily", "gross", "idle")
 MAX_GAP_S = 1.0  # a phone stream gap longer than this is refused (the paper's 25 Hz stream has none)
+#: ground truth farther than this from the shoulder (metres) is not an arm: refused, so that no error
+#: figure overflows (1e308 would give inf errors and a page that never draws)
+MAX_GT_M = 10.0
 
 _REQUIRED = ("arm_span_m", "phone_t", "phone_quat", "phone_acc_g", "watch_t", "watch_quat", "watch_acc_g",
              "uwb_t", "uwb_distance_m", "calib_still", "calib_tpose")
@@ -71,7 +74,9 @@ class Recording:
     wearer: str = ""
     source: str = field(default="<memory>", compare=False)
 
-    def save(self, path: str | os.PathLike) -> Path:
+    def save(self, path: str | os.PathLike, new_only: bool = False) -> Path:
+        """Write the recording atomically. An existing file is replaced only if it is a recording (checked
+        at the rename), and with ``new_only`` not at all (one that appeared meanwhile is kept)."""
         data: dict[str, Any] = {"format": np.array(RECORDING_FORMAT), "format_version": np.array(RECORDING_VERSION)}
         for name in self.__dataclass_fields__:
             value = getattr(self, name)
@@ -83,7 +88,8 @@ class Recording:
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, **data)
 
-        return atomic_write(path, write, check=load_recording)
+        return atomic_write(path, write, check=load_recording, replaces=load_recording, what="recording",
+                            new_only=new_only)
 
 
 def _arr(data, name, where, shape, dtype=np.float64):
@@ -150,6 +156,18 @@ def validate(rec: Recording) -> Recording:
             if value.shape != (n,) + extra:
                 raise RecordingError(f"{where}: array {name!r} has shape {value.shape}, expected {(n,) + extra}")
             _finite(value, name, where)
+    if rec.family is not None:
+        unknown = (rec.family < 0) | (rec.family >= len(FAMILIES))
+        if unknown.any():
+            idx = int(np.argmax(unknown))
+            raise RecordingError(f"{where}: array 'family' has the unknown code {int(rec.family[idx])} at index {idx} "
+                                 f"(codes: {', '.join(f'{k} {n}' for k, n in enumerate(FAMILIES))})")
+    for name in ("gt_joints_m", "gt_distance_m"):
+        value = getattr(rec, name)
+        if value is not None and value.size and np.abs(value).max() > MAX_GT_M:
+            idx = int(np.argmax((np.abs(value) > MAX_GT_M).reshape(len(value), -1).any(axis=1)))
+            raise RecordingError(f"{where}: array {name!r} at index {idx} is farther than {MAX_GT_M:g} m from the "
+                                 "shoulder; not an arm's ground truth")
     for name in ("calib_still", "calib_tpose"):
         span = getattr(rec, name)
         if span.shape != (2,) or not span[0] < span[1]:

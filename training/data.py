@@ -118,7 +118,12 @@ def recording_files(folder: str | os.PathLike) -> list[Path]:
     folder = Path(folder)
     if not folder.is_dir():
         raise RecordingError(f"{folder}: data folder not found")
-    files = sorted(folder.glob("*.npz"))
+    files, skipped = [], []
+    for f in sorted(folder.glob("*.npz")):
+        (skipped if f.name.startswith(".") else files).append(f)
+    if skipped:  # .tmp-*.npz: a write that was killed; hidden files are never recordings we wrote
+        logger.warning("%s: ignored %d hidden file(s) (%s%s): leftovers of an interrupted write, not recordings; "
+                       "delete them", folder, len(skipped), skipped[0].name, ", ..." if len(skipped) > 1 else "")
     if not files:
         raise RecordingError(f"{folder}: no .npz recordings in the folder")
     return files
@@ -167,19 +172,21 @@ def _write_recordings(out: Path, jobs: list, force: bool, log, note: str = "") -
     import time
 
     from smartposer.runtime_ref.errors import UsageError
+    from smartposer.runtime_ref.files import check_replaceable
 
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")
     names = [path for path, _ in jobs]
-    clash = [p for p in names if p.exists()]
+    clash = [p for p in names if p.exists() or p.is_symlink()]
     if clash and not force:
         raise UsageError(f"--out {out}: {clash[0].name} already exists ({len(clash)} of {len(names)}); pass --force to replace")
-    out.mkdir(parents=True, exist_ok=True)
+    for p in clash:  # --force replaces recordings, and only recordings (by content), checked before any is made
+        check_replaceable(p, True, load_recording, "recording", UsageError)
     t0, frames = time.perf_counter(), 0
     for k, (path, make) in enumerate(jobs):
         rec = make()
-        rec.save(path)
+        rec.save(path, new_only=not force)  # checked again at the rename
         frames += len(rec.phone_t)
         log(f"  [{k + 1}/{len(jobs)}] {path} ({len(rec.phone_t)} frames{note})")
     return names, frames, time.perf_counter() - t0
