@@ -15,9 +15,11 @@ for this sensing setup (the watch's reach around the body; the pocket phone's or
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
+from smartposer.runtime_ref.files import check_fixed_output, matplotlib_png, write_plot
 from smartposer.runtime_ref.recording import Recording
 
 from .simulator.kinematics import Motion, line_heading
@@ -142,8 +144,10 @@ def plot_coverage(cov: Coverage, path, title: str = "") -> None:
         ax.set_ylabel("% of frames")
     fig.suptitle(title or f"coverage over {cov.frames} frames")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    try:
+        write_plot(fig, path, dpi=100)
+    finally:
+        plt.close(fig)
 
 
 #: figure labels of the coverage sources (every figure names where its data came from)
@@ -175,6 +179,14 @@ def source_coverage(wearers: int = 3, seconds: float = 120.0, seed: int = 0, moc
     return out
 
 
+COVERAGE_PNG = "coverage.png"
+
+
+def check_plot_out(path: Path) -> Path:
+    """Before any work: ``path`` absent or a plot written earlier (never a link, nor a file of someone else's)."""
+    return check_fixed_output(path, matplotlib_png, "plot")
+
+
 def plot_coverage_sources(covs: dict[str, Coverage], path, title: str = "") -> None:
     """Arm elevation and thigh pitch histograms of several sources overlaid (one line each, labelled by
     its source), so a gap in one source shows against another."""
@@ -197,5 +209,7 @@ def plot_coverage_sources(covs: dict[str, Coverage], path, title: str = "") -> N
     axes[1].legend(fontsize=8)
     fig.suptitle(title or "coverage of the training motion sources: " + ", ".join(covs))
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    try:
+        write_plot(fig, path, dpi=100)
+    finally:
+        plt.close(fig)

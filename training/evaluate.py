@@ -20,6 +20,8 @@ import numpy as np
 
 from smartposer.runtime_ref import SmartPoserRuntime, layout
 from smartposer.runtime_ref.bones import BoneLengths, joints_in_metres
+from smartposer.runtime_ref.errors import UsageError
+from smartposer.runtime_ref.files import check_fixed_output, json_with_keys, matplotlib_png, write_json, write_plot
 from smartposer.runtime_ref.recording import FAMILIES
 from smartposer.runtime_ref.recording_pipeline import ProcessedRecording
 
@@ -227,7 +229,6 @@ def plots(full: Evaluation, ablation: Evaluation | None, out: Path) -> list[Path
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out.mkdir(parents=True, exist_ok=True)
     paths = []
     fig, ax = plt.subplots(figsize=(6, 4))
     for ev, style in ((full, "-"), (ablation, "--")):
@@ -245,8 +246,10 @@ def plots(full: Evaluation, ablation: Evaluation | None, out: Path) -> list[Path
     ax.set_title(f"Joint error CDF ({full.source})", fontsize=9)
     fig.tight_layout()
     paths.append(out / "error_cdf.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    try:
+        write_plot(fig, paths[-1], dpi=120)
+    finally:
+        plt.close(fig)
     w = full.wearers[0]
     sel = w.t - w.t[0] < 60
     fig, ax = plt.subplots(figsize=(8, 3.5))
@@ -260,9 +263,28 @@ def plots(full: Evaluation, ablation: Evaluation | None, out: Path) -> list[Path
     ax.set_title(f"One minute of UWB distance, {w.wearer} ({full.source})", fontsize=9)
     fig.tight_layout()
     paths.append(out / "uwb_distance.png")
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    try:
+        write_plot(fig, paths[-1], dpi=120)
+    finally:
+        plt.close(fig)
     return paths
+
+
+EVALUATION_JSON = "evaluation.json"
+#: an earlier ``evaluation.json``, by its fields: the only file of that name evaluate replaces
+EVALUATION_RECOGNISER = json_with_keys("source", "full", "imu_only")
+PLOTS = ("error_cdf.png", "uwb_distance.png")
+
+
+def check_evaluation_out(out: Path) -> None:
+    """``--out`` a folder (or absent) whose fixed names are absent or earlier outputs of ours (by content)."""
+    if out.is_symlink() and not out.is_dir():
+        raise UsageError(f"--out {out}: is a symbolic link that is not to a folder")
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a folder; evaluate writes a folder of plots and {EVALUATION_JSON}")
+    for name in PLOTS:
+        check_fixed_output(out / name, matplotlib_png, "plot")
+    check_fixed_output(out / EVALUATION_JSON, EVALUATION_RECOGNISER, "evaluation summary")
 
 
 @dataclass
@@ -283,17 +305,13 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
 
     ``runtime``: "torch" (the checkpoint's model, batched; ~5x faster here) or "numpy" (runtime_ref, the
     reference); they agree to 1e-7 arm spans, so the tables are the same to the digit."""
-    import json
-
     from smartposer.export.checkpoint import IMU_ONLY_CHECKPOINT, load_runtime
-    from smartposer.runtime_ref.files import atomic_write
 
     from .data import TEST_SEEDS, load_dir, processed, simulated
 
     if source is not None and source not in SOURCES:
-        from smartposer.runtime_ref.errors import UsageError
-
         raise UsageError(f"--source {source!r}: choose one of {', '.join(SOURCES)}")
+    check_evaluation_out(Path(out))  # a file, a link or someone else's file at a fixed name: before evaluating
     if data:
         label = SOURCES[source] if source else f"recordings in {data} (source not stated: pass --source)"
         recs = processed(load_dir(data))
@@ -317,8 +335,7 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
                "full": full.summary(), "imu_only": ablation.summary() if ablation else None,
                "uwb_gain": uwb_gain(full, ablation) if ablation else None,
                "bone_length": full.bone_length()}
-    json_path = out / "evaluation.json"
-    atomic_write(json_path, lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
+    json_path = write_json(out / EVALUATION_JSON, summary, EVALUATION_RECOGNISER, "evaluation summary")
     report = format_report(full, ablation) + (f"\nconstant pose (the mean pose of the procedural training wearers, every frame): "
                                               f"elbow+wrist median {baseline:.2f} cm")
     return EvaluationRun(report, paths, json_path, summary)

@@ -46,7 +46,6 @@ Label every figure: "real sensors" (seglearn, scikit-kinematics) and "procedural
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import asdict, dataclass, field
 from fractions import Fraction
@@ -57,6 +56,7 @@ from scipy import signal
 from scipy.spatial.transform import Rotation
 
 from smartposer.runtime_ref.errors import RecordingError
+from smartposer.runtime_ref.files import check_fixed_output, json_with_keys, matplotlib_png, write_json, write_plot
 from smartposer.runtime_ref.layout import GRAVITY_M_S2, RATE_HZ
 from smartposer.runtime_ref.recording import Recording
 
@@ -420,9 +420,16 @@ def plot_sensor_check(check: SensorCheck, path: str | os.PathLike) -> Path:
     fig.suptitle(f"real sensors vs procedural simulation: acceleration magnitude at {check.rate_hz:g} Hz")
     fig.tight_layout()
     out = Path(path)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
+    try:
+        write_plot(fig, out, dpi=100)
+    finally:
+        plt.close(fig)
     return out
+
+
+SENSOR_CHECK_PNG, SENSOR_CHECK_JSON = "sensor_check.png", "sensor_check.json"
+#: an earlier ``sensor_check.json``, by its fields: the only file of that name check-sensors replaces
+SENSOR_CHECK_RECOGNISER = json_with_keys("rate_hz", "bands_hz", "rows")
 
 
 @dataclass
@@ -436,15 +443,17 @@ def run_sensor_check(out: str | os.PathLike, seeds: tuple[int, ...] | list[int] 
                      extended: bool = False, thigh_path: str | os.PathLike | None = None, watch_limit: int | None = None) -> SensorCheckRun:
     """The CLI's ``check-sensors``: load both real sets, simulate ``seeds``, compare, write
     ``sensor_check.png`` and ``sensor_check.json`` into ``out``."""
-    thigh = load_thigh(thigh_path)  # first: a bad --thigh file fails before any simulation
+    folder = Path(out)
+    # first: a link or someone else's file at either name is refused before anything is loaded or simulated
+    check_fixed_output(folder / SENSOR_CHECK_PNG, matplotlib_png, "plot")
+    check_fixed_output(folder / SENSOR_CHECK_JSON, SENSOR_CHECK_RECOGNISER, "sensor check table")
+    thigh = load_thigh(thigh_path)  # a bad --thigh file fails before any simulation
     wrist = load_watch(watch_limit)
     sim_wrist, sim_thigh, sim_walk = simulated_sets(seeds, duration_s, extended)
     check = compare([wrist, thigh], [sim_wrist, sim_thigh, sim_walk])
-    folder = Path(out)
-    folder.mkdir(parents=True, exist_ok=True)
-    plot = plot_sensor_check(check, folder / "sensor_check.png")
-    json_path = folder / "sensor_check.json"
-    json_path.write_text(json.dumps(check.to_json(), indent=1))
+    plot = plot_sensor_check(check, folder / SENSOR_CHECK_PNG)
+    json_path = write_json(folder / SENSOR_CHECK_JSON, check.to_json(), SENSOR_CHECK_RECOGNISER, "sensor check table",
+                           indent=1)
     return SensorCheckRun(check, plot, json_path)
 
 

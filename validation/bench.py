@@ -14,7 +14,6 @@ records machine, versions and artifact hashes in ``bench.json`` and saves ``benc
 from __future__ import annotations
 
 import argparse
-import json
 import logging
 import os
 import platform
@@ -25,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+from smartposer.runtime_ref.files import check_fixed_output, json_with_keys, matplotlib_png, write_json, write_plot
 from smartposer.runtime_ref.synthetic import random_frames, random_windows
 
 from .timing import BUDGET_MS, Latency, format_table, time_calls
@@ -120,6 +120,11 @@ def machine() -> dict:
             "python": platform.python_version(), "versions": versions}
 
 
+BENCH_JSON, BENCH_PNG = "bench.json", "bench.png"
+#: an earlier ``bench.json``, by its fields: the only file of that name bench replaces
+BENCH_RECOGNISER = json_with_keys("machine", "budget_ms", "streaming_step")
+
+
 def _plot(rows: list[Latency], out: Path) -> None:
     import matplotlib
 
@@ -134,8 +139,10 @@ def _plot(rows: list[Latency], out: Path) -> None:
     ax.set_xlabel("one streaming step (ms, log scale; whiskers p1-p99)")
     ax.legend(loc="lower right")
     fig.tight_layout()
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
+    try:
+        write_plot(fig, out, dpi=110)
+    finally:
+        plt.close(fig)
 
 
 DEFAULT_OUT = Path("smartposer-bench")  # ignored by git: benchmark outputs are never tracked
@@ -154,6 +161,9 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
 
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
 
+    out_dir = Path(out) if out else DEFAULT_OUT
+    check_fixed_output(out_dir / BENCH_JSON, BENCH_RECOGNISER, "bench report")  # before minutes of timing
+    check_fixed_output(out_dir / BENCH_PNG, matplotlib_png, "plot")
     torch.set_num_threads(1)
     ckpt = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
     t0 = time.perf_counter()
@@ -216,8 +226,6 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
         for name, r in offline.items():
             log(f"  {name}: {r['predict_recording_fps']:,.0f} frames/s (a day in {DAY_FRAMES / r['predict_recording_fps'] / 60:,.1f} min); "
                   f"full network per window {r['full_network_fps']:,.0f} frames/s ({r['predict_recording_fps'] / r['full_network_fps']:.1f}x)")
-    out_dir = Path(out) if out else DEFAULT_OUT
-    out_dir.mkdir(parents=True, exist_ok=True)
     report = {
         "machine": info,
         "checkpoint_sha256": ckpt.sha256,
@@ -228,8 +236,8 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
         "throughput_windows_per_s": {k: {str(b): v for b, v in d.items()} for k, d in tput.items()},
         "offline_recording": offline,
     }
-    (out_dir / "bench.json").write_text(json.dumps(report, indent=2))
-    _plot(rows, out_dir / "bench.png")
+    write_json(out_dir / BENCH_JSON, report, BENCH_RECOGNISER, "bench report")
+    _plot(rows, out_dir / BENCH_PNG)
     log(f"wrote {out_dir / 'bench.json'} and {out_dir / 'bench.png'}")
     return report
 

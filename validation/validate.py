@@ -11,7 +11,6 @@ simulated recording. Tolerances are the ones recorded in the manifest. Writes ``
 
 from __future__ import annotations
 
-import json
 import logging
 from collections.abc import Callable
 from pathlib import Path
@@ -21,8 +20,8 @@ from smartposer.export.config import ARTIFACTS, WEIGHTS_FILENAME, tolerance
 from smartposer.export.metrics import Comparison, compare
 from smartposer.export.parity import ParityInputs, check_artifact, standard_inputs
 from smartposer.runtime_ref import SmartPoserRuntime, load_bundle
-from smartposer.runtime_ref.files import atomic_write
-from smartposer.runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
+from smartposer.runtime_ref.files import atomic_write, check_fixed_output, json_with_keys, text_starting_with, write_json
+from smartposer.runtime_ref.manifest import REPORT_FILES, ManifestError, read_manifest, verified_path, verify
 
 logger = logging.getLogger(__name__)
 
@@ -56,6 +55,8 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
     problems = verify(folder, manifest)
     if problems:
         raise ManifestError(f"{folder}: files do not match the manifest: " + "; ".join(map(str, problems)))
+    check_fixed_output(folder / PARITY_JSON, PARITY_RECOGNISER, "parity report")  # before minutes of checks
+    check_fixed_output(folder / PARITY_MD, PARITY_MD_RECOGNISER, "parity report")
     bundle = load_bundle(verified_path(folder, WEIGHTS_FILENAME, manifest))
     runtime = SmartPoserRuntime(bundle)
     std = standard_inputs(seed=11)
@@ -92,14 +93,22 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
         "passed": all(r.passed for r in rows),
         "comparisons": [r.to_dict() for r in rows],
     }
-    out = folder / "parity.json"  # beside the artifacts; not listed in the manifest, so verify ignores it
-    atomic_write(out, lambda tmp: tmp.write_text(json.dumps(report, indent=2)))
-    atomic_write(out.with_suffix(".md"), lambda tmp: tmp.write_text(markdown(rows)))
+    out = folder / PARITY_JSON  # beside the artifacts; not listed in the manifest, so verify ignores it
+    write_json(out, report, PARITY_RECOGNISER, "parity report")
+    atomic_write(folder / PARITY_MD, lambda tmp: tmp.write_text(markdown(rows), encoding="utf-8"),
+                 replaces=PARITY_MD_RECOGNISER, what="parity report")
     return rows, out
 
 
+PARITY_JSON, PARITY_MD = REPORT_FILES
+MARKDOWN_HEAD = "| artifact | backend | inputs | output |"
+#: earlier reports, by content: the only files of those names validate replaces
+PARITY_RECOGNISER = json_with_keys("folder", "passed", "comparisons")
+PARITY_MD_RECOGNISER = text_starting_with(MARKDOWN_HEAD)
+
+
 def markdown(rows: list[Comparison]) -> str:
-    lines = ["| artifact | backend | inputs | output | max abs | p99 | max mm (1.7 m) | PSNR dB | tolerance | result |",
+    lines = [MARKDOWN_HEAD + " max abs | p99 | max mm (1.7 m) | PSNR dB | tolerance | result |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         psnr = "inf" if r.psnr_db == float("inf") else f"{r.psnr_db:.1f}"
