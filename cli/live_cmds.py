@@ -34,9 +34,13 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p = sub.add_parser("replay", parents=[common], help="stream a recording to a receiver at real speed, as a phone would")
     p.add_argument("recording", type=Path, help="a recording (.npz)")
     p.add_argument("--to", required=True, help="HOST:PORT of `smartposer serve`")
-    p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1; > 0)")
+    p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1; 0.01 to 1000)")
     p.add_argument("--token", default=None, help="the receiver's token (default: $SMARTPOSER_TOKEN)")
     p.set_defaults(func=run_replay_cmd)
+
+
+#: replay's --speed range: slower than 1/100 real time is a stalled sender, faster than 1000x floods the receiver
+MIN_SPEED, MAX_SPEED = 0.01, 1000.0
 
 
 def parse_host_port(text: str, option: str = "--to") -> tuple[str, int]:
@@ -56,17 +60,20 @@ def run_demo_cmd(args) -> int:
 
 def run_view_cmd(args) -> int:
     from smartposer.export.checkpoint import load_runtime
-    from smartposer.live.viewer import page_data, write_page
+    from smartposer.live.viewer import check_page_out, display_name, page_data, write_page
     from smartposer.runtime_ref.recording import load_recording
 
+    out = args.out or args.recording.with_suffix(".html")
+    check_page_out(out, args.recording)  # the recording itself, or a file that is not a page: refused first
     rec = load_recording(args.recording)  # a bad recording fails here, before torch is loaded
     seconds = float(rec.phone_t[-1] - rec.phone_t[0]) if len(rec.phone_t) > 1 else 0.0
-    say(f"[1/2] predicting {args.recording.name} ({seconds:.0f} s) with {args.checkpoint or 'the shipped model'}", flush=True)
+    say(f"[1/2] predicting {display_name(args.recording)} ({seconds:.0f} s) with "
+        f"{args.checkpoint or 'the shipped model'}", flush=True)
     runtime = load_runtime(args.checkpoint)
-    out = args.out or args.recording.with_suffix(".html")
     data = page_data(args.recording, runtime)
     write_page(data, out)
-    say(f"[2/2] wrote {out} ({len(data['t'])} frames); open it in a browser (no network needed)")
+    cut = f"the first {len(data['t'])} of {data['frames_total']} frames" if data["truncated"] else f"{len(data['t'])} frames"
+    say(f"[2/2] wrote {out} ({cut}); open it in a browser (no network needed)")
     return EXIT_OK
 
 
@@ -98,8 +105,8 @@ def run_replay_cmd(args) -> int:
     from smartposer.live.replay import replay
 
     host, port = parse_host_port(args.to)
-    if not (math.isfinite(args.speed) and args.speed > 0):
-        raise UsageError(f"--speed {args.speed}: expected a positive number")
+    if not (math.isfinite(args.speed) and MIN_SPEED <= args.speed <= MAX_SPEED):
+        raise UsageError(f"--speed {args.speed}: expected {MIN_SPEED:g} to {MAX_SPEED:g} times real time")
     import os
 
     token = args.token if args.token is not None else os.environ.get("SMARTPOSER_TOKEN", "")

@@ -27,7 +27,6 @@ the same tolerances (``TOLERANCES`` below, also written into every file):
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -38,7 +37,7 @@ from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout, li
 from smartposer.runtime_ref.assembler import FrameAssembler, assemble_streams
 from smartposer.runtime_ref.bones import BONE_RANGE_M
 from smartposer.runtime_ref.bundle import WeightsBundle, weights_digest
-from smartposer.runtime_ref.files import atomic_write
+from smartposer.runtime_ref.files import check_fixed_output, json_with_keys, write_json
 from smartposer.runtime_ref.live_session import KINDS
 from smartposer.runtime_ref.recording_pipeline import calibration_of, live_frames, process_recording, recording_events
 
@@ -282,7 +281,10 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
     from smartposer.training.simulator.procedural import simulate_session
 
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        from smartposer.runtime_ref.errors import UsageError
+
+        raise UsageError(f"{out}: exists and is not a folder")
     ck = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
     bundle = to_bundle(ck)
     runtime = SmartPoserRuntime(bundle)
@@ -377,9 +379,14 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
         "poses": poses,
         "tolerance_joints_m": TOLERANCES["joints_span"] * rec.arm_span_m,
     }
+    # an existing file of a fixture's name is replaced only if it is that fixture (a JSON object with its
+    # fields), all checked before the first is written; and again at each rename
+    recognisers = {name: json_with_keys(*data) for name, data in files.items()}
+    for name in files:
+        check_fixed_output(out / name, recognisers[name], f"fixture {name}")
     written = []
     for name, data in files.items():
-        written.append(atomic_write(out / name, lambda tmp, d=data: tmp.write_text(json.dumps(d))))
+        written.append(write_json(out / name, data, recognisers[name], f"fixture {name}", indent=None))
     if coreml_runs_here() if with_coreml is None else with_coreml:  # CoreMLPoseModel on the same stream; converts anywhere
         written += write_streaming_coreml(ck, out)
     return written
@@ -396,7 +403,11 @@ def write_streaming_coreml(ck, folder: Path) -> list[Path]:
     written = []
     for spec in (COREML_STATEFUL, COREML_STATELESS):
         target = Path(folder) / spec.filename
-        if target.exists():
+        if target.is_symlink() or target.exists():
+            if target.is_symlink() or not (target / "Manifest.json").is_file():
+                from smartposer.runtime_ref.errors import UsageError
+
+                raise UsageError(f"{target}: exists and is not a Core ML package (no Manifest.json); refusing to replace it")
             shutil.rmtree(target)
         written.append(save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), target))
     return written

@@ -14,7 +14,6 @@ Rerun it whenever the shipped checkpoint or the model's output changes, then com
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 
 DEFAULT_FOLDER = Path(__file__).resolve().parent / "Sources" / "SmartPoserKit" / "Resources" / "DefaultModel"
@@ -24,13 +23,14 @@ def write_package_resources(folder: Path | None = None, checkpoint: Path | None 
     """Write the bundled default model into ``folder`` (the package's resource folder by default)."""
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
     from smartposer.ios_bridge.fixtures import weights_json
-    from smartposer.runtime_ref.files import atomic_write
+    from smartposer.runtime_ref.files import json_with_keys, write_json
 
     folder = Path(folder) if folder is not None else DEFAULT_FOLDER
     folder.mkdir(parents=True, exist_ok=True)
     ck = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
-    data = json.dumps(weights_json(to_bundle(ck)), separators=(",", ":"))
-    written = [atomic_write(folder / "weights.json", lambda tmp: tmp.write_text(data))]
+    weights = weights_json(to_bundle(ck))
+    written = [write_json(folder / "weights.json", weights, json_with_keys(*weights), "weights.json", indent=None,
+                          separators=(",", ":"))]
     if with_coreml:
         from smartposer.ios_bridge.fixtures import write_streaming_coreml
 

@@ -14,10 +14,14 @@ from pathlib import Path
 
 from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.runtime_ref.errors import UsageError
+from smartposer.runtime_ref.files import check_replaceable
+from smartposer.runtime_ref.recording import load_recording
 
-from .viewer import page_data, write_page
+from .viewer import check_page_out, page_data, write_page
 
 logger = logging.getLogger(__name__)
+
+DEMO_SESSION, DEMO_PAGE = "demo_session.npz", "demo.html"
 
 
 def run_demo(out: Path = Path("smartposer-demo"), seconds: float = 30.0, open_browser: bool = True, seed: int = 0,
@@ -30,12 +34,15 @@ def run_demo(out: Path = Path("smartposer-demo"), seconds: float = 30.0, open_br
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")
+    # an earlier demo's files are replaced; a file of those names that is not one (by content) is refused
+    check_replaceable(out / DEMO_SESSION, True, load_recording, "recording", UsageError)
+    check_page_out(out / DEMO_PAGE)
     t0 = time.perf_counter()
     log(f"[1/3] simulating {seconds:.0f} s of a wearer (procedural simulation; seed {seed})")
-    rec = simulate_session(seed, seconds).save(out / "demo_session.npz")
+    rec = simulate_session(seed, seconds).save(out / DEMO_SESSION)
     log("[2/3] predicting every frame with the shipped default model (runtime_ref, numpy)")
     data = page_data(rec, SmartPoserRuntime.from_bundle())
-    page = write_page(data, out / "demo.html")
+    page = write_page(data, out / DEMO_PAGE)
     log(f"[3/3] wrote {page} ({len(data['t'])} frames) in {time.perf_counter() - t0:.1f} s")
     if open_browser:
         try:

@@ -16,15 +16,27 @@ import base64
 import hashlib
 import html
 import json
+import logging
+import os
 import re
 from pathlib import Path
 
 import numpy as np
 
 from smartposer.runtime_ref import SmartPoserRuntime
-from smartposer.runtime_ref.files import atomic_write
+from smartposer.runtime_ref.errors import RecordingError, UsageError
+from smartposer.runtime_ref.files import atomic_write, check_replaceable, read_regular_bytes
 from smartposer.runtime_ref.recording import load_recording
 from smartposer.runtime_ref.recording_pipeline import process_recording
+
+logger = logging.getLogger(__name__)
+
+#: the most frames one page embeds (2 minutes at 25 Hz); a longer recording is cut, and the page and the
+#: command say so
+MAX_PAGE_FRAMES = 3000
+#: how every page we write begins (``viewer_page`` recognises an earlier one by it, so only a page of ours is
+#: ever replaced)
+PAGE_HEAD = "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<meta http-equiv=\"Content-Security-Policy\""
 
 _PAGE = r"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
@@ -38,6 +50,7 @@ body{font:14px system-ui,sans-serif;margin:16px;background:#fafafa;color:#222}
 #slider{width:600px}.legend span{margin-right:14px}
 </style></head><body>
 <h2>SmartPoser: __TITLE__</h2>
+<p id="truncated" hidden></p>
 <div class="legend"><span style="color:#1f77b4">&#9644; predicted arm</span><span style="color:#d62728">&#9476; true arm</span>
 <span>shoulder-origin body frame; x forward, y left, z up; metres</span></div>
 <div class="views"><canvas class="view" id="front" width="300" height="300"></canvas>
@@ -55,6 +68,11 @@ _SCRIPT = r"""
 window.onerror = function (msg, src, line) { document.body.dataset.error = msg + " (line " + line + ")"; };
 const D = JSON.parse(document.getElementById("data").textContent);
 const N = D.t.length;
+if (D.truncated) {
+  const note = document.getElementById("truncated");
+  note.hidden = false;
+  note.textContent = "showing the first " + N + " of " + D.frames_total + " frames";
+}
 const views = [["front", 1, 2, "y (left)", "z (up)", true], ["side", 0, 2, "x (forward)", "z (up)", false], ["top", 0, 1, "x (forward)", "y (left)", false]];
 const slider = document.getElementById("slider");
 slider.max = N - 1;
@@ -129,14 +147,28 @@ if (location.hash === "#selftest") {
 """
 
 
-def page_data(recording: Path, runtime: SmartPoserRuntime, max_frames: int = 3000) -> dict:
+def display_name(path: str | os.PathLike) -> str:
+    """A file name as text for a page or a terminal: its bytes decoded as UTF-8 whatever the locale (under
+    ``LC_ALL=C`` Python holds non-ASCII names as surrogate escapes, which no encoder writes)."""
+    return os.fsencode(Path(path).name).decode("utf-8", errors="replace")
+
+
+def page_data(recording: Path, runtime: SmartPoserRuntime, max_frames: int = MAX_PAGE_FRAMES) -> dict:
+    """The page's data: the first ``max_frames`` predicted frames (``truncated`` says how many of how many
+    when the recording is longer; a warning is logged). Values that are not finite (ground truth of 1e308
+    overflows the error) are refused: JSON has no NaN, and the page would never draw."""
     rec = load_recording(recording)
     proc = process_recording(rec)
     joints, distance = runtime.predict_recording(proc.features)
     n = min(len(joints), max_frames)
+    if len(joints) > n:
+        logger.warning("the page shows the first %d of %d frames (%.0f of %.0f s); it embeds at most %d",
+                       n, len(joints), n / 25, len(joints) / 25, max_frames)
     span = proc.arm_span_m
     data = {
-        "title": Path(recording).name,
+        "title": display_name(recording),
+        "frames_total": int(len(joints)),
+        "truncated": len(joints) > n,
         "rate": 25,
         "arm_span": span,
         "t": proc.t[:n].round(3).tolist(),
@@ -150,7 +182,21 @@ def page_data(recording: Path, runtime: SmartPoserRuntime, max_frames: int = 300
         data["err"] = (np.linalg.norm(joints[:n] * span - proc.gt_joints_m[:n], axis=-1) * 100).round(2).tolist()
     if proc.gt_distance_m is not None:
         data["dist"]["true"] = proc.gt_distance_m[:n].round(4).tolist()
+    for key in ("t", "pred", "truth", "err"):
+        _finite(data[key], key, recording)
+    for key, values in data["dist"].items():
+        _finite(values, f"dist.{key}", recording)
     return data
+
+
+def _finite(values: object, name: str, recording: Path) -> None:
+    if values is None:
+        return
+    arr = np.asarray(values, dtype=float)
+    if not np.isfinite(arr).all():
+        idx = int(np.argwhere(~np.isfinite(arr))[0][0])
+        raise RecordingError(f"{recording}: the page's {name!r} is not finite at frame {idx} (ground truth or "
+                             "values too large to draw?); nothing written")
 
 
 def render_page(data: dict) -> str:
@@ -159,12 +205,31 @@ def render_page(data: dict) -> str:
     close the element), read with ``JSON.parse``. One pass over the template, so a file name holding a
     placeholder is text, not a placeholder. The Content-Security-Policy allows only the page's own script
     (by hash): no network access, no inline event handlers."""
-    payload = json.dumps(data).replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+    payload = json.dumps(data, allow_nan=False).replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
     digest = base64.b64encode(hashlib.sha256(_SCRIPT.encode()).digest()).decode()
     values = {"TITLE": html.escape(str(data["title"])), "DATA": payload, "SCRIPT": _SCRIPT, "SCRIPT_HASH": f"sha256-{digest}"}
     return re.sub(r"__(TITLE|DATA|SCRIPT|SCRIPT_HASH)__", lambda m: values[m.group(1)], _PAGE)
 
 
+def viewer_page(path: Path) -> None:
+    """Accepts a page this module wrote (by how it begins), refuses anything else: what ``view`` and ``demo``
+    may replace."""
+    head = read_regular_bytes(path, ValueError, "file", 1 << 30)[:4096]
+    if not head.startswith(PAGE_HEAD.encode()) or b"<title>SmartPoser viewer: " not in head:
+        raise ValueError("not a viewer page")
+
+
+def check_page_out(out: Path, recording: Path | None = None) -> Path:
+    """Before any work: ``out`` is not the recording, and is new or an earlier viewer page (by content)."""
+    out = Path(out)
+    if recording is not None and (out == Path(recording) or (out.exists() and Path(recording).exists()
+                                                             and os.path.samefile(out, recording))):
+        raise UsageError(f"--out {out}: is the recording itself; choose another page name")
+    check_replaceable(out, True, viewer_page, "viewer page", UsageError)
+    return out
+
+
 def write_page(data: dict, out: Path) -> Path:
+    """The page, as UTF-8 whatever the locale, through a temporary file; it replaces only a viewer page."""
     page = render_page(data)
-    return atomic_write(out, lambda tmp: tmp.write_text(page))
+    return atomic_write(out, lambda tmp: tmp.write_text(page, encoding="utf-8"), replaces=viewer_page, what="viewer page")
