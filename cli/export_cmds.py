@@ -9,7 +9,7 @@ from pathlib import Path
 from smartposer.runtime_ref.errors import EXIT_OK, EXIT_PARITY
 from smartposer.runtime_ref.layout import REPORT_ARM_SPAN_M
 
-from .output import say
+from .output import printable, say
 
 TRUST_HELP = "allow a checkpoint that needs full unpickling; this RUNS CODE from the file"
 
@@ -95,9 +95,9 @@ def run_verify_cmd(args) -> int:
                           "problems": [{"file": p.file, "problem": p.problem} for p in problems]}))
         return EXIT_PARITY if problems else EXIT_OK
     for p in problems:
-        say(f"FAIL {p}")
+        say(printable(f"FAIL {p}"))
     if problems:
-        say(f"{args.dir}: {len(problems)} problem(s) in {n} files; re-run `smartposer export --force` to rebuild")
+        say(printable(f"{args.dir}: {len(problems)} problem(s) in {n} files; re-run `smartposer export --force` to rebuild"))
         return EXIT_PARITY
-    say(f"{args.dir}: all {n} files match the manifest")
+    say(printable(f"{args.dir}: all {n} files match the manifest"))
     return EXIT_OK

@@ -208,7 +208,9 @@ def run_export(
         check_parity(results, folder, runtime, precision, log)
         write_manifest(folder, ckpt_path, ckpt, precision, results, log, identity)
 
-    atomic_dir(out, build, force=force)
+    # checked again at the rename: without --force, a folder that appeared meanwhile is kept; with it, the
+    # folder replaced must still be an export of ours (its manifest parses)
+    atomic_dir(out, build, force=force, replaces=Manifest.read)
     return ExportResult(out, ckpt, results, time.perf_counter() - t_start, _coreml_checker())
 
 

@@ -132,7 +132,9 @@ class Manifest:
         meta = data.get("metadata")
         lv = meta.get(layout.METADATA_PREFIX + "layout_version") if isinstance(meta, dict) else None
         if lv != str(layout.LAYOUT_VERSION):
-            raise ManifestError(f"{where}: feature layout version {lv!r}, this toolkit uses {layout.LAYOUT_VERSION}")
+            given = f"the {type(lv).__name__} {lv!r}" if lv is not None and not isinstance(lv, str) else repr(lv)
+            raise ManifestError(f"{where}: field 'metadata.{layout.METADATA_PREFIX}layout_version' is {given}; this toolkit "
+                                f"writes and reads the text {str(layout.LAYOUT_VERSION)!r}")
         arts = data.get("artifacts")
         if not isinstance(arts, list) or not arts:
             raise ManifestError(f"{where}: field 'artifacts' must list at least one model file")
@@ -147,6 +149,12 @@ class Manifest:
         for k, c in enumerate(companions):
             if c.fields.get("of") not in {a.file for a in artifacts}:
                 raise ManifestError(f"{where}: companions[{k}] ({c.file}): 'of' must name one of the artifacts")
+        for key in ("source_checkpoint", "model_config", "identity"):
+            if key in data and not isinstance(data[key], dict):
+                raise ManifestError(f"{where}: field {key!r} must be an object, got {type(data[key]).__name__}")
+        source = data.get("source_checkpoint", {})
+        if "sha256" in source and not isinstance(source["sha256"], str):
+            raise ManifestError(f"{where}: field 'source_checkpoint.sha256' must be text")
         names = [e.file for e in (*artifacts, weights, *companions)]
         if len(set(names)) != len(names):
             raise ManifestError(f"{where}: a file is listed twice")
@@ -181,13 +189,17 @@ class Manifest:
             if json_depth(text) > MAX_JSON_DEPTH:
                 raise ManifestError(f"{path}: nested deeper than {MAX_JSON_DEPTH} levels; not a manifest we wrote")
             data = json.loads(text)
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
-            raise ManifestError(f"{path}: not readable JSON: {exc}") from None
+        except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:  # ValueError: also a 5000-digit number
+            raise ManifestError(f"{path}: not readable JSON: {str(exc)[:200]}") from None
         return cls.from_dict(data, str(path))
 
     def write(self, folder: str | os.PathLike) -> Path:
         path = Path(folder) / MANIFEST_FILENAME
-        path.write_text(json.dumps(self.to_dict(), indent=2, sort_keys=False) + "\n")
+        try:
+            text = json.dumps(self.to_dict(), indent=2, sort_keys=False, allow_nan=False)
+        except ValueError as exc:
+            raise ManifestError(f"{path}: a field holds NaN or infinity, which JSON cannot carry ({exc})") from None
+        path.write_text(text + "\n", encoding="utf-8")
         return path
 
 
@@ -218,6 +230,10 @@ def verify(folder: str | os.PathLike, manifest: Manifest | None = None) -> list[
         digest = tree_sha256(path)
         if digest != entry.sha256:
             problems.append(VerifyProblem(entry.file, f"sha256 {digest[:12]}..., manifest says {entry.sha256[:12]}... (altered)"))
+    for name in REPORT_FILES:  # validate writes these: a link or a folder there would take its report elsewhere
+        report = folder / name
+        if report.is_symlink() or (report.exists() and not report.is_file()):
+            problems.append(VerifyProblem(name, "a report name, but a symbolic link or not a regular file; remove it"))
     listed = {e.file for e in manifest.entries} | {MANIFEST_FILENAME, *REPORT_FILES}
     for extra in sorted(p.name for p in folder.iterdir() if p.name not in listed):
         problems.append(VerifyProblem(extra, "in the folder but not listed in the manifest"))
