@@ -22,7 +22,7 @@ from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation, RotationSpline
 
 from smartposer.runtime_ref.errors import InputError, RecordingError
-from smartposer.runtime_ref.files import read_npz
+from smartposer.runtime_ref.files import read_npz, read_regular_bytes
 
 from .kinematics import REQUIRED_JOINTS, Motion
 
@@ -212,6 +212,39 @@ def _euler_matrix(order: str, angles_deg: np.ndarray) -> np.ndarray:
     return Rotation.from_euler(order.upper(), angles_deg, degrees=True).as_matrix()
 
 
+#: the largest BVH file read (a CMU clip is a few MB; an hour of 100 joints at 120 Hz is ~1 GB, so cut it)
+MAX_BVH_BYTES = 256 << 20
+#: the deepest joint hierarchy read (a full-body rig with fingers is ~12 deep) and the most joints
+MAX_BVH_DEPTH = 64
+MAX_BVH_JOINTS = 1024
+
+
+def read_bvh_text(path: str | os.PathLike) -> str:
+    """A BVH file's text, bounded like the ``.npz`` reader: a regular file (no link, FIFO or device) of at
+    most ``MAX_BVH_BYTES``, whose hierarchy is at most ``MAX_BVH_DEPTH`` deep and ``MAX_BVH_JOINTS`` joints
+    (counted before parsing: the parser recurses), else a ``RecordingError`` naming the file."""
+    where = str(path)
+    try:
+        text = read_regular_bytes(Path(path), RecordingError, "BVH file", MAX_BVH_BYTES).decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise RecordingError(f"{where}: not a readable BVH file: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    head, _, _ = text.partition("MOTION")
+    depth = deepest = joints = 0
+    for token in head.split():
+        if token == "{":
+            depth += 1
+            deepest = max(deepest, depth)
+            if deepest > MAX_BVH_DEPTH:
+                raise RecordingError(f"{where}: BVH hierarchy deeper than {MAX_BVH_DEPTH} levels; refused")
+        elif token == "}":
+            depth -= 1
+        elif token in ("ROOT", "JOINT"):
+            joints += 1
+            if joints > MAX_BVH_JOINTS:
+                raise RecordingError(f"{where}: BVH hierarchy has more than {MAX_BVH_JOINTS} joints; refused")
+    return text
+
+
 def bvh_forward_kinematics(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], float]:
     """Global joint positions (T, 3) and rotations (T, 3, 3) of every joint of a BVH file, in the file's
     own axes and units, and its frame time. Parsing by the ``bvh`` package (it has no kinematics), forward
@@ -222,15 +255,27 @@ def bvh_forward_kinematics(path: str | os.PathLike) -> tuple[dict[str, np.ndarra
     except ImportError as exc:  # pragma: no cover
         raise RecordingError("BVH files need the bvh package: pip install 'smartposer-deploy[train]'") from exc
     where = str(path)
+    text = read_bvh_text(path)
     try:
-        doc = Bvh(Path(path).read_text())
+        doc = Bvh(text)
         names = doc.get_joints_names()
         n, dt = doc.nframes, doc.frame_time
         table = np.array(doc.frames, dtype=float)
-    except (OSError, ValueError, IndexError, LookupError) as exc:
-        raise RecordingError(f"{where}: not a readable BVH file: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - a hostile file can break the third-party parser in any way
+        raise RecordingError(f"{where}: not a readable BVH file: {type(exc).__name__}: {str(exc)[:200]}") from None
+    if table.ndim != 2:
+        raise RecordingError(f"{where}: BVH frames are not rows of numbers of one length")
     if n < 2 or table.shape[0] != n or not np.isfinite(table).all() or not dt > 0:
         raise RecordingError(f"{where}: BVH needs >= 2 frames of finite numbers and a positive Frame Time")
+    try:
+        pos, rot = _bvh_kinematics(doc, names, table, n)
+    except (ValueError, IndexError, LookupError, AttributeError, TypeError) as exc:
+        raise RecordingError(f"{where}: not a readable BVH file: {type(exc).__name__}: {str(exc)[:200]}") from None
+    return pos, rot, float(dt)
+
+
+def _bvh_kinematics(doc, names, table: np.ndarray, n: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """Global positions and rotations of every joint (see ``bvh_forward_kinematics``)."""
     col = 0
     pos: dict[str, np.ndarray] = {}
     rot: dict[str, np.ndarray] = {}
@@ -256,7 +301,9 @@ def bvh_forward_kinematics(path: str | os.PathLike) -> tuple[dict[str, np.ndarra
             pp, pr = pos[parent.name], rot[parent.name]
             pos[name] = pp + np.einsum("tij,tj->ti", pr, local_p)
             rot[name] = pr @ R_local
-    return pos, rot, float(dt)
+    if col != table.shape[1]:
+        raise ValueError(f"{col} channels, frames have {table.shape[1]} numbers")
+    return pos, rot
 
 
 def read_bvh(path: str | os.PathLike, joint_map: dict[str, str] | None = None, units: str = "cm",
@@ -359,8 +406,8 @@ def load_motions(path: str | os.PathLike, **bvh_options) -> list[Motion]:
         files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".bvh", ".npz") and p.is_file())
         if not files:
             raise RecordingError(f"{path}: no .bvh or .npz motion files")
-    elif path.exists():
-        files = [path]
+    elif path.exists() or path.is_symlink():
+        files = [path]  # each reader refuses a link, a FIFO or a device
     else:
         raise RecordingError(f"{path}: not found")
     out = []
