@@ -9,7 +9,11 @@ from pathlib import Path
 from smartposer.runtime_ref.errors import EXIT_OK, UsageError
 from smartposer.runtime_ref.layout import REPORT_ARM_SPAN_M
 
+from .bounds import check_range, check_sim
 from .output import say
+
+#: check-sensors compares frames after the calibration phases (~9 s) and needs walking among them
+CHECK_SENSORS_MIN_SECONDS = 30.0
 
 
 def register(sub, common: argparse.ArgumentParser) -> None:
@@ -105,8 +109,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
 def run_simulate_cmd(args) -> int:
     from smartposer.training.data import write_simulated
 
-    if args.wearers < 1 or not args.seconds > 10:
-        raise UsageError(f"--wearers {args.wearers} --seconds {args.seconds}: need at least 1 wearer and more than 10 s")
+    check_sim(args.wearers, args.seconds, args.seed)
     if args.motion is not None:
         from smartposer.training.data import write_from_motions
 
@@ -139,6 +142,7 @@ def run_train_cmd(args) -> int:
 def run_average_cmd(args) -> int:
     from smartposer.training.averaging import run_average
 
+    check_range(args.threads, "--threads", 1, 256)
     result = run_average(args.checkpoints, args.out, force=args.force, validate=args.validate, threads=args.threads,
                          data=args.data, seed=args.seed)
     if result.validation_cm:
@@ -158,11 +162,6 @@ def run_evaluate_cmd(args) -> int:
     return EXIT_OK
 
 
-def _counts(args) -> None:
-    if args.wearers < 1 or not args.seconds > 10:
-        raise UsageError(f"--wearers {args.wearers} --seconds {args.seconds}: need at least 1 wearer and more than 10 s")
-
-
 def _out_folder(out: Path) -> Path:
     """Checked, not made: the command makes it once its inputs have loaded."""
     if out.exists() and not out.is_dir():
@@ -173,7 +172,7 @@ def _out_folder(out: Path) -> Path:
 def run_check_sensors_cmd(args) -> int:
     from smartposer.training.real_imu import SIM_SEEDS, run_sensor_check
 
-    _counts(args)
+    check_sim(args.wearers, args.seconds, min_seconds=CHECK_SENSORS_MIN_SECONDS, at_least=True)
     seeds = [SIM_SEEDS[0] + k for k in range(args.wearers)]
     run = run_sensor_check(_out_folder(args.out), seeds, args.seconds, args.extended, thigh_path=args.thigh)
     say(run.check.table())
@@ -182,14 +181,13 @@ def run_check_sensors_cmd(args) -> int:
 
 
 def run_coverage_cmd(args) -> int:
-    from smartposer.training.coverage import plot_coverage_sources, source_coverage
+    from smartposer.training.coverage import COVERAGE_PNG, check_plot_out, plot_coverage_sources, source_coverage
     from smartposer.training.simulator import mocap_sets as ms
 
-    _counts(args)
+    check_sim(args.wearers, args.seconds)
+    path = check_plot_out(_out_folder(args.out) / COVERAGE_PNG)  # a link or a file not ours there: refused first
     clips = None if args.no_mocap else ms.clips()  # read once: the histograms and the per-clip table
     covs = source_coverage(args.wearers, args.seconds, mocap=not args.no_mocap, all_clips=clips)
-    _out_folder(args.out).mkdir(parents=True, exist_ok=True)
-    path = args.out / "coverage.png"
     plot_coverage_sources(covs, path)
     for label, cov in covs.items():
         say(f"== {label}\n{cov.table()}")

@@ -10,6 +10,10 @@ from smartposer.runtime_ref.errors import EXIT_OK, EXIT_PARITY
 
 from .output import say
 
+#: bench's largest offline run (an hour at 25 Hz, ~18 MB of features) and timed-step count
+MAX_RECORDING_FRAMES = 90_000
+MAX_STEPS = 1_000_000
+
 
 def register(sub, common: argparse.ArgumentParser) -> None:
     p = sub.add_parser("validate", parents=[common], help="every artifact of an export vs runtime_ref on every backend; writes parity.json",
@@ -58,8 +62,10 @@ def run_bench_cmd(args) -> int:
         raise UsageError(f"--steps {args.steps} --warmup {args.warmup}: need steps >= 1 and warmup >= 0")
     if not 0 < args.throughput_seconds <= 600:
         raise UsageError(f"--throughput-seconds {args.throughput_seconds}: between 0 and 600 s")
-    if args.recording_frames != 0 and args.recording_frames < 10:
-        raise UsageError(f"--recording-frames {args.recording_frames}: 0 (skip) or at least 10 frames")
+    if args.recording_frames != 0 and not 10 <= args.recording_frames <= MAX_RECORDING_FRAMES:
+        raise UsageError(f"--recording-frames {args.recording_frames}: 0 (skip) or 10 to {MAX_RECORDING_FRAMES:,} frames")
+    if args.steps > MAX_STEPS or args.warmup > MAX_STEPS:
+        raise UsageError(f"--steps {args.steps} --warmup {args.warmup}: at most {MAX_STEPS:,} each")
     if args.json:
         report = run(args.dir, args.checkpoint, args.steps, args.warmup, args.out, args.recording_frames, args.throughput_seconds,
                      log=lambda s: None)
