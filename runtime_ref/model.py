@@ -26,7 +26,7 @@ from .config import ModelConfig
 from .enums import Backend
 from .errors import InputError
 from .lstm import DirectionWeights, PackedLayer, bilstm_layer, bilstm_layer_at, pack
-from .runtime import BatchedRuntime, PoseRuntime
+from .runtime import BatchedRuntime, PoseRuntime, check_threads
 
 
 def project_bones(joints: np.ndarray) -> np.ndarray:
@@ -87,7 +87,7 @@ class SmartPoserRuntime(BatchedRuntime):
     def __init__(self, bundle: WeightsBundle, dtype: str | np.dtype[Any] = "float64") -> None:
         try:
             self.dtype = np.dtype(dtype)
-        except TypeError:
+        except (TypeError, ValueError):
             raise InputError(f"dtype: expected float32 or float64, got {dtype!r}") from None
         if self.dtype not in (np.dtype(np.float32), np.dtype(np.float64)):
             raise InputError(f"dtype: expected float32 or float64, got {self.dtype}")
@@ -116,6 +116,7 @@ class SmartPoserRuntime(BatchedRuntime):
             chosen = Backend(backend)
         except ValueError:
             raise InputError(f"backend {backend!r}: choose numpy or onnxruntime") from None
+        threads = check_threads(threads)  # for every backend: 0 or -1 is a mistake even where it is not used
         if chosen is Backend.NUMPY:
             manifest = Manifest.read(folder)
             return cls(load_bundle(verified_path(folder, manifest.weights.file, manifest)), dtype)

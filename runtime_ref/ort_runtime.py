@@ -22,16 +22,14 @@ from . import layout
 from .bundle import load_bundle
 from .config import ModelConfig
 from .enums import Backend
-from .errors import DependencyError, InputError
+from .errors import DependencyError
 from .manifest import Manifest, verified_path
-from .runtime import BatchedRuntime
+from .runtime import MAX_THREADS, BatchedRuntime, check_threads  # noqa: F401 - MAX_THREADS re-exported
 
 WINDOW_ONNX = "smartposer.onnx"
 STREAMING_ONNX = "smartposer_streaming.onnx"
 
 
-#: the most intra-op threads a session may ask for (each holds its own buffers)
-MAX_THREADS = 64
 
 
 class OrtRuntime(BatchedRuntime):
@@ -40,8 +38,7 @@ class OrtRuntime(BatchedRuntime):
     backend = Backend.ONNXRUNTIME
 
     def __init__(self, folder: str | os.PathLike[str], threads: int = 1) -> None:
-        if isinstance(threads, bool) or not isinstance(threads, int) or not 1 <= threads <= MAX_THREADS:
-            raise InputError(f"threads: expected an integer in 1..{MAX_THREADS}, got {threads!r}")
+        threads = check_threads(threads)
         try:
             import onnxruntime as ort
         except ModuleNotFoundError:

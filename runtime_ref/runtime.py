@@ -57,6 +57,17 @@ def check_chunk(chunk: Any) -> int:
     return int(chunk)
 
 
+#: the most intra-op threads a runtime may ask for (each onnxruntime thread holds its own buffers)
+MAX_THREADS = 64
+
+
+def check_threads(threads: Any) -> int:
+    """``threads`` as an int in 1..``MAX_THREADS`` (0, -1, 10**6, a bool or a float are refused)."""
+    if isinstance(threads, bool) or not isinstance(threads, int | np.integer) or not 1 <= int(threads) <= MAX_THREADS:
+        raise InputError(f"threads: expected an integer in 1..{MAX_THREADS}, got {threads!r}")
+    return int(threads)
+
+
 class BatchedRuntime(ABC):
     """The shared half of every runtime; subclasses implement ``_windows`` and ``_at_output`` on checked input."""
 
