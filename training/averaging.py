@@ -23,7 +23,7 @@ import torch
 from smartposer.export.checkpoint import LoadedCheckpoint, load_checkpoint, save_checkpoint
 from smartposer.export.model import SmartPoser
 from smartposer.runtime_ref import layout
-from smartposer.runtime_ref.errors import UsageError
+from smartposer.runtime_ref.errors import CheckpointError, UsageError
 from smartposer.runtime_ref.files import check_replaceable
 
 logger = logging.getLogger(__name__)
@@ -54,7 +54,19 @@ def _imu_only(ck: LoadedCheckpoint) -> bool | None:
     """The objective the checkpoint was trained for; None when it does not say (a plain ``state_dict`` or a
     Lightning file carries no metadata)."""
     v = ck.meta.get("imu_only")
-    return None if v is None else bool(v)
+    if v is None:
+        return None
+    if not isinstance(v, bool):  # "False" is true to bool(): read strictly, never guessed
+        raise CheckpointError(f"{ck.path}: field 'meta.imu_only' is {v!r} ({type(v).__name__}); expected true or false")
+    return v
+
+
+def _weights_digest(ck: LoadedCheckpoint) -> str:
+    """A digest of the weights alone (names, shapes, values): the same weights saved with other metadata are
+    the same model."""
+    from smartposer.runtime_ref.bundle import weights_digest
+
+    return weights_digest({k: v.detach().cpu().numpy() for k, v in ck.model.state_dict().items()})
 
 
 def average_models(checkpoints: list[LoadedCheckpoint]) -> SmartPoser:
@@ -67,10 +79,17 @@ def average_models(checkpoints: list[LoadedCheckpoint]) -> SmartPoser:
         raise UsageError(f"averaging needs at least 2 checkpoints, got {len(checkpoints)}")
     first = checkpoints[0]
     seen: dict[str, Path] = {}
-    for ck in checkpoints:  # the same weights twice (a copy, a hard link) would count double
+    for ck in checkpoints:  # the same weights twice (a copy, a hard link, a re-save with other meta) count double
         if ck.sha256 in seen:
             raise UsageError(f"{ck.path}: the same file as {seen[ck.sha256]} (sha256 {ck.sha256[:16]}); each input counts once")
         seen[ck.sha256] = ck.path
+    by_weights: dict[str, Path] = {}
+    for ck in checkpoints:
+        digest = _weights_digest(ck)
+        if digest in by_weights:
+            raise UsageError(f"{ck.path}: the same weights as {by_weights[digest]} (saved with other metadata); "
+                             "each model counts once")
+        by_weights[digest] = ck.path
     for ck in checkpoints[1:]:
         if ck.config != first.config:
             raise UsageError(f"{ck.path}: model config {ck.config.to_dict()} differs from {first.path}'s {first.config.to_dict()}")
