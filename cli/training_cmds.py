@@ -140,9 +140,9 @@ def run_train_cmd(args) -> int:
 
 
 def run_average_cmd(args) -> int:
+    check_range(args.threads, "--threads", 1, 256)  # before torch is imported
     from smartposer.training.averaging import run_average
 
-    check_range(args.threads, "--threads", 1, 256)
     result = run_average(args.checkpoints, args.out, force=args.force, validate=args.validate, threads=args.threads,
                          data=args.data, seed=args.seed)
     if result.validation_cm:

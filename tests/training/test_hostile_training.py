@@ -1,0 +1,241 @@
+"""Issue 27, the training commands: numbers bounded before any work, outputs of fixed names never written through
+a link or over someone else's file, `simulate --force` only over recordings, the disk's errors one line, the
+interrupt's message true, the BVH reader bounded like the npz reader (and fuzzed), `average` strict."""
+
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from smartposer.runtime_ref.errors import RecordingError, UsageError
+
+
+def _main(*args: str) -> int:
+    from smartposer.cli import main
+
+    return main(list(args))
+
+
+@pytest.mark.parametrize("args", [
+    ("simulate", "--seconds", "inf"), ("simulate", "--seconds", "1e9"), ("simulate", "--seconds", "nan"),
+    ("simulate", "--seed", "-5"), ("simulate", "--wearers", "100000000"), ("simulate", "--wearers", "0"),
+    ("coverage", "--seconds", "inf"), ("coverage", "--wearers", "100000000"), ("check-sensors", "--seconds", "inf"),
+    ("check-sensors", "--seconds", "11"), ("average", "a.pt", "b.pt", "--out", "c.pt", "--threads", "0"),
+])
+def test_numeric_options_are_bounded_with_a_usage_error(tmp_path, capsys, args):
+    out = ["--out", str(tmp_path / "o")] if args[0] != "average" else []
+    t0 = time.perf_counter()
+    assert _main(*args, *out) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and args[1 if args[0] != "average" else -2] in err, err
+    assert time.perf_counter() - t0 < 5 and not (tmp_path / "o").exists()
+
+
+def test_simulate_force_replaces_only_recordings(tmp_path, capsys):
+    """`simulate --force` replaced files that were not recordings."""
+    out = tmp_path / "sim"
+    out.mkdir()
+    (out / "wearer_00000.npz").write_text("my thesis, saved with the wrong name")
+    assert _main("simulate", "--out", str(out), "--wearers", "1", "--seconds", "11", "--force") == 2
+    assert "not a recording" in capsys.readouterr().err
+    assert (out / "wearer_00000.npz").read_text().startswith("my thesis")
+
+
+@pytest.mark.parametrize("err", [errno.ENOSPC, errno.EROFS])
+def test_simulate_on_a_full_or_read_only_disk_is_one_line_exit_2(tmp_path, capsys, monkeypatch, err):
+    def refuse(src, dst):
+        raise OSError(err, os.strerror(err), str(dst))
+
+    monkeypatch.setattr("smartposer.runtime_ref.files._rename_noreplace", refuse)
+    monkeypatch.setattr(os, "replace", refuse)
+    assert _main("simulate", "--out", str(tmp_path / "sim"), "--wearers", "1", "--seconds", "11") == 2
+    line = capsys.readouterr().err.strip()
+    assert len(line.splitlines()) == 1 and "wearer_00000.npz" in line and os.strerror(err) in line
+    assert not list((tmp_path / "sim").glob(".tmp-*"))
+
+
+def _simulate_until_first(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
+    out = tmp_path / "sim"
+    proc = subprocess.Popen([sys.executable, "-m", "smartposer.cli", "simulate", "--out", str(out), "--wearers", "3",
+                             "--seconds", "300"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    line = proc.stdout.readline()
+    assert "[1/3]" in line, line + proc.stderr.read()
+    return proc, out
+
+
+def test_sigint_after_the_first_file_does_not_say_nothing_was_written(tmp_path):
+    """SIGINT during the second file said "nothing was written" after writing the first."""
+    proc, out = _simulate_until_first(tmp_path)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "nothing was written" not in err and "wearer_00000.npz" in err, err
+    assert (out / "wearer_00000.npz").exists() and not list(out.glob(".tmp-*"))
+
+
+def test_sigterm_during_simulate_leaves_no_temporary_files(tmp_path):
+    proc, out = _simulate_until_first(tmp_path)
+    proc.terminate()
+    proc.communicate(timeout=60)
+    assert not list(out.glob(".tmp-*"))
+
+
+# -- BVH ----------------------------------------------------------------------------------------------------
+BVH = """HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 3 Xposition Yposition Zposition
+  End Site
+  {
+    OFFSET 0 1 0
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.04
+0 0 0
+0 0 1
+"""
+
+
+def _deep_bvh(depth: int) -> str:
+    lines = ["HIERARCHY", "ROOT j0", "{", "OFFSET 0 0 0", "CHANNELS 3 Xrotation Yrotation Zrotation"]
+    for k in range(1, depth):
+        lines += [f"JOINT j{k}", "{", "OFFSET 0 1 0", "CHANNELS 3 Xrotation Yrotation Zrotation"]
+    lines += ["}"] * depth
+    lines += ["MOTION", "Frames: 2", "Frame Time: 0.04", " ".join(["0"] * 3 * depth), " ".join(["0"] * 3 * depth)]
+    return "\n".join(lines) + "\n"
+
+
+def test_bvh_reader_refuses_fifos_devices_and_deep_hierarchies(tmp_path, cli):
+    """A FIFO hung, a symlink to /dev/zero exhausted memory, a 3000-deep hierarchy overflowed the stack."""
+    from smartposer.training.simulator.mocap import bvh_forward_kinematics, load_motions
+
+    fifo = tmp_path / "fifo.bvh"
+    os.mkfifo(fifo)
+    zero = tmp_path / "zero.bvh"
+    zero.symlink_to("/dev/zero")
+    deep = tmp_path / "deep.bvh"
+    deep.write_text(_deep_bvh(3000))
+    for path, match in ((fifo, "not a regular file"), (zero, "symbolic link"), (deep, "deeper than 64 levels")):
+        with pytest.raises(RecordingError, match=match):
+            load_motions(path)
+    res = cli("simulate", "--motion", str(fifo), "--out", str(tmp_path / "o"), "--wearers", "1", timeout=60)
+    assert res.returncode == 3 and "not a regular file" in res.stderr and "Traceback" not in res.stderr
+    (tmp_path / "ok.bvh").write_text(BVH)
+    pos, _, dt = bvh_forward_kinematics(tmp_path / "ok.bvh")
+    assert dt == 0.04 and pos["Hips"].shape == (2, 3)
+
+
+def test_bvh_size_is_capped_before_reading(tmp_path, monkeypatch):
+    from smartposer.training.simulator import mocap
+
+    monkeypatch.setattr(mocap, "MAX_BVH_BYTES", 64)
+    (tmp_path / "big.bvh").write_text(BVH)
+    with pytest.raises(RecordingError, match="at most 64"):
+        mocap.bvh_forward_kinematics(tmp_path / "big.bvh")
+
+
+@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_fuzzed_bvh_files_parse_or_raise_recording_errors(tmp_path, data):
+    from smartposer.training.simulator.mocap import bvh_forward_kinematics
+
+    lines = BVH.splitlines()
+    kind = data.draw(st.sampled_from(["drop", "replace", "insert", "garbage", "deep"]))
+    if kind == "drop":
+        del lines[data.draw(st.integers(0, len(lines) - 1))]
+    elif kind == "replace":
+        lines[data.draw(st.integers(0, len(lines) - 1))] = data.draw(st.text(max_size=20))
+    elif kind == "insert":
+        lines.insert(data.draw(st.integers(0, len(lines))), data.draw(st.sampled_from(
+            ["{", "}", "JOINT x", "CHANNELS 9 Xrotation", "Frames: 99999999999", "nan nan nan", "1e999 0 0", "MOTION"])))
+    elif kind == "garbage":
+        lines = [data.draw(st.text(max_size=40)) for _ in range(data.draw(st.integers(0, 8)))]
+    else:
+        lines = _deep_bvh(data.draw(st.integers(1, 200))).splitlines()
+    path = tmp_path / "fuzz.bvh"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8", errors="surrogatepass")
+    try:
+        bvh_forward_kinematics(path)
+    except RecordingError:
+        pass
+
+
+# -- fixed-name outputs --------------------------------------------------------------------------------------
+def test_coverage_and_check_sensors_refuse_links_at_their_fixed_names(tmp_path, capsys):
+    """`coverage`, `check-sensors` wrote coverage.png / sensor_check.json through planted symlinks."""
+    victim = tmp_path / "victim"
+    victim.write_text("precious")
+    for cmd, name in (("coverage", "coverage.png"), ("check-sensors", "sensor_check.json")):
+        out = tmp_path / cmd
+        out.mkdir()
+        (out / name).symlink_to(victim)
+        extra = ["--no-mocap"] if cmd == "coverage" else []
+        assert _main(cmd, "--out", str(out), "--wearers", "1", "--seconds", "30", *extra) == 2
+        assert "symbolic link" in capsys.readouterr().err
+    assert victim.read_text() == "precious"
+
+
+def test_coverage_replaces_its_own_plot_but_not_another_file(tmp_path, capsys):
+    out = tmp_path / "cov"
+    assert _main("coverage", "--out", str(out), "--wearers", "1", "--seconds", "15", "--no-mocap") == 0
+    assert (out / "coverage.png").read_bytes().startswith(b"\x89PNG")
+    assert _main("coverage", "--out", str(out), "--wearers", "1", "--seconds", "15", "--no-mocap") == 0  # ours: replaced
+    (out / "coverage.png").write_text("my drawing")
+    assert _main("coverage", "--out", str(out), "--wearers", "1", "--seconds", "15", "--no-mocap") == 2
+    assert (out / "coverage.png").read_text() == "my drawing" and "not a plot" in capsys.readouterr().err
+
+
+def test_evaluate_out_is_checked_before_evaluating(tmp_path):
+    """`evaluate --out FILE` failed only after the whole evaluation."""
+    from smartposer.training.evaluate import run_evaluation
+
+    file = tmp_path / "results.txt"
+    file.write_text("x")
+    t0 = time.perf_counter()
+    with pytest.raises(UsageError, match="exists and is not a folder"):
+        run_evaluation(out=file)
+    folder = tmp_path / "ev"
+    folder.mkdir()
+    (folder / "error_cdf.png").symlink_to(file)
+    with pytest.raises(UsageError, match="symbolic link"):
+        run_evaluation(out=folder)
+    assert time.perf_counter() - t0 < 5 and file.read_text() == "x"
+
+
+# -- average -------------------------------------------------------------------------------------------------
+def _small(seed: int):
+    import torch
+
+    from smartposer.export.model import SmartPoser
+    from smartposer.runtime_ref.config import ModelConfig
+
+    torch.manual_seed(seed)
+    return SmartPoser(ModelConfig(corrector_hidden=4, corrector_layers=1, pose_hidden=8)).eval()
+
+
+def test_average_reads_imu_only_strictly_and_counts_the_same_weights_once(tmp_path):
+    """`average` read `imu_only: "False"` as true; the same weights re-saved with one more meta key counted twice."""
+    pytest.importorskip("torch")
+    from smartposer.export.checkpoint import save_checkpoint
+    from smartposer.runtime_ref.errors import CheckpointError
+    from smartposer.training.averaging import run_average
+
+    a = save_checkpoint(_small(0), tmp_path / "a.pt", meta={"imu_only": False})
+    b = save_checkpoint(_small(1), tmp_path / "b.pt", meta={"imu_only": "False"})
+    with pytest.raises(CheckpointError, match="'meta.imu_only' is 'False'"):
+        run_average([a, b], tmp_path / "mean.pt")
+    again = save_checkpoint(_small(0), tmp_path / "a_again.pt", meta={"imu_only": False, "note": "re-saved"})
+    with pytest.raises(UsageError, match="the same weights as"):
+        run_average([a, again], tmp_path / "mean.pt")
+    assert not (tmp_path / "mean.pt").exists()
