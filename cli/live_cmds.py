@@ -60,14 +60,14 @@ def run_demo_cmd(args) -> int:
 
 def run_view_cmd(args) -> int:
     from smartposer.export.checkpoint import load_runtime
-    from smartposer.live.viewer import check_page_out, display_name, page_data, write_page
+    from smartposer.live.viewer import check_page_out, page_data, write_page
     from smartposer.runtime_ref.recording import load_recording
 
     out = args.out or args.recording.with_suffix(".html")
     check_page_out(out, args.recording)  # the recording itself, or a file that is not a page: refused first
     rec = load_recording(args.recording)  # a bad recording fails here, before torch is loaded
     seconds = float(rec.phone_t[-1] - rec.phone_t[0]) if len(rec.phone_t) > 1 else 0.0
-    say(f"[1/2] predicting {display_name(args.recording)} ({seconds:.0f} s) with "
+    say(f"[1/2] predicting {args.recording.name} ({seconds:.0f} s) with "
         f"{args.checkpoint or 'the shipped model'}", flush=True)
     runtime = load_runtime(args.checkpoint)
     data = page_data(args.recording, runtime)

@@ -42,4 +42,11 @@ def printable(text: str, keep_newlines: bool = False) -> str:
 def say(*args: Any, **kwargs: Any) -> None:
     """``print`` for a command's results; nothing under ``-q``."""
     if not _state["quiet"]:
-        print(*args, **kwargs)
+        try:
+            print(*args, **kwargs)
+        except UnicodeEncodeError:  # a terminal in the C locale: show what it cannot encode as escapes
+            stream = kwargs.pop("file", None) or sys.stdout
+            enc = getattr(stream, "encoding", None) or "ascii"
+            text = kwargs.get("sep", " ").join(map(str, args))
+            kwargs.pop("sep", None)
+            print(text.encode(enc, "backslashreplace").decode(enc), file=stream, **kwargs)

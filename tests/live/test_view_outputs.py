@@ -1,0 +1,96 @@
+"""Issue 27, `view` and `demo`: a page replaces only an earlier page (never the recording, never someone's
+file), says when it truncates, is UTF-8 whatever the locale; replay's --speed is bounded."""
+
+from __future__ import annotations
+
+import errno
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from smartposer.live.viewer import PAGE_HEAD
+
+
+def _main(*args: str) -> int:
+    from smartposer.cli import main
+
+    return main(list(args))
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory) -> Path:
+    from smartposer.training.simulator.procedural import simulate_session
+
+    return simulate_session(5, 20.0).save(tmp_path_factory.mktemp("view") / "rec.npz")
+
+
+def test_view_never_replaces_the_recording_or_a_file_that_is_not_a_page(recording, tmp_path, capsys):
+    """`view rec.npz --out rec.npz` replaced the recording with HTML; `--out thesis.txt` replaced the thesis;
+    `view rec_as.html` overwrote its own input as the default output."""
+    before = recording.read_bytes()
+    assert _main("view", str(recording), "--out", str(recording)) == 2
+    assert "is the recording itself" in capsys.readouterr().err and recording.read_bytes() == before
+    thesis = tmp_path / "thesis.txt"
+    thesis.write_text("chapter one")
+    assert _main("view", str(recording), "--out", str(thesis)) == 2
+    assert "not a viewer page" in capsys.readouterr().err and thesis.read_text() == "chapter one"
+    as_html = tmp_path / "rec_as.html"
+    as_html.write_bytes(before)
+    assert _main("view", str(as_html)) == 2
+    assert "is the recording itself" in capsys.readouterr().err and as_html.read_bytes() == before
+    page = tmp_path / "page.html"
+    assert _main("view", str(recording), "--out", str(page)) == 0
+    assert page.read_text(encoding="utf-8").startswith(PAGE_HEAD)
+    assert _main("view", str(recording), "--out", str(page)) == 0  # an earlier page of ours is replaced
+
+
+def test_view_says_when_it_truncates(tmp_path, capsys):
+    """`view` kept the first 3000 frames of a 200 s recording without a word."""
+    from smartposer.training.simulator.procedural import simulate_session
+
+    long = simulate_session(6, 130.0).save(tmp_path / "long.npz")
+    assert _main("view", str(long), "--out", str(tmp_path / "long.html")) == 0
+    out = capsys.readouterr().out
+    assert "the first 3000 of" in out and "shows the first 3000" in out
+    assert '"truncated": true' in (tmp_path / "long.html").read_text(encoding="utf-8")
+
+
+def test_view_of_a_non_ascii_name_under_the_c_locale(recording, tmp_path):
+    """Under LC_ALL=C PYTHONUTF8=0, `view` of a non-ASCII file name exited 70 (the page in the locale's encoding)."""
+    name = tmp_path / "séance_日本.npz"
+    name.write_bytes(recording.read_bytes())
+    env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0"}
+    res = subprocess.run([sys.executable, "-m", "smartposer.cli", "view", str(name)], capture_output=True, text=True,
+                         env=env, timeout=180)
+    assert res.returncode == 0, res.stderr
+    page = name.with_suffix(".html").read_text(encoding="utf-8")
+    assert "séance_日本.npz" in page
+
+
+def test_view_on_a_full_disk_is_one_line_exit_2(recording, tmp_path, capsys, monkeypatch):
+    def refuse(src, dst):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(dst))
+
+    monkeypatch.setattr("smartposer.runtime_ref.files._rename_noreplace", refuse)
+    assert _main("view", str(recording), "--out", str(tmp_path / "p.html")) == 2
+    line = capsys.readouterr().err.strip()
+    assert len(line.splitlines()) == 1 and "p.html" in line and "No space left" in line
+
+
+def test_demo_keeps_a_user_file_of_its_names(tmp_path, capsys):
+    """`demo --out DIR` overwrote same-named user files."""
+    out = tmp_path / "demo"
+    out.mkdir()
+    (out / "demo.html").write_text("my page")
+    assert _main("demo", "--out", str(out), "--no-open", "--seconds", "15") == 2
+    assert (out / "demo.html").read_text() == "my page" and "not a viewer page" in capsys.readouterr().err
+    assert not (out / "demo_session.npz").exists()
+
+
+@pytest.mark.parametrize("speed", ["1e-20", "inf", "0", "1e9"])
+def test_replay_speed_is_bounded(tmp_path, capsys, speed):
+    assert _main("replay", str(tmp_path / "r.npz"), "--to", "127.0.0.1:9", "--speed", speed, "--token", "t") == 2
+    assert "--speed" in capsys.readouterr().err
