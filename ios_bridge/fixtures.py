@@ -140,7 +140,7 @@ def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list
     kind and phase, an idle sample, a quaternion 0.5 % off unit that is kept), a watch gap and a UWB silence
     (stale frames); then a real pause: the last 1.5 s again 30 s later (its first sample is refused as
     ``future_timestamp`` until a second stream confirms the new time)."""
-    from smartposer.training.simulator import simulate_session
+    from smartposer.training.simulator.procedural import simulate_session
 
     rec = simulate_session(seed, duration_s)
 
