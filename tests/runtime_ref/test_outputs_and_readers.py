@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser
 from smartposer.runtime_ref.bundle import DEFAULT_BUNDLE
@@ -363,3 +365,40 @@ def test_four_threads_pushing_lose_no_frames(runtime):
     assert poser.frames_pushed == len(frames)
     reported = sorted(p.frame_index for p in poses if p is not None)
     assert reported == list(range(len(frames) - poser.lag))  # every frame's pose exactly once
+
+
+# -- fuzzed manifests ----------------------------------------------------------------------------------------
+JSON_VALUES = st.recursive(
+    st.none() | st.booleans() | st.integers(-2**80, 2**80) | st.floats(allow_nan=False) | st.text(max_size=6),
+    lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=6), inner, max_size=3),
+    max_leaves=10,
+)
+MANIFEST_PATHS = [("format",), ("format_version",), ("metadata",), ("weights",), ("weights", "file"),
+                  ("weights", "size_bytes"), ("artifacts",), ("artifacts", 0), ("artifacts", 0, "file"),
+                  ("artifacts", 0, "sha256"), ("companions",), ("source_checkpoint",), ("model_config",), ("identity",)]
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_fuzzed_manifests_read_and_verify_or_raise_manifest_errors(make_tiny_export, tmp_path_factory, data):
+    folder = tmp_path_factory.mktemp("fuzz")
+    make_tiny_export(folder, DEFAULT_BUNDLE)
+    manifest = json.loads((folder / MANIFEST_FILENAME).read_text())
+    for _ in range(data.draw(st.integers(1, 3))):
+        path = data.draw(st.sampled_from(MANIFEST_PATHS))
+        node = manifest
+        for key in path[:-1]:
+            node = node[key] if isinstance(node, dict | list) and (key in node if isinstance(node, dict) else key < len(node)) else None
+        if isinstance(node, dict) or (isinstance(node, list) and isinstance(path[-1], int) and path[-1] < len(node)):
+            node[path[-1]] = data.draw(JSON_VALUES)
+    text = json.dumps(manifest)
+    if data.draw(st.booleans()):
+        cut = data.draw(st.integers(0, len(text)))
+        text = text[:cut] + data.draw(st.sampled_from(["", "9" * 5000, "[" * 100, "\x00", "\ud800", '"\x1b[2J"']))
+    (folder / MANIFEST_FILENAME).write_text(text, encoding="utf-8", errors="surrogatepass")
+    try:
+        m = Manifest.read(folder)
+    except ManifestError:
+        return
+    for problem in verify(folder, m):
+        assert isinstance(problem.problem, str)
