@@ -97,7 +97,8 @@ def run_verify_cmd(args) -> int:
     for p in problems:
         say(printable(f"FAIL {p}"))
     if problems:
-        say(printable(f"{args.dir}: {len(problems)} problem(s) in {n} files; re-run `smartposer export --force` to rebuild"))
+        say(printable(f"{args.dir}: {len(problems)} problem(s) in {n} files; "
+                      "re-run `smartposer export --force` to rebuild"))
         return EXIT_PARITY
     say(printable(f"{args.dir}: all {n} files match the manifest"))
     return EXIT_OK

@@ -72,7 +72,8 @@ def run_view_cmd(args) -> int:
     runtime = load_runtime(args.checkpoint)
     data = page_data(args.recording, runtime)
     write_page(data, out)
-    cut = f"the first {len(data['t'])} of {data['frames_total']} frames" if data["truncated"] else f"{len(data['t'])} frames"
+    shown = len(data["t"])
+    cut = f"the first {shown} of {data['frames_total']} frames" if data["truncated"] else f"{shown} frames"
     say(f"[2/2] wrote {out} ({cut}); open it in a browser (no network needed)")
     return EXIT_OK
 

@@ -63,7 +63,8 @@ def run_bench_cmd(args) -> int:
     if not 0 < args.throughput_seconds <= 600:
         raise UsageError(f"--throughput-seconds {args.throughput_seconds}: between 0 and 600 s")
     if args.recording_frames != 0 and not 10 <= args.recording_frames <= MAX_RECORDING_FRAMES:
-        raise UsageError(f"--recording-frames {args.recording_frames}: 0 (skip) or 10 to {MAX_RECORDING_FRAMES:,} frames")
+        raise UsageError(f"--recording-frames {args.recording_frames}: 0 (skip) or 10 to "
+                         f"{MAX_RECORDING_FRAMES:,} frames")
     if args.steps > MAX_STEPS or args.warmup > MAX_STEPS:
         raise UsageError(f"--steps {args.steps} --warmup {args.warmup}: at most {MAX_STEPS:,} each")
     if args.json:

@@ -407,7 +407,8 @@ def write_streaming_coreml(ck, folder: Path) -> list[Path]:
             if target.is_symlink() or not (target / "Manifest.json").is_file():
                 from smartposer.runtime_ref.errors import UsageError
 
-                raise UsageError(f"{target}: exists and is not a Core ML package (no Manifest.json); refusing to replace it")
+                raise UsageError(f"{target}: exists and is not a Core ML package (no Manifest.json); "
+                                 "refusing to replace it")
             shutil.rmtree(target)
         written.append(save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), target))
     return written

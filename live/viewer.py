@@ -36,7 +36,8 @@ logger = logging.getLogger(__name__)
 MAX_PAGE_FRAMES = 3000
 #: how every page we write begins (``viewer_page`` recognises an earlier one by it, so only a page of ours is
 #: ever replaced)
-PAGE_HEAD = "<!doctype html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">\n<meta http-equiv=\"Content-Security-Policy\""
+PAGE_HEAD = ('<!doctype html>\n<html lang="en"><head><meta charset="utf-8">\n'
+             '<meta http-equiv="Content-Security-Policy"')
 
 _PAGE = r"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
@@ -232,4 +233,5 @@ def check_page_out(out: Path, recording: Path | None = None) -> Path:
 def write_page(data: dict, out: Path) -> Path:
     """The page, as UTF-8 whatever the locale, through a temporary file; it replaces only a viewer page."""
     page = render_page(data)
-    return atomic_write(out, lambda tmp: tmp.write_text(page, encoding="utf-8"), replaces=viewer_page, what="viewer page")
+    return atomic_write(out, lambda tmp: tmp.write_text(page, encoding="utf-8"), replaces=viewer_page,
+                        what="viewer page")

@@ -118,7 +118,8 @@ def _check_npy_headers(path: Path, infos: list, error: type[Exception], what: st
                     else:
                         raise ValueError(f"unknown .npy format version {major}")
                 if dtype.hasobject:
-                    raise error(f"{path}: member {info.filename!r} of the {what} holds Python objects (a pickle); refused")
+                    raise error(f"{path}: member {info.filename!r} of the {what} holds Python objects (a pickle); "
+                                "refused")
                 count = 1
                 for dim in shape:
                     count *= int(dim)
@@ -129,7 +130,8 @@ def _check_npy_headers(path: Path, infos: list, error: type[Exception], what: st
     except (zipfile.BadZipFile, OSError, EOFError, ValueError, RuntimeError, NotImplementedError) as exc:
         if isinstance(exc, error):
             raise
-        raise error(f"{path}: not a readable {what} (.npz with a bad .npy header, truncated or corrupt?): {exc}") from None
+        raise error(f"{path}: not a readable {what} (.npz with a bad .npy header, truncated or corrupt?): "
+                    f"{exc}") from None
 
 
 def read_regular_bytes(path: str | os.PathLike, error: type[Exception], what: str, max_bytes: int) -> bytes:
@@ -266,8 +268,9 @@ def _check_existing(path: Path, replaces: Callable[[Path], object] | None, what:
             raise UsageError(f"{path}: not a {what} written by this toolkit, refusing to replace it ({exc})") from None
 
 
-def atomic_write(path: str | os.PathLike, write: Callable[[Path], object], check: Callable[[Path], object] | None = None,
-                 replaces: Callable[[Path], object] | None = None, what: str = "file", new_only: bool = False) -> Path:
+def atomic_write(path: str | os.PathLike, write: Callable[[Path], object],
+                 check: Callable[[Path], object] | None = None, replaces: Callable[[Path], object] | None = None,
+                 what: str = "file", new_only: bool = False) -> Path:
     """``write(tmp)`` then ``check(tmp)`` then rename to ``path``; on any failure (SIGTERM included) the
     temporary is removed and an existing ``path`` is untouched.
 
@@ -451,8 +454,8 @@ def write_plot(fig: object, path: str | os.PathLike, dpi: int = 100) -> Path:
                         replaces=matplotlib_png, what="plot")
 
 
-def write_json(path: str | os.PathLike, data: object, loads: Callable[[Path], object], what: str, indent: int | None = 2,
-               separators: tuple[str, str] | None = None) -> Path:
+def write_json(path: str | os.PathLike, data: object, loads: Callable[[Path], object], what: str,
+               indent: int | None = 2, separators: tuple[str, str] | None = None) -> Path:
     """Strict JSON (no NaN or Infinity: a ``UsageError`` names the path) through a temporary file; it
     replaces only what ``loads`` recognises."""
     try:

@@ -133,8 +133,8 @@ class Manifest:
         lv = meta.get(layout.METADATA_PREFIX + "layout_version") if isinstance(meta, dict) else None
         if lv != str(layout.LAYOUT_VERSION):
             given = f"the {type(lv).__name__} {lv!r}" if lv is not None and not isinstance(lv, str) else repr(lv)
-            raise ManifestError(f"{where}: field 'metadata.{layout.METADATA_PREFIX}layout_version' is {given}; this toolkit "
-                                f"writes and reads the text {str(layout.LAYOUT_VERSION)!r}")
+            raise ManifestError(f"{where}: field 'metadata.{layout.METADATA_PREFIX}layout_version' is {given}; "
+                                f"this toolkit writes and reads the text {str(layout.LAYOUT_VERSION)!r}")
         arts = data.get("artifacts")
         if not isinstance(arts, list) or not arts:
             raise ManifestError(f"{where}: field 'artifacts' must list at least one model file")

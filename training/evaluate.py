@@ -281,7 +281,8 @@ def check_evaluation_out(out: Path) -> None:
     if out.is_symlink() and not out.is_dir():
         raise UsageError(f"--out {out}: is a symbolic link that is not to a folder")
     if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a folder; evaluate writes a folder of plots and {EVALUATION_JSON}")
+        raise UsageError(f"--out {out}: exists and is not a folder; evaluate writes a folder of plots and "
+                         f"{EVALUATION_JSON}")
     for name in PLOTS:
         check_fixed_output(out / name, matplotlib_png, "plot")
     check_fixed_output(out / EVALUATION_JSON, EVALUATION_RECOGNISER, "evaluation summary")

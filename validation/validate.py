@@ -20,7 +20,13 @@ from smartposer.export.config import ARTIFACTS, WEIGHTS_FILENAME, tolerance
 from smartposer.export.metrics import Comparison, compare
 from smartposer.export.parity import ParityInputs, check_artifact, standard_inputs
 from smartposer.runtime_ref import SmartPoserRuntime, load_bundle
-from smartposer.runtime_ref.files import atomic_write, check_fixed_output, json_with_keys, text_starting_with, write_json
+from smartposer.runtime_ref.files import (
+    atomic_write,
+    check_fixed_output,
+    json_with_keys,
+    text_starting_with,
+    write_json,
+)
 from smartposer.runtime_ref.manifest import REPORT_FILES, ManifestError, read_manifest, verified_path, verify
 
 logger = logging.getLogger(__name__)

@@ -301,7 +301,8 @@ def test_verify_flags_a_report_name_that_is_a_folder_or_a_link(tiny_export, tmp_
     else:
         (tiny_export / "parity.md").symlink_to(tmp_path / "elsewhere.md")
     problems = verify(tiny_export)
-    assert any(p.file in ("parity.json", "parity.md") and "symbolic link or not a regular file" in p.problem for p in problems)
+    assert any(p.file in ("parity.json", "parity.md") and "symbolic link or not a regular file" in p.problem
+               for p in problems)
 
 
 def test_verify_escapes_control_characters_it_prints(tiny_export, cli):
@@ -378,7 +379,8 @@ MANIFEST_PATHS = [("format",), ("format_version",), ("metadata",), ("weights",),
                   ("artifacts", 0, "sha256"), ("companions",), ("source_checkpoint",), ("model_config",), ("identity",)]
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_fuzzed_manifests_read_and_verify_or_raise_manifest_errors(make_tiny_export, tmp_path_factory, data):
     folder = tmp_path_factory.mktemp("fuzz")
@@ -388,7 +390,8 @@ def test_fuzzed_manifests_read_and_verify_or_raise_manifest_errors(make_tiny_exp
         path = data.draw(st.sampled_from(MANIFEST_PATHS))
         node = manifest
         for key in path[:-1]:
-            node = node[key] if isinstance(node, dict | list) and (key in node if isinstance(node, dict) else key < len(node)) else None
+            present = key in node if isinstance(node, dict) else isinstance(node, list) and key < len(node)
+            node = node[key] if present else None
         if isinstance(node, dict) or (isinstance(node, list) and isinstance(path[-1], int) and path[-1] < len(node)):
             node[path[-1]] = data.draw(JSON_VALUES)
     text = json.dumps(manifest)

@@ -145,7 +145,8 @@ def test_bvh_size_is_capped_before_reading(tmp_path, monkeypatch):
         mocap.bvh_forward_kinematics(tmp_path / "big.bvh")
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(max_examples=80, deadline=None,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(data=st.data())
 def test_fuzzed_bvh_files_parse_or_raise_recording_errors(tmp_path, data):
     from smartposer.training.simulator.mocap import bvh_forward_kinematics
@@ -157,8 +158,9 @@ def test_fuzzed_bvh_files_parse_or_raise_recording_errors(tmp_path, data):
     elif kind == "replace":
         lines[data.draw(st.integers(0, len(lines) - 1))] = data.draw(st.text(max_size=20))
     elif kind == "insert":
-        lines.insert(data.draw(st.integers(0, len(lines))), data.draw(st.sampled_from(
-            ["{", "}", "JOINT x", "CHANNELS 9 Xrotation", "Frames: 99999999999", "nan nan nan", "1e999 0 0", "MOTION"])))
+        extra = ["{", "}", "JOINT x", "CHANNELS 9 Xrotation", "Frames: 99999999999", "nan nan nan", "1e999 0 0",
+                 "MOTION"]
+        lines.insert(data.draw(st.integers(0, len(lines))), data.draw(st.sampled_from(extra)))
     elif kind == "garbage":
         lines = [data.draw(st.text(max_size=40)) for _ in range(data.draw(st.integers(0, 8)))]
     else:
@@ -190,7 +192,8 @@ def test_coverage_replaces_its_own_plot_but_not_another_file(tmp_path, capsys):
     out = tmp_path / "cov"
     assert _main("coverage", "--out", str(out), "--wearers", "1", "--seconds", "15", "--no-mocap") == 0
     assert (out / "coverage.png").read_bytes().startswith(b"\x89PNG")
-    assert _main("coverage", "--out", str(out), "--wearers", "1", "--seconds", "15", "--no-mocap") == 0  # ours: replaced
+    # an earlier plot of ours is replaced
+    assert _main("coverage", "--out", str(out), "--wearers", "1", "--seconds", "15", "--no-mocap") == 0
     (out / "coverage.png").write_text("my drawing")
     assert _main("coverage", "--out", str(out), "--wearers", "1", "--seconds", "15", "--no-mocap") == 2
     assert (out / "coverage.png").read_text() == "my drawing" and "not a plot" in capsys.readouterr().err

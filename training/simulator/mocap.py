@@ -227,7 +227,8 @@ def read_bvh_text(path: str | os.PathLike) -> str:
     try:
         text = read_regular_bytes(Path(path), RecordingError, "BVH file", MAX_BVH_BYTES).decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise RecordingError(f"{where}: not a readable BVH file: not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+        raise RecordingError(f"{where}: not a readable BVH file: not UTF-8 text ({exc.reason} at byte "
+                             f"{exc.start})") from None
     head, _, _ = text.partition("MOTION")
     depth = deepest = joints = 0
     for token in head.split():
