@@ -118,8 +118,8 @@ def _check_npy_headers(path: Path, infos: list, error: type[Exception], what: st
                     else:
                         raise ValueError(f"unknown .npy format version {major}")
                 if dtype.hasobject:
-                    raise error(f"{path}: member {info.filename!r} of the {what} holds Python objects (a pickle); "
-                                "refused")
+                    raise error(f"{path}: not a readable {what}: member {info.filename!r} holds Python objects "
+                                "(a pickle); refused")
                 count = 1
                 for dim in shape:
                     count *= int(dim)

@@ -252,8 +252,14 @@ def test_evaluate_data_ignores_leftover_temporaries(tmp_path, recording_data, np
 
     npz_with_changes(tmp_path / "a.npz", recording_data)
     (tmp_path / ".tmp-abc123.npz").write_bytes(b"half a zip")
-    with caplog.at_level("WARNING", logger="smartposer"):
+    import logging
+
+    logger = logging.getLogger("smartposer")  # the CLI's configure_output stops propagation: listen here
+    logger.addHandler(caplog.handler)
+    try:
         assert recording_files(tmp_path) == [tmp_path / "a.npz"]
+    finally:
+        logger.removeHandler(caplog.handler)
     assert ".tmp-abc123.npz" in caplog.text and "interrupted write" in caplog.text
 
 

@@ -302,8 +302,6 @@ def _bvh_kinematics(doc, names, table: np.ndarray, n: int) -> tuple[dict[str, np
             pp, pr = pos[parent.name], rot[parent.name]
             pos[name] = pp + np.einsum("tij,tj->ti", pr, local_p)
             rot[name] = pr @ R_local
-    if col != table.shape[1]:
-        raise ValueError(f"{col} channels, frames have {table.shape[1]} numbers")
     return pos, rot
 
 
