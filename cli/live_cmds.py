@@ -39,7 +39,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p = sub.add_parser("replay", parents=[common], help="stream a recording to a receiver at real speed, as a phone would")
     p.add_argument("recording", type=Path, help="a recording (.npz)")
     p.add_argument("--to", required=True, help="HOST:PORT of `smartposer serve` ([ADDRESS]:PORT for IPv6)")
-    p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1; > 0)")
+    p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1; 0.01 to 1000)")
     p.add_argument("--token", default=None,
                    help=f"the receiver's token (prefer ${TOKEN_ENV}: a token in the arguments is visible "
                         "to every user in ps)")
@@ -83,6 +83,10 @@ def run_bench_live_cmd(args) -> int:
     return EXIT_OK
 
 
+#: replay's --speed range: slower than 1/100 real time is a stalled sender, faster than 1000x floods the receiver
+MIN_SPEED, MAX_SPEED = 0.01, 1000.0
+
+
 def parse_host_port(text: str, option: str = "--to") -> tuple[str, int]:
     """``HOST:PORT`` (``[ADDRESS]:PORT`` for IPv6) with a port in 1-65535 (a usage error otherwise)."""
     host, _, port = text.rpartition(":")
@@ -104,17 +108,21 @@ def run_demo_cmd(args) -> int:
 
 def run_view_cmd(args) -> int:
     from smartposer.export.checkpoint import load_runtime
-    from smartposer.live.viewer import page_data, write_page
+    from smartposer.live.viewer import check_page_out, page_data, write_page
     from smartposer.runtime_ref.recording import load_recording
 
+    out = args.out or args.recording.with_suffix(".html")
+    check_page_out(out, args.recording)  # the recording itself, or a file that is not a page: refused first
     rec = load_recording(args.recording)  # a bad recording fails here, before torch is loaded
     seconds = float(rec.phone_t[-1] - rec.phone_t[0]) if len(rec.phone_t) > 1 else 0.0
-    say(f"[1/2] predicting {args.recording.name} ({seconds:.0f} s) with {args.checkpoint or 'the shipped model'}", flush=True)
+    say(f"[1/2] predicting {args.recording.name} ({seconds:.0f} s) with "
+        f"{args.checkpoint or 'the shipped model'}", flush=True)
     runtime = load_runtime(args.checkpoint)
-    out = args.out or args.recording.with_suffix(".html")
     data = page_data(args.recording, runtime)
     write_page(data, out)
-    say(f"[2/2] wrote {out} ({len(data['t'])} frames); open it in a browser (no network needed)")
+    shown = len(data["t"])
+    cut = f"the first {shown} of {data['frames_total']} frames" if data["truncated"] else f"{shown} frames"
+    say(f"[2/2] wrote {out} ({cut}); open it in a browser (no network needed)")
     return EXIT_OK
 
 
@@ -168,8 +176,8 @@ def run_replay_cmd(args) -> int:
     from smartposer.live.replay import replay
 
     host, port = parse_host_port(args.to)
-    if not (math.isfinite(args.speed) and args.speed > 0):
-        raise UsageError(f"--speed {args.speed}: expected a positive number")
+    if not (math.isfinite(args.speed) and MIN_SPEED <= args.speed <= MAX_SPEED):
+        raise UsageError(f"--speed {args.speed}: expected {MIN_SPEED:g} to {MAX_SPEED:g} times real time")
     token = args.token if args.token is not None else os.environ.get(TOKEN_ENV, "")
     if not token:
         raise UsageError(f"replay: no token; set {TOKEN_ENV} to the one `smartposer serve` printed")
