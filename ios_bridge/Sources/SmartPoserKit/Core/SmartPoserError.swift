@@ -9,8 +9,9 @@ public enum SmartPoserError: Error, Equatable, CustomStringConvertible, Localize
     case invalidSample(field: String, index: Int?, reason: String)
     /// A phone sample whose timestamp is not after the previous one.
     case timestampNotIncreasing(stream: String, index: Int, time: Double, previous: Double)
-    /// Side-by-side or T-pose calibration failed (too few samples, moved, forearm not horizontal).
-    case calibration(String)
+    /// Side-by-side or T-pose calibration failed (too few samples, moved, forearm not horizontal): `phase`
+    /// is the one the user must repeat (runtime_ref `CalibrationError`).
+    case calibration(phase: CalibrationPhase, reason: String)
     /// A model whose layout, window, rate, lag or I/O differs from this package's.
     case modelMismatch(String)
     /// A weights bundle (`weights.json`) that cannot be read.
@@ -28,7 +29,7 @@ public enum SmartPoserError: Error, Equatable, CustomStringConvertible, Localize
             return "\(field)\(index.map { " at sample \($0)" } ?? ""): \(reason)"
         case let .timestampNotIncreasing(stream, index, time, previous):
             return "\(stream) sample \(index): timestamp \(time) s is not after the previous one (\(previous) s)"
-        case let .calibration(why): return "calibration: \(why)"
+        case let .calibration(_, why): return "calibration: \(why)"
         case let .modelMismatch(why): return "model refused: \(why)"
         case let .weights(why): return "weights bundle: \(why)"
         case let .fixture(why): return "fixture: \(why)"
@@ -38,4 +39,10 @@ public enum SmartPoserError: Error, Equatable, CustomStringConvertible, Localize
     }
 
     public var errorDescription: String? { description }
+
+    /// The calibration phase to repeat, for a `.calibration` error (nil for any other).
+    public var calibrationPhase: CalibrationPhase? {
+        if case let .calibration(phase, _) = self { return phase }
+        return nil
+    }
 }
