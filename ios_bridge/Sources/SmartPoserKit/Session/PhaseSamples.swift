@@ -6,4 +6,7 @@ struct PhaseSamples {
         if samples.count >= SessionLimits.maxPhaseSamples { samples.removeFirst() }
         samples.append(s)
     }
+
+    /// Forget them (the phase failed and must be repeated).
+    mutating func removeAll() { samples.removeAll() }
 }

@@ -13,7 +13,11 @@ import Foundation
 /// (`DropReason`); a dropped sample leaves the session as it was, and no sample makes it throw. Still and
 /// T-pose samples are kept (the latest `SessionLimits.maxPhaseSamples` per device); live samples wait for
 /// calibration (at most `SessionLimits.maxWaiting`), which runs once live samples of both devices are in.
-/// A stored calibration (`init(calibration:)`) or `calibrate(...)` skips that. A silence of more than
+/// Calibration leaves outliers out (`Calibration.calibrate`; `stats.calibrationOutliers`). A failed
+/// calibration is not final: the failed phase's samples are forgotten (`stats.calibrationError` names it),
+/// live samples are dropped (`calibrationFailed`) until new samples of a calibration phase arrive (the user
+/// repeats it), and then calibration runs again. A stored calibration (`init(calibration:)`) or
+/// `calibrate(...)` skips that. A silence of more than
 /// `SessionLimits.maxGap` between frames restarts the model's warm-up. Only configuration errors
 /// throw: a model of another window or lag, an implausible arm span or bone length.
 /// Not thread-safe: push from one serial queue.
@@ -35,6 +39,9 @@ public final class SmartPoserSession: SampleSink {
     private var latest: [SampleKind: Double] = [:]
     private var jump: (kind: SampleKind, t: Double)?
     private var frameIndex = 0
+    /// Calibration-phase device samples taken so far, and its value when calibration last failed.
+    private var generation = 0
+    private var failedAt: Int?
 
     /// - Parameters:
     ///   - model: `SmartPoserKit.defaultModel()`, a `CoreMLPoseModel` or any `StreamingPoseModel`.
@@ -77,7 +84,11 @@ public final class SmartPoserSession: SampleSink {
     /// the tagged samples; live samples waiting for calibration are then fed. Returns the poses they completed.
     @discardableResult
     public func calibrate(stillPhone: [PhoneSample], stillWatch: [WatchSample], tposePhone: [PhoneSample], tposeWatch: [WatchSample]) throws -> [Pose] {
-        calibration = try Calibration.calibrate(stillPhone: stillPhone, stillWatch: stillWatch, tposePhone: tposePhone, tposeWatch: tposeWatch)
+        var outliers = CalibrationOutliers()
+        calibration = try Calibration.calibrate(stillPhone: stillPhone, stillWatch: stillWatch, tposePhone: tposePhone,
+                                                tposeWatch: tposeWatch, outliers: &outliers)
+        stats.calibrationError = nil
+        stats.calibrationOutliers = stats.calibrationOutliers + outliers
         return replayWaiting()
     }
 
@@ -166,6 +177,7 @@ public final class SmartPoserSession: SampleSink {
                 case (_, .phone): tpose.phone.append(s)
                 default: tpose.watch.append(s)
                 }
+                generation += 1
             }
             stats.accepted += 1
             return []
@@ -192,6 +204,7 @@ public final class SmartPoserSession: SampleSink {
     private func noteLatest(_ kind: SampleKind, _ t: Double) { latest[kind] = max(t, latest[kind] ?? -.infinity) }
 
     private func wait(_ kind: SampleKind, _ sample: QueuedSample) -> [Pose] {
+        if failedAt == generation { return drop(.calibrationFailed) }  // until a calibration phase is repeated
         if waiting.count >= SessionLimits.maxWaiting {
             waiting.removeFirst()
             stats.dropped[.waitingOverflow, default: 0] += 1
@@ -202,18 +215,37 @@ public final class SmartPoserSession: SampleSink {
         noteLatest(kind, sample.timestamp)
         stats.accepted += 1
         guard liveSeen.contains(.phone), liveSeen.contains(.watch) else { return [] }
+        var outliers = CalibrationOutliers()
         do {
             calibration = try Calibration.calibrate(stillPhone: still.phone.samples, stillWatch: still.watch.samples,
-                                                    tposePhone: tpose.phone.samples, tposeWatch: tpose.watch.samples)
+                                                    tposePhone: tpose.phone.samples, tposeWatch: tpose.watch.samples,
+                                                    outliers: &outliers)
         } catch {
-            stats.calibrationsFailed += 1
-            stats.dropped[.calibrationFailed, default: 0] += waiting.count
-            stats.accepted -= waiting.count
-            waiting = []
-            liveSeen = []
+            calibrationFailed(error)
             return []
         }
+        stats.calibrationError = nil
+        stats.calibrationOutliers = stats.calibrationOutliers + outliers
         return replayWaiting()
+    }
+
+    /// The waiting samples are dropped, and the failed phase's samples forgotten (both phases' for an error
+    /// that names none): live samples are dropped until a calibration phase is repeated.
+    private func calibrationFailed(_ error: Error) {
+        let e = error as? SmartPoserError ?? .invalidSample(field: "calibration", index: nil, reason: "\(error)")
+        stats.calibrationsFailed += 1
+        stats.calibrationError = e
+        stats.dropped[.calibrationFailed, default: 0] += waiting.count
+        stats.accepted -= waiting.count
+        waiting = []
+        liveSeen = []
+        for phase in e.calibrationPhase.map({ [$0] }) ?? CalibrationPhase.allCases {
+            switch phase {
+            case .still: still.phone.removeAll(); still.watch.removeAll()
+            case .tpose: tpose.phone.removeAll(); tpose.watch.removeAll()
+            }
+        }
+        failedAt = generation
     }
 
     private func replayWaiting() -> [Pose] {
