@@ -15,8 +15,9 @@ the same tolerances (``TOLERANCES`` below, also written into every file):
 * ``layout.json``: ``runtime_ref.layout.layout_metadata()`` and every layout constant behind it (and the
   bone-length range of ``runtime_ref.bones``), which the Swift ``Layout`` is tested equal to.
 * ``conformance.json``: one event stream for both live sessions (runtime_ref's ``SmartPoserSession`` and
-  the Swift one): calibration (a failed attempt first), good samples and every kind of bad one, each drop
-  reason the session counts at least once, and the poses and counters runtime_ref gives
+  the Swift one): calibration (a failed attempt first, then the recovery; an outlier of each rule, left
+  out), good samples and every kind of bad one, each drop reason the session counts at least once, and the
+  poses, counters and calibration outliers runtime_ref gives
   (``conformance_fixture``; the rules are in docs/frame_layout.md, "Live sessions").
 * ``io_spec.json``: every export artifact's I/O (names, shapes, row-major strides, dtypes) from
   ``smartposer.export.config``, which the Swift Core ML adapter's tests compare with what it sends and reads.
@@ -130,12 +131,22 @@ def push_event(session, e: dict) -> list:
     return session.push(e["type"], from_json_number(e["t"]), vec("q"), vec("a"), from_json_number(e.get("d")), e.get("phase", "live"))
 
 
+def _turned(q, degrees: float) -> list[float]:
+    """Quaternion ``q`` (x, y, z, w) turned by ``degrees`` about the device's x axis (``q * r``)."""
+    x, y, z, w = (float(v) for v in q)
+    h = math.radians(degrees) / 2
+    rx, rw = math.sin(h), math.cos(h)
+    return [w * rx + x * rw, y * rw + z * rx, z * rw - y * rx, w * rw - x * rx]
+
+
 def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list[dict], float]:
     """The conformance event stream (wire keys ``type, t, q, a, d, phase``; ``expect``: the reason an
     injected sample is dropped for, at once) and the wearer's arm span.
 
-    A simulated session in arrival order: the side-by-side phase; a few live samples before any T-pose
-    sample (calibration fails: ``calibration_failed``); the T-pose; 500+ live UWB readings before the first
+    A simulated session in arrival order: the side-by-side phase (a phone sample turned 8 deg and a watch
+    sample 0.5 g off: outliers, left out); a few live samples before any T-pose sample (calibration fails:
+    ``calibration_failed``, live samples dropped until the T-pose arrives); the T-pose (a watch sample
+    turned 30 deg, left out), after which calibration succeeds; 500+ live UWB readings before the first
     live phone and watch samples (``waiting_overflow``, one repeated: ``refused`` on replay); ~7 s live with
     bad samples injected (each value check, a lone clock jump, repeated and backwards timestamps, unknown
     kind and phase, an idle sample, a quaternion 0.5 % off unit that is kept), a watch gap and a UWB silence
@@ -156,12 +167,20 @@ def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list
     base = recording_events(rec)
     live = [e for e in base if e.phase == "live"]
     early = [e for e in base if e.phase == "idle" and 2.5 <= e.t < 2.7]  # between the phases
+    # one outlier of each rule, left out (calibration succeeds; the old rule failed on the first): a still
+    # phone sample turned 8 deg (more than the still spread), a still watch sample 0.5 g off, a T-pose
+    # watch sample turned 30 deg
+    still_p, still_w, tpose_w = ([e for e in base if (e.phase, e.kind) == pk]
+                                 for pk in (("still", "phone"), ("still", "watch"), ("tpose", "watch")))
+    outlier = {id(still_p[20]): {"q": _turned(still_p[20].quat, 8.0)},
+               id(still_w[25]): {"a": [float(x) for x in still_w[25].acc_g + [0.5, 0.0, 0.0]]},
+               id(tpose_w[30]): {"q": _turned(tpose_w[30].quat, 30.0)}}
     events: list[dict] = []
     for e in base:
         if e.phase in ("still", "idle") and e not in early:
-            events.append(wire(e))
-    events += [wire(e, phase="live") for e in early]  # no T-pose yet: calibration fails
-    events += [wire(e) for e in base if e.phase == "tpose"]
+            events.append(wire(e, **outlier.get(id(e), {})))
+    events += [wire(e, phase="live") for e in early]  # no T-pose yet: calibration fails (the T-pose must be repeated)
+    events += [wire(e, **outlier.get(id(e), {})) for e in base if e.phase == "tpose"]
     d0 = next(e.distance_m for e in live if e.kind == "uwb" and e.distance_m is not None)
     t_live = live[0].t
     flood = [{"type": "uwb", "t": t_live - 1.0 + k * 0.0019, "d": d0, "phase": "live"} for k in range(505)]
@@ -243,6 +262,8 @@ def conformance_fixture(runtime: SmartPoserRuntime, seed: int = 9090, duration_s
         "drop_reasons": list(DROP_REASONS),
         "events": events,
         "expected": session.stats.to_dict(),
+        # the samples calibration left out, by phase and device (``to_full_dict``'s)
+        "calibration_outliers": dict(session.stats.calibration_outliers),
         "checkpoints": checkpoints,
         "poses": [{"frame_index": o.frame_index, "timestamp": o.timestamp, "ready": o.ready, "joints_m": o.joints_m.ravel().tolist(),
                    "distance_m": o.distance_m} for o in poses],

@@ -52,6 +52,13 @@ def test_every_drop_reason_the_session_counts_is_in_the_fixture(written):
     assert written["expected"]["accepted"] + written["expected"]["dropped_total"] == len(written["events"])
 
 
+def test_the_stream_exercises_the_outliers_and_the_recovery(written):
+    # one outlier of each rule is left out, and calibration succeeds after the one failed attempt
+    assert written["calibration_outliers"] == {"still_phone": 1, "still_watch": 1, "tpose_watch": 1}
+    assert written["expected"]["calibrations_failed"] == 1 and written["expected"]["poses"] > 0
+    assert written["expected"]["dropped"]["calibration_failed"] > 0
+
+
 def test_the_limits_are_the_sessions_and_the_quaternion_rule_is_the_layouts(written):
     lim = written["limits"]
     assert lim["quaternion_norm_tolerance"] == layout.QUATERNION_NORM_TOLERANCE
@@ -63,6 +70,7 @@ def test_the_limits_are_the_sessions_and_the_quaternion_rule_is_the_layouts(writ
 def test_replaying_the_written_file_gives_its_counters_and_poses(shipped_runtime, written):
     session, poses, checkpoints = replay(shipped_runtime, written)
     assert session.stats.to_dict() == written["expected"]
+    assert dict(session.stats.calibration_outliers) == written["calibration_outliers"]
     for c in written["checkpoints"]:
         want = {k: v for k, v in c.items() if k != "after_event"}
         assert checkpoints[c["after_event"]] == want, c["after_event"]

@@ -60,12 +60,15 @@ struct ConformanceFixture: Decodable {
     var dropReasons: [String]
     var events: [Event]
     var expected: Stats
+    /// runtime_ref's `stats.calibration_outliers`: the samples calibration left out, by phase and device.
+    var calibrationOutliers: [String: Int]
     var checkpoints: [Stats]
     var poses: [ExpectedPose]
     var toleranceJointsM: Double
 
     enum CodingKeys: String, CodingKey {
         case armSpan = "arm_span", limits, dropReasons = "drop_reasons", events, expected, checkpoints, poses
+        case calibrationOutliers = "calibration_outliers"
         case toleranceJointsM = "tolerance_joints_m"
     }
 

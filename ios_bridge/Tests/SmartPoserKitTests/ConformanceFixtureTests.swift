@@ -53,6 +53,10 @@ final class ConformanceFixtureTests: XCTestCase {
         }
         poses += session.finish()
         assertStats(session.stats, fx.expected, "at the end")
+        XCTAssertEqual(session.stats.calibrationOutliers.byKey, fx.calibrationOutliers, "calibration outliers left out")
+        XCTAssertFalse(fx.calibrationOutliers.isEmpty, "the fixture must exercise the outlier rules")
+        XCTAssertGreaterThan(fx.expected.calibrationsFailed, 0, "the fixture must exercise a failed calibration's recovery")
+        XCTAssertNil(session.stats.calibrationError, "calibration recovered")
         XCTAssertEqual(session.stats.accepted + session.stats.droppedTotal, fx.events.count, "every sample counted once")
         for reason in DropReason.allCases {
             XCTAssertGreaterThan(session.stats.dropped(reason), 0, "the fixture must exercise \(reason.rawValue)")
