@@ -29,6 +29,8 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default loopback; 0.0.0.0 for a phone on the same Wi-Fi)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
     p.add_argument("--token", default=None, help="the token senders and the page must present (default: a random one, printed)")
+    p.add_argument("--record", type=Path, default=None, metavar="DIR",
+                   help="write each session's samples, as they arrived, to a new session log in DIR (docs/collect.md)")
     p.set_defaults(func=run_serve_cmd)
 
     p = sub.add_parser("replay", parents=[common], help="stream a recording to a receiver at real speed, as a phone would")
@@ -76,10 +78,19 @@ def run_serve_cmd(args) -> int:
 
     if not 1 <= args.port <= 65534:
         raise UsageError(f"--port {args.port}: expected 1-65534 (the page takes PORT+1)")
+    recorder = None
+    if args.record is not None:
+        from smartposer.live.recorder import SessionRecorder
+
+        if args.record.is_symlink() or (args.record.exists() and not args.record.is_dir()):
+            raise UsageError(f"--record {args.record}: not a folder")
+        recorder = SessionRecorder(args.record)
     try:
-        server = LiveServer(load_runtime(args.checkpoint), args.host, args.port).start()
+        server = LiveServer(load_runtime(args.checkpoint), args.host, args.port, recorder=recorder).start()
     except OSError as exc:
         raise UsageError(f"--host {args.host} --port {args.port}: cannot listen ({exc.strerror or exc})") from None
+    if recorder is not None:
+        say(f"record:  each session to a new session log in {args.record}")
     say(f"samples: tcp://{args.host}:{server.port} (JSON lines: smartposer/live/wire.py)")
     say(f"token:   {server.token}   (senders: smartposer replay --token ..., or SMARTPOSER_TOKEN)")
     say(f"page:    {server.page_url}")
@@ -90,6 +101,9 @@ def run_serve_cmd(args) -> int:
             say(f"stats: {conn.stats() if conn else 'no session yet'}; refused: {dict(server.refused)}", flush=True)
     finally:
         server.stop()
+        if recorder is not None:
+            recorder.close()
+            say(f"recorded {len(recorder.written)} session(s): {', '.join(str(p) for p in recorder.written) or 'none'}")
 
 
 def run_replay_cmd(args) -> int:

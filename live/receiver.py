@@ -62,8 +62,9 @@ class LiveServer:
     """A TCP sample receiver and an HTTP page, on loopback by default, behind one token."""
 
     def __init__(self, runtime: SmartPoserRuntime, host: str = "127.0.0.1", port: int = 9000, http_port: int | None = None,
-                 token: str | None = None) -> None:
+                 token: str | None = None, recorder=None) -> None:
         self.runtime = runtime
+        self.recorder = recorder  # live.recorder.SessionRecorder, or None: nothing recorded
         self.host = host
         self.token = token or secrets.token_urlsafe(16)
         self.current: Connection | None = None  # the session being shown: the active one, or the last one
@@ -142,6 +143,8 @@ class LiveServer:
         finally:
             if conn.session is not None:
                 conn.session.finish()
+            if self.recorder is not None:
+                self.recorder.ended(conn)
             conn.done.set()
 
     def _line(self, conn: Connection, line: bytes) -> bool:
@@ -175,6 +178,8 @@ class LiveServer:
             conn.dropped["no_hello"] += 1
             return False
         conn.session.push(msg.kind, msg.t, msg.q, msg.a, msg.d, msg.phase)
+        if self.recorder is not None:
+            self.recorder.accepted(conn, conn.session.arm_span, msg)
         return True
 
     # -- the page --------------------------------------------------------------------------------------

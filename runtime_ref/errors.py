@@ -91,6 +91,16 @@ class WireError(SmartPoserError):
         self.reason = reason
 
 
+class SessionLogError(SmartPoserError):
+    """A session log (``runtime_ref.session_log``) that cannot be read: not one, a bad header, too large,
+    truncated (no end line), or too many bad lines; the message names the file, the line and the field."""
+
+
+class AlignmentError(SmartPoserError):
+    """A motion-capture take that cannot be aligned with a session (no clear acceleration match, or one the
+    T-pose contradicts); nothing was written."""
+
+
 #: which ``pip install "smartposer-deploy[...]"`` brings a missing module
 EXTRA_OF_MODULE = {
     "torch": "export", "coremltools": "export", "onnx": "export", "onnxruntime": "export",
