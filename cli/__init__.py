@@ -2,8 +2,8 @@
 that owns the work, and prints; exit codes come from the error classes (``runtime_ref.errors``).
 
 One module per command group: ``export_cmds`` (export, bundle, verify), ``validation_cmds`` (validate,
-bench), ``training_cmds`` (simulate, train, evaluate, check-sensors, coverage), ``live_cmds`` (view, serve, replay), ``ios_cmds``
-(fixtures). ``--debug`` (anywhere on the line) shows the traceback of an error.
+bench), ``training_cmds`` (simulate, train, evaluate, check-sensors, coverage), ``live_cmds`` (view, serve, replay),
+``collect_cmds`` (import), ``ios_cmds`` (fixtures). ``--debug`` (anywhere on the line) shows the traceback of an error.
 """
 
 from __future__ import annotations
@@ -14,10 +14,10 @@ import traceback
 
 from smartposer.runtime_ref.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, exit_code_of, install_hint
 
-from . import export_cmds, ios_cmds, live_cmds, training_cmds, validation_cmds
+from . import collect_cmds, export_cmds, ios_cmds, live_cmds, training_cmds, validation_cmds
 from .output import configure_output
 
-GROUPS = (export_cmds, validation_cmds, training_cmds, live_cmds, ios_cmds)
+GROUPS = (export_cmds, validation_cmds, training_cmds, live_cmds, collect_cmds, ios_cmds)
 
 
 def _version() -> str:

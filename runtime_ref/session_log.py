@@ -160,6 +160,21 @@ class SessionLogWriter:
         return self.path
 
 
+def log_recording(rec, folder: Path, rx_offset: float = 0.0, start_unix: float | None = None) -> Path:
+    """A recording's samples as a session log in ``folder``, as a receiver would have logged them: in arrival
+    order (``recording_pipeline.recording_events``, which tags each with its calibration phase), ``rx`` the
+    arrival time plus ``rx_offset``. For tests and fixtures: a simulated session in the recorder's format."""
+    from .recording_pipeline import recording_events
+
+    writer = SessionLogWriter(folder, session_header(rec.arm_span_m, start_unix, recorder="log_recording", wearer=rec.wearer))
+    try:
+        for e in recording_events(rec):
+            writer.write(sample_line(e.kind, e.t, e.quat, e.acc_g, e.distance_m, e.phase, e.arrival + rx_offset))
+    finally:
+        writer.close()
+    return writer.path
+
+
 # --------------------------------------------------------------------------------------------- reading
 
 @dataclass

@@ -323,15 +323,23 @@ MOCAP_FAMILY = 2
 clips are whole-body motions, closest to the gross-motor set. The prefix frames are 0, calibration."""
 
 
+def session_motion(motion: Motion, wearer: Wearer) -> tuple[Motion, float]:
+    """What ``simulate_motion`` plays for ``wearer``: the motion fitted to them (``retarget``) behind the
+    calibration prefix, at ``FS``, and the time its first frame plays. Also the motion-capture take of a
+    simulated session (``training.session_import``'s tests: its body is the take's ground truth)."""
+    fitted = complete_orientations(retarget(motion, wearer.arm_span, wearer.upper_arm, wearer.forearm))
+    session, start = with_calibration_prefix(fitted)
+    return resample(session, FS), start
+
+
 def simulate_motion(motion: Motion, seed: int, wearer: Wearer | None = None, wearer_id: str = "") -> Recording:
     """A recording driven by any ``Motion`` (mocap): fitted to the wearer (``retarget`` to their arm span
     and exact arm bones), put behind the calibration prefix (``phases.with_calibration_prefix``), then the
     same device and sensor stages as ``simulate_session``."""
     rng = np.random.default_rng(seed)
     wearer = wearer or Wearer.random(rng)
-    fitted = complete_orientations(retarget(motion, wearer.arm_span, wearer.upper_arm, wearer.forearm))
-    session, start = with_calibration_prefix(fitted)
-    traj = device_trajectories(resample(session, FS), wearer)
+    session, start = session_motion(motion, wearer)
+    traj = device_trajectories(session, wearer)
     family = np.where(traj.t < start - 1e-9, 0, MOCAP_FAMILY)
     return sensor_streams(traj, rng, family, wearer_id or f"{motion.name or 'motion'}-{seed}")
 
