@@ -18,6 +18,8 @@ the same tolerances (``TOLERANCES`` below, also written into every file):
   the Swift one): calibration (a failed attempt first), good samples and every kind of bad one, each drop
   reason the session counts at least once, and the poses and counters runtime_ref gives
   (``conformance_fixture``; the rules are in docs/frame_layout.md, "Live sessions").
+* ``session_log.jsonl`` and ``session_log.json``: a short simulated session as a session log, written by
+  runtime_ref (``session_log.log_recording``), and what Swift's ``SessionLogReader`` must read from it.
 * ``io_spec.json``: every export artifact's I/O (names, shapes, row-major strides, dtypes) from
   ``smartposer.export.config``, which the Swift Core ML adapter's tests compare with what it sends and reads.
 * ``SmartPoserStreaming(Stateless).mlpackage``: the streaming Core ML models of the same checkpoint, which
@@ -41,6 +43,7 @@ from smartposer.runtime_ref.bundle import WeightsBundle, weights_digest
 from smartposer.runtime_ref.files import atomic_write
 from smartposer.runtime_ref.live_session import KINDS
 from smartposer.runtime_ref.recording_pipeline import calibration_of, live_frames, process_recording, recording_events
+from smartposer.runtime_ref.session_log import PHASES
 
 TOLERANCES = {"features": 1e-6, "joints_span": 1e-5, "calibration": 1e-9}
 
@@ -270,6 +273,28 @@ def _events(rec, start: float, end: float) -> list[dict]:
     return out
 
 
+def session_log_fixture(out: Path, seed: int = 4343, duration_s: float = 12.0) -> list[Path]:
+    """``session_log.jsonl`` (a simulated session logged as a receiver would) and ``session_log.json`` (its
+    counts and first phone sample), for the Swift reader."""
+    import shutil
+    import tempfile
+
+    from smartposer.runtime_ref.session_log import log_recording, read_session_log
+    from smartposer.training.simulator.procedural import simulate_session
+
+    rec = simulate_session(seed, duration_s)
+    with tempfile.TemporaryDirectory(dir=out) as tmp:
+        made = log_recording(rec, Path(tmp), rx_offset=0.25, start_unix=1738318923.0)
+        log = read_session_log(made)
+        target = out / "session_log.jsonl"
+        atomic_write(target, lambda t: shutil.copyfile(made, t))
+    first = {"t": float(log.phone.t[0]), "q": log.phone.quat[0].tolist(), "a": log.phone.acc_g[0].tolist(),
+             "phase": str(PHASES[int(log.phone.phase[0])]), "rx": float(log.phone.rx[0])}
+    spec = {"file": target.name, "arm_span": log.arm_span, "phone": len(log.phone), "watch": len(log.watch), "uwb": len(log.uwb),
+            "uwb_missing": int(np.isnan(log.uwb.distance_m).sum()), "first_phone": first}
+    return [target, atomic_write(out / "session_log.json", lambda t: t.write_text(json.dumps(spec)))]
+
+
 def coreml_runs_here() -> bool:
     """Whether this machine's Swift tests load Core ML packages (Apple platforms only)."""
     return sys.platform == "darwin"
@@ -380,6 +405,7 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     written = []
     for name, data in files.items():
         written.append(atomic_write(out / name, lambda tmp, d=data: tmp.write_text(json.dumps(d))))
+    written += session_log_fixture(out)
     if coreml_runs_here() if with_coreml is None else with_coreml:  # CoreMLPoseModel on the same stream; converts anywhere
         written += write_streaming_coreml(ck, out)
     return written

@@ -44,6 +44,17 @@ def _session(folder, seed: int, seconds: float = 60.0):
     return original, log_recording(rec, folder), take
 
 
+def _leaves(d, prefix: str = "") -> dict:
+    out: dict = {}
+    items = d.items() if isinstance(d, dict) else enumerate(d)
+    for k, v in items:
+        if isinstance(v, (dict, list)):
+            out.update(_leaves(v, f"{prefix}{k}/"))
+        elif not isinstance(v, str):
+            out[f"{prefix}{k}"] = v
+    return out
+
+
 @pytest.fixture(scope="module")
 def session(tmp_path_factory):
     return _session(tmp_path_factory.mktemp("s") / "a", seed=7)
@@ -64,8 +75,12 @@ def test_offset_within_one_frame_and_evaluate_gives_the_same_figures(cli, sessio
         e = cli("evaluate", "--data", str(data), "--source", "mocap", "--out", str(out), timeout=600)
         assert e.returncode == 0, e.stderr
         reports.append((e.stdout.replace(str(out), "OUT"), json.loads((out / "evaluation.json").read_text())))
-    assert reports[0][0] == reports[1][0]
-    assert reports[0][1]["full"] == reports[1][1]["full"] and reports[0][1]["imu_only"] == reports[1][1]["imu_only"]
+    assert reports[0][0] == reports[1][0]  # every printed figure
+    # and evaluation.json's to 1e-9 (the joints are the same frames; the distance's truth is re-derived from
+    # the take's positions, ~1e-12 m apart)
+    for key in ("full", "imu_only"):
+        a, b = _leaves(reports[0][1][key]), _leaves(reports[1][1][key])
+        assert a.keys() == b.keys() and all(a[k] == pytest.approx(b[k], rel=1e-9, abs=1e-9) for k in a if k != "recording")
 
 
 @pytest.mark.slow
