@@ -95,8 +95,9 @@ final class SessionRecorderTests: XCTestCase {
         XCTAssertEqual(log.uwb.filter { $0.sample.distance == nil }.count, spec["uwb_missing"] as? Int)
         XCTAssertEqual(log.armSpan, spec["arm_span"] as? Double)
         let first = spec["first_phone"] as! [String: Any]
-        XCTAssertEqual(log.phone[0].sample.timestamp, first["t"] as? Double)
-        XCTAssertEqual(log.phone[0].rx, first["rx"] as? Double)
+        // to 1e-12: Foundation's two JSON parsers on Linux may round the same text 1 ulp apart
+        XCTAssertEqual(log.phone[0].sample.timestamp, first["t"] as! Double, accuracy: 1e-12)
+        XCTAssertEqual(log.phone[0].rx, first["rx"] as! Double, accuracy: 1e-12)
         XCTAssertEqual(log.phone[0].phase.rawValue, first["phase"] as? String)
         let q = first["q"] as! [Double]
         XCTAssertEqual(log.phone[0].sample.attitude.w, q[3], accuracy: 1e-12)
