@@ -34,6 +34,8 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--token", default=None,
                    help=f"the token senders and the page must present (default: ${TOKEN_ENV}, "
                         "else a random one, printed)")
+    p.add_argument("--record", type=Path, default=None, metavar="DIR",
+                   help="write each session's samples, as they arrived, to a new session log in DIR (docs/collect.md)")
     p.set_defaults(func=run_serve_cmd)
 
     p = sub.add_parser("replay", parents=[common], help="stream a recording to a receiver at real speed, as a phone would")
@@ -148,11 +150,20 @@ def run_serve_cmd(args) -> int:
     token = args.token if args.token is not None else os.environ.get(TOKEN_ENV) or None
     if token is not None and not token.strip():
         raise UsageError(f"--token / ${TOKEN_ENV}: the token must not be empty or blank")
+    recorder = None
+    if args.record is not None:
+        from smartposer.live.recorder import SessionRecorder
+
+        if args.record.is_symlink() or (args.record.exists() and not args.record.is_dir()):
+            raise UsageError(f"--record {args.record}: not a folder")
+        recorder = SessionRecorder(args.record)
     runtime = _serve_runtime(args.checkpoint)
     try:
-        server = LiveServer(runtime, args.host, args.port, token=token).start()
+        server = LiveServer(runtime, args.host, args.port, token=token, recorder=recorder).start()
     except OSError as exc:
         raise UsageError(f"--host {args.host} --port {args.port}: cannot listen ({exc.strerror or exc})") from None
+    if recorder is not None:
+        say(f"record:  each session to a new session log in {args.record}")
     say(f"samples: {server.sample_url} (JSON lines: smartposer/live/wire.py)")
     say(f"token:   {server.token}")
     say(f"senders: {TOKEN_ENV}=<the token> smartposer replay RECORDING --to {server.sample_url[6:]}   "
@@ -168,6 +179,9 @@ def run_serve_cmd(args) -> int:
             say(f"stats: {conn.stats() if conn else 'no session yet'}; refused: {dict(server.refused)}", flush=True)
     finally:
         server.stop()
+        if recorder is not None:
+            recorder.close()
+            say(f"recorded {len(recorder.written)} session(s): {', '.join(str(p) for p in recorder.written) or 'none'}")
 
 
 def run_replay_cmd(args) -> int:

@@ -39,6 +39,7 @@ import threading
 import time
 from collections import Counter, OrderedDict
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
 from urllib.parse import parse_qs, quote, urlsplit
 
 from smartposer.runtime_ref import SmartPoserError, SmartPoserRuntime
@@ -235,13 +236,14 @@ class LiveServer:
     ``realtime``: predictions on their own thread, newest window first (module docstring)."""
 
     def __init__(self, runtime: SmartPoserRuntime, host: str = "127.0.0.1", port: int = 9000, http_port: int | None = None,
-                 token: str | None = None, realtime: bool = True) -> None:
+                 token: str | None = None, realtime: bool = True, recorder: Any = None) -> None:
         if not host:
             raise UsageError("--host '': name the address to bind: 127.0.0.1 (this machine), 0.0.0.0 (every IPv4 "
                              "interface) or :: (every interface)")
         if token is not None and not token:
             raise UsageError("--token '': the token must not be empty")
         self.runtime = runtime
+        self.recorder = recorder  # live.recorder.SessionRecorder, or None: nothing recorded
         self.host = host
         self.token = token or secrets.token_urlsafe(16)
         self.realtime = realtime
@@ -329,6 +331,8 @@ class LiveServer:
         finally:
             if conn.session is not None:
                 conn.session.finish()
+            if self.recorder is not None:
+                self.recorder.ended(conn)
             conn.done.set()
             conn.wake.set()
             if conn.session is None or not self.realtime:
@@ -377,6 +381,8 @@ class LiveServer:
         except Exception:  # noqa: BLE001 - push never raises for a sample; if it does, the line is still counted
             conn.dropped["internal_error"] += 1
             logger.exception("a sample the session could not take")
+        if self.recorder is not None:
+            self.recorder.accepted(conn, conn.session.arm_span, msg)
         return True
 
     def _hello(self, conn: Connection, msg: Hello) -> bool:
