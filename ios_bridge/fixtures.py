@@ -307,7 +307,7 @@ def session_log_fixture(out: Path, seed: int = 4343, duration_s: float = 12.0) -
         made = log_recording(rec, Path(tmp), rx_offset=0.25, start_unix=1738318923.0)
         log = read_session_log(made)
         target = out / "session_log.jsonl"
-        atomic_write(target, lambda t: shutil.copyfile(made, t), replaces=text_starting_with('{"format": "smartposer-session"'),
+        atomic_write(target, lambda t: shutil.copyfile(made, t), replaces=text_starting_with('{"format":"smartposer-session"'),
                      what="session log fixture")
     first = {"t": float(log.phone.t[0]), "q": log.phone.quat[0].tolist(), "a": log.phone.acc_g[0].tolist(),
              "phase": str(PHASES[int(log.phone.phase[0])]), "rx": float(log.phone.rx[0])}

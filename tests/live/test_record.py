@@ -31,12 +31,13 @@ def _lines(n: int) -> list[bytes]:
 
 
 def _session(srv, lines: list[bytes]) -> None:
+    before = srv.current
     with socket.create_connection(("127.0.0.1", srv.port), timeout=5) as s:
         s.sendall(json.dumps({"type": "hello", "arm_span": 1.8, "token": srv.token}).encode() + b"\n")
         for line in lines:
             s.sendall(line + b"\n")
-    deadline = time.monotonic() + 10
-    while (srv.current is None or not srv.current.done.is_set()) and time.monotonic() < deadline:
+    deadline = time.monotonic() + 60  # a hang guard: the loop ends as soon as this session's connection is done
+    while (srv.current is None or srv.current is before or not srv.current.done.is_set()) and time.monotonic() < deadline:
         time.sleep(0.02)
 
 
