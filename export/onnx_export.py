@@ -58,9 +58,8 @@ def _module_for(spec: ArtifactSpec, model: SmartPoser) -> torch.nn.Module:
     raise ConversionError(f"{spec.filename}: ONNX has no form for kind {spec.kind!r}")
 
 
-def export_onnx(model: SmartPoser, spec: ArtifactSpec, out: Path, checkpoint_sha256: str,
-                identity: ArtifactIdentity = DEFAULT_IDENTITY) -> Path:
-    """Write ``spec`` as ONNX to ``out`` (a file path inside the export's temporary folder)."""
+def _traced(model: SmartPoser, spec: ArtifactSpec) -> onnx.ModelProto:
+    """``torch.onnx.export`` of ``spec``'s wrapper, constants folded and weights named (``onnx_tidy``)."""
     module = _module_for(spec, model)
     buf = io.BytesIO()
     try:
@@ -80,11 +79,23 @@ def export_onnx(model: SmartPoser, spec: ArtifactSpec, out: Path, checkpoint_sha
     except Exception as exc:  # noqa: BLE001
         raise ConversionError(f"{spec.filename}: torch.onnx.export failed: {exc}") from None
     proto = onnx.load_from_string(buf.getvalue())
-    from . import __version__
     from .onnx_tidy import fold_constants, name_initializers
 
     fold_constants(proto)  # first: folded constants may carry exporter names too
     name_initializers(proto)
+    return proto
+
+
+def export_onnx(model: SmartPoser, spec: ArtifactSpec, out: Path, checkpoint_sha256: str,
+                identity: ArtifactIdentity = DEFAULT_IDENTITY) -> Path:
+    """Write ``spec`` as ONNX to ``out`` (a file path inside the export's temporary folder)."""
+    if spec.kind == "streaming_stateless":
+        from .onnx_streaming import streaming_graph
+
+        proto = streaming_graph(model, spec)  # written op by op: see onnx_streaming (2.1x fewer nodes, ~0.7x the time)
+    else:
+        proto = _traced(model, spec)
+    from . import __version__
 
     proto.producer_name = "smartposer-deploy"  # the toolkit, not torch (which torch.onnx writes)
     proto.producer_version = __version__

@@ -17,12 +17,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 from smartposer.export import backends as B
-from smartposer.export.config import ARTIFACTS, WEIGHTS_FILENAME, tolerance
+from smartposer.export.config import ARTIFACTS, tolerance
 from smartposer.export.metrics import Comparison, compare
 from smartposer.export.parity import ParityInputs, check_artifact, standard_inputs
 from smartposer.runtime_ref import SmartPoserRuntime, load_bundle
 from smartposer.runtime_ref.files import atomic_write
-from smartposer.runtime_ref.manifest import ManifestError, read_manifest, verified_path, verify
+from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, ManifestError, check_member, read_manifest, verify
 
 logger = logging.getLogger(__name__)
 
@@ -56,7 +56,10 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
     problems = verify(folder, manifest)
     if problems:
         raise ManifestError(f"{folder}: files do not match the manifest: " + "; ".join(map(str, problems)))
-    bundle = load_bundle(verified_path(folder, WEIGHTS_FILENAME, manifest))
+    # verify has just hashed every listed file: each is opened by its checked path, not hashed again
+    where = str(folder / MANIFEST_FILENAME)
+    paths = {e.file: check_member(folder, e.file, where) for e in manifest.entries}
+    bundle = load_bundle(paths[manifest.weights.file])
     runtime = SmartPoserRuntime(bundle)
     std = standard_inputs(seed=11)
     sim = simulated_inputs()
@@ -74,7 +77,7 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
         spec = by_file.get(entry.file)
         if spec is None:
             raise ManifestError(f"{folder}: manifest lists {entry.file!r}, which this toolkit does not know")
-        path = verified_path(folder, entry.file, manifest)
+        path = paths[entry.file]
         recorded = entry.fields.get("tolerance") if isinstance(entry.fields.get("tolerance"), dict) else {}
         precision = entry.fields.get("precision", "fp32")
         if precision not in ("fp32", "fp16", "mixed"):

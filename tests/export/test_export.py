@@ -153,10 +153,24 @@ def test_verify_detects_altered_truncated_missing(repo, export_dir, tmp_path):
 
 
 
-def test_validate_every_backend_on_the_export(export_dir):
+def test_validate_every_backend_on_the_export(export_dir, monkeypatch):
+    import collections
+
+    from smartposer.runtime_ref import manifest as manifest_module
     from smartposer.validation.validate import run_validate
 
+    hashed: collections.Counter = collections.Counter()
+    real_hash = manifest_module.tree_sha256
+
+    def counting(path):
+        hashed[Path(path).name] += 1
+        return real_hash(path)
+
+    monkeypatch.setattr(manifest_module, "tree_sha256", counting)
     rows, report = run_validate(export_dir, log=lambda s: None)
+    listed = {e.file for e in read_manifest(export_dir).entries}
+    assert set(hashed) == listed and set(hashed.values()) == {1}, f"every file hashed once: {dict(hashed)}"
+    monkeypatch.undo()
     assert all(r.passed for r in rows)
     data = json.loads(report.read_text())
     assert data["passed"] is True
