@@ -185,6 +185,12 @@ class CoreMLInterpreterStep:
             result["window_out"] = self.window[0]
         return result
 
+    def _window_dtype(self):
+        """What the stateless program's window travels as: fp16 values (in fp32) if any op rounds it, else fp32."""
+        frame = np.full((1, layout.N_FEATURES), 1.0 + 2.0**-20, np.float32)  # not an fp16 value
+        out = self.program.predict({"frame": frame, "window_in": np.zeros((1, layout.WINDOW, layout.N_FEATURES), np.float32)})
+        return np.float32 if np.all(out["window_out"] == frame[0]) else np.float16
+
     def run_all(self, frames: np.ndarray) -> dict[str, np.ndarray]:
         """The stream replayed in batches of steps, exactly as ``step`` would replay it one by one.
 
@@ -198,7 +204,7 @@ class CoreMLInterpreterStep:
         frames = np.asarray(frames, np.float32)
         state: dict[str, np.ndarray] = self.state or {}
         carried = state[self.program.state_names[0]] if self.stateful else self.window
-        dtype = carried.dtype if self.stateful else np.float16  # the stateless window travels as fp16 values in fp32
+        dtype = carried.dtype if self.stateful else self._window_dtype()
         outs: dict[str, list[np.ndarray]] = {"joints": [], "distance": [], "window_out": []}
         T, t = len(frames), 0
         while t < T:

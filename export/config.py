@@ -173,27 +173,49 @@ def artifact_metadata() -> dict[str, str]:
 #: arm span, accelerations / 30 below 60 m/s^2): half a unit in the last place of 2.0 is 2^-10.
 FP16_STORAGE_TOLERANCE = 2.0**-10
 
-#: Core ML joint / distance tolerance (arm-span units) per precision and artifact kind. Measured with
-#: ``python -m smartposer.validation.precision`` (the Core ML program interpreter against runtime_ref, random and
-#: simulated inputs, the mocap-trained checkpoint), max joint error in mm at a 1.7 m span (p99 in brackets):
-#: window fp32 0.001, mixed 1.75 (0.26), fp16 1.19 (0.41); stateless fp32 0.002, mixed 3.57 (0.31), fp16 1.65
-#: (0.44); stateful fp32 1.09 (0.12: its fp16 state), mixed 3.57 (0.31), fp16 2.97 (0.76). The maxima come from
-#: the bone projection: it normalises each segment, so fp16 rounding of the inputs is amplified by
-#: L / |segment| where the network's raw segment is short, which random windows provoke; p99 stays under
-#: 0.8 mm. Each bound is about 3x the largest error seen, so it holds across checkpoints while a broken
-#: conversion (centimetres) fails.
-COREML_TOLERANCES: dict[str, dict[str, float]] = {
-    # fp32 program; the stateful model still holds its window in fp16 (Core ML requires fp16 states)
-    "fp32": {"window": FP32_TOLERANCE, "streaming_stateless": FP32_TOLERANCE, "streaming_stateful": 2.0e-3},
-    "mixed": {"window": 3.0e-3, "streaming_stateless": 6.3e-3, "streaming_stateful": 6.3e-3},
-    "fp16": {"window": 2.1e-3, "streaming_stateless": 2.9e-3, "streaming_stateful": 5.2e-3},
+#: 2 mm at the 1.7 m report span: no Core ML bound may be looser (a conversion that moves a joint by 2 mm fails)
+COREML_MAX_BOUND = 2e-3 / REPORT_ARM_SPAN_M
+
+#: Core ML bounds (arm-span units) per precision, artifact kind and output: (max, p99) of the absolute error
+#: against runtime_ref, both gated. Measured with ``python -m smartposer.validation.precision`` (the Core ML
+#: program interpreter, the shipped checkpoint, random windows and streams of two seeds plus a simulated
+#: wearer), in mm at a 1.7 m span, joints max / p99, distance max / p99:
+#:
+#: * fp32 and mixed compute every op in fp32 (``coreml_export``: every fp16 choice was measured to move the
+#:   pose): window and stateless streaming 0.004 / 0.000, distance 0.000; they share the fp32 bound of every
+#:   other artifact (1e-5 spans, 0.017 mm). The stateful model holds its window in a Core ML state, which is
+#:   fp16 by Core ML's rule: joints 0.665 / 0.115, distance 0.208 / 0.169.
+#: * fp16 (LSTMs in fp16 where the target allows: iOS 18, the stateful model; everything else fp32): window
+#:   and stateless as fp32 (their iOS 16 target keeps LSTMs fp32); stateful joints 2.313 / 0.441, distance
+#:   0.492 / 0.306 -- the one Core ML bound above 2 mm, for an opt-in precision (see docs/export.md).
+#:
+#: Each bound is 2x the figure measured (fp32 ones: the fp32 floor), so a conversion error of 2 mm fails.
+_FP32_PAIR = (FP32_TOLERANCE, FP32_TOLERANCE)
+_STATE_FP16 = {"joints": (7.8e-4, 1.4e-4), "distance": (2.5e-4, 2.0e-4)}
+COREML_TOLERANCES: dict[str, dict[str, dict[str, tuple[float, float]]]] = {
+    "fp32": {"window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+             "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+             "streaming_stateful": _STATE_FP16},
+    "mixed": {"window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+              "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+              "streaming_stateful": _STATE_FP16},
+    "fp16": {"window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+             "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+             "streaming_stateful": {"joints": (2.8e-3, 5.2e-4), "distance": (5.8e-4, 3.6e-4)}},
 }
 
 
+def _bounds(spec: ArtifactSpec, precision: str, output: str) -> tuple[float, float]:
+    if spec.format != "coreml" or output == "window_out":  # the stateless window travels in fp32 at every precision
+        return _FP32_PAIR
+    return COREML_TOLERANCES[precision][spec.kind][output]
+
+
 def tolerance(spec: ArtifactSpec, precision: str, output: str) -> float:
-    """The parity bound for one output of one artifact, arm-span units (window_out: feature units)."""
-    if spec.format != "coreml":
-        return FP32_TOLERANCE
-    if output == "window_out":
-        return FP32_TOLERANCE if precision == "fp32" else FP16_STORAGE_TOLERANCE
-    return COREML_TOLERANCES[precision][spec.kind]
+    """The parity bound on the max abs error of one output of one artifact, arm-span units (window_out: feature units)."""
+    return _bounds(spec, precision, output)[0]
+
+
+def tolerance_p99(spec: ArtifactSpec, precision: str, output: str) -> float:
+    """The parity bound on the 99th percentile of the abs error (gated with ``tolerance``)."""
+    return _bounds(spec, precision, output)[1]

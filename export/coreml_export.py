@@ -1,18 +1,19 @@
 """Core ML conversion (mlprogram ``.mlpackage``) of the window model and both streaming forms.
 
-Precision, per ``--precision``:
+Precision, per ``--precision``; every choice measured with ``python -m smartposer.validation.precision
+--choices`` (each op group alone in fp16, the rest fp32; shipped checkpoint, Core ML program interpreter, max
+joint error at a 1.7 m span). The bone projection divides by the network's raw segment, so rounding anywhere
+before it is amplified where that segment is short: fp16 window plumbing (slices, concats, transposes, which
+rounds the input window) 2.3 mm on the window model and 3.0 mm on the stateful one, fp16 heads 13.1 / 4.8 mm,
+an fp16 projection 4.8 / 1.4 mm, fp16 LSTMs (iOS 18 only) 2.3 mm (corrector alone 1.8, pose alone 1.8). None
+saves time: Core ML runs LSTMs on the CPU (BNNS), and the rest is a few kilobytes of data movement. So:
 
 * ``fp32``: every op in float32.
-* ``fp16``: every op in float16 that the target allows. Before the iOS 17 opset the MIL ``lstm`` op is
-  fp32-only, so on the iOS 16 targets (window, stateless streaming) the LSTMs stay fp32 regardless.
-* ``mixed`` (default): float16 everywhere except the ops in ``MIXED_FP32_OPS``, kept in fp32. Measured
-  with ``python -m smartposer.validation.precision`` (shipped checkpoint, Core ML program interpreter): on the iOS 18
-  stateful model fp16 LSTMs raise the max joint error from 0.33 mm to 0.55 mm (p99 0.22 -> 0.33 mm), and
-  they buy no speed: Core ML runs LSTMs on the CPU (BNNS), not the Neural Engine. So the LSTMs stay fp32 on
-  every target, and so do the linear heads and the bone projection (``MIXED_FP32_OPS``); the slices,
-  concats, selects and the stateful model's window state (Core ML requires fp16 state) are fp16.
-  ``--precision fp16`` gives fp16 LSTMs on iOS 18 and halves that model's weights
-  (89 KiB vs 175 KiB); on the iOS 16 targets the LSTMs are fp32 whatever the precision.
+* ``mixed`` (default): the same program as fp32 -- fp16 only where it moves no pose, which on this model is
+  nowhere; the stateful model's window state is fp16 because Core ML requires fp16 states (0.67 mm max).
+* ``fp16``: fp16 LSTMs where the target allows (iOS 18, the stateful model: weights 90 KiB instead of 176),
+  fp32 where rounding is amplified (the window, the heads, the projection). On the iOS 16 targets the MIL
+  ``lstm`` op is fp32-only, so there it is the fp32 program.
 """
 
 from __future__ import annotations
@@ -31,11 +32,8 @@ from .config import DEFAULT_IDENTITY, ArtifactIdentity, ArtifactSpec, artifact_m
 from .model import SmartPoser
 from .wrappers import StatefulStreaming, StatelessStreaming, WindowModel
 
-#: kept in fp32 under ``mixed``: the LSTMs, the linear heads and the bone projection's arithmetic. The projection
-#: normalises each segment, so a head output rounded to fp16 would be amplified where the network's raw
-#: segment is short (measured on random windows: 1.6 mm max joint error with fp16 heads and projection,
-#: against a 1.0 mm tolerance). What stays fp16 is the window plumbing: slices, concats, selects, the state.
-MIXED_FP32_OPS = frozenset({"lstm", "linear", "sub", "mul", "add", "reduce_sum", "sqrt", "rsqrt", "real_div"})
+#: the ops ``--precision fp16`` computes in fp16 (where the target allows): the LSTMs only
+FP16_OPS = frozenset({"lstm"})
 
 
 def _ct():
@@ -48,13 +46,11 @@ def _ct():
 
 def compute_precision(precision: str) -> object:
     ct = _ct()
-    if precision == "fp32":
+    if precision in ("fp32", "mixed"):
         return ct.precision.FLOAT32
     if precision == "fp16":
-        return ct.precision.FLOAT16
-    if precision == "mixed":
-        keep: Callable[[Any], bool] = lambda op: op.op_type not in MIXED_FP32_OPS  # noqa: E731
-        return ct.transform.FP16ComputePrecision(op_selector=keep)
+        in_fp16: Callable[[Any], bool] = lambda op: op.op_type in FP16_OPS  # noqa: E731
+        return ct.transform.FP16ComputePrecision(op_selector=in_fp16)
     raise ConversionError(f"unknown precision {precision!r}; choose one of mixed, fp16, fp32")
 
 
@@ -109,7 +105,7 @@ def convert_coreml(model: SmartPoser, spec: ArtifactSpec, precision: str, checkp
     meta = artifact_metadata() | {
         "com.smartposer.kind": spec.kind,
         "com.smartposer.precision": precision,
-        "com.smartposer.fp32_ops": ",".join(sorted(MIXED_FP32_OPS)) if precision == "mixed" else ("all" if precision == "fp32" else "lstm before iOS17"),
+        "com.smartposer.fp32_ops": "all but lstm (fp32-only before iOS17)" if precision == "fp16" else "all",
         "com.smartposer.source_checkpoint_sha256": checkpoint_sha256,
     }
     for k, v in meta.items():

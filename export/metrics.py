@@ -36,8 +36,9 @@ class Comparison:
     max_mm: float  # in millimetres on a REPORT_ARM_SPAN_M arm span (outputs are in arm-span units)
     p99_mm: float
     psnr_db: float
-    tolerance: float
-    passed: bool
+    tolerance: float  # bound on max_abs
+    passed: bool  # max_abs <= tolerance and p99_abs <= tolerance_p99
+    tolerance_p99: float = math.inf  # bound on p99_abs
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -45,7 +46,9 @@ class Comparison:
         return d
 
 
-def compare(artifact: str, backend: str, inputs: str, output: str, reference, other, tolerance: float) -> Comparison:
+def compare(artifact: str, backend: str, inputs: str, output: str, reference, other, tolerance: float,
+            tolerance_p99: float | None = None) -> Comparison:
+    """Max and p99 of the abs error, gated on both (``tolerance_p99`` defaults to ``tolerance``)."""
     ref = np.asarray(reference, np.float64)
     got = np.asarray(other, np.float64)
     if ref.shape != got.shape:
@@ -55,9 +58,10 @@ def compare(artifact: str, backend: str, inputs: str, output: str, reference, ot
     max_abs = float(diff.max()) if finite else math.inf
     p99 = float(np.percentile(diff, 99)) if finite else math.inf
     mm = 1000.0 * REPORT_ARM_SPAN_M
+    p99_bound = tolerance if tolerance_p99 is None else tolerance_p99
     return Comparison(
         artifact=artifact, backend=backend, inputs=inputs, output=output, n_values=int(diff.size),
         max_abs=max_abs, p99_abs=p99, max_mm=max_abs * mm, p99_mm=p99 * mm,
         psnr_db=psnr(ref, got) if finite else -math.inf, tolerance=tolerance,
-        passed=finite and max_abs <= tolerance,
+        passed=finite and max_abs <= tolerance and p99 <= p99_bound, tolerance_p99=p99_bound,
     )

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from smartposer.export.config import ArtifactSpec, tolerance
+from smartposer.export.config import ArtifactSpec, tolerance, tolerance_p99
 from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.runtime_ref.synthetic import random_frames, random_windows
 
@@ -83,15 +83,20 @@ def check_artifact(
     slow_ok: bool = True,
     log: Callable[[str], None] = lambda s: None,
     tolerances: dict[str, float] | None = None,
+    tolerances_p99: dict[str, float] | None = None,
 ) -> list[Comparison]:
-    """All comparisons of one artifact (each backend x input set x output).
+    """All comparisons of one artifact (each backend x input set x output), gated on max and p99.
 
-    ``tolerances`` (output name -> bound) overrides the config's, e.g. with the bounds a manifest recorded.
+    ``tolerances`` / ``tolerances_p99`` (output name -> bound) override the config's, e.g. with the bounds a
+    manifest recorded.
     """
     results: list[Comparison] = []
 
     def tol(name: str) -> float:
         return tolerances[name] if tolerances and name in tolerances else tolerance(spec, precision, name)
+
+    def tol99(name: str) -> float:
+        return tolerances_p99[name] if tolerances_p99 and name in tolerances_p99 else tolerance_p99(spec, precision, name)
 
     for backend, reduced in _backends(spec, path, slow_ok):
         log(f"  {spec.filename} on {backend.name}")
@@ -102,7 +107,7 @@ def check_artifact(
                 ref_j, ref_d = inputs.reference(runtime, "window", label, n)
                 got_j, got_d = backend.run(w)
                 for name, ref, got in (("joints", ref_j, got_j), ("distance", ref_d, got_d)):
-                    results.append(compare(spec.filename, backend.name, label, name, ref, got, tol(name)))
+                    results.append(compare(spec.filename, backend.name, label, name, ref, got, tol(name), tol99(name)))
         else:
             for label, frames in inputs.streams.items():
                 n = REDUCED_STEPS if reduced else None
@@ -112,17 +117,17 @@ def check_artifact(
                 valid = np.isfinite(ref["distance"])  # the reference has no pose before frame n-5 exists
                 for name in got:
                     r, g = (ref[name][valid], got[name][valid]) if name != "window_out" else (ref[name], got[name])
-                    results.append(compare(spec.filename, backend.name, label, name, r, g, tol(name)))
+                    results.append(compare(spec.filename, backend.name, label, name, r, g, tol(name), tol99(name)))
     return results
 
 
 def format_comparisons(rows: list[Comparison]) -> str:
-    head = f"{'artifact':<38} {'backend':<22} {'inputs':<16} {'output':<10} {'max abs':>10} {'p99':>10} {'max mm':>8} {'PSNR dB':>8} {'tol':>8}  result"
+    head = f"{'artifact':<38} {'backend':<22} {'inputs':<16} {'output':<10} {'max abs':>10} {'p99':>10} {'max mm':>8} {'PSNR dB':>8} {'tol':>8} {'tol p99':>8}  result"
     lines = [head, "-" * len(head)]
     for r in rows:
         psnr = "inf" if r.psnr_db == float("inf") else f"{r.psnr_db:.1f}"
         lines.append(
             f"{r.artifact:<38} {r.backend:<22} {r.inputs:<16} {r.output:<10} {r.max_abs:10.2e} {r.p99_abs:10.2e} "
-            f"{r.max_mm:8.4f} {psnr:>8} {r.tolerance:8.1e}  {'pass' if r.passed else 'FAIL'}"
+            f"{r.max_mm:8.4f} {psnr:>8} {r.tolerance:8.1e} {r.tolerance_p99:8.1e}  {'pass' if r.passed else 'FAIL'}"
         )
     return "\n".join(lines)

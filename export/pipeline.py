@@ -24,7 +24,7 @@ from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, MANIFEST_FORMAT, 
 
 from . import __version__
 from .checkpoint import DEFAULT_CHECKPOINT, LoadedCheckpoint, load_checkpoint, to_bundle
-from .config import DEFAULT_IDENTITY, PRECISIONS, TARGETS, WEIGHTS_FILENAME, ArtifactIdentity, ArtifactSpec, artifact_metadata, tolerance
+from .config import DEFAULT_IDENTITY, PRECISIONS, TARGETS, WEIGHTS_FILENAME, ArtifactIdentity, ArtifactSpec, artifact_metadata, tolerance, tolerance_p99
 
 logger = logging.getLogger(__name__)
 
@@ -253,5 +253,6 @@ def _entry(r: ArtifactResult, precision: str) -> dict:
         "outputs": _io(spec.outputs),
         "states": _io(spec.states),
         "tolerance": {o: tolerance(spec, precision, o) for o in outputs},
+        "tolerance_p99": {o: tolerance_p99(spec, precision, o) for o in outputs},
         "parity": [c.to_dict() for c in r.comparisons],
     }

@@ -178,3 +178,16 @@ def test_runtime_ref_imports_and_runs_without_torch(repo, model, tmp_path):
     res = subprocess.run([sys.executable, "-c", script], cwd=repo, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "ok"
+
+
+def test_every_coreml_bound_is_within_2_mm_and_gates_p99():
+    """Every default-precision (mixed) and fp32 Core ML bound is under 2 mm at a 1.7 m span; p99 bounds never
+    looser than max bounds. fp16's stateful model (opt-in, fp16 LSTMs) is the documented exception."""
+    from smartposer.export.config import COREML_MAX_BOUND, COREML_TOLERANCES, TARGETS, tolerance, tolerance_p99
+
+    for precision in ("fp32", "mixed"):
+        for spec in TARGETS["coreml"]:
+            for out in ("joints", "distance"):
+                assert tolerance(spec, precision, out) < COREML_MAX_BOUND, (precision, spec.filename, out)
+                assert tolerance_p99(spec, precision, out) <= tolerance(spec, precision, out)
+    assert set(COREML_TOLERANCES) == {"fp32", "mixed", "fp16"}

@@ -119,13 +119,17 @@ def test_coreml_artifacts_metadata_and_targets(export_dir):
     assert "rolling window" in state.shortDescription
 
 
-def test_mixed_precision_keeps_lstms_fp32(export_dir):
+def test_mixed_precision_is_fp32_where_rounding_is_amplified(export_dir):
+    """mixed keeps the window, the LSTMs, the heads and the projection in fp32 (every fp16 choice moved the pose);
+    only the stateful model's window state is fp16 (Core ML's rule)."""
     from smartposer.export.coreml_interpreter import CoreMLProgram
 
     for name in ("SmartPoser.mlpackage", "SmartPoserStreaming.mlpackage", "SmartPoserStreamingStateless.mlpackage"):
         types = CoreMLProgram(export_dir / name).op_types()
-        assert types["lstm"] == {"float32"} and types["linear"] == {"float32"} and types["sqrt"] == {"float32"}, name
-        assert "float16" in types["slice_by_index"] or "float16" in types.get("concat", set()), name
+        for op in ("lstm", "linear", "sqrt", "real_div", "slice_by_index", "concat"):
+            assert types[op] == {"float32"}, (name, op, types[op])
+        fp16 = {op for op, dtypes in types.items() if "float16" in dtypes}
+        assert fp16 <= ({"read_state", "cast", "coreml_update_state", "slice_update"} if name == "SmartPoserStreaming.mlpackage" else set()), (name, fp16)
 
 
 def test_verify_detects_altered_truncated_missing(repo, export_dir, tmp_path):
@@ -249,3 +253,46 @@ def test_onnxruntime_backend_behind_runtime_ref_api_matches_numpy_on_every_path(
     assert len(pairs) == 135 and all((b is not None) and np.abs(a.joints_m - b.joints_m).max() < 2e-5 for a, b in pairs)
     with pytest.raises(Exception, match="backend"):
         SmartPoserRuntime.from_export(export_dir, backend="tpu")
+
+
+def test_validate_fails_a_2_mm_error_in_a_converted_model(cli, export_dir, tmp_path):
+    """A conversion that moves every joint by 2 mm (at a 1.7 m span) fails `smartposer validate`: the export's
+    weights, with the pose head's x biases raised by 2 mm (a pure translation of the arm), converted to Core ML
+    and listed in a manifest whose hashes match, so only parity can catch it."""
+    import shutil
+
+    import torch
+
+    from smartposer.export.config import COREML_MAX_BOUND, COREML_STATEFUL, COREML_WINDOW, REPORT_ARM_SPAN_M
+    from smartposer.export.coreml_export import convert_coreml, save_coreml
+    from smartposer.export.model import SmartPoser
+    from smartposer.runtime_ref.files import tree_sha256, tree_size
+
+    bundle = load_bundle(export_dir / WEIGHTS_FILENAME)
+    model = SmartPoser(bundle.config)
+    model.load_state_dict({k: torch.as_tensor(v) for k, v in bundle.arrays.items()})
+    shift = 2e-3 / REPORT_ARM_SPAN_M
+    assert shift >= COREML_MAX_BOUND
+    with torch.no_grad():
+        model.pose.head.bias[[0, 3, 6]] += shift  # shoulder, elbow and wrist x: the projected arm moves by `shift`
+    folder = tmp_path / "shifted"
+    folder.mkdir()
+    shutil.copy(export_dir / WEIGHTS_FILENAME, folder / WEIGHTS_FILENAME)
+    manifest = read_manifest(export_dir).to_dict()
+    kept = []
+    for spec in (COREML_WINDOW, COREML_STATEFUL):
+        path = save_coreml(convert_coreml(model.eval(), spec, "mixed", "0" * 64), folder / spec.filename)
+        entry = next(a for a in manifest["artifacts"] if a["file"] == spec.filename)
+        kept.append(entry | {"sha256": tree_sha256(path), "size_bytes": tree_size(path)})
+    manifest["artifacts"] = kept
+    manifest.pop("companions", None)
+    (folder / MANIFEST_FILENAME).write_text(json.dumps(manifest))
+    assert verify(folder) == []
+    res = cli("validate", str(folder), timeout=600)
+    assert res.returncode != 0, res.stdout[-2000:]
+    rows = json.loads((folder / "parity.json").read_text())["comparisons"]
+    for spec in (COREML_WINDOW, COREML_STATEFUL):
+        joints = [r for r in rows if r["artifact"] == spec.filename and r["output"] == "joints"]
+        assert joints and not any(r["passed"] for r in joints), spec.filename
+        assert max(r["max_mm"] for r in joints) > 1.9, spec.filename
+    assert all(r["passed"] for r in rows if r["artifact"] == "checkpoint (torch)")
