@@ -17,7 +17,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from smartposer.export import backends as B
-from smartposer.export.config import ARTIFACTS, tolerance
+from smartposer.export.config import ARTIFACTS, tolerance, tolerance_p99
 from smartposer.export.metrics import Comparison, compare
 from smartposer.export.parity import ParityInputs, check_artifact, standard_inputs
 from smartposer.runtime_ref import SmartPoserRuntime, load_bundle
@@ -79,15 +79,17 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
             raise ManifestError(f"{folder}: manifest lists {entry.file!r}, which this toolkit does not know")
         path = paths[entry.file]
         recorded = entry.fields.get("tolerance") if isinstance(entry.fields.get("tolerance"), dict) else {}
+        recorded99 = entry.fields.get("tolerance_p99") if isinstance(entry.fields.get("tolerance_p99"), dict) else {}
         precision = entry.fields.get("precision", "fp32")
         if precision not in ("fp32", "fp16", "mixed"):
             raise ManifestError(f"{folder}: {entry.file}: precision {precision!r} is not one this toolkit writes")
         try:
             tol = {o.name: float(recorded.get(o.name, tolerance(spec, precision, o.name))) for o in spec.outputs}
+            tol99 = {o.name: float(recorded99.get(o.name, tolerance_p99(spec, precision, o.name))) for o in spec.outputs}
         except (TypeError, ValueError):
             raise ManifestError(f"{folder}: {entry.file}: a recorded tolerance is not a number") from None
         log(f"validating {entry.file}")
-        rows += check_artifact(spec, path, runtime, precision, inputs, log=log, tolerances=tol)
+        rows += check_artifact(spec, path, runtime, precision, inputs, log=log, tolerances=tol, tolerances_p99=tol99)
     report = {
         "folder": str(folder),
         "source_checkpoint_sha256": (manifest.fields.get("source_checkpoint") or {}).get("sha256"),
@@ -102,12 +104,12 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
 
 
 def markdown(rows: list[Comparison]) -> str:
-    lines = ["| artifact | backend | inputs | output | max abs | p99 | max mm (1.7 m) | PSNR dB | tolerance | result |",
+    lines = ["| artifact | backend | inputs | output | max abs | p99 | max mm (1.7 m) | PSNR dB | tolerance max / p99 | result |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         psnr = "inf" if r.psnr_db == float("inf") else f"{r.psnr_db:.1f}"
         lines.append(f"| {r.artifact} | {r.backend} | {r.inputs} | {r.output} | {r.max_abs:.2e} | {r.p99_abs:.2e} | "
-                     f"{r.max_mm:.4f} | {psnr} | {r.tolerance:.1e} | {'pass' if r.passed else '**FAIL**'} |")
+                     f"{r.max_mm:.4f} | {psnr} | {r.tolerance:.1e} / {r.tolerance_p99:.1e} | {'pass' if r.passed else '**FAIL**'} |")
     return "\n".join(lines) + "\n"
 
 
