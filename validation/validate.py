@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from smartposer.export import backends as B
-from smartposer.export.config import ARTIFACTS, WEIGHTS_FILENAME, tolerance
+from smartposer.export.config import ARTIFACTS, tolerance, tolerance_p99
 from smartposer.export.metrics import Comparison, compare
 from smartposer.export.parity import ParityInputs, check_artifact, standard_inputs
 from smartposer.runtime_ref import SmartPoserRuntime, load_bundle
@@ -27,7 +27,14 @@ from smartposer.runtime_ref.files import (
     text_starting_with,
     write_json,
 )
-from smartposer.runtime_ref.manifest import REPORT_FILES, Manifest, ManifestError, verified_path, verify
+from smartposer.runtime_ref.manifest import (
+    MANIFEST_FILENAME,
+    REPORT_FILES,
+    Manifest,
+    ManifestError,
+    check_member,
+    verify,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -63,7 +70,10 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
         raise ManifestError(f"{folder}: files do not match the manifest: " + "; ".join(map(str, problems)))
     check_fixed_output(folder / PARITY_JSON, PARITY_RECOGNISER, "parity report")  # before minutes of checks
     check_fixed_output(folder / PARITY_MD, PARITY_MD_RECOGNISER, "parity report")
-    bundle = load_bundle(verified_path(folder, WEIGHTS_FILENAME, manifest))
+    # verify has just hashed every listed file: each is opened by its checked path, not hashed again
+    where = str(folder / MANIFEST_FILENAME)
+    paths = {e.file: check_member(folder, e.file, where) for e in manifest.entries}
+    bundle = load_bundle(paths[manifest.weights.file])
     runtime = SmartPoserRuntime(bundle)
     std = standard_inputs(seed=11)
     sim = simulated_inputs()
@@ -81,17 +91,19 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
         spec = by_file.get(entry.file)
         if spec is None:
             raise ManifestError(f"{folder}: manifest lists {entry.file!r}, which this toolkit does not know")
-        path = verified_path(folder, entry.file, manifest)
+        path = paths[entry.file]
         recorded = entry.fields.get("tolerance") if isinstance(entry.fields.get("tolerance"), dict) else {}
+        recorded99 = entry.fields.get("tolerance_p99") if isinstance(entry.fields.get("tolerance_p99"), dict) else {}
         precision = entry.fields.get("precision", "fp32")
         if precision not in ("fp32", "fp16", "mixed"):
             raise ManifestError(f"{folder}: {entry.file}: precision {precision!r} is not one this toolkit writes")
         try:
             tol = {o.name: float(recorded.get(o.name, tolerance(spec, precision, o.name))) for o in spec.outputs}
+            tol99 = {o.name: float(recorded99.get(o.name, tolerance_p99(spec, precision, o.name))) for o in spec.outputs}
         except (TypeError, ValueError):
             raise ManifestError(f"{folder}: {entry.file}: a recorded tolerance is not a number") from None
         log(f"validating {entry.file}")
-        rows += check_artifact(spec, path, runtime, precision, inputs, log=log, tolerances=tol)
+        rows += check_artifact(spec, path, runtime, precision, inputs, log=log, tolerances=tol, tolerances_p99=tol99)
     report = {
         "folder": str(folder),
         "source_checkpoint_sha256": (manifest.fields.get("source_checkpoint") or {}).get("sha256"),
@@ -114,12 +126,12 @@ PARITY_MD_RECOGNISER = text_starting_with(MARKDOWN_HEAD)
 
 
 def markdown(rows: list[Comparison]) -> str:
-    lines = [MARKDOWN_HEAD + " max abs | p99 | max mm (1.7 m) | PSNR dB | tolerance | result |",
+    lines = [MARKDOWN_HEAD + " max abs | p99 | max mm (1.7 m) | PSNR dB | tolerance max / p99 | result |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         psnr = "inf" if r.psnr_db == float("inf") else f"{r.psnr_db:.1f}"
         lines.append(f"| {r.artifact} | {r.backend} | {r.inputs} | {r.output} | {r.max_abs:.2e} | {r.p99_abs:.2e} | "
-                     f"{r.max_mm:.4f} | {psnr} | {r.tolerance:.1e} | {'pass' if r.passed else '**FAIL**'} |")
+                     f"{r.max_mm:.4f} | {psnr} | {r.tolerance:.1e} / {r.tolerance_p99:.1e} | {'pass' if r.passed else '**FAIL**'} |")
     return "\n".join(lines) + "\n"
 
 
