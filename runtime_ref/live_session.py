@@ -25,7 +25,8 @@ Everything is bounded and nothing one sample does can stop the session:
 Real time (``realtime=True``, the live receiver's mode): a push never runs the model. The window that a
 push makes due is kept as the one pending window (the newest; one it replaces is counted in
 ``stats.skipped_windows``), and another thread calls ``predict_pending``: when the model cannot keep up,
-the newest window is predicted and stale ones are skipped, so latency stays bounded on a starved CPU.
+the due windows still fresh (the newest always) are predicted in one batch and stale ones are skipped, so
+latency stays bounded on a starved CPU.
 Either way ``stats.latency`` holds, for the last ``LATENCY_HISTORY`` poses, the time from the push that
 made a window due to its pose (the session's ``clock``, injectable) as p50 / p99. A lock makes each push,
 ``predict_pending`` and ``snapshot`` atomic: one thread pushes, one predicts, any may read.
@@ -61,6 +62,10 @@ MAX_PHASE_SAMPLES = 1500  # 60 s at 25 Hz per device and calibration phase
 MAX_WAITING = 500  # live samples waiting for calibration (~7 s of all three streams)
 MAX_LEAD_S = 5.0
 HISTORY = 1500  # poses kept: the last minute
+#: real time: due windows kept for the next batched prediction, and how old (since their sample arrived) they
+#: may be; older ones are skipped (a batch of three windows costs little more than one).
+MAX_PENDING = 3
+MAX_PENDING_AGE_S = 0.04
 LATENCY_HISTORY = 1500  # latencies kept for p50 / p99: the last minute of poses
 
 
@@ -122,7 +127,7 @@ class SmartPoserSession:
         self.realtime = realtime
         self._clock = clock
         self._lock = threading.Lock()
-        self._pending: tuple[DueWindow, float] | None = None
+        self._pending: deque[tuple[DueWindow, float]] = deque()
         self._arrival = 0.0  # the clock at the current push
         self._generation = 0  # calibration-phase samples taken so far
         self._failed_at: int | None = None  # _generation when calibration last failed
@@ -282,21 +287,33 @@ class SmartPoserSession:
             return self._frames(self._assembler.flush()) if self.calibration is not None else []
 
     def predict_pending(self) -> StreamPose | None:
-        """Real-time mode: predict the newest due window, if any (the model runs outside the lock, so pushes
-        go on meanwhile); its pose, or None when nothing was pending."""
+        """Real-time mode: predict the due windows that are still fresh, newest included, in one batched call
+        (the model runs outside the lock, so pushes go on meanwhile); the newest pose, or None when nothing
+        was pending."""
         with self._lock:
-            item, self._pending = self._pending, None
-        if item is None:
+            self._drop_stale()
+            items = list(self._pending)
+            self._pending.clear()
+        if not items:
             return None
-        due, arrival = item
-        pose = self.stream.predict_due(due)
+        poses = self.stream.predict_due_many([due for due, _ in items])
         with self._lock:
-            self._publish(pose, arrival)
-        return pose
+            for pose, (_, arrival) in zip(poses, items):
+                self._publish(pose, arrival)
+        return poses[-1]
+
+    def _drop_stale(self) -> None:
+        """Keep the newest due window always, and older ones only while they are fresh (``MAX_PENDING_AGE_S``)
+        and few (``MAX_PENDING``): a starved CPU skips stale windows instead of falling behind."""
+        now = self._clock()
+        while len(self._pending) > 1 and (len(self._pending) > MAX_PENDING
+                                          or now - self._pending[0][1] > MAX_PENDING_AGE_S):
+            self._pending.popleft()
+            self.stats.skipped_windows += 1  # stale: the model has not got to it, and never will
 
     @property
     def has_pending(self) -> bool:
-        return self._pending is not None
+        return bool(self._pending)
 
     def snapshot(self) -> dict[str, Any]:
         """``stats.to_full_dict()``, taken atomically (safe while another thread pushes or predicts)."""
@@ -334,9 +351,8 @@ class SmartPoserSession:
             if self.realtime:
                 if due is not None:
                     self.stats.windows_due += 1
-                    if self._pending is not None:
-                        self.stats.skipped_windows += 1  # stale: the model has not got to it, and never will
-                    self._pending = (due, self._arrival)
+                    self._pending.append((due, self._arrival))
+                    self._drop_stale()
             elif pose is not None:
                 self.stats.windows_due += 1
                 self._publish(pose, self._arrival)

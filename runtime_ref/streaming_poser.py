@@ -141,8 +141,16 @@ class StreamingPoser:
 
     def predict_due(self, due: DueWindow) -> StreamPose:
         """The pose of a window ``advance`` returned (thread-safe: it reads only the copy)."""
-        joints, distance = self.runtime.predict_at_output(due.window[None], check=False)
-        return self._pose((due.window, due.frame_index, due.timestamp, due.ready), joints[0], float(distance[0]))
+        return self.predict_due_many([due])[0]
+
+    def predict_due_many(self, dues: list[DueWindow]) -> list[StreamPose]:
+        """The poses of several windows ``advance`` returned, in one batched model call (a batch of a few
+        windows costs about what one does: the LSTMs' per-step overhead dominates)."""
+        if not dues:
+            return []
+        joints, distance = self.runtime.predict_at_output(np.stack([d.window for d in dues]), check=False)
+        return [self._pose((d.window, d.frame_index, d.timestamp, d.ready), joints[k], float(distance[k]))
+                for k, d in enumerate(dues)]
 
     def push_many(self, frames: Any, timestamps: Any = None, chunk: int = 256,
                   windows_out: list[np.ndarray] | None = None) -> list[StreamPose | None]:

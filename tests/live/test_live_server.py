@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from smartposer.runtime_ref import SmartPoserRuntime
+from smartposer.runtime_ref.live_session import MAX_PENDING
 
 TOKEN = "the-phone's-token-1234"
 
@@ -232,8 +233,9 @@ def test_a_slowed_model_predicts_the_newest_window_and_counts_the_skipped(cli, s
     served.wait_for(lambda st: st["session"]["lines"] == n and not st["session"]["active"], "every line read")
     served.open_gate()
     session = served.wait_for(lambda st: not st["session"]["predicting"], "predictions drained")["session"]
-    # the model was stuck on one window while the rest came in: it then predicts only the newest
-    assert session["windows_due"] > 300 and session["poses"] <= 3, session
+    # the model was stuck on one batch while the rest came in: it then predicts only the newest (a batch holds
+    # at most MAX_PENDING windows, all fresh when it was taken)
+    assert session["windows_due"] > 300 and session["poses"] <= 2 * MAX_PENDING, session
     assert session["windows_due"] == session["poses"] + session["skipped_windows"], session
     latency = session["latency"]
     assert latency["n"] == session["poses"] and latency["p99_s"] >= latency["p50_s"] > 0
