@@ -53,6 +53,14 @@ def register(sub, common: argparse.ArgumentParser) -> None:
                    help="with --data: read one recording at a time through a shuffle buffer instead of loading the folder into memory")
     p.add_argument("--buffer", type=int, default=None,
                    help="with --from-disk: how many windows the shuffle buffer holds, the memory bound (default 2048, about 36 MB)")
+    p.add_argument("--recipe", type=Path, default=None,
+                   help="train every model a recipe file declares (training/recipes/default.toml: the shipped checkpoints) "
+                        "from scratch into --out-dir; the other training options do not apply")
+    p.add_argument("--quick", action="store_true", help="with --recipe: the recipe's [quick] smoke run (seconds, tiny data)")
+    p.add_argument("--out-dir", type=Path, default=Path("recipe_out"),
+                   help="with --recipe: folder for smartposer_default.pt, smartposer_imu_only.pt, recipe_run.json")
+    p.add_argument("--jobs", type=int, default=1, help="with --recipe: 2 trains the two models in parallel processes")
+    p.add_argument("--seed-offset", type=int, default=0, help="with --recipe: added to the recipe's training seeds (a second run)")
     p.set_defaults(func=run_train_cmd)
 
     p = sub.add_parser("average", parents=[common],
@@ -117,9 +125,34 @@ def run_simulate_cmd(args) -> int:
     return EXIT_OK
 
 
+def run_recipe_cmd(args) -> int:
+    from smartposer.training.recipe import run_recipe
+
+    given = [flag for flag, on in (("--data", args.data is not None), ("--init", args.init is not None),
+                                   ("--imu-only", args.imu_only), ("--from-disk", args.from_disk), ("--lr", args.lr is not None),
+                                   ("--average-from", args.average_from is not None)) if on]
+    if given:
+        raise UsageError(f"--recipe declares the whole run: {given[0]} does not apply (edit the recipe instead)")
+    if isinstance(args.seed_offset, bool) or not 0 <= args.seed_offset <= 1_000_000:
+        raise UsageError(f"--seed-offset {args.seed_offset}: needs a whole number from 0 to 1,000,000")
+    if not 1 <= args.threads <= 256:
+        raise UsageError(f"--threads {args.threads}: needs a whole number from 1 to 256")
+    runs = run_recipe(args.recipe, args.out_dir, quick=args.quick, force=args.force, jobs=args.jobs,
+                      seed_offset=args.seed_offset, threads=args.threads, log=say)
+    for r in runs:
+        say(f"{r.kind}: {r.path} ({r.kept}), validation MPJPE {r.val_cm:.2f} cm ({REPORT_ARM_SPAN_M} m span), "
+            f"{r.seconds / 60:.1f} min")
+    return EXIT_OK
+
+
 def run_train_cmd(args) -> int:
     from smartposer.training.config import DEFAULT_BUFFER, LEARNING_RATE, TrainConfig
     from smartposer.training.train import run_training
+
+    if args.recipe is not None:
+        return run_recipe_cmd(args)
+    if args.quick:
+        raise UsageError("--quick is the smoke run of a recipe: pass --recipe FILE")
 
     cfg = TrainConfig(data=args.data, out=args.out, epochs=args.epochs, patience=args.patience, seed=args.seed,
                       imu_only=args.imu_only, threads=args.threads, mocap=not args.procedural_only, init=args.init,

@@ -82,6 +82,22 @@ ACTIVITIES: dict[str, dict] = {
 }
 
 
+#: ``procedural_motion(wide=True)``: arm poses people hold for seconds to tens of seconds, as ranges
+#: (az, el, tw, flex, pro), deg: a pose is drawn uniformly within one family's box
+HELD_POSE_FAMILIES: dict[str, tuple[tuple[float, float], ...]] = {
+    # carrying, holding a phone, a cup or a tool in front of the body, typing: elbow bent, forearm forward
+    "held in front, elbow bent": ((-30, 40), (-75, -20), (-10, 50), (60, 120), (-20, 90)),
+    # hands at the chest or the face (phone call, drinking, eating)
+    "hand at chest or face": ((-35, 30), (-50, 10), (0, 50), (110, 145), (0, 90)),
+    # aiming, pointing, holding something out at arm's length
+    "aiming, arm out in front": ((-20, 40), (-15, 30), (-20, 20), (0, 40), (-30, 60)),
+    # overhead reach and hold (shelf, changing a bulb, hanging washing)
+    "overhead reach": ((10, 110), (55, 86), (-30, 30), (0, 60), (-20, 60)),
+    # arm hanging, a bag carried at the side
+    "carrying at the side": ((60, 100), (-88, -70), (-10, 10), (0, 30), (30, 80)),
+}
+
+
 def min_jerk(s: np.ndarray) -> np.ndarray:
     """Minimum-jerk profile 0 -> 1 on s in [0, 1] (smooth human reaching)."""
     s = np.clip(s, 0.0, 1.0)

@@ -15,6 +15,8 @@ Validation and test sessions keep each clip's own arm.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from smartposer.runtime_ref.recording import Recording
@@ -22,6 +24,7 @@ from smartposer.runtime_ref.recording import Recording
 from .kinematics import Motion, chain, lowpass, mirror, rotate_heading, time_warp, transplant_arm, twist_torso
 from .mocap import deepmimic_motions
 from .procedural import simulate_motion, trunk_twist
+from .sensors import SensorProfile
 
 #: held out of training: one clip each of walking, reaching (punch), a dance, kicking and getting up
 TEST_CLIPS = ("walk", "punch", "dance_a", "kick", "getup_faceup")
@@ -94,11 +97,13 @@ def _session(parts: list[Motion], rng: np.random.Generator, duration_s: float, a
 
 
 def training_sessions(seeds=MOCAP_TRAIN_SEEDS, duration_s: float = SESSION_S,
-                      train_clips: dict[str, Motion] | None = None, transplant: float = 0.0, twist: float = 0.0) -> list[Recording]:
+                      train_clips: dict[str, Motion] | None = None, transplant: float = 0.0, twist: float = 0.0,
+                      sensors: Callable[[int], SensorProfile | None] | None = None) -> list[Recording]:
     """Sessions chaining random training clips (augmented), one simulated wearer each; in about
     ``transplant`` of them (0..1) the left arm comes from a second, independent chain (``transplant_arm``),
     in about ``twist`` of them the upper body turns about the spine (``twist_torso`` by
-    ``simulator.trunk_twist``). Each choice has its own random stream: sessions without stay as they were."""
+    ``simulator.trunk_twist``). Each choice has its own random stream: sessions without stay as they were.
+    ``sensors``: a session's seed -> its ``SensorProfile`` (None: the fixed sensor models)."""
     train_clips = train_clips if train_clips is not None else split(clips())[0]
     parts = list(train_clips.values())
     recs = []
@@ -114,12 +119,14 @@ def training_sessions(seeds=MOCAP_TRAIN_SEEDS, duration_s: float = SESSION_S,
             twist_rng = np.random.default_rng([int(seed), 2])
             if twist_rng.random() < twist:
                 motion = twist_torso(motion, trunk_twist(twist_rng, np.arange(motion.n_frames) / motion.rate_hz, start=0.0))
-        recs.append(simulate_motion(motion, int(seed), wearer_id=f"mocap-{seed}"))
+        profile = sensors(int(seed)) if sensors is not None else None
+        recs.append(simulate_motion(motion, int(seed), wearer_id=f"mocap-{seed}", sensors=profile))
     return recs
 
 
 def test_sessions(seeds=MOCAP_TEST_SEEDS, duration_s: float = TEST_SESSION_S,
-                  test_clips: dict[str, Motion] | None = None) -> list[Recording]:
+                  test_clips: dict[str, Motion] | None = None,
+                  sensors: Callable[[int], SensorProfile | None] | None = None) -> list[Recording]:
     """Per held-out clip and test wearer: that clip repeated (as recorded: no warp, no mirror), chained to
     ``duration_s``. Recording ids name the clip, so the per-recording table is per clip."""
     test_clips = test_clips if test_clips is not None else split(clips())[1]
@@ -128,5 +135,6 @@ def test_sessions(seeds=MOCAP_TEST_SEEDS, duration_s: float = TEST_SESSION_S,
         for seed in seeds:
             rng = np.random.default_rng(int(seed))
             motion = _session([m], rng, duration_s, augment=False, name=name)
-            recs.append(simulate_motion(motion, int(seed), wearer_id=f"{name}-{seed}"))
+            profile = sensors(int(seed)) if sensors is not None else None
+            recs.append(simulate_motion(motion, int(seed), wearer_id=f"{name}-{seed}", sensors=profile))
     return recs

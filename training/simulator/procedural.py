@@ -22,10 +22,10 @@ from scipy.spatial.transform import Rotation
 
 from smartposer.runtime_ref.recording import Recording
 
-from .activities import ACTIVITIES, EXTRA_POSES, IDLE, TERMINAL_POSES, TPOSE, clip_angles, min_jerk
+from .activities import ACTIVITIES, EXTRA_POSES, HELD_POSE_FAMILIES, IDLE, LIMITS, TERMINAL_POSES, TPOSE, clip_angles, min_jerk
 from .kinematics import Motion, arc_rotvec, resample, retarget
 from .phases import FS, MOTION_START, STILL, TPOSE_PHASE, with_calibration_prefix
-from .sensors import sensor_streams
+from .sensors import SensorProfile, sensor_streams
 from .trajectories import complete_orientations, device_trajectories
 from .wearer import Wearer
 
@@ -51,9 +51,90 @@ def _rz(a):
     return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2)
 
 
-def _program(rng: np.random.Generator, duration: float, wearer: Wearer, poses: list | None = None):
+#: ``wide`` program: the share of segments drawn from ``WIDE_KINDS`` (the rest: the study's activities and
+#: gross-motor transitions, as in the extended program), and the kinds' odds
+WIDE_SHARE = 0.5
+WIDE_KINDS = {"hold": 0.35, "walk_swing": 0.2, "swing": 0.15, "throws": 0.1, "limits": 0.2}
+
+
+def step_hz(speed: np.ndarray) -> np.ndarray:
+    """Stride frequency (Hz, one left step a cycle) at walking or running ``speed`` m/s: 0.9 Hz walking,
+    rising to about 1.5 Hz running at 3 m/s."""
+    return 0.9 + 0.3 * np.clip(np.asarray(speed) - 1.2, 0.0, 2.0)
+
+
+def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
+    return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+
+
+def _wide_segment(rng: np.random.Generator, t: np.ndarray, clock: float, keys_t: list, keys_q: list, osc: np.ndarray,
+                  walk: np.ndarray, family: np.ndarray) -> float:
+    """One segment of the wide program from ``clock``: its arm keys and oscillation, walking speed and family
+    written into the arrays; returns the segment's end. Kinds (``WIDE_KINDS``): a pose of
+    ``HELD_POSE_FAMILIES`` held 3-30 s (log-uniform) with a slow sway, often while walking or running; arm swing
+    while walking or running (0.8-3.3 m/s, the elbow bent when running); fast swings (1-2.5 Hz, up to 60 deg);
+    throws (fast moves of 0.15-0.4 s between poses over the joint limits); and poses drawn uniformly over the
+    shoulder's and elbow's limits (``LIMITS``), each held 0.3-10 s."""
+    kinds = list(WIDE_KINDS)
+    kind = kinds[int(rng.choice(len(kinds), p=np.array(list(WIDE_KINDS.values())) / sum(WIDE_KINDS.values())))]
+    lo, hi = LIMITS[:, 0], LIMITS[:, 1]
+    inner = (lo + 0.1 * (hi - lo), hi - 0.1 * (hi - lo))
+
+    def ramped(start: float, length: float, move: float) -> tuple[np.ndarray, np.ndarray]:
+        seg = (t >= start) & (t < start + length)
+        return seg, min_jerk((t[seg] - start) / move) * min_jerk((start + length - t[seg]) / move)
+
+    if kind in ("throws", "limits"):
+        for _ in range(int(rng.integers(3, 7))):
+            q = rng.uniform(*inner)
+            move = float(rng.uniform(0.15, 0.4)) if kind == "throws" else float(rng.uniform(0.5, 1.5))
+            hold = float(rng.uniform(0.1, 0.6)) if kind == "throws" else _log_uniform(rng, 0.3, 10.0)
+            keys_t += [clock + move, clock + move + hold]
+            keys_q += [q, q]
+            family[(t >= clock) & (t < clock + move + hold)] = 2
+            clock += move + hold
+        return clock
+    move = float(rng.uniform(0.6, 1.5))
+    if kind == "hold":
+        fam = list(HELD_POSE_FAMILIES.values())[int(rng.integers(len(HELD_POSE_FAMILIES)))]
+        base = np.array([rng.uniform(a, b) for a, b in fam])
+        length = move + _log_uniform(rng, 3.0, 30.0)
+        amp, hz = rng.uniform(1.0, 5.0, 5), rng.uniform(0.1, 0.6, 5)
+        speed = float(rng.uniform(0.6, 3.2)) if rng.random() < 0.6 else 0.0
+        fam_label = 1
+    elif kind == "walk_swing":
+        speed = float(rng.uniform(0.8, 3.3))
+        running = speed > 2.0
+        base = np.array([rng.uniform(60, 100), rng.uniform(-88, -65), rng.uniform(-10, 10),
+                         rng.uniform(60, 100) if running else rng.uniform(5, 30), rng.uniform(30, 80)])
+        length = move + float(rng.uniform(4.0, 20.0))
+        scale = min(speed / 1.2, 2.0)
+        amp = np.array([rng.uniform(3, 10), rng.uniform(8, 20) * scale, 0.0, rng.uniform(5, 20), 0.0])
+        hz = np.full(5, float(step_hz(speed)))
+        fam_label = 1
+    else:  # fast swings
+        base = np.array([rng.uniform(-20, 100), rng.uniform(-60, 30), 0.0, rng.uniform(10, 90), rng.uniform(0, 60)])
+        length = move + float(rng.uniform(2.0, 8.0))
+        amp = np.array([rng.uniform(15, 60), rng.uniform(15, 60), rng.uniform(0, 20), rng.uniform(10, 50), rng.uniform(0, 40)])
+        hz = np.full(5, float(rng.uniform(1.0, 2.5)))
+        speed = float(rng.uniform(0.5, 1.5)) if rng.random() < 0.3 else 0.0
+        fam_label = 2
+    base = clip_angles(base)
+    keys_t += [clock + move, clock + length]
+    keys_q += [base, base]
+    seg, ramp = ramped(clock, length, move)
+    phase = rng.uniform(0, 2 * np.pi, 5)
+    osc[seg] += ramp[:, None] * amp * np.sin(2 * np.pi * hz * (t[seg, None] - clock) + phase)
+    walk[seg] = speed * ramp
+    family[seg] = fam_label
+    return clock + length
+
+
+def _program(rng: np.random.Generator, duration: float, wearer: Wearer, poses: list | None = None, wide: bool = False):
     """Arm angles (N, 5) deg, heading (N,) rad, walking speed (N,) m/s and family (N,) at FS; the
-    gross-motor transitions go between ``poses`` (default: the study's 20 terminal poses)."""
+    gross-motor transitions go between ``poses`` (default: the study's 20 terminal poses). ``wide``: about half
+    the segments from ``_wide_segment`` (held poses, arm swing while walking and running, swings, throws, poses
+    over the joint limits); without it the draws are the ones they were before it existed."""
     n = int(round(duration * FS))
     t = np.arange(n) / FS
     keys_t = [0.0, 2.0, 3.2, 4.0, 7.0]
@@ -67,7 +148,9 @@ def _program(rng: np.random.Generator, duration: float, wearer: Wearer, poses: l
     keys_t.append(clock)
     keys_q.append(IDLE)
     while clock < duration:
-        if rng.random() < 0.55:  # a daily activity
+        if wide and rng.random() < WIDE_SHARE:
+            clock = _wide_segment(rng, t, clock, keys_t, keys_q, osc, walk, family)
+        elif rng.random() < 0.55:  # a daily activity
             k = int(rng.integers(len(names)))
             spec = ACTIVITIES[names[k]]
             base = clip_angles(np.array(spec["base"], float) + wearer.pose_jitter[k])
@@ -245,7 +328,7 @@ POSTURES: tuple[dict, ...] = (
 
 
 def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
-                      extended: bool = False) -> tuple[Motion, np.ndarray]:
+                      extended: bool = False, wide: bool = False) -> tuple[Motion, np.ndarray]:
     """The procedural source: the study's motions as a ``Motion`` at ``FS`` fitted to ``wearer``, with its
     thigh and forearm orientations (so the forearm's pronation survives), and the family (N,) per frame.
 
@@ -254,9 +337,14 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
     to lift, kneeling, lying) that turn the thigh, lower the pelvis and pitch the torso, the torso's twist
     about the spine (``trunk_twist``; the shoulder and the arm turn with the torso; the targets stay in the
     pelvis's heading frame) and the thigh's about its axis (``_thigh_twist``). Off by default: the shipped checkpoints and
-    their accuracy bounds were made with the plain program."""
+    their accuracy bounds were made with the plain program.
+
+    ``wide`` (implies ``extended``): also ``_program``'s wide segments (held poses of seconds to tens of
+    seconds, arm swing while walking and running up to 3.3 m/s, fast swings and throws, poses over the joint
+    limits), with the stride's frequency and the thigh's swing growing with speed (``step_hz``)."""
+    extended = extended or wide
     poses = list(TERMINAL_POSES.values()) + list(EXTRA_POSES.values()) if extended else None
-    t, q_deg, heading, walk, family = _program(rng, duration, wearer, poses)
+    t, q_deg, heading, walk, family = _program(rng, duration, wearer, poses, wide=wide)
     post_pitch, post_drop, torso = _postures(rng, t, walk, wearer) if extended else (0.0, 0.0, None)
     q = np.radians(q_deg)
     R_upper = _rz(q[:, 0]) @ _ry(-q[:, 1]) @ _rx(q[:, 2])
@@ -265,12 +353,19 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
         R_torso = _ry(torso) @ _rz(trunk_twist(np.random.default_rng([int(rng.integers(2**63)), 2]), t))
         R_upper, R_fore = R_torso @ R_upper, R_torso @ R_fore
     # body in the world: walking along the heading with a vertical bob; the thigh swings with the stride
-    step_hz = 0.9
+    stride_hz = 0.9  # the plain and extended programs' fixed stride (``step_hz`` in the wide one)
     dx = np.stack([np.cos(heading), np.sin(heading), np.zeros_like(heading)], -1) * walk[:, None] / FS
     pos = np.cumsum(dx, axis=0)
-    pos[:, 2] = 0.025 * np.sin(2 * np.pi * 2 * step_hz * t) * (walk / 1.2) + 0.95 - post_drop
+    if wide:  # the stride quickens with speed; its phase is the integral of its frequency
+        stride = 2 * np.pi * np.cumsum(step_hz(walk)) / FS
+        gait = np.minimum(walk / 1.2, 2.0)
+        pos[:, 2] = 0.025 * np.sin(2 * stride) * gait + 0.95 - post_drop
+        swing = np.radians(22.0) * gait * np.sin(stride)
+    else:
+        pos[:, 2] = 0.025 * np.sin(2 * np.pi * 2 * stride_hz * t) * (walk / 1.2) + 0.95 - post_drop
+        swing = np.radians(22.0) * (walk / 1.2) * np.sin(2 * np.pi * stride_hz * t)
     R_body = _rz(heading)
-    theta = np.radians(22.0) * (walk / 1.2) * np.sin(2 * np.pi * step_hz * t) + np.radians(2.0) * np.sin(2 * np.pi * 0.13 * t)
+    theta = swing + np.radians(2.0) * np.sin(2 * np.pi * 0.13 * t)
     R_thigh = _ry(-(theta + post_pitch))
     if extended:  # the thigh turns about its own axis (the phone with it), as real thighs do
         R_thigh = R_thigh @ _rz(_thigh_twist(np.random.default_rng(rng.integers(2**63)), t))
@@ -309,13 +404,17 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
 
 
 def simulate_session(seed: int, duration_s: float = 120.0, wearer: Wearer | None = None, wearer_id: str = "",
-                     extended: bool = False) -> Recording:
+                     extended: bool = False, wide: bool = False, sensors: SensorProfile | None = None) -> Recording:
     """One simulated session: calibration phases, then motion; returned as a ``Recording``.
-    ``extended``: the wider arm and body range of ``procedural_motion`` (off: the study's program)."""
+    ``extended``: the wider arm and body range of ``procedural_motion`` (off: the study's program); ``wide``:
+    its wide program too. ``sensors``: a session's sensor and placement draws (``SensorProfile``; None: the
+    fixed models, the draws as before profiles existed)."""
     rng = np.random.default_rng(seed)
     wearer = wearer or Wearer.random(rng)
-    motion, family = procedural_motion(rng, duration_s, wearer, extended)
-    return sensor_streams(device_trajectories(motion, wearer), rng, family, wearer_id or f"sim-{seed}")
+    if sensors is not None:
+        wearer = sensors.placed(wearer)
+    motion, family = procedural_motion(rng, duration_s, wearer, extended, wide)
+    return sensor_streams(device_trajectories(motion, wearer), rng, family, wearer_id or f"sim-{seed}", profile=sensors)
 
 
 MOCAP_FAMILY = 2
@@ -323,17 +422,20 @@ MOCAP_FAMILY = 2
 clips are whole-body motions, closest to the gross-motor set. The prefix frames are 0, calibration."""
 
 
-def simulate_motion(motion: Motion, seed: int, wearer: Wearer | None = None, wearer_id: str = "") -> Recording:
+def simulate_motion(motion: Motion, seed: int, wearer: Wearer | None = None, wearer_id: str = "",
+                    sensors: SensorProfile | None = None) -> Recording:
     """A recording driven by any ``Motion`` (mocap): fitted to the wearer (``retarget`` to their arm span
     and exact arm bones), put behind the calibration prefix (``phases.with_calibration_prefix``), then the
     same device and sensor stages as ``simulate_session``."""
     rng = np.random.default_rng(seed)
     wearer = wearer or Wearer.random(rng)
+    if sensors is not None:
+        wearer = sensors.placed(wearer)
     fitted = complete_orientations(retarget(motion, wearer.arm_span, wearer.upper_arm, wearer.forearm))
     session, start = with_calibration_prefix(fitted)
     traj = device_trajectories(resample(session, FS), wearer)
     family = np.where(traj.t < start - 1e-9, 0, MOCAP_FAMILY)
-    return sensor_streams(traj, rng, family, wearer_id or f"{motion.name or 'motion'}-{seed}")
+    return sensor_streams(traj, rng, family, wearer_id or f"{motion.name or 'motion'}-{seed}", profile=sensors)
 
 
 def simulate_dataset(seeds: list[int], duration_s: float) -> tuple[list[Recording], float]:

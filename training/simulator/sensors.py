@@ -22,6 +22,8 @@ The random draws come in a fixed order from the caller's generator, so one seed 
 
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -45,6 +47,103 @@ ACC_NOISE_G = 0.003
 VIBRATION = {"phone": 0.8, "watch": 0.2}
 
 
+#: UWB error families a session's ``SensorProfile`` may switch on (``SensorProfile.random``), beyond the fixed
+#: model above: each one's draw ranges are in ``SensorProfile.random``
+UWB_FAMILIES = ("los_noise", "shadow_bias", "dropouts", "multipath", "range_noise", "geometry")
+
+
+@dataclass(frozen=True)
+class SensorProfile:
+    """One session's sensor error models and device placements (sensor randomisation, issue 26).
+
+    The defaults are the fixed models of this module (``SensorProfile()`` draws what ``profile=None`` draws,
+    and only those). Fields, by family: line-of-sight noise ``los_sigma_m`` rising to ``occ_sigma_m`` as the
+    line-of-sight fraction falls (``los_noise``); the body-shadow bias, log-normal of median ``bias_median_m``
+    and log-SD ``bias_log_sd``, times the occluded fraction to ``bias_power`` (``shadow_bias``); dropouts
+    ``drop_base + drop_occ * occluded`` (``dropouts``); multipath outliers, a fraction ``multipath_p`` of the
+    readings ``U(0.2, multipath_max_m)`` too long (``multipath``); noise growing ``range_sigma_per_m`` per metre
+    of distance (``range_noise``); the occluded fraction bent to the power ``occlusion_gamma`` (below 1: the
+    body shadows more of the arm's positions; ``geometry``). IMU: the yaw drift's SD (deg/s) per device,
+    attitude noise (deg), a slow tilt error of up to ``tilt_error_deg`` (the attitude filter's roll/pitch
+    error) and a loose pocket's wobble ``loose_deg`` (the phone turning in the pocket at 0.3-3 Hz). Placements
+    (``placed``): the phone turned ``pocket_turn_deg`` about the thigh's axis (90: a side pocket) and the watch
+    ``strap_turn_deg`` about the forearm's. ``seed``: the extra draws' own stream (multipath, tilt, wobble)."""
+
+    los_sigma_m: float = 0.03
+    occ_sigma_m: float = 0.25
+    bias_median_m: float = 0.8
+    bias_log_sd: float = 0.8
+    bias_power: float = 1.0
+    drop_base: float = 0.02
+    drop_occ: float = 0.3
+    multipath_p: float = 0.0
+    multipath_max_m: float = 0.0
+    range_sigma_per_m: float = 0.0
+    occlusion_gamma: float = 1.0
+    yaw_drift_sd_deg_s: float = 0.05
+    attitude_noise_deg: float = 0.3
+    tilt_error_deg: float = 0.0
+    loose_deg: float = 0.0
+    pocket_turn_deg: float = 0.0
+    strap_turn_deg: float = 0.0
+    families: tuple[str, ...] = ()
+    seed: int = 0
+
+    @classmethod
+    def random(cls, rng: np.random.Generator, exclude: tuple[str, ...] = ()) -> SensorProfile:
+        """A session's profile: each UWB family of ``UWB_FAMILIES`` not in ``exclude`` on with probability 1/2
+        (its size drawn from its range), the IMU's and the placements' errors drawn every time."""
+        unknown = [f for f in exclude if f not in UWB_FAMILIES]
+        if unknown:
+            raise ValueError(f"unknown UWB error family {unknown[0]!r}; known: {', '.join(UWB_FAMILIES)}")
+        on = [f for f in UWB_FAMILIES if rng.random() < 0.5 and f not in exclude]
+        p = cls(families=tuple(on), seed=int(rng.integers(2**31)))
+        for f in on:
+            p = p.with_family(f, rng)
+        side = rng.random() < 0.3  # a side pocket, either way round
+        return replace(
+            p, yaw_drift_sd_deg_s=float(rng.uniform(0.02, 0.3)), attitude_noise_deg=float(rng.uniform(0.1, 1.0)),
+            tilt_error_deg=float(rng.uniform(0.0, 3.0)), loose_deg=float(rng.uniform(0.0, 8.0)) if rng.random() < 0.3 else 0.0,
+            pocket_turn_deg=float(rng.choice([-1, 1]) * rng.uniform(60, 100)) if side else float(rng.normal(0, 15)),
+            strap_turn_deg=float(rng.normal(0, 20)))
+
+    def with_family(self, family: str, rng: np.random.Generator) -> SensorProfile:
+        """This profile with ``family`` on, its size drawn from ``rng``."""
+        u = rng.uniform
+        changes = {
+            "los_noise": dict(los_sigma_m=float(u(0.01, 0.08)), occ_sigma_m=float(u(0.1, 0.4))),
+            "shadow_bias": dict(bias_median_m=float(u(0.2, 1.5)), bias_log_sd=float(u(0.3, 1.2)), bias_power=float(u(0.5, 2.0))),
+            "dropouts": dict(drop_base=float(u(0.0, 0.15)), drop_occ=float(u(0.0, 0.7))),
+            "multipath": dict(multipath_p=float(u(0.02, 0.12)), multipath_max_m=float(u(0.5, 3.0))),
+            "range_noise": dict(range_sigma_per_m=float(u(0.02, 0.12))),
+            "geometry": dict(occlusion_gamma=float(np.exp(u(np.log(0.4), np.log(2.5))))),
+        }
+        if family not in changes:
+            raise ValueError(f"unknown UWB error family {family!r}; known: {', '.join(UWB_FAMILIES)}")
+        fams = self.families if family in self.families else (*self.families, family)
+        return replace(self, families=fams, **changes[family])
+
+    def placed(self, wearer):
+        """``wearer`` with the phone turned about the thigh's axis and the watch about the forearm's."""
+        if not self.pocket_turn_deg and not self.strap_turn_deg:
+            return wearer
+        pocket = Rotation.from_euler("z", self.pocket_turn_deg, degrees=True).as_matrix() @ wearer.pocket
+        strap = Rotation.from_euler("x", self.strap_turn_deg, degrees=True).as_matrix() @ wearer.strap
+        return replace(wearer, pocket=pocket, strap=strap)
+
+
+def _slow_rotations(rng: np.random.Generator, t: np.ndarray, amp_deg: float, hz: tuple[float, float],
+                    tilt_only: bool = False) -> np.ndarray:
+    """(N, 3, 3): a rotation wandering by sums of sinusoids of up to ``amp_deg`` per axis, frequencies in ``hz``;
+    ``tilt_only``: about the horizontal axes alone (no yaw)."""
+    f = rng.uniform(*hz, (3, 3))
+    ph = rng.uniform(0, 2 * np.pi, (3, 3))
+    rv = (np.sin(2 * np.pi * f[None] * t[:, None, None] + ph[None]).sum(-1) / 3.0) * np.radians(amp_deg)
+    if tilt_only:
+        rv[:, 2] = 0.0
+    return Rotation.from_rotvec(rv).as_matrix()
+
+
 def _rz(a):
     c, s = np.cos(a), np.sin(a)
     o, z = np.ones_like(a), np.zeros_like(a)
@@ -59,14 +158,20 @@ def _stamps(rng, duration, rate, jitter, phase=0.0):
     return t[(t > 0) & (t < duration - 1.0 / FS)]
 
 
-def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: np.ndarray, wearer_id: str) -> Recording:
+def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: np.ndarray, wearer_id: str,
+                   profile: SensorProfile | None = None) -> Recording:
     """A ``Recording`` of the trajectories: table phase, sensor noise, drift, timestamps, radio.
 
-    ``family`` (N,) labels each ``FS`` frame (``runtime_ref.recording.FAMILIES``)."""
+    ``family`` (N,) labels each ``FS`` frame (``runtime_ref.recording.FAMILIES``). ``profile``: this session's
+    error models (``SensorProfile``; None: the fixed ones, the same draws as ``SensorProfile()``)."""
+    prof = profile or SensorProfile()
+    extra = np.random.default_rng([prof.seed, 26])
     t = traj.t
     duration_s = len(t) / FS
     phone_w, watch_w = traj.phone_w.copy(), traj.watch_w.copy()
     R_phone, R_watch = traj.R_phone.copy(), traj.R_watch.copy()
+    if prof.loose_deg > 0:  # a loose pocket: the phone turns in it
+        R_phone = R_phone @ _slow_rotations(extra, t, prof.loose_deg, (0.3, 3.0))
     still = t < STILL[1]
     k_end = min(int(np.searchsorted(t, STILL[1])), len(t) - 1)
     R_table = _rz(np.full(still.sum(), rng.uniform(-np.pi, np.pi)))
@@ -105,7 +210,9 @@ def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: n
         walk_noise = np.cumsum(rng.normal(0, np.radians(0.05) / np.sqrt(RATE_HZ), len(idx)))
         yaw = yaw0 + drift_rate * stamps + walk_noise
         R_ref = _rz(-yaw) @ R_world[idx]
-        noise = Rotation.from_rotvec(rng.normal(0, np.radians(0.3), (len(idx), 3))).as_matrix()
+        if prof.tilt_error_deg > 0:  # the attitude filter's slow roll/pitch error, about the world's horizontal axes
+            R_ref = _slow_rotations(extra, stamps, prof.tilt_error_deg, (0.01, 0.1), tilt_only=True) @ R_ref
+        noise = Rotation.from_rotvec(rng.normal(0, np.radians(prof.attitude_noise_deg), (len(idx), 3))).as_matrix()
         quat = Rotation.from_matrix(R_ref @ noise).as_quat()
         a_dev = np.einsum("tji,tj->ti", R_world[idx], a_world[idx]) / GRAVITY_M_S2
         shake = vibration * np.linalg.norm(a_dev, axis=1, keepdims=True) * vib_rng.normal(0, 1, (len(idx), 3))
@@ -115,15 +222,21 @@ def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: n
     phone_t = _stamps(rng, duration_s, RATE_HZ, 0.002)
     watch_t = _stamps(rng, duration_s, RATE_HZ, 0.003, phase=float(rng.uniform(0, 1 / RATE_HZ)))
     uwb_t = _stamps(rng, duration_s, 5.0, 0.01, phase=float(rng.uniform(0, 0.2)))
-    pq, pa, p_idx = device(R_phone, acc_phone_w, phone_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, 0.05)),
+    drift = prof.yaw_drift_sd_deg_s
+    pq, pa, p_idx = device(R_phone, acc_phone_w, phone_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, drift)),
                          VIBRATION["phone"])
-    wq, wa, _ = device(R_watch, acc_watch_w, watch_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, 0.05)), VIBRATION["watch"])
+    wq, wa, _ = device(R_watch, acc_watch_w, watch_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, drift)), VIBRATION["watch"])
     u_idx = np.clip(np.round(uwb_t * FS).astype(int), 0, len(t) - 1)
     occ = 1.0 - los[u_idx]
-    sigma = 0.03 + (0.25 - 0.03) * occ
-    bias = occ * np.exp(rng.normal(np.log(0.8), 0.8, len(u_idx)))
+    if prof.occlusion_gamma != 1.0:
+        occ = occ ** prof.occlusion_gamma
+    sigma = prof.los_sigma_m + (prof.occ_sigma_m - prof.los_sigma_m) * occ + prof.range_sigma_per_m * true_d[u_idx]
+    bias = (occ if prof.bias_power == 1.0 else occ ** prof.bias_power) * np.exp(rng.normal(np.log(prof.bias_median_m), prof.bias_log_sd, len(u_idx)))
     meas = true_d[u_idx] + rng.normal(0, 1, len(u_idx)) * sigma + bias
-    drop = rng.random(len(u_idx)) < 0.02 + 0.3 * occ
+    if prof.multipath_p > 0:  # a reflected path read as the direct one: too long, now and then
+        hit = extra.random(len(u_idx)) < prof.multipath_p
+        meas = meas + hit * extra.uniform(0.2, max(prof.multipath_max_m, 0.2), len(u_idx))
+    drop = rng.random(len(u_idx)) < prof.drop_base + prof.drop_occ * occ
     meas = np.where(drop, np.nan, np.maximum(meas, 0.0))
     return Recording(
         arm_span_m=traj.arm_span,

@@ -1,0 +1,416 @@
+"""One recipe, from scratch: ``smartposer train --recipe training/recipes/default.toml`` makes both shipped
+checkpoints (the UWB+IMU model and its IMU-only ablation, trained the same way) from a versioned TOML file.
+
+The file (``training/recipes/default.toml`` documents every key) names the data mix and its seeds, the
+validation set (wearers and whole clips never trained on: the by-clip rule), the stages (epochs, patience,
+step size, weight averaging), which stages' checkpoints are averaged, and a ``[quick]`` table for a
+CI-sized smoke run (``--quick``). Parsing is strict, as for any input from outside: an unknown key, a wrong
+type or a number out of range is one ``UsageError`` line naming the file and the key.
+
+Both checkpoints record the recipe's path, its sha256 and the git commit in their provenance (``meta``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import subprocess
+import time
+import tomllib
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from smartposer.runtime_ref.errors import UsageError
+
+logger = logging.getLogger(__name__)
+
+RECIPE_VERSION = 1
+MAX_RECIPE_BYTES = 64 * 1024
+PROGRAMS = ("plain", "extended", "wide")
+MAX_SEED = 2**31 - 1
+MAX_SESSIONS = 5000
+MAX_STAGES = 16
+MODELS = ("full", "imu_only")
+FILES = {"full": "smartposer_default.pt", "imu_only": "smartposer_imu_only.pt"}
+
+
+@dataclass(frozen=True)
+class Stage:
+    name: str
+    epochs: int
+    patience: int
+    lr: float
+    average_from: int | None = None
+
+
+@dataclass(frozen=True)
+class Recipe:
+    path: Path
+    sha256: str
+    name: str
+    program: str
+    procedural_train_seeds: range
+    procedural_seconds: float
+    mocap_train_seeds: range
+    mocap_seconds: float
+    transplant: float
+    sensor_randomisation: float
+    sensor_seed: int
+    held_out_uwb_family: str | None
+    val_procedural_seeds: range
+    val_procedural_seconds: float
+    val_mocap_seeds: range
+    val_mocap_seconds: float
+    seed: int
+    batch_size: int
+    stages: tuple[Stage, ...]
+    average: tuple[str, ...]
+    imu_only: bool
+    quick: dict[str, Any] = field(default_factory=dict)
+
+    def quick_version(self) -> Recipe:
+        """The ``[quick]`` smoke run: a few short procedural wearers, no motion capture unless asked, each
+        stage ``epochs`` long."""
+        q = self.quick
+        mocap = q.get("mocap", False)
+        return replace(
+            self,
+            procedural_train_seeds=q.get("procedural_train_seeds", range(self.procedural_train_seeds.start,
+                                                                         self.procedural_train_seeds.start + 2)),
+            procedural_seconds=q.get("procedural_seconds", 40.0),
+            val_procedural_seeds=q.get("validation_procedural_seeds", range(self.val_procedural_seeds.start,
+                                                                           self.val_procedural_seeds.start + 1)),
+            val_procedural_seconds=q.get("procedural_seconds", 40.0),
+            mocap_train_seeds=self.mocap_train_seeds[:2] if mocap else range(0),
+            val_mocap_seeds=self.val_mocap_seeds[:1] if mocap else range(0),
+            stages=tuple(replace(s, epochs=q.get("epochs", 1), patience=1,
+                                 average_from=None if s.average_from is None else 0) for s in self.stages),
+        )
+
+
+# ------------------------------------------------------------------------------------------- parsing
+
+def _fail(where: str, msg: str):
+    raise UsageError(f"{where}: {msg}")
+
+
+def _keys(table: Any, allowed: set[str], required: set[str], where: str) -> dict:
+    if not isinstance(table, dict):
+        _fail(where, f"must be a table, got {type(table).__name__}")
+    unknown = sorted(set(table) - allowed)
+    if unknown:
+        _fail(where, f"unknown key {unknown[0]!r} (known: {', '.join(sorted(allowed))})")
+    missing = sorted(required - set(table))
+    if missing:
+        _fail(where, f"missing key {missing[0]!r}")
+    return table
+
+
+def _int(v: Any, where: str, lo: int, hi: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
+        _fail(where, f"needs a whole number from {lo:,} to {hi:,}, got {v!r}")
+    return v
+
+
+def _num(v: Any, where: str, lo: float, hi: float, open_lo: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v > hi or v < lo or (open_lo and v == lo):
+        _fail(where, f"needs a number {'above' if open_lo else 'from'} {lo:g} {'and at most' if open_lo else 'to'} {hi:g}, got {v!r}")
+    return float(v)
+
+
+def _str(v: Any, where: str, choices: tuple[str, ...] | None = None) -> str:
+    if not isinstance(v, str) or not v or len(v) > 100 or (choices and v not in choices):
+        _fail(where, f"needs {'one of ' + ', '.join(choices) if choices else 'a name (1-100 characters)'}, got {v!r}")
+    return v
+
+
+def _seeds(v: Any, where: str, allow_empty: bool = False) -> range:
+    if not isinstance(v, list) or len(v) != 2:
+        _fail(where, f"needs [first, stop): two whole numbers, got {v!r}")
+    a, b = (_int(x, where, 0, MAX_SEED) for x in v)
+    if b < a or (b == a and not allow_empty) or b - a > MAX_SESSIONS:
+        _fail(where, f"needs first <= stop{'' if allow_empty else ' (at least one seed)'} and at most {MAX_SESSIONS:,} seeds, got {v!r}")
+    return range(a, b)
+
+
+def _bool(v: Any, where: str) -> bool:
+    if not isinstance(v, bool):
+        _fail(where, f"needs true or false, got {v!r}")
+    return v
+
+
+def parse_recipe(path: str | Path) -> Recipe:
+    """Read and check a recipe file: every failure is one ``UsageError`` line naming the file and the key."""
+    from smartposer.training.simulator.sensors import UWB_FAMILIES
+
+    path = Path(path)
+    if not path.is_file():
+        raise UsageError(f"--recipe {path}: not a regular file")
+    raw = path.read_bytes()[: MAX_RECIPE_BYTES + 1]
+    if len(raw) > MAX_RECIPE_BYTES:
+        raise UsageError(f"--recipe {path}: larger than {MAX_RECIPE_BYTES // 1024} KiB, not a recipe")
+    try:
+        doc = tomllib.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UsageError(f"--recipe {path}: not valid TOML: {exc}") from None
+    w = str(path)
+    _keys(doc, {"version", "name", "data", "validation", "train", "stages", "average", "ablation", "quick"},
+          {"version", "name", "data", "validation", "train", "stages"}, w)
+    if doc["version"] != RECIPE_VERSION or isinstance(doc["version"], bool):
+        _fail(f"{w}: version", f"this smartposer reads recipe version {RECIPE_VERSION}, got {doc['version']!r}")
+    d = _keys(doc["data"], {"program", "procedural_train_seeds", "procedural_seconds", "mocap_train_seeds", "mocap_seconds",
+                            "transplant", "sensor_randomisation", "sensor_seed", "held_out_uwb_family"},
+              {"program", "procedural_train_seeds", "procedural_seconds"}, f"{w}: [data]")
+    v = _keys(doc["validation"], {"procedural_seeds", "procedural_seconds", "mocap_seeds", "mocap_seconds"},
+              {"procedural_seeds"}, f"{w}: [validation]")
+    t = _keys(doc["train"], {"seed", "batch_size"}, set(), f"{w}: [train]")
+    stages_raw = doc["stages"]
+    if not isinstance(stages_raw, list) or not 1 <= len(stages_raw) <= MAX_STAGES:
+        _fail(f"{w}: stages", f"needs 1 to {MAX_STAGES} [[stages]] tables")
+    stages = []
+    for k, s in enumerate(stages_raw):
+        sw = f"{w}: stages[{k}]"
+        _keys(s, {"name", "epochs", "patience", "lr", "average_from"}, {"name", "epochs", "lr"}, sw)
+        epochs = _int(s["epochs"], f"{sw}.epochs", 1, 10_000)
+        avg = s.get("average_from")
+        stages.append(Stage(name=_str(s["name"], f"{sw}.name"), epochs=epochs,
+                            patience=_int(s.get("patience", epochs), f"{sw}.patience", 0, 10_000),
+                            lr=_num(s["lr"], f"{sw}.lr", 0.0, 0.1, open_lo=True),
+                            average_from=None if avg is None else _int(avg, f"{sw}.average_from", 0, epochs - 1)))
+    names = [s.name for s in stages]
+    if len(set(names)) != len(names):
+        _fail(f"{w}: stages", f"stage names must differ, got {names}")
+    avg_t = _keys(doc.get("average", {"stages": []}), {"stages"}, {"stages"}, f"{w}: [average]")
+    average = avg_t["stages"]
+    if not isinstance(average, list) or any(n not in names for n in average) or len(set(average)) != len(average):
+        _fail(f"{w}: [average].stages", f"needs distinct stage names among {names}, got {average!r}")
+    if len(average) == 1:
+        _fail(f"{w}: [average].stages", "needs two or more stages, or none")
+    abl = _keys(doc.get("ablation", {}), {"imu_only"}, set(), f"{w}: [ablation]")
+    q_raw = _keys(doc.get("quick", {}), {"procedural_train_seeds", "procedural_seconds", "validation_procedural_seeds",
+                                         "mocap", "epochs"}, set(), f"{w}: [quick]")
+    quick: dict[str, Any] = {}
+    if "procedural_train_seeds" in q_raw:
+        quick["procedural_train_seeds"] = _seeds(q_raw["procedural_train_seeds"], f"{w}: [quick].procedural_train_seeds")
+    if "validation_procedural_seeds" in q_raw:
+        quick["validation_procedural_seeds"] = _seeds(q_raw["validation_procedural_seeds"], f"{w}: [quick].validation_procedural_seeds")
+    if "procedural_seconds" in q_raw:
+        quick["procedural_seconds"] = _num(q_raw["procedural_seconds"], f"{w}: [quick].procedural_seconds", 20.0, 600.0)
+    if "mocap" in q_raw:
+        quick["mocap"] = _bool(q_raw["mocap"], f"{w}: [quick].mocap")
+    if "epochs" in q_raw:
+        quick["epochs"] = _int(q_raw["epochs"], f"{w}: [quick].epochs", 1, 100)
+    held = d.get("held_out_uwb_family")
+    recipe = Recipe(
+        path=path, sha256=hashlib.sha256(raw).hexdigest(), name=_str(doc["name"], f"{w}: name"),
+        program=_str(d["program"], f"{w}: [data].program", PROGRAMS),
+        procedural_train_seeds=_seeds(d["procedural_train_seeds"], f"{w}: [data].procedural_train_seeds"),
+        procedural_seconds=_num(d["procedural_seconds"], f"{w}: [data].procedural_seconds", 20.0, 3600.0),
+        mocap_train_seeds=_seeds(d.get("mocap_train_seeds", [0, 0]), f"{w}: [data].mocap_train_seeds", allow_empty=True),
+        mocap_seconds=_num(d.get("mocap_seconds", 60.0), f"{w}: [data].mocap_seconds", 10.0, 3600.0),
+        transplant=_num(d.get("transplant", 0.0), f"{w}: [data].transplant", 0.0, 1.0),
+        sensor_randomisation=_num(d.get("sensor_randomisation", 0.0), f"{w}: [data].sensor_randomisation", 0.0, 1.0),
+        sensor_seed=_int(d.get("sensor_seed", 0), f"{w}: [data].sensor_seed", 0, MAX_SEED),
+        held_out_uwb_family=None if held is None else _str(held, f"{w}: [data].held_out_uwb_family", UWB_FAMILIES),
+        val_procedural_seeds=_seeds(v["procedural_seeds"], f"{w}: [validation].procedural_seeds"),
+        val_procedural_seconds=_num(v.get("procedural_seconds", 150.0), f"{w}: [validation].procedural_seconds", 20.0, 3600.0),
+        val_mocap_seeds=_seeds(v.get("mocap_seeds", [0, 0]), f"{w}: [validation].mocap_seeds", allow_empty=True),
+        val_mocap_seconds=_num(v.get("mocap_seconds", 40.0), f"{w}: [validation].mocap_seconds", 10.0, 3600.0),
+        seed=_int(t.get("seed", 0), f"{w}: [train].seed", 0, MAX_SEED),
+        batch_size=_int(t.get("batch_size", 32), f"{w}: [train].batch_size", 1, 65_536),
+        stages=tuple(stages), average=tuple(average), imu_only=_bool(abl.get("imu_only", True), f"{w}: [ablation].imu_only"),
+        quick=quick,
+    )
+    train_seeds = set(recipe.procedural_train_seeds)
+    if train_seeds & set(recipe.val_procedural_seeds):
+        _fail(f"{w}: [validation].procedural_seeds", "overlaps [data].procedural_train_seeds: validation wearers must be new")
+    if set(recipe.mocap_train_seeds) & set(recipe.val_mocap_seeds):
+        _fail(f"{w}: [validation].mocap_seeds", "overlaps [data].mocap_train_seeds")
+    from smartposer.training.data import TEST_SEEDS
+
+    if (train_seeds | set(recipe.val_procedural_seeds)) & set(TEST_SEEDS):
+        _fail(f"{w}: [data]", f"procedural seeds {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1} are the test wearers: never train or validate on them")
+    return recipe
+
+
+# ---------------------------------------------------------------------------------------------- data
+
+def sensor_profile_for(recipe: Recipe, seed: int):
+    """The ``SensorProfile`` of training session ``seed`` (None: the fixed models), from its own stream."""
+    from smartposer.training.simulator.sensors import SensorProfile
+
+    rng = np.random.default_rng([recipe.sensor_seed, int(seed)])
+    if rng.random() >= recipe.sensor_randomisation:
+        return None
+    exclude = (recipe.held_out_uwb_family,) if recipe.held_out_uwb_family else ()
+    return SensorProfile.random(rng, exclude=exclude)
+
+
+def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info) -> tuple[list, list, str]:
+    """(training recordings, validation recordings, a provenance note) as the recipe declares them."""
+    from smartposer.training.simulator.procedural import simulate_session
+
+    wide, extended = recipe.program == "wide", recipe.program in ("extended", "wide")
+    t0 = time.perf_counter()
+    train = [simulate_session(s, recipe.procedural_seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s))
+             for s in recipe.procedural_train_seeds]
+    val = [simulate_session(s, recipe.val_procedural_seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s))
+           for s in recipe.val_procedural_seeds]
+    val += [simulate_session(s, recipe.val_procedural_seconds) for s in recipe.val_procedural_seeds]
+    log(f"procedural: {len(train)} training, {len(val)} validation sessions in {time.perf_counter() - t0:.0f} s")
+    note = (f"procedural simulation ({recipe.program} program), wearers {_span(recipe.procedural_train_seeds)} (train, "
+            f"{recipe.procedural_seconds:g} s, {recipe.sensor_randomisation:.0%} with randomised sensors, UWB family "
+            f"{recipe.held_out_uwb_family or 'none'} held out), {_span(recipe.val_procedural_seeds)} (validation, "
+            f"{recipe.program} program with randomised sensors and the plain program with the fixed ones)")
+    if len(recipe.mocap_train_seeds) or len(recipe.val_mocap_seeds):
+        from smartposer.training.simulator import mocap_sets as ms
+
+        t1 = time.perf_counter()
+        train_clips, dev_clips = ms.split(ms.clips())
+        train += ms.training_sessions(recipe.mocap_train_seeds, recipe.mocap_seconds, train_clips=train_clips,
+                                      transplant=recipe.transplant, sensors=lambda s: sensor_profile_for(recipe, s))
+        val += ms.test_sessions(recipe.val_mocap_seeds, recipe.val_mocap_seconds, test_clips=dev_clips)
+        log(f"motion capture: {len(recipe.mocap_train_seeds)} training, {len(recipe.val_mocap_seeds) * len(dev_clips)} "
+            f"validation sessions in {time.perf_counter() - t1:.0f} s")
+        note += (f"; motion capture with simulated sensors: DeepMimic training clips {sorted(train_clips)}, sessions "
+                 f"{_span(recipe.mocap_train_seeds)} ({recipe.mocap_seconds:g} s, transplant {recipe.transplant:g}); "
+                 f"validation on the development clips {list(dev_clips)} (whole clips never trained on), wearers "
+                 f"{_span(recipe.val_mocap_seeds)}, {recipe.val_mocap_seconds:g} s")
+    return train, val, note
+
+
+def _span(r: range) -> str:
+    return "none" if not len(r) else f"{r.start}-{r.stop - 1}"
+
+
+# ------------------------------------------------------------------------------------------ training
+
+def git_commit(repo: Path | None = None) -> str:
+    """``git rev-parse HEAD`` of the code's repository, ``+dirty`` when tracked files differ from it."""
+    repo = repo or Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    if head.returncode != 0:
+        return "unknown"
+    return head.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+
+
+@dataclass
+class ModelRun:
+    kind: str
+    path: Path
+    val_cm: float
+    kept: str
+    stages: list[dict]
+    seconds: float
+
+
+def train_model(recipe: Recipe, kind: str, out_dir: Path, quick: bool = False, seed_offset: int = 0,
+                threads: int = 1, log: Callable[[str], None] = logger.info) -> ModelRun:
+    """One of the recipe's models (``full`` or ``imu_only``): data, stages in order, the average, saved as
+    ``out_dir / FILES[kind]`` with the recipe's provenance."""
+    import torch
+
+    from smartposer.export.checkpoint import save_checkpoint
+    from smartposer.export.model import SmartPoser
+    from smartposer.runtime_ref import layout
+
+    from .config import TrainConfig
+    from .data import processed
+    from .train import train, validation_mpjpe
+
+    torch.set_num_threads(threads)
+    t0 = time.perf_counter()
+    r = recipe.quick_version() if quick else recipe
+    imu_only = kind == "imu_only"
+    tr_recs, va_recs, note = build_sets(r, log)
+    tr, va = processed(tr_recs), processed(va_recs)
+    log(f"[{kind}] data: {len(tr)} training, {len(va)} validation sessions, {sum(len(x.t) for x in tr)} training frames, "
+        f"ready in {time.perf_counter() - t0:.0f} s")
+    cm = layout.REPORT_ARM_SPAN_M * 100
+    model, kept, history, stage_models = None, "", [], {}
+    for k, st in enumerate(r.stages):
+        cfg = TrainConfig(epochs=st.epochs, patience=st.patience, seed=r.seed + seed_offset + 101 * k, imu_only=imu_only,
+                          batch_size=r.batch_size, lr=st.lr, average_from=st.average_from, threads=threads)
+        res = train(tr, va, cfg, progress=False, log=lambda m, kind=kind, name=st.name: log(f"[{kind}/{name}] {m}"), init=model)
+        model = res.model
+        stage_models[st.name] = {k2: v.detach().clone() for k2, v in model.state_dict().items()}
+        history.append({"stage": st.name, "epochs_run": res.epochs, "best_epoch": res.best_epoch,
+                        "averaged_epochs": res.averaged_epochs, "val_cm_at_1p7m": round(res.best_val_mpjpe_span * cm, 3),
+                        "seconds_per_epoch": round(res.seconds_per_epoch, 2), "lr": st.lr, "seed": cfg.seed})
+        kept = st.name
+        log(f"[{kind}/{st.name}] {res.epochs} epochs, validation {res.best_val_mpjpe_span * cm:.2f} cm (1.7 m span)")
+    assert model is not None
+    best_val = validation_mpjpe(model, va, imu_only)
+    if r.average:
+        mean = SmartPoser(model.config)
+        states = [stage_models[n] for n in r.average]
+        mean.load_state_dict({k2: torch.stack([s[k2].double() for s in states]).mean(0).to(states[0][k2].dtype)
+                              for k2 in states[0]})
+        mean_val = validation_mpjpe(mean.eval(), va, imu_only)
+        log(f"[{kind}] the mean of stages {', '.join(r.average)}: validation {mean_val * cm:.2f} cm against the last "
+            f"stage's {best_val * cm:.2f}")
+        history.append({"stage": "average of " + "+".join(r.average), "val_cm_at_1p7m": round(mean_val * cm, 3)})
+        if mean_val < best_val:
+            model, best_val, kept = mean.eval(), mean_val, "the mean of stages " + ", ".join(r.average)
+    seconds = time.perf_counter() - t0
+    out = out_dir / FILES[kind]
+    meta = {
+        "trained": "yes", "command": f"smartposer train --recipe {recipe.path}" + (" --quick" if quick else "")
+        + (f" --seed-offset {seed_offset}" if seed_offset else ""),
+        "recipe": str(recipe.path), "recipe_sha256": recipe.sha256, "git_commit": git_commit(), "quick": quick,
+        "seed": r.seed + seed_offset, "imu_only": imu_only, "data": note, "kept": kept,
+        "best_val_mpjpe_cm_at_1p7m": round(best_val * cm, 2), "stages": json.dumps(history), "train_seconds": round(seconds, 1),
+    }
+    save_checkpoint(model, out, meta=meta)
+    log(f"[{kind}] wrote {out}: {kept}, validation {best_val * cm:.2f} cm, {seconds / 60:.1f} min")
+    return ModelRun(kind, out, round(best_val * cm, 3), kept, history, seconds)
+
+
+def _job(args: tuple) -> ModelRun:
+    recipe_path, kind, out_dir, quick, seed_offset, threads = args
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    return train_model(parse_recipe(recipe_path), kind, Path(out_dir), quick, seed_offset, threads,
+                       log=lambda m: print(m, flush=True))
+
+
+def run_recipe(recipe_path: Path, out_dir: Path, quick: bool = False, force: bool = False, jobs: int = 1,
+               seed_offset: int = 0, threads: int = 1, log: Callable[[str], None] = logger.info) -> list[ModelRun]:
+    """``smartposer train --recipe``: every model of the recipe into ``out_dir``; ``jobs`` 2 trains the two in
+    parallel processes (each makes the data itself: the same recordings, by seed). Writes ``recipe_run.json``."""
+    from smartposer.runtime_ref.files import atomic_write
+
+    recipe = parse_recipe(recipe_path)
+    if not 1 <= jobs <= 2:
+        raise UsageError(f"--jobs {jobs}: 1 or 2 (one process per model)")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UsageError(f"--out-dir {out_dir}: exists and is not a folder")
+    kinds = [k for k in MODELS if k == "full" or recipe.imu_only]
+    clash = [out_dir / FILES[k] for k in kinds if (out_dir / FILES[k]).exists()]
+    if clash and not force:
+        raise UsageError(f"--out-dir {out_dir}: {clash[0].name} already exists; pass --force to replace it")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    work = [(str(recipe.path), k, str(out_dir), quick, seed_offset, threads) for k in kinds]
+    if jobs == 1 or len(work) == 1:
+        runs = [train_model(recipe, k, out_dir, quick, seed_offset, threads, log) for k in kinds]
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(len(work)) as pool:
+            runs = pool.map(_job, work)
+    summary = {"recipe": str(recipe.path), "recipe_sha256": recipe.sha256, "git_commit": git_commit(), "quick": quick,
+               "seed_offset": seed_offset, "wall_seconds": round(time.perf_counter() - t0, 1),
+               "models": [{"kind": m.kind, "path": str(m.path), "val_cm_at_1p7m": m.val_cm, "kept": m.kept,
+                           "stages": m.stages, "seconds": round(m.seconds, 1)} for m in runs]}
+    atomic_write(out_dir / "recipe_run.json", lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
+    return runs
