@@ -315,9 +315,10 @@ class ModelRun:
 
 
 def train_model(recipe: Recipe, kind: str, out_dir: Path, quick: bool = False, seed_offset: int = 0,
-                threads: int = 1, log: Callable[[str], None] = logger.info) -> ModelRun:
+                threads: int = 1, log: Callable[[str], None] = logger.info, commit: str | None = None) -> ModelRun:
     """One of the recipe's models (``full`` or ``imu_only``): data, stages in order, the average, saved as
-    ``out_dir / FILES[kind]`` with the recipe's provenance."""
+    ``out_dir / FILES[kind]`` with the recipe's provenance (``commit``: the code's, read when the run began)."""
+    commit = commit or git_commit()
     import torch
 
     from smartposer.export.checkpoint import save_checkpoint
@@ -367,7 +368,7 @@ def train_model(recipe: Recipe, kind: str, out_dir: Path, quick: bool = False, s
     meta = {
         "trained": "yes", "command": f"smartposer train --recipe {recipe.path}" + (" --quick" if quick else "")
         + (f" --seed-offset {seed_offset}" if seed_offset else ""),
-        "recipe": str(recipe.path), "recipe_sha256": recipe.sha256, "git_commit": git_commit(), "quick": quick,
+        "recipe": str(recipe.path), "recipe_sha256": recipe.sha256, "git_commit": commit, "quick": quick,
         "seed": r.seed + seed_offset, "imu_only": imu_only, "data": note, "kept": kept,
         "best_val_mpjpe_cm_at_1p7m": round(best_val * cm, 2), "stages": json.dumps(history), "train_seconds": round(seconds, 1),
     }
@@ -377,10 +378,9 @@ def train_model(recipe: Recipe, kind: str, out_dir: Path, quick: bool = False, s
 
 
 def _job(args: tuple) -> ModelRun:
-    recipe_path, kind, out_dir, quick, seed_offset, threads = args
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    recipe_path, kind, out_dir, quick, seed_offset, threads, commit = args
     return train_model(parse_recipe(recipe_path), kind, Path(out_dir), quick, seed_offset, threads,
-                       log=lambda m: print(m, flush=True))
+                       log=lambda m: print(time.strftime("%H:%M:%S"), m, flush=True), commit=commit)
 
 
 def run_recipe(recipe_path: Path, out_dir: Path, quick: bool = False, force: bool = False, jobs: int = 1,
@@ -400,15 +400,16 @@ def run_recipe(recipe_path: Path, out_dir: Path, quick: bool = False, force: boo
         raise UsageError(f"--out-dir {out_dir}: {clash[0].name} already exists; pass --force to replace it")
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    work = [(str(recipe.path), k, str(out_dir), quick, seed_offset, threads) for k in kinds]
+    commit = git_commit()  # now: the worktree may change while the run goes on
+    work = [(str(recipe.path), k, str(out_dir), quick, seed_offset, threads, commit) for k in kinds]
     if jobs == 1 or len(work) == 1:
-        runs = [train_model(recipe, k, out_dir, quick, seed_offset, threads, log) for k in kinds]
+        runs = [train_model(recipe, k, out_dir, quick, seed_offset, threads, log, commit) for k in kinds]
     else:
         import multiprocessing as mp
 
         with mp.get_context("spawn").Pool(len(work)) as pool:
             runs = pool.map(_job, work)
-    summary = {"recipe": str(recipe.path), "recipe_sha256": recipe.sha256, "git_commit": git_commit(), "quick": quick,
+    summary = {"recipe": str(recipe.path), "recipe_sha256": recipe.sha256, "git_commit": commit, "quick": quick,
                "seed_offset": seed_offset, "wall_seconds": round(time.perf_counter() - t0, 1),
                "models": [{"kind": m.kind, "path": str(m.path), "val_cm_at_1p7m": m.val_cm, "kept": m.kept,
                            "stages": m.stages, "seconds": round(m.seconds, 1)} for m in runs]}
