@@ -275,11 +275,29 @@ class EvaluationRun:
     summary: dict
 
 
+def held_out_family(family: str | None):
+    """seed -> a ``SensorProfile`` with only ``family`` switched on (its size drawn per session), or None."""
+    if family is None:
+        return None
+    from .simulator.sensors import UWB_FAMILIES, SensorProfile
+
+    if family not in UWB_FAMILIES:
+        from smartposer.runtime_ref.errors import UsageError
+
+        raise UsageError(f"--uwb-family {family!r}: choose one of {', '.join(UWB_FAMILIES)}")
+    return lambda seed: SensorProfile(families=(family,), seed=int(seed)).with_family(family, np.random.default_rng([int(seed), 2626]))
+
+
 def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | None = None, data: Path | None = None,
                    out: Path = Path("evaluation"), source: str | None = None, measured_bones: bool = False,
-                   data_set: str = "procedural", runtime: str = "torch") -> EvaluationRun:
+                   data_set: str = "procedural", runtime: str = "torch", sdists: Path | None = None,
+                   uwb_family: str | None = None) -> EvaluationRun:
     """Evaluate the model (and the IMU-only ablation, when one is available) on ``data`` or the simulated
     test wearers; write the plots and ``evaluation.json`` (through a temporary file) into ``out``.
+
+    ``data_set`` "fresh": the fresh test set (``mocap_sets.FRESH_CLIPS``, real motion capture from two PyPI
+    sdists in ``sdists``; the model card's protocol). ``uwb_family``: the simulated sets with only this UWB
+    error family switched on (the held-out sensor family check).
 
     ``runtime``: "torch" (the checkpoint's model, batched; ~5x faster here) or "numpy" (runtime_ref, the
     reference); they agree to 1e-7 arm spans, so the tables are the same to the digit."""
@@ -288,23 +306,39 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
     from smartposer.export.checkpoint import IMU_ONLY_CHECKPOINT, load_runtime
     from smartposer.runtime_ref.files import atomic_write
 
-    from .data import TEST_SEEDS, load_dir, processed, simulated
+    from .data import SESSION_S, TEST_SEEDS, load_dir, processed
 
     if source is not None and source not in SOURCES:
         from smartposer.runtime_ref.errors import UsageError
 
         raise UsageError(f"--source {source!r}: choose one of {', '.join(SOURCES)}")
+    from smartposer.runtime_ref.errors import UsageError
+
+    if data and uwb_family:
+        raise UsageError("--uwb-family sets the simulated sensors of a built-in set: not with --data")
+    if (data_set == "fresh") != (sdists is not None) and not data:
+        raise UsageError("--set fresh reads the sdists in --sdists DIR (and --sdists needs --set fresh)")
+    sensors = held_out_family(uwb_family)
+    family_note = f"; UWB error family {uwb_family} switched on (never in the recipe's training)" if uwb_family else ""
     if data:
         label = SOURCES[source] if source else f"recordings in {data} (source not stated: pass --source)"
         recs = processed(load_dir(data))
+    elif data_set == "fresh":
+        from .simulator import mocap_sets
+
+        label = (SOURCES["mocap"] + f": the fresh test set, real motion capture from PyPI sdists ({', '.join(mocap_sets.FRESH_CLIPS)}), "
+                 f"wearers {mocap_sets.FRESH_SEEDS.start}-{mocap_sets.FRESH_SEEDS.stop - 1}") + family_note
+        recs = processed(mocap_sets.fresh_sessions(sdists, sensors=sensors))
     elif data_set == "mocap":
         from .simulator import mocap_sets
 
-        label = SOURCES["mocap"] + f": held-out DeepMimic clips {', '.join(mocap_sets.TEST_CLIPS)}"
-        recs = processed(mocap_sets.test_sessions())
+        label = SOURCES["mocap"] + f": DeepMimic development clips {', '.join(mocap_sets.TEST_CLIPS)}" + family_note
+        recs = processed(mocap_sets.test_sessions(sensors=sensors))
     else:
-        label = SOURCES["procedural"] + f": held-out wearers {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1}"
-        recs = processed(simulated(TEST_SEEDS))
+        from .simulator.procedural import simulate_session
+
+        label = SOURCES["procedural"] + f": held-out wearers {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1}" + family_note
+        recs = processed([simulate_session(int(s), SESSION_S, sensors=sensors(s) if sensors else None) for s in TEST_SEEDS])
     full = evaluate(load_runtime(checkpoint, backend=runtime), recs, "UWB+IMU", source=label, measured_bones=measured_bones)
     ablation = None
     abl_path = ablation_checkpoint or (IMU_ONLY_CHECKPOINT if IMU_ONLY_CHECKPOINT.exists() else None)
@@ -321,6 +355,8 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
     atomic_write(json_path, lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
     report = format_report(full, ablation) + (f"\nconstant pose (the mean pose of the procedural training wearers, every frame): "
                                               f"elbow+wrist median {baseline:.2f} cm")
+    if ablation is not None:
+        report += "\n" + by_source_table(full, ablation, recs)
     return EvaluationRun(report, paths, json_path, summary)
 
 
@@ -337,3 +373,30 @@ def constant_pose_baseline(ev: Evaluation, recs: list[ProcessedRecording], train
         k = np.searchsorted(r.t, w.t)
         errs.append(np.linalg.norm(mean * r.arm_span_m - r.gt_joints_m[k], axis=-1)[:, 1:].ravel() * 100)
     return float(np.median(np.concatenate(errs)))
+
+
+def _clip_of(wearer: str) -> str:
+    """A test session's clip: its recording id less the trailing ``-seed``."""
+    return wearer.rsplit("-", 1)[0] if "-" in wearer else wearer
+
+
+def by_source_table(full: Evaluation, ablation: Evaluation, recs: list[ProcessedRecording]) -> str:
+    """Per clip (the recording id less its seed) and pooled: median and mean elbow+wrist of the model and the
+    IMU-only ablation, the constant pose's median and the UWB gain by the mean."""
+    groups: dict[str, list[int]] = {}
+    for k, w in enumerate(full.wearers):
+        groups.setdefault(_clip_of(w.wearer), []).append(k)
+    lines = [f"{'by clip (elbow+wrist, cm)':<28}{'median':>8}{'mean':>8}{'IMU med':>9}{'IMU mean':>9}{'const':>8}{'gain':>8}"]
+    keys = list(groups) + (["pooled"] if len(groups) > 1 else [])
+    from .data import TRAIN_SEEDS, processed, simulated
+
+    train = processed(simulated(TRAIN_SEEDS[:8]))  # constant_pose_baseline's default, made once
+    for name in keys:
+        idx = list(range(len(full.wearers))) if name == "pooled" else groups[name]
+        f = np.concatenate([full.wearers[k].joint_cm[:, 1:].ravel() for k in idx])
+        i = np.concatenate([ablation.wearers[k].joint_cm[:, 1:].ravel() for k in idx])
+        sub = Evaluation(full.label, [full.wearers[k] for k in idx], full.source)
+        const = constant_pose_baseline(sub, [recs[k] for k in idx], train)
+        lines.append(f"{name[:27]:<28}{np.median(f):8.2f}{np.mean(f):8.2f}{np.median(i):9.2f}{np.mean(i):9.2f}{const:8.2f}"
+                     f"{1 - np.mean(f) / np.mean(i):8.1%}")
+    return "\n".join(lines)

@@ -314,10 +314,24 @@ class ModelRun:
     seconds: float
 
 
+def prepare(recipe: Recipe, quick: bool = False, log: Callable[[str], None] = logger.info) -> tuple[list, list, str]:
+    """The recipe's (or its ``[quick]`` run's) training and validation sets, processed, and their note."""
+    from .data import processed
+
+    t0 = time.perf_counter()
+    tr_recs, va_recs, note = build_sets(recipe.quick_version() if quick else recipe, log)
+    tr, va = processed(tr_recs), processed(va_recs)
+    log(f"data: {len(tr)} training, {len(va)} validation sessions, {sum(len(x.t) for x in tr)} training frames, "
+        f"ready in {time.perf_counter() - t0:.0f} s")
+    return tr, va, note
+
+
 def train_model(recipe: Recipe, kind: str, out_dir: Path, quick: bool = False, seed_offset: int = 0,
-                threads: int = 1, log: Callable[[str], None] = logger.info, commit: str | None = None) -> ModelRun:
-    """One of the recipe's models (``full`` or ``imu_only``): data, stages in order, the average, saved as
-    ``out_dir / FILES[kind]`` with the recipe's provenance (``commit``: the code's, read when the run began)."""
+                threads: int = 1, log: Callable[[str], None] = logger.info, commit: str | None = None,
+                data: tuple[list, list, str] | None = None) -> ModelRun:
+    """One of the recipe's models (``full`` or ``imu_only``): data (``data``: ``prepare``'s, made once for both
+    models), stages in order, the average, saved as ``out_dir / FILES[kind]`` with the recipe's provenance
+    (``commit``: the code's, read when the run began)."""
     commit = commit or git_commit()
     import torch
 
@@ -326,17 +340,13 @@ def train_model(recipe: Recipe, kind: str, out_dir: Path, quick: bool = False, s
     from smartposer.runtime_ref import layout
 
     from .config import TrainConfig
-    from .data import processed
     from .train import train, validation_mpjpe
 
     torch.set_num_threads(threads)
     t0 = time.perf_counter()
     r = recipe.quick_version() if quick else recipe
     imu_only = kind == "imu_only"
-    tr_recs, va_recs, note = build_sets(r, log)
-    tr, va = processed(tr_recs), processed(va_recs)
-    log(f"[{kind}] data: {len(tr)} training, {len(va)} validation sessions, {sum(len(x.t) for x in tr)} training frames, "
-        f"ready in {time.perf_counter() - t0:.0f} s")
+    tr, va, note = data if data is not None else prepare(recipe, quick, log)
     cm = layout.REPORT_ARM_SPAN_M * 100
     model, kept, history, stage_models = None, "", [], {}
     for k, st in enumerate(r.stages):
@@ -377,10 +387,14 @@ def train_model(recipe: Recipe, kind: str, out_dir: Path, quick: bool = False, s
     return ModelRun(kind, out, round(best_val * cm, 3), kept, history, seconds)
 
 
+#: the prepared sets a forked job trains on (``run_recipe`` with ``jobs`` 2: made once, shared copy-on-write)
+_SHARED: dict[str, Any] = {}
+
+
 def _job(args: tuple) -> ModelRun:
-    recipe_path, kind, out_dir, quick, seed_offset, threads, commit = args
-    return train_model(parse_recipe(recipe_path), kind, Path(out_dir), quick, seed_offset, threads,
-                       log=lambda m: print(time.strftime("%H:%M:%S"), m, flush=True), commit=commit)
+    kind, out_dir, quick, seed_offset, threads, commit = args
+    return train_model(_SHARED["recipe"], kind, Path(out_dir), quick, seed_offset, threads,
+                       log=lambda m: print(time.strftime("%H:%M:%S"), m, flush=True), commit=commit, data=_SHARED["data"])
 
 
 def run_recipe(recipe_path: Path, out_dir: Path, quick: bool = False, force: bool = False, jobs: int = 1,
@@ -401,14 +415,18 @@ def run_recipe(recipe_path: Path, out_dir: Path, quick: bool = False, force: boo
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     commit = git_commit()  # now: the worktree may change while the run goes on
-    work = [(str(recipe.path), k, str(out_dir), quick, seed_offset, threads, commit) for k in kinds]
-    if jobs == 1 or len(work) == 1:
-        runs = [train_model(recipe, k, out_dir, quick, seed_offset, threads, log, commit) for k in kinds]
-    else:
+    data = prepare(recipe, quick, log)
+    if jobs == 1 or len(kinds) == 1:
+        runs = [train_model(recipe, k, out_dir, quick, seed_offset, threads, log, commit, data) for k in kinds]
+    else:  # one process per model, forked after the data is made (no torch thread pool has started yet)
         import multiprocessing as mp
 
-        with mp.get_context("spawn").Pool(len(work)) as pool:
-            runs = pool.map(_job, work)
+        _SHARED.update(recipe=recipe, data=data)
+        try:
+            with mp.get_context("fork").Pool(len(kinds)) as pool:
+                runs = pool.map(_job, [(k, str(out_dir), quick, seed_offset, threads, commit) for k in kinds])
+        finally:
+            _SHARED.clear()
     summary = {"recipe": str(recipe.path), "recipe_sha256": recipe.sha256, "git_commit": commit, "quick": quick,
                "seed_offset": seed_offset, "wall_seconds": round(time.perf_counter() - t0, 1),
                "models": [{"kind": m.kind, "path": str(m.path), "val_cm_at_1p7m": m.val_cm, "kept": m.kept,

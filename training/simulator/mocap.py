@@ -1,5 +1,5 @@
-"""Motion capture readers: DeepMimic clips (shipped with pybullet), BVH files and ``.npz`` joint exports,
-each to ``motion.Motion`` (metres, z up, x forward, y left; ``docs/motion_format.md``).
+"""Motion capture readers: DeepMimic clips (shipped with pybullet), BVH files, Acclaim ASF/AMC takes (the CMU
+database's format) and ``.npz`` joint exports, each to ``motion.Motion`` (metres, z up, x forward, y left; ``docs/motion_format.md``).
 
 Why these three: DeepMimic's clips are real human mocap that installs with one wheel (``pybullet``, the
 ``train`` extra) and needs no account; BVH is what most mocap archives (CMU, Mixamo, LAFAN) publish; a
@@ -294,6 +294,247 @@ def _bvh_axes(up_axis: str, where: str) -> np.ndarray:
     if up_axis == "z":
         return Z_UP_FACING_Y_TO_OURS
     raise RecordingError(f"{where}: up_axis must be 'y' or 'z', got {up_axis!r}")
+
+
+# --------------------------------------------------------------------------------------------- ASF/AMC
+
+#: Largest ASF (skeleton) and AMC (motion) text read: a CMU skeleton is ~8 KB; an AMC take ~1 MB a minute
+MAX_ASF_BYTES = 1 << 20
+MAX_AMC_BYTES = 256 << 20
+MAX_ASF_BONES = 256
+MAX_ASF_DEPTH = 64
+MAX_AMC_FRAMES = 2_000_000
+#: Our joint name -> (ASF bone, which end): the CMU skeleton's names. A bone's position is its distal end
+#: (``read_asf_amc``), so the shoulder joint is the clavicle's end, the elbow the humerus's, the wrist the
+#: radius's, the hip joint the hip bone's and the knee the femur's; the pelvis is the root.
+ASF_JOINT_MAP: dict[str, str] = {
+    "pelvis": "root", "left_hip": "lhipjoint", "right_hip": "rhipjoint", "left_knee": "lfemur", "right_knee": "rfemur",
+    "left_shoulder": "lclavicle", "right_shoulder": "rclavicle", "left_elbow": "lhumerus", "left_wrist": "lradius",
+    "right_elbow": "rhumerus", "right_wrist": "rradius", "neck": "lowerneck",
+}
+#: ASF length unit -> metres: ``:units length L`` means lengths and root positions are in inches times 1/L
+#: (CMU's ``length 0.45``: a value of 1 is 1/0.45 inch), the Acclaim convention the CMU documentation states
+INCH_M = 0.0254
+
+
+def _read_text(path: Path, limit: int, what: str) -> str:
+    """A regular file's text, at most ``limit`` bytes, as ASCII/UTF-8; ``RecordingError`` otherwise."""
+    where = str(path)
+    if not path.is_file():
+        raise RecordingError(f"{where}: {what} not found or not a regular file")
+    size = path.stat().st_size
+    if size > limit:
+        raise RecordingError(f"{where}: {what} is {size:,} bytes, more than the {limit:,} read")
+    try:
+        return path.read_bytes().decode("utf-8", errors="strict")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise RecordingError(f"{where}: not a readable {what}: {exc}") from None
+
+
+def _floats(tokens: list[str], where: str, n: int | None = None) -> list[float]:
+    try:
+        out = [float(x) for x in tokens]
+    except ValueError:
+        raise RecordingError(f"{where}: expected numbers, got {' '.join(tokens)[:60]!r}") from None
+    if (n is not None and len(out) != n) or not all(np.isfinite(out)):
+        raise RecordingError(f"{where}: expected {n} finite numbers, got {' '.join(tokens)[:60]!r}")
+    return out
+
+
+def parse_asf(text: str, where: str) -> dict:
+    """An ASF skeleton -> {"length_unit", "angle_deg", "root_order", "root_axis", "bones": name -> dict(direction,
+    length, axis (deg), axis_order, dof), "children": name -> [names]}. Sections in any order; unknown ones
+    (``:documentation``, ``limits``) are skipped."""
+    length_unit, deg = 1.0, True
+    root_order, root_axis = ["tx", "ty", "tz", "rx", "ry", "rz"], "xyz"
+    bones: dict[str, dict] = {}
+    children: dict[str, list[str]] = {}
+    section, bone = "", None
+    for n, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        at = f"{where}:{n}"
+        tok = line.split()
+        if tok[0].startswith(":"):
+            section = tok[0][1:].lower()
+            if section == "units" and len(tok) > 1:
+                raise RecordingError(f"{at}: ':units' takes its values on the next lines")
+            continue
+        key = tok[0].lower()
+        if section == "units":
+            if key == "length":
+                length_unit = _floats(tok[1:], at, 1)[0]
+                if not length_unit > 0:
+                    raise RecordingError(f"{at}: length unit must be positive")
+            elif key == "angle":
+                if len(tok) != 2 or tok[1].lower() not in ("deg", "rad"):
+                    raise RecordingError(f"{at}: angle must be deg or rad")
+                deg = tok[1].lower() == "deg"
+        elif section == "root":
+            if key == "order":
+                root_order = [x.lower() for x in tok[1:]]
+                if sorted(root_order) != sorted(["tx", "ty", "tz", "rx", "ry", "rz"]):
+                    raise RecordingError(f"{at}: root order must name TX TY TZ RX RY RZ once each")
+            elif key == "axis":
+                if len(tok) != 2 or sorted(tok[1].lower()) != ["x", "y", "z"]:
+                    raise RecordingError(f"{at}: root axis must be an order of XYZ")
+                root_axis = tok[1].lower()
+        elif section == "bonedata":
+            if key == "begin":
+                if bone is not None:
+                    raise RecordingError(f"{at}: 'begin' inside a bone")
+                bone = {"dof": [], "axis": [0.0, 0.0, 0.0], "axis_order": "xyz", "direction": None, "length": None}
+            elif key == "end":
+                if bone is None or "name" not in bone or bone["direction"] is None or bone["length"] is None:
+                    raise RecordingError(f"{at}: a bone needs a name, a direction and a length before 'end'")
+                if bone["name"] in bones or bone["name"] == "root" or len(bones) >= MAX_ASF_BONES:
+                    raise RecordingError(f"{at}: bone {bone['name']!r} repeated, named root, or over {MAX_ASF_BONES} bones")
+                bones[bone.pop("name")] = bone
+                bone = None
+            elif bone is None:
+                raise RecordingError(f"{at}: {tok[0]!r} outside a bone's begin/end")
+            elif key == "name":
+                if len(tok) != 2:
+                    raise RecordingError(f"{at}: a bone name is one word")
+                bone["name"] = tok[1]
+            elif key == "direction":
+                d = np.array(_floats(tok[1:], at, 3))
+                bone["direction"] = d / np.linalg.norm(d) if np.linalg.norm(d) > 0 else d
+            elif key == "length":
+                bone["length"] = _floats(tok[1:], at, 1)[0]
+                if bone["length"] < 0:
+                    raise RecordingError(f"{at}: a negative bone length")
+            elif key == "axis":
+                if len(tok) != 5 or sorted(tok[4].lower()) != ["x", "y", "z"]:
+                    raise RecordingError(f"{at}: axis needs three angles and an order of XYZ")
+                bone["axis"], bone["axis_order"] = _floats(tok[1:4], at, 3), tok[4].lower()
+            elif key == "dof":
+                dof = [x.lower() for x in tok[1:]]
+                if not dof or any(x not in ("rx", "ry", "rz", "tx", "ty", "tz", "l") for x in dof) or len(set(dof)) != len(dof):
+                    raise RecordingError(f"{at}: dof names must be distinct among rx ry rz tx ty tz l")
+                bone["dof"] = dof
+        elif section == "hierarchy":
+            if key in ("begin", "end"):
+                continue
+            if tok[0] != "root" and tok[0] not in bones:
+                raise RecordingError(f"{at}: hierarchy names an unknown bone {tok[0]!r}")
+            for c in tok[1:]:
+                if c not in bones:
+                    raise RecordingError(f"{at}: hierarchy names an unknown bone {c!r}")
+            children.setdefault(tok[0], []).extend(tok[1:])
+    if bone is not None:
+        raise RecordingError(f"{where}: the file ends inside a bone")
+    if not bones or "root" not in children:
+        raise RecordingError(f"{where}: an ASF skeleton needs :bonedata and a :hierarchy from root")
+    return {"length_unit": length_unit, "angle_deg": deg, "root_order": root_order, "root_axis": root_axis,
+            "bones": bones, "children": children}
+
+
+def parse_amc(text: str, skeleton: dict, where: str) -> dict[str, np.ndarray]:
+    """An AMC motion -> bone name -> (T, k) values in its dof order (root: six, in ``root_order``)."""
+    dofs = {name: len(b["dof"]) for name, b in skeleton["bones"].items()} | {"root": 6}
+    frames: list[dict[str, list[float]]] = []
+    for n, raw in enumerate(text.splitlines(), 1):
+        line = raw.strip()
+        if not line or line.startswith("#") or line.startswith(":"):
+            continue
+        tok = line.split()
+        at = f"{where}:{n}"
+        if len(tok) == 1 and tok[0].isdigit():
+            if len(frames) >= MAX_AMC_FRAMES:
+                raise RecordingError(f"{where}: more than {MAX_AMC_FRAMES:,} frames")
+            frames.append({})
+            continue
+        if not frames:
+            raise RecordingError(f"{at}: bone values before the first frame number")
+        if tok[0] not in dofs:
+            raise RecordingError(f"{at}: bone {tok[0]!r} is not in the skeleton")
+        frames[-1][tok[0]] = _floats(tok[1:], at, dofs[tok[0]])
+    if len(frames) < 2:
+        raise RecordingError(f"{where}: an AMC motion needs at least 2 frames")
+    out = {}
+    for name, k in dofs.items():
+        if k == 0:
+            continue
+        rows = [f.get(name) for f in frames]
+        if any(r is None for r in rows):
+            if all(r is None for r in rows) and name != "root":
+                continue  # a bone the take does not move
+            raise RecordingError(f"{where}: bone {name!r} missing from frame {rows.index(None) + 1}")
+        out[name] = np.array(rows, dtype=float)
+    return out
+
+
+def asf_amc_forward_kinematics(skeleton: dict, motion: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Each bone's distal end (T, 3) in the file's axes and units (the root: its position), by the Acclaim rule:
+    ``L = C M C^-1`` per bone (``C`` from its ``axis``, ``M`` from its dof angles, both as rotations about the
+    fixed axes in their stated order), ``R = R_parent L``, ``end = parent end + length R direction``."""
+    deg = skeleton["angle_deg"]
+    root = motion["root"]
+    T = len(root)
+    order = skeleton["root_order"]
+    trans = np.stack([root[:, order.index(a)] for a in ("tx", "ty", "tz")], -1)
+    ang = np.stack([root[:, order.index("r" + a)] for a in skeleton["root_axis"]], -1)
+    R_root = Rotation.from_euler(skeleton["root_axis"], ang, degrees=deg).as_matrix()
+    pos = {"root": trans}
+    rot = {"root": R_root}
+
+    def visit(parent: str, depth: int) -> None:
+        if depth > MAX_ASF_DEPTH:
+            raise RecordingError(f"the skeleton's hierarchy is deeper than {MAX_ASF_DEPTH} (a cycle?)")
+        for name in skeleton["children"].get(parent, []):
+            if name in pos:
+                raise RecordingError(f"bone {name!r} has two parents in the hierarchy")
+            b = skeleton["bones"][name]
+            C = Rotation.from_euler(b["axis_order"], b["axis"], degrees=True).as_matrix()  # ASF axis: always degrees
+            values = motion.get(name)
+            angles = {a: np.zeros(T) for a in ("rx", "ry", "rz")}
+            if values is not None:
+                for k, dof in enumerate(b["dof"]):
+                    if dof in angles:
+                        angles[dof] = values[:, k]
+            M = Rotation.from_euler("xyz", np.stack([angles["rx"], angles["ry"], angles["rz"]], -1), degrees=deg).as_matrix()
+            R = rot[parent] @ (C @ M @ C.T)
+            rot[name] = R
+            pos[name] = pos[parent] + b["length"] * np.einsum("tij,j->ti", R, b["direction"])
+            visit(name, depth + 1)
+
+    visit("root", 0)
+    return pos
+
+
+def read_asf_amc(asf_path: str | os.PathLike, amc_path: str | os.PathLike, rate_hz: float = 120.0,
+                 joint_map: dict[str, str] | None = None, up_axis: str = "y") -> Motion:
+    """An Acclaim skeleton (``.asf``) and motion (``.amc``) -> ``Motion`` named after the motion file.
+
+    Bounded like the other readers: regular files only, at most ``MAX_ASF_BYTES`` / ``MAX_AMC_BYTES``,
+    ``MAX_ASF_BONES`` bones, a hierarchy at most ``MAX_ASF_DEPTH`` deep, ``MAX_AMC_FRAMES`` frames; every
+    failure is a ``RecordingError`` naming the file (and the line). AMC has no frame rate: ``rate_hz`` (CMU's
+    takes are 120 Hz). Units: lengths in inches times 1 / ``:units length`` (``INCH_M``); axes: 'y' up (CMU;
+    the body's facing is free, ``Y_UP_FACING_Z_TO_OURS`` keeps the frame right-handed) or 'z'. Joints from
+    ``ASF_JOINT_MAP``; orientations are derived from positions downstream, as for BVH."""
+    asf_path, amc_path = Path(asf_path), Path(amc_path)
+    if not (np.isfinite(rate_hz) and 1.0 <= rate_hz <= 10_000.0):
+        raise RecordingError(f"{amc_path}: rate_hz must be from 1 to 10000, got {rate_hz!r}")
+    A = _bvh_axes(up_axis, str(asf_path))
+    skeleton = parse_asf(_read_text(asf_path, MAX_ASF_BYTES, "ASF skeleton"), str(asf_path))
+    motion = parse_amc(_read_text(amc_path, MAX_AMC_BYTES, "AMC motion"), skeleton, str(amc_path))
+    try:
+        pos = asf_amc_forward_kinematics(skeleton, motion)
+    except RecordingError as exc:
+        raise RecordingError(f"{asf_path}: {exc}") from None
+    scale = INCH_M / skeleton["length_unit"]
+    joints = {}
+    for ours, bone in (ASF_JOINT_MAP if joint_map is None else joint_map).items():
+        if bone in pos:
+            joints[ours] = scale * pos[bone] @ A.T
+        elif ours in REQUIRED_JOINTS:
+            raise RecordingError(f"{asf_path}: no bone {bone!r} (for {ours!r}); pass joint_map=")
+    try:
+        return Motion(joints=joints, rate_hz=float(rate_hz), name=amc_path.stem, source=str(amc_path))
+    except InputError as exc:
+        raise RecordingError(str(exc)) from None
 
 
 # ------------------------------------------------------------------------------------------------- npz
