@@ -199,3 +199,86 @@ def plot_coverage_sources(covs: dict[str, Coverage], path, title: str = "") -> N
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+# ------------------------------------------------------------------------------ the arm's four angles
+
+#: (name, bin edges in deg) of ``arm_angles``
+ARM_ANGLE_BINS = {
+    "upper-arm elevation from straight down": np.arange(0.0, 181.0, 10.0),
+    "upper-arm azimuth (0 forward, 90 out to the left)": np.arange(-180.0, 181.0, 20.0),
+    "elbow flexion (0 straight)": np.arange(0.0, 181.0, 10.0),
+    "forearm elevation from straight down": np.arange(0.0, 181.0, 10.0),
+}
+SOURCE_PROCEDURAL_WIDE = "procedural simulation, wide (the recipe's)"
+
+
+def arm_angles(m: Motion) -> dict[str, np.ndarray]:
+    """Per frame of a motion, deg: the upper arm's elevation and azimuth in the body's heading frame, the elbow's
+    flexion and the forearm's elevation (``ARM_ANGLE_BINS``' names)."""
+    _, R_body = body_frame(m)
+    sh, el, wr = (np.einsum("tji,tj->ti", R_body, m.joints[k]) for k in ("left_shoulder", "left_elbow", "left_wrist"))
+    up, fo = el - sh, wr - el
+    down = np.array([0.0, 0.0, -1.0])
+    names = list(ARM_ANGLE_BINS)
+    return {names[0]: _angle_deg(up, down[None]), names[1]: np.degrees(np.arctan2(up[:, 1], up[:, 0])),
+            names[2]: _angle_deg(up, fo), names[3]: _angle_deg(fo, down[None])}
+
+
+def arm_angle_histograms(motions: list[Motion]) -> tuple[dict[str, np.ndarray], int]:
+    """Share of frames per bin of each of ``arm_angles``, over all frames of ``motions``; and the frame count."""
+    per = [arm_angles(m) for m in motions]
+    out = {}
+    for name, bins in ARM_ANGLE_BINS.items():
+        v = np.concatenate([p[name] for p in per])
+        out[name] = np.histogram(np.clip(v, bins[0], bins[-1]), bins)[0] / max(len(v), 1)
+    return out, int(sum(m.n_frames for m in motions))
+
+
+def arm_sources(wearers: int = 3, seconds: float = 120.0, seed: int = 0, all_clips: dict[str, Motion] | None = None,
+                fresh: dict[str, Motion] | None = None) -> dict[str, list[Motion]]:
+    """The motions of every source, by label: the procedural program (plain, extended, wide), the DeepMimic
+    training and development clips (motion capture) and the fresh test set's clips (``fresh``, real motion capture
+    from the PyPI sdists) when given. For coverage only: never for choosing a model."""
+    from .simulator.procedural import procedural_motion
+    from .simulator.wearer import Wearer
+
+    out: dict[str, list[Motion]] = {}
+    for label, ext, wide in ((SOURCE_PROCEDURAL, False, False), (SOURCE_PROCEDURAL_EXTENDED, True, False),
+                             (SOURCE_PROCEDURAL_WIDE, True, True)):
+        out[label] = []
+        for k in range(wearers):
+            rng = np.random.default_rng(seed + k)
+            out[label].append(procedural_motion(rng, seconds, Wearer.random(rng), ext, wide)[0])
+    if all_clips is not None:
+        from .simulator.mocap_sets import split
+
+        train, dev = split(all_clips)
+        out[SOURCE_MOCAP] = list(train.values())
+        out["motion capture (DeepMimic development clips)"] = list(dev.values())
+    if fresh is not None:
+        out["motion capture (the fresh test set, PyPI sdists)"] = list(fresh.values())
+    return out
+
+
+def plot_arm_sources(sources: dict[str, list[Motion]], path) -> None:
+    """The four arm angles' histograms, one line per source (labelled by its source)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 4, figsize=(20, 4))
+    for k, (label, motions) in enumerate(sources.items()):
+        hists, frames = arm_angle_histograms(motions)
+        for ax, (name, frac) in zip(axes, hists.items()):
+            edges = ARM_ANGLE_BINS[name]
+            ax.step(edges, np.append(frac, frac[-1]) * 100, where="post", color=f"C{k}", lw=1.6,
+                    label=f"{label} ({frames} frames)")
+            ax.set_xlabel(name + " (deg)")
+    axes[0].set_ylabel("% of frames")
+    axes[-1].legend(fontsize=7)
+    fig.suptitle("arm coverage by source (procedural simulation; motion capture)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

@@ -285,7 +285,11 @@ def held_out_family(family: str | None):
         from smartposer.runtime_ref.errors import UsageError
 
         raise UsageError(f"--uwb-family {family!r}: choose one of {', '.join(UWB_FAMILIES)}")
-    return lambda seed: SensorProfile(families=(family,), seed=int(seed)).with_family(family, np.random.default_rng([int(seed), 2626]))
+    def profile(seed: int) -> SensorProfile:
+        base = SensorProfile(families=(family,), seed=int(seed))
+        return base.with_family(family, np.random.default_rng([int(seed), 2626]))
+
+    return profile
 
 
 def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | None = None, data: Path | None = None,
@@ -326,7 +330,8 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
     elif data_set == "fresh":
         from .simulator import mocap_sets
 
-        label = (SOURCES["mocap"] + f": the fresh test set, real motion capture from PyPI sdists ({', '.join(mocap_sets.FRESH_CLIPS)}), "
+        label = (SOURCES["mocap"] + ": the fresh test set, real motion capture from PyPI sdists "
+                 f"({', '.join(mocap_sets.FRESH_CLIPS)}), "
                  f"wearers {mocap_sets.FRESH_SEEDS.start}-{mocap_sets.FRESH_SEEDS.stop - 1}") + family_note
         recs = processed(mocap_sets.fresh_sessions(sdists, sensors=sensors))
     elif data_set == "mocap":
@@ -338,7 +343,8 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
         from .simulator.procedural import simulate_session
 
         label = SOURCES["procedural"] + f": held-out wearers {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1}" + family_note
-        recs = processed([simulate_session(int(s), SESSION_S, sensors=sensors(s) if sensors else None) for s in TEST_SEEDS])
+        recs = processed([simulate_session(int(s), SESSION_S, sensors=sensors(s) if sensors else None)
+                          for s in TEST_SEEDS])
     full = evaluate(load_runtime(checkpoint, backend=runtime), recs, "UWB+IMU", source=label, measured_bones=measured_bones)
     ablation = None
     abl_path = ablation_checkpoint or (IMU_ONLY_CHECKPOINT if IMU_ONLY_CHECKPOINT.exists() else None)
@@ -386,7 +392,8 @@ def by_source_table(full: Evaluation, ablation: Evaluation, recs: list[Processed
     groups: dict[str, list[int]] = {}
     for k, w in enumerate(full.wearers):
         groups.setdefault(_clip_of(w.wearer), []).append(k)
-    lines = [f"{'by clip (elbow+wrist, cm)':<28}{'median':>8}{'mean':>8}{'IMU med':>9}{'IMU mean':>9}{'const':>8}{'gain':>8}"]
+    lines = [f"{'by clip (elbow+wrist, cm)':<28}{'median':>8}{'mean':>8}{'IMU med':>9}{'IMU mean':>9}{'const':>8}"
+             f"{'gain':>8}"]
     keys = list(groups) + (["pooled"] if len(groups) > 1 else [])
     from .data import TRAIN_SEEDS, processed, simulated
 
@@ -397,6 +404,7 @@ def by_source_table(full: Evaluation, ablation: Evaluation, recs: list[Processed
         i = np.concatenate([ablation.wearers[k].joint_cm[:, 1:].ravel() for k in idx])
         sub = Evaluation(full.label, [full.wearers[k] for k in idx], full.source)
         const = constant_pose_baseline(sub, [recs[k] for k in idx], train)
-        lines.append(f"{name[:27]:<28}{np.median(f):8.2f}{np.mean(f):8.2f}{np.median(i):9.2f}{np.mean(i):9.2f}{const:8.2f}"
+        lines.append(f"{name[:27]:<28}{np.median(f):8.2f}{np.mean(f):8.2f}{np.median(i):9.2f}{np.mean(i):9.2f}"
+                     f"{const:8.2f}"
                      f"{1 - np.mean(f) / np.mean(i):8.1%}")
     return "\n".join(lines)

@@ -80,20 +80,27 @@ class Recipe:
         mocap = q.get("mocap", False)
         return replace(
             self,
-            procedural_train_seeds=q.get("procedural_train_seeds", range(self.procedural_train_seeds.start,
-                                                                         self.procedural_train_seeds.start + 2)),
+            procedural_train_seeds=q.get(
+                "procedural_train_seeds",
+                range(self.procedural_train_seeds.start, self.procedural_train_seeds.start + 2),
+            ),
             procedural_seconds=q.get("procedural_seconds", 40.0),
-            val_procedural_seeds=q.get("validation_procedural_seeds", range(self.val_procedural_seeds.start,
-                                                                           self.val_procedural_seeds.start + 1)),
+            val_procedural_seeds=q.get(
+                "validation_procedural_seeds",
+                range(self.val_procedural_seeds.start, self.val_procedural_seeds.start + 1),
+            ),
             val_procedural_seconds=q.get("procedural_seconds", 40.0),
             mocap_train_seeds=self.mocap_train_seeds[:2] if mocap else range(0),
             val_mocap_seeds=self.val_mocap_seeds[:1] if mocap else range(0),
-            stages=tuple(replace(s, epochs=q.get("epochs", 1), patience=1,
-                                 average_from=None if s.average_from is None else 0) for s in self.stages),
+            stages=tuple(
+                replace(s, epochs=q.get("epochs", 1), patience=1, average_from=None if s.average_from is None else 0)
+                for s in self.stages
+            ),
         )
 
 
 # ------------------------------------------------------------------------------------------- parsing
+
 
 def _fail(where: str, msg: str):
     raise UsageError(f"{where}: {msg}")
@@ -118,8 +125,19 @@ def _int(v: Any, where: str, lo: int, hi: int) -> int:
 
 
 def _num(v: Any, where: str, lo: float, hi: float, open_lo: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v > hi or v < lo or (open_lo and v == lo):
-        _fail(where, f"needs a number {'above' if open_lo else 'from'} {lo:g} {'and at most' if open_lo else 'to'} {hi:g}, got {v!r}")
+    if (
+        isinstance(v, bool)
+        or not isinstance(v, (int, float))
+        or not np.isfinite(v)
+        or v > hi
+        or v < lo
+        or (open_lo and v == lo)
+    ):
+        _fail(
+            where,
+            f"needs a number {'above' if open_lo else 'from'} {lo:g} {'and at most' if open_lo else 'to'} {hi:g}, "
+            f"got {v!r}",
+        )
     return float(v)
 
 
@@ -134,7 +152,11 @@ def _seeds(v: Any, where: str, allow_empty: bool = False) -> range:
         _fail(where, f"needs [first, stop): two whole numbers, got {v!r}")
     a, b = (_int(x, where, 0, MAX_SEED) for x in v)
     if b < a or (b == a and not allow_empty) or b - a > MAX_SESSIONS:
-        _fail(where, f"needs first <= stop{'' if allow_empty else ' (at least one seed)'} and at most {MAX_SESSIONS:,} seeds, got {v!r}")
+        _fail(
+            where,
+            f"needs first <= stop{'' if allow_empty else ' (at least one seed)'} and at most {MAX_SESSIONS:,} seeds, "
+            f"got {v!r}",
+        )
     return range(a, b)
 
 
@@ -159,15 +181,36 @@ def parse_recipe(path: str | Path) -> Recipe:
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise UsageError(f"--recipe {path}: not valid TOML: {exc}") from None
     w = str(path)
-    _keys(doc, {"version", "name", "data", "validation", "train", "stages", "average", "ablation", "quick"},
-          {"version", "name", "data", "validation", "train", "stages"}, w)
+    _keys(
+        doc,
+        {"version", "name", "data", "validation", "train", "stages", "average", "ablation", "quick"},
+        {"version", "name", "data", "validation", "train", "stages"},
+        w,
+    )
     if doc["version"] != RECIPE_VERSION or isinstance(doc["version"], bool):
         _fail(f"{w}: version", f"this smartposer reads recipe version {RECIPE_VERSION}, got {doc['version']!r}")
-    d = _keys(doc["data"], {"program", "procedural_train_seeds", "procedural_seconds", "mocap_train_seeds", "mocap_seconds",
-                            "transplant", "sensor_randomisation", "sensor_seed", "held_out_uwb_family"},
-              {"program", "procedural_train_seeds", "procedural_seconds"}, f"{w}: [data]")
-    v = _keys(doc["validation"], {"procedural_seeds", "procedural_seconds", "mocap_seeds", "mocap_seconds"},
-              {"procedural_seeds"}, f"{w}: [validation]")
+    d = _keys(
+        doc["data"],
+        {
+            "program",
+            "procedural_train_seeds",
+            "procedural_seconds",
+            "mocap_train_seeds",
+            "mocap_seconds",
+            "transplant",
+            "sensor_randomisation",
+            "sensor_seed",
+            "held_out_uwb_family",
+        },
+        {"program", "procedural_train_seeds", "procedural_seconds"},
+        f"{w}: [data]",
+    )
+    v = _keys(
+        doc["validation"],
+        {"procedural_seeds", "procedural_seconds", "mocap_seeds", "mocap_seconds"},
+        {"procedural_seeds"},
+        f"{w}: [validation]",
+    )
     t = _keys(doc["train"], {"seed", "batch_size"}, set(), f"{w}: [train]")
     stages_raw = doc["stages"]
     if not isinstance(stages_raw, list) or not 1 <= len(stages_raw) <= MAX_STAGES:
@@ -178,10 +221,15 @@ def parse_recipe(path: str | Path) -> Recipe:
         _keys(s, {"name", "epochs", "patience", "lr", "average_from"}, {"name", "epochs", "lr"}, sw)
         epochs = _int(s["epochs"], f"{sw}.epochs", 1, 10_000)
         avg = s.get("average_from")
-        stages.append(Stage(name=_str(s["name"], f"{sw}.name"), epochs=epochs,
-                            patience=_int(s.get("patience", epochs), f"{sw}.patience", 0, 10_000),
-                            lr=_num(s["lr"], f"{sw}.lr", 0.0, 0.1, open_lo=True),
-                            average_from=None if avg is None else _int(avg, f"{sw}.average_from", 0, epochs - 1)))
+        stages.append(
+            Stage(
+                name=_str(s["name"], f"{sw}.name"),
+                epochs=epochs,
+                patience=_int(s.get("patience", epochs), f"{sw}.patience", 0, 10_000),
+                lr=_num(s["lr"], f"{sw}.lr", 0.0, 0.1, open_lo=True),
+                average_from=None if avg is None else _int(avg, f"{sw}.average_from", 0, epochs - 1),
+            )
+        )
     names = [s.name for s in stages]
     if len(set(names)) != len(names):
         _fail(f"{w}: stages", f"stage names must differ, got {names}")
@@ -192,13 +240,21 @@ def parse_recipe(path: str | Path) -> Recipe:
     if len(average) == 1:
         _fail(f"{w}: [average].stages", "needs two or more stages, or none")
     abl = _keys(doc.get("ablation", {}), {"imu_only"}, set(), f"{w}: [ablation]")
-    q_raw = _keys(doc.get("quick", {}), {"procedural_train_seeds", "procedural_seconds", "validation_procedural_seeds",
-                                         "mocap", "epochs"}, set(), f"{w}: [quick]")
+    q_raw = _keys(
+        doc.get("quick", {}),
+        {"procedural_train_seeds", "procedural_seconds", "validation_procedural_seeds", "mocap", "epochs"},
+        set(),
+        f"{w}: [quick]",
+    )
     quick: dict[str, Any] = {}
     if "procedural_train_seeds" in q_raw:
-        quick["procedural_train_seeds"] = _seeds(q_raw["procedural_train_seeds"], f"{w}: [quick].procedural_train_seeds")
+        quick["procedural_train_seeds"] = _seeds(
+            q_raw["procedural_train_seeds"], f"{w}: [quick].procedural_train_seeds"
+        )
     if "validation_procedural_seeds" in q_raw:
-        quick["validation_procedural_seeds"] = _seeds(q_raw["validation_procedural_seeds"], f"{w}: [quick].validation_procedural_seeds")
+        quick["validation_procedural_seeds"] = _seeds(
+            q_raw["validation_procedural_seeds"], f"{w}: [quick].validation_procedural_seeds"
+        )
     if "procedural_seconds" in q_raw:
         quick["procedural_seconds"] = _num(q_raw["procedural_seconds"], f"{w}: [quick].procedural_seconds", 20.0, 600.0)
     if "mocap" in q_raw:
@@ -207,38 +263,54 @@ def parse_recipe(path: str | Path) -> Recipe:
         quick["epochs"] = _int(q_raw["epochs"], f"{w}: [quick].epochs", 1, 100)
     held = d.get("held_out_uwb_family")
     recipe = Recipe(
-        path=path, sha256=hashlib.sha256(raw).hexdigest(), name=_str(doc["name"], f"{w}: name"),
+        path=path,
+        sha256=hashlib.sha256(raw).hexdigest(),
+        name=_str(doc["name"], f"{w}: name"),
         program=_str(d["program"], f"{w}: [data].program", PROGRAMS),
         procedural_train_seeds=_seeds(d["procedural_train_seeds"], f"{w}: [data].procedural_train_seeds"),
         procedural_seconds=_num(d["procedural_seconds"], f"{w}: [data].procedural_seconds", 20.0, 3600.0),
-        mocap_train_seeds=_seeds(d.get("mocap_train_seeds", [0, 0]), f"{w}: [data].mocap_train_seeds", allow_empty=True),
+        mocap_train_seeds=_seeds(
+            d.get("mocap_train_seeds", [0, 0]), f"{w}: [data].mocap_train_seeds", allow_empty=True
+        ),
         mocap_seconds=_num(d.get("mocap_seconds", 60.0), f"{w}: [data].mocap_seconds", 10.0, 3600.0),
         transplant=_num(d.get("transplant", 0.0), f"{w}: [data].transplant", 0.0, 1.0),
         sensor_randomisation=_num(d.get("sensor_randomisation", 0.0), f"{w}: [data].sensor_randomisation", 0.0, 1.0),
         sensor_seed=_int(d.get("sensor_seed", 0), f"{w}: [data].sensor_seed", 0, MAX_SEED),
         held_out_uwb_family=None if held is None else _str(held, f"{w}: [data].held_out_uwb_family", UWB_FAMILIES),
         val_procedural_seeds=_seeds(v["procedural_seeds"], f"{w}: [validation].procedural_seeds"),
-        val_procedural_seconds=_num(v.get("procedural_seconds", 150.0), f"{w}: [validation].procedural_seconds", 20.0, 3600.0),
+        val_procedural_seconds=_num(
+            v.get("procedural_seconds", 150.0), f"{w}: [validation].procedural_seconds", 20.0, 3600.0
+        ),
         val_mocap_seeds=_seeds(v.get("mocap_seeds", [0, 0]), f"{w}: [validation].mocap_seeds", allow_empty=True),
         val_mocap_seconds=_num(v.get("mocap_seconds", 40.0), f"{w}: [validation].mocap_seconds", 10.0, 3600.0),
         seed=_int(t.get("seed", 0), f"{w}: [train].seed", 0, MAX_SEED),
         batch_size=_int(t.get("batch_size", 32), f"{w}: [train].batch_size", 1, 65_536),
-        stages=tuple(stages), average=tuple(average), imu_only=_bool(abl.get("imu_only", True), f"{w}: [ablation].imu_only"),
+        stages=tuple(stages),
+        average=tuple(average),
+        imu_only=_bool(abl.get("imu_only", True), f"{w}: [ablation].imu_only"),
         quick=quick,
     )
     train_seeds = set(recipe.procedural_train_seeds)
     if train_seeds & set(recipe.val_procedural_seeds):
-        _fail(f"{w}: [validation].procedural_seeds", "overlaps [data].procedural_train_seeds: validation wearers must be new")
+        _fail(
+            f"{w}: [validation].procedural_seeds",
+            "overlaps [data].procedural_train_seeds: validation wearers must be new",
+        )
     if set(recipe.mocap_train_seeds) & set(recipe.val_mocap_seeds):
         _fail(f"{w}: [validation].mocap_seeds", "overlaps [data].mocap_train_seeds")
     from smartposer.training.data import TEST_SEEDS
 
     if (train_seeds | set(recipe.val_procedural_seeds)) & set(TEST_SEEDS):
-        _fail(f"{w}: [data]", f"procedural seeds {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1} are the test wearers: never train or validate on them")
+        _fail(
+            f"{w}: [data]",
+            f"procedural seeds {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1} are the test wearers: "
+            "never train or validate on them",
+        )
     return recipe
 
 
 # ---------------------------------------------------------------------------------------------- data
+
 
 def sensor_profile_for(recipe: Recipe, seed: int):
     """The ``SensorProfile`` of training session ``seed`` (None: the fixed models), from its own stream."""
@@ -257,30 +329,49 @@ def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info) -> tupl
 
     wide, extended = recipe.program == "wide", recipe.program in ("extended", "wide")
     t0 = time.perf_counter()
-    train = [simulate_session(s, recipe.procedural_seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s))
-             for s in recipe.procedural_train_seeds]
-    val = [simulate_session(s, recipe.val_procedural_seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s))
-           for s in recipe.val_procedural_seeds]
+    train = [
+        simulate_session(
+            s, recipe.procedural_seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s)
+        )
+        for s in recipe.procedural_train_seeds
+    ]
+    val = [
+        simulate_session(
+            s, recipe.val_procedural_seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s)
+        )
+        for s in recipe.val_procedural_seeds
+    ]
     val += [simulate_session(s, recipe.val_procedural_seconds) for s in recipe.val_procedural_seeds]
     log(f"procedural: {len(train)} training, {len(val)} validation sessions in {time.perf_counter() - t0:.0f} s")
-    note = (f"procedural simulation ({recipe.program} program), wearers {_span(recipe.procedural_train_seeds)} (train, "
-            f"{recipe.procedural_seconds:g} s, {recipe.sensor_randomisation:.0%} with randomised sensors, UWB family "
-            f"{recipe.held_out_uwb_family or 'none'} held out), {_span(recipe.val_procedural_seeds)} (validation, "
-            f"{recipe.program} program with randomised sensors and the plain program with the fixed ones)")
+    note = (
+        f"procedural simulation ({recipe.program} program), wearers {_span(recipe.procedural_train_seeds)} (train, "
+        f"{recipe.procedural_seconds:g} s, {recipe.sensor_randomisation:.0%} with randomised sensors, UWB family "
+        f"{recipe.held_out_uwb_family or 'none'} held out), {_span(recipe.val_procedural_seeds)} (validation, "
+        f"{recipe.program} program with randomised sensors and the plain program with the fixed ones)"
+    )
     if len(recipe.mocap_train_seeds) or len(recipe.val_mocap_seeds):
         from smartposer.training.simulator import mocap_sets as ms
 
         t1 = time.perf_counter()
         train_clips, dev_clips = ms.split(ms.clips())
-        train += ms.training_sessions(recipe.mocap_train_seeds, recipe.mocap_seconds, train_clips=train_clips,
-                                      transplant=recipe.transplant, sensors=lambda s: sensor_profile_for(recipe, s))
+        train += ms.training_sessions(
+            recipe.mocap_train_seeds,
+            recipe.mocap_seconds,
+            train_clips=train_clips,
+            transplant=recipe.transplant,
+            sensors=lambda s: sensor_profile_for(recipe, s),
+        )
         val += ms.test_sessions(recipe.val_mocap_seeds, recipe.val_mocap_seconds, test_clips=dev_clips)
-        log(f"motion capture: {len(recipe.mocap_train_seeds)} training, {len(recipe.val_mocap_seeds) * len(dev_clips)} "
-            f"validation sessions in {time.perf_counter() - t1:.0f} s")
-        note += (f"; motion capture with simulated sensors: DeepMimic training clips {sorted(train_clips)}, sessions "
-                 f"{_span(recipe.mocap_train_seeds)} ({recipe.mocap_seconds:g} s, transplant {recipe.transplant:g}); "
-                 f"validation on the development clips {list(dev_clips)} (whole clips never trained on), wearers "
-                 f"{_span(recipe.val_mocap_seeds)}, {recipe.val_mocap_seconds:g} s")
+        log(
+            f"motion capture: {len(recipe.mocap_train_seeds)} training, {len(recipe.val_mocap_seeds) * len(dev_clips)} "
+            f"validation sessions in {time.perf_counter() - t1:.0f} s"
+        )
+        note += (
+            f"; motion capture with simulated sensors: DeepMimic training clips {sorted(train_clips)}, sessions "
+            f"{_span(recipe.mocap_train_seeds)} ({recipe.mocap_seconds:g} s, transplant {recipe.transplant:g}); "
+            f"validation on the development clips {list(dev_clips)} (whole clips never trained on), wearers "
+            f"{_span(recipe.val_mocap_seeds)}, {recipe.val_mocap_seconds:g} s"
+        )
     return train, val, note
 
 
@@ -290,13 +381,18 @@ def _span(r: range) -> str:
 
 # ------------------------------------------------------------------------------------------ training
 
+
 def git_commit(repo: Path | None = None) -> str:
     """``git rev-parse HEAD`` of the code's repository, ``+dirty`` when tracked files differ from it."""
     repo = repo or Path(__file__).resolve().parents[1]
     try:
         head = subprocess.run(["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
-        dirty = subprocess.run(["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10)
+        dirty = subprocess.run(
+            ["git", "-C", str(repo), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     if head.returncode != 0:
@@ -321,14 +417,24 @@ def prepare(recipe: Recipe, quick: bool = False, log: Callable[[str], None] = lo
     t0 = time.perf_counter()
     tr_recs, va_recs, note = build_sets(recipe.quick_version() if quick else recipe, log)
     tr, va = processed(tr_recs), processed(va_recs)
-    log(f"data: {len(tr)} training, {len(va)} validation sessions, {sum(len(x.t) for x in tr)} training frames, "
-        f"ready in {time.perf_counter() - t0:.0f} s")
+    log(
+        f"data: {len(tr)} training, {len(va)} validation sessions, {sum(len(x.t) for x in tr)} training frames, "
+        f"ready in {time.perf_counter() - t0:.0f} s"
+    )
     return tr, va, note
 
 
-def train_model(recipe: Recipe, kind: str, out_dir: Path, quick: bool = False, seed_offset: int = 0,
-                threads: int = 1, log: Callable[[str], None] = logger.info, commit: str | None = None,
-                data: tuple[list, list, str] | None = None) -> ModelRun:
+def train_model(
+    recipe: Recipe,
+    kind: str,
+    out_dir: Path,
+    quick: bool = False,
+    seed_offset: int = 0,
+    threads: int = 1,
+    log: Callable[[str], None] = logger.info,
+    commit: str | None = None,
+    data: tuple[list, list, str] | None = None,
+) -> ModelRun:
     """One of the recipe's models (``full`` or ``imu_only``): data (``data``: ``prepare``'s, made once for both
     models), stages in order, the average, saved as ``out_dir / FILES[kind]`` with the recipe's provenance
     (``commit``: the code's, read when the run began)."""
@@ -350,14 +456,33 @@ def train_model(recipe: Recipe, kind: str, out_dir: Path, quick: bool = False, s
     cm = layout.REPORT_ARM_SPAN_M * 100
     model, kept, history, stage_models = None, "", [], {}
     for k, st in enumerate(r.stages):
-        cfg = TrainConfig(epochs=st.epochs, patience=st.patience, seed=r.seed + seed_offset + 101 * k, imu_only=imu_only,
-                          batch_size=r.batch_size, lr=st.lr, average_from=st.average_from, threads=threads)
-        res = train(tr, va, cfg, progress=False, log=lambda m, kind=kind, name=st.name: log(f"[{kind}/{name}] {m}"), init=model)
+        cfg = TrainConfig(
+            epochs=st.epochs,
+            patience=st.patience,
+            seed=r.seed + seed_offset + 101 * k,
+            imu_only=imu_only,
+            batch_size=r.batch_size,
+            lr=st.lr,
+            average_from=st.average_from,
+            threads=threads,
+        )
+        res = train(
+            tr, va, cfg, progress=False, log=lambda m, kind=kind, name=st.name: log(f"[{kind}/{name}] {m}"), init=model
+        )
         model = res.model
         stage_models[st.name] = {k2: v.detach().clone() for k2, v in model.state_dict().items()}
-        history.append({"stage": st.name, "epochs_run": res.epochs, "best_epoch": res.best_epoch,
-                        "averaged_epochs": res.averaged_epochs, "val_cm_at_1p7m": round(res.best_val_mpjpe_span * cm, 3),
-                        "seconds_per_epoch": round(res.seconds_per_epoch, 2), "lr": st.lr, "seed": cfg.seed})
+        history.append(
+            {
+                "stage": st.name,
+                "epochs_run": res.epochs,
+                "best_epoch": res.best_epoch,
+                "averaged_epochs": res.averaged_epochs,
+                "val_cm_at_1p7m": round(res.best_val_mpjpe_span * cm, 3),
+                "seconds_per_epoch": round(res.seconds_per_epoch, 2),
+                "lr": st.lr,
+                "seed": cfg.seed,
+            }
+        )
         kept = st.name
         log(f"[{kind}/{st.name}] {res.epochs} epochs, validation {res.best_val_mpjpe_span * cm:.2f} cm (1.7 m span)")
     assert model is not None
@@ -365,22 +490,35 @@ def train_model(recipe: Recipe, kind: str, out_dir: Path, quick: bool = False, s
     if r.average:
         mean = SmartPoser(model.config)
         states = [stage_models[n] for n in r.average]
-        mean.load_state_dict({k2: torch.stack([s[k2].double() for s in states]).mean(0).to(states[0][k2].dtype)
-                              for k2 in states[0]})
+        mean.load_state_dict(
+            {k2: torch.stack([s[k2].double() for s in states]).mean(0).to(states[0][k2].dtype) for k2 in states[0]}
+        )
         mean_val = validation_mpjpe(mean.eval(), va, imu_only)
-        log(f"[{kind}] the mean of stages {', '.join(r.average)}: validation {mean_val * cm:.2f} cm against the last "
-            f"stage's {best_val * cm:.2f}")
+        log(
+            f"[{kind}] the mean of stages {', '.join(r.average)}: validation {mean_val * cm:.2f} cm against the last "
+            f"stage's {best_val * cm:.2f}"
+        )
         history.append({"stage": "average of " + "+".join(r.average), "val_cm_at_1p7m": round(mean_val * cm, 3)})
         if mean_val < best_val:
             model, best_val, kept = mean.eval(), mean_val, "the mean of stages " + ", ".join(r.average)
     seconds = time.perf_counter() - t0
     out = out_dir / FILES[kind]
     meta = {
-        "trained": "yes", "command": f"smartposer train --recipe {recipe.path}" + (" --quick" if quick else "")
+        "trained": "yes",
+        "command": f"smartposer train --recipe {recipe.path}"
+        + (" --quick" if quick else "")
         + (f" --seed-offset {seed_offset}" if seed_offset else ""),
-        "recipe": str(recipe.path), "recipe_sha256": recipe.sha256, "git_commit": commit, "quick": quick,
-        "seed": r.seed + seed_offset, "imu_only": imu_only, "data": note, "kept": kept,
-        "best_val_mpjpe_cm_at_1p7m": round(best_val * cm, 2), "stages": json.dumps(history), "train_seconds": round(seconds, 1),
+        "recipe": str(recipe.path),
+        "recipe_sha256": recipe.sha256,
+        "git_commit": commit,
+        "quick": quick,
+        "seed": r.seed + seed_offset,
+        "imu_only": imu_only,
+        "data": note,
+        "kept": kept,
+        "best_val_mpjpe_cm_at_1p7m": round(best_val * cm, 2),
+        "stages": json.dumps(history),
+        "train_seconds": round(seconds, 1),
     }
     save_checkpoint(model, out, meta=meta)
     log(f"[{kind}] wrote {out}: {kept}, validation {best_val * cm:.2f} cm, {seconds / 60:.1f} min")
@@ -393,12 +531,29 @@ _SHARED: dict[str, Any] = {}
 
 def _job(args: tuple) -> ModelRun:
     kind, out_dir, quick, seed_offset, threads, commit = args
-    return train_model(_SHARED["recipe"], kind, Path(out_dir), quick, seed_offset, threads,
-                       log=lambda m: print(time.strftime("%H:%M:%S"), m, flush=True), commit=commit, data=_SHARED["data"])
+    return train_model(
+        _SHARED["recipe"],
+        kind,
+        Path(out_dir),
+        quick,
+        seed_offset,
+        threads,
+        log=lambda m: print(time.strftime("%H:%M:%S"), m, flush=True),
+        commit=commit,
+        data=_SHARED["data"],
+    )
 
 
-def run_recipe(recipe_path: Path, out_dir: Path, quick: bool = False, force: bool = False, jobs: int = 1,
-               seed_offset: int = 0, threads: int = 1, log: Callable[[str], None] = logger.info) -> list[ModelRun]:
+def run_recipe(
+    recipe_path: Path,
+    out_dir: Path,
+    quick: bool = False,
+    force: bool = False,
+    jobs: int = 1,
+    seed_offset: int = 0,
+    threads: int = 1,
+    log: Callable[[str], None] = logger.info,
+) -> list[ModelRun]:
     """``smartposer train --recipe``: every model of the recipe into ``out_dir``; ``jobs`` 2 trains the two in
     parallel processes (each makes the data itself: the same recordings, by seed). Writes ``recipe_run.json``."""
     from smartposer.runtime_ref.files import atomic_write
@@ -427,9 +582,24 @@ def run_recipe(recipe_path: Path, out_dir: Path, quick: bool = False, force: boo
                 runs = pool.map(_job, [(k, str(out_dir), quick, seed_offset, threads, commit) for k in kinds])
         finally:
             _SHARED.clear()
-    summary = {"recipe": str(recipe.path), "recipe_sha256": recipe.sha256, "git_commit": commit, "quick": quick,
-               "seed_offset": seed_offset, "wall_seconds": round(time.perf_counter() - t0, 1),
-               "models": [{"kind": m.kind, "path": str(m.path), "val_cm_at_1p7m": m.val_cm, "kept": m.kept,
-                           "stages": m.stages, "seconds": round(m.seconds, 1)} for m in runs]}
+    summary = {
+        "recipe": str(recipe.path),
+        "recipe_sha256": recipe.sha256,
+        "git_commit": commit,
+        "quick": quick,
+        "seed_offset": seed_offset,
+        "wall_seconds": round(time.perf_counter() - t0, 1),
+        "models": [
+            {
+                "kind": m.kind,
+                "path": str(m.path),
+                "val_cm_at_1p7m": m.val_cm,
+                "kept": m.kept,
+                "stages": m.stages,
+                "seconds": round(m.seconds, 1),
+            }
+            for m in runs
+        ],
+    }
     atomic_write(out_dir / "recipe_run.json", lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
     return runs

@@ -1,5 +1,6 @@
 """Motion capture readers: DeepMimic clips (shipped with pybullet), BVH files, Acclaim ASF/AMC takes (the CMU
-database's format) and ``.npz`` joint exports, each to ``motion.Motion`` (metres, z up, x forward, y left; ``docs/motion_format.md``).
+database's format) and ``.npz`` joint exports, each to ``motion.Motion`` (metres, z up, x forward, y left;
+``docs/motion_format.md``).
 
 Why these three: DeepMimic's clips are real human mocap that installs with one wheel (``pybullet``, the
 ``train`` extra) and needs no account; BVH is what most mocap archives (CMU, Mixamo, LAFAN) publish; a
@@ -389,7 +390,8 @@ def parse_asf(text: str, where: str) -> dict:
                 if bone is None or "name" not in bone or bone["direction"] is None or bone["length"] is None:
                     raise RecordingError(f"{at}: a bone needs a name, a direction and a length before 'end'")
                 if bone["name"] in bones or bone["name"] == "root" or len(bones) >= MAX_ASF_BONES:
-                    raise RecordingError(f"{at}: bone {bone['name']!r} repeated, named root, or over {MAX_ASF_BONES} bones")
+                    raise RecordingError(f"{at}: bone {bone['name']!r} repeated, named root, "
+                                         f"or over {MAX_ASF_BONES} bones")
                 bones[bone.pop("name")] = bone
                 bone = None
             elif bone is None:
@@ -411,7 +413,8 @@ def parse_asf(text: str, where: str) -> dict:
                 bone["axis"], bone["axis_order"] = _floats(tok[1:4], at, 3), tok[4].lower()
             elif key == "dof":
                 dof = [x.lower() for x in tok[1:]]
-                if not dof or any(x not in ("rx", "ry", "rz", "tx", "ty", "tz", "l") for x in dof) or len(set(dof)) != len(dof):
+                known = ("rx", "ry", "rz", "tx", "ty", "tz", "l")
+                if not dof or any(x not in known for x in dof) or len(set(dof)) != len(dof):
                     raise RecordingError(f"{at}: dof names must be distinct among rx ry rz tx ty tz l")
                 bone["dof"] = dof
         elif section == "hierarchy":
@@ -494,7 +497,8 @@ def asf_amc_forward_kinematics(skeleton: dict, motion: dict[str, np.ndarray]) ->
                 for k, dof in enumerate(b["dof"]):
                     if dof in angles:
                         angles[dof] = values[:, k]
-            M = Rotation.from_euler("xyz", np.stack([angles["rx"], angles["ry"], angles["rz"]], -1), degrees=deg).as_matrix()
+            xyz = np.stack([angles["rx"], angles["ry"], angles["rz"]], -1)
+            M = Rotation.from_euler("xyz", xyz, degrees=deg).as_matrix()
             R = rot[parent] @ (C @ M @ C.T)
             rot[name] = R
             pos[name] = pos[parent] + b["length"] * np.einsum("tij,j->ti", R, b["direction"])

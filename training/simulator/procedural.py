@@ -22,7 +22,17 @@ from scipy.spatial.transform import Rotation
 
 from smartposer.runtime_ref.recording import Recording
 
-from .activities import ACTIVITIES, EXTRA_POSES, HELD_POSE_FAMILIES, IDLE, LIMITS, TERMINAL_POSES, TPOSE, clip_angles, min_jerk
+from .activities import (
+    ACTIVITIES,
+    EXTRA_POSES,
+    HELD_POSE_FAMILIES,
+    IDLE,
+    LIMITS,
+    TERMINAL_POSES,
+    TPOSE,
+    clip_angles,
+    min_jerk,
+)
 from .kinematics import Motion, arc_rotvec, resample, retarget
 from .phases import FS, MOTION_START, STILL, TPOSE_PHASE, with_calibration_prefix
 from .sensors import SensorProfile, sensor_streams
@@ -115,7 +125,8 @@ def _wide_segment(rng: np.random.Generator, t: np.ndarray, clock: float, keys_t:
     else:  # fast swings
         base = np.array([rng.uniform(-20, 100), rng.uniform(-60, 30), 0.0, rng.uniform(10, 90), rng.uniform(0, 60)])
         length = move + float(rng.uniform(2.0, 8.0))
-        amp = np.array([rng.uniform(15, 60), rng.uniform(15, 60), rng.uniform(0, 20), rng.uniform(10, 50), rng.uniform(0, 40)])
+        amp = np.array([rng.uniform(15, 60), rng.uniform(15, 60), rng.uniform(0, 20), rng.uniform(10, 50),
+                        rng.uniform(0, 40)])
         hz = np.full(5, float(rng.uniform(1.0, 2.5)))
         speed = float(rng.uniform(0.5, 1.5)) if rng.random() < 0.3 else 0.0
         fam_label = 2

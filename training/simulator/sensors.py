@@ -103,7 +103,8 @@ class SensorProfile:
         side = rng.random() < 0.3  # a side pocket, either way round
         return replace(
             p, yaw_drift_sd_deg_s=float(rng.uniform(0.02, 0.3)), attitude_noise_deg=float(rng.uniform(0.1, 1.0)),
-            tilt_error_deg=float(rng.uniform(0.0, 3.0)), loose_deg=float(rng.uniform(0.0, 8.0)) if rng.random() < 0.3 else 0.0,
+            tilt_error_deg=float(rng.uniform(0.0, 3.0)),
+            loose_deg=float(rng.uniform(0.0, 8.0)) if rng.random() < 0.3 else 0.0,
             pocket_turn_deg=float(rng.choice([-1, 1]) * rng.uniform(60, 100)) if side else float(rng.normal(0, 15)),
             strap_turn_deg=float(rng.normal(0, 20)))
 
@@ -112,7 +113,8 @@ class SensorProfile:
         u = rng.uniform
         changes = {
             "los_noise": dict(los_sigma_m=float(u(0.01, 0.08)), occ_sigma_m=float(u(0.1, 0.4))),
-            "shadow_bias": dict(bias_median_m=float(u(0.2, 1.5)), bias_log_sd=float(u(0.3, 1.2)), bias_power=float(u(0.5, 2.0))),
+            "shadow_bias": dict(bias_median_m=float(u(0.2, 1.5)), bias_log_sd=float(u(0.3, 1.2)),
+                                bias_power=float(u(0.5, 2.0))),
             "dropouts": dict(drop_base=float(u(0.0, 0.15)), drop_occ=float(u(0.0, 0.7))),
             "multipath": dict(multipath_p=float(u(0.02, 0.12)), multipath_max_m=float(u(0.5, 3.0))),
             "range_noise": dict(range_sigma_per_m=float(u(0.02, 0.12))),
@@ -225,13 +227,15 @@ def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: n
     drift = prof.yaw_drift_sd_deg_s
     pq, pa, p_idx = device(R_phone, acc_phone_w, phone_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, drift)),
                          VIBRATION["phone"])
-    wq, wa, _ = device(R_watch, acc_watch_w, watch_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, drift)), VIBRATION["watch"])
+    wq, wa, _ = device(R_watch, acc_watch_w, watch_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, drift)),
+                       VIBRATION["watch"])
     u_idx = np.clip(np.round(uwb_t * FS).astype(int), 0, len(t) - 1)
     occ = 1.0 - los[u_idx]
     if prof.occlusion_gamma != 1.0:
         occ = occ ** prof.occlusion_gamma
     sigma = prof.los_sigma_m + (prof.occ_sigma_m - prof.los_sigma_m) * occ + prof.range_sigma_per_m * true_d[u_idx]
-    bias = (occ if prof.bias_power == 1.0 else occ ** prof.bias_power) * np.exp(rng.normal(np.log(prof.bias_median_m), prof.bias_log_sd, len(u_idx)))
+    shadow = occ if prof.bias_power == 1.0 else occ ** prof.bias_power
+    bias = shadow * np.exp(rng.normal(np.log(prof.bias_median_m), prof.bias_log_sd, len(u_idx)))
     meas = true_d[u_idx] + rng.normal(0, 1, len(u_idx)) * sigma + bias
     if prof.multipath_p > 0:  # a reflected path read as the direct one: too long, now and then
         hit = extra.random(len(u_idx)) < prof.multipath_p
