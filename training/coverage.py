@@ -219,10 +219,15 @@ def arm_angles(m: Motion) -> dict[str, np.ndarray]:
     _, R_body = body_frame(m)
     sh, el, wr = (np.einsum("tji,tj->ti", R_body, m.joints[k]) for k in ("left_shoulder", "left_elbow", "left_wrist"))
     up, fo = el - sh, wr - el
-    down = np.array([0.0, 0.0, -1.0])
+
+    def between(a: np.ndarray, b: np.ndarray) -> np.ndarray:  # angle between direction series, deg
+        cos = np.einsum("ti,ti->t", a, b) / np.maximum(np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1), 1e-12)
+        return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+    down = np.broadcast_to([0.0, 0.0, -1.0], up.shape)
     names = list(ARM_ANGLE_BINS)
-    return {names[0]: _angle_deg(up, down[None]), names[1]: np.degrees(np.arctan2(up[:, 1], up[:, 0])),
-            names[2]: _angle_deg(up, fo), names[3]: _angle_deg(fo, down[None])}
+    return {names[0]: between(up, down), names[1]: np.degrees(np.arctan2(up[:, 1], up[:, 0])),
+            names[2]: between(up, fo), names[3]: between(fo, down)}
 
 
 def arm_angle_histograms(motions: list[Motion]) -> tuple[dict[str, np.ndarray], int]:
