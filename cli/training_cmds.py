@@ -62,6 +62,8 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--out-dir", type=Path, default=Path("recipe_out"),
                    help="with --recipe: folder for smartposer_default.pt, smartposer_imu_only.pt, recipe_run.json")
     p.add_argument("--jobs", type=int, default=1, help="with --recipe: 2 trains the two models in parallel processes")
+    p.add_argument("--data-workers", type=int, default=1,
+                   help="with --recipe: processes that simulate the sessions (the same recordings whatever the number)")
     p.add_argument("--seed-offset", type=int, default=0,
                    help="with --recipe: added to the recipe's training seeds (a second run)")
     p.set_defaults(func=run_train_cmd)
@@ -155,7 +157,7 @@ def run_recipe_cmd(args) -> int:
     if not 1 <= args.threads <= 256:
         raise UsageError(f"--threads {args.threads}: needs a whole number from 1 to 256")
     runs = run_recipe(args.recipe, args.out_dir, quick=args.quick, force=args.force, jobs=args.jobs,
-                      seed_offset=args.seed_offset, threads=args.threads, log=say)
+                      seed_offset=args.seed_offset, threads=args.threads, log=say, data_workers=args.data_workers)
     for r in runs:
         say(f"{r.kind}: {r.path} ({r.kept}), validation MPJPE {r.val_cm:.2f} cm ({REPORT_ARM_SPAN_M} m span), "
             f"{r.seconds / 60:.1f} min")

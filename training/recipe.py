@@ -323,25 +323,47 @@ def sensor_profile_for(recipe: Recipe, seed: int):
     return SensorProfile.random(rng, exclude=exclude)
 
 
-def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info) -> tuple[list, list, str]:
-    """(training recordings, validation recordings, a provenance note) as the recipe declares them."""
+#: work for ``_parallel``'s forked processes (set just before the fork, cleared after)
+_TASKS: list[Callable[[], Any]] = []
+
+
+def _run_task(k: int) -> Any:
+    return _TASKS[k]()
+
+
+def _parallel(tasks: list[Callable[[], Any]], workers: int) -> list:
+    """``[t() for t in tasks]``, in order, by ``workers`` forked processes when more than one."""
+    if workers <= 1 or len(tasks) <= 1:
+        return [t() for t in tasks]
+    import multiprocessing as mp
+
+    _TASKS[:] = tasks
+    try:
+        with mp.get_context("fork").Pool(min(workers, len(tasks))) as pool:
+            return pool.map(_run_task, range(len(tasks)), chunksize=1)
+    finally:
+        _TASKS.clear()
+
+
+def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info, workers: int = 1) -> tuple[list, list, str]:
+    """(training recordings, validation recordings, a provenance note) as the recipe declares them; ``workers``
+    processes simulate the sessions (each session is made from its own seed: the same recordings either way)."""
     from smartposer.training.simulator.procedural import simulate_session
 
     wide, extended = recipe.program == "wide", recipe.program in ("extended", "wide")
     t0 = time.perf_counter()
-    train = [
-        simulate_session(
-            s, recipe.procedural_seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s)
-        )
-        for s in recipe.procedural_train_seeds
-    ]
-    val = [
-        simulate_session(
-            s, recipe.val_procedural_seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s)
-        )
-        for s in recipe.val_procedural_seeds
-    ]
-    val += [simulate_session(s, recipe.val_procedural_seconds) for s in recipe.val_procedural_seeds]
+
+    def session(s: int, seconds: float, plain: bool = False) -> Callable[[], Any]:
+        if plain:
+            return lambda: simulate_session(s, seconds)
+        return lambda: simulate_session(s, seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s))
+
+    n_train, n_val = len(recipe.procedural_train_seeds), len(recipe.val_procedural_seeds)
+    made = _parallel([session(s, recipe.procedural_seconds) for s in recipe.procedural_train_seeds]
+                     + [session(s, recipe.val_procedural_seconds) for s in recipe.val_procedural_seeds]
+                     + [session(s, recipe.val_procedural_seconds, plain=True) for s in recipe.val_procedural_seeds],
+                     workers)
+    train, val = made[:n_train], made[n_train:n_train + 2 * n_val]
     log(f"procedural: {len(train)} training, {len(val)} validation sessions in {time.perf_counter() - t0:.0f} s")
     note = (
         f"procedural simulation ({recipe.program} program), wearers {_span(recipe.procedural_train_seeds)} (train, "
@@ -354,14 +376,20 @@ def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info) -> tupl
 
         t1 = time.perf_counter()
         train_clips, dev_clips = ms.split(ms.clips())
-        train += ms.training_sessions(
-            recipe.mocap_train_seeds,
-            recipe.mocap_seconds,
-            train_clips=train_clips,
-            transplant=recipe.transplant,
-            sensors=lambda s: sensor_profile_for(recipe, s),
-        )
-        val += ms.test_sessions(recipe.val_mocap_seeds, recipe.val_mocap_seconds, test_clips=dev_clips)
+
+        def mocap_train(s: int) -> Callable[[], Any]:
+            return lambda: ms.training_sessions([s], recipe.mocap_seconds, train_clips=train_clips,
+                                                transplant=recipe.transplant,
+                                                sensors=lambda x: sensor_profile_for(recipe, x))[0]
+
+        def mocap_val(name: str, s: int) -> Callable[[], Any]:
+            return lambda: ms.test_sessions([s], recipe.val_mocap_seconds, test_clips={name: dev_clips[name]})[0]
+
+        n = len(recipe.mocap_train_seeds)
+        made = _parallel([mocap_train(s) for s in recipe.mocap_train_seeds]
+                         + [mocap_val(c, s) for c in dev_clips for s in recipe.val_mocap_seeds], workers)
+        train += made[:n]
+        val += made[n:]
         log(
             f"motion capture: {len(recipe.mocap_train_seeds)} training, {len(recipe.val_mocap_seeds) * len(dev_clips)} "
             f"validation sessions in {time.perf_counter() - t1:.0f} s"
@@ -410,12 +438,13 @@ class ModelRun:
     seconds: float
 
 
-def prepare(recipe: Recipe, quick: bool = False, log: Callable[[str], None] = logger.info) -> tuple[list, list, str]:
+def prepare(recipe: Recipe, quick: bool = False, log: Callable[[str], None] = logger.info,
+            workers: int = 1) -> tuple[list, list, str]:
     """The recipe's (or its ``[quick]`` run's) training and validation sets, processed, and their note."""
     from .data import processed
 
     t0 = time.perf_counter()
-    tr_recs, va_recs, note = build_sets(recipe.quick_version() if quick else recipe, log)
+    tr_recs, va_recs, note = build_sets(recipe.quick_version() if quick else recipe, log, workers)
     tr, va = processed(tr_recs), processed(va_recs)
     log(
         f"data: {len(tr)} training, {len(va)} validation sessions, {sum(len(x.t) for x in tr)} training frames, "
@@ -553,14 +582,18 @@ def run_recipe(
     seed_offset: int = 0,
     threads: int = 1,
     log: Callable[[str], None] = logger.info,
+    data_workers: int = 1,
 ) -> list[ModelRun]:
-    """``smartposer train --recipe``: every model of the recipe into ``out_dir``; ``jobs`` 2 trains the two in
-    parallel processes (each makes the data itself: the same recordings, by seed). Writes ``recipe_run.json``."""
+    """``smartposer train --recipe``: every model of the recipe into ``out_dir``; the data made once (by
+    ``data_workers`` processes), then ``jobs`` 2 trains the two models in parallel processes. Writes
+    ``recipe_run.json``."""
     from smartposer.runtime_ref.files import atomic_write
 
     recipe = parse_recipe(recipe_path)
     if not 1 <= jobs <= 2:
         raise UsageError(f"--jobs {jobs}: 1 or 2 (one process per model)")
+    if not 1 <= data_workers <= 16:
+        raise UsageError(f"--data-workers {data_workers}: 1 to 16")
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"--out-dir {out_dir}: exists and is not a folder")
     kinds = [k for k in MODELS if k == "full" or recipe.imu_only]
@@ -570,7 +603,7 @@ def run_recipe(
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     commit = git_commit()  # now: the worktree may change while the run goes on
-    data = prepare(recipe, quick, log)
+    data = prepare(recipe, quick, log, data_workers)
     if jobs == 1 or len(kinds) == 1:
         runs = [train_model(recipe, k, out_dir, quick, seed_offset, threads, log, commit, data) for k in kinds]
     else:  # one process per model, forked after the data is made (no torch thread pool has started yet)
