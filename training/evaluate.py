@@ -386,18 +386,21 @@ def _clip_of(wearer: str) -> str:
     return wearer.rsplit("-", 1)[0] if "-" in wearer else wearer
 
 
-def by_source_table(full: Evaluation, ablation: Evaluation, recs: list[ProcessedRecording]) -> str:
+def by_source_table(full: Evaluation, ablation: Evaluation, recs: list[ProcessedRecording],
+                    train: list[ProcessedRecording] | None = None) -> str:
     """Per clip (the recording id less its seed) and pooled: median and mean elbow+wrist of the model and the
-    IMU-only ablation, the constant pose's median and the UWB gain by the mean."""
+    IMU-only ablation, the constant pose's median (the mean pose of ``train``, default: 8 procedural training
+    wearers) and the UWB gain by the mean."""
     groups: dict[str, list[int]] = {}
     for k, w in enumerate(full.wearers):
         groups.setdefault(_clip_of(w.wearer), []).append(k)
     lines = [f"{'by clip (elbow+wrist, cm)':<28}{'median':>8}{'mean':>8}{'IMU med':>9}{'IMU mean':>9}{'const':>8}"
              f"{'gain':>8}"]
     keys = list(groups) + (["pooled"] if len(groups) > 1 else [])
-    from .data import TRAIN_SEEDS, processed, simulated
+    if train is None:
+        from .data import TRAIN_SEEDS, processed, simulated
 
-    train = processed(simulated(TRAIN_SEEDS[:8]))  # constant_pose_baseline's default, made once
+        train = processed(simulated(TRAIN_SEEDS[:8]))  # constant_pose_baseline's default, made once
     for name in keys:
         idx = list(range(len(full.wearers))) if name == "pooled" else groups[name]
         f = np.concatenate([full.wearers[k].joint_cm[:, 1:].ravel() for k in idx])
