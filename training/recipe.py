@@ -82,14 +82,14 @@ class Recipe:
             self,
             procedural_train_seeds=q.get(
                 "procedural_train_seeds",
-                range(self.procedural_train_seeds.start, self.procedural_train_seeds.start + 2),
+                range(self.procedural_train_seeds.start, self.procedural_train_seeds.start + 3),
             ),
-            procedural_seconds=q.get("procedural_seconds", 40.0),
+            procedural_seconds=q.get("procedural_seconds", 80.0),  # 3 x 80 s: enough windows to train on
             val_procedural_seeds=q.get(
                 "validation_procedural_seeds",
                 range(self.val_procedural_seeds.start, self.val_procedural_seeds.start + 1),
             ),
-            val_procedural_seconds=q.get("procedural_seconds", 40.0),
+            val_procedural_seconds=q.get("procedural_seconds", 80.0),
             mocap_train_seeds=self.mocap_train_seeds[:2] if mocap else range(0),
             val_mocap_seeds=self.val_mocap_seeds[:1] if mocap else range(0),
             stages=tuple(
