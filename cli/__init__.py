@@ -39,18 +39,28 @@ def interrupted_line(exc: KeyboardInterrupt) -> str:
     how = str(exc) or "interrupted"
     if not WRITTEN:
         return f"{how}; nothing was written"
-    return (f"{how}; {len(WRITTEN)} output(s) written before it are kept (the last: {WRITTEN[-1]}); "
-            "the one in progress was not written")
+    return (
+        f"{how}; {len(WRITTEN)} output(s) written before it are kept (the last: {WRITTEN[-1]}); "
+        "the one in progress was not written"
+    )
 
 
 def build_parser(prog: str = "smartposer") -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks of errors")
-    common.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
-                        help="show the converters' own logs and progress bars (hidden by default)")
+    common.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help="show the converters' own logs and progress bars (hidden by default)",
+    )
     common.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS, help="print only errors")
-    parser = argparse.ArgumentParser(prog=prog, parents=[common],
-                                     description="SmartPoser Deploy: export, validate, benchmark and try SmartPoser models")
+    parser = argparse.ArgumentParser(
+        prog=prog,
+        parents=[common],
+        description="SmartPoser Deploy: export, validate, benchmark and try SmartPoser models",
+    )
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for group in GROUPS:
@@ -80,7 +90,10 @@ def main(argv: list[str] | None = None, prog: str = "smartposer") -> int:
         if debug or code is None:
             traceback.print_exc()
         if code is None:
-            print(f"error: unexpected {type(exc).__name__}: {exc} (a bug: please report it with --debug output)", file=sys.stderr)
+            print(
+                f"error: unexpected {type(exc).__name__}: {exc} (a bug: please report it with --debug output)",
+                file=sys.stderr,
+            )
             return EXIT_INTERNAL
         hint = f"; install it: {install_hint(exc)}" if isinstance(exc, ModuleNotFoundError) else ""
         print(printable(f"error: {exc}{hint}", keep_newlines=True), file=sys.stderr)

@@ -24,8 +24,14 @@ def check_range(value: float, option: str, lo: float, hi: float, *, lo_open: boo
     return value
 
 
-def check_sim(wearers: int, seconds: float, seed: int = 0, min_seconds: float = 10.0, at_least: bool = False,
-              max_wearers: int = MAX_WEARERS) -> None:
+def check_sim(
+    wearers: int,
+    seconds: float,
+    seed: int = 0,
+    min_seconds: float = 10.0,
+    at_least: bool = False,
+    max_wearers: int = MAX_WEARERS,
+) -> None:
     """The simulating commands' shared options: wearers, seconds per session (more than ``min_seconds``, or
     at least it with ``at_least``) and the first seed."""
     check_range(wearers, "--wearers", 1, max_wearers)

@@ -13,7 +13,11 @@ from .output import say
 def register(sub, common: argparse.ArgumentParser) -> None:
     from smartposer.ios_bridge.fixtures import add_coreml_flags
 
-    p = sub.add_parser("fixtures", parents=[common], help="write the Swift package's golden fixtures (same as python -m smartposer.ios_bridge.fixtures)")
+    p = sub.add_parser(
+        "fixtures",
+        parents=[common],
+        help="write the Swift package's golden fixtures (same as python -m smartposer.ios_bridge.fixtures)",
+    )
     p.add_argument("out", type=Path, help="folder for the fixtures (swift test reads .build/smartposer-fixtures)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
     add_coreml_flags(p)

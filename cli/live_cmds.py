@@ -14,37 +14,62 @@ from .output import say
 
 
 def register(sub, common: argparse.ArgumentParser) -> None:
-    p = sub.add_parser("demo", parents=[common], help="the first run: a simulated session, the shipped model, the viewer page (opened)")
-    p.add_argument("--out", type=Path, default=Path("smartposer-demo"), help="folder for the session and the page (default: ./smartposer-demo)")
+    p = sub.add_parser(
+        "demo", parents=[common], help="the first run: a simulated session, the shipped model, the viewer page (opened)"
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("smartposer-demo"),
+        help="folder for the session and the page (default: ./smartposer-demo)",
+    )
     p.add_argument("--seconds", type=float, default=30.0, help="length of the simulated session (default 30)")
     p.add_argument("--no-open", action="store_true", help="do not open a browser; just print the page's path")
     p.set_defaults(func=run_demo_cmd)
 
-    p = sub.add_parser("view", parents=[common], help="a self-contained HTML page that plays a recording's predicted (and true) arm")
+    p = sub.add_parser(
+        "view", parents=[common], help="a self-contained HTML page that plays a recording's predicted (and true) arm"
+    )
     p.add_argument("recording", type=Path, help="a recording (.npz, the documented format)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")
     p.add_argument("--out", type=Path, default=None, help="the page to write (default: RECORDING with .html)")
     p.set_defaults(func=run_view_cmd)
 
-    p = sub.add_parser("serve", parents=[common], help="live receiver: samples in over TCP JSON lines, the arm on a live page")
+    p = sub.add_parser(
+        "serve", parents=[common], help="live receiver: samples in over TCP JSON lines, the arm on a live page"
+    )
     p.add_argument("--port", type=int, default=9000, help="TCP port for samples (the page is on PORT+1; default 9000)")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="address to bind, IPv4 or IPv6 (default loopback; 0.0.0.0 or :: for a phone on the same Wi-Fi)")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to bind, IPv4 or IPv6 (default loopback; 0.0.0.0 or :: for a phone on the same Wi-Fi)",
+    )
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model (numpy, no torch needed)")
-    p.add_argument("--token", default=None,
-                   help=f"the token senders and the page must present (default: ${TOKEN_ENV}, "
-                        "else a random one, printed)")
-    p.add_argument("--record", type=Path, default=None, metavar="DIR",
-                   help="write each session's samples, as they arrived, to a new session log in DIR (docs/collect.md)")
+    p.add_argument(
+        "--token",
+        default=None,
+        help=f"the token senders and the page must present (default: ${TOKEN_ENV}, else a random one, printed)",
+    )
+    p.add_argument(
+        "--record",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="write each session's samples, as they arrived, to a new session log in DIR (docs/collect.md)",
+    )
     p.set_defaults(func=run_serve_cmd)
 
-    p = sub.add_parser("replay", parents=[common], help="stream a recording to a receiver at real speed, as a phone would")
+    p = sub.add_parser(
+        "replay", parents=[common], help="stream a recording to a receiver at real speed, as a phone would"
+    )
     p.add_argument("recording", type=Path, help="a recording (.npz)")
     p.add_argument("--to", required=True, help="HOST:PORT of `smartposer serve` ([ADDRESS]:PORT for IPv6)")
     p.add_argument("--speed", type=float, default=1.0, help="times real time (default 1; 0.01 to 1000)")
-    p.add_argument("--token", default=None,
-                   help=f"the receiver's token (prefer ${TOKEN_ENV}: a token in the arguments is visible "
-                        "to every user in ps)")
+    p.add_argument(
+        "--token",
+        default=None,
+        help=f"the receiver's token (prefer ${TOKEN_ENV}: a token in the arguments is visible to every user in ps)",
+    )
     p.set_defaults(func=run_replay_cmd)
     _register_bench(sub, common)
 
@@ -54,13 +79,17 @@ SHORT_TOKEN = 12  # characters; a shorter token is easy to guess
 
 
 def _register_bench(sub, common: argparse.ArgumentParser) -> None:
-    p = sub.add_parser("bench-live", parents=[common],
-                       help="does the live receiver keep real time with every core busy? "
-                            "(25 Hz over loopback, latency p50/p99)")
-    p.add_argument("--seconds", type=float, default=40.0,
-                   help="length of the simulated session (default 40; 8 s calibration)")
-    p.add_argument("--busy", type=int, default=None,
-                   help="spinning processes beside the receiver (default: one per core)")
+    p = sub.add_parser(
+        "bench-live",
+        parents=[common],
+        help="does the live receiver keep real time with every core busy? (25 Hz over loopback, latency p50/p99)",
+    )
+    p.add_argument(
+        "--seconds", type=float, default=40.0, help="length of the simulated session (default 40; 8 s calibration)"
+    )
+    p.add_argument(
+        "--busy", type=int, default=None, help="spinning processes beside the receiver (default: one per core)"
+    )
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped model (numpy)")
     p.add_argument("--json", action="store_true", help="print the figures as one JSON object")
     p.set_defaults(func=run_bench_live_cmd)
@@ -76,10 +105,12 @@ def run_bench_live_cmd(args) -> int:
         say(json.dumps(r))
         return EXIT_OK
     p50, p99 = r["latency_p50_s"], r["latency_p99_s"]
-    say(f"{r['busy_processes']} busy process(es) on {r['cores']} core(s), {r['seconds']:.0f} s at 25 Hz over loopback: "
+    say(
+        f"{r['busy_processes']} busy process(es) on {r['cores']} core(s), {r['seconds']:.0f} s at 25 Hz over loopback: "
         f"{r['poses']} poses of {r['windows_due']} due windows ({100 * r['pose_fraction']:.1f} %; "
         f"{r['skipped_windows']} skipped as stale), latency p50 {1000 * (p50 or 0):.1f} ms, "
-        f"p99 {1000 * (p99 or 0):.1f} ms")
+        f"p99 {1000 * (p99 or 0):.1f} ms"
+    )
     verdict = "met" if r["goal_met"] else "NOT met"
     say(f"goal (>= {100 * GOAL_FRACTION:.0f} % of poses, p99 <= {1000 * GOAL_P99_S:.0f} ms): {verdict}")
     return EXIT_OK
@@ -117,8 +148,10 @@ def run_view_cmd(args) -> int:
     check_page_out(out, args.recording)  # the recording itself, or a file that is not a page: refused first
     rec = load_recording(args.recording)  # a bad recording fails here, before torch is loaded
     seconds = float(rec.phone_t[-1] - rec.phone_t[0]) if len(rec.phone_t) > 1 else 0.0
-    say(f"[1/2] predicting {args.recording.name} ({seconds:.0f} s) with "
-        f"{args.checkpoint or 'the shipped model'}", flush=True)
+    say(
+        f"[1/2] predicting {args.recording.name} ({seconds:.0f} s) with {args.checkpoint or 'the shipped model'}",
+        flush=True,
+    )
     runtime = load_runtime(args.checkpoint)
     data = page_data(args.recording, runtime)
     write_page(data, out)
@@ -145,8 +178,10 @@ def run_serve_cmd(args) -> int:
     if not 1 <= args.port <= 65534:
         raise UsageError(f"--port {args.port}: expected 1-65534 (the page takes PORT+1)")
     if not args.host.strip():
-        raise UsageError(f"--host {args.host!r}: name the address to bind: 127.0.0.1 (this machine), "
-                         "0.0.0.0 (every IPv4 interface) or :: (every interface)")
+        raise UsageError(
+            f"--host {args.host!r}: name the address to bind: 127.0.0.1 (this machine), "
+            "0.0.0.0 (every IPv4 interface) or :: (every interface)"
+        )
     token = args.token if args.token is not None else os.environ.get(TOKEN_ENV) or None
     if token is not None and not token.strip():
         raise UsageError(f"--token / ${TOKEN_ENV}: the token must not be empty or blank")
@@ -166,11 +201,15 @@ def run_serve_cmd(args) -> int:
         say(f"record:  each session to a new session log in {args.record}")
     say(f"samples: {server.sample_url} (JSON lines: smartposer/live/wire.py)")
     say(f"token:   {server.token}")
-    say(f"senders: {TOKEN_ENV}=<the token> smartposer replay RECORDING --to {server.sample_url[6:]}   "
-        f"(the environment, not --token: arguments are visible to every user in ps)")
+    say(
+        f"senders: {TOKEN_ENV}=<the token> smartposer replay RECORDING --to {server.sample_url[6:]}   "
+        f"(the environment, not --token: arguments are visible to every user in ps)"
+    )
     if len(server.token) < SHORT_TOKEN:
-        say(f"note:    a token of {len(server.token)} characters is easy to guess; anyone who can reach the port "
-            f"may try (the default is 22 random characters)")
+        say(
+            f"note:    a token of {len(server.token)} characters is easy to guess; anyone who can reach the port "
+            f"may try (the default is 22 random characters)"
+        )
     say(f"page:    {server.page_url}", flush=True)
     try:
         while True:

@@ -64,7 +64,11 @@ class RuntimeRefStep:
         window = self.stream.current_window()
         if out is None:
             return {"joints": np.full(N9, np.nan), "distance": np.nan, "window_out": window}
-        return {"joints": out.joints_span.reshape(N9), "distance": out.distance_m / self.stream.arm_span, "window_out": window}
+        return {
+            "joints": out.joints_span.reshape(N9),
+            "distance": out.distance_m / self.stream.arm_span,
+            "window_out": window,
+        }
 
     def run_all(self, frames: np.ndarray) -> dict[str, np.ndarray]:
         """The stream through ``StreamingPoser.push_many``: the same pushes, the model batched over steps."""
@@ -153,8 +157,10 @@ class CoreMLInterpreterWindow:
         self.name, self.program = "coreml interpreter", CoreMLProgram(path)
 
     def run(self, windows):
-        outs = [self.program.predict_batch({"window": windows[k : k + INTERPRETER_RUNS, None].astype(np.float32)})
-                for k in range(0, len(windows), INTERPRETER_RUNS)]
+        outs = [
+            self.program.predict_batch({"window": windows[k : k + INTERPRETER_RUNS, None].astype(np.float32)})
+            for k in range(0, len(windows), INTERPRETER_RUNS)
+        ]
         return (np.concatenate([o["joints"][:, 0] for o in outs]), np.concatenate([o["distance"][:, 0] for o in outs]))
 
 
@@ -188,7 +194,9 @@ class CoreMLInterpreterStep:
     def _window_dtype(self):
         """What the stateless program's window travels as: fp16 values (in fp32) if any op rounds it, else fp32."""
         frame = np.full((1, layout.N_FEATURES), 1.0 + 2.0**-20, np.float32)  # not an fp16 value
-        out = self.program.predict({"frame": frame, "window_in": np.zeros((1, layout.WINDOW, layout.N_FEATURES), np.float32)})
+        out = self.program.predict(
+            {"frame": frame, "window_in": np.zeros((1, layout.WINDOW, layout.N_FEATURES), np.float32)}
+        )
         return np.float32 if np.all(out["window_out"] == frame[0]) else np.float16
 
     def run_all(self, frames: np.ndarray) -> dict[str, np.ndarray]:
@@ -209,7 +217,9 @@ class CoreMLInterpreterStep:
         T, t = len(frames), 0
         while t < T:
             end = min(T, t + INTERPRETER_RUNS)
-            guesses = _rolling_windows(frames, dtype, t, end).astype(carried.dtype)  # guesses[k]: the window after step t + k
+            guesses = _rolling_windows(frames, dtype, t, end).astype(
+                carried.dtype
+            )  # guesses[k]: the window after step t + k
             incoming = np.concatenate([carried[None], guesses[:-1, None]])  # (R, 1, 125, 25)
             inputs = {"frame": frames[t:end, None]}
             states: dict[str, np.ndarray] = {}
@@ -220,7 +230,9 @@ class CoreMLInterpreterStep:
             out = self.program.predict_batch(inputs, states if self.stateful else None)
             outgoing = states[self.program.state_names[0]] if self.stateful else out["window_out"]
             same = np.all(outgoing[:, 0] == guesses, axis=(1, 2))
-            keep = end - t if same.all() else int(np.argmin(same)) + 1  # steps up to the first mismatch ran on true windows
+            keep = (
+                end - t if same.all() else int(np.argmin(same)) + 1
+            )  # steps up to the first mismatch ran on true windows
             outs["joints"].append(out["joints"][:keep, 0])
             outs["distance"].append(out["distance"][:keep, 0])
             outs["window_out"].append(outgoing[:keep, 0])

@@ -82,9 +82,13 @@ def _torch_load(path: Path, trust_code: bool) -> Any:
                 f"{path}: refused: loading this file would run code from inside it ({why}). "
                 f"If you trust its origin, pass {TRUST_FLAG} (trust_code=True)."
             ) from None
-        raise CheckpointError(f"{path}: not a readable torch checkpoint (truncated or corrupt?): {text[:200]}") from None
+        raise CheckpointError(
+            f"{path}: not a readable torch checkpoint (truncated or corrupt?): {text[:200]}"
+        ) from None
     except Exception as exc:  # noqa: BLE001 - an untrusted file can break the unpickler in any way
-        raise CheckpointError(f"{path}: not a readable torch checkpoint (truncated or corrupt?): {str(exc)[:200]}") from None
+        raise CheckpointError(
+            f"{path}: not a readable torch checkpoint (truncated or corrupt?): {str(exc)[:200]}"
+        ) from None
 
 
 def _strip_prefix(state: dict[str, Any], expected: set[str]) -> dict[str, Any]:
@@ -110,8 +114,10 @@ def _check_state(state: dict[Any, Any], path: Path) -> dict[str, torch.Tensor]:
         if not isinstance(key, str):
             raise CheckpointError(f"{path}: state_dict key {key!r} is not a string")
         if value.layout != torch.strided or value.device.type != "cpu" or not value.is_floating_point():
-            raise CheckpointError(f"{path}: state_dict[{key!r}] is not a dense CPU float tensor "
-                                  f"({value.layout}, {value.device.type}, {value.dtype})")
+            raise CheckpointError(
+                f"{path}: state_dict[{key!r}] is not a dense CPU float tensor "
+                f"({value.layout}, {value.device.type}, {value.dtype})"
+            )
     return state
 
 
@@ -142,14 +148,17 @@ def load_checkpoint(
     if isinstance(obj, dict) and obj.get("format") == CHECKPOINT_FORMAT:
         version = obj.get("format_version")
         if version != CHECKPOINT_FORMAT_VERSION:
-            raise CheckpointError(f"{path}: checkpoint format version {version!r}, this toolkit reads {CHECKPOINT_FORMAT_VERSION}")
+            raise CheckpointError(
+                f"{path}: checkpoint format version {version!r}, this toolkit reads {CHECKPOINT_FORMAT_VERSION}"
+            )
         try:
             file_config = ModelConfig.from_dict(obj.get("config"), where=f"{path}: field 'config'")  # type: ignore[arg-type]
         except SmartPoserError as exc:
             raise CheckpointError(str(exc)) from None
         if file_config.layout_version != layout.LAYOUT_VERSION:
             raise CheckpointError(
-                f"{path}: feature layout version {file_config.layout_version}, this toolkit uses {layout.LAYOUT_VERSION}; "
+                f"{path}: feature layout version {file_config.layout_version}, this toolkit uses "
+                f"{layout.LAYOUT_VERSION}; "
                 "re-train or convert it for the current layout"
             )
         state, kind, meta = obj.get("state_dict"), "smartposer", _check_meta(obj.get("meta"), Path(path))
@@ -179,7 +188,9 @@ def load_checkpoint(
     for name, p in model.state_dict().items():
         if not torch.isfinite(p).all():
             raise CheckpointError(f"{path}: weight {name!r} contains NaN or inf")
-    return LoadedCheckpoint(model=model.eval(), config=config, kind=kind, sha256=sha256_file(path), path=path, meta=meta)
+    return LoadedCheckpoint(
+        model=model.eval(), config=config, kind=kind, sha256=sha256_file(path), path=path, meta=meta
+    )
 
 
 def bundle_from_model(model: SmartPoser, source_sha256: str) -> WeightsBundle:
@@ -193,7 +204,9 @@ def to_bundle(checkpoint: LoadedCheckpoint) -> WeightsBundle:
     return bundle_from_model(checkpoint.model, checkpoint.sha256)
 
 
-def write_bundle(checkpoint_path: str | os.PathLike, out: str | os.PathLike, trust_code: bool = False, force: bool = False) -> Path:
+def write_bundle(
+    checkpoint_path: str | os.PathLike, out: str | os.PathLike, trust_code: bool = False, force: bool = False
+) -> Path:
     """One call: checkpoint file -> ``.npz`` weights bundle. An existing ``out`` is refused; with ``force`` it
     is replaced only if it loads as a weights bundle (``files.check_replaceable``)."""
     check_replaceable(out, force, load_bundle, "weights bundle", UsageError)

@@ -45,22 +45,29 @@ JOINTS_ALL = TensorSpec(
     "float32",
     "per frame shoulder, elbow, wrist XYZ in the shoulder-origin body frame, arm-span units (x arm span = metres)",
 )
-DISTANCE_ALL = TensorSpec("distance", (1, layout.WINDOW), "float32", "per frame corrected phone-watch distance, arm-span units")
+DISTANCE_ALL = TensorSpec(
+    "distance", (1, layout.WINDOW), "float32", "per frame corrected phone-watch distance, arm-span units"
+)
 FRAME_IN = TensorSpec("frame", (1, layout.N_FEATURES), "float32", "the newest feature frame (layout as `window`)")
 JOINTS_ONE = TensorSpec(
     "joints",
     (1, layout.N_OUTPUTS),
     "float32",
-    f"pose of frame n-{layout.OUTPUT_LAG} (window index {layout.OUTPUT_INDEX}): shoulder, elbow, wrist XYZ, arm-span units",
+    f"pose of frame n-{layout.OUTPUT_LAG} (window index {layout.OUTPUT_INDEX}): shoulder, elbow, wrist XYZ, arm-span "
+    f"units",
 )
-DISTANCE_ONE = TensorSpec("distance", (1,), "float32", f"corrected distance of frame n-{layout.OUTPUT_LAG}, arm-span units")
+DISTANCE_ONE = TensorSpec(
+    "distance", (1,), "float32", f"corrected distance of frame n-{layout.OUTPUT_LAG}, arm-span units"
+)
 WINDOW_STATE_IN = TensorSpec(
     "window_in",
     (1, layout.WINDOW, layout.N_FEATURES),
     "float32",
     "the rolling window returned by the previous call (all zeros to start or reset: the first frame then fills it)",
 )
-WINDOW_STATE_OUT = TensorSpec("window_out", (1, layout.WINDOW, layout.N_FEATURES), "float32", "the rolling window to pass to the next call")
+WINDOW_STATE_OUT = TensorSpec(
+    "window_out", (1, layout.WINDOW, layout.N_FEATURES), "float32", "the rolling window to pass to the next call"
+)
 
 
 def _batch(spec: TensorSpec) -> TensorSpec:
@@ -114,43 +121,94 @@ class ArtifactSpec:
 
 
 COREML_WINDOW = ArtifactSpec(
-    "coreml_window", "SmartPoser.mlpackage", ArtifactFormat.COREML, ArtifactKind.WINDOW, (WINDOW_IN,), (JOINTS_ALL, DISTANCE_ALL), "iOS16",
+    "coreml_window",
+    "SmartPoser.mlpackage",
+    ArtifactFormat.COREML,
+    ArtifactKind.WINDOW,
+    (WINDOW_IN,),
+    (JOINTS_ALL, DISTANCE_ALL),
+    "iOS16",
     "SmartPoser arm pose: a 125-frame window in, every frame's joints and corrected UWB distance out",
 )
 COREML_STATEFUL = ArtifactSpec(
-    "coreml_streaming", "SmartPoserStreaming.mlpackage", ArtifactFormat.COREML, ArtifactKind.STREAMING_STATEFUL, (FRAME_IN,),
-    (JOINTS_ONE, DISTANCE_ONE), "iOS18",
+    "coreml_streaming",
+    "SmartPoserStreaming.mlpackage",
+    ArtifactFormat.COREML,
+    ArtifactKind.STREAMING_STATEFUL,
+    (FRAME_IN,),
+    (JOINTS_ONE, DISTANCE_ONE),
+    "iOS18",
     "SmartPoser streaming: one 25 Hz frame in, the pose of frame n-5 out; the 125-frame window is a Core ML state",
-    states=(TensorSpec("window", (1, layout.WINDOW, layout.N_FEATURES), "float16",
-                       "rolling window (fp16 state); zeros (a new state) start a stream: the first frame fills it"),),
+    states=(
+        TensorSpec(
+            "window",
+            (1, layout.WINDOW, layout.N_FEATURES),
+            "float16",
+            "rolling window (fp16 state); zeros (a new state) start a stream: the first frame fills it",
+        ),
+    ),
 )
 COREML_STATELESS = ArtifactSpec(
-    "coreml_streaming_stateless", "SmartPoserStreamingStateless.mlpackage", ArtifactFormat.COREML, ArtifactKind.STREAMING_STATELESS,
-    (FRAME_IN, WINDOW_STATE_IN), (JOINTS_ONE, DISTANCE_ONE, WINDOW_STATE_OUT), "iOS16",
-    "SmartPoser streaming for iOS 16/17: one frame and the previous window in, the pose of frame n-5 and the new window out",
+    "coreml_streaming_stateless",
+    "SmartPoserStreamingStateless.mlpackage",
+    ArtifactFormat.COREML,
+    ArtifactKind.STREAMING_STATELESS,
+    (FRAME_IN, WINDOW_STATE_IN),
+    (JOINTS_ONE, DISTANCE_ONE, WINDOW_STATE_OUT),
+    "iOS16",
+    "SmartPoser streaming for iOS 16/17: one frame and the previous window in, the pose of frame n-5 and the new "
+    "window out",
 )
 ONNX_WINDOW = ArtifactSpec(
-    "onnx_window", "smartposer.onnx", ArtifactFormat.ONNX, ArtifactKind.WINDOW, (_batch(WINDOW_IN),), (_batch(JOINTS_ALL), _batch(DISTANCE_ALL)),
-    f"opset{ONNX_OPSET}", COREML_WINDOW.description,
+    "onnx_window",
+    "smartposer.onnx",
+    ArtifactFormat.ONNX,
+    ArtifactKind.WINDOW,
+    (_batch(WINDOW_IN),),
+    (_batch(JOINTS_ALL), _batch(DISTANCE_ALL)),
+    f"opset{ONNX_OPSET}",
+    COREML_WINDOW.description,
 )
 ONNX_STREAMING = ArtifactSpec(
-    "onnx_streaming", "smartposer_streaming.onnx", ArtifactFormat.ONNX, ArtifactKind.STREAMING_STATELESS,
-    (_batch(FRAME_IN), _batch(WINDOW_STATE_IN)), (_batch(JOINTS_ONE), _batch(DISTANCE_ONE), _batch(WINDOW_STATE_OUT)),
+    "onnx_streaming",
+    "smartposer_streaming.onnx",
+    ArtifactFormat.ONNX,
+    ArtifactKind.STREAMING_STATELESS,
+    (_batch(FRAME_IN), _batch(WINDOW_STATE_IN)),
+    (_batch(JOINTS_ONE), _batch(DISTANCE_ONE), _batch(WINDOW_STATE_OUT)),
     f"opset{ONNX_OPSET}",
     "SmartPoser streaming: one frame and the previous window in (per stream, dynamic batch), the pose of frame n-5 "
     "and the new window out",
 )
 ORT_WINDOW = ArtifactSpec(
-    "ort_window", "smartposer.ort", ArtifactFormat.ORT, ArtifactKind.WINDOW, ONNX_WINDOW.inputs, ONNX_WINDOW.outputs, ONNX_WINDOW.target,
+    "ort_window",
+    "smartposer.ort",
+    ArtifactFormat.ORT,
+    ArtifactKind.WINDOW,
+    ONNX_WINDOW.inputs,
+    ONNX_WINDOW.outputs,
+    ONNX_WINDOW.target,
     ONNX_WINDOW.description,
 )
 ORT_STREAMING = ArtifactSpec(
-    "ort_streaming", "smartposer_streaming.ort", ArtifactFormat.ORT, ArtifactKind.STREAMING_STATELESS, ONNX_STREAMING.inputs, ONNX_STREAMING.outputs,
-    ONNX_STREAMING.target, ONNX_STREAMING.description,
+    "ort_streaming",
+    "smartposer_streaming.ort",
+    ArtifactFormat.ORT,
+    ArtifactKind.STREAMING_STATELESS,
+    ONNX_STREAMING.inputs,
+    ONNX_STREAMING.outputs,
+    ONNX_STREAMING.target,
+    ONNX_STREAMING.description,
 )
 
 ARTIFACTS: tuple[ArtifactSpec, ...] = (
-    COREML_WINDOW, COREML_STATEFUL, COREML_STATELESS, ONNX_WINDOW, ONNX_STREAMING, ORT_WINDOW, ORT_STREAMING,
+    COREML_WINDOW,
+    COREML_STATEFUL,
+    COREML_STATELESS,
+    ONNX_WINDOW,
+    ONNX_STREAMING,
+    ORT_WINDOW,
+    ORT_STREAMING,
 )
 TARGETS: dict[str, tuple[ArtifactSpec, ...]] = {
     "coreml": (COREML_WINDOW, COREML_STATEFUL, COREML_STATELESS),
@@ -193,15 +251,21 @@ COREML_MAX_BOUND = 2e-3 / REPORT_ARM_SPAN_M
 _FP32_PAIR = (FP32_TOLERANCE, FP32_TOLERANCE)
 _STATE_FP16 = {"joints": (7.8e-4, 1.4e-4), "distance": (2.5e-4, 2.0e-4)}
 COREML_TOLERANCES: dict[str, dict[str, dict[str, tuple[float, float]]]] = {
-    "fp32": {"window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-             "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-             "streaming_stateful": _STATE_FP16},
-    "mixed": {"window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-              "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-              "streaming_stateful": _STATE_FP16},
-    "fp16": {"window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-             "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-             "streaming_stateful": {"joints": (2.8e-3, 5.2e-4), "distance": (5.8e-4, 3.6e-4)}},
+    "fp32": {
+        "window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+        "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+        "streaming_stateful": _STATE_FP16,
+    },
+    "mixed": {
+        "window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+        "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+        "streaming_stateful": _STATE_FP16,
+    },
+    "fp16": {
+        "window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+        "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
+        "streaming_stateful": {"joints": (2.8e-3, 5.2e-4), "distance": (5.8e-4, 3.6e-4)},
+    },
 }
 
 
@@ -212,7 +276,8 @@ def _bounds(spec: ArtifactSpec, precision: str, output: str) -> tuple[float, flo
 
 
 def tolerance(spec: ArtifactSpec, precision: str, output: str) -> float:
-    """The parity bound on the max abs error of one output of one artifact, arm-span units (window_out: feature units)."""
+    """The parity bound on the max abs error of one output of one artifact, arm-span units (window_out: feature
+    units)."""
     return _bounds(spec, precision, output)[0]
 
 

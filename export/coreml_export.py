@@ -62,8 +62,13 @@ def _module_for(spec: ArtifactSpec, model: SmartPoser) -> torch.nn.Module:
     }[spec.kind](model).eval()
 
 
-def convert_coreml(model: SmartPoser, spec: ArtifactSpec, precision: str, checkpoint_sha256: str,
-                   identity: ArtifactIdentity = DEFAULT_IDENTITY):
+def convert_coreml(
+    model: SmartPoser,
+    spec: ArtifactSpec,
+    precision: str,
+    checkpoint_sha256: str,
+    identity: ArtifactIdentity = DEFAULT_IDENTITY,
+):
     """Convert ``spec`` and return the in-memory ``ct.models.MLModel`` with all metadata set."""
     ct = _ct()
     module = _module_for(spec, model)
@@ -124,7 +129,9 @@ def _describe_states(mlmodel, spec: ArtifactSpec) -> None:
             state.shortDescription = wanted[state.name]
             found.add(state.name)
     if found != set(wanted):
-        raise ConversionError(f"{spec.filename}: the converted program has no state named {sorted(set(wanted) - found)}")
+        raise ConversionError(
+            f"{spec.filename}: the converted program has no state named {sorted(set(wanted) - found)}"
+        )
 
 
 def save_coreml(mlmodel, out: Path) -> Path:

@@ -45,8 +45,17 @@ class InterpreterError(SmartPoserError):
     """The program could not be loaded or run (missing input, bad shape, unreadable package)."""
 
 
-_NP_DTYPES = {"fp16": np.float16, "fp32": np.float32, "fp64": np.float64, "int32": np.int32, "int64": np.int64,
-              "bool": np.bool_, "int8": np.int8, "uint8": np.uint8, "int16": np.int16}
+_NP_DTYPES = {
+    "fp16": np.float16,
+    "fp32": np.float32,
+    "fp64": np.float64,
+    "int32": np.int32,
+    "int64": np.int64,
+    "bool": np.bool_,
+    "int8": np.int8,
+    "uint8": np.uint8,
+    "int16": np.int16,
+}
 
 
 def _dtype_of(var) -> Any:
@@ -77,12 +86,15 @@ def _act(name: str) -> Callable[[np.ndarray], np.ndarray]:
 
 def _index(shape, a: Mapping[str, Any]) -> tuple:
     """The numpy index of a ``slice_by_index`` / ``slice_update`` op's arguments over ``shape``."""
-    return _slices(shape, a["begin"], a["end"], a.get("stride"), a.get("begin_mask"), a.get("end_mask"), a.get("squeeze_mask"))
+    return _slices(
+        shape, a["begin"], a["end"], a.get("stride"), a.get("begin_mask"), a.get("end_mask"), a.get("squeeze_mask")
+    )
 
 
 def _float32(args: dict[str, Any]) -> dict[str, Any]:
     """An op's arguments with fp16 arrays (also inside a list, as concat's ``values``) as float32: ops
     compute in float32 and round to their declared dtype afterwards."""
+
     def up(v):
         return v.astype(np.float32) if isinstance(v, np.ndarray) and v.dtype == np.float16 else v
 
@@ -164,7 +176,9 @@ def _lstm(args: Mapping[str, Any], out_dtype, runs: bool = False) -> list[np.nda
     if direction == "bidirectional":
         H = args["weight_hh"].shape[1]
         of, hf, cf = run(args["weight_ih"], args["weight_hh"], args.get("bias"), h0[..., :H], c0[..., :H], fwd_order)
-        ob, hb, cb = run(args["weight_ih_back"], args["weight_hh_back"], args.get("bias_back"), h0[..., H:], c0[..., H:], bwd_order)
+        ob, hb, cb = run(
+            args["weight_ih_back"], args["weight_hh_back"], args.get("bias_back"), h0[..., H:], c0[..., H:], bwd_order
+        )
         seq, h, c = np.concatenate([of, ob], -1), np.concatenate([hf, hb], -1), np.concatenate([cf, cb], -1)
     elif direction in ("forward", "reverse"):
         order = fwd_order if direction == "forward" else bwd_order
@@ -198,7 +212,9 @@ _OPS: dict[str, Callable[[dict[str, Any]], Any]] = {
     "tile": lambda a: np.tile(a["x"], tuple(int(v) for v in a["reps"])),
     "reverse": lambda a: np.flip(a["x"], None if a.get("axes") is None else tuple(int(v) for v in a["axes"])),
     "reduce_sum": lambda a: np.sum(
-        a["x"], axis=None if a.get("axes") is None else tuple(int(v) for v in a["axes"]), keepdims=bool(a.get("keep_dims", False))
+        a["x"],
+        axis=None if a.get("axes") is None else tuple(int(v) for v in a["axes"]),
+        keepdims=bool(a.get("keep_dims", False)),
     ),
     "select": lambda a: np.where(a["cond"], a["a"], a["b"]),
     "mul": _binary(np.multiply),
@@ -250,7 +266,9 @@ def _batched_args(kind: str, a: dict[str, Any], batched: set[str], rank: dict[st
         a["axes"] = _shift_axes(a.get("axes"), rank["x"])
     elif kind == "squeeze":  # no axes: every size-1 axis of a run, never the run axis itself
         axes = a.get("axes")
-        a["axes"] = _shift_axes(axes) if axes is not None else tuple(i + 1 for i, d in enumerate(a["x"].shape[1:]) if d == 1)
+        a["axes"] = (
+            _shift_axes(axes) if axes is not None else tuple(i + 1 for i, d in enumerate(a["x"].shape[1:]) if d == 1)
+        )
     elif kind == "reduce_sum":
         a["axes"] = _shift_axes(a.get("axes"), rank["x"])
     elif kind == "reshape":
@@ -261,7 +279,10 @@ def _batched_args(kind: str, a: dict[str, Any], batched: set[str], rank: dict[st
         axis = int(a["axis"])
         a["axis"] = axis + 1 if axis >= 0 else axis
         runs = next(v.shape[0] for k, v in enumerate(a["values"]) if f"values[{k}]" in batched)
-        a["values"] = [v if f"values[{k}]" in batched else np.broadcast_to(v, (runs, *np.shape(v))) for k, v in enumerate(a["values"])]
+        a["values"] = [
+            v if f"values[{k}]" in batched else np.broadcast_to(v, (runs, *np.shape(v)))
+            for k, v in enumerate(a["values"])
+        ]
     return a
 
 
@@ -284,7 +305,9 @@ class CoreMLProgram:
             self.metadata = dict(spec.description.metadata.userDefined)
             self.program = milproto_load(spec, spec.specificationVersion, model.weights_dir)
         except Exception as exc:  # noqa: BLE001
-            raise InterpreterError(f"{self.path}: cannot load the Core ML program: {type(exc).__name__}: {exc}") from None
+            raise InterpreterError(
+                f"{self.path}: cannot load the Core ML program: {type(exc).__name__}: {exc}"
+            ) from None
         if function not in self.program.functions:
             raise InterpreterError(f"{self.path}: no function {function!r} (has {sorted(self.program.functions)})")
         self.function = self.program.functions[function]
@@ -332,7 +355,9 @@ class CoreMLProgram:
             want = tuple(int(d) for d in var.shape)
             if runs:
                 if arr.shape[1:] != want or (count is not None and arr.shape[0] != count):
-                    raise InterpreterError(f"{self.path.name}: input {name!r} has shape {arr.shape}, expected (runs, *{want})")
+                    raise InterpreterError(
+                        f"{self.path.name}: input {name!r} has shape {arr.shape}, expected (runs, *{want})"
+                    )
                 count = arr.shape[0]
             elif arr.shape != want:
                 raise InterpreterError(f"{self.path.name}: input {name!r} has shape {arr.shape}, expected {want}")
@@ -343,16 +368,23 @@ class CoreMLProgram:
         """An op's results into ``env`` in their declared dtypes, each checked against its declared shape
         (per run, when ``runs``)."""
         if len(results) != len(op.outputs):
-            raise InterpreterError(f"op {op.name!r}: produced {len(results)} outputs, program declares {len(op.outputs)}")
+            raise InterpreterError(
+                f"op {op.name!r}: produced {len(results)} outputs, program declares {len(op.outputs)}"
+            )
         for var, value in zip(op.outputs, results):
             arr = np.asarray(value).astype(_dtype_of(var))
             got = arr.shape[1:] if runs else arr.shape
             want = tuple(int(d) for d in var.shape) if var.shape is not None else got
             if got != want:
-                raise InterpreterError(f"op {op.name!r} ({op.op_type}): computed shape {got}{' per run' if runs else ''}, program declares {want}")
+                raise InterpreterError(
+                    f"op {op.name!r} ({op.op_type}): computed shape {got}{' per run' if runs else ''}, program "
+                    f"declares {want}"
+                )
             env[var.name] = arr
 
-    def predict(self, inputs: Mapping[str, np.ndarray], state: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    def predict(
+        self, inputs: Mapping[str, np.ndarray], state: dict[str, np.ndarray] | None = None
+    ) -> dict[str, np.ndarray]:
         env = self._inputs(inputs, runs=False)
         if self.state_names:
             if state is None:
@@ -363,7 +395,9 @@ class CoreMLProgram:
             self._run(op, env, state)
         return {name: np.asarray(env[name]) for name in self.output_names}
 
-    def predict_batch(self, inputs: Mapping[str, np.ndarray], states: dict[str, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    def predict_batch(
+        self, inputs: Mapping[str, np.ndarray], states: dict[str, np.ndarray] | None = None
+    ) -> dict[str, np.ndarray]:
         """R independent ``predict`` calls at once: every input (and state) carries a leading run axis of
         length R; outputs do too. ``states`` (name -> (R, *state shape)) is updated in place, run by run, as
         R separate ``predict`` calls would update R separate states."""
@@ -413,7 +447,11 @@ class CoreMLProgram:
         if kind == "lstm":
             results = self._lstm_batched(float_in, arg_batched, _dtype_of(op.outputs[0]))
         elif kind == "slice_update":
-            x = float_in["x"] if "x" in arg_batched else np.broadcast_to(float_in["x"], (len(float_in["update"]), *np.shape(float_in["x"])))
+            x = (
+                float_in["x"]
+                if "x" in arg_batched
+                else np.broadcast_to(float_in["x"], (len(float_in["update"]), *np.shape(float_in["x"])))
+            )
             x = np.array(x, copy=True)
             idx = _index(x.shape[1:], float_in)
             update = float_in["update"]

@@ -46,8 +46,16 @@ class Comparison:
         return d
 
 
-def compare(artifact: str, backend: str, inputs: str, output: str, reference, other, tolerance: float,
-            tolerance_p99: float | None = None) -> Comparison:
+def compare(
+    artifact: str,
+    backend: str,
+    inputs: str,
+    output: str,
+    reference,
+    other,
+    tolerance: float,
+    tolerance_p99: float | None = None,
+) -> Comparison:
     """Max and p99 of the abs error, gated on both (``tolerance_p99`` defaults to ``tolerance``)."""
     ref = np.asarray(reference, np.float64)
     got = np.asarray(other, np.float64)
@@ -60,8 +68,17 @@ def compare(artifact: str, backend: str, inputs: str, output: str, reference, ot
     mm = 1000.0 * REPORT_ARM_SPAN_M
     p99_bound = tolerance if tolerance_p99 is None else tolerance_p99
     return Comparison(
-        artifact=artifact, backend=backend, inputs=inputs, output=output, n_values=int(diff.size),
-        max_abs=max_abs, p99_abs=p99, max_mm=max_abs * mm, p99_mm=p99 * mm,
-        psnr_db=psnr(ref, got) if finite else -math.inf, tolerance=tolerance,
-        passed=finite and max_abs <= tolerance and p99 <= p99_bound, tolerance_p99=p99_bound,
+        artifact=artifact,
+        backend=backend,
+        inputs=inputs,
+        output=output,
+        n_values=int(diff.size),
+        max_abs=max_abs,
+        p99_abs=p99,
+        max_mm=max_abs * mm,
+        p99_mm=p99 * mm,
+        psnr_db=psnr(ref, got) if finite else -math.inf,
+        tolerance=tolerance,
+        passed=finite and max_abs <= tolerance and p99 <= p99_bound,
+        tolerance_p99=p99_bound,
     )

@@ -86,8 +86,13 @@ def _traced(model: SmartPoser, spec: ArtifactSpec) -> onnx.ModelProto:
     return proto
 
 
-def export_onnx(model: SmartPoser, spec: ArtifactSpec, out: Path, checkpoint_sha256: str,
-                identity: ArtifactIdentity = DEFAULT_IDENTITY) -> Path:
+def export_onnx(
+    model: SmartPoser,
+    spec: ArtifactSpec,
+    out: Path,
+    checkpoint_sha256: str,
+    identity: ArtifactIdentity = DEFAULT_IDENTITY,
+) -> Path:
     """Write ``spec`` as ONNX to ``out`` (a file path inside the export's temporary folder)."""
     if spec.kind == "streaming_stateless":
         from .onnx_streaming import streaming_graph
@@ -132,8 +137,14 @@ def convert_to_ort(onnx_path: Path, out: Path) -> Path:
     list it writes is kept beside ``out`` with its comment naming the shipped file, not our scratch path."""
     with tempfile.TemporaryDirectory() as tmp:
         cmd = [
-            sys.executable, "-m", "onnxruntime.tools.convert_onnx_models_to_ort", str(onnx_path),
-            "--output_dir", tmp, "--optimization_style", "Fixed",
+            sys.executable,
+            "-m",
+            "onnxruntime.tools.convert_onnx_models_to_ort",
+            str(onnx_path),
+            "--output_dir",
+            tmp,
+            "--optimization_style",
+            "Fixed",
         ]
         res = subprocess.run(cmd, capture_output=True, text=True)
         made = list(Path(tmp).glob("*.ort"))

@@ -40,13 +40,30 @@ class LSTM(_OnnxLSTM):
         Y = np.stack(ys[::-1] if reverse else ys)
         return Y, h, c
 
-    def _run(self, X, W, R, B=None, sequence_lens=None, initial_h=None, initial_c=None, P=None, activation_alpha=None,
-             activation_beta=None, activations=None, clip=None, direction=None, hidden_size=None, input_forget=None,
-             layout=None):
+    def _run(
+        self,
+        X,
+        W,
+        R,
+        B=None,
+        sequence_lens=None,
+        initial_h=None,
+        initial_c=None,
+        P=None,
+        activation_alpha=None,
+        activation_beta=None,
+        activations=None,
+        clip=None,
+        direction=None,
+        hidden_size=None,
+        input_forget=None,
+        layout=None,
+    ):
         if sequence_lens is not None or (P is not None and np.any(P)) or clip is not None or input_forget:
             raise NotImplementedError("LSTM with sequence_lens, peepholes, clip or input_forget")
         if activations is not None and [a.decode() if isinstance(a, bytes) else a for a in activations] not in (
-            ["Sigmoid", "Tanh", "Tanh"], ["Sigmoid", "Tanh", "Tanh"] * 2,
+            ["Sigmoid", "Tanh", "Tanh"],
+            ["Sigmoid", "Tanh", "Tanh"] * 2,
         ):
             raise NotImplementedError(f"LSTM activations {activations}")
         if (getattr(self, "layout", 0) or 0) != 0:
@@ -56,8 +73,13 @@ class LSTM(_OnnxLSTM):
         Ys, hs, cs = [], [], []
         for k, reverse in enumerate(dirs):
             Y, h, c = self._one(
-                X, W[k], R[k], None if B is None else B[k],
-                None if initial_h is None else initial_h[k], None if initial_c is None else initial_c[k], reverse,
+                X,
+                W[k],
+                R[k],
+                None if B is None else B[k],
+                None if initial_h is None else initial_h[k],
+                None if initial_c is None else initial_c[k],
+                reverse,
             )
             Ys.append(Y)
             hs.append(h)

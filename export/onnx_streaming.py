@@ -62,8 +62,16 @@ class _Graph:
         return outs[0]
 
 
-def _lstm_weights(g: _Graph, sd: dict, prefix: str, layer: int, directions: tuple[str, ...], scope: str,
-                  cols: list[int] | None = None, n_in: int | None = None) -> list[str]:
+def _lstm_weights(
+    g: _Graph,
+    sd: dict,
+    prefix: str,
+    layer: int,
+    directions: tuple[str, ...],
+    scope: str,
+    cols: list[int] | None = None,
+    n_in: int | None = None,
+) -> list[str]:
     """W, R, B initializers of one layer for the given directions ("", "_reverse"), ONNX layout; with ``cols``
     the layer reads a wider input (``n_in`` columns), its own input being columns ``cols`` (zero weights elsewhere)."""
     ws, rs, bs = [], [], []
@@ -76,13 +84,27 @@ def _lstm_weights(g: _Graph, sd: dict, prefix: str, layer: int, directions: tupl
             w = wide
         ws.append(w)
         rs.append(_onnx_gates(sd[f"{prefix}.weight_hh{sfx}"]))
-        bs.append(np.concatenate([_onnx_gates(sd[f"{prefix}.bias_ih{sfx}"]), _onnx_gates(sd[f"{prefix}.bias_hh{sfx}"])]))
-    return [g.const(f"{scope}.W", np.stack(ws).astype(np.float32)), g.const(f"{scope}.R", np.stack(rs).astype(np.float32)),
-            g.const(f"{scope}.B", np.stack(bs).astype(np.float32))]
+        bs.append(
+            np.concatenate([_onnx_gates(sd[f"{prefix}.bias_ih{sfx}"]), _onnx_gates(sd[f"{prefix}.bias_hh{sfx}"])])
+        )
+    return [
+        g.const(f"{scope}.W", np.stack(ws).astype(np.float32)),
+        g.const(f"{scope}.R", np.stack(rs).astype(np.float32)),
+        g.const(f"{scope}.B", np.stack(bs).astype(np.float32)),
+    ]
 
 
-def _bidirectional(g: _Graph, x: str, sd: dict, prefix: str, layer: int, hidden: int, scope: str,
-                   cols: list[int] | None = None, n_in: int | None = None) -> str:
+def _bidirectional(
+    g: _Graph,
+    x: str,
+    sd: dict,
+    prefix: str,
+    layer: int,
+    hidden: int,
+    scope: str,
+    cols: list[int] | None = None,
+    n_in: int | None = None,
+) -> str:
     """One bidirectional layer, time-major (T, B, in) -> (T, B, 2H)."""
     w, r, b = _lstm_weights(g, sd, prefix, layer, ("", "_reverse"), scope, cols, n_in)
     y = g.op("LSTM", [x, w, r, b], f"{scope}.Y", hidden_size=hidden, direction="bidirectional")  # (T, 2, B, H)
@@ -102,8 +124,18 @@ def _reversed_in_time(g: _Graph, x: str, name: str) -> str:
     return g.op("Slice", [x, "time.rev_starts", "time.rev_ends", "axes.0", "time.rev_steps"], name)
 
 
-def _paired_layer(g: _Graph, x: str, cols_now: list[int], cols_rev: list[int], n_in: int, sd: dict, prefix: str, layer: int,
-                  hidden: int, scope: str) -> str:
+def _paired_layer(
+    g: _Graph,
+    x: str,
+    cols_now: list[int],
+    cols_rev: list[int],
+    n_in: int,
+    sd: dict,
+    prefix: str,
+    layer: int,
+    hidden: int,
+    scope: str,
+) -> str:
     """One bidirectional layer run as ONE forward LSTM of twice the width over T steps instead of 2T.
 
     ``x`` (T, B, n_in) holds, at step t, the layer's input at frame t (columns ``cols_now``) and at frame
@@ -124,11 +156,14 @@ def _paired_layer(g: _Graph, x: str, cols_now: list[int], cols_rev: list[int], n
             rows = slice(gate * 2 * H + half * H, gate * 2 * H + (half + 1) * H)
             src = slice(gate * H, (gate + 1) * H)
             W[0, rows][:, cols] = w[src]
-            R[0, rows, half * H:(half + 1) * H] = r[src]
+            R[0, rows, half * H : (half + 1) * H] = r[src]
             Bias[0, rows] = bw[src]
-            Bias[0, 8 * H + rows.start:8 * H + rows.stop] = br[src]
-    ws = [g.const(f"{scope}.W", W.astype(np.float32)), g.const(f"{scope}.R", R.astype(np.float32)),
-          g.const(f"{scope}.B", Bias.astype(np.float32))]
+            Bias[0, 8 * H + rows.start : 8 * H + rows.stop] = br[src]
+    ws = [
+        g.const(f"{scope}.W", W.astype(np.float32)),
+        g.const(f"{scope}.R", R.astype(np.float32)),
+        g.const(f"{scope}.B", Bias.astype(np.float32)),
+    ]
     y = g.op("LSTM", [x, *ws], f"{scope}.Y", hidden_size=2 * H, direction="forward")  # (T, 1, B, 2H)
     y = g.op("Squeeze", [y, "axes.1"], f"{scope}.Y_tbh")
     return g.op("Concat", [y, _reversed_in_time(g, y, f"{scope}.Y_reversed")], f"{scope}.out", axis=2)
@@ -149,12 +184,27 @@ def streaming_graph(model: SmartPoser, spec: ArtifactSpec) -> onnx.ModelProto:
     g.const("shape.T_B_minus1", np.array([0, 0, -1], np.int64))
     # roll in: drop the oldest frame, append the new one; an empty window (zero phone rotation) is filled with it
     frame_1 = g.op("Unsqueeze", ["frame", g.const("axes.1", np.array([1], np.int64))], "roll.frame_1")  # (B, 1, F)
-    older = g.op("Slice", ["window_in", g.const("roll.starts", np.array([1], np.int64)),
-                           g.const("roll.ends", np.array([T], np.int64)), "axes.1"], "roll.older")
+    older = g.op(
+        "Slice",
+        [
+            "window_in",
+            g.const("roll.starts", np.array([1], np.int64)),
+            g.const("roll.ends", np.array([T], np.int64)),
+            "axes.1",
+        ],
+        "roll.older",
+    )
     shifted = g.op("Concat", [older, frame_1], "roll.shifted", axis=1)
-    rot = g.op("Slice", ["window_in", g.const("roll.rot_starts", np.array([0, layout.PHONE_ROT.start], np.int64)),
-                         g.const("roll.rot_ends", np.array([1, layout.PHONE_ROT.stop], np.int64)),
-                         g.const("axes.1_2", np.array([1, 2], np.int64))], "roll.oldest_rot")
+    rot = g.op(
+        "Slice",
+        [
+            "window_in",
+            g.const("roll.rot_starts", np.array([0, layout.PHONE_ROT.start], np.int64)),
+            g.const("roll.rot_ends", np.array([1, layout.PHONE_ROT.stop], np.int64)),
+            g.const("axes.1_2", np.array([1, 2], np.int64)),
+        ],
+        "roll.oldest_rot",
+    )
     norm2 = g.op("ReduceSumSquare", [rot], "roll.rot_norm2", axes=[2], keepdims=1)  # (B, 1, 1)
     empty = g.op("Less", [norm2, g.const("roll.half", np.array(0.5, np.float32))], "roll.empty")
     g.op("Where", [empty, frame_1, shifted], "roll.window", outputs=["window_out"])
@@ -172,41 +222,86 @@ def streaming_graph(model: SmartPoser, spec: ArtifactSpec) -> onnx.ModelProto:
     head[cols_now, 0] = sd["corrector.head.weight"][0]
     head[cols_rev, 1] = sd["corrector.head.weight"][0]
     dist = g.op("MatMul", [h, g.const("corrector.head.weight_t", head.astype(np.float32))], "corrector.head.mm")
-    dist = g.op("Add", [dist, g.const("corrector.head.bias", sd["corrector.head.bias"].astype(np.float32))],
-                "corrector.distance")  # (T, B, 2): frame t's corrected distance, and frame T-1-t's
+    dist = g.op(
+        "Add",
+        [dist, g.const("corrector.head.bias", sd["corrector.head.bias"].astype(np.float32))],
+        "corrector.distance",
+    )  # (T, B, 2): frame t's corrected distance, and frame T-1-t's
     # the pose network reads the corrected distance in place of the raw one: zero weights on the raw column
     last = cfg.pose_layers - 1
     h = g.op("Concat", [dist, x], "pose_in", axis=2)  # (T, B, 2 + F)
     cols, n_in = [0] + list(range(3, 2 + F)), 2 + F
     for k in range(last):
-        h = _bidirectional(g, h, sd, "pose.lstm", k, Hp, f"pose.lstm.l{k}", cols if k == 0 else None, n_in if k == 0 else None)
+        h = _bidirectional(
+            g, h, sd, "pose.lstm", k, Hp, f"pose.lstm.l{k}", cols if k == 0 else None, n_in if k == 0 else None
+        )
     # the top layer: forward over frames 0..i, backward over T-1..i; only the final states are needed
-    upto = g.op("Slice", [h, g.const("top.fwd_starts", np.array([0], np.int64)), g.const("top.fwd_ends", np.array([i + 1], np.int64)), axes0],
-                "top.fwd_in")
-    after = g.op("Slice", [h, g.const("top.bwd_starts", np.array([i], np.int64)), g.const("top.bwd_ends", np.array([T], np.int64)), axes0],
-                 "top.bwd_in")
+    upto = g.op(
+        "Slice",
+        [
+            h,
+            g.const("top.fwd_starts", np.array([0], np.int64)),
+            g.const("top.fwd_ends", np.array([i + 1], np.int64)),
+            axes0,
+        ],
+        "top.fwd_in",
+    )
+    after = g.op(
+        "Slice",
+        [
+            h,
+            g.const("top.bwd_starts", np.array([i], np.int64)),
+            g.const("top.bwd_ends", np.array([T], np.int64)),
+            axes0,
+        ],
+        "top.bwd_in",
+    )
     states = []
     for d, x_in, direction in (("", upto, "forward"), ("_reverse", after, "reverse")):
         scope = f"pose.lstm.l{last}{'.reverse' if d else ''}"
         w, r, b = _lstm_weights(g, sd, "pose.lstm", last, (d,), scope)
         # Y is named though unused: onnx's and onnxruntime's shape inference leave Y_h untyped without it
-        g.op("LSTM", [x_in, w, r, b], scope, outputs=[f"{scope}.Y", f"{scope}.Y_h"], hidden_size=cfg.pose_hidden, direction=direction)
+        g.op(
+            "LSTM",
+            [x_in, w, r, b],
+            scope,
+            outputs=[f"{scope}.Y", f"{scope}.Y_h"],
+            hidden_size=cfg.pose_hidden,
+            direction=direction,
+        )
         states.append(f"{scope}.Y_h")  # (1, B, H)
     top = g.op("Concat", states, "top.state", axis=2)
     top = g.op("Squeeze", [top, axes0], "top.state_2d")
-    raw = g.op("Gemm", [top, g.const("pose.head.weight", sd["pose.head.weight"].astype(np.float32)),
-                        g.const("pose.head.bias", sd["pose.head.bias"].astype(np.float32))], "pose.head", transB=1)
+    raw = g.op(
+        "Gemm",
+        [
+            top,
+            g.const("pose.head.weight", sd["pose.head.weight"].astype(np.float32)),
+            g.const("pose.head.bias", sd["pose.head.bias"].astype(np.float32)),
+        ],
+        "pose.head",
+        transB=1,
+    )
     if cfg.project_bones:
         j = g.op("Reshape", [raw, g.const("shape.B_3_3", np.array([0, 3, 3], np.int64))], "bones.joints")
         ax1 = g.const("axes.1b", np.array([1], np.int64))
-        distal = g.op("Slice", [j, g.const("bones.one", np.array([1], np.int64)), g.const("bones.three", np.array([3], np.int64)), ax1],
-                      "bones.distal")
-        proximal = g.op("Slice", [j, g.const("bones.zero", np.array([0], np.int64)), g.const("bones.two", np.array([2], np.int64)), ax1],
-                        "bones.proximal")
+        distal = g.op(
+            "Slice",
+            [j, g.const("bones.one", np.array([1], np.int64)), g.const("bones.three", np.array([3], np.int64)), ax1],
+            "bones.distal",
+        )
+        proximal = g.op(
+            "Slice",
+            [j, g.const("bones.zero", np.array([0], np.int64)), g.const("bones.two", np.array([2], np.int64)), ax1],
+            "bones.proximal",
+        )
         seg = g.op("Sub", [distal, proximal], "bones.segments")  # (B, 2, 3): upper arm, forearm
         n2 = g.op("ReduceSumSquare", [seg], "bones.norm2", axes=[2], keepdims=1)
-        norm = g.op("Sqrt", [g.op("Add", [n2, g.const("bones.eps2", np.array(layout.BONE_EPS**2, np.float32))], "bones.norm2_eps")],
-                    "bones.norm")
+        norm = g.op(
+            "Sqrt",
+            [g.op("Add", [n2, g.const("bones.eps2", np.array(layout.BONE_EPS**2, np.float32))], "bones.norm2_eps")],
+            "bones.norm",
+        )
         lengths = np.array([[layout.UPPER_ARM_PER_SPAN], [layout.FOREARM_PER_SPAN]], np.float32)
         scale = g.op("Div", [g.const("bones.lengths", lengths), norm], "bones.scale")
         bone = g.op("Mul", [seg, scale], "bones.bones")
@@ -214,7 +309,9 @@ def streaming_graph(model: SmartPoser, spec: ArtifactSpec) -> onnx.ModelProto:
         offsets = g.op("MatMul", [g.const("bones.chain", chain), bone], "bones.offsets")  # (B, 3, 3)
         shoulder = g.op("Slice", [j, "bones.zero", "bones.one", ax1], "bones.shoulder")
         out = g.op("Add", [shoulder, offsets], "bones.projected")
-        g.op("Reshape", [out, g.const("shape.B_9", np.array([0, cfg.n_outputs], np.int64))], "joints", outputs=["joints"])
+        g.op(
+            "Reshape", [out, g.const("shape.B_9", np.array([0, cfg.n_outputs], np.int64))], "joints", outputs=["joints"]
+        )
     else:
         g.op("Identity", [raw], "joints", outputs=["joints"])
     d_i = g.op("Gather", [dist, g.const("index.output", np.array(i, np.int64))], "distance.frame", axis=0)  # (B, 2)
@@ -223,5 +320,7 @@ def streaming_graph(model: SmartPoser, spec: ArtifactSpec) -> onnx.ModelProto:
     def value(t) -> onnx.ValueInfoProto:
         return helper.make_tensor_value_info(t.name, TensorProto.FLOAT, list(t.shape))
 
-    graph = helper.make_graph(g.nodes, "smartposer_streaming", [value(t) for t in spec.inputs], [value(t) for t in spec.outputs], g.inits)
+    graph = helper.make_graph(
+        g.nodes, "smartposer_streaming", [value(t) for t in spec.inputs], [value(t) for t in spec.outputs], g.inits
+    )
     return helper.make_model(graph, opset_imports=[helper.make_opsetid("", ONNX_OPSET)], ir_version=8)

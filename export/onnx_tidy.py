@@ -81,7 +81,9 @@ def _evaluate(node: onnx.NodeProto, values: dict, opset: list) -> list:
     from onnx.reference import ReferenceEvaluator
 
     inputs = [numpy_helper.from_array(values[i], name=i) for i in node.input if i]
-    graph = onnx.helper.make_graph([node], "fold", [], [onnx.helper.make_tensor_value_info(o, 0, None) for o in node.output], inputs)
+    graph = onnx.helper.make_graph(
+        [node], "fold", [], [onnx.helper.make_tensor_value_info(o, 0, None) for o in node.output], inputs
+    )
     model = onnx.helper.make_model(graph, opset_imports=opset)
     return list(ReferenceEvaluator(model).run(None, {}))
 
@@ -94,8 +96,11 @@ def fold_constants(model: onnx.ModelProto) -> int:
     graph_inputs = {v.name for v in graph.input}
     kept, folded = [], 0
     for node in graph.node:
-        foldable = (node.domain in ("", "ai.onnx") and node.op_type not in _NOT_FOLDED
-                    and not any(a.type in (onnx.AttributeProto.GRAPH, onnx.AttributeProto.GRAPHS) for a in node.attribute))
+        foldable = (
+            node.domain in ("", "ai.onnx")
+            and node.op_type not in _NOT_FOLDED
+            and not any(a.type in (onnx.AttributeProto.GRAPH, onnx.AttributeProto.GRAPHS) for a in node.attribute)
+        )
         if foldable and all((not i) or (i in values and i not in graph_inputs) for i in node.input):
             results = _evaluate(node, values, list(model.opset_import))
             for name, value in zip(node.output, results):

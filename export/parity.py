@@ -96,7 +96,9 @@ def check_artifact(
         return tolerances[name] if tolerances and name in tolerances else tolerance(spec, precision, name)
 
     def tol99(name: str) -> float:
-        return tolerances_p99[name] if tolerances_p99 and name in tolerances_p99 else tolerance_p99(spec, precision, name)
+        return (
+            tolerances_p99[name] if tolerances_p99 and name in tolerances_p99 else tolerance_p99(spec, precision, name)
+        )
 
     for backend, reduced in _backends(spec, path, slow_ok):
         log(f"  {spec.filename} on {backend.name}")
@@ -122,7 +124,10 @@ def check_artifact(
 
 
 def format_comparisons(rows: list[Comparison]) -> str:
-    head = f"{'artifact':<38} {'backend':<22} {'inputs':<16} {'output':<10} {'max abs':>10} {'p99':>10} {'max mm':>8} {'PSNR dB':>8} {'tol':>8} {'tol p99':>8}  result"
+    head = (
+        f"{'artifact':<38} {'backend':<22} {'inputs':<16} {'output':<10} {'max abs':>10} {'p99':>10} "
+        f"{'max mm':>8} {'PSNR dB':>8} {'tol':>8} {'tol p99':>8}  result"
+    )
     lines = [head, "-" * len(head)]
     for r in rows:
         psnr = "inf" if r.psnr_db == float("inf") else f"{r.psnr_db:.1f}"

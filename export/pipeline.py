@@ -24,7 +24,17 @@ from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, MANIFEST_FORMAT, 
 
 from . import __version__
 from .checkpoint import DEFAULT_CHECKPOINT, LoadedCheckpoint, load_checkpoint, to_bundle
-from .config import DEFAULT_IDENTITY, PRECISIONS, TARGETS, WEIGHTS_FILENAME, ArtifactIdentity, ArtifactSpec, artifact_metadata, tolerance, tolerance_p99
+from .config import (
+    DEFAULT_IDENTITY,
+    PRECISIONS,
+    TARGETS,
+    WEIGHTS_FILENAME,
+    ArtifactIdentity,
+    ArtifactSpec,
+    artifact_metadata,
+    tolerance,
+    tolerance_p99,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -63,8 +73,14 @@ def _io(specs) -> list[dict]:
     return [{"name": t.name, "shape": list(t.shape), "dtype": t.dtype, "description": t.description} for t in specs]
 
 
-def _convert(spec: ArtifactSpec, ckpt: LoadedCheckpoint, precision: str, folder: Path, scratch: Path,
-             identity: ArtifactIdentity = DEFAULT_IDENTITY) -> Path:
+def _convert(
+    spec: ArtifactSpec,
+    ckpt: LoadedCheckpoint,
+    precision: str,
+    folder: Path,
+    scratch: Path,
+    identity: ArtifactIdentity = DEFAULT_IDENTITY,
+) -> Path:
     path = folder / spec.filename
     if spec.format == "onnx":
         from .onnx_export import export_onnx
@@ -90,8 +106,14 @@ def check_replaceable_export(out: Path) -> None:
     resolved, cwd = out.resolve(), Path.cwd().resolve()
     if resolved == cwd or resolved in cwd.parents:
         raise UsageError(f"--out {out}: is the working directory or holds it; choose a folder of its own")
-    check_replaceable(out, True, Manifest.read, "SmartPoser export (--force replaces only an empty folder or an "
-                      "earlier export: choose another --out)", UsageError, folder=True)
+    check_replaceable(
+        out,
+        True,
+        Manifest.read,
+        "SmartPoser export (--force replaces only an empty folder or an earlier export: choose another --out)",
+        UsageError,
+        folder=True,
+    )
 
 
 def check_output(out: Path, force: bool) -> Path:
@@ -112,8 +134,14 @@ def check_output(out: Path, force: bool) -> Path:
     return out
 
 
-def convert_all(specs: list[ArtifactSpec], ckpt: LoadedCheckpoint, precision: str, folder: Path,
-                log: Callable[[str], None], identity: ArtifactIdentity = DEFAULT_IDENTITY) -> list[ArtifactResult]:
+def convert_all(
+    specs: list[ArtifactSpec],
+    ckpt: LoadedCheckpoint,
+    precision: str,
+    folder: Path,
+    log: Callable[[str], None],
+    identity: ArtifactIdentity = DEFAULT_IDENTITY,
+) -> list[ArtifactResult]:
     """Stage 3: every artifact converted into ``folder`` (a scratch folder beside it for intermediates)."""
     scratch = folder / ".scratch"
     scratch.mkdir()
@@ -130,8 +158,9 @@ def convert_all(specs: list[ArtifactSpec], ckpt: LoadedCheckpoint, precision: st
     return results
 
 
-def check_parity(results: list[ArtifactResult], folder: Path, runtime: SmartPoserRuntime, precision: str,
-                 log: Callable[[str], None]) -> None:
+def check_parity(
+    results: list[ArtifactResult], folder: Path, runtime: SmartPoserRuntime, precision: str, log: Callable[[str], None]
+) -> None:
     """Stage 4: every artifact against runtime_ref on every backend here; any failure is fatal."""
     from .parity import check_artifact, format_comparisons, standard_inputs
 
@@ -144,8 +173,15 @@ def check_parity(results: list[ArtifactResult], folder: Path, runtime: SmartPose
         raise ParityError(f"{len(failed)} parity check(s) failed; nothing was written:\n{format_comparisons(failed)}")
 
 
-def write_manifest(folder: Path, ckpt_path: Path, ckpt: LoadedCheckpoint, precision: str,
-                   results: list[ArtifactResult], log: Callable[[str], None], identity: ArtifactIdentity = DEFAULT_IDENTITY) -> None:
+def write_manifest(
+    folder: Path,
+    ckpt_path: Path,
+    ckpt: LoadedCheckpoint,
+    precision: str,
+    results: list[ArtifactResult],
+    log: Callable[[str], None],
+    identity: ArtifactIdentity = DEFAULT_IDENTITY,
+) -> None:
     """Stage 5: the manifest (hashes, sizes, I/O, tolerances, every parity figure) beside the artifacts."""
     log(f"[5/5] manifest  {MANIFEST_FILENAME}")
     manifest = {
@@ -169,7 +205,9 @@ def write_manifest(folder: Path, ckpt_path: Path, ckpt: LoadedCheckpoint, precis
         "artifacts": [_entry(r, precision) for r in results],
         "companions": _companions(folder, results),
     }
-    Manifest.from_dict(manifest, f"{folder / MANIFEST_FILENAME} (being written)").write(folder)  # what we write must read back
+    Manifest.from_dict(manifest, f"{folder / MANIFEST_FILENAME} (being written)").write(
+        folder
+    )  # what we write must read back
 
 
 def run_export(
@@ -233,9 +271,16 @@ def _companions(folder: Path, results: list[ArtifactResult]) -> list[dict]:
     for r in results:
         if r.spec.format == "ort":
             path = folder / required_operators_name(r.spec.filename)
-            out.append({"file": path.name, "kind": REQUIRED_OPERATORS, "of": r.spec.filename, "sha256": tree_sha256(path),
-                        "size_bytes": tree_size(path),
-                        "use": "onnxruntime reduced build: build.sh --minimal_build --include_ops_by_config <this file>"})
+            out.append(
+                {
+                    "file": path.name,
+                    "kind": REQUIRED_OPERATORS,
+                    "of": r.spec.filename,
+                    "sha256": tree_sha256(path),
+                    "size_bytes": tree_size(path),
+                    "use": "onnxruntime reduced build: build.sh --minimal_build --include_ops_by_config <this file>",
+                }
+            )
     return out
 
 

@@ -33,8 +33,10 @@ class TorchRuntime(BatchedRuntime):
     def _forward(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         with torch.no_grad():
             j, d = self.model(torch.as_tensor(np.ascontiguousarray(windows), dtype=torch.float32))
-        return (j.numpy().reshape(windows.shape[0], windows.shape[1], layout.N_JOINTS, 3).astype(np.float64),
-                d.numpy().astype(np.float64))
+        return (
+            j.numpy().reshape(windows.shape[0], windows.shape[1], layout.N_JOINTS, 3).astype(np.float64),
+            d.numpy().astype(np.float64),
+        )
 
     def _windows(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return self._forward(windows)

@@ -27,8 +27,9 @@ def main(argv: list[str] | None = None) -> int:
     from smartposer.runtime_ref import StreamingPoser, layout
     from smartposer.validation.timing import time_calls
 
-    build = subprocess.run(["swift", "build", "-c", "release", "--product", "SmartPoserBench"], cwd=REPO,
-                           capture_output=True, text=True)
+    build = subprocess.run(
+        ["swift", "build", "-c", "release", "--product", "SmartPoserBench"], cwd=REPO, capture_output=True, text=True
+    )
     if build.returncode != 0:
         print(f"error: swift build failed: {build.stderr.strip().splitlines()[-1:]}", file=sys.stderr)
         return 4
@@ -38,8 +39,11 @@ def main(argv: list[str] | None = None) -> int:
     seq = [frames[k % len(frames)] for k in range(args.steps + 200)]
     lat = time_calls("runtime_ref", stream.push, seq, warmup=200)
     print(f"runtime_ref streaming step: p50 {lat.p50:.3f} ms, p99 {lat.p99:.3f} ms over {lat.samples_ms.size} steps")
-    res = subprocess.run([str(REPO / ".build" / "release" / "SmartPoserBench"), str(args.fixtures), str(args.steps)],
-                         capture_output=True, text=True)
+    res = subprocess.run(
+        [str(REPO / ".build" / "release" / "SmartPoserBench"), str(args.fixtures), str(args.steps)],
+        capture_output=True,
+        text=True,
+    )
     print(res.stdout.strip() or res.stderr.strip())
     try:
         swift_p50 = float(res.stdout.split("p50 ")[1].split(" ms")[0])

@@ -40,7 +40,13 @@ from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout, li
 from smartposer.runtime_ref.assembler import FrameAssembler, assemble_streams
 from smartposer.runtime_ref.bones import BONE_RANGE_M
 from smartposer.runtime_ref.bundle import WeightsBundle, weights_digest
-from smartposer.runtime_ref.files import atomic_write, check_fixed_output, json_with_keys, text_starting_with, write_json
+from smartposer.runtime_ref.files import (
+    atomic_write,
+    check_fixed_output,
+    json_with_keys,
+    text_starting_with,
+    write_json,
+)
 from smartposer.runtime_ref.live_session import KINDS
 from smartposer.runtime_ref.recording_pipeline import calibration_of, live_frames, process_recording, recording_events
 from smartposer.runtime_ref.session_log import PHASES
@@ -56,7 +62,10 @@ def weights_json(bundle: WeightsBundle) -> dict:
         "config": bundle.config.to_dict(),
         "source_sha256": bundle.source_sha256,
         "weights_digest": weights_digest(arrays),
-        "arrays": {k: {"shape": list(v.shape), "data": v.astype(np.float64).ravel().tolist()} for k, v in sorted(arrays.items())},
+        "arrays": {
+            k: {"shape": list(v.shape), "data": v.astype(np.float64).ravel().tolist()}
+            for k, v in sorted(arrays.items())
+        },
     }
 
 
@@ -70,35 +79,62 @@ def io_spec_json() -> dict:
         shape = list(t.shape)
         strides = None
         if all(isinstance(d, int) for d in shape):
-            strides = [int(np.prod(shape[k + 1:], dtype=np.int64)) for k in range(len(shape))]
+            strides = [int(np.prod(shape[k + 1 :], dtype=np.int64)) for k in range(len(shape))]
         return {"name": t.name, "shape": shape, "strides": strides, "dtype": t.dtype, "description": t.description}
 
     return {
         "format": "smartposer-io-spec",
         "format_version": 1,
-        "artifacts": {a.key: {"filename": a.filename, "format": a.format, "kind": a.kind, "target": a.target,
-                              "inputs": [tensor(t) for t in a.inputs], "outputs": [tensor(t) for t in a.outputs],
-                              "states": [tensor(t) for t in a.states]} for a in ARTIFACTS},
+        "artifacts": {
+            a.key: {
+                "filename": a.filename,
+                "format": a.format,
+                "kind": a.kind,
+                "target": a.target,
+                "inputs": [tensor(t) for t in a.inputs],
+                "outputs": [tensor(t) for t in a.outputs],
+                "states": [tensor(t) for t in a.states],
+            }
+            for a in ARTIFACTS
+        },
     }
 
 
 def layout_json() -> dict:
     """``layout_metadata()`` and the constants behind it, as the Swift ``Layout`` names them."""
-    slices = {"distance": layout.DISTANCE, "phone_rot": layout.PHONE_ROT, "watch_rel_rot": layout.WATCH_REL_ROT,
-              "phone_acc": layout.PHONE_ACC, "watch_rel_acc": layout.WATCH_REL_ACC}
+    slices = {
+        "distance": layout.DISTANCE,
+        "phone_rot": layout.PHONE_ROT,
+        "watch_rel_rot": layout.WATCH_REL_ROT,
+        "phone_acc": layout.PHONE_ACC,
+        "watch_rel_acc": layout.WATCH_REL_ACC,
+    }
     return {
-        "format": "smartposer-layout", "format_version": 1,
+        "format": "smartposer-layout",
+        "format_version": 1,
         "metadata": layout.layout_metadata(),
         "metadata_prefix": layout.METADATA_PREFIX,
         "constants": {
-            "layout_version": layout.LAYOUT_VERSION, "window": layout.WINDOW, "rate_hz": layout.RATE_HZ,
-            "output_lag": layout.OUTPUT_LAG, "output_index": layout.OUTPUT_INDEX, "acc_scale": layout.ACC_SCALE,
-            "arm_span_range_m": list(layout.ARM_SPAN_RANGE_M), "rotation_tolerance": layout.ROTATION_TOLERANCE,
-            "quaternion_norm_tolerance": layout.QUATERNION_NORM_TOLERANCE, "max_feature_abs": layout.MAX_FEATURE_ABS,
-            "gravity_m_s2": layout.GRAVITY_M_S2, "n_features": layout.N_FEATURES, "n_joints": layout.N_JOINTS,
-            "n_outputs": layout.N_OUTPUTS, "upper_arm_per_span": layout.UPPER_ARM_PER_SPAN,
-            "forearm_per_span": layout.FOREARM_PER_SPAN, "bone_eps": layout.BONE_EPS, "joints": list(layout.JOINTS),
-            "feature_names": list(layout.FEATURE_NAMES), "bone_range_m": list(BONE_RANGE_M),
+            "layout_version": layout.LAYOUT_VERSION,
+            "window": layout.WINDOW,
+            "rate_hz": layout.RATE_HZ,
+            "output_lag": layout.OUTPUT_LAG,
+            "output_index": layout.OUTPUT_INDEX,
+            "acc_scale": layout.ACC_SCALE,
+            "arm_span_range_m": list(layout.ARM_SPAN_RANGE_M),
+            "rotation_tolerance": layout.ROTATION_TOLERANCE,
+            "quaternion_norm_tolerance": layout.QUATERNION_NORM_TOLERANCE,
+            "max_feature_abs": layout.MAX_FEATURE_ABS,
+            "gravity_m_s2": layout.GRAVITY_M_S2,
+            "n_features": layout.N_FEATURES,
+            "n_joints": layout.N_JOINTS,
+            "n_outputs": layout.N_OUTPUTS,
+            "upper_arm_per_span": layout.UPPER_ARM_PER_SPAN,
+            "forearm_per_span": layout.FOREARM_PER_SPAN,
+            "bone_eps": layout.BONE_EPS,
+            "joints": list(layout.JOINTS),
+            "feature_names": list(layout.FEATURE_NAMES),
+            "bone_range_m": list(BONE_RANGE_M),
             "slices": {k: [v.start, v.stop] for k, v in slices.items()},
         },
     }
@@ -106,8 +142,18 @@ def layout_json() -> dict:
 
 #: Every reason runtime_ref's live session drops a sample for (``SessionStats.dropped``); the conformance
 #: fixture has each at least once (tests/ios_bridge/test_conformance.py checks this list against the session).
-DROP_REASONS = ("unknown_kind", "unknown_phase", "bad_timestamp", "bad_distance", "bad_quaternion", "bad_acceleration",
-                "future_timestamp", "waiting_overflow", "calibration_failed", "refused")
+DROP_REASONS = (
+    "unknown_kind",
+    "unknown_phase",
+    "bad_timestamp",
+    "bad_distance",
+    "bad_quaternion",
+    "bad_acceleration",
+    "future_timestamp",
+    "waiting_overflow",
+    "calibration_failed",
+    "refused",
+)
 
 
 def json_number(v) -> float | str | None:
@@ -129,8 +175,10 @@ def from_json_number(v) -> float | None:
 
 def push_event(session, e: dict) -> list:
     """One conformance event (the wire format's keys) into a runtime_ref ``SmartPoserSession``."""
-    vec = (lambda k: None if e.get(k) is None else [from_json_number(x) for x in e[k]])
-    return session.push(e["type"], from_json_number(e["t"]), vec("q"), vec("a"), from_json_number(e.get("d")), e.get("phase", "live"))
+    vec = lambda k: None if e.get(k) is None else [from_json_number(x) for x in e[k]]
+    return session.push(
+        e["type"], from_json_number(e["t"]), vec("q"), vec("a"), from_json_number(e.get("d")), e.get("phase", "live")
+    )
 
 
 def _turned(q, degrees: float) -> list[float]:
@@ -162,7 +210,13 @@ def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list
         if e.kind == "uwb":
             d = {"type": "uwb", "t": e.t, "d": e.distance_m, "phase": phase or e.phase}
         else:
-            d = {"type": e.kind, "t": e.t, "q": [float(x) for x in e.quat], "a": [float(x) for x in e.acc_g], "phase": phase or e.phase}
+            d = {
+                "type": e.kind,
+                "t": e.t,
+                "q": [float(x) for x in e.quat],
+                "a": [float(x) for x in e.acc_g],
+                "phase": phase or e.phase,
+            }
         d.update(changes)
         return d
 
@@ -172,11 +226,15 @@ def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list
     # one outlier of each rule, left out (calibration succeeds; the old rule failed on the first): a still
     # phone sample turned 8 deg (more than the still spread), a still watch sample 0.5 g off, a T-pose
     # watch sample turned 30 deg
-    still_p, still_w, tpose_w = ([e for e in base if (e.phase, e.kind) == pk]
-                                 for pk in (("still", "phone"), ("still", "watch"), ("tpose", "watch")))
-    outlier = {id(still_p[20]): {"q": _turned(still_p[20].quat, 8.0)},
-               id(still_w[25]): {"a": [float(x) for x in still_w[25].acc_g + [0.5, 0.0, 0.0]]},
-               id(tpose_w[30]): {"q": _turned(tpose_w[30].quat, 30.0)}}
+    still_p, still_w, tpose_w = (
+        [e for e in base if (e.phase, e.kind) == pk]
+        for pk in (("still", "phone"), ("still", "watch"), ("tpose", "watch"))
+    )
+    outlier = {
+        id(still_p[20]): {"q": _turned(still_p[20].quat, 8.0)},
+        id(still_w[25]): {"a": [float(x) for x in still_w[25].acc_g + [0.5, 0.0, 0.0]]},
+        id(tpose_w[30]): {"q": _turned(tpose_w[30].quat, 30.0)},
+    }
     events: list[dict] = []
     for e in base:
         if e.phase in ("still", "idle") and e not in early:
@@ -191,7 +249,12 @@ def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list
 
     gap_w = (10.0, 10.4)  # watch silent: watch-stale frames
     gap_u = (11.6, 13.0)  # UWB silent: UWB-stale frames after 1 s
-    kept = [e for e in live if not (e.kind == "watch" and gap_w[0] <= e.t < gap_w[1]) and not (e.kind == "uwb" and gap_u[0] <= e.t < gap_u[1])]
+    kept = [
+        e
+        for e in live
+        if not (e.kind == "watch" and gap_w[0] <= e.t < gap_w[1])
+        and not (e.kind == "uwb" and gap_u[0] <= e.t < gap_u[1])
+    ]
     phones = [e for e in kept if e.kind == "phone"]
     watches = [e for e in kept if e.kind == "watch"]
     uwbs = [e for e in kept if e.kind == "uwb" and e.distance_m is not None]
@@ -202,31 +265,52 @@ def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list
         inject.setdefault(k, []).extend(items)
 
     p, w, u = phones[40], watches[45], uwbs[8]
-    at(60, wire(p, t=p.t + 1e-4, q=[nan, 0.0, 0.0, 1.0], expect="bad_quaternion"),
-       wire(w, t=w.t + 1e-4, q=[0.0, 0.0, 0.0, 0.0], expect="bad_quaternion"),
-       wire(p, t=p.t + 2e-4, q=[x * 0.95 for x in p.quat], expect="bad_quaternion"),
-       wire(w, t=w.t + 2e-4, q=[x * 1.05 for x in w.quat], expect="bad_quaternion"),  # 0.9-1.1 was kept before
-       wire(p, t=p.t + 3e-4, q=[0.0, 0.0, 1.0], expect="bad_quaternion"),
-       wire(w, t=w.t + 3e-4, q=None, expect="bad_quaternion"))
-    at(70, wire(p, t=p.t + 4e-4, a=[nan, 0.0, 0.0], expect="bad_acceleration"),
-       wire(w, t=w.t + 4e-4, a=[20.0, 0.0, 0.0], expect="bad_acceleration"),
-       wire(p, t=p.t + 5e-4, a=[0.0, -math.inf, 0.0], expect="bad_acceleration"),
-       wire(w, t=w.t + 5e-4, a=[0.0, 0.0], expect="bad_acceleration"))
-    at(80, wire(u, t=u.t + 1e-4, d=-0.1, expect="bad_distance"), wire(u, t=u.t + 2e-4, d=25.0, expect="bad_distance"),
-       wire(u, t=u.t + 3e-4, d=math.inf, expect="bad_distance"), wire(u, t=u.t + 4e-4, d=nan, expect="bad_distance"),
-       {"type": "uwb", "t": u.t + 5e-4, "d": None, "phase": "live"})  # no reading: accepted, the hold stays
-    at(90, wire(p, t=nan, expect="bad_timestamp"), wire(w, t=math.inf, expect="bad_timestamp"),
-       wire(u, t=1e13, expect="bad_timestamp"), wire(p, t=-1e13, expect="bad_timestamp"),
-       {**wire(p, t=p.t + 6e-4), "type": "gyro", "expect": "unknown_kind"},
-       wire(p, t=p.t + 7e-4, phase="walking", expect="unknown_phase"),
-       wire(p, t=p.t + 8e-4, phase="idle"))  # accepted and ignored
+    at(
+        60,
+        wire(p, t=p.t + 1e-4, q=[nan, 0.0, 0.0, 1.0], expect="bad_quaternion"),
+        wire(w, t=w.t + 1e-4, q=[0.0, 0.0, 0.0, 0.0], expect="bad_quaternion"),
+        wire(p, t=p.t + 2e-4, q=[x * 0.95 for x in p.quat], expect="bad_quaternion"),
+        wire(w, t=w.t + 2e-4, q=[x * 1.05 for x in w.quat], expect="bad_quaternion"),  # 0.9-1.1 was kept before
+        wire(p, t=p.t + 3e-4, q=[0.0, 0.0, 1.0], expect="bad_quaternion"),
+        wire(w, t=w.t + 3e-4, q=None, expect="bad_quaternion"),
+    )
+    at(
+        70,
+        wire(p, t=p.t + 4e-4, a=[nan, 0.0, 0.0], expect="bad_acceleration"),
+        wire(w, t=w.t + 4e-4, a=[20.0, 0.0, 0.0], expect="bad_acceleration"),
+        wire(p, t=p.t + 5e-4, a=[0.0, -math.inf, 0.0], expect="bad_acceleration"),
+        wire(w, t=w.t + 5e-4, a=[0.0, 0.0], expect="bad_acceleration"),
+    )
+    at(
+        80,
+        wire(u, t=u.t + 1e-4, d=-0.1, expect="bad_distance"),
+        wire(u, t=u.t + 2e-4, d=25.0, expect="bad_distance"),
+        wire(u, t=u.t + 3e-4, d=math.inf, expect="bad_distance"),
+        wire(u, t=u.t + 4e-4, d=nan, expect="bad_distance"),
+        {"type": "uwb", "t": u.t + 5e-4, "d": None, "phase": "live"},
+    )  # no reading: accepted, the hold stays
+    at(
+        90,
+        wire(p, t=nan, expect="bad_timestamp"),
+        wire(w, t=math.inf, expect="bad_timestamp"),
+        wire(u, t=1e13, expect="bad_timestamp"),
+        wire(p, t=-1e13, expect="bad_timestamp"),
+        {**wire(p, t=p.t + 6e-4), "type": "gyro", "expect": "unknown_kind"},
+        wire(p, t=p.t + 7e-4, phase="walking", expect="unknown_phase"),
+        wire(p, t=p.t + 8e-4, phase="idle"),
+    )  # accepted and ignored
     at(100, wire(phones[55], t=phones[55].t + 100.0, expect="future_timestamp"))  # a lone clock jump
     before = kept[:121]
-    last = {kind: [e for e in before if e.kind == kind and (kind != "uwb" or e.distance_m is not None)] for kind in KINDS}
-    at(120, wire(last["phone"][-1], expect="refused"),  # the phone sample just pushed, again
-       wire(last["phone"][-3], expect="refused"),  # backwards
-       wire(last["watch"][-2], expect="refused"),  # a watch timestamp already held
-       wire(last["uwb"][-1], expect="refused"))
+    last = {
+        kind: [e for e in before if e.kind == kind and (kind != "uwb" or e.distance_m is not None)] for kind in KINDS
+    }
+    at(
+        120,
+        wire(last["phone"][-1], expect="refused"),  # the phone sample just pushed, again
+        wire(last["phone"][-3], expect="refused"),  # backwards
+        wire(last["watch"][-2], expect="refused"),  # a watch timestamp already held
+        wire(last["uwb"][-1], expect="refused"),
+    )
     scaled = phones[30]
     live_events: list[dict] = []
     for k, e in enumerate(kept):
@@ -238,8 +322,15 @@ def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list
     events += live_events
     tail = [e for e in kept if e.t >= kept[-1].t - 1.5]
     events += [wire(e, t=e.t + 30.0) for e in tail]  # a real pause of the whole session
-    return [{k: json_number(v) if k in ("t", "d") else ([json_number(x) for x in v] if k in ("q", "a") and v is not None else v)
-             for k, v in e.items()} for e in events], rec.arm_span_m
+    return [
+        {
+            k: json_number(v)
+            if k in ("t", "d")
+            else ([json_number(x) for x in v] if k in ("q", "a") and v is not None else v)
+            for k, v in e.items()
+        }
+        for e in events
+    ], rec.arm_span_m
 
 
 def conformance_fixture(runtime: SmartPoserRuntime, seed: int = 9090, duration_s: float = 14.0) -> dict:
@@ -255,20 +346,35 @@ def conformance_fixture(runtime: SmartPoserRuntime, seed: int = 9090, duration_s
             checkpoints.append({"after_event": k, **session.stats.to_dict()})
     poses += session.finish()
     return {
-        "format": "smartposer-conformance", "format_version": 1,
+        "format": "smartposer-conformance",
+        "format_version": 1,
         "arm_span": arm_span,
-        "limits": {"quaternion_norm_tolerance": layout.QUATERNION_NORM_TOLERANCE, "max_acc_g": live_session.MAX_ACC_G,
-                   "max_distance_m": live_session.MAX_DISTANCE_M, "max_abs_timestamp_s": 1e12,
-                   "max_phase_samples": live_session.MAX_PHASE_SAMPLES, "max_waiting": live_session.MAX_WAITING,
-                   "max_lead_s": live_session.MAX_LEAD_S, "max_gap_s": StreamingPoser.MAX_GAP_S},
+        "limits": {
+            "quaternion_norm_tolerance": layout.QUATERNION_NORM_TOLERANCE,
+            "max_acc_g": live_session.MAX_ACC_G,
+            "max_distance_m": live_session.MAX_DISTANCE_M,
+            "max_abs_timestamp_s": 1e12,
+            "max_phase_samples": live_session.MAX_PHASE_SAMPLES,
+            "max_waiting": live_session.MAX_WAITING,
+            "max_lead_s": live_session.MAX_LEAD_S,
+            "max_gap_s": StreamingPoser.MAX_GAP_S,
+        },
         "drop_reasons": list(DROP_REASONS),
         "events": events,
         "expected": session.stats.to_dict(),
         # the samples calibration left out, by phase and device (``to_full_dict``'s)
         "calibration_outliers": dict(session.stats.calibration_outliers),
         "checkpoints": checkpoints,
-        "poses": [{"frame_index": o.frame_index, "timestamp": o.timestamp, "ready": o.ready, "joints_m": o.joints_m.ravel().tolist(),
-                   "distance_m": o.distance_m} for o in poses],
+        "poses": [
+            {
+                "frame_index": o.frame_index,
+                "timestamp": o.timestamp,
+                "ready": o.ready,
+                "joints_m": o.joints_m.ravel().tolist(),
+                "distance_m": o.distance_m,
+            }
+            for o in poses
+        ],
         "tolerance_joints_m": TOLERANCES["joints_span"] * arm_span,
     }
 
@@ -278,8 +384,14 @@ def _m(R) -> list:
 
 
 def _samples(t, q, a) -> list[dict]:
-    return [{"timestamp": float(ti), "attitude": dict(zip("xyzw", map(float, qi))), "userAccelerationG": dict(zip("xyz", map(float, ai)))}
-            for ti, qi, ai in zip(t, q, a)]
+    return [
+        {
+            "timestamp": float(ti),
+            "attitude": dict(zip("xyzw", map(float, qi))),
+            "userAccelerationG": dict(zip("xyz", map(float, ai))),
+        }
+        for ti, qi, ai in zip(t, q, a)
+    ]
 
 
 def _events(rec, start: float, end: float) -> list[dict]:
@@ -307,14 +419,32 @@ def session_log_fixture(out: Path, seed: int = 4343, duration_s: float = 12.0) -
         made = log_recording(rec, Path(tmp), rx_offset=0.25, start_unix=1738318923.0)
         log = read_session_log(made)
         target = out / "session_log.jsonl"
-        atomic_write(target, lambda t: shutil.copyfile(made, t), replaces=text_starting_with('{"format":"smartposer-session"'),
-                     what="session log fixture")
-    first = {"t": float(log.phone.t[0]), "q": log.phone.quat[0].tolist(), "a": log.phone.acc_g[0].tolist(),
-             "phase": str(PHASES[int(log.phone.phase[0])]), "rx": float(log.phone.rx[0])}
-    spec = {"file": target.name, "arm_span": log.arm_span, "phone": len(log.phone), "watch": len(log.watch), "uwb": len(log.uwb),
-            "uwb_missing": int(np.isnan(log.uwb.distance_m).sum()), "first_phone": first}
-    return [target, write_json(out / "session_log.json", spec, json_with_keys(*spec), "fixture session_log.json",
-                               indent=None)]
+        atomic_write(
+            target,
+            lambda t: shutil.copyfile(made, t),
+            replaces=text_starting_with('{"format":"smartposer-session"'),
+            what="session log fixture",
+        )
+    first = {
+        "t": float(log.phone.t[0]),
+        "q": log.phone.quat[0].tolist(),
+        "a": log.phone.acc_g[0].tolist(),
+        "phase": str(PHASES[int(log.phone.phase[0])]),
+        "rx": float(log.phone.rx[0]),
+    }
+    spec = {
+        "file": target.name,
+        "arm_span": log.arm_span,
+        "phone": len(log.phone),
+        "watch": len(log.watch),
+        "uwb": len(log.uwb),
+        "uwb_missing": int(np.isnan(log.uwb.distance_m).sum()),
+        "first_phone": first,
+    }
+    return [
+        target,
+        write_json(out / "session_log.json", spec, json_with_keys(*spec), "fixture session_log.json", indent=None),
+    ]
 
 
 def coreml_runs_here() -> bool:
@@ -352,9 +482,14 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
         "still_watch": _samples(rec.watch_t[ws], rec.watch_quat[ws], rec.watch_acc_g[ws]),
         "tpose_phone": _samples(rec.phone_t[pt], rec.phone_quat[pt], rec.phone_acc_g[pt]),
         "tpose_watch": _samples(rec.watch_t[wt], rec.watch_quat[wt], rec.watch_acc_g[wt]),
-        "expected": {"watchAlignment": _m(cal.watch_alignment), "globalFromPhoneRef": _m(cal.global_from_phone_ref),
-                     "phoneOffset": _m(cal.phone_offset), "watchOffset": _m(cal.watch_offset),
-                     "phoneAccBias": cal.phone_acc_bias.tolist(), "watchAccBias": cal.watch_acc_bias.tolist()},
+        "expected": {
+            "watchAlignment": _m(cal.watch_alignment),
+            "globalFromPhoneRef": _m(cal.global_from_phone_ref),
+            "phoneOffset": _m(cal.phone_offset),
+            "watchOffset": _m(cal.watch_offset),
+            "phoneAccBias": cal.phone_acc_bias.tolist(),
+            "watchAccBias": cal.watch_acc_bias.tolist(),
+        },
         "tolerance": TOLERANCES["calibration"],
     }
     proc = process_recording(rec)
@@ -365,8 +500,17 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     a_w = a_p + np.einsum("tij,tj->ti", R_p, proc.features[:, layout.WATCH_REL_ACC] / layout.ACC_SCALE)
     files["features.json"] = {
         "arm_span": rec.arm_span_m,
-        "cases": [{"phone_rot": _m(R_p[i]), "watch_rot": _m(R_w[i]), "phone_acc": a_p[i].tolist(), "watch_acc": a_w[i].tolist(),
-                   "distance": float(proc.raw_distance_m[i]), "features": proc.features[i].tolist()} for i in k],
+        "cases": [
+            {
+                "phone_rot": _m(R_p[i]),
+                "watch_rot": _m(R_w[i]),
+                "phone_acc": a_p[i].tolist(),
+                "watch_acc": a_w[i].tolist(),
+                "distance": float(proc.raw_distance_m[i]),
+                "features": proc.features[i].tolist(),
+            }
+            for i in k
+        ],
         "tolerance": TOLERANCES["features"],
     }
     # assembler: 12 s with a 0.5 s watch gap, the UWB silent for 1.6 s, and two watch samples swapped
@@ -376,9 +520,17 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     arrival = arec.watch_arrival_t.copy()
     i = int(np.searchsorted(arec.watch_t, 13.0))
     arrival[i], arrival[i + 1] = arrival[i + 1], arrival[i]
-    arec.watch_t, arec.watch_quat, arec.watch_acc_g = arec.watch_t[keep_w], arec.watch_quat[keep_w], arec.watch_acc_g[keep_w]
+    arec.watch_t, arec.watch_quat, arec.watch_acc_g = (
+        arec.watch_t[keep_w],
+        arec.watch_quat[keep_w],
+        arec.watch_acc_g[keep_w],
+    )
     arec.watch_arrival_t = arrival[keep_w]
-    arec.uwb_t, arec.uwb_distance_m, arec.uwb_arrival_t = arec.uwb_t[keep_u], arec.uwb_distance_m[keep_u], arec.uwb_arrival_t[keep_u]
+    arec.uwb_t, arec.uwb_distance_m, arec.uwb_arrival_t = (
+        arec.uwb_t[keep_u],
+        arec.uwb_distance_m[keep_u],
+        arec.uwb_arrival_t[keep_u],
+    )
     window = (10.0, 22.0)
     events = _events(arec, *window)
     sel_p = (arec.phone_t >= window[0]) & (arec.phone_t < window[1])
@@ -387,29 +539,55 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     frames = assemble_streams(
         (arec.phone_t[sel_p], arec.phone_quat[sel_p], arec.phone_acc_g[sel_p]),
         (arec.watch_t[sel_w], arec.watch_quat[sel_w], arec.watch_acc_g[sel_w]),
-        (arec.uwb_t[sel_u], arec.uwb_distance_m[sel_u]), arec.watch_arrival_t[sel_w], arec.uwb_arrival_t[sel_u],
+        (arec.uwb_t[sel_u], arec.uwb_distance_m[sel_u]),
+        arec.watch_arrival_t[sel_w],
+        arec.uwb_arrival_t[sel_u],
     )
     files["assembler.json"] = {
-        "limits": {"watch_stale_s": FrameAssembler.WATCH_STALE_S, "uwb_stale_s": FrameAssembler.UWB_STALE_S, "watch_wait_s": FrameAssembler.WATCH_WAIT_S},
+        "limits": {
+            "watch_stale_s": FrameAssembler.WATCH_STALE_S,
+            "uwb_stale_s": FrameAssembler.UWB_STALE_S,
+            "watch_wait_s": FrameAssembler.WATCH_WAIT_S,
+        },
         "events": events,
-        "frames": [{"t": f.t, "watch_dt": None if np.isnan(f.watch_dt) else f.watch_dt,
-                    "distance": None if np.isnan(f.distance_m) else f.distance_m,
-                    "uwb_age": None if not np.isfinite(f.uwb_age_s) else f.uwb_age_s,
-                    "watch_stale": f.watch_stale, "uwb_stale": f.uwb_stale} for f in frames],
+        "frames": [
+            {
+                "t": f.t,
+                "watch_dt": None if np.isnan(f.watch_dt) else f.watch_dt,
+                "distance": None if np.isnan(f.distance_m) else f.distance_m,
+                "uwb_age": None if not np.isfinite(f.uwb_age_s) else f.uwb_age_s,
+                "watch_stale": f.watch_stale,
+                "uwb_stale": f.uwb_stale,
+            }
+            for f in frames
+        ],
     }
     # stream: 200 frames of the processed session through runtime_ref's streaming
     feats = proc.features[:200]
     # push_many: push's poses to float rounding (tests/test_runtime_parity.py), the windows run as one batch
     outs = []
     for o in StreamingPoser(runtime, rec.arm_span_m).push_many(feats):
-        outs.append(None if o is None else {"frame_index": o.frame_index, "joints_span": o.joints_span.ravel().tolist(),
-                                            "distance_span": o.distance_m / rec.arm_span_m, "ready": o.ready})
+        outs.append(
+            None
+            if o is None
+            else {
+                "frame_index": o.frame_index,
+                "joints_span": o.joints_span.ravel().tolist(),
+                "distance_span": o.distance_m / rec.arm_span_m,
+                "ready": o.ready,
+            }
+        )
     from smartposer.export.config import COREML_STATEFUL, COREML_STATELESS, tolerance
 
-    files["stream.json"] = {"frames": feats.tolist(), "outputs": outs, "tolerance_joints": TOLERANCES["joints_span"],
-                            # what CoreMLModelTests allows the mixed-precision streaming packages (arm-span units)
-                            "tolerance_coreml_joints": {spec.filename: tolerance(spec, "mixed", "joints")
-                                                        for spec in (COREML_STATEFUL, COREML_STATELESS)}}
+    files["stream.json"] = {
+        "frames": feats.tolist(),
+        "outputs": outs,
+        "tolerance_joints": TOLERANCES["joints_span"],
+        # what CoreMLModelTests allows the mixed-precision streaming packages (arm-span units)
+        "tolerance_coreml_joints": {
+            spec.filename: tolerance(spec, "mixed", "joints") for spec in (COREML_STATEFUL, COREML_STATELESS)
+        },
+    }
     files["layout.json"] = layout_json()
     files["conformance.json"] = conformance_fixture(runtime)
     # session: the samples after the T-pose, end to end, as the Swift session sees them: assembled from
@@ -419,7 +597,14 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     poses = []
     for o in StreamingPoser(runtime, rec.arm_span_m).push_many(feats2, [fr.t for fr in used]):
         if o is not None:
-            poses.append({"frame_timestamp": o.timestamp, "joints_m": o.joints_m.ravel().tolist(), "distance_m": o.distance_m, "ready": o.ready})
+            poses.append(
+                {
+                    "frame_timestamp": o.timestamp,
+                    "joints_m": o.joints_m.ravel().tolist(),
+                    "distance_m": o.distance_m,
+                    "ready": o.ready,
+                }
+            )
     files["session.json"] = {
         "arm_span": rec.arm_span_m,
         "calibration_file": "calibration.json",
@@ -436,7 +621,9 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     for name, data in files.items():
         written.append(write_json(out / name, data, recognisers[name], f"fixture {name}", indent=None))
     written += session_log_fixture(out)
-    if coreml_runs_here() if with_coreml is None else with_coreml:  # CoreMLPoseModel on the same stream; converts anywhere
+    if (
+        coreml_runs_here() if with_coreml is None else with_coreml
+    ):  # CoreMLPoseModel on the same stream; converts anywhere
         written += write_streaming_coreml(ck, out)
     return written
 
@@ -456,8 +643,9 @@ def write_streaming_coreml(ck, folder: Path) -> list[Path]:
             if target.is_symlink() or not (target / "Manifest.json").is_file():
                 from smartposer.runtime_ref.errors import UsageError
 
-                raise UsageError(f"{target}: exists and is not a Core ML package (no Manifest.json); "
-                                 "refusing to replace it")
+                raise UsageError(
+                    f"{target}: exists and is not a Core ML package (no Manifest.json); refusing to replace it"
+                )
             shutil.rmtree(target)
         written.append(save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), target))
     return written
@@ -466,13 +654,21 @@ def write_streaming_coreml(ck, folder: Path) -> list[Path]:
 def add_coreml_flags(p: argparse.ArgumentParser) -> None:
     """``--coreml`` / ``--no-coreml`` (default: only where the Swift tests load them, ``coreml_runs_here``)."""
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--coreml", dest="coreml", action="store_true", default=None,
-                   help="also write the streaming Core ML packages (default: on Apple platforms only, where the Swift tests load them)")
+    g.add_argument(
+        "--coreml",
+        dest="coreml",
+        action="store_true",
+        default=None,
+        help="also write the streaming Core ML packages (default: on Apple platforms only, where the Swift tests load "
+        "them)",
+    )
     g.add_argument("--no-coreml", dest="coreml", action="store_false", help="never write the Core ML packages")
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m smartposer.ios_bridge.fixtures", description="write the Swift golden fixtures")
+    p = argparse.ArgumentParser(
+        prog="python -m smartposer.ios_bridge.fixtures", description="write the Swift golden fixtures"
+    )
     p.add_argument("out", type=Path)
     p.add_argument("--checkpoint", type=Path, default=None)
     add_coreml_flags(p)

@@ -19,7 +19,9 @@ from pathlib import Path
 DEFAULT_FOLDER = Path(__file__).resolve().parent / "Sources" / "SmartPoserKit" / "Resources" / "DefaultModel"
 
 
-def write_package_resources(folder: Path | None = None, checkpoint: Path | None = None, with_coreml: bool = True) -> list[Path]:
+def write_package_resources(
+    folder: Path | None = None, checkpoint: Path | None = None, with_coreml: bool = True
+) -> list[Path]:
     """Write the bundled default model into ``folder`` (the package's resource folder by default)."""
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
     from smartposer.ios_bridge.fixtures import weights_json
@@ -29,8 +31,16 @@ def write_package_resources(folder: Path | None = None, checkpoint: Path | None 
     folder.mkdir(parents=True, exist_ok=True)
     ck = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
     weights = weights_json(to_bundle(ck))
-    written = [write_json(folder / "weights.json", weights, json_with_keys(*weights), "weights.json", indent=None,
-                          separators=(",", ":"))]
+    written = [
+        write_json(
+            folder / "weights.json",
+            weights,
+            json_with_keys(*weights),
+            "weights.json",
+            indent=None,
+            separators=(",", ":"),
+        )
+    ]
     if with_coreml:
         from smartposer.ios_bridge.fixtures import write_streaming_coreml
 

@@ -24,8 +24,13 @@ logger = logging.getLogger(__name__)
 DEMO_SESSION, DEMO_PAGE = "demo_session.npz", "demo.html"
 
 
-def run_demo(out: Path = Path("smartposer-demo"), seconds: float = 30.0, open_browser: bool = True, seed: int = 0,
-             log: Callable[[str], None] = logger.info) -> Path:
+def run_demo(
+    out: Path = Path("smartposer-demo"),
+    seconds: float = 30.0,
+    open_browser: bool = True,
+    seed: int = 0,
+    log: Callable[[str], None] = logger.info,
+) -> Path:
     """Simulate ``seconds`` of one wearer into ``out``, predict with the shipped default model, write the page."""
     from smartposer.training.simulator.procedural import simulate_session
 

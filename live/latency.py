@@ -54,8 +54,12 @@ def live_latency(runtime: Any, seconds: float = 40.0, busy: int | None = None, s
         try:
             for p in spinners:
                 p.start()
-            logger.info("streaming %.0f s at 25 Hz over loopback with %d busy process(es) on %d core(s)", seconds, busy,
-                        os.cpu_count() or 1)
+            logger.info(
+                "streaming %.0f s at 25 Hz over loopback with %d busy process(es) on %d core(s)",
+                seconds,
+                busy,
+                os.cpu_count() or 1,
+            )
             t0 = time.perf_counter()
             sender = ctx.Process(target=_send, args=(str(rec), server.port, server.token))
             sender.start()
@@ -75,8 +79,18 @@ def live_latency(runtime: Any, seconds: float = 40.0, busy: int | None = None, s
     due = stats["windows_due"]
     fraction = stats["poses"] / due if due else 0.0
     p99 = stats["latency"]["p99_s"]
-    return {"seconds": seconds, "busy_processes": busy, "cores": os.cpu_count(), "wall_s": round(wall, 2),
-            "windows_due": due, "poses": stats["poses"], "skipped_windows": stats["skipped_windows"],
-            "pose_fraction": round(fraction, 4), "latency_p50_s": stats["latency"]["p50_s"], "latency_p99_s": p99,
-            "goal_met": bool(fraction >= GOAL_FRACTION and p99 is not None and p99 <= GOAL_P99_S),
-            "lines": stats["lines"], "dropped": stats["dropped"]}
+    return {
+        "seconds": seconds,
+        "busy_processes": busy,
+        "cores": os.cpu_count(),
+        "wall_s": round(wall, 2),
+        "windows_due": due,
+        "poses": stats["poses"],
+        "skipped_windows": stats["skipped_windows"],
+        "pose_fraction": round(fraction, 4),
+        "latency_p50_s": stats["latency"]["p50_s"],
+        "latency_p99_s": p99,
+        "goal_met": bool(fraction >= GOAL_FRACTION and p99 is not None and p99 <= GOAL_P99_S),
+        "lines": stats["lines"],
+        "dropped": stats["dropped"],
+    }

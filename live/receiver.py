@@ -203,8 +203,9 @@ class _Capped:
         if isinstance(exc, OSError):  # the peer hung up early (BrokenPipe, reset) or went silent
             logger.debug("connection from %s ended: %s", client_address, exc)
         else:
-            logger.warning("connection from %s: %s: %s (a bug; -v shows the traceback)", client_address,
-                           type(exc).__name__, exc)
+            logger.warning(
+                "connection from %s: %s: %s (a bug; -v shows the traceback)", client_address, type(exc).__name__, exc
+            )
             logger.debug("traceback", exc_info=True)
 
 
@@ -226,8 +227,15 @@ class Connection:
         s = self.session.snapshot() if self.session else {"accepted": 0, "dropped": {}, "poses": 0}
         dropped = Counter(self.dropped)
         dropped.update(s.get("dropped", {}))
-        return {**s, "lines": self.lines, "hello": self.hello, "dropped": dict(dropped), "dropped_total": sum(dropped.values()),
-                "active": not self.done.is_set(), "predicting": self.session is not None and not self.drained.is_set()}
+        return {
+            **s,
+            "lines": self.lines,
+            "hello": self.hello,
+            "dropped": dict(dropped),
+            "dropped_total": sum(dropped.values()),
+            "active": not self.done.is_set(),
+            "predicting": self.session is not None and not self.drained.is_set(),
+        }
 
 
 class LiveServer:
@@ -235,11 +243,21 @@ class LiveServer:
     IPv4 or IPv6 address or a name; ``""`` (every interface, implicitly) is refused: say ``0.0.0.0`` or ``::``.
     ``realtime``: predictions on their own thread, newest window first (module docstring)."""
 
-    def __init__(self, runtime: SmartPoserRuntime, host: str = "127.0.0.1", port: int = 9000, http_port: int | None = None,
-                 token: str | None = None, realtime: bool = True, recorder: Any = None) -> None:
+    def __init__(
+        self,
+        runtime: SmartPoserRuntime,
+        host: str = "127.0.0.1",
+        port: int = 9000,
+        http_port: int | None = None,
+        token: str | None = None,
+        realtime: bool = True,
+        recorder: Any = None,
+    ) -> None:
         if not host:
-            raise UsageError("--host '': name the address to bind: 127.0.0.1 (this machine), 0.0.0.0 (every IPv4 "
-                             "interface) or :: (every interface)")
+            raise UsageError(
+                "--host '': name the address to bind: 127.0.0.1 (this machine), 0.0.0.0 (every IPv4 "
+                "interface) or :: (every interface)"
+            )
         if token is not None and not token:
             raise UsageError("--token '': the token must not be empty")
         self.runtime = runtime
@@ -273,7 +291,9 @@ class LiveServer:
         HttpThreaded.slots = self.http_slots = Slots(MAX_CONNECTIONS, self.refused, "http_")
         self.tcp = Threaded((host, port), Handler)
         try:
-            self.http = HttpThreaded((host, self.tcp.server_address[1] + 1 if http_port is None else http_port), self._http_handler())
+            self.http = HttpThreaded(
+                (host, self.tcp.server_address[1] + 1 if http_port is None else http_port), self._http_handler()
+            )
         except OSError:
             self.tcp.server_close()
             raise
@@ -322,8 +342,9 @@ class LiveServer:
                 if conn.session is not None and not had_session:
                     self.tcp_slots.promote(sock)
                     if self.realtime:
-                        threading.Thread(target=self._predict, args=(conn,), daemon=True,
-                                         name="smartposer-predict").start()
+                        threading.Thread(
+                            target=self._predict, args=(conn,), daemon=True, name="smartposer-predict"
+                        ).start()
                 elif self.realtime and conn.session is not None and conn.session.has_pending:
                     conn.wake.set()
         except OSError:
@@ -442,7 +463,10 @@ class LiveServer:
                 self.send_header("Content-Type", kind)
                 self.send_header("Content-Length", str(len(body)))
                 self.send_header("Cache-Control", "no-store")
-                self.send_header("Content-Security-Policy", "default-src 'none'; script-src 'unsafe-inline'; connect-src 'self'; style-src 'unsafe-inline'")
+                self.send_header(
+                    "Content-Security-Policy",
+                    "default-src 'none'; script-src 'unsafe-inline'; connect-src 'self'; style-src 'unsafe-inline'",
+                )
                 self.end_headers()
                 self.wfile.write(body)
 
@@ -466,8 +490,19 @@ class LiveServer:
                 conn = server.current
                 if url.path == "/pose":
                     p = conn.session.latest_pose() if conn and conn.session else None
-                    body = {"pose": None} if p is None else {"pose": {"t": p.timestamp, "frame": p.frame_index, "ready": p.ready,
-                                                                       "joints_m": p.joints_m.tolist(), "distance_m": p.distance_m}}
+                    body = (
+                        {"pose": None}
+                        if p is None
+                        else {
+                            "pose": {
+                                "t": p.timestamp,
+                                "frame": p.frame_index,
+                                "ready": p.ready,
+                                "joints_m": p.joints_m.tolist(),
+                                "distance_m": p.distance_m,
+                            }
+                        }
+                    )
                     self._send(200, json.dumps(body).encode(), "application/json")
                 elif url.path == "/stats":
                     body = {"session": conn.stats() if conn else None, "refused": dict(server.refused)}
@@ -502,15 +537,19 @@ LIVE_PAGE = """<!doctype html><html><head><meta charset="utf-8"><title>SmartPose
 style="border:1px solid #ccc"></canvas><p id="s">waiting for samples...</p><script>
 const c = document.getElementById("c"), ctx = c.getContext("2d"), S = 200;
 function drawView(j, ox, a, b, m, label) {
-  ctx.fillStyle = "#555"; ctx.fillText(label, ox + 8, 16); ctx.strokeStyle = "#1f77b4"; ctx.lineWidth = 4; ctx.beginPath();
-  j.forEach((p, k) => { const x = ox + 150 + (m ? -1 : 1) * p[a] * S, y = 150 - p[b] * S; k ? ctx.lineTo(x, y) : ctx.moveTo(x, y); });
+  ctx.fillStyle = "#555"; ctx.fillText(label, ox + 8, 16);
+  ctx.strokeStyle = "#1f77b4"; ctx.lineWidth = 4; ctx.beginPath();
+  j.forEach((p, k) => {
+    const x = ox + 150 + (m ? -1 : 1) * p[a] * S, y = 150 - p[b] * S; k ? ctx.lineTo(x, y) : ctx.moveTo(x, y);
+  });
   ctx.stroke();
 }
 async function tick() {
   try {
     const r = await (await fetch("/pose" + location.search)).json();
     if (r.pose) {
-      ctx.clearRect(0, 0, 600, 300); drawView(r.pose.joints_m, 0, 1, 2, true, "front"); drawView(r.pose.joints_m, 300, 0, 2, false, "side");
+      ctx.clearRect(0, 0, 600, 300);
+      drawView(r.pose.joints_m, 0, 1, 2, true, "front"); drawView(r.pose.joints_m, 300, 0, 2, false, "side");
       document.getElementById("s").textContent = "frame " + r.pose.frame + (r.pose.ready ? "" : " (warming up)") +
         ", UWB " + r.pose.distance_m.toFixed(2) + " m";
     }

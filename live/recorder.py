@@ -46,7 +46,9 @@ class SessionRecorder:
             if key not in self._open:
                 try:
                     self.folder.mkdir(parents=True, exist_ok=True)
-                    writer = SessionLogWriter(self.folder, session_header(arm_span, recorder=self.recorder), self.max_bytes)
+                    writer = SessionLogWriter(
+                        self.folder, session_header(arm_span, recorder=self.recorder), self.max_bytes
+                    )
                 except (OSError, ValueError) as exc:
                     log.warning("recording: cannot start a session log in %s: %s", self.folder, exc)
                     writer = None
@@ -62,10 +64,15 @@ class SessionRecorder:
                 over = writer.over_limit
                 writer.write(sample_line(msg.kind, msg.t, msg.q, msg.a, msg.d, msg.phase, rx - self._t0[key]))
                 if writer.over_limit == 1 and over == 0:
-                    log.warning("recording: %s reached its size limit (%d bytes); later samples are not recorded",
-                                writer.path, writer.max_bytes)
+                    log.warning(
+                        "recording: %s reached its size limit (%d bytes); later samples are not recorded",
+                        writer.path,
+                        writer.max_bytes,
+                    )
             except (OSError, ValueError) as exc:
-                log.warning("recording: %s cannot be written (%s); the rest of the session is not recorded", writer.path, exc)
+                log.warning(
+                    "recording: %s cannot be written (%s); the rest of the session is not recorded", writer.path, exc
+                )
                 self._close(key)
                 self._open[key] = None
                 self.failed += 1

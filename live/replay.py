@@ -20,8 +20,9 @@ def recording_lines(rec, token: str) -> list[tuple[float, bytes]]:
     return lines + [(e.arrival, event_line(e)) for e in events]
 
 
-def replay(recording: Path, host: str, port: int, speed: float = 1.0, token: str = "",
-           extra_lines: list[bytes] | None = None) -> int:
+def replay(
+    recording: Path, host: str, port: int, speed: float = 1.0, token: str = "", extra_lines: list[bytes] | None = None
+) -> int:
     """Stream a recording at ``speed`` x real time to a receiver; returns the number of lines sent."""
     if not speed > 0:
         raise SmartPoserError(f"speed {speed!r}: must be a positive number")
@@ -31,7 +32,9 @@ def replay(recording: Path, host: str, port: int, speed: float = 1.0, token: str
     try:
         sock = socket.create_connection((host, port), timeout=10)
     except OSError as exc:
-        raise SmartPoserError(f"--to {host}:{port}: cannot connect ({exc.strerror or exc}); is `smartposer serve` running there?") from None
+        raise SmartPoserError(
+            f"--to {host}:{port}: cannot connect ({exc.strerror or exc}); is `smartposer serve` running there?"
+        ) from None
     with sock:
         try:
             for k, (t, line) in enumerate(lines):
@@ -45,6 +48,8 @@ def replay(recording: Path, host: str, port: int, speed: float = 1.0, token: str
                         sock.sendall(extra)
                         sent += 1
         except OSError as exc:
-            raise SmartPoserError(f"--to {host}:{port}: the receiver closed the connection after {sent} lines "
-                                  f"({exc.strerror or exc}); a wrong token, or another session is active") from None
+            raise SmartPoserError(
+                f"--to {host}:{port}: the receiver closed the connection after {sent} lines "
+                f"({exc.strerror or exc}); a wrong token, or another session is active"
+            ) from None
     return sent

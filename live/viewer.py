@@ -36,12 +36,12 @@ logger = logging.getLogger(__name__)
 MAX_PAGE_FRAMES = 3000
 #: how every page we write begins (``viewer_page`` recognises an earlier one by it, so only a page of ours is
 #: ever replaced)
-PAGE_HEAD = ('<!doctype html>\n<html lang="en"><head><meta charset="utf-8">\n'
-             '<meta http-equiv="Content-Security-Policy"')
+PAGE_HEAD = '<!doctype html>\n<html lang="en"><head><meta charset="utf-8">\n<meta http-equiv="Content-Security-Policy"'
 
 _PAGE = r"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
-<meta http-equiv="Content-Security-Policy" content="default-src 'none'; script-src '__SCRIPT_HASH__'; style-src 'unsafe-inline'; img-src data:">
+<meta http-equiv="Content-Security-Policy" content="default-src 'none'; script-src '__SCRIPT_HASH__'; style-src "
+                                                   "'unsafe-inline'; img-src data:">
 <title>SmartPoser viewer: __TITLE__</title>
 <style>
 body{font:14px system-ui,sans-serif;margin:16px;background:#fafafa;color:#222}
@@ -115,7 +115,8 @@ function drawDistance() {
     D.dist[key].forEach((v, k) => { const x = k / (N - 1) * W, y = H - 18 - Math.min(v, hi) / hi * (H - 30); if (k === 0) ctx.moveTo(x, y); else ctx.lineTo(x, y); });
     ctx.stroke();
   }
-  ctx.fillStyle = "#333"; ctx.fillText("UWB distance (m, 0 - " + hi.toFixed(2) + "): grey raw, blue corrected, red true", 8, H - 4);
+  ctx.fillStyle = "#333"; ctx.fillText("UWB distance (m, 0 - " + hi.toFixed(2) + "): grey raw, blue corrected, red "
+                                                                                 "true", 8, H - 4);
   const x = frame / (N - 1) * W; ctx.strokeStyle = "#000"; ctx.beginPath(); ctx.moveTo(x, 0); ctx.lineTo(x, H - 16); ctx.stroke();
 }
 function step() { frame = (frame + 1) % N; draw(); }
@@ -163,8 +164,14 @@ def page_data(recording: Path, runtime: SmartPoserRuntime, max_frames: int = MAX
     joints, distance = runtime.predict_recording(proc.features)
     n = min(len(joints), max_frames)
     if len(joints) > n:
-        logger.warning("the page shows the first %d of %d frames (%.0f of %.0f s); it embeds at most %d",
-                       n, len(joints), n / 25, len(joints) / 25, max_frames)
+        logger.warning(
+            "the page shows the first %d of %d frames (%.0f of %.0f s); it embeds at most %d",
+            n,
+            len(joints),
+            n / 25,
+            len(joints) / 25,
+            max_frames,
+        )
     span = proc.arm_span_m
     data = {
         "title": display_name(recording),
@@ -174,7 +181,10 @@ def page_data(recording: Path, runtime: SmartPoserRuntime, max_frames: int = MAX
         "arm_span": span,
         "t": proc.t[:n].round(3).tolist(),
         "pred": (joints[:n] * span).round(4).tolist(),
-        "dist": {"raw": proc.raw_distance_m[:n].round(4).tolist(), "corrected": (distance[:n] * span).round(4).tolist()},
+        "dist": {
+            "raw": proc.raw_distance_m[:n].round(4).tolist(),
+            "corrected": (distance[:n] * span).round(4).tolist(),
+        },
         "truth": None,
         "err": None,
     }
@@ -196,8 +206,10 @@ def _finite(values: object, name: str, recording: Path) -> None:
     arr = np.asarray(values, dtype=float)
     if not np.isfinite(arr).all():
         idx = int(np.argwhere(~np.isfinite(arr))[0][0])
-        raise RecordingError(f"{recording}: the page's {name!r} is not finite at frame {idx} (ground truth or "
-                             "values too large to draw?); nothing written")
+        raise RecordingError(
+            f"{recording}: the page's {name!r} is not finite at frame {idx} (ground truth or "
+            "values too large to draw?); nothing written"
+        )
 
 
 def render_page(data: dict) -> str:
@@ -208,7 +220,12 @@ def render_page(data: dict) -> str:
     (by hash): no network access, no inline event handlers."""
     payload = json.dumps(data, allow_nan=False).replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
     digest = base64.b64encode(hashlib.sha256(_SCRIPT.encode()).digest()).decode()
-    values = {"TITLE": html.escape(str(data["title"])), "DATA": payload, "SCRIPT": _SCRIPT, "SCRIPT_HASH": f"sha256-{digest}"}
+    values = {
+        "TITLE": html.escape(str(data["title"])),
+        "DATA": payload,
+        "SCRIPT": _SCRIPT,
+        "SCRIPT_HASH": f"sha256-{digest}",
+    }
     return re.sub(r"__(TITLE|DATA|SCRIPT|SCRIPT_HASH)__", lambda m: values[m.group(1)], _PAGE)
 
 
@@ -223,8 +240,9 @@ def viewer_page(path: Path) -> None:
 def check_page_out(out: Path, recording: Path | None = None) -> Path:
     """Before any work: ``out`` is not the recording, and is new or an earlier viewer page (by content)."""
     out = Path(out)
-    if recording is not None and (out == Path(recording) or (out.exists() and Path(recording).exists()
-                                                             and os.path.samefile(out, recording))):
+    if recording is not None and (
+        out == Path(recording) or (out.exists() and Path(recording).exists() and os.path.samefile(out, recording))
+    ):
         raise UsageError(f"--out {out}: is the recording itself; choose another page name")
     check_replaceable(out, True, viewer_page, "viewer page", UsageError)
     return out
@@ -233,5 +251,6 @@ def check_page_out(out: Path, recording: Path | None = None) -> Path:
 def write_page(data: dict, out: Path) -> Path:
     """The page, as UTF-8 whatever the locale, through a temporary file; it replaces only a viewer page."""
     page = render_page(data)
-    return atomic_write(out, lambda tmp: tmp.write_text(page, encoding="utf-8"), replaces=viewer_page,
-                        what="viewer page")
+    return atomic_write(
+        out, lambda tmp: tmp.write_text(page, encoding="utf-8"), replaces=viewer_page, what="viewer page"
+    )

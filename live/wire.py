@@ -131,5 +131,11 @@ def event_line(e) -> bytes:
     if e.kind == "uwb":
         msg: dict[str, Any] = {"type": "uwb", "t": e.t, "d": e.distance_m, "phase": e.phase}
     else:
-        msg = {"type": e.kind, "t": e.t, "q": np.asarray(e.quat, float).tolist(), "a": np.asarray(e.acc_g, float).tolist(), "phase": e.phase}
+        msg = {
+            "type": e.kind,
+            "t": e.t,
+            "q": np.asarray(e.quat, float).tolist(),
+            "a": np.asarray(e.acc_g, float).tolist(),
+            "phase": e.phase,
+        }
     return json.dumps(msg).encode() + b"\n"

@@ -57,7 +57,9 @@ class FrameAssembler:
     WATCH_WAIT_S: float = 0.12
     """How long a frame waits for a late watch sample before it is assembled with what has arrived."""
 
-    def __init__(self, watch_stale_s: float | None = None, uwb_stale_s: float | None = None, watch_wait_s: float | None = None) -> None:
+    def __init__(
+        self, watch_stale_s: float | None = None, uwb_stale_s: float | None = None, watch_wait_s: float | None = None
+    ) -> None:
         self.watch_stale_s = self.WATCH_STALE_S if watch_stale_s is None else float(watch_stale_s)
         self.uwb_stale_s = self.UWB_STALE_S if uwb_stale_s is None else float(uwb_stale_s)
         self.watch_wait_s = self.WATCH_WAIT_S if watch_wait_s is None else float(watch_wait_s)
@@ -76,7 +78,9 @@ class FrameAssembler:
             raise InputError(f"{stream} sample {self.count[stream]}: timestamp is not finite")
         if held is not None:
             if any(h[0] == value for h in held):
-                raise InputError(f"{stream} sample {self.count[stream]}: timestamp {value:.6f} s repeats an earlier sample")
+                raise InputError(
+                    f"{stream} sample {self.count[stream]}: timestamp {value:.6f} s repeats an earlier sample"
+                )
             return value
         if value <= self._last[stream]:
             raise InputError(
@@ -146,9 +150,16 @@ class FrameAssembler:
         else:
             d, age = np.nan, np.inf
         return AssembledFrame(
-            t=t, phone_quat=q, phone_acc_g=a, watch_quat=wq, watch_acc_g=wa, watch_dt=float(watch_dt),
-            distance_m=float(d), uwb_age_s=float(age),
-            watch_stale=not (abs(watch_dt) <= self.watch_stale_s), uwb_stale=not (age <= self.uwb_stale_s),
+            t=t,
+            phone_quat=q,
+            phone_acc_g=a,
+            watch_quat=wq,
+            watch_acc_g=wa,
+            watch_dt=float(watch_dt),
+            distance_m=float(d),
+            uwb_age_s=float(age),
+            watch_stale=not (abs(watch_dt) <= self.watch_stale_s),
+            uwb_stale=not (age <= self.uwb_stale_s),
         )
 
 

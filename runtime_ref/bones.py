@@ -28,11 +28,15 @@ class BoneLengths:
     forearm_m: float
 
     @classmethod
-    def for_wearer(cls, arm_span: float, upper_arm_m: float | None = None, forearm_m: float | None = None) -> BoneLengths:
+    def for_wearer(
+        cls, arm_span: float, upper_arm_m: float | None = None, forearm_m: float | None = None
+    ) -> BoneLengths:
         """The measured lengths where given, else the anthropometric proportions of the arm span."""
         span = check_arm_span(arm_span)
-        return cls(_length(upper_arm_m, layout.UPPER_ARM_PER_SPAN * span, "upper_arm_m"),
-                   _length(forearm_m, layout.FOREARM_PER_SPAN * span, "forearm_m"))
+        return cls(
+            _length(upper_arm_m, layout.UPPER_ARM_PER_SPAN * span, "upper_arm_m"),
+            _length(forearm_m, layout.FOREARM_PER_SPAN * span, "forearm_m"),
+        )
 
 
 def _length(value: float | None, default: float, field: str) -> float:
@@ -46,7 +50,9 @@ def _length(value: float | None, default: float, field: str) -> float:
     return float(value)
 
 
-def joints_in_metres(joints_span: np.ndarray, arm_span: float, bones: BoneLengths | None, projected: bool) -> np.ndarray:
+def joints_in_metres(
+    joints_span: np.ndarray, arm_span: float, bones: BoneLengths | None, projected: bool
+) -> np.ndarray:
     """(..., 3, 3) model output in arm-span units -> metres, each segment at the wearer's length.
 
     For a model without the bone projection (``projected`` false) the output is only scaled by the span.

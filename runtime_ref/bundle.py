@@ -74,7 +74,9 @@ def describe_mismatch(config: ModelConfig, arrays: Mapping[str, tuple[int, ...]]
     missing = sorted(set(want) - set(arrays))
     unexpected = sorted(set(arrays) - set(want))
     misshaped = sorted(
-        f"{k}: expected {want[k]}, got {tuple(arrays[k])}" for k in set(want) & set(arrays) if tuple(arrays[k]) != want[k]
+        f"{k}: expected {want[k]}, got {tuple(arrays[k])}"
+        for k in set(want) & set(arrays)
+        if tuple(arrays[k]) != want[k]
     )
     if not (missing or unexpected or misshaped):
         return None
@@ -110,6 +112,7 @@ class WeightsBundle:
         payload["__config__"] = np.array(self.config.to_json())
         payload["__source_sha256__"] = np.array(self.source_sha256)
         payload["__weights_digest__"] = np.array(weights_digest({k: payload[k] for k in self.arrays}))
+
         def write(tmp: Path) -> None:
             with open(tmp, "wb") as fh:
                 np.savez(fh, **payload)  # type: ignore[arg-type]  # numpy stubs type **kwds as allow_pickle
@@ -129,7 +132,8 @@ def load_bundle(path: str | os.PathLike) -> WeightsBundle:
         raise BundleError(f"{path}: field '__format__' is {str(data['__format__'])!r}, expected {BUNDLE_FORMAT!r}")
     if int(data["__format_version__"]) != BUNDLE_FORMAT_VERSION:
         raise BundleError(
-            f"{path}: bundle format version {int(data['__format_version__'])}, this toolkit reads {BUNDLE_FORMAT_VERSION}"
+            f"{path}: bundle format version {int(data['__format_version__'])}, this toolkit reads "
+            f"{BUNDLE_FORMAT_VERSION}"
         )
     try:
         config = ModelConfig.from_dict(json.loads(str(data["__config__"])), where=f"{path}: field '__config__'")
@@ -144,8 +148,10 @@ def load_bundle(path: str | os.PathLike) -> WeightsBundle:
     arrays = {k: v for k, v in data.items() if k not in _META}
     digest = weights_digest(arrays)
     if digest != str(data["__weights_digest__"]):
-        raise BundleError(f"{path}: weights digest mismatch (file altered or corrupted): stored "
-                          f"{str(data['__weights_digest__'])[:12]}..., computed {digest[:12]}...")
+        raise BundleError(
+            f"{path}: weights digest mismatch (file altered or corrupted): stored "
+            f"{str(data['__weights_digest__'])[:12]}..., computed {digest[:12]}..."
+        )
     for name, a in arrays.items():
         if not np.isfinite(a).all():
             raise BundleError(f"{path}: weight {name!r} contains NaN or inf")

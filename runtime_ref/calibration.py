@@ -75,7 +75,8 @@ class Calibration:
     watch_acc_bias: np.ndarray
 
     def apply(self, phone_quat: Any, phone_acc_g: Any, watch_quat: Any, watch_acc_g: Any) -> tuple[np.ndarray, ...]:
-        """Raw (T, 4) quaternions and (T, 3) user accelerations in g -> calibrated R_p, R_w (T, 3, 3), a_p, a_w (T, 3) m/s^2."""
+        """Raw (T, 4) quaternions and (T, 3) user accelerations in g -> calibrated R_p, R_w (T, 3, 3), a_p, a_w
+        (T, 3) m/s^2."""
         qp = check_quaternions(phone_quat, "phone_quat", time_axis=True)
         qw = check_quaternions(watch_quat, "watch_quat", time_axis=True)
         ap = as_float_array(phone_acc_g, "phone_acc", (qp.shape[0], 3), time_axis=True) * layout.GRAVITY_M_S2
@@ -113,8 +114,11 @@ def _inliers(q: np.ndarray, limit_deg: float) -> np.ndarray:
 def _enough(phase: str, field: str, keep: np.ndarray, what: str) -> None:
     n, k = keep.shape[0], int(keep.sum())
     if k < MIN_CALIBRATION_SAMPLES or k < MIN_INLIER_FRACTION * n:
-        raise CalibrationError(phase, f"{field}: moved during the {_PHASE_NAMES[phase]} phase "
-                                      f"({n - k} of {n} samples {what}); keep still and repeat that phase")
+        raise CalibrationError(
+            phase,
+            f"{field}: moved during the {_PHASE_NAMES[phase]} phase "
+            f"({n - k} of {n} samples {what}); keep still and repeat that phase",
+        )
 
 
 _PHASE_NAMES = {"still": "side-by-side", "tpose": "T-pose"}
@@ -123,8 +127,10 @@ _PHASE_NAMES = {"still": "side-by-side", "tpose": "T-pose"}
 def _count(phase: str, field: str, q: Any) -> np.ndarray:
     qq = check_quaternions(q, f"{field}_quat", time_axis=True)
     if qq.shape[0] < MIN_CALIBRATION_SAMPLES:
-        raise CalibrationError(phase, f"{field}: {qq.shape[0]} samples in the {_PHASE_NAMES[phase]} phase, "
-                                      f"need >= {MIN_CALIBRATION_SAMPLES}")
+        raise CalibrationError(
+            phase,
+            f"{field}: {qq.shape[0]} samples in the {_PHASE_NAMES[phase]} phase, need >= {MIN_CALIBRATION_SAMPLES}",
+        )
     return qq
 
 
@@ -141,8 +147,9 @@ def _still(field: str, q: Any, acc_g: Any, outliers: dict[str, int] | None = Non
     spread = np.degrees(np.arccos(np.clip((np.trace(mean.T @ R, axis1=-2, axis2=-1) - 1) / 2, -1, 1))).max()
     if spread > MAX_STILL_ROTATION_SPREAD_DEG:
         raise CalibrationError(
-            "still", f"{field}: moved during the side-by-side phase "
-            f"({spread:.1f} deg > {MAX_STILL_ROTATION_SPREAD_DEG} deg); keep both devices still and repeat"
+            "still",
+            f"{field}: moved during the side-by-side phase "
+            f"({spread:.1f} deg > {MAX_STILL_ROTATION_SPREAD_DEG} deg); keep both devices still and repeat",
         )
     if outliers is not None:
         outliers[f"still_{field}"] = int((~keep).sum())
@@ -159,8 +166,13 @@ def _tpose(field: str, q: Any, outliers: dict[str, int] | None = None) -> np.nda
 
 
 def calibrate(
-    still_phone_quat: Any, still_phone_acc_g: Any, still_watch_quat: Any, still_watch_acc_g: Any,
-    tpose_phone_quat: Any, tpose_watch_quat: Any, outliers: dict[str, int] | None = None,
+    still_phone_quat: Any,
+    still_phone_acc_g: Any,
+    still_watch_quat: Any,
+    still_watch_acc_g: Any,
+    tpose_phone_quat: Any,
+    tpose_watch_quat: Any,
+    outliers: dict[str, int] | None = None,
 ) -> Calibration:
     """Both phases' raw samples -> ``Calibration`` (formulas in the module docstring). A phase that cannot
     calibrate raises ``CalibrationError`` naming it; ``outliers``, if given, receives the number of samples
@@ -174,8 +186,9 @@ def calibrate(
     horiz = np.array([forearm[0], forearm[1], 0.0])
     if np.linalg.norm(horiz) < MIN_HORIZONTAL_FOREARM:
         raise CalibrationError(
-            "tpose", "tpose_watch_quat: the forearm is not horizontal during the T-pose "
-            f"(horizontal part {np.linalg.norm(horiz):.2f} < {MIN_HORIZONTAL_FOREARM}); hold the arm out sideways"
+            "tpose",
+            "tpose_watch_quat: the forearm is not horizontal during the T-pose "
+            f"(horizontal part {np.linalg.norm(horiz):.2f} < {MIN_HORIZONTAL_FOREARM}); hold the arm out sideways",
         )
     y_body = horiz / np.linalg.norm(horiz)
     z = np.array([0.0, 0.0, 1.0])

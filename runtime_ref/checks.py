@@ -59,7 +59,9 @@ def rotation_defect(R: np.ndarray) -> np.ndarray:
     return np.maximum(ortho, det)
 
 
-def check_rotations(R: np.ndarray, field: str, index: int | None = None, tol: float = layout.ROTATION_TOLERANCE) -> None:
+def check_rotations(
+    R: np.ndarray, field: str, index: int | None = None, tol: float = layout.ROTATION_TOLERANCE
+) -> None:
     """Refuse matrices that are not rotations (R^T R = I and det R = +1 within ``tol``)."""
     defect = rotation_defect(R)
     bad = np.atleast_1d(defect > tol)
@@ -84,7 +86,9 @@ def check_arm_span(arm_span: Any, field: str = "arm_span") -> float:
     return value
 
 
-def check_feature_frames(frames: Any, field: str, first_index: int | None = None, window: int | None = None) -> np.ndarray:
+def check_feature_frames(
+    frames: Any, field: str, first_index: int | None = None, window: int | None = None
+) -> np.ndarray:
     """Check a (T, 25) block of feature frames (or (B, T, 25) when ``window`` is given as T with batch)."""
     arr = np.asarray(frames)
     if window is None:
@@ -113,7 +117,9 @@ def check_feature_frames(frames: Any, field: str, first_index: int | None = None
                 where = f"{field} at frame {first_index + i}: {name}"
             else:
                 where = f"{field} {name} at frame {i}"
-            raise InputError(f"{where}: not a rotation matrix (defect {float(defect[i]):.3g} > {layout.ROTATION_TOLERANCE:g})")
+            raise InputError(
+                f"{where}: not a rotation matrix (defect {float(defect[i]):.3g} > {layout.ROTATION_TOLERANCE:g})"
+            )
     return arr
 
 

@@ -12,9 +12,16 @@ from .errors import SmartPoserError
 #: Documented ranges of every field, checked before anything is allocated: a small file claiming a
 #: 4000-unit LSTM is refused here, not after gigabytes (hidden 256 is ~8x the paper's pose network).
 BOUNDS: dict[str, tuple[int, int]] = {
-    "n_features": (1, 64), "corrector_hidden": (1, 256), "corrector_layers": (1, 4), "pose_hidden": (1, 256),
-    "pose_layers": (2, 4), "n_outputs": (1, 64), "window": (2, 1000), "output_index": (0, 999),
-    "layout_version": (1, 1000), "project_bones": (0, 1),
+    "n_features": (1, 64),
+    "corrector_hidden": (1, 256),
+    "corrector_layers": (1, 4),
+    "pose_hidden": (1, 256),
+    "pose_layers": (2, 4),
+    "n_outputs": (1, 64),
+    "window": (2, 1000),
+    "output_index": (0, 999),
+    "layout_version": (1, 1000),
+    "project_bones": (0, 1),
 }
 
 
@@ -42,10 +49,14 @@ class ModelConfig:
             value = getattr(self, field.name)
             lo, hi = BOUNDS[field.name]
             if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:
-                raise SmartPoserError(f"model config field {field.name!r} must be an integer in {lo}..{hi}, got {value!r}")
+                raise SmartPoserError(
+                    f"model config field {field.name!r} must be an integer in {lo}..{hi}, got {value!r}"
+                )
         if self.n_features != layout.N_FEATURES or self.n_outputs != layout.N_OUTPUTS:
-            raise SmartPoserError(f"model config: n_features {self.n_features} / n_outputs {self.n_outputs} must be "
-                                  f"{layout.N_FEATURES} / {layout.N_OUTPUTS} (the frame layout)")
+            raise SmartPoserError(
+                f"model config: n_features {self.n_features} / n_outputs {self.n_outputs} must be "
+                f"{layout.N_FEATURES} / {layout.N_OUTPUTS} (the frame layout)"
+            )
         if self.pose_layers < 2:
             raise SmartPoserError("model config field 'pose_layers' must be >= 2 (the pruned path needs two layers)")
         if not self.output_index < self.window:

@@ -20,8 +20,13 @@ EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report it; also used for SIGTE
 
 #: name -> code, every exit the command line can end with
 EXIT_CODES: dict[str, int] = {
-    "EXIT_OK": EXIT_OK, "EXIT_PARITY": EXIT_PARITY, "EXIT_USAGE": EXIT_USAGE, "EXIT_INPUT": EXIT_INPUT,
-    "EXIT_CONVERSION": EXIT_CONVERSION, "EXIT_DEPENDENCY": EXIT_DEPENDENCY, "EXIT_INTERNAL": EXIT_INTERNAL,
+    "EXIT_OK": EXIT_OK,
+    "EXIT_PARITY": EXIT_PARITY,
+    "EXIT_USAGE": EXIT_USAGE,
+    "EXIT_INPUT": EXIT_INPUT,
+    "EXIT_CONVERSION": EXIT_CONVERSION,
+    "EXIT_DEPENDENCY": EXIT_DEPENDENCY,
+    "EXIT_INTERNAL": EXIT_INTERNAL,
     "EXIT_INTERRUPTED": EXIT_INTERRUPTED,
 }
 
@@ -114,9 +119,16 @@ class AlignmentError(SmartPoserError):
 
 #: which ``pip install "smartposer-deploy[...]"`` brings a missing module
 EXTRA_OF_MODULE = {
-    "torch": "export", "coremltools": "export", "onnx": "export", "onnxruntime": "export",
-    "scipy": "train", "matplotlib": "train", "tqdm": "train", "pybullet": "train",
-    "seglearn": "realdata", "skinematics": "realdata",
+    "torch": "export",
+    "coremltools": "export",
+    "onnx": "export",
+    "onnxruntime": "export",
+    "scipy": "train",
+    "matplotlib": "train",
+    "tqdm": "train",
+    "pybullet": "train",
+    "seglearn": "realdata",
+    "skinematics": "realdata",
 }
 
 
@@ -144,4 +156,7 @@ def install_hint(exc: ModuleNotFoundError) -> str:
     """The pip line that brings a missing module, by the extra that holds it."""
     top = (exc.name or "").split(".")[0]
     extra = EXTRA_OF_MODULE.get(top, "all")
-    return f'pip install "smartposer-deploy[{extra}]" (from a checkout: python3 -m pip install -c constraints.txt -e ".[{extra}]")'
+    return (
+        f'pip install "smartposer-deploy[{extra}]" '
+        f'(from a checkout: python3 -m pip install -c constraints.txt -e ".[{extra}]")'
+    )

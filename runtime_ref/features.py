@@ -19,7 +19,9 @@ from .checks import as_float_array, check_arm_span, check_rotations
 from .errors import InputError
 
 
-def _encode(R_p: np.ndarray, R_w: np.ndarray, a_p: np.ndarray, a_w: np.ndarray, d: np.ndarray, span: float) -> np.ndarray:
+def _encode(
+    R_p: np.ndarray, R_w: np.ndarray, a_p: np.ndarray, a_w: np.ndarray, d: np.ndarray, span: float
+) -> np.ndarray:
     """The formulas, on stacked arrays with a leading time axis (no checks)."""
     T = R_p.shape[0]
     out = np.empty((T, layout.N_FEATURES), dtype=np.float64)

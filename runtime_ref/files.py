@@ -118,20 +118,25 @@ def _check_npy_headers(path: Path, infos: list, error: type[Exception], what: st
                     else:
                         raise ValueError(f"unknown .npy format version {major}")
                 if dtype.hasobject:
-                    raise error(f"{path}: not a readable {what}: member {info.filename!r} holds Python objects "
-                                "(a pickle); refused")
+                    raise error(
+                        f"{path}: not a readable {what}: member {info.filename!r} holds Python objects "
+                        "(a pickle); refused"
+                    )
                 count = 1
                 for dim in shape:
                     count *= int(dim)
                 declared += count * dtype.itemsize
                 if declared > limit:
-                    raise error(f"{path}: member {info.filename!r} of the {what} declares shape {tuple(shape)} "
-                                f"({declared} bytes in all, > {limit}); refused before loading")
+                    raise error(
+                        f"{path}: member {info.filename!r} of the {what} declares shape {tuple(shape)} "
+                        f"({declared} bytes in all, > {limit}); refused before loading"
+                    )
     except (zipfile.BadZipFile, OSError, EOFError, ValueError, RuntimeError, NotImplementedError) as exc:
         if isinstance(exc, error):
             raise
-        raise error(f"{path}: not a readable {what} (.npz with a bad .npy header, truncated or corrupt?): "
-                    f"{exc}") from None
+        raise error(
+            f"{path}: not a readable {what} (.npz with a bad .npy header, truncated or corrupt?): {exc}"
+        ) from None
 
 
 def read_regular_bytes(path: str | os.PathLike, error: type[Exception], what: str, max_bytes: int) -> bytes:
@@ -178,20 +183,24 @@ def matplotlib_png(path: Path) -> None:
 
 def json_with_keys(*keys: str, max_bytes: int = 256 << 20) -> Callable[[Path], None]:
     """A recogniser of a JSON object of at most ``max_bytes`` holding ``keys``: a report written earlier."""
+
     def loads(path: Path) -> None:
         text = read_regular_bytes(path, ValueError, "file", max_bytes).decode("utf-8")
         data = json.loads(text)
         if not isinstance(data, dict) or not all(k in data for k in keys):
             raise ValueError(f"not a JSON report with the fields {', '.join(keys)}")
+
     return loads
 
 
 def text_starting_with(prefix: str, max_bytes: int = 64 << 20) -> Callable[[Path], None]:
     """A recogniser of a text file that starts with ``prefix`` (a report's fixed first line)."""
+
     def loads(path: Path) -> None:
         head = read_regular_bytes(path, ValueError, "file", max_bytes)[: len(prefix.encode())]
         if head != prefix.encode():
             raise ValueError(f"does not start with {prefix!r}")
+
     return loads
 
 
@@ -268,9 +277,14 @@ def _check_existing(path: Path, replaces: Callable[[Path], object] | None, what:
             raise UsageError(f"{path}: not a {what} written by this toolkit, refusing to replace it ({exc})") from None
 
 
-def atomic_write(path: str | os.PathLike, write: Callable[[Path], object],
-                 check: Callable[[Path], object] | None = None, replaces: Callable[[Path], object] | None = None,
-                 what: str = "file", new_only: bool = False) -> Path:
+def atomic_write(
+    path: str | os.PathLike,
+    write: Callable[[Path], object],
+    check: Callable[[Path], object] | None = None,
+    replaces: Callable[[Path], object] | None = None,
+    what: str = "file",
+    new_only: bool = False,
+) -> Path:
     """``write(tmp)`` then ``check(tmp)`` then rename to ``path``; on any failure (SIGTERM included) the
     temporary is removed and an existing ``path`` is untouched.
 
@@ -318,8 +332,14 @@ def _place(tmp: Path, path: Path, replaces: Callable[[Path], object] | None, wha
     raise UsageError(f"{path}: keeps changing while it is being written; nothing written")
 
 
-def check_replaceable(path: str | os.PathLike[str], force: bool, loads: Callable[[Path], object], what: str,
-                      error: type[Exception], folder: bool = False) -> None:
+def check_replaceable(
+    path: str | os.PathLike[str],
+    force: bool,
+    loads: Callable[[Path], object],
+    what: str,
+    error: type[Exception],
+    folder: bool = False,
+) -> None:
     """Before any work is spent: an existing ``path`` is refused (``error``, naming ``--force``); with ``force``
     it is replaced only if ``loads`` accepts it, i.e. it is a ``what`` written earlier, never something we did
     not create. ``loads`` raises on anything else. A file must be a regular file; with ``folder``, a folder
@@ -367,8 +387,12 @@ def _stale_builds(path: Path) -> list[Path]:
     return stale
 
 
-def atomic_dir(path: str | os.PathLike, build: Callable[[Path], None], force: bool = False,
-               replaces: Callable[[Path], object] | None = None) -> Path:
+def atomic_dir(
+    path: str | os.PathLike,
+    build: Callable[[Path], None],
+    force: bool = False,
+    replaces: Callable[[Path], object] | None = None,
+) -> Path:
     """Build a whole folder in a temporary sibling and move it into place when ``build`` returned.
 
     An existing ``path`` is kept unless ``force``; with ``force`` it is replaced only after the new one is
@@ -423,8 +447,10 @@ def _place_dir(tmp: Path, path: Path, force: bool, replaces: Callable[[Path], ob
         try:
             replaces(path)
         except Exception as exc:  # noqa: BLE001 - what the recogniser refuses is not ours to replace
-            raise UsageError(f"{path}: changed while building and is no longer an output of ours ({exc}); "
-                             "left as it is, nothing written") from None
+            raise UsageError(
+                f"{path}: changed while building and is no longer an output of ours ({exc}); "
+                "left as it is, nothing written"
+            ) from None
     old = Path(tempfile.mkdtemp(prefix=f".old-{path.name}-", dir=path.parent))
     os.rmdir(old)
     os.replace(path, old)
@@ -450,17 +476,29 @@ def check_fixed_output(path: str | os.PathLike, loads: Callable[[Path], object],
 def write_plot(fig: object, path: str | os.PathLike, dpi: int = 100) -> Path:
     """A matplotlib figure as a PNG through a temporary file and a rename; it replaces only a plot of ours,
     never writes through a link."""
-    return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"),  # type: ignore[attr-defined]
-                        replaces=matplotlib_png, what="plot")
+    return atomic_write(
+        path,
+        lambda tmp: fig.savefig(tmp, dpi=dpi, format="png"),  # type: ignore[attr-defined]
+        replaces=matplotlib_png,
+        what="plot",
+    )
 
 
-def write_json(path: str | os.PathLike, data: object, loads: Callable[[Path], object], what: str,
-               indent: int | None = 2, separators: tuple[str, str] | None = None) -> Path:
+def write_json(
+    path: str | os.PathLike,
+    data: object,
+    loads: Callable[[Path], object],
+    what: str,
+    indent: int | None = 2,
+    separators: tuple[str, str] | None = None,
+) -> Path:
     """Strict JSON (no NaN or Infinity: a ``UsageError`` names the path) through a temporary file; it
     replaces only what ``loads`` recognises."""
     try:
         text = json.dumps(data, indent=indent, separators=separators, allow_nan=False)
     except ValueError as exc:
-        raise InputError(f"{path}: the {what} would hold a value JSON cannot carry (NaN or infinity, from the "
-                         f"input data?: {exc}); nothing written") from None
+        raise InputError(
+            f"{path}: the {what} would hold a value JSON cannot carry (NaN or infinity, from the "
+            f"input data?: {exc}); nothing written"
+        ) from None
     return atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), replaces=loads, what=what)

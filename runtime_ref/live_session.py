@@ -94,15 +94,26 @@ class SessionStats:
 
     def to_dict(self) -> dict[str, Any]:
         """The counters the Swift session keeps too (the conformance fixture compares them)."""
-        return {"accepted": self.accepted, "dropped": dict(self.dropped), "dropped_total": sum(self.dropped.values()),
-                "stale_frames": self.stale_frames, "refused_frames": self.refused_frames,
-                "calibrations_failed": self.calibrations_failed, "poses": self.poses}
+        return {
+            "accepted": self.accepted,
+            "dropped": dict(self.dropped),
+            "dropped_total": sum(self.dropped.values()),
+            "stale_frames": self.stale_frames,
+            "refused_frames": self.refused_frames,
+            "calibrations_failed": self.calibrations_failed,
+            "poses": self.poses,
+        }
 
     def to_full_dict(self) -> dict[str, Any]:
         """``to_dict`` and this side's own: calibration details, real-time counters and latency."""
-        return {**self.to_dict(), "calibration_error": self.calibration_error,
-                "calibration_outliers": dict(self.calibration_outliers), "windows_due": self.windows_due,
-                "skipped_windows": self.skipped_windows, "latency": self.latency()}
+        return {
+            **self.to_dict(),
+            "calibration_error": self.calibration_error,
+            "calibration_outliers": dict(self.calibration_outliers),
+            "windows_due": self.windows_due,
+            "skipped_windows": self.skipped_windows,
+            "latency": self.latency(),
+        }
 
 
 def _finite_vec(v: Any, n: int) -> np.ndarray | None:
@@ -118,9 +129,16 @@ def _finite_vec(v: Any, n: int) -> np.ndarray | None:
 class SmartPoserSession:
     """One wearer's live session: calibrate from the tagged phases, then stream poses (metres, n-5th frame)."""
 
-    def __init__(self, runtime: PoseRuntime, arm_span: float, upper_arm_m: float | None = None,
-                 forearm_m: float | None = None, history: int = HISTORY, realtime: bool = False,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(
+        self,
+        runtime: PoseRuntime,
+        arm_span: float,
+        upper_arm_m: float | None = None,
+        forearm_m: float | None = None,
+        history: int = HISTORY,
+        realtime: bool = False,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         """``realtime``: pushes only take windows, ``predict_pending`` predicts the newest (module docstring);
         ``clock``: seconds, for the latencies."""
         self.runtime = runtime
@@ -165,7 +183,8 @@ class SmartPoserSession:
         return False
 
     def push_phone(self, t: float, q: Any, a: Any, phase: Phase | str = Phase.LIVE) -> list[StreamPose]:
-        """One phone sample: time (s), Core Motion attitude quaternion (x, y, z, w), user acceleration (g); the poses it completed."""
+        """One phone sample: time (s), Core Motion attitude quaternion (x, y, z, w), user acceleration (g); the
+        poses it completed."""
         return self.push(SampleKind.PHONE, t, q=q, a=a, phase=phase)
 
     def push_watch(self, t: float, q: Any, a: Any, phase: Phase | str = Phase.LIVE) -> list[StreamPose]:
@@ -176,8 +195,15 @@ class SmartPoserSession:
         """One UWB reading: time (s) and phone-watch distance (m), or None for no reading."""
         return self.push(SampleKind.UWB, t, d=d, phase=phase)
 
-    def push(self, kind: SampleKind | str, t: Any, q: Any = None, a: Any = None, d: Any = None,
-             phase: Phase | str = Phase.LIVE) -> list[StreamPose]:
+    def push(
+        self,
+        kind: SampleKind | str,
+        t: Any,
+        q: Any = None,
+        a: Any = None,
+        d: Any = None,
+        phase: Phase | str = Phase.LIVE,
+    ) -> list[StreamPose]:
         """One sample of any kind (the receiver's form: the kind comes from the wire); returns the poses it
         completed (often none; always none in real-time mode). Never raises for a bad sample: it is counted
         in ``stats.dropped`` by reason."""
@@ -194,8 +220,12 @@ class SmartPoserSession:
             return self._drop("bad_timestamp")
         t = float(t)
         if kind == "uwb":
-            if d is not None and (isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d)
-                                  or not 0.0 <= d <= MAX_DISTANCE_M):
+            if d is not None and (
+                isinstance(d, bool)
+                or not isinstance(d, (int, float))
+                or not math.isfinite(d)
+                or not 0.0 <= d <= MAX_DISTANCE_M
+            ):
                 return self._drop("bad_distance")
             sample: tuple[Any, ...] = (t, None if d is None else float(d))
         else:
@@ -240,8 +270,15 @@ class SmartPoserSession:
         tp, tw = self._phase["tpose"]["phone"], self._phase["tpose"]["watch"]
         outliers: dict[str, int] = {}
         try:
-            self.calibration = calibrate(stack(sp, 1, 4), stack(sp, 2, 3), stack(sw, 1, 4), stack(sw, 2, 3),
-                                         stack(tp, 1, 4), stack(tw, 1, 4), outliers=outliers)
+            self.calibration = calibrate(
+                stack(sp, 1, 4),
+                stack(sp, 2, 3),
+                stack(sw, 1, 4),
+                stack(sw, 2, 3),
+                stack(tp, 1, 4),
+                stack(tw, 1, 4),
+                outliers=outliers,
+            )
         except SmartPoserError as exc:
             self.stats.calibrations_failed += 1
             self.stats.calibration_error = str(exc)
@@ -306,8 +343,9 @@ class SmartPoserSession:
         """Keep the newest due window always, and older ones only while they are fresh (``MAX_PENDING_AGE_S``)
         and few (``MAX_PENDING``): a starved CPU skips stale windows instead of falling behind."""
         now = self._clock()
-        while len(self._pending) > 1 and (len(self._pending) > MAX_PENDING
-                                          or now - self._pending[0][1] > MAX_PENDING_AGE_S):
+        while len(self._pending) > 1 and (
+            len(self._pending) > MAX_PENDING or now - self._pending[0][1] > MAX_PENDING_AGE_S
+        ):
             self._pending.popleft()
             self.stats.skipped_windows += 1  # stale: the model has not got to it, and never will
 

@@ -12,8 +12,12 @@ from .model import SmartPoserRuntime
 from .runtime import PoseRuntime
 
 
-def load_runtime(folder: str | os.PathLike[str], backend: Backend | str = Backend.NUMPY,
-                 dtype: str | np.dtype[Any] = "float64", threads: int = 1) -> PoseRuntime:
+def load_runtime(
+    folder: str | os.PathLike[str],
+    backend: Backend | str = Backend.NUMPY,
+    dtype: str | np.dtype[Any] = "float64",
+    threads: int = 1,
+) -> PoseRuntime:
     """A runtime for an export folder, verified against its manifest: ``Backend.NUMPY`` (the reference) runs
     its ``weights.npz``; ``Backend.ONNXRUNTIME`` its ONNX models (onnxruntime optional), for ~10x faster
     streaming steps. The same as ``SmartPoserRuntime.from_export``."""

@@ -39,7 +39,14 @@ class VerifyProblem:
 
 
 def _plain(name: object) -> bool:
-    return isinstance(name, str) and bool(name) and "/" not in name and "\\" not in name and not name.startswith(".") and not os.path.isabs(name)
+    return (
+        isinstance(name, str)
+        and bool(name)
+        and "/" not in name
+        and "\\" not in name
+        and not name.startswith(".")
+        and not os.path.isabs(name)
+    )
 
 
 def check_member(folder: Path, name: object, where: str) -> Path:
@@ -78,7 +85,13 @@ class ManifestEntry:
         if not isinstance(data, dict):
             raise ManifestError(f"{where}: expected an object, got {type(data).__name__}")
         name, digest, size = data.get("file"), data.get("sha256"), data.get("size_bytes")
-        if not isinstance(name, str) or not isinstance(digest, str) or not isinstance(size, int) or isinstance(size, bool) or size < 0:
+        if (
+            not isinstance(name, str)
+            or not isinstance(digest, str)
+            or not isinstance(size, int)
+            or isinstance(size, bool)
+            or size < 0
+        ):
             raise ManifestError(f"{where}: needs 'file' (text), 'sha256' (text) and 'size_bytes' (a whole number)")
         fmt, kind = data.get("format", ""), data.get("kind", "")
         if not isinstance(fmt, str) or not isinstance(kind, str):
@@ -128,13 +141,17 @@ class Manifest:
         if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
             raise ManifestError(f"{where}: field 'format' is not {MANIFEST_FORMAT!r}")
         if data.get("format_version") != MANIFEST_VERSION:
-            raise ManifestError(f"{where}: manifest version {data.get('format_version')!r}, this toolkit reads {MANIFEST_VERSION}")
+            raise ManifestError(
+                f"{where}: manifest version {data.get('format_version')!r}, this toolkit reads {MANIFEST_VERSION}"
+            )
         meta = data.get("metadata")
         lv = meta.get(layout.METADATA_PREFIX + "layout_version") if isinstance(meta, dict) else None
         if lv != str(layout.LAYOUT_VERSION):
             given = f"the {type(lv).__name__} {lv!r}" if lv is not None and not isinstance(lv, str) else repr(lv)
-            raise ManifestError(f"{where}: field 'metadata.{layout.METADATA_PREFIX}layout_version' is {given}; "
-                                f"this toolkit writes and reads the text {str(layout.LAYOUT_VERSION)!r}")
+            raise ManifestError(
+                f"{where}: field 'metadata.{layout.METADATA_PREFIX}layout_version' is {given}; "
+                f"this toolkit writes and reads the text {str(layout.LAYOUT_VERSION)!r}"
+            )
         arts = data.get("artifacts")
         if not isinstance(arts, list) or not arts:
             raise ManifestError(f"{where}: field 'artifacts' must list at least one model file")
@@ -181,9 +198,13 @@ class Manifest:
         if path.is_symlink() or (path.exists() and not path.is_file()):
             raise ManifestError(f"{path}: not a regular file")
         if not path.is_file():
-            raise ManifestError(f"{folder}: no {MANIFEST_FILENAME}; not an export folder (run `smartposer export` first)")
+            raise ManifestError(
+                f"{folder}: no {MANIFEST_FILENAME}; not an export folder (run `smartposer export` first)"
+            )
         if path.stat().st_size > MAX_MANIFEST_BYTES:
-            raise ManifestError(f"{path}: {path.stat().st_size} bytes, larger than any manifest we write ({MAX_MANIFEST_BYTES})")
+            raise ManifestError(
+                f"{path}: {path.stat().st_size} bytes, larger than any manifest we write ({MAX_MANIFEST_BYTES})"
+            )
         try:
             text = path.read_text(encoding="utf-8")
             if json_depth(text) > MAX_JSON_DEPTH:
@@ -221,11 +242,15 @@ def verify(folder: str | os.PathLike, manifest: Manifest | None = None) -> list[
             continue
         size = tree_size(path)
         if size != entry.size_bytes:
-            problems.append(VerifyProblem(entry.file, f"size {size} bytes, manifest says {entry.size_bytes} (truncated or altered)"))
+            problems.append(
+                VerifyProblem(entry.file, f"size {size} bytes, manifest says {entry.size_bytes} (truncated or altered)")
+            )
             continue
         digest = tree_sha256(path)
         if digest != entry.sha256:
-            problems.append(VerifyProblem(entry.file, f"sha256 {digest[:12]}..., manifest says {entry.sha256[:12]}... (altered)"))
+            problems.append(
+                VerifyProblem(entry.file, f"sha256 {digest[:12]}..., manifest says {entry.sha256[:12]}... (altered)")
+            )
     for name in REPORT_FILES:  # validate writes these: a link or a folder there would take its report elsewhere
         report = folder / name
         if report.is_symlink() or (report.exists() and not report.is_file()):
@@ -247,5 +272,7 @@ def verified_path(folder: str | os.PathLike, file: str, manifest: Manifest | Non
         raise ManifestError(f"{folder}: {file} is not listed in {MANIFEST_FILENAME}")
     path = check_member(folder, entry.file, where)
     if tree_size(path) != entry.size_bytes or tree_sha256(path) != entry.sha256:
-        raise ManifestError(f"{path}: does not match {MANIFEST_FILENAME} (truncated or altered); run `smartposer verify {folder}`")
+        raise ManifestError(
+            f"{path}: does not match {MANIFEST_FILENAME} (truncated or altered); run `smartposer verify {folder}`"
+        )
     return path

@@ -58,7 +58,9 @@ class _Net:
                 b=f64[f"{p}bias_ih_l{k}{suffix}"] + f64[f"{p}bias_hh_l{k}{suffix}"],
             )
 
-        self.layers: list[PackedLayer] = [pack([direction(k, ""), direction(k, "_reverse")], dtype) for k in range(layers)]
+        self.layers: list[PackedLayer] = [
+            pack([direction(k, ""), direction(k, "_reverse")], dtype) for k in range(layers)
+        ]
         last = layers - 1
         self.last_forward = pack([direction(last, "")], dtype)
         self.last_backward = pack([direction(last, "_reverse")], dtype)
@@ -98,15 +100,22 @@ class SmartPoserRuntime(BatchedRuntime):
         self._pose = _Net(bundle.arrays, "pose", cfg.pose_layers, self.dtype)
 
     @classmethod
-    def from_bundle(cls, path: str | os.PathLike[str] | None = None, dtype: str | np.dtype[Any] = "float64") -> SmartPoserRuntime:
+    def from_bundle(
+        cls, path: str | os.PathLike[str] | None = None, dtype: str | np.dtype[Any] = "float64"
+    ) -> SmartPoserRuntime:
         """A runtime from a weights bundle; with no path, the shipped default model (package data)."""
         from .bundle import DEFAULT_BUNDLE
 
         return cls(load_bundle(DEFAULT_BUNDLE if path is None else path), dtype)
 
     @classmethod
-    def from_export(cls, folder: str | os.PathLike[str], backend: Backend | str = Backend.NUMPY,
-                    dtype: str | np.dtype[Any] = "float64", threads: int = 1) -> PoseRuntime:
+    def from_export(
+        cls,
+        folder: str | os.PathLike[str],
+        backend: Backend | str = Backend.NUMPY,
+        dtype: str | np.dtype[Any] = "float64",
+        threads: int = 1,
+    ) -> PoseRuntime:
         """A runtime for an export folder (verified against its manifest): ``Backend.NUMPY`` (this class, the
         reference) runs its ``weights.npz``; ``Backend.ONNXRUNTIME`` its ONNX models behind the same API
         (``runtime_ref.ort_runtime``; onnxruntime optional), for ~10x faster streaming steps."""

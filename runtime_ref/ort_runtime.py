@@ -30,8 +30,6 @@ WINDOW_ONNX = "smartposer.onnx"
 STREAMING_ONNX = "smartposer_streaming.onnx"
 
 
-
-
 class OrtRuntime(BatchedRuntime):
     """``PoseRuntime`` over an export folder's ONNX models (see module docstring)."""
 
@@ -42,7 +40,9 @@ class OrtRuntime(BatchedRuntime):
         try:
             import onnxruntime as ort
         except ModuleNotFoundError:
-            raise DependencyError('backend="onnxruntime" needs onnxruntime: pip install "smartposer-deploy[export]"') from None
+            raise DependencyError(
+                'backend="onnxruntime" needs onnxruntime: pip install "smartposer-deploy[export]"'
+            ) from None
         folder = Path(folder)
         manifest = Manifest.read(folder)
         self.config: ModelConfig = load_bundle(verified_path(folder, manifest.weights.file, manifest)).config
@@ -50,15 +50,21 @@ class OrtRuntime(BatchedRuntime):
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
         providers = ["CPUExecutionProvider"]  # the CoreML EP has no LSTM; the CPU EP runs the whole graph
-        self._window = ort.InferenceSession(str(verified_path(folder, WINDOW_ONNX, manifest)), opts, providers=providers)
-        self._stream = ort.InferenceSession(str(verified_path(folder, STREAMING_ONNX, manifest)), opts, providers=providers)
+        self._window = ort.InferenceSession(
+            str(verified_path(folder, WINDOW_ONNX, manifest)), opts, providers=providers
+        )
+        self._stream = ort.InferenceSession(
+            str(verified_path(folder, STREAMING_ONNX, manifest)), opts, providers=providers
+        )
         source = manifest.fields.get("source_checkpoint")
         self.source_sha256 = str(source.get("sha256", "")) if isinstance(source, dict) else ""
 
     def _windows(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         w = np.ascontiguousarray(windows, dtype=np.float32)
         joints, distance = self._window.run(None, {"window": w})
-        return joints.reshape(w.shape[0], w.shape[1], layout.N_JOINTS, 3).astype(np.float64), distance.astype(np.float64)
+        return joints.reshape(w.shape[0], w.shape[1], layout.N_JOINTS, 3).astype(np.float64), distance.astype(
+            np.float64
+        )
 
     def _at_output(self, windows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         w = np.ascontiguousarray(windows, dtype=np.float32)

@@ -49,8 +49,19 @@ MAX_GAP_S = 1.0  # a phone stream gap longer than this is refused (the paper's 2
 #: figure overflows (1e308 would give inf errors and a page that never draws)
 MAX_GT_M = 10.0
 
-_REQUIRED = ("arm_span_m", "phone_t", "phone_quat", "phone_acc_g", "watch_t", "watch_quat", "watch_acc_g",
-             "uwb_t", "uwb_distance_m", "calib_still", "calib_tpose")
+_REQUIRED = (
+    "arm_span_m",
+    "phone_t",
+    "phone_quat",
+    "phone_acc_g",
+    "watch_t",
+    "watch_quat",
+    "watch_acc_g",
+    "uwb_t",
+    "uwb_distance_m",
+    "calib_still",
+    "calib_tpose",
+)
 
 
 @dataclass
@@ -88,8 +99,9 @@ class Recording:
             with open(tmp, "wb") as fh:
                 np.savez_compressed(fh, **data)
 
-        return atomic_write(path, write, check=load_recording, replaces=load_recording, what="recording",
-                            new_only=new_only)
+        return atomic_write(
+            path, write, check=load_recording, replaces=load_recording, what="recording", new_only=new_only
+        )
 
 
 def _arr(data, name, where, shape, dtype=np.float64):
@@ -115,7 +127,9 @@ def _increasing(t, name, where):
     d = np.diff(t)
     if (d <= 0).any():
         idx = int(np.argmax(d <= 0)) + 1
-        raise RecordingError(f"{where}: array {name!r} does not increase at index {idx} ({t[idx - 1]:.4f} -> {t[idx]:.4f} s)")
+        raise RecordingError(
+            f"{where}: array {name!r} does not increase at index {idx} ({t[idx - 1]:.4f} -> {t[idx]:.4f} s)"
+        )
 
 
 def validate(rec: Recording) -> Recording:
@@ -127,12 +141,16 @@ def validate(rec: Recording) -> Recording:
         raise RecordingError(f"{where}: {exc}") from None
     n_p, n_w, n_u = len(rec.phone_t), len(rec.watch_t), len(rec.uwb_t)
     for name, arr, n, tail in (
-        ("phone_quat", rec.phone_quat, n_p, (4,)), ("phone_acc_g", rec.phone_acc_g, n_p, (3,)),
-        ("watch_quat", rec.watch_quat, n_w, (4,)), ("watch_acc_g", rec.watch_acc_g, n_w, (3,)),
+        ("phone_quat", rec.phone_quat, n_p, (4,)),
+        ("phone_acc_g", rec.phone_acc_g, n_p, (3,)),
+        ("watch_quat", rec.watch_quat, n_w, (4,)),
+        ("watch_acc_g", rec.watch_acc_g, n_w, (3,)),
         ("uwb_distance_m", rec.uwb_distance_m, n_u, ()),
     ):
         if arr.shape != (n,) + tail:
-            raise RecordingError(f"{where}: array {name!r} has shape {arr.shape}, expected {(n,) + tail} (one per timestamp)")
+            raise RecordingError(
+                f"{where}: array {name!r} has shape {arr.shape}, expected {(n,) + tail} (one per timestamp)"
+            )
     for name in ("phone_t", "phone_quat", "phone_acc_g", "watch_t", "watch_quat", "watch_acc_g", "uwb_t"):
         _finite(getattr(rec, name), name, where)
     _finite(rec.uwb_distance_m, "uwb_distance_m", where, allow_nan=True)
@@ -143,14 +161,24 @@ def validate(rec: Recording) -> Recording:
     gaps = np.diff(rec.phone_t)
     if (gaps > MAX_GAP_S).any():
         idx = int(np.argmax(gaps > MAX_GAP_S)) + 1
-        raise RecordingError(f"{where}: array 'phone_t' has a gap of {gaps[idx - 1]:.2f} s at index {idx} (> {MAX_GAP_S} s)")
+        raise RecordingError(
+            f"{where}: array 'phone_t' has a gap of {gaps[idx - 1]:.2f} s at index {idx} (> {MAX_GAP_S} s)"
+        )
     for name in ("phone_quat", "watch_quat"):
         norm = np.linalg.norm(getattr(rec, name), axis=1)
         bad = np.abs(norm - 1) > 1e-2
         if bad.any():
-            raise RecordingError(f"{where}: array {name!r} is not a unit quaternion at index {int(np.argmax(bad))} (norm {norm[bad][0]:.3g})")
-    for name, extra, n in (("gt_joints_m", (3, 3), n_p), ("gt_distance_m", (), n_p), ("family", (), n_p),
-                           ("watch_arrival_t", (), n_w), ("uwb_arrival_t", (), n_u)):
+            raise RecordingError(
+                f"{where}: array {name!r} is not a unit quaternion at index {int(np.argmax(bad))} (norm "
+                f"{norm[bad][0]:.3g})"
+            )
+    for name, extra, n in (
+        ("gt_joints_m", (3, 3), n_p),
+        ("gt_distance_m", (), n_p),
+        ("family", (), n_p),
+        ("watch_arrival_t", (), n_w),
+        ("uwb_arrival_t", (), n_u),
+    ):
         value = getattr(rec, name)
         if value is not None:
             if value.shape != (n,) + extra:
@@ -160,14 +188,18 @@ def validate(rec: Recording) -> Recording:
         unknown = (rec.family < 0) | (rec.family >= len(FAMILIES))
         if unknown.any():
             idx = int(np.argmax(unknown))
-            raise RecordingError(f"{where}: array 'family' has the unknown code {int(rec.family[idx])} at index {idx} "
-                                 f"(codes: {', '.join(f'{k} {n}' for k, n in enumerate(FAMILIES))})")
+            raise RecordingError(
+                f"{where}: array 'family' has the unknown code {int(rec.family[idx])} at index {idx} "
+                f"(codes: {', '.join(f'{k} {n}' for k, n in enumerate(FAMILIES))})"
+            )
     for name in ("gt_joints_m", "gt_distance_m"):
         value = getattr(rec, name)
         if value is not None and value.size and np.abs(value).max() > MAX_GT_M:
             idx = int(np.argmax((np.abs(value) > MAX_GT_M).reshape(len(value), -1).any(axis=1)))
-            raise RecordingError(f"{where}: array {name!r} at index {idx} is farther than {MAX_GT_M:g} m from the "
-                                 "shoulder; not an arm's ground truth")
+            raise RecordingError(
+                f"{where}: array {name!r} at index {idx} is farther than {MAX_GT_M:g} m from the "
+                "shoulder; not an arm's ground truth"
+            )
     for name in ("calib_still", "calib_tpose"):
         span = getattr(rec, name)
         if span.shape != (2,) or not span[0] < span[1]:
@@ -182,8 +214,13 @@ def load_recording(path: str | os.PathLike) -> Recording:
     if str(data.get("format", "")) != RECORDING_FORMAT:
         raise RecordingError(f"{where}: array 'format' missing or not {RECORDING_FORMAT!r}")
     version = data.get("format_version", -1)
-    if not (isinstance(version, np.ndarray) and version.shape == () and version.dtype.kind in "iu") or int(version) != RECORDING_VERSION:
-        raise RecordingError(f"{where}: recording format version {data.get('format_version')}, this toolkit reads {RECORDING_VERSION}")
+    if (
+        not (isinstance(version, np.ndarray) and version.shape == () and version.dtype.kind in "iu")
+        or int(version) != RECORDING_VERSION
+    ):
+        raise RecordingError(
+            f"{where}: recording format version {data.get('format_version')}, this toolkit reads {RECORDING_VERSION}"
+        )
     for name in _REQUIRED:
         if name not in data:
             raise RecordingError(f"{where}: missing array {name!r}")

@@ -35,8 +35,10 @@ class ProcessedRecording:
 def frame_features(frames: list[AssembledFrame], calibration: Calibration, arm_span: float) -> np.ndarray:
     """Assembled frames (each with a UWB distance) -> calibrated (N, 25) feature frames."""
     R_p, R_w, a_p, a_w = calibration.apply(
-        np.stack([f.phone_quat for f in frames]), np.stack([f.phone_acc_g for f in frames]),
-        np.stack([f.watch_quat for f in frames]), np.stack([f.watch_acc_g for f in frames]),
+        np.stack([f.phone_quat for f in frames]),
+        np.stack([f.phone_acc_g for f in frames]),
+        np.stack([f.watch_quat for f in frames]),
+        np.stack([f.watch_acc_g for f in frames]),
     )
     return build_frames(R_p, R_w, a_p, a_w, np.array([f.distance_m for f in frames]), arm_span)
 
@@ -48,8 +50,14 @@ def calibration_of(rec: Recording) -> Calibration:
     ps, ws = within(rec.phone_t, rec.calib_still), within(rec.watch_t, rec.calib_still)
     pt, wt = within(rec.phone_t, rec.calib_tpose), within(rec.watch_t, rec.calib_tpose)
     try:
-        return calibrate(rec.phone_quat[ps], rec.phone_acc_g[ps], rec.watch_quat[ws], rec.watch_acc_g[ws],
-                         rec.phone_quat[pt], rec.watch_quat[wt])
+        return calibrate(
+            rec.phone_quat[ps],
+            rec.phone_acc_g[ps],
+            rec.watch_quat[ws],
+            rec.watch_acc_g[ws],
+            rec.phone_quat[pt],
+            rec.watch_quat[wt],
+        )
     except InputError as exc:
         raise RecordingError(f"{rec.source}: calibration failed: {exc}") from None
 
@@ -57,8 +65,12 @@ def calibration_of(rec: Recording) -> Calibration:
 def process_recording(rec: Recording, assembler: FrameAssembler | None = None) -> ProcessedRecording:
     cal = calibration_of(rec)
     frames = assemble_streams(
-        (rec.phone_t, rec.phone_quat, rec.phone_acc_g), (rec.watch_t, rec.watch_quat, rec.watch_acc_g),
-        (rec.uwb_t, rec.uwb_distance_m), rec.watch_arrival_t, rec.uwb_arrival_t, assembler,
+        (rec.phone_t, rec.phone_quat, rec.phone_acc_g),
+        (rec.watch_t, rec.watch_quat, rec.watch_acc_g),
+        (rec.uwb_t, rec.uwb_distance_m),
+        rec.watch_arrival_t,
+        rec.uwb_arrival_t,
+        assembler,
     )
     t = np.array([f.t for f in frames])
     start = rec.calib_tpose[1]
@@ -73,8 +85,14 @@ def process_recording(rec: Recording, assembler: FrameAssembler | None = None) -
     # frames are phone samples in order, so frame k is phone sample k
     phone_index = np.searchsorted(rec.phone_t, t[idx])
     return ProcessedRecording(
-        source=rec.source, wearer=rec.wearer, arm_span_m=rec.arm_span_m, calibration=cal, t=t[idx], features=feats,
-        usable=np.array([f.usable for f in sel]), raw_distance_m=raw,
+        source=rec.source,
+        wearer=rec.wearer,
+        arm_span_m=rec.arm_span_m,
+        calibration=cal,
+        t=t[idx],
+        features=feats,
+        usable=np.array([f.usable for f in sel]),
+        raw_distance_m=raw,
         gt_joints_m=None if rec.gt_joints_m is None else rec.gt_joints_m[phone_index],
         gt_distance_m=None if rec.gt_distance_m is None else rec.gt_distance_m[phone_index],
         family=None if rec.family is None else rec.family[phone_index],
@@ -90,9 +108,11 @@ def live_frames(rec: Recording, calibration: Calibration, start: float, assemble
     """
     sp, sw, su = rec.phone_t >= start, rec.watch_t >= start, rec.uwb_t >= start
     frames = assemble_streams(
-        (rec.phone_t[sp], rec.phone_quat[sp], rec.phone_acc_g[sp]), (rec.watch_t[sw], rec.watch_quat[sw], rec.watch_acc_g[sw]),
+        (rec.phone_t[sp], rec.phone_quat[sp], rec.phone_acc_g[sp]),
+        (rec.watch_t[sw], rec.watch_quat[sw], rec.watch_acc_g[sw]),
         (rec.uwb_t[su], rec.uwb_distance_m[su]),
-        None if rec.watch_arrival_t is None else rec.watch_arrival_t[sw], None if rec.uwb_arrival_t is None else rec.uwb_arrival_t[su],
+        None if rec.watch_arrival_t is None else rec.watch_arrival_t[sw],
+        None if rec.uwb_arrival_t is None else rec.uwb_arrival_t[su],
         assembler,
     )
     used = [f for f in frames if np.isfinite(f.distance_m) and f.usable]
@@ -129,17 +149,48 @@ def recording_events(rec: Recording, start: float = -np.inf, end: float = np.inf
     ev: list[tuple[float, int, SampleEvent]] = []
     for k, t in enumerate(rec.phone_t):
         if start <= t < end:
-            ev.append((float(t), 0, SampleEvent(float(t), SampleKind.PHONE, float(t), rec.phone_quat[k], rec.phone_acc_g[k], phase=phase(t))))
+            ev.append(
+                (
+                    float(t),
+                    0,
+                    SampleEvent(
+                        float(t), SampleKind.PHONE, float(t), rec.phone_quat[k], rec.phone_acc_g[k], phase=phase(t)
+                    ),
+                )
+            )
     arr_w = rec.watch_arrival_t if rec.watch_arrival_t is not None else rec.watch_t
     for k, t in enumerate(rec.watch_t):
         if start <= t < end:
-            ev.append((float(arr_w[k]), 1, SampleEvent(float(arr_w[k]), SampleKind.WATCH, float(t), rec.watch_quat[k], rec.watch_acc_g[k],
-                                                       phase=phase(t))))
+            ev.append(
+                (
+                    float(arr_w[k]),
+                    1,
+                    SampleEvent(
+                        float(arr_w[k]),
+                        SampleKind.WATCH,
+                        float(t),
+                        rec.watch_quat[k],
+                        rec.watch_acc_g[k],
+                        phase=phase(t),
+                    ),
+                )
+            )
     arr_u = rec.uwb_arrival_t if rec.uwb_arrival_t is not None else rec.uwb_t
     for k, t in enumerate(rec.uwb_t):
         if start <= t < end:
             d = rec.uwb_distance_m[k]
-            ev.append((float(arr_u[k]), 2, SampleEvent(float(arr_u[k]), SampleKind.UWB, float(t), distance_m=None if np.isnan(d) else float(d),
-                                                       phase=phase(t))))
+            ev.append(
+                (
+                    float(arr_u[k]),
+                    2,
+                    SampleEvent(
+                        float(arr_u[k]),
+                        SampleKind.UWB,
+                        float(t),
+                        distance_m=None if np.isnan(d) else float(d),
+                        phase=phase(t),
+                    ),
+                )
+            )
     ev.sort(key=lambda e: (e[0], e[1]))
     return [e[2] for e in ev]

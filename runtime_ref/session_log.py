@@ -74,15 +74,26 @@ def _num(v: Any) -> TypeGuard[float]:
 
 # --------------------------------------------------------------------------------------------- writing
 
-def session_header(arm_span: float, start_unix: float | None = None, recorder: str = "", wearer: str = "",
-                   upper_arm: float | None = None, forearm: float | None = None) -> dict[str, Any]:
+
+def session_header(
+    arm_span: float,
+    start_unix: float | None = None,
+    recorder: str = "",
+    wearer: str = "",
+    upper_arm: float | None = None,
+    forearm: float | None = None,
+) -> dict[str, Any]:
     """The header object (checked: the arm span's range, the wearer's length)."""
     check_arm_span(arm_span, "arm_span")
     if len(wearer) > MAX_WEARER:
         raise InputError(f"wearer: at most {MAX_WEARER} characters, got {len(wearer)}")
     start = time.time() if start_unix is None else start_unix
-    head: dict[str, Any] = {"format": SESSION_FORMAT, "version": SESSION_VERSION, "arm_span": float(arm_span),
-                            "start_time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(start))}
+    head: dict[str, Any] = {
+        "format": SESSION_FORMAT,
+        "version": SESSION_VERSION,
+        "arm_span": float(arm_span),
+        "start_time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(start)),
+    }
     for key, value in (("upper_arm", upper_arm), ("forearm", forearm)):
         if value is not None:
             head[key] = float(value)
@@ -93,13 +104,26 @@ def session_header(arm_span: float, start_unix: float | None = None, recorder: s
     return head
 
 
-def sample_line(kind: str, t: float, q: Any = None, a: Any = None, d: float | None = None, phase: str = "live",
-                rx: float = 0.0) -> dict[str, Any]:
+def sample_line(
+    kind: str, t: float, q: Any = None, a: Any = None, d: float | None = None, phase: str = "live", rx: float = 0.0
+) -> dict[str, Any]:
     """One sample as a log object: the wire message plus ``rx``."""
     if kind == SampleKind.UWB:
-        return {"type": "uwb", "t": float(t), "d": None if d is None else float(d), "phase": str(phase), "rx": float(rx)}
-    return {"type": str(kind), "t": float(t), "q": [float(x) for x in q], "a": [float(x) for x in a], "phase": str(phase),
-            "rx": float(rx)}
+        return {
+            "type": "uwb",
+            "t": float(t),
+            "d": None if d is None else float(d),
+            "phase": str(phase),
+            "rx": float(rx),
+        }
+    return {
+        "type": str(kind),
+        "t": float(t),
+        "q": [float(x) for x in q],
+        "a": [float(x) for x in a],
+        "phase": str(phase),
+        "rx": float(rx),
+    }
 
 
 def new_log_path(folder: Path, start_unix: float | None = None) -> tuple[Path, IO[bytes]]:
@@ -166,7 +190,9 @@ def log_recording(rec, folder: Path, rx_offset: float = 0.0, start_unix: float |
     arrival time plus ``rx_offset``. For tests and fixtures: a simulated session in the recorder's format."""
     from .recording_pipeline import recording_events
 
-    writer = SessionLogWriter(folder, session_header(rec.arm_span_m, start_unix, recorder="log_recording", wearer=rec.wearer))
+    writer = SessionLogWriter(
+        folder, session_header(rec.arm_span_m, start_unix, recorder="log_recording", wearer=rec.wearer)
+    )
     try:
         for e in recording_events(rec):
             writer.write(sample_line(e.kind, e.t, e.quat, e.acc_g, e.distance_m, e.phase, e.arrival + rx_offset))
@@ -176,6 +202,7 @@ def log_recording(rec, folder: Path, rx_offset: float = 0.0, start_unix: float |
 
 
 # --------------------------------------------------------------------------------------------- reading
+
 
 @dataclass
 class Stream:
@@ -358,5 +385,14 @@ def read_session_log(path: str | os.PathLike) -> SessionLog:
                 first_bad = f"line {n}: {reason}"
     if header is None:
         raise SessionLogError(f"{where}: empty file (no header line; not a session log)")
-    return SessionLog(where, header, cols["phone"].stream(), cols["watch"].stream(), cols["uwb"].stream(), n, complete,
-                      dropped, first_bad)
+    return SessionLog(
+        where,
+        header,
+        cols["phone"].stream(),
+        cols["watch"].stream(),
+        cols["uwb"].stream(),
+        n,
+        complete,
+        dropped,
+        first_bad,
+    )

@@ -71,8 +71,9 @@ class StreamingPoser:
     MAX_GAP_S: float = 0.5
     """A silence longer than this (12.5 frames at 25 Hz) restarts the warm-up."""
 
-    def __init__(self, runtime: PoseRuntime, arm_span: float, upper_arm_m: float | None = None,
-                 forearm_m: float | None = None) -> None:
+    def __init__(
+        self, runtime: PoseRuntime, arm_span: float, upper_arm_m: float | None = None, forearm_m: float | None = None
+    ) -> None:
         """``upper_arm_m`` / ``forearm_m``: the wearer's measured bone lengths (default: from the arm span)."""
         self.runtime = runtime
         self._lock = threading.RLock()
@@ -149,11 +150,14 @@ class StreamingPoser:
         if not dues:
             return []
         joints, distance = self.runtime.predict_at_output(np.stack([d.window for d in dues]), check=False)
-        return [self._pose((d.window, d.frame_index, d.timestamp, d.ready), joints[k], float(distance[k]))
-                for k, d in enumerate(dues)]
+        return [
+            self._pose((d.window, d.frame_index, d.timestamp, d.ready), joints[k], float(distance[k]))
+            for k, d in enumerate(dues)
+        ]
 
-    def push_many(self, frames: Any, timestamps: Any = None, chunk: int = 256,
-                  windows_out: list[np.ndarray] | None = None) -> list[StreamPose | None]:
+    def push_many(
+        self, frames: Any, timestamps: Any = None, chunk: int = 256, windows_out: list[np.ndarray] | None = None
+    ) -> list[StreamPose | None]:
         """``push`` for each of (T, 25) frames, the model run on the due windows ``chunk`` at a time: for a
         burst that arrived together (a reconnect, a replayed log) and for checking artifacts against the
         reference. Poses equal ``push``'s to float rounding (the batched products' summation order).
@@ -166,8 +170,9 @@ class StreamingPoser:
         with self._lock:
             return self._push_many(frames, timestamps, step, windows_out)
 
-    def _push_many(self, frames: Any, timestamps: Any, chunk: int,
-                   windows_out: list[np.ndarray] | None) -> list[StreamPose | None]:
+    def _push_many(
+        self, frames: Any, timestamps: Any, chunk: int, windows_out: list[np.ndarray] | None
+    ) -> list[StreamPose | None]:
         arr = np.asarray(frames)
         n0 = self._count
         if arr.ndim != 2 or arr.shape[1] != layout.N_FEATURES:

@@ -20,15 +20,22 @@ from smartposer.runtime_ref.synthetic import random_windows
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_cli(*args: str, cwd: Path | None = None, timeout: float = 120,
-            env: dict | None = None) -> subprocess.CompletedProcess:
+def run_cli(
+    *args: str, cwd: Path | None = None, timeout: float = 120, env: dict | None = None
+) -> subprocess.CompletedProcess:
     """``smartposer ARGS`` as a shell runs it: a new interpreter through ``python -m smartposer.cli``, in
     ``cwd`` (default: the repository), killed after ``timeout`` seconds so a hang fails instead of stalling;
     ``env``: variables set on top of this process's environment."""
     import os
 
-    return subprocess.run([sys.executable, "-m", "smartposer.cli", *args], capture_output=True, text=True,
-                          cwd=cwd or REPO_ROOT, timeout=timeout, env=None if env is None else {**os.environ, **env})
+    return subprocess.run(
+        [sys.executable, "-m", "smartposer.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd or REPO_ROOT,
+        timeout=timeout,
+        env=None if env is None else {**os.environ, **env},
+    )
 
 
 @pytest.fixture(scope="session")
@@ -57,7 +64,9 @@ def small_checkpoint(tmp_path_factory) -> Path:
     torch.set_num_threads(1)
     torch.manual_seed(0)
     model = SmartPoser(ModelConfig(corrector_hidden=4, corrector_layers=1, pose_hidden=8)).eval()
-    return save_checkpoint(model, tmp_path_factory.mktemp("small") / "small.pt", meta={"trained": "no (seeded, for tests)"})
+    return save_checkpoint(
+        model, tmp_path_factory.mktemp("small") / "small.pt", meta={"trained": "no (seeded, for tests)"}
+    )
 
 
 def _perturbed_model(seed: int) -> Any:
@@ -156,13 +165,24 @@ def _tiny_export(folder: Path, bundle: Path) -> None:
     shutil.copy(bundle, folder / "weights.npz")
     fake = folder / "smartposer.onnx"
     fake.write_bytes(b"not really onnx, but verify only checks sizes and hashes")
-    entry = {"file": "smartposer.onnx", "format": "onnx", "kind": "window", "sha256": sha256_file(fake),
-             "size_bytes": fake.stat().st_size}
-    manifest = {"format": MANIFEST_FORMAT, "format_version": MANIFEST_VERSION,
-                "metadata": {layout.METADATA_PREFIX + "layout_version": str(layout.LAYOUT_VERSION)},
-                "weights": {"file": "weights.npz", "sha256": sha256_file(folder / "weights.npz"),
-                            "size_bytes": (folder / "weights.npz").stat().st_size},
-                "artifacts": [entry]}
+    entry = {
+        "file": "smartposer.onnx",
+        "format": "onnx",
+        "kind": "window",
+        "sha256": sha256_file(fake),
+        "size_bytes": fake.stat().st_size,
+    }
+    manifest = {
+        "format": MANIFEST_FORMAT,
+        "format_version": MANIFEST_VERSION,
+        "metadata": {layout.METADATA_PREFIX + "layout_version": str(layout.LAYOUT_VERSION)},
+        "weights": {
+            "file": "weights.npz",
+            "sha256": sha256_file(folder / "weights.npz"),
+            "size_bytes": (folder / "weights.npz").stat().st_size,
+        },
+        "artifacts": [entry],
+    }
     (folder / "manifest.json").write_text(json.dumps(manifest))
 
 

@@ -81,24 +81,33 @@ def average_models(checkpoints: list[LoadedCheckpoint]) -> SmartPoser:
     seen: dict[str, Path] = {}
     for ck in checkpoints:  # the same weights twice (a copy, a hard link, a re-save with other meta) count double
         if ck.sha256 in seen:
-            raise UsageError(f"{ck.path}: the same file as {seen[ck.sha256]} (sha256 {ck.sha256[:16]}); each input counts once")
+            raise UsageError(
+                f"{ck.path}: the same file as {seen[ck.sha256]} (sha256 {ck.sha256[:16]}); each input counts once"
+            )
         seen[ck.sha256] = ck.path
     by_weights: dict[str, Path] = {}
     for ck in checkpoints:
         digest = _weights_digest(ck)
         if digest in by_weights:
-            raise UsageError(f"{ck.path}: the same weights as {by_weights[digest]} (saved with other metadata); "
-                             "each model counts once")
+            raise UsageError(
+                f"{ck.path}: the same weights as {by_weights[digest]} (saved with other metadata); "
+                "each model counts once"
+            )
         by_weights[digest] = ck.path
     for ck in checkpoints[1:]:
         if ck.config != first.config:
-            raise UsageError(f"{ck.path}: model config {ck.config.to_dict()} differs from {first.path}'s {first.config.to_dict()}")
+            raise UsageError(
+                f"{ck.path}: model config {ck.config.to_dict()} differs from {first.path}'s {first.config.to_dict()}"
+            )
         if _imu_only(ck) != _imu_only(first):
+
             def says(c: LoadedCheckpoint) -> str:
                 return "no imu_only in its metadata" if _imu_only(c) is None else f"imu_only {_imu_only(c)}"
 
-            raise UsageError(f"{ck.path}: {says(ck)}, {first.path}: {says(first)}; the ablation and the UWB model are not "
-                             "averaged together (nor one whose objective is unknown)")
+            raise UsageError(
+                f"{ck.path}: {says(ck)}, {first.path}: {says(first)}; the ablation and the UWB model are not "
+                "averaged together (nor one whose objective is unknown)"
+            )
     states = [ck.model.state_dict() for ck in checkpoints]
     mean = {k: (sum(s[k].double() for s in states) / len(states)).to(v.dtype) for k, v in states[0].items()}
     model = SmartPoser(first.config)
@@ -106,8 +115,16 @@ def average_models(checkpoints: list[LoadedCheckpoint]) -> SmartPoser:
     return model.eval()
 
 
-def run_average(inputs: list[Path], out: Path, force: bool = False, validate: bool = False, threads: int = 2,
-                log: Callable[[str], None] = logger.info, data: Path | None = None, seed: int = 0) -> AverageResult:
+def run_average(
+    inputs: list[Path],
+    out: Path,
+    force: bool = False,
+    validate: bool = False,
+    threads: int = 2,
+    log: Callable[[str], None] = logger.info,
+    data: Path | None = None,
+    seed: int = 0,
+) -> AverageResult:
     """The ``smartposer average`` pipeline: load (untrusted, weights only), check, average, optionally score
     every input and the mean on a validation set, write ``out`` with its provenance.
 
@@ -127,8 +144,10 @@ def run_average(inputs: list[Path], out: Path, force: bool = False, validate: bo
     model = average_models(checkpoints)
     imu_only = _imu_only(checkpoints[0])
     if validate and imu_only is None:
-        raise UsageError(f"--validate: {checkpoints[0].path} has no imu_only in its metadata (a plain state_dict or a Lightning "
-                         "file), so it is not known whether to score it with the distance input; average without --validate")
+        raise UsageError(
+            f"--validate: {checkpoints[0].path} has no imu_only in its metadata (a plain state_dict or a Lightning "
+            "file), so it is not known whether to score it with the distance input; average without --validate"
+        )
     result = AverageResult(out=out, inputs=list(inputs), imu_only=bool(imu_only))
     if validate:
         from .data import default_validation_set, load_dir, processed, split_by_wearer
@@ -148,11 +167,17 @@ def run_average(inputs: list[Path], out: Path, force: bool = False, validate: bo
     # provenance says only what every input says: trained if all were, their data if they share it
     sources = sorted({str(ck.meta.get("data", "not recorded")) for ck in checkpoints})
     meta = {
-        "trained": "yes" if all(ck.meta.get("trained") == "yes" for ck in checkpoints) else "not recorded for every input",
-        "command": "smartposer average " + " ".join(str(p) for p in inputs) + (" --validate" if validate else "")
-                   + (f" --data {data} --seed {seed}" if data is not None else ""),
-        "averaged": "; ".join(f"{ck.path.name} sha256 {ck.sha256[:16]} ({ck.meta.get('command', 'no command recorded')})"
-                              for ck in checkpoints),
+        "trained": "yes"
+        if all(ck.meta.get("trained") == "yes" for ck in checkpoints)
+        else "not recorded for every input",
+        "command": "smartposer average "
+        + " ".join(str(p) for p in inputs)
+        + (" --validate" if validate else "")
+        + (f" --data {data} --seed {seed}" if data is not None else ""),
+        "averaged": "; ".join(
+            f"{ck.path.name} sha256 {ck.sha256[:16]} ({ck.meta.get('command', 'no command recorded')})"
+            for ck in checkpoints
+        ),
         "data": sources[0] if len(sources) == 1 else " | ".join(sources),
     }
     if imu_only is not None:

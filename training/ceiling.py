@@ -31,8 +31,10 @@ def ceiling_training_sets():
     train, val, note = default_training_sets()
     _, test_clips = ms.split(ms.clips())
     train += ms.training_sessions(CEILING_SEEDS, train_clips=test_clips, transplant=ms.TRANSPLANT, twist=ms.TWIST)
-    note = (f"ANALYSIS ONLY, NEVER SHIP: trained on the held-out test clips {list(test_clips)} (sessions "
-            f"{CEILING_SEEDS.start}-{CEILING_SEEDS.stop - 1}, other wearers than the test's), plus {note}")
+    note = (
+        f"ANALYSIS ONLY, NEVER SHIP: trained on the held-out test clips {list(test_clips)} (sessions "
+        f"{CEILING_SEEDS.start}-{CEILING_SEEDS.stop - 1}, other wearers than the test's), plus {note}"
+    )
     return train, val, note
 
 
@@ -59,13 +61,29 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     train_recs, val_recs, note = ceiling_training_sets()
     tr, va = processed(train_recs), processed(val_recs)
-    print(f"data: {len(tr)} training and {len(va)} validation sessions, prepared in {time.perf_counter() - t0:.1f} s", flush=True)
-    result = train(tr, va, TrainConfig(epochs=args.epochs, seed=args.seed, patience=args.patience),
-                   init=load_checkpoint(args.init).model, log=lambda m: print(m, flush=True))
-    save_trained(result, args.out, {"command": f"python -m smartposer.training.ceiling --init {args.init} --epochs {args.epochs} "
-                                               f"--patience {args.patience} --seed {args.seed}",
-                                    "seed": args.seed, "data": note, "imu_only": False,
-                                    "train_seconds": round(time.perf_counter() - t0, 1)})
+    print(
+        f"data: {len(tr)} training and {len(va)} validation sessions, prepared in {time.perf_counter() - t0:.1f} s",
+        flush=True,
+    )
+    result = train(
+        tr,
+        va,
+        TrainConfig(epochs=args.epochs, seed=args.seed, patience=args.patience),
+        init=load_checkpoint(args.init).model,
+        log=lambda m: print(m, flush=True),
+    )
+    save_trained(
+        result,
+        args.out,
+        {
+            "command": f"python -m smartposer.training.ceiling --init {args.init} --epochs {args.epochs} "
+            f"--patience {args.patience} --seed {args.seed}",
+            "seed": args.seed,
+            "data": note,
+            "imu_only": False,
+            "train_seconds": round(time.perf_counter() - t0, 1),
+        },
+    )
     return 0
 
 

@@ -58,14 +58,20 @@ class TrainConfig:
 
     def check(self) -> TrainConfig:
         """Refuse options that cannot work, before any data is made (a usage error, exit 2)."""
-        for name, value, hi in (("epochs", self.epochs, MAX_EPOCHS), ("threads", self.threads, MAX_THREADS),
-                                ("batch-size", self.batch_size, MAX_BATCH), ("buffer", self.buffer, MAX_BUFFER)):
+        for name, value, hi in (
+            ("epochs", self.epochs, MAX_EPOCHS),
+            ("threads", self.threads, MAX_THREADS),
+            ("batch-size", self.batch_size, MAX_BATCH),
+            ("buffer", self.buffer, MAX_BUFFER),
+        ):
             if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= hi:
                 raise UsageError(f"--{name} {value}: needs to be a whole number from 1 to {hi:,}")
         if isinstance(self.patience, bool) or not isinstance(self.patience, int) or self.patience < 0:
             raise UsageError(f"--patience {self.patience}: needs to be 0 or more")
         if self.average_from is not None and not 0 <= self.average_from < self.epochs:
-            raise UsageError(f"--average-from {self.average_from}: needs to be an epoch from 0 to --epochs - 1 ({self.epochs - 1})")
+            raise UsageError(
+                f"--average-from {self.average_from}: needs to be an epoch from 0 to --epochs - 1 ({self.epochs - 1})"
+            )
         if not 0 < self.lr <= MAX_LEARNING_RATE:
             raise UsageError(f"--lr {self.lr}: needs to be above 0 and at most {MAX_LEARNING_RATE}")
         if self.from_disk and not self.data:
@@ -80,13 +86,19 @@ class TrainConfig:
 
     def command(self) -> str:
         """The ``smartposer train`` line that repeats this run (recorded in the checkpoint)."""
-        parts = [f"--data {self.data}" if self.data else "", f"--epochs {self.epochs}", f"--patience {self.patience}",
-                 f"--seed {self.seed}", "--imu-only" if self.imu_only else "",
-                 "" if self.mocap or self.data else "--procedural-only",
-                 f"--init {self.init}" if self.init else "", f"--val-clips {','.join(self.val_clips)}" if self.val_clips else "",
-                 f"--batch-size {self.batch_size}" if self.batch_size != 32 else "",
-                 f"--lr {self.lr!r}" if self.lr != LEARNING_RATE else "",
-                 f"--average-from {self.average_from}" if self.average_from is not None else "",
-                 f"--split-seed {self.split_seed}" if self.split_seed is not None else "",
-                 f"--from-disk --buffer {self.buffer}" if self.from_disk else ""]
+        parts = [
+            f"--data {self.data}" if self.data else "",
+            f"--epochs {self.epochs}",
+            f"--patience {self.patience}",
+            f"--seed {self.seed}",
+            "--imu-only" if self.imu_only else "",
+            "" if self.mocap or self.data else "--procedural-only",
+            f"--init {self.init}" if self.init else "",
+            f"--val-clips {','.join(self.val_clips)}" if self.val_clips else "",
+            f"--batch-size {self.batch_size}" if self.batch_size != 32 else "",
+            f"--lr {self.lr!r}" if self.lr != LEARNING_RATE else "",
+            f"--average-from {self.average_from}" if self.average_from is not None else "",
+            f"--split-seed {self.split_seed}" if self.split_seed is not None else "",
+            f"--from-disk --buffer {self.buffer}" if self.from_disk else "",
+        ]
         return "smartposer train " + " ".join(x for x in parts if x)

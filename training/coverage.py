@@ -64,22 +64,29 @@ def clip_postures(m: Motion) -> dict[str, float]:
     fwd = m.orientations["left_thigh"][:, :, 0]
     off = _angle_deg(np.arctan2(fwd[:, 1], fwd[:, 0]), yaw)
     twist = _angle_deg(line_heading(j["left_shoulder"], j["right_shoulder"]), yaw)  # as the hip line is the pelvis'
-    return {"thigh_from_hanging_deg": float(np.median(thigh)),
-            "thigh_heading_off_pelvis_median_deg": float(np.median(off)),
-            "thigh_heading_off_pelvis_p90_deg": float(np.percentile(off, 90)),
-            "torso_pitch_deg": float(np.median(torso)),
-            "torso_twist_median_deg": float(np.median(twist)), "torso_twist_p90_deg": float(np.percentile(twist, 90))}
+    return {
+        "thigh_from_hanging_deg": float(np.median(thigh)),
+        "thigh_heading_off_pelvis_median_deg": float(np.median(off)),
+        "thigh_heading_off_pelvis_p90_deg": float(np.percentile(off, 90)),
+        "torso_pitch_deg": float(np.median(torso)),
+        "torso_twist_median_deg": float(np.median(twist)),
+        "torso_twist_p90_deg": float(np.percentile(twist, 90)),
+    }
 
 
 def clip_posture_table(clips: dict[str, Motion], held_out: tuple[str, ...] = ()) -> str:
-    rows = [f"{'clip':<24} {'thigh from hanging':>19} {'thigh heading off pelvis (median / p90)':>40} {'torso pitch':>12} "
-            f"{'shoulders off hips (median / p90)':>34}"]
+    rows = [
+        f"{'clip':<24} {'thigh from hanging':>19} {'thigh heading off pelvis (median / p90)':>40} {'torso pitch':>12} "
+        f"{'shoulders off hips (median / p90)':>34}"
+    ]
     for name, m in sorted(clips.items(), key=lambda kv: (kv[0] not in held_out, kv[0])):
         c = clip_postures(m)
         label = f"{name} (held out)" if name in held_out else name
-        rows.append(f"{label:<24} {c['thigh_from_hanging_deg']:18.0f}° {c['thigh_heading_off_pelvis_median_deg']:31.0f}° / "
-                    f"{c['thigh_heading_off_pelvis_p90_deg']:4.0f}° {c['torso_pitch_deg']:11.0f}° "
-                    f"{c['torso_twist_median_deg']:25.0f}° / {c['torso_twist_p90_deg']:4.0f}°")
+        rows.append(
+            f"{label:<24} {c['thigh_from_hanging_deg']:18.0f}° {c['thigh_heading_off_pelvis_median_deg']:31.0f}° / "
+            f"{c['thigh_heading_off_pelvis_p90_deg']:4.0f}° {c['torso_pitch_deg']:11.0f}° "
+            f"{c['torso_twist_median_deg']:25.0f}° / {c['torso_twist_p90_deg']:4.0f}°"
+        )
     return "\n".join(rows)
 
 
@@ -93,15 +100,22 @@ class Coverage:
 
     def table(self) -> str:
         rows = [f"upper-arm elevation ({self.frames} frames)"]
-        rows += [f"  {a:5.0f}-{b:<5.0f} {f * 100:5.1f} %" for a, b, f in zip(self.arm_edges, self.arm_edges[1:], self.arm_fraction)]
+        rows += [
+            f"  {a:5.0f}-{b:<5.0f} {f * 100:5.1f} %"
+            for a, b, f in zip(self.arm_edges, self.arm_edges[1:], self.arm_fraction)
+        ]
         if self.thigh_fraction is not None:
             rows.append("thigh pitch")
-            rows += [f"  {a:5.0f}-{b:<5.0f} {f * 100:5.1f} %"
-                     for a, b, f in zip(self.thigh_edges, self.thigh_edges[1:], self.thigh_fraction)]
+            rows += [
+                f"  {a:5.0f}-{b:<5.0f} {f * 100:5.1f} %"
+                for a, b, f in zip(self.thigh_edges, self.thigh_edges[1:], self.thigh_fraction)
+            ]
         return "\n".join(rows)
 
 
-def coverage(items: list[Motion | Recording], arm_bins: np.ndarray = ARM_BINS, thigh_bins: np.ndarray = THIGH_BINS) -> Coverage:
+def coverage(
+    items: list[Motion | Recording], arm_bins: np.ndarray = ARM_BINS, thigh_bins: np.ndarray = THIGH_BINS
+) -> Coverage:
     """Histograms over all frames of ``items`` (a recording's calibration frames, family 0, left out).
     Values outside the bins are counted in the end bins."""
     arm, thigh, have_thigh = [], [], True
@@ -156,8 +170,13 @@ SOURCE_PROCEDURAL_EXTENDED = "procedural simulation, extended"
 SOURCE_MOCAP = "motion capture (DeepMimic training clips)"
 
 
-def source_coverage(wearers: int = 3, seconds: float = 120.0, seed: int = 0, mocap: bool = True,
-                    all_clips: dict[str, Motion] | None = None) -> dict[str, Coverage]:
+def source_coverage(
+    wearers: int = 3,
+    seconds: float = 120.0,
+    seed: int = 0,
+    mocap: bool = True,
+    all_clips: dict[str, Motion] | None = None,
+) -> dict[str, Coverage]:
     """Coverage of each motion source the training sets draw on: the procedural program (plain, as the
     shipped checkpoint was trained, and ``extended``) over ``wearers`` sessions of ``seconds``, and the
     DeepMimic training clips (``mocap_sets.split``; needs pybullet) as recorded. Motions, not recordings,
@@ -201,7 +220,9 @@ def plot_coverage_sources(covs: dict[str, Coverage], path, title: str = "") -> N
         name = f"{label} ({cov.frames} frames)"
         axes[0].step(cov.arm_edges, np.append(cov.arm_fraction, cov.arm_fraction[-1]) * 100, label=name, **style)
         if cov.thigh_fraction is not None:
-            axes[1].step(cov.thigh_edges, np.append(cov.thigh_fraction, cov.thigh_fraction[-1]) * 100, label=name, **style)
+            axes[1].step(
+                cov.thigh_edges, np.append(cov.thigh_fraction, cov.thigh_fraction[-1]) * 100, label=name, **style
+            )
     axes[0].set_xlabel("upper-arm elevation from straight down (deg)")
     axes[1].set_xlabel("thigh pitch, knee forward + (deg)")
     for ax in axes:
@@ -240,8 +261,12 @@ def arm_angles(m: Motion) -> dict[str, np.ndarray]:
 
     down = np.broadcast_to([0.0, 0.0, -1.0], up.shape)
     names = list(ARM_ANGLE_BINS)
-    return {names[0]: between(up, down), names[1]: np.degrees(np.arctan2(up[:, 1], up[:, 0])),
-            names[2]: between(up, fo), names[3]: between(fo, down)}
+    return {
+        names[0]: between(up, down),
+        names[1]: np.degrees(np.arctan2(up[:, 1], up[:, 0])),
+        names[2]: between(up, fo),
+        names[3]: between(fo, down),
+    }
 
 
 def arm_angle_histograms(motions: list[Motion]) -> tuple[dict[str, np.ndarray], int]:
@@ -254,8 +279,13 @@ def arm_angle_histograms(motions: list[Motion]) -> tuple[dict[str, np.ndarray], 
     return out, int(sum(m.n_frames for m in motions))
 
 
-def arm_sources(wearers: int = 3, seconds: float = 120.0, seed: int = 0, all_clips: dict[str, Motion] | None = None,
-                fresh: dict[str, Motion] | None = None) -> dict[str, list[Motion]]:
+def arm_sources(
+    wearers: int = 3,
+    seconds: float = 120.0,
+    seed: int = 0,
+    all_clips: dict[str, Motion] | None = None,
+    fresh: dict[str, Motion] | None = None,
+) -> dict[str, list[Motion]]:
     """The motions of every source, by label: the procedural program (plain, extended, wide), the DeepMimic
     training and development clips (motion capture) and the fresh test set's clips (``fresh``, real motion capture
     from the PyPI sdists) when given. For coverage only: never for choosing a model."""
@@ -263,8 +293,11 @@ def arm_sources(wearers: int = 3, seconds: float = 120.0, seed: int = 0, all_cli
     from .simulator.wearer import Wearer
 
     out: dict[str, list[Motion]] = {}
-    for label, ext, wide in ((SOURCE_PROCEDURAL, False, False), (SOURCE_PROCEDURAL_EXTENDED, True, False),
-                             (SOURCE_PROCEDURAL_WIDE, True, True)):
+    for label, ext, wide in (
+        (SOURCE_PROCEDURAL, False, False),
+        (SOURCE_PROCEDURAL_EXTENDED, True, False),
+        (SOURCE_PROCEDURAL_WIDE, True, True),
+    ):
         out[label] = []
         for k in range(wearers):
             rng = np.random.default_rng(seed + k)
@@ -292,8 +325,14 @@ def plot_arm_sources(sources: dict[str, list[Motion]], path) -> None:
         hists, frames = arm_angle_histograms(motions)
         for ax, (name, frac) in zip(axes, hists.items()):
             edges = ARM_ANGLE_BINS[name]
-            ax.step(edges, np.append(frac, frac[-1]) * 100, where="post", color=f"C{k}", lw=1.6,
-                    label=f"{label} ({frames} frames)")
+            ax.step(
+                edges,
+                np.append(frac, frac[-1]) * 100,
+                where="post",
+                color=f"C{k}",
+                lw=1.6,
+                label=f"{label} ({frames} frames)",
+            )
             ax.set_xlabel(name + " (deg)")
     axes[0].set_ylabel("% of frames")
     axes[-1].legend(fontsize=7)

@@ -74,7 +74,9 @@ def default_validation_set(mocap: bool = True) -> list[Recording]:
     return val
 
 
-def default_training_sets(mocap: bool = True, val_clips: tuple[str, ...] = ()) -> tuple[list[Recording], list[Recording], str]:
+def default_training_sets(
+    mocap: bool = True, val_clips: tuple[str, ...] = ()
+) -> tuple[list[Recording], list[Recording], str]:
     """What the shipped checkpoint trains on: (training, validation recordings, a note of their provenance).
 
     The mix: procedural wearers with the extended arm and posture range, plus motion-capture sessions
@@ -92,7 +94,9 @@ def default_training_sets(mocap: bool = True, val_clips: tuple[str, ...] = ()) -
 
         train_clips, _ = ms.split(ms.clips())
         # names checked before any simulation; validation by clip: those clips' sessions are all of it
-        train_clips, val_source = ms.split_validation(train_clips, tuple(val_clips)) if val_clips else (train_clips, train_clips)
+        train_clips, val_source = (
+            ms.split_validation(train_clips, tuple(val_clips)) if val_clips else (train_clips, train_clips)
+        )
     train = simulated(TRAIN_SEEDS, extended=True)
     note = f"procedural simulation (extended range), wearers {TRAIN_SEEDS.start}-{TRAIN_SEEDS.stop - 1} (train), "
     if val_clips:
@@ -100,16 +104,23 @@ def default_training_sets(mocap: bool = True, val_clips: tuple[str, ...] = ()) -
         note += f"{SESSION_S:.0f} s each"
     else:
         val = _procedural_validation()
-        note += f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation, extended and plain programs), {SESSION_S:.0f} s each"
+        note += (
+            f"{VAL_SEEDS.start}-{VAL_SEEDS.stop - 1} (validation, extended and plain programs), {SESSION_S:.0f} s each"
+        )
     if mocap:
-        train += ms.training_sessions(ms.MOCAP_TRAIN_SEEDS, train_clips=train_clips, transplant=ms.TRANSPLANT, twist=ms.TWIST)
+        train += ms.training_sessions(
+            ms.MOCAP_TRAIN_SEEDS, train_clips=train_clips, transplant=ms.TRANSPLANT, twist=ms.TWIST
+        )
         val += ms.training_sessions(ms.MOCAP_VAL_SEEDS, train_clips=val_source)
         held = f" of the clips {sorted(val_source)}, held out of training" if val_clips else ""
-        note += (f"; motion capture with simulated sensors: DeepMimic clips {sorted(train_clips)} (held out: "
-                 f"{list(ms.TEST_CLIPS)}), sessions {ms.MOCAP_TRAIN_SEEDS.start}-{ms.MOCAP_TRAIN_SEEDS.stop - 1} (train), "
-                 f"{ms.MOCAP_VAL_SEEDS.start}-{ms.MOCAP_VAL_SEEDS.stop - 1} (validation{held}), {ms.SESSION_S:.0f} s each, "
-                 f"time warp 0.8-1.25x, random heading, mirrored clips, the left arm from another chain in {ms.TRANSPLANT:.0%} of the training sessions"
-                 + (f", the upper body twisted about the spine in {ms.TWIST:.0%}" if ms.TWIST else ""))
+        note += (
+            f"; motion capture with simulated sensors: DeepMimic clips {sorted(train_clips)} (held out: "
+            f"{list(ms.TEST_CLIPS)}), sessions {ms.MOCAP_TRAIN_SEEDS.start}-{ms.MOCAP_TRAIN_SEEDS.stop - 1} (train), "
+            f"{ms.MOCAP_VAL_SEEDS.start}-{ms.MOCAP_VAL_SEEDS.stop - 1} (validation{held}), {ms.SESSION_S:.0f} s each, "
+            f"time warp 0.8-1.25x, random heading, mirrored clips, the left arm from another chain in "
+            f"{ms.TRANSPLANT:.0%} of the training sessions"
+            + (f", the upper body twisted about the spine in {ms.TWIST:.0%}" if ms.TWIST else "")
+        )
     return train, val, note
 
 
@@ -122,8 +133,13 @@ def recording_files(folder: str | os.PathLike) -> list[Path]:
     for f in sorted(folder.glob("*.npz")):
         (skipped if f.name.startswith(".") else files).append(f)
     if skipped:  # .tmp-*.npz: a write that was killed; hidden files are never recordings we wrote
-        logger.warning("%s: ignored %d hidden file(s) (%s%s): leftovers of an interrupted write, not recordings; "
-                       "delete them", folder, len(skipped), skipped[0].name, ", ..." if len(skipped) > 1 else "")
+        logger.warning(
+            "%s: ignored %d hidden file(s) (%s%s): leftovers of an interrupted write, not recordings; delete them",
+            folder,
+            len(skipped),
+            skipped[0].name,
+            ", ..." if len(skipped) > 1 else "",
+        )
     if not files:
         raise RecordingError(f"{folder}: no .npz recordings in the folder")
     return files
@@ -138,7 +154,9 @@ def split_keys(items: list[T], wearer: Callable[[T], str], val_fraction: float, 
     ``seed``: one rule for loaded recordings and for files streamed later (``stream.split_files_by_wearer``)."""
     wearers = sorted({wearer(x) for x in items})
     if len(wearers) < 2:
-        raise RecordingError(f"need recordings of at least 2 wearers to hold one out for validation, got {len(wearers)}")
+        raise RecordingError(
+            f"need recordings of at least 2 wearers to hold one out for validation, got {len(wearers)}"
+        )
     rng = np.random.default_rng(seed)
     rng.shuffle(wearers)
     n_val = max(1, int(round(val_fraction * len(wearers))))
@@ -161,7 +179,11 @@ def windows(recs: list[ProcessedRecording], window: int, offset: int = 0) -> dic
             joints.append(r.gt_joints_m[sl].reshape(window, layout.N_OUTPUTS) / r.arm_span_m)
             dist.append(r.gt_distance_m[sl] / r.arm_span_m)
     if not feats:
-        return {"features": np.zeros((0, window, layout.N_FEATURES)), "joints": np.zeros((0, window, 9)), "distance": np.zeros((0, window))}
+        return {
+            "features": np.zeros((0, window, layout.N_FEATURES)),
+            "joints": np.zeros((0, window, 9)),
+            "distance": np.zeros((0, window)),
+        }
     return {"features": np.stack(feats), "joints": np.stack(joints), "distance": np.stack(dist)}
 
 
@@ -180,7 +202,9 @@ def _write_recordings(out: Path, jobs: list, force: bool, log, note: str = "") -
     names = [path for path, _ in jobs]
     clash = [p for p in names if p.exists() or p.is_symlink()]
     if clash and not force:
-        raise UsageError(f"--out {out}: {clash[0].name} already exists ({len(clash)} of {len(names)}); pass --force to replace")
+        raise UsageError(
+            f"--out {out}: {clash[0].name} already exists ({len(clash)} of {len(names)}); pass --force to replace"
+        )
     for p in clash:  # --force replaces recordings, and only recordings (by content), checked before any is made
         check_replaceable(p, True, load_recording, "recording", UsageError)
     t0, frames = time.perf_counter(), 0
@@ -192,19 +216,35 @@ def _write_recordings(out: Path, jobs: list, force: bool, log, note: str = "") -
     return names, frames, time.perf_counter() - t0
 
 
-def write_simulated(out: Path, wearers: int, seconds: float, seed: int = 0, force: bool = False,
-                    log: Callable[[str], None] = logger.info) -> tuple[list[Path], int, float]:
+def write_simulated(
+    out: Path,
+    wearers: int,
+    seconds: float,
+    seed: int = 0,
+    force: bool = False,
+    log: Callable[[str], None] = logger.info,
+) -> tuple[list[Path], int, float]:
     """``smartposer simulate``: ``wearers`` simulated sessions as recordings in ``out`` (one line each).
 
     An existing recording is replaced only with ``force``, and only a file we name ``wearer_*.npz``.
     Returns the paths, the number of phone frames and the seconds taken.
     """
-    jobs = [(Path(out) / f"wearer_{seed + k:05d}.npz", lambda s=seed + k: simulate_session(s, seconds)) for k in range(wearers)]
+    jobs = [
+        (Path(out) / f"wearer_{seed + k:05d}.npz", lambda s=seed + k: simulate_session(s, seconds))
+        for k in range(wearers)
+    ]
     return _write_recordings(out, jobs, force, log)
 
 
-def write_from_motions(out: Path, motion_path: Path, wearers: int = 1, seed: int = 0, force: bool = False,
-                       min_seconds: float = 30.0, log: Callable[[str], None] = logger.info) -> tuple[list[Path], int, float]:
+def write_from_motions(
+    out: Path,
+    motion_path: Path,
+    wearers: int = 1,
+    seed: int = 0,
+    force: bool = False,
+    min_seconds: float = 30.0,
+    log: Callable[[str], None] = logger.info,
+) -> tuple[list[Path], int, float]:
     """``smartposer simulate --motion``: recordings from motion files (``.bvh``, ``.npz``; a file or a folder),
     or from ``deepmimic`` (every clip pybullet ships). Each motion, for each of ``wearers`` simulated
     wearers: repeated (chained) to at least ``min_seconds``, retargeted to the wearer, behind the calibration
@@ -225,6 +265,12 @@ def write_from_motions(out: Path, motion_path: Path, wearers: int = 1, seed: int
         motion = chain([m] * reps, name=m.name) if reps > 1 else m
         return simulate_motion(motion, s, wearer_id=f"{m.name}-{s}")
 
-    jobs = [(Path(out) / f"{(m.name or 'motion').replace('/', '_').replace(' ', '_')}_{seed + k:05d}.npz",
-             lambda m=m, s=seed + k: make(m, s)) for m in motions for k in range(wearers)]
+    jobs = [
+        (
+            Path(out) / f"{(m.name or 'motion').replace('/', '_').replace(' ', '_')}_{seed + k:05d}.npz",
+            lambda m=m, s=seed + k: make(m, s),
+        )
+        for m in motions
+        for k in range(wearers)
+    ]
     return _write_recordings(out, jobs, force, log, ", motion capture with simulated sensors")

@@ -49,7 +49,9 @@ def resolve_device(name: str | torch.device, local_rank: int = 0) -> torch.devic
         raise UsageError(f"--device {name}: choose one of {', '.join(DEVICES)}")
     has_cuda = torch.cuda.is_available()
     if name == "cuda" and not has_cuda:
-        raise UsageError(f"--device cuda: this torch ({torch.__version__}) sees no CUDA device; use --device cpu or auto")
+        raise UsageError(
+            f"--device cuda: this torch ({torch.__version__}) sees no CUDA device; use --device cpu or auto"
+        )
     if name == "cpu" or not has_cuda:
         return torch.device("cpu")
     return torch.device("cuda", local_rank)
@@ -96,7 +98,9 @@ def current(device: str | torch.device = "cpu") -> DistEnv:
     if not (dist.is_available() and dist.is_initialized()) or dist.get_world_size() == 1:
         return DistEnv(device=resolve_device(device))
     local = _env_int("LOCAL_RANK", dist.get_rank())
-    return DistEnv(rank=dist.get_rank(), world_size=dist.get_world_size(), local_rank=local, device=resolve_device(device, local))
+    return DistEnv(
+        rank=dist.get_rank(), world_size=dist.get_world_size(), local_rank=local, device=resolve_device(device, local)
+    )
 
 
 def _comm_device(env: DistEnv) -> torch.device:

@@ -26,9 +26,15 @@ from smartposer.runtime_ref.recording import FAMILIES
 from smartposer.runtime_ref.recording_pipeline import ProcessedRecording
 
 PAPER = {  # SmartPoser (UIST '23), median errors in cm
-    "shoulder": 0.17, "elbow": 8.7, "wrist": 13.3, "elbow+wrist": 11.0,
-    "imu_only elbow": 11.7, "imu_only wrist": 16.7, "imu_only elbow+wrist": 14.2,
-    "uwb raw mean": 21.0, "uwb corrected mean": 8.6,
+    "shoulder": 0.17,
+    "elbow": 8.7,
+    "wrist": 13.3,
+    "elbow+wrist": 11.0,
+    "imu_only elbow": 11.7,
+    "imu_only wrist": 16.7,
+    "imu_only elbow+wrist": 14.2,
+    "uwb raw mean": 21.0,
+    "uwb corrected mean": 8.6,
 }
 #: where a data set's figures come from; every report carries one of these
 SOURCES = {
@@ -64,17 +70,29 @@ class Evaluation:
         """Median and p99 relative bone-length error (fractions), pooled over every scored frame."""
         up = np.concatenate([w.upper_rel for w in self.wearers])
         fo = np.concatenate([w.fore_rel for w in self.wearers])
-        return {"upper_arm_median": float(np.median(up)), "upper_arm_p99": float(np.percentile(up, 99)),
-                "forearm_median": float(np.median(fo)), "forearm_p99": float(np.percentile(fo, 99))}
+        return {
+            "upper_arm_median": float(np.median(up)),
+            "upper_arm_p99": float(np.percentile(up, 99)),
+            "forearm_median": float(np.median(fo)),
+            "forearm_p99": float(np.percentile(fo, 99)),
+        }
 
     def per_recording(self) -> list[dict]:
         rows = []
         for w in self.wearers:
-            rows.append({"recording": w.wearer, "frames": int(len(w.family)),
-                         "elbow median": float(np.median(w.joint_cm[:, 1])), "wrist median": float(np.median(w.joint_cm[:, 2])),
-                         "elbow+wrist median": float(np.median(w.joint_cm[:, 1:])),
-                         "uwb raw mean": float(np.mean(w.raw_cm)), "uwb corrected mean": float(np.mean(w.corrected_cm)),
-                         "upper_arm_p99": float(np.percentile(w.upper_rel, 99)), "forearm_p99": float(np.percentile(w.fore_rel, 99))})
+            rows.append(
+                {
+                    "recording": w.wearer,
+                    "frames": int(len(w.family)),
+                    "elbow median": float(np.median(w.joint_cm[:, 1])),
+                    "wrist median": float(np.median(w.joint_cm[:, 2])),
+                    "elbow+wrist median": float(np.median(w.joint_cm[:, 1:])),
+                    "uwb raw mean": float(np.mean(w.raw_cm)),
+                    "uwb corrected mean": float(np.mean(w.corrected_cm)),
+                    "upper_arm_p99": float(np.percentile(w.upper_rel, 99)),
+                    "forearm_p99": float(np.percentile(w.fore_rel, 99)),
+                }
+            )
         return rows
 
     def pooled(self, family: str | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -85,15 +103,24 @@ class Evaluation:
         return joints, raw, cor
 
     def summary(self) -> dict:
-        out: dict = {"label": self.label, "source": self.source, "frames": int(sum(len(w.family) for w in self.wearers)),
-                     "wearers": len(self.wearers), "bone_length": self.bone_length(), "per_recording": self.per_recording()}
+        out: dict = {
+            "label": self.label,
+            "source": self.source,
+            "frames": int(sum(len(w.family) for w in self.wearers)),
+            "wearers": len(self.wearers),
+            "bone_length": self.bone_length(),
+            "per_recording": self.per_recording(),
+        }
         for fam in (None, "daily", "gross"):
             joints, raw, cor = self.pooled(fam)
             if len(joints) == 0:
                 continue
             key = fam or "all"
             ew = joints[:, 1:].ravel()
-            per_wearer = [np.median(w.joint_cm[(w.family == FAMILIES.index(fam)) if fam else slice(None)][:, 1:]) for w in self.wearers]
+            per_wearer = [
+                np.median(w.joint_cm[(w.family == FAMILIES.index(fam)) if fam else slice(None)][:, 1:])
+                for w in self.wearers
+            ]
             per_wearer = [p for p in per_wearer if np.isfinite(p)]
             out[key] = {
                 **{f"{j} median": float(np.median(joints[:, k])) for k, j in enumerate(layout.JOINTS)},
@@ -114,8 +141,14 @@ def _segment_lengths(j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.linalg.norm(j[:, 1] - j[:, 0], axis=-1), np.linalg.norm(j[:, 2] - j[:, 1], axis=-1)
 
 
-def evaluate(runtime: SmartPoserRuntime, recs: list[ProcessedRecording], label: str, imu_only: bool = False,
-             source: str = SOURCES["procedural"], measured_bones: bool = False) -> Evaluation:
+def evaluate(
+    runtime: SmartPoserRuntime,
+    recs: list[ProcessedRecording],
+    label: str,
+    imu_only: bool = False,
+    source: str = SOURCES["procedural"],
+    measured_bones: bool = False,
+) -> Evaluation:
     ev = Evaluation(label, source=source)
     W, idx = runtime.config.window, runtime.config.output_index
     lag = W - 1 - idx
@@ -128,19 +161,30 @@ def evaluate(runtime: SmartPoserRuntime, recs: list[ProcessedRecording], label: 
         scored = k + lag >= W - 1  # window full of real frames
         k = k[scored]
         true_up, true_fo = _segment_lengths(r.gt_joints_m[k])
-        bones = (BoneLengths(float(np.median(true_up)), float(np.median(true_fo))) if measured_bones
-                 else BoneLengths.for_wearer(r.arm_span_m))
+        bones = (
+            BoneLengths(float(np.median(true_up)), float(np.median(true_fo)))
+            if measured_bones
+            else BoneLengths.for_wearer(r.arm_span_m)
+        )
         pred = joints_in_metres(joints[scored], r.arm_span_m, bones, bool(runtime.config.project_bones))
         err = np.linalg.norm(pred - r.gt_joints_m[k], axis=-1) * 100
         pred_up, pred_fo = _segment_lengths(pred)
         corrected = distance[scored] * r.arm_span_m
-        ev.wearers.append(WearerErrors(
-            wearer=r.wearer, joint_cm=err, family=r.family[k] if r.family is not None else np.full(len(k), 1),
-            raw_cm=np.abs(r.raw_distance_m[k] - r.gt_distance_m[k]) * 100,
-            corrected_cm=np.abs(corrected - r.gt_distance_m[k]) * 100,
-            t=r.t[k], raw_m=r.raw_distance_m[k], corrected_m=corrected, true_m=r.gt_distance_m[k],
-            upper_rel=np.abs(pred_up - true_up) / true_up, fore_rel=np.abs(pred_fo - true_fo) / true_fo,
-        ))
+        ev.wearers.append(
+            WearerErrors(
+                wearer=r.wearer,
+                joint_cm=err,
+                family=r.family[k] if r.family is not None else np.full(len(k), 1),
+                raw_cm=np.abs(r.raw_distance_m[k] - r.gt_distance_m[k]) * 100,
+                corrected_cm=np.abs(corrected - r.gt_distance_m[k]) * 100,
+                t=r.t[k],
+                raw_m=r.raw_distance_m[k],
+                corrected_m=corrected,
+                true_m=r.gt_distance_m[k],
+                upper_rel=np.abs(pred_up - true_up) / true_up,
+                fore_rel=np.abs(pred_fo - true_fo) / true_fo,
+            )
+        )
     return ev
 
 
@@ -164,60 +208,100 @@ def uwb_gain(full: Evaluation, ablation: Evaluation) -> dict:
     def row(mask: np.ndarray) -> dict:
         n = int(mask.sum())
         gain = float(1.0 - f[mask].mean() / i[mask].mean()) if n else float("nan")
-        return {"share": n / len(f), "full_mean_cm": float(f[mask].mean()) if n else float("nan"),
-                "imu_only_mean_cm": float(i[mask].mean()) if n else float("nan"), "gain": gain}
+        return {
+            "share": n / len(f),
+            "full_mean_cm": float(f[mask].mean()) if n else float("nan"),
+            "imu_only_mean_cm": float(i[mask].mean()) if n else float("nan"),
+            "gain": gain,
+        }
 
-    return {"all": row(np.ones(len(f), bool)),
-            "by_imu_only_error_cm": {f"{lo:g}-{hi:g}": row((i >= lo) & (i < hi)) for lo, hi in GAIN_IMU_BINS},
-            "by_corrected_distance_error_cm": {f"{lo:g}-{hi:g}": row((corr >= lo) & (corr < hi)) for lo, hi in GAIN_DISTANCE_BINS}}
+    return {
+        "all": row(np.ones(len(f), bool)),
+        "by_imu_only_error_cm": {f"{lo:g}-{hi:g}": row((i >= lo) & (i < hi)) for lo, hi in GAIN_IMU_BINS},
+        "by_corrected_distance_error_cm": {
+            f"{lo:g}-{hi:g}": row((corr >= lo) & (corr < hi)) for lo, hi in GAIN_DISTANCE_BINS
+        },
+    }
 
 
 def format_report(full: Evaluation, ablation: Evaluation | None) -> str:
     s = full.summary()
-    lines = [f"SmartPoser evaluation, streaming protocol (n-5th frame), {s['wearers']} recordings, {s['frames']} frames",
-             f"data: {full.source}; {CAVEAT}", ""]
+    lines = [
+        f"SmartPoser evaluation, streaming protocol (n-5th frame), {s['wearers']} recordings, {s['frames']} frames",
+        f"data: {full.source}; {CAVEAT}",
+        "",
+    ]
     head = f"{'':<26}{'shoulder':>10}{'elbow':>10}{'wrist':>10}{'elb+wri':>10}{'SD':>8}"
     lines.append("median error (cm)")
     lines.append(head)
     for fam in ("all", "daily", "gross"):
         if fam in s:
             r = s[fam]
-            lines.append(f"{'UWB+IMU, ' + fam:<26}{r['shoulder median']:10.2f}{r['elbow median']:10.2f}{r['wrist median']:10.2f}"
-                         f"{r['elbow+wrist median']:10.2f}{r['elbow+wrist SD across wearers']:8.2f}")
+            lines.append(
+                f"{'UWB+IMU, ' + fam:<26}{r['shoulder median']:10.2f}{r['elbow median']:10.2f}{r['wrist median']:10.2f}"
+                f"{r['elbow+wrist median']:10.2f}{r['elbow+wrist SD across wearers']:8.2f}"
+            )
     if ablation is not None:
         a = ablation.summary()
         for fam in ("all", "daily", "gross"):
             if fam in a:
                 r = a[fam]
-                lines.append(f"{'IMU only, ' + fam:<26}{r['shoulder median']:10.2f}{r['elbow median']:10.2f}{r['wrist median']:10.2f}"
-                             f"{r['elbow+wrist median']:10.2f}{r['elbow+wrist SD across wearers']:8.2f}")
-    lines.append(f"{'paper (real people), all':<26}{PAPER['shoulder']:10.2f}{PAPER['elbow']:10.2f}{PAPER['wrist']:10.2f}{PAPER['elbow+wrist']:10.2f}{0.9:8.2f}")
-    lines.append(f"{'paper IMU only':<26}{'':>10}{PAPER['imu_only elbow']:10.2f}{PAPER['imu_only wrist']:10.2f}{PAPER['imu_only elbow+wrist']:10.2f}")
+                lines.append(
+                    f"{'IMU only, ' + fam:<26}{r['shoulder median']:10.2f}{r['elbow median']:10.2f}"
+                    f"{r['wrist median']:10.2f}"
+                    f"{r['elbow+wrist median']:10.2f}{r['elbow+wrist SD across wearers']:8.2f}"
+                )
+    lines.append(
+        f"{'paper (real people), all':<26}{PAPER['shoulder']:10.2f}{PAPER['elbow']:10.2f}{PAPER['wrist']:10.2f}"
+        f"{PAPER['elbow+wrist']:10.2f}{0.9:8.2f}"
+    )
+    lines.append(
+        f"{'paper IMU only':<26}{'':>10}{PAPER['imu_only elbow']:10.2f}{PAPER['imu_only wrist']:10.2f}"
+        f"{PAPER['imu_only elbow+wrist']:10.2f}"
+    )
     lines.append("")
     lines.append("mean error (cm)")
     lines.append(head[:-8])
     r = s["all"]
-    lines.append(f"{'UWB+IMU, all':<26}{r['shoulder mean']:10.2f}{r['elbow mean']:10.2f}{r['wrist mean']:10.2f}{r['elbow+wrist mean']:10.2f}")
+    lines.append(
+        f"{'UWB+IMU, all':<26}{r['shoulder mean']:10.2f}{r['elbow mean']:10.2f}{r['wrist mean']:10.2f}"
+        f"{r['elbow+wrist mean']:10.2f}"
+    )
     lines.append("")
-    lines.append(f"UWB distance, mean abs error: raw {r['uwb raw mean']:.1f} cm -> corrected {r['uwb corrected mean']:.1f} cm "
-                 f"(paper: {PAPER['uwb raw mean']} -> {PAPER['uwb corrected mean']} cm); median {r['uwb raw median']:.1f} -> "
-                 f"{r['uwb corrected median']:.1f} cm (a corrector that worsens the typical reading shows here, not in the mean)")
+    lines.append(
+        f"UWB distance, mean abs error: raw {r['uwb raw mean']:.1f} cm -> corrected {r['uwb corrected mean']:.1f} cm "
+        f"(paper: {PAPER['uwb raw mean']} -> {PAPER['uwb corrected mean']} cm); median {r['uwb raw median']:.1f} -> "
+        f"{r['uwb corrected median']:.1f} cm (a corrector that worsens the typical reading shows here, not in the mean)"
+    )
     b = s["bone_length"]
-    lines.append(f"bone length error (|pred - true| / true): upper arm median {b['upper_arm_median']:.1%}, p99 {b['upper_arm_p99']:.1%}; "
-                 f"forearm median {b['forearm_median']:.1%}, p99 {b['forearm_p99']:.1%}")
+    lines.append(
+        f"bone length error (|pred - true| / true): upper arm median {b['upper_arm_median']:.1%}, p99 "
+        f"{b['upper_arm_p99']:.1%}; "
+        f"forearm median {b['forearm_median']:.1%}, p99 {b['forearm_p99']:.1%}"
+    )
     if ablation is not None:
         g = uwb_gain(full, ablation)
         lines.append(f"where UWB helps (mean elbow+wrist error, UWB+IMU vs IMU only): {g['all']['gain']:.1%} overall")
-        for title, key in (("IMU-only error", "by_imu_only_error_cm"), ("corrected distance error", "by_corrected_distance_error_cm")):
-            parts = [f"{k} cm: {v['gain']:.0%} ({v['share']:.0%} of frames)" for k, v in g[key].items() if v["share"] > 0]
+        for title, key in (
+            ("IMU-only error", "by_imu_only_error_cm"),
+            ("corrected distance error", "by_corrected_distance_error_cm"),
+        ):
+            parts = [
+                f"{k} cm: {v['gain']:.0%} ({v['share']:.0%} of frames)" for k, v in g[key].items() if v["share"] > 0
+            ]
             lines.append(f"  by {title}: " + "; ".join(parts))
     lines.append("")
     lines.append("per recording (UWB+IMU; cm, bone p99 as a fraction)")
-    lines.append(f"{'recording':<28}{'frames':>8}{'elbow':>8}{'wrist':>8}{'elb+wri':>9}{'UWB raw':>9}{'corr.':>7}{'upper p99':>10}{'fore p99':>10}")
+    lines.append(
+        f"{'recording':<28}{'frames':>8}{'elbow':>8}{'wrist':>8}{'elb+wri':>9}{'UWB raw':>9}{'corr.':>7}"
+        f"{'upper p99':>10}{'fore p99':>10}"
+    )
     for row in s["per_recording"]:
-        lines.append(f"{row['recording'][:27]:<28}{row['frames']:>8}{row['elbow median']:8.2f}{row['wrist median']:8.2f}"
-                     f"{row['elbow+wrist median']:9.2f}{row['uwb raw mean']:9.1f}{row['uwb corrected mean']:7.1f}"
-                     f"{row['upper_arm_p99']:10.3f}{row['forearm_p99']:10.3f}")
+        lines.append(
+            f"{row['recording'][:27]:<28}{row['frames']:>8}{row['elbow median']:8.2f}{row['wrist median']:8.2f}"
+            f"{row['elbow+wrist median']:9.2f}{row['uwb raw mean']:9.1f}{row['uwb corrected mean']:7.1f}"
+            f"{row['upper_arm_p99']:10.3f}{row['forearm_p99']:10.3f}"
+        )
     return "\n".join(lines)
 
 
@@ -281,8 +365,9 @@ def check_evaluation_out(out: Path) -> None:
     if out.is_symlink() and not out.is_dir():
         raise UsageError(f"--out {out}: is a symbolic link that is not to a folder")
     if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a folder; evaluate writes a folder of plots and "
-                         f"{EVALUATION_JSON}")
+        raise UsageError(
+            f"--out {out}: exists and is not a folder; evaluate writes a folder of plots and {EVALUATION_JSON}"
+        )
     for name in PLOTS:
         check_fixed_output(out / name, matplotlib_png, "plot")
     check_fixed_output(out / EVALUATION_JSON, EVALUATION_RECOGNISER, "evaluation summary")
@@ -308,6 +393,7 @@ def held_out_family(family: str | None):
         from smartposer.runtime_ref.errors import UsageError
 
         raise UsageError(f"--uwb-family {family!r}: choose one of {', '.join(UWB_FAMILIES)}")
+
     def profile(seed: int) -> SensorProfile:
         base = SensorProfile(families=(family,), seed=int(seed))
         return base.with_family(family, np.random.default_rng([int(seed), 2626]))
@@ -315,10 +401,18 @@ def held_out_family(family: str | None):
     return profile
 
 
-def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | None = None, data: Path | None = None,
-                   out: Path = Path("evaluation"), source: str | None = None, measured_bones: bool = False,
-                   data_set: str = "procedural", runtime: str = "torch", sdists: Path | None = None,
-                   uwb_family: str | None = None) -> EvaluationRun:
+def run_evaluation(
+    checkpoint: Path | None = None,
+    ablation_checkpoint: Path | None = None,
+    data: Path | None = None,
+    out: Path = Path("evaluation"),
+    source: str | None = None,
+    measured_bones: bool = False,
+    data_set: str = "procedural",
+    runtime: str = "torch",
+    sdists: Path | None = None,
+    uwb_family: str | None = None,
+) -> EvaluationRun:
     """Evaluate the model (and the IMU-only ablation, when one is available) on ``data`` or the simulated
     test wearers; write the plots and ``evaluation.json`` (through a temporary file) into ``out``.
 
@@ -347,9 +441,11 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
     elif data_set == "fresh":
         from .simulator import mocap_sets
 
-        label = (SOURCES["mocap"] + ": the fresh test set, real motion capture from PyPI sdists "
-                 f"({', '.join(mocap_sets.FRESH_CLIPS)}), "
-                 f"wearers {mocap_sets.FRESH_SEEDS.start}-{mocap_sets.FRESH_SEEDS.stop - 1}") + family_note
+        label = (
+            SOURCES["mocap"] + ": the fresh test set, real motion capture from PyPI sdists "
+            f"({', '.join(mocap_sets.FRESH_CLIPS)}), "
+            f"wearers {mocap_sets.FRESH_SEEDS.start}-{mocap_sets.FRESH_SEEDS.stop - 1}"
+        ) + family_note
         recs = processed(mocap_sets.fresh_sessions(sdists, sensors=sensors))
     elif data_set == "mocap":
         from .simulator import mocap_sets
@@ -360,29 +456,47 @@ def run_evaluation(checkpoint: Path | None = None, ablation_checkpoint: Path | N
         from .simulator.procedural import simulate_session
 
         label = SOURCES["procedural"] + f": held-out wearers {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1}" + family_note
-        recs = processed([simulate_session(int(s), SESSION_S, sensors=sensors(s) if sensors else None)
-                          for s in TEST_SEEDS])
-    full = evaluate(load_runtime(checkpoint, backend=runtime), recs, "UWB+IMU", source=label, measured_bones=measured_bones)
+        recs = processed(
+            [simulate_session(int(s), SESSION_S, sensors=sensors(s) if sensors else None) for s in TEST_SEEDS]
+        )
+    full = evaluate(
+        load_runtime(checkpoint, backend=runtime), recs, "UWB+IMU", source=label, measured_bones=measured_bones
+    )
     ablation = None
     abl_path = ablation_checkpoint or (IMU_ONLY_CHECKPOINT if IMU_ONLY_CHECKPOINT.exists() else None)
     if abl_path:
-        ablation = evaluate(load_runtime(abl_path, backend=runtime), recs, "IMU only", imu_only=True, source=label, measured_bones=measured_bones)
+        ablation = evaluate(
+            load_runtime(abl_path, backend=runtime),
+            recs,
+            "IMU only",
+            imu_only=True,
+            source=label,
+            measured_bones=measured_bones,
+        )
     paths = plots(full, ablation, out)
     baseline = constant_pose_baseline(full, recs)
-    summary = {"source": label, "bones": "measured (true lengths)" if measured_bones else "from the arm span",
-               "constant_pose_elbow_wrist_median_cm": baseline,
-               "full": full.summary(), "imu_only": ablation.summary() if ablation else None,
-               "uwb_gain": uwb_gain(full, ablation) if ablation else None,
-               "bone_length": full.bone_length()}
+    summary = {
+        "source": label,
+        "bones": "measured (true lengths)" if measured_bones else "from the arm span",
+        "constant_pose_elbow_wrist_median_cm": baseline,
+        "full": full.summary(),
+        "imu_only": ablation.summary() if ablation else None,
+        "uwb_gain": uwb_gain(full, ablation) if ablation else None,
+        "bone_length": full.bone_length(),
+    }
     json_path = write_json(out / EVALUATION_JSON, summary, EVALUATION_RECOGNISER, "evaluation summary")
-    report = format_report(full, ablation) + (f"\nconstant pose (the mean pose of the procedural training wearers, every frame): "
-                                              f"elbow+wrist median {baseline:.2f} cm")
+    report = format_report(full, ablation) + (
+        f"\nconstant pose (the mean pose of the procedural training wearers, every frame): "
+        f"elbow+wrist median {baseline:.2f} cm"
+    )
     if ablation is not None:
         report += "\n" + by_source_table(full, ablation, recs)
     return EvaluationRun(report, paths, json_path, summary)
 
 
-def constant_pose_baseline(ev: Evaluation, recs: list[ProcessedRecording], train: list[ProcessedRecording] | None = None) -> float:
+def constant_pose_baseline(
+    ev: Evaluation, recs: list[ProcessedRecording], train: list[ProcessedRecording] | None = None
+) -> float:
     """Median elbow+wrist error (cm) over ``ev``'s scored frames of predicting one arm pose for every frame: the
     mean pose (arm-span units) of ``train`` (default: 8 procedural training wearers), scaled by each wearer's
     span. A model must beat this to be of use."""
@@ -402,16 +516,21 @@ def _clip_of(wearer: str) -> str:
     return wearer.rsplit("-", 1)[0] if "-" in wearer else wearer
 
 
-def by_source_table(full: Evaluation, ablation: Evaluation, recs: list[ProcessedRecording],
-                    train: list[ProcessedRecording] | None = None) -> str:
+def by_source_table(
+    full: Evaluation,
+    ablation: Evaluation,
+    recs: list[ProcessedRecording],
+    train: list[ProcessedRecording] | None = None,
+) -> str:
     """Per clip (the recording id less its seed) and pooled: median and mean elbow+wrist of the model and the
     IMU-only ablation, the constant pose's median (the mean pose of ``train``, default: 8 procedural training
     wearers) and the UWB gain by the mean."""
     groups: dict[str, list[int]] = {}
     for k, w in enumerate(full.wearers):
         groups.setdefault(_clip_of(w.wearer), []).append(k)
-    lines = [f"{'by clip (elbow+wrist, cm)':<28}{'median':>8}{'mean':>8}{'IMU med':>9}{'IMU mean':>9}{'const':>8}"
-             f"{'gain':>8}"]
+    lines = [
+        f"{'by clip (elbow+wrist, cm)':<28}{'median':>8}{'mean':>8}{'IMU med':>9}{'IMU mean':>9}{'const':>8}{'gain':>8}"
+    ]
     keys = list(groups) + (["pooled"] if len(groups) > 1 else [])
     if train is None:
         from .data import TRAIN_SEEDS, processed, simulated
@@ -423,7 +542,9 @@ def by_source_table(full: Evaluation, ablation: Evaluation, recs: list[Processed
         i = np.concatenate([ablation.wearers[k].joint_cm[:, 1:].ravel() for k in idx])
         sub = Evaluation(full.label, [full.wearers[k] for k in idx], full.source)
         const = constant_pose_baseline(sub, [recs[k] for k in idx], train)
-        lines.append(f"{name[:27]:<28}{np.median(f):8.2f}{np.mean(f):8.2f}{np.median(i):9.2f}{np.mean(i):9.2f}"
-                     f"{const:8.2f}"
-                     f"{1 - np.mean(f) / np.mean(i):8.1%}")
+        lines.append(
+            f"{name[:27]:<28}{np.median(f):8.2f}{np.mean(f):8.2f}{np.median(i):9.2f}{np.mean(i):9.2f}"
+            f"{const:8.2f}"
+            f"{1 - np.mean(f) / np.mean(i):8.1%}"
+        )
     return "\n".join(lines)

@@ -55,7 +55,9 @@ def wearer_of(path: Path) -> str:
         with np.load(path, allow_pickle=False) as npz:
             return str(npz["wearer"]) or where
     except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
-        raise RecordingError(f"{where}: not a readable recording (.npz, truncated, corrupt or pickled?): {exc}") from None
+        raise RecordingError(
+            f"{where}: not a readable recording (.npz, truncated, corrupt or pickled?): {exc}"
+        ) from None
 
 
 def split_files_by_wearer(files: Sequence[Path], val_fraction: float, seed: int) -> tuple[list[Path], list[Path]]:
@@ -97,7 +99,11 @@ class WindowStream:
         win = windows([rec], self.window, offset)
         del rec
         for k in range(len(win["features"])):
-            yield Window(win["features"][k].astype(np.float32), win["joints"][k].astype(np.float32), win["distance"][k].astype(np.float32))
+            yield Window(
+                win["features"][k].astype(np.float32),
+                win["joints"][k].astype(np.float32),
+                win["distance"][k].astype(np.float32),
+            )
 
     def stream(self, offset: int = 0, rng: np.random.Generator | None = None) -> Iterator[Window]:
         """One pass over this rank's files. With ``rng``: files in a shuffled order and windows through the
@@ -135,7 +141,13 @@ class WindowStream:
 def stack(batch: Sequence[Window], window: int) -> dict[str, np.ndarray]:
     """A list of windows as the arrays a training step takes (empty: zero-length arrays of the right shape)."""
     if not batch:
-        return {"features": np.zeros((0, window, layout.N_FEATURES), np.float32), "joints": np.zeros((0, window, layout.N_OUTPUTS), np.float32),
-                "distance": np.zeros((0, window), np.float32)}
-    return {"features": np.stack([w.features for w in batch]), "joints": np.stack([w.joints for w in batch]),
-            "distance": np.stack([w.distance for w in batch])}
+        return {
+            "features": np.zeros((0, window, layout.N_FEATURES), np.float32),
+            "joints": np.zeros((0, window, layout.N_OUTPUTS), np.float32),
+            "distance": np.zeros((0, window), np.float32),
+        }
+    return {
+        "features": np.stack([w.features for w in batch]),
+        "joints": np.stack([w.joints for w in batch]),
+        "distance": np.stack([w.distance for w in batch]),
+    }

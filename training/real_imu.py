@@ -118,8 +118,8 @@ def _still_mask(gyro: np.ndarray, rate_hz: float) -> np.ndarray:
     quiet = np.linalg.norm(gyro, axis=1) < STILL_GYRO_RAD_S
     mask = np.zeros(len(gyro), bool)
     for i in range(0, len(gyro) - n + 1, max(n // 2, 1)):
-        if quiet[i:i + n].all():
-            mask[i:i + n] = True
+        if quiet[i : i + n].all():
+            mask[i : i + n] = True
     return mask
 
 
@@ -128,11 +128,12 @@ def _decimate(x: np.ndarray, rate_hz: float, target_hz: float) -> np.ndarray:
     ratio = Fraction(target_hz / rate_hz).limit_denominator(1000)
     y = signal.resample_poly(x, ratio.numerator, ratio.denominator, axis=0)
     trim = int(round(0.5 * target_hz))
-    return y[trim:len(y) - trim] if len(y) > 4 * trim else y
+    return y[trim : len(y) - trim] if len(y) > 4 * trim else y
 
 
-def _real_set(placement: str, origin: str, rate_hz: float, streams: list[tuple[np.ndarray, np.ndarray]],
-              target_hz: float) -> ImuSet:
+def _real_set(
+    placement: str, origin: str, rate_hz: float, streams: list[tuple[np.ndarray, np.ndarray]], target_hz: float
+) -> ImuSet:
     acc, use, still = [], [], []
     for a, w in streams:
         a25, w25 = _decimate(a, rate_hz, target_hz), _decimate(w, rate_hz, target_hz)
@@ -194,7 +195,9 @@ def read_xsens_text(path: str | os.PathLike) -> tuple[float, np.ndarray, np.ndar
     if not p.is_file():
         raise RecordingError(f"{p}: no such file" if not p.exists() else f"{p}: not a regular file")
     if p.stat().st_size > MAX_XSENS_BYTES:
-        raise RecordingError(f"{p}: {p.stat().st_size} bytes, more than an Xsens text export of this kind ({MAX_XSENS_BYTES})")
+        raise RecordingError(
+            f"{p}: {p.stat().st_size} bytes, more than an Xsens text export of this kind ({MAX_XSENS_BYTES})"
+        )
     try:
         lines = p.read_text(encoding="utf-8", errors="strict").splitlines()
     except (UnicodeDecodeError, OSError) as exc:
@@ -217,7 +220,7 @@ def read_xsens_text(path: str | os.PathLike) -> tuple[float, np.ndarray, np.ndar
         raise RecordingError(f"{p}: header row lacks {[w for w in want if w not in names]}")
     cols = [names.index(w) for w in want]
     try:
-        rows = np.array([[float(r.split("\t")[c]) for c in cols] for r in lines[k + 1:] if r.strip()])
+        rows = np.array([[float(r.split("\t")[c]) for c in cols] for r in lines[k + 1 :] if r.strip()])
     except (ValueError, IndexError):
         raise RecordingError(f"{p}: a data row is short or not numeric") from None
     if len(rows) < 4 * rate or not np.isfinite(rows).all():
@@ -229,8 +232,11 @@ def load_thigh(path: str | os.PathLike | None = None, target_hz: float = RATE_HZ
     """The thigh-worn Xsens walk (module docstring), or a team's own Xsens text export at ``path``."""
     p = thigh_file() if path is None else Path(path)
     rate, acc, gyro = read_xsens_text(p)
-    origin = (f"scikit-kinematics {_version('scikit-kinematics')} {THIGH_FILE}: Xsens, {rate:g} Hz, walking"
-              if path is None else f"{p.name}: Xsens, {rate:g} Hz")
+    origin = (
+        f"scikit-kinematics {_version('scikit-kinematics')} {THIGH_FILE}: Xsens, {rate:g} Hz, walking"
+        if path is None
+        else f"{p.name}: Xsens, {rate:g} Hz"
+    )
     return _real_set("thigh", origin, rate, [(acc, gyro)], target_hz)
 
 
@@ -247,10 +253,13 @@ def _simulate(seed: int, duration_s: float, extended: bool) -> tuple[Recording, 
     return rec, speed[idx] > 0.5
 
 
-def raw_acceleration_g(t: np.ndarray, quat: np.ndarray, user_g: np.ndarray, target_hz: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def raw_acceleration_g(
+    t: np.ndarray, quat: np.ndarray, user_g: np.ndarray, target_hz: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A Core Motion stream as a raw accelerometer would read it: user acceleration plus gravity from the
     attitude (the reference frame's z is up, so gravity's reaction in the device frame is ``R^T z``), on a
-    uniform ``target_hz`` grid (nearest sample). Returns the grid, the raw (N, 3) and the user acceleration (N, 3), g."""
+    uniform ``target_hz`` grid (nearest sample). Returns the grid, the raw (N, 3) and the user acceleration (N, 3),
+    g."""
     up = Rotation.from_quat(quat).as_matrix()[:, 2, :]  # row 2 of R (device -> reference) = R^T z
     grid = np.arange(t[0], t[-1], 1.0 / target_hz)
     # nearest sample, not linear interpolation: the streams are at 25 Hz with ms jitter already, and
@@ -260,22 +269,37 @@ def raw_acceleration_g(t: np.ndarray, quat: np.ndarray, user_g: np.ndarray, targ
     return grid, (user_g + up)[k], user_g[k]
 
 
-def simulated_sets(seeds: tuple[int, ...] | list[int] = SIM_SEEDS, duration_s: float = 120.0, extended: bool = False,
-                   target_hz: float = RATE_HZ) -> tuple[ImuSet, ImuSet, ImuSet]:
+def simulated_sets(
+    seeds: tuple[int, ...] | list[int] = SIM_SEEDS,
+    duration_s: float = 120.0,
+    extended: bool = False,
+    target_hz: float = RATE_HZ,
+) -> tuple[ImuSet, ImuSet, ImuSet]:
     """Our simulator's watch (wrist) and pocket phone (thigh) as raw accelerometers, and the phone's
     walking frames alone (the like-for-like of the real thigh walk). ``use`` is everything after the
     calibration phases; ``still`` the table phase (``calib_still``)."""
     out: dict[str, ImuSet] = {}
     label = f"simulate_session, {len(seeds)} wearers x {duration_s:g} s{', extended' if extended else ''}"
     for key in ("wrist", "thigh", "thigh-walking"):
-        out[key] = ImuSet(key.split("-")[0], SOURCE_SIM, label + (", walking frames" if key == "thigh-walking" else ""),
-                          target_hz, [], [], [], [],
-                          subset="walking" if key == "thigh-walking" else "all")
+        out[key] = ImuSet(
+            key.split("-")[0],
+            SOURCE_SIM,
+            label + (", walking frames" if key == "thigh-walking" else ""),
+            target_hz,
+            [],
+            [],
+            [],
+            [],
+            subset="walking" if key == "thigh-walking" else "all",
+        )
     for seed in seeds:
         rec, walking = _simulate(int(seed), duration_s, extended)
         motion_start = float(rec.calib_tpose[1]) + 1.0
         s0, s1 = float(rec.calib_still[0]), float(rec.calib_still[1])
-        for key, t, q, a in (("wrist", rec.watch_t, rec.watch_quat, rec.watch_acc_g), ("thigh", rec.phone_t, rec.phone_quat, rec.phone_acc_g)):
+        for key, t, q, a in (
+            ("wrist", rec.watch_t, rec.watch_quat, rec.watch_acc_g),
+            ("thigh", rec.phone_t, rec.phone_quat, rec.phone_acc_g),
+        ):
             grid, raw, user = raw_acceleration_g(t, q, a, target_hz)
             moving, still = grid >= motion_start, (grid >= s0) & (grid <= s1)
             for k in (key, "thigh-walking") if key == "thigh" else (key,):
@@ -283,7 +307,9 @@ def simulated_sets(seeds: tuple[int, ...] | list[int] = SIM_SEEDS, duration_s: f
                 s.acc_g.append(raw)
                 s.noise_g.append(user)
                 s.still.append(still)
-                s.use.append(moving if k != "thigh-walking" else moving & (np.interp(grid, t, walking.astype(float)) > 0.5))
+                s.use.append(
+                    moving if k != "thigh-walking" else moving & (np.interp(grid, t, walking.astype(float)) > 0.5)
+                )
     return out["wrist"], out["thigh"], out["thigh-walking"]
 
 
@@ -344,12 +370,21 @@ def measure(s: ImuSet) -> SensorFigures:
     for x, st in zip(s.noise_g or s.acc_g, s.still):
         for r in _runs(st, win):
             for i in range(r.start, r.stop - win + 1, win):
-                stds.append(float(x[i:i + win].std(axis=0).mean()))
+                stds.append(float(x[i : i + win].std(axis=0).mean()))
     return SensorFigures(
-        placement=s.placement, source=s.source, origin=s.origin, seconds_used=len(used) / s.rate_hz,
-        percentiles_g=pct, band_rms_mg=bands, noise_floor_mg=float(np.median(stds) * 1000) if stds else None,
-        still_s=len(stds), subset=s.subset, hist_edges_g=HIST_EDGES_G.tolist(), hist_fraction=hist.tolist(),
-        psd_f_hz=f.tolist(), psd_g2_hz=psd.tolist(),
+        placement=s.placement,
+        source=s.source,
+        origin=s.origin,
+        seconds_used=len(used) / s.rate_hz,
+        percentiles_g=pct,
+        band_rms_mg=bands,
+        noise_floor_mg=float(np.median(stds) * 1000) if stds else None,
+        still_s=len(stds),
+        subset=s.subset,
+        hist_edges_g=HIST_EDGES_G.tolist(),
+        hist_fraction=hist.tolist(),
+        psd_f_hz=f.tolist(),
+        psd_g2_hz=psd.tolist(),
     )
 
 
@@ -361,10 +396,14 @@ class SensorCheck:
     rate_hz: float
 
     def table(self) -> str:
-        head = ["placement", "source", "s"] + list(self.rows[0].percentiles_g) + list(self.rows[0].band_rms_mg) + ["floor"]
-        lines = [f"acceleration magnitude (raw, gravity included) at {self.rate_hz:g} Hz: percentiles in g; "
-                 "band RMS of the magnitude spectrum and still noise floor (per-axis std) in mg",
-                 "  ".join(f"{h:>9}" for h in head)]
+        head = (
+            ["placement", "source", "s"] + list(self.rows[0].percentiles_g) + list(self.rows[0].band_rms_mg) + ["floor"]
+        )
+        lines = [
+            f"acceleration magnitude (raw, gravity included) at {self.rate_hz:g} Hz: percentiles in g; "
+            "band RMS of the magnitude spectrum and still noise floor (per-axis std) in mg",
+            "  ".join(f"{h:>9}" for h in head),
+        ]
         for r in self.rows:
             name = "real" if r.source == SOURCE_REAL else "sim"
             if r.subset != "all":
@@ -377,8 +416,12 @@ class SensorCheck:
         return "\n".join(lines)
 
     def to_json(self) -> dict:
-        return {"rate_hz": self.rate_hz, "bands_hz": [list(b) for b in BANDS_HZ], "percentiles": list(PERCENTILES),
-                "rows": [asdict(r) for r in self.rows]}
+        return {
+            "rate_hz": self.rate_hz,
+            "bands_hz": [list(b) for b in BANDS_HZ],
+            "percentiles": list(PERCENTILES),
+            "rows": [asdict(r) for r in self.rows],
+        }
 
 
 def compare(real: list[ImuSet], simulated: list[ImuSet]) -> SensorCheck:
@@ -439,8 +482,14 @@ class SensorCheckRun:
     json_path: Path
 
 
-def run_sensor_check(out: str | os.PathLike, seeds: tuple[int, ...] | list[int] = SIM_SEEDS, duration_s: float = 120.0,
-                     extended: bool = False, thigh_path: str | os.PathLike | None = None, watch_limit: int | None = None) -> SensorCheckRun:
+def run_sensor_check(
+    out: str | os.PathLike,
+    seeds: tuple[int, ...] | list[int] = SIM_SEEDS,
+    duration_s: float = 120.0,
+    extended: bool = False,
+    thigh_path: str | os.PathLike | None = None,
+    watch_limit: int | None = None,
+) -> SensorCheckRun:
     """The CLI's ``check-sensors``: load both real sets, simulate ``seeds``, compare, write
     ``sensor_check.png`` and ``sensor_check.json`` into ``out``."""
     folder = Path(out)
@@ -452,11 +501,28 @@ def run_sensor_check(out: str | os.PathLike, seeds: tuple[int, ...] | list[int] 
     sim_wrist, sim_thigh, sim_walk = simulated_sets(seeds, duration_s, extended)
     check = compare([wrist, thigh], [sim_wrist, sim_thigh, sim_walk])
     plot = plot_sensor_check(check, folder / SENSOR_CHECK_PNG)
-    json_path = write_json(folder / SENSOR_CHECK_JSON, check.to_json(), SENSOR_CHECK_RECOGNISER, "sensor check table",
-                           indent=1)
+    json_path = write_json(
+        folder / SENSOR_CHECK_JSON, check.to_json(), SENSOR_CHECK_RECOGNISER, "sensor check table", indent=1
+    )
     return SensorCheckRun(check, plot, json_path)
 
 
-__all__ = ["BANDS_HZ", "PERCENTILES", "SOURCE_REAL", "SOURCE_SIM", "ImuSet", "SensorCheck", "SensorFigures",
-           "compare", "load_thigh", "load_watch", "measure", "plot_sensor_check", "raw_acceleration_g", "read_xsens_text",
-           "run_sensor_check", "simulated_sets", "thigh_file"]
+__all__ = [
+    "BANDS_HZ",
+    "PERCENTILES",
+    "SOURCE_REAL",
+    "SOURCE_SIM",
+    "ImuSet",
+    "SensorCheck",
+    "SensorFigures",
+    "compare",
+    "load_thigh",
+    "load_watch",
+    "measure",
+    "plot_sensor_check",
+    "raw_acceleration_g",
+    "read_xsens_text",
+    "run_sensor_check",
+    "simulated_sets",
+    "thigh_file",
+]

@@ -359,11 +359,13 @@ def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info, workers
         return lambda: simulate_session(s, seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s))
 
     n_train, n_val = len(recipe.procedural_train_seeds), len(recipe.val_procedural_seeds)
-    made = _parallel([session(s, recipe.procedural_seconds) for s in recipe.procedural_train_seeds]
-                     + [session(s, recipe.val_procedural_seconds) for s in recipe.val_procedural_seeds]
-                     + [session(s, recipe.val_procedural_seconds, plain=True) for s in recipe.val_procedural_seeds],
-                     workers)
-    train, val = made[:n_train], made[n_train:n_train + 2 * n_val]
+    made = _parallel(
+        [session(s, recipe.procedural_seconds) for s in recipe.procedural_train_seeds]
+        + [session(s, recipe.val_procedural_seconds) for s in recipe.val_procedural_seeds]
+        + [session(s, recipe.val_procedural_seconds, plain=True) for s in recipe.val_procedural_seeds],
+        workers,
+    )
+    train, val = made[:n_train], made[n_train : n_train + 2 * n_val]
     log(f"procedural: {len(train)} training, {len(val)} validation sessions in {time.perf_counter() - t0:.0f} s")
     note = (
         f"procedural simulation ({recipe.program} program), wearers {_span(recipe.procedural_train_seeds)} (train, "
@@ -378,16 +380,23 @@ def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info, workers
         train_clips, dev_clips = ms.split(ms.clips())
 
         def mocap_train(s: int) -> Callable[[], Any]:
-            return lambda: ms.training_sessions([s], recipe.mocap_seconds, train_clips=train_clips,
-                                                transplant=recipe.transplant,
-                                                sensors=lambda x: sensor_profile_for(recipe, x))[0]
+            return lambda: ms.training_sessions(
+                [s],
+                recipe.mocap_seconds,
+                train_clips=train_clips,
+                transplant=recipe.transplant,
+                sensors=lambda x: sensor_profile_for(recipe, x),
+            )[0]
 
         def mocap_val(name: str, s: int) -> Callable[[], Any]:
             return lambda: ms.test_sessions([s], recipe.val_mocap_seconds, test_clips={name: dev_clips[name]})[0]
 
         n = len(recipe.mocap_train_seeds)
-        made = _parallel([mocap_train(s) for s in recipe.mocap_train_seeds]
-                         + [mocap_val(c, s) for c in dev_clips for s in recipe.val_mocap_seeds], workers)
+        made = _parallel(
+            [mocap_train(s) for s in recipe.mocap_train_seeds]
+            + [mocap_val(c, s) for c in dev_clips for s in recipe.val_mocap_seeds],
+            workers,
+        )
         train += made[:n]
         val += made[n:]
         log(
@@ -438,8 +447,9 @@ class ModelRun:
     seconds: float
 
 
-def prepare(recipe: Recipe, quick: bool = False, log: Callable[[str], None] = logger.info,
-            workers: int = 1) -> tuple[list, list, str]:
+def prepare(
+    recipe: Recipe, quick: bool = False, log: Callable[[str], None] = logger.info, workers: int = 1
+) -> tuple[list, list, str]:
     """The recipe's (or its ``[quick]`` run's) training and validation sets, processed, and their note."""
     from .data import processed
 

@@ -65,11 +65,16 @@ class Alignment:
     frame_s: float  # one take frame
 
     def describe(self) -> str:
-        tpose = ("no T-pose in the take" if self.tpose_offset_s is None
-                 else f"the T-pose agrees within {abs(self.tpose_offset_s - self.offset_s):.2f} s")
-        return (f"offset {self.offset_s:.4f} s (device time - take time; used {self.used_offset_s:.4f} s, one take frame "
-                f"= {self.frame_s * 1000:.1f} ms); confidence: correlation {self.correlation:.2f}, next best "
-                f"{self.next_best:.2f} at {self.next_best_offset_s:.2f} s; {tpose}")
+        tpose = (
+            "no T-pose in the take"
+            if self.tpose_offset_s is None
+            else f"the T-pose agrees within {abs(self.tpose_offset_s - self.offset_s):.2f} s"
+        )
+        return (
+            f"offset {self.offset_s:.4f} s (device time - take time; used {self.used_offset_s:.4f} s, one take frame "
+            f"= {self.frame_s * 1000:.1f} ms); confidence: correlation {self.correlation:.2f}, next best "
+            f"{self.next_best:.2f} at {self.next_best_offset_s:.2f} s; {tpose}"
+        )
 
 
 @dataclass
@@ -82,6 +87,7 @@ class ImportResult:
 
 
 # ------------------------------------------------------------------------------------------ session -> streams
+
 
 def _sorted(s: Stream, name: str, where: str) -> tuple[np.ndarray, int]:
     """Indices of the stream in time order without repeated timestamps (the first kept), and how many repeated."""
@@ -96,8 +102,10 @@ def _span(log_: SessionLog, phase: str) -> np.ndarray:
     code = PHASES.index(phase)
     t = np.concatenate([log_.phone.t[log_.phone.phase == code], log_.watch.t[log_.watch.phase == code]])
     if len(t) < 2 or not t.max() > t.min():
-        raise SessionLogError(f"{log_.source}: no samples of the '{phase}' calibration phase (the app must tag them; "
-                              f"docs/collect.md, calibration poses)")
+        raise SessionLogError(
+            f"{log_.source}: no samples of the '{phase}' calibration phase (the app must tag them; "
+            f"docs/collect.md, calibration poses)"
+        )
     return np.array([t.min(), t.max()])
 
 
@@ -118,12 +126,20 @@ def session_recording(log_: SessionLog, wearer: str = "") -> Recording:
     w, u = log_.watch, log_.uwb
     rec = Recording(
         arm_span_m=log_.arm_span,
-        phone_t=log_.phone.t[ip], phone_quat=log_.phone.quat[ip], phone_acc_g=log_.phone.acc_g[ip],  # type: ignore[index]
-        watch_t=w.t[iw], watch_quat=w.quat[iw], watch_acc_g=w.acc_g[iw],  # type: ignore[index]
-        uwb_t=u.t[iu], uwb_distance_m=u.distance_m[iu],  # type: ignore[index]
-        calib_still=_span(log_, "still"), calib_tpose=_span(log_, "tpose"),
-        watch_arrival_t=np.maximum(w.rx[iw] - delay, w.t[iw]), uwb_arrival_t=np.maximum(u.rx[iu] - delay, u.t[iu]),
-        wearer=wearer or str(log_.header.get("wearer", "")) or Path(where).stem, source=where,
+        phone_t=log_.phone.t[ip],
+        phone_quat=log_.phone.quat[ip],
+        phone_acc_g=log_.phone.acc_g[ip],  # type: ignore[index]
+        watch_t=w.t[iw],
+        watch_quat=w.quat[iw],
+        watch_acc_g=w.acc_g[iw],  # type: ignore[index]
+        uwb_t=u.t[iu],
+        uwb_distance_m=u.distance_m[iu],  # type: ignore[index]
+        calib_still=_span(log_, "still"),
+        calib_tpose=_span(log_, "tpose"),
+        watch_arrival_t=np.maximum(w.rx[iw] - delay, w.t[iw]),
+        uwb_arrival_t=np.maximum(u.rx[iu] - delay, u.t[iu]),
+        wearer=wearer or str(log_.header.get("wearer", "")) or Path(where).stem,
+        source=where,
     )
     return rec
 
@@ -132,16 +148,20 @@ def read_checked(path: Path, partial: bool = False) -> SessionLog:
     """The session log, refused when it was cut short (unless ``partial``) or has too many bad lines."""
     log_ = read_session_log(path)
     if not log_.complete and not partial:
-        raise SessionLogError(f"{path}: truncated after line {log_.lines} (no end line: the recording stopped before the "
-                              f"session ended); pass --partial to import the {log_.samples} samples before it")
+        raise SessionLogError(
+            f"{path}: truncated after line {log_.lines} (no end line: the recording stopped before the "
+            f"session ended); pass --partial to import the {log_.samples} samples before it"
+        )
     bad = sum(log_.dropped.values())
     if bad > MAX_BAD_FRACTION * max(log_.lines, 1):
-        raise SessionLogError(f"{path}: {bad} of {log_.lines} lines are bad (more than {MAX_BAD_FRACTION:.0%}); first: "
-                              f"{log_.first_bad}")
+        raise SessionLogError(
+            f"{path}: {bad} of {log_.lines} lines are bad (more than {MAX_BAD_FRACTION:.0%}); first: {log_.first_bad}"
+        )
     return log_
 
 
 # ------------------------------------------------------------------------------------------------- the take
+
 
 def _devices(take):
     """(phone, watch) world positions (N, 3) on the take's frames, by the simulator's placement, and the body
@@ -232,14 +252,18 @@ def align(rec: Recording, take, devices=None) -> Alignment:
     sel = rec.watch_t >= start
     wt, wa = rec.watch_t[sel], np.linalg.norm(rec.watch_acc_g[sel], axis=1)
     if len(wt) < MIN_OVERLAP_S * RATE_HZ / 2:
-        raise AlignmentError(f"{where}: {len(wt)} watch samples from the T-pose on; too few to align (need {MIN_OVERLAP_S:g} s)")
+        raise AlignmentError(
+            f"{where}: {len(wt)} watch samples from the T-pose on; too few to align (need {MIN_OVERLAP_S:g} s)"
+        )
     h = 1.0 / RATE_HZ
     grid = np.arange(wt[0], wt[-1], h)
     x = np.interp(grid, wt, wa)
     y = np.interp(np.arange(0, take_t[-1], h), take_t, mag)
     min_overlap = int(min(MIN_OVERLAP_S / h, 0.5 * len(x)))
     if len(y) < min_overlap:
-        raise AlignmentError(f"{where}: the take is {take_t[-1]:.1f} s long; it must overlap the session for {MIN_OVERLAP_S:g} s")
+        raise AlignmentError(
+            f"{where}: the take is {take_t[-1]:.1f} s long; it must overlap the session for {MIN_OVERLAP_S:g} s"
+        )
     lags, ncc = _ncc_all_lags(x, y, min_overlap)
     offsets = grid[0] - lags * h  # device time - take time
     tpose = take_tpose(take, R_body)
@@ -247,13 +271,17 @@ def align(rec: Recording, take, devices=None) -> Alignment:
     if tpose_offset is not None:
         near = np.abs(offsets - tpose_offset) <= TPOSE_AGREE_S + 2 * h
         if not near.any():
-            raise AlignmentError(f"{where}: the take's T-pose implies an offset of {tpose_offset:.2f} s, where the take does not "
-                                 f"overlap the session for {MIN_OVERLAP_S:g} s")
+            raise AlignmentError(
+                f"{where}: the take's T-pose implies an offset of {tpose_offset:.2f} s, where the take does not "
+                f"overlap the session for {MIN_OVERLAP_S:g} s"
+            )
         best_global = int(np.argmax(ncc))
         i = int(np.flatnonzero(near)[np.argmax(ncc[near])])
         if ncc[best_global] > ncc[i] + MIN_MARGIN and abs(offsets[best_global] - tpose_offset) > TPOSE_AGREE_S:
-            raise AlignmentError(f"{where}: the acceleration matches best at an offset of {offsets[best_global]:.2f} s "
-                                 f"(correlation {ncc[best_global]:.2f}) but the T-pose says {tpose_offset:.2f} s; not aligned")
+            raise AlignmentError(
+                f"{where}: the acceleration matches best at an offset of {offsets[best_global]:.2f} s "
+                f"(correlation {ncc[best_global]:.2f}) but the T-pose says {tpose_offset:.2f} s; not aligned"
+            )
     else:
         i = int(np.argmax(ncc))
     far = np.abs(offsets - offsets[i]) > AMBIGUOUS_S
@@ -275,18 +303,26 @@ def align(rec: Recording, take, devices=None) -> Alignment:
             offset += float(0.5 * (f[k - 1] - f[k + 1]) / den * step)
     peak = float(f[k])
     if peak < MIN_CORRELATION:
-        raise AlignmentError(f"{where}: no clear match: the best correlation of the watch's and the take's wrist acceleration "
-                             f"is {peak:.2f} (need {MIN_CORRELATION}); is it the same session?")
+        raise AlignmentError(
+            f"{where}: no clear match: the best correlation of the watch's and the take's wrist acceleration "
+            f"is {peak:.2f} (need {MIN_CORRELATION}); is it the same session?"
+        )
     if tpose_offset is None and far.any() and peak - next_best < MIN_MARGIN:
-        raise AlignmentError(f"{where}: ambiguous: correlation {peak:.2f} at {offset:.2f} s and {next_best:.2f} at {next_off:.2f} s, "
-                             f"and no T-pose in the take to decide")
+        raise AlignmentError(
+            f"{where}: ambiguous: correlation {peak:.2f} at {offset:.2f} s and {next_best:.2f} at {next_off:.2f} s, "
+            f"and no T-pose in the take to decide"
+        )
     if tpose_offset is not None and abs(offset - tpose_offset) > TPOSE_AGREE_S:
-        raise AlignmentError(f"{where}: the acceleration aligns at {offset:.2f} s but the take's T-pose at {tpose_offset:.2f} s")
+        raise AlignmentError(
+            f"{where}: the acceleration aligns at {offset:.2f} s but the take's T-pose at {tpose_offset:.2f} s"
+        )
     used = round(offset * rate) / rate
     return Alignment(offset, used, peak, next_best, next_off, tpose_offset, 1.0 / rate)
 
 
-def with_ground_truth(rec: Recording, take, al: Alignment, family: str = "daily", devices=None) -> tuple[Recording, float]:
+def with_ground_truth(
+    rec: Recording, take, al: Alignment, family: str = "daily", devices=None
+) -> tuple[Recording, float]:
     """The recording with the take's ground truth on every phone sample, cut where the take ends; returns it
     and the seconds cut."""
     from .simulator.trajectories import body_joints
@@ -296,12 +332,17 @@ def with_ground_truth(rec: Recording, take, al: Alignment, family: str = "daily"
     n = take.n_frames
     take_start, take_end = al.used_offset_s, al.used_offset_s + (n - 1) / take.rate_hz
     if take_start > rec.calib_tpose[1]:
-        raise AlignmentError(f"{where}: the take starts {take_start - rec.calib_tpose[1]:.2f} s after the T-pose ended; "
-                             f"start motion capture before the T-pose (docs/collect.md)")
+        raise AlignmentError(
+            f"{where}: the take starts {take_start - rec.calib_tpose[1]:.2f} s after the T-pose ended; "
+            f"start motion capture before the T-pose (docs/collect.md)"
+        )
     last = rec.phone_t[-1]
     end = min(last, take_end)
     if end - rec.calib_tpose[1] < MIN_OVERLAP_S:
-        raise AlignmentError(f"{where}: the take covers {max(end - rec.calib_tpose[1], 0):.1f} s after the T-pose (need {MIN_OVERLAP_S:g} s)")
+        raise AlignmentError(
+            f"{where}: the take covers {max(end - rec.calib_tpose[1], 0):.1f} s after the T-pose (need "
+            f"{MIN_OVERLAP_S:g} s)"
+        )
 
     def cut(t, *arrays):
         keep = t <= end
@@ -310,15 +351,31 @@ def with_ground_truth(rec: Recording, take, al: Alignment, family: str = "daily"
     phone = cut(rec.phone_t, rec.phone_quat, rec.phone_acc_g)
     watch = cut(rec.watch_t, rec.watch_quat, rec.watch_acc_g, rec.watch_arrival_t)
     uwb = cut(rec.uwb_t, rec.uwb_distance_m, rec.uwb_arrival_t)
-    frame = np.clip(np.round(phone[0] * take.rate_hz - round(al.used_offset_s * take.rate_hz)).astype(np.int64), 0, n - 1)
+    frame = np.clip(
+        np.round(phone[0] * take.rate_hz - round(al.used_offset_s * take.rate_hz)).astype(np.int64), 0, n - 1
+    )
     joints = body_joints(take, R_body)[frame]
     dist = np.linalg.norm(watch_w - phone_w, axis=1)[frame]
     fam = np.where(phone[0] <= rec.calib_tpose[1], 0, FAMILIES.index(family)).astype(np.int64)
     out = Recording(
-        arm_span_m=rec.arm_span_m, phone_t=phone[0], phone_quat=phone[1], phone_acc_g=phone[2],
-        watch_t=watch[0], watch_quat=watch[1], watch_acc_g=watch[2], uwb_t=uwb[0], uwb_distance_m=uwb[1],
-        calib_still=rec.calib_still, calib_tpose=rec.calib_tpose, watch_arrival_t=watch[3], uwb_arrival_t=uwb[2],
-        gt_joints_m=joints, gt_distance_m=dist, family=fam, wearer=rec.wearer, source=rec.source,
+        arm_span_m=rec.arm_span_m,
+        phone_t=phone[0],
+        phone_quat=phone[1],
+        phone_acc_g=phone[2],
+        watch_t=watch[0],
+        watch_quat=watch[1],
+        watch_acc_g=watch[2],
+        uwb_t=uwb[0],
+        uwb_distance_m=uwb[1],
+        calib_still=rec.calib_still,
+        calib_tpose=rec.calib_tpose,
+        watch_arrival_t=watch[3],
+        uwb_arrival_t=uwb[2],
+        gt_joints_m=joints,
+        gt_distance_m=dist,
+        family=fam,
+        wearer=rec.wearer,
+        source=rec.source,
     )
     return out, float(last - end)
 
@@ -333,8 +390,15 @@ def load_take(path: Path):
     return load_motions(path)[0]
 
 
-def import_session(session: Path, out: Path, take_path: Path | None = None, wearer: str = "", family: str = "daily",
-                   partial: bool = False, force: bool = False) -> ImportResult:
+def import_session(
+    session: Path,
+    out: Path,
+    take_path: Path | None = None,
+    wearer: str = "",
+    family: str = "daily",
+    partial: bool = False,
+    force: bool = False,
+) -> ImportResult:
     """``smartposer import``: the recording ``out/<session name>.npz`` (never over a file that is not one)."""
     if family not in FAMILIES[1:]:
         raise UsageError(f"--family {family!r}: choose one of {', '.join(FAMILIES[1:])}")

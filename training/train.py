@@ -55,7 +55,11 @@ class TrainResult:
 
 def mpjpe(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Mean per-joint position error: mean Euclidean distance over joints and frames."""
-    return (pred.reshape(*pred.shape[:-1], layout.N_JOINTS, 3) - target.reshape(*target.shape[:-1], layout.N_JOINTS, 3)).norm(dim=-1).mean()
+    return (
+        (pred.reshape(*pred.shape[:-1], layout.N_JOINTS, 3) - target.reshape(*target.shape[:-1], layout.N_JOINTS, 3))
+        .norm(dim=-1)
+        .mean()
+    )
 
 
 def _inputs(x: torch.Tensor, imu_only: bool) -> torch.Tensor:
@@ -75,7 +79,10 @@ def _check_size(n: int, need: int, what: str, W: int) -> None:
             f"training data has {n} windows of {W} frames; need at least {MIN_TRAIN_WINDOWS} "
             f"(about {MIN_TRAIN_WINDOWS * W / 25 / 60:.1f} minutes of recording after calibration)"
         )
-    raise DatasetTooSmall(f"validation data has {n} windows; need at least {MIN_VAL_WINDOWS} ({MIN_VAL_WINDOWS * W / 25:.0f} s of held-out recording)")
+    raise DatasetTooSmall(
+        f"validation data has {n} windows; need at least {MIN_VAL_WINDOWS} ({MIN_VAL_WINDOWS * W / 25:.0f} s of "
+        f"held-out recording)"
+    )
 
 
 #: a batch as one rank trains on it: (its arrays, how many windows the whole global batch has)
@@ -91,7 +98,9 @@ def _memory_shards(data: dict[str, np.ndarray], order: np.ndarray, batch_size: i
         yield {k: v[mine] for k, v in data.items()}, len(b)
 
 
-def _stream_shards(stream: WindowStream, offset: int, rng: np.random.Generator, batch_size: int, env: DistEnv) -> Iterator[Shard]:
+def _stream_shards(
+    stream: WindowStream, offset: int, rng: np.random.Generator, batch_size: int, env: DistEnv
+) -> Iterator[Shard]:
     """Each rank batches its own files' windows, ``shard_sizes(batch_size)[rank]`` at a time; the global
     batch size is their sum over ranks (one small all-reduce a step). Ranks whose files ran out send empty
     shards until every rank has, so all take the same number of steps (DDP needs every rank in each)."""
@@ -115,7 +124,9 @@ def _to(device: torch.device, a: np.ndarray) -> torch.Tensor:
     return torch.as_tensor(a, dtype=torch.float32).to(device)
 
 
-def _val_sums(model: SmartPoser, batches: Iterator[dict[str, np.ndarray]], imu_only: bool, device: torch.device) -> tuple[float, float]:
+def _val_sums(
+    model: SmartPoser, batches: Iterator[dict[str, np.ndarray]], imu_only: bool, device: torch.device
+) -> tuple[float, float]:
     """(sum of per-joint errors, number of them) over ``batches``: partial sums add up over ranks."""
     total, count = 0.0, 0
     with torch.no_grad():
@@ -124,7 +135,9 @@ def _val_sums(model: SmartPoser, batches: Iterator[dict[str, np.ndarray]], imu_o
                 continue
             pj = model(_inputs(_to(device, b["features"]), imu_only))[0]
             j = _to(device, b["joints"])
-            err = (pj.reshape(*pj.shape[:-1], layout.N_JOINTS, 3) - j.reshape(*j.shape[:-1], layout.N_JOINTS, 3)).norm(dim=-1)
+            err = (pj.reshape(*pj.shape[:-1], layout.N_JOINTS, 3) - j.reshape(*j.shape[:-1], layout.N_JOINTS, 3)).norm(
+                dim=-1
+            )
             total += float(err.double().sum())
             count += err.numel()
     return total, count
@@ -135,7 +148,7 @@ def validation_mpjpe(model: SmartPoser, recs: list[ProcessedRecording], imu_only
     at offset 0), for a model trained elsewhere: checkpoints compared on the same recordings as training did."""
     data = windows(recs, model.config.window)
     n = len(data["features"])
-    batches = ({k: v[i:i + batch_size] for k, v in data.items()} for i in range(0, n, batch_size))
+    batches = ({k: v[i : i + batch_size] for k, v in data.items()} for i in range(0, n, batch_size))
     total, count = _val_sums(model.eval(), batches, imu_only, torch.device("cpu"))
     return total / max(count, 1)
 
@@ -152,10 +165,11 @@ def train(
     env: DistEnv | None = None,
 ) -> TrainResult:
     """``options`` (``TrainConfig``) gives epochs, patience, seed, batch size, step size (``lr``), the IMU-only
-    objective and ``average_from``; ``config`` the model's sizes. Adam at the paper's learning rate on non-overlapping windows (a new phase each epoch), early stopping on
-    validation MPJPE; the best epoch's weights are returned, on the CPU. ``init``: start from these weights
-    (continue a run whose validation error was still falling) instead of a fresh initialisation. ``lr``: Adam's
-    step size (the paper's 3e-4 by default; a lower one for a last stage that settles a continued run).
+    objective and ``average_from``; ``config`` the model's sizes. Adam at the paper's learning rate on
+    non-overlapping windows (a new phase each epoch), early stopping on validation MPJPE; the best epoch's
+    weights are returned, on the CPU. ``init``: start from these weights (continue a run whose validation error
+    was still falling) instead of a fresh initialisation. ``lr``: Adam's step size (the paper's 3e-4 by default;
+    a lower one for a last stage that settles a continued run).
     ``average_from``: also keep the running mean of the weights after every epoch from this one on (stochastic
     weight averaging, Izmailov et al. 2018: at a constant step size the epochs scatter around a minimum that
     their mean sits nearer); at the end the mean is validated like an epoch and returned if it beats the best
@@ -264,10 +278,15 @@ def train(
             else:
                 for k, v in state.items():
                     mean_state[k] += (v.detach().double() - mean_state[k]) / n_mean
-        history.append({"epoch": epoch, "train_loss": float(np.mean(losses)), "val_mpjpe_span": val_mpjpe, "windows": seen})
+        history.append(
+            {"epoch": epoch, "train_loss": float(np.mean(losses)), "val_mpjpe_span": val_mpjpe, "windows": seen}
+        )
         bar.set_postfix(loss=f"{np.mean(losses):.4f}", val_mpjpe_cm=f"{val_mpjpe * layout.REPORT_ARM_SPAN_M * 100:.1f}")
         if quiet_log and epoch % 10 == 0:
-            say(f"epoch {epoch}: train loss {np.mean(losses):.4f}, validation MPJPE {val_mpjpe * layout.REPORT_ARM_SPAN_M * 100:.2f} cm (1.7 m span)")
+            say(
+                f"epoch {epoch}: train loss {np.mean(losses):.4f}, validation MPJPE "
+                f"{val_mpjpe * layout.REPORT_ARM_SPAN_M * 100:.2f} cm (1.7 m span)"
+            )
         if val_mpjpe < best - 1e-5:
             best, best_epoch, stale = val_mpjpe, epoch, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
@@ -278,36 +297,64 @@ def train(
                 break
     seconds = time.perf_counter() - t_start
     if best_state is None:
-        raise TrainingDiverged(f"training diverged: no epoch of {epoch + 1} had a finite validation error (step size {lr:g}; "
-                               f"try a lower --lr, the paper's is {LEARNING_RATE:g})")
+        raise TrainingDiverged(
+            f"training diverged: no epoch of {epoch + 1} had a finite validation error (step size {lr:g}; "
+            f"try a lower --lr, the paper's is {LEARNING_RATE:g})"
+        )
     averaged, mean_val = 0, None
     if average_from is not None and mean_state is None:
-        say(f"the run stopped at epoch {epoch}, before --average-from {average_from}: nothing averaged, the best epoch kept")
+        say(
+            f"the run stopped at epoch {epoch}, before --average-from {average_from}: nothing averaged, the best "
+            f"epoch kept"
+        )
     if mean_state is not None:
         model.load_state_dict({k: v.to(best_state[k].dtype) for k, v in mean_state.items()})
         mean_val = validate(model)
-        say(f"the mean of epochs {average_from}-{epoch} ({n_mean}): validation MPJPE {mean_val * layout.REPORT_ARM_SPAN_M * 100:.2f} cm "
-            f"against the best epoch's {best * layout.REPORT_ARM_SPAN_M * 100:.2f}; keeping {'the mean' if mean_val < best else 'the best epoch'}")
+        say(
+            f"the mean of epochs {average_from}-{epoch} ({n_mean}): validation MPJPE "
+            f"{mean_val * layout.REPORT_ARM_SPAN_M * 100:.2f} cm "
+            f"against the best epoch's {best * layout.REPORT_ARM_SPAN_M * 100:.2f}; keeping "
+            f"{'the mean' if mean_val < best else 'the best epoch'}"
+        )
         if mean_val < best:
             best, averaged = mean_val, n_mean
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
     model.load_state_dict(best_state)
     model.cpu()
-    return TrainResult(model.eval(), epoch + 1, best_epoch, best, seconds / max(epoch + 1, 1), history,
-                       averaged_epochs=averaged, average_val_mpjpe_span=mean_val, average_from=average_from)
+    return TrainResult(
+        model.eval(),
+        epoch + 1,
+        best_epoch,
+        best,
+        seconds / max(epoch + 1, 1),
+        history,
+        averaged_epochs=averaged,
+        average_val_mpjpe_span=mean_val,
+        average_from=average_from,
+    )
 
 
 def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
     """``best_epoch`` names what the weights are: one epoch's, or (``--average-from``, when the mean won) the mean
     of a range of epochs; ``averaged_epochs`` is how many (0: the best epoch kept) whenever averaging was asked."""
-    kept = result.best_epoch if not result.averaged_epochs else f"the mean of epochs {result.average_from}-{result.epochs - 1}"
-    return save_checkpoint(result.model, out, meta=meta | {
-        "trained": "yes",
-        "epochs_run": result.epochs,
-        "best_epoch": kept,
-        "best_val_mpjpe_cm_at_1p7m": round(result.best_val_mpjpe_span * layout.REPORT_ARM_SPAN_M * 100, 2),
-        "seconds_per_epoch": round(result.seconds_per_epoch, 2),
-    } | ({"averaged_epochs": result.averaged_epochs} if result.average_from is not None else {}))
+    kept = (
+        result.best_epoch
+        if not result.averaged_epochs
+        else f"the mean of epochs {result.average_from}-{result.epochs - 1}"
+    )
+    return save_checkpoint(
+        result.model,
+        out,
+        meta=meta
+        | {
+            "trained": "yes",
+            "epochs_run": result.epochs,
+            "best_epoch": kept,
+            "best_val_mpjpe_cm_at_1p7m": round(result.best_val_mpjpe_span * layout.REPORT_ARM_SPAN_M * 100, 2),
+            "seconds_per_epoch": round(result.seconds_per_epoch, 2),
+        }
+        | ({"averaged_epochs": result.averaged_epochs} if result.average_from is not None else {}),
+    )
 
 
 def run_training(cfg: TrainConfig, log: Callable[[str], None] = logger.info) -> TrainResult:
@@ -346,8 +393,10 @@ def run_training(cfg: TrainConfig, log: Callable[[str], None] = logger.info) -> 
             tr = WindowStream(train_files, W, buffer, env.rank, env.world_size)
             va = WindowStream(val_files, W, buffer, env.rank, env.world_size)
             data_note = f"recordings in {data}, streamed (validation: 20% of wearers, seed {split})"
-            log(f"data: {len(train_files)} training and {len(val_files)} validation recordings, streamed through a "
-                f"{buffer}-window shuffle buffer")
+            log(
+                f"data: {len(train_files)} training and {len(val_files)} validation recordings, streamed through a "
+                f"{buffer}-window shuffle buffer"
+            )
         else:
             if data:
                 train_recs, val_recs = split_by_wearer(load_dir(data), 0.2, split)
@@ -355,8 +404,11 @@ def run_training(cfg: TrainConfig, log: Callable[[str], None] = logger.info) -> 
             else:
                 train_recs, val_recs, data_note = default_training_sets(mocap=cfg.mocap, val_clips=cfg.val_clips)
             tr, va = processed(train_recs), processed(val_recs)
-            log(f"data: {len(tr)} training and {len(va)} validation sessions, {sum(len(r.t) for r in tr)} training frames, "
-                f"prepared in {time.perf_counter() - t0:.1f} s")
+            log(
+                f"data: {len(tr)} training and {len(va)} validation sessions, {sum(len(r.t) for r in tr)} training "
+                f"frames, "
+                f"prepared in {time.perf_counter() - t0:.1f} s"
+            )
         if env.world_size > 1:
             log(f"{env.world_size} processes ({env.device.type}), global batch {cfg.batch_size}")
         init_model = None
@@ -365,11 +417,27 @@ def run_training(cfg: TrainConfig, log: Callable[[str], None] = logger.info) -> 
         result = train(tr, va, cfg, log=log, init=init_model, env=env)
         command = cfg.command()
         if env.world_size > 1:
-            command = f"torchrun --nproc_per_node {env.world_size} -m smartposer.cli {command.removeprefix('smartposer ')}"
-        extra = {} if env.world_size == 1 and env.device.type == "cpu" else {"device": env.device.type, "processes": env.world_size}
+            command = (
+                f"torchrun --nproc_per_node {env.world_size} -m smartposer.cli {command.removeprefix('smartposer ')}"
+            )
+        extra = (
+            {}
+            if env.world_size == 1 and env.device.type == "cpu"
+            else {"device": env.device.type, "processes": env.world_size}
+        )
         if env.is_main:
-            save_trained(result, out, {"command": command, "seed": cfg.seed, "data": data_note, "imu_only": bool(cfg.imu_only),
-                                       "train_seconds": round(time.perf_counter() - t0, 1)} | extra)
+            save_trained(
+                result,
+                out,
+                {
+                    "command": command,
+                    "seed": cfg.seed,
+                    "data": data_note,
+                    "imu_only": bool(cfg.imu_only),
+                    "train_seconds": round(time.perf_counter() - t0, 1),
+                }
+                | extra,
+            )
         result.rank = env.rank
         return result
     finally:

@@ -91,12 +91,20 @@ def offline_recording(runtime, frames: np.ndarray, chunk: int = 256) -> dict[str
     idx = runtime.config.output_index
     t0 = time.perf_counter()
     # .copy(): a slice of each chunk's (chunk, 125, 3, 3) result would keep the whole result alive (20 GB for a day)
-    full_j = np.concatenate([runtime.predict_windows(np.ascontiguousarray(views[k : k + chunk]), check=False)[0][:, idx].copy()
-                             for k in range(0, len(views), chunk)])
+    full_j = np.concatenate(
+        [
+            runtime.predict_windows(np.ascontiguousarray(views[k : k + chunk]), check=False)[0][:, idx].copy()
+            for k in range(0, len(views), chunk)
+        ]
+    )
     full_s = time.perf_counter() - t0
     if not np.allclose(full_j.reshape(pruned_j.shape), pruned_j, atol=1e-5, rtol=0):
         raise AssertionError("predict_recording differs from the full network's frame 119")
-    return {"frames": float(len(frames)), "full_network_fps": len(frames) / full_s, "predict_recording_fps": len(frames) / pruned_s}
+    return {
+        "frames": float(len(frames)),
+        "full_network_fps": len(frames) / full_s,
+        "predict_recording_fps": len(frames) / pruned_s,
+    }
 
 
 def machine() -> dict:
@@ -116,8 +124,14 @@ def machine() -> dict:
                 break
     except OSError:
         pass
-    return {"platform": platform.platform(), "machine": platform.machine(), "cpu": cpu, "cores": os.cpu_count(),
-            "python": platform.python_version(), "versions": versions}
+    return {
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "versions": versions,
+    }
 
 
 BENCH_JSON, BENCH_PNG = "bench.json", "bench.png"
@@ -148,8 +162,16 @@ def _plot(rows: list[Latency], out: Path) -> None:
 DEFAULT_OUT = Path("smartposer-bench")  # ignored by git: benchmark outputs are never tracked
 
 
-def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: int = 2000, warmup: int = 200,
-        out: Path | None = None, recording_frames: int = 1500, throughput_seconds: float = 1.5, log: Callable[[str], None] = logger.info) -> dict:
+def run(
+    export_dir: Path | None = None,
+    checkpoint: Path | None = None,
+    steps: int = 2000,
+    warmup: int = 200,
+    out: Path | None = None,
+    recording_frames: int = 1500,
+    throughput_seconds: float = 1.5,
+    log: Callable[[str], None] = logger.info,
+) -> dict:
     """Benchmark every backend here; print the tables, write ``bench.json`` and ``bench.png`` to ``out``.
 
     ``export_dir`` adds its ONNX / .ort artifacts; ``out`` defaults to ``./smartposer-bench``.
@@ -172,13 +194,22 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
     frames = random_frames(np.random.default_rng(0), steps + warmup)
     runtime32 = SmartPoserRuntime(to_bundle(ckpt), dtype="float32")
     log(f"[1/4] streaming steps: runtime_ref float64, torch eager, runtime_ref float32 ({steps} timed steps each)")
-    rows = [bench_runtime_ref(runtime, frames, warmup), bench_torch_eager(ckpt.model, frames, warmup),
-            bench_runtime_ref(runtime32, frames, warmup)]
+    rows = [
+        bench_runtime_ref(runtime, frames, warmup),
+        bench_torch_eager(ckpt.model, frames, warmup),
+        bench_runtime_ref(runtime32, frames, warmup),
+    ]
     hashes = {}
     windows = random_windows(np.random.default_rng(1), 512).astype(np.float32)
-    log(f"[2/4] window throughput: runtime_ref{' and the export' if export_dir else ''} ({throughput_seconds:g} s per figure)")
+    log(
+        f"[2/4] window throughput: runtime_ref{' and the export' if export_dir else ''} ({throughput_seconds:g} s per "
+        f"figure)"
+    )
     tput: dict[str, dict[int, float]] = {
-        "runtime_ref": {b: throughput(lambda x: runtime.predict_at_output(x, check=False), windows, b, throughput_seconds) for b in (1, 64, 512)},
+        "runtime_ref": {
+            b: throughput(lambda x: runtime.predict_at_output(x, check=False), windows, b, throughput_seconds)
+            for b in (1, 64, 512)
+        },
     }
     if export_dir:
         from smartposer.export.backends import ort_session
@@ -187,7 +218,9 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
         manifest = Manifest.read(export_dir)
         log(f"[3/4] the export's ONNX and .ort artifacts: {export_dir}")
         if manifest.entry("smartposer_streaming.onnx") and manifest.entry("smartposer.onnx"):
-            rows.append(bench_runtime_ref(SmartPoserRuntime.from_export(export_dir, backend="onnxruntime"), frames, warmup))
+            rows.append(
+                bench_runtime_ref(SmartPoserRuntime.from_export(export_dir, backend="onnxruntime"), frames, warmup)
+            )
         for entry in manifest.artifacts:
             hashes[entry.file] = entry.sha256
             if entry.format not in ("onnx", "ort"):
@@ -201,7 +234,8 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
             else:
                 s = ort_session(path, 1)
                 tput[f"onnxruntime {entry.file}"] = {
-                    b: throughput(lambda x, s=s: s.run(None, {"window": x}), windows, b, throughput_seconds) for b in (1, 64, 512)
+                    b: throughput(lambda x, s=s: s.run(None, {"window": x}), windows, b, throughput_seconds)
+                    for b in (1, 64, 512)
                 }
     offline: dict[str, dict[str, float]] = {}
     if recording_frames:
@@ -209,7 +243,9 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
         rec = random_frames(np.random.default_rng(2), recording_frames)
         offline["runtime_ref numpy float64"] = offline_recording(runtime, rec)
         if export_dir and manifest.entry("smartposer_streaming.onnx") and manifest.entry("smartposer.onnx"):
-            offline["runtime_ref onnxruntime backend"] = offline_recording(SmartPoserRuntime.from_export(export_dir, backend="onnxruntime"), rec)
+            offline["runtime_ref onnxruntime backend"] = offline_recording(
+                SmartPoserRuntime.from_export(export_dir, backend="onnxruntime"), rec
+            )
     info = machine()
     log(f"machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; budget {BUDGET_MS:.0f} ms per frame")
     log("one streaming step, one thread unless stated:")
@@ -224,8 +260,12 @@ def run(export_dir: Path | None = None, checkpoint: Path | None = None, steps: i
     if offline:
         log(f"offline predict_recording, one thread ({recording_frames:,} frames; a day is {DAY_FRAMES:,}):")
         for name, r in offline.items():
-            log(f"  {name}: {r['predict_recording_fps']:,.0f} frames/s (a day in {DAY_FRAMES / r['predict_recording_fps'] / 60:,.1f} min); "
-                  f"full network per window {r['full_network_fps']:,.0f} frames/s ({r['predict_recording_fps'] / r['full_network_fps']:.1f}x)")
+            log(
+                f"  {name}: {r['predict_recording_fps']:,.0f} frames/s (a day in "
+                f"{DAY_FRAMES / r['predict_recording_fps'] / 60:,.1f} min); "
+                f"full network per window {r['full_network_fps']:,.0f} frames/s "
+                f"({r['predict_recording_fps'] / r['full_network_fps']:.1f}x)"
+            )
     report = {
         "machine": info,
         "checkpoint_sha256": ckpt.sha256,
@@ -248,8 +288,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dir", type=Path, default=None, help="an export folder: adds its ONNX / .ort artifacts")
     parser.add_argument("--steps", type=int, default=2000, help="timed steps per backend (default 2000)")
     parser.add_argument("--warmup", type=int, default=200, help="untimed steps before timing (default 200)")
-    parser.add_argument("--out", type=Path, default=None, help=f"where bench.json / bench.png go (default: ./{DEFAULT_OUT})")
-    parser.add_argument("--recording-frames", type=int, default=1500, help="offline predict_recording run length (0 skips it)")
+    parser.add_argument(
+        "--out", type=Path, default=None, help=f"where bench.json / bench.png go (default: ./{DEFAULT_OUT})"
+    )
+    parser.add_argument(
+        "--recording-frames", type=int, default=1500, help="offline predict_recording run length (0 skips it)"
+    )
     parser.add_argument("--throughput-seconds", type=float, default=1.5, help="seconds per window-throughput figure")
     args = parser.parse_args(argv)
     run(args.dir, args.checkpoint, args.steps, args.warmup, args.out, args.recording_frames, args.throughput_seconds)

@@ -62,9 +62,17 @@ def _export_traced(module, spec, out: Path) -> Path:
     buf = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        torch.onnx.export(module, _example_inputs(spec), buf, input_names=[t.name for t in spec.inputs],  # type: ignore[arg-type]
-                          output_names=[t.name for t in spec.outputs], dynamic_axes=_dynamic_axes(spec),
-                          opset_version=ONNX_OPSET, do_constant_folding=True, dynamo=False)
+        torch.onnx.export(
+            module,
+            _example_inputs(spec),
+            buf,
+            input_names=[t.name for t in spec.inputs],  # type: ignore[arg-type]
+            output_names=[t.name for t in spec.outputs],
+            dynamic_axes=_dynamic_axes(spec),
+            opset_version=ONNX_OPSET,
+            do_constant_folding=True,
+            dynamo=False,
+        )
     proto = onnx.load_from_string(buf.getvalue())
     fold_constants(proto)
     name_initializers(proto)
@@ -140,14 +148,21 @@ def profile(path: Path, frames: np.ndarray, folder: Path, top: int = 8) -> str:
     for (op, _), d in by_node.items():
         by_op[op] += d
     n = len(frames)
-    lines = [f"{path.name}: {len(by_node)} nodes run, kernel time {total / n:.0f} us a step (profiled, so slower than timed)"]
-    lines.append("  by op type: " + ", ".join(f"{op} {100 * d / total:.0f}%" for op, d in sorted(by_op.items(), key=lambda x: -x[1])[:top]))
+    lines = [
+        f"{path.name}: {len(by_node)} nodes run, kernel time {total / n:.0f} us a step (profiled, so slower than timed)"
+    ]
+    lines.append(
+        "  by op type: "
+        + ", ".join(f"{op} {100 * d / total:.0f}%" for op, d in sorted(by_op.items(), key=lambda x: -x[1])[:top])
+    )
     for (op, name), d in sorted(by_node.items(), key=lambda x: -x[1])[:top]:
         lines.append(f"    {op:<16} {name[:60]:<60} {d / n:7.1f} us  {100 * d / total:4.1f}%")
     return "\n".join(lines)
 
 
-def run(checkpoint: Path | None = None, rounds: int = 6, steps: int = 600, warmup: int = 100, show_profile: bool = False) -> dict:
+def run(
+    checkpoint: Path | None = None, rounds: int = 6, steps: int = 600, warmup: int = 100, show_profile: bool = False
+) -> dict:
     import torch
 
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
@@ -161,7 +176,9 @@ def run(checkpoint: Path | None = None, rounds: int = 6, steps: int = 600, warmu
         files = build(ck.model, ck.sha256, Path(tmp))
         sessions = {name: _session(path) for name, path in files.items()}
         reference, _ = _stream(sessions["naive.onnx"], frames)
-        agree = {name: float(np.abs(_stream(s, frames[:200])[0] - reference[:200]).max()) for name, s in sessions.items()}
+        agree = {
+            name: float(np.abs(_stream(s, frames[:200])[0] - reference[:200]).max()) for name, s in sessions.items()
+        }
         p50s: dict[str, dict[str, list[float]]] = {c: {name: [] for name in files} for c in CLOCKS}
         for _ in range(rounds):
             for c, clock in CLOCKS.items():
@@ -169,19 +186,29 @@ def run(checkpoint: Path | None = None, rounds: int = 6, steps: int = 600, warmu
                     p50s[c][name].append(float(np.percentile(_stream(s, frames, clock)[1][warmup:], 50)))
         best = {c: {name: min(v) for name, v in by.items()} for c, by in p50s.items()}
         info = machine()
-        print(f"machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; onnxruntime {info['versions']['onnxruntime']}")
-        print(f"one streaming step, 1 thread, {steps} timed steps after {warmup}, {rounds} interleaved rounds per clock; "
-              "best p50 of the rounds")
+        print(
+            f"machine: {info['cpu']}, {info['cores']} cores, {info['platform']}; onnxruntime "
+            f"{info['versions']['onnxruntime']}"
+        )
+        print(
+            f"one streaming step, 1 thread, {steps} timed steps after {warmup}, {rounds} interleaved rounds per clock; "
+            "best p50 of the rounds"
+        )
         ratios: dict[str, dict[str, float]] = {}
         for c in CLOCKS:
             print(f"{c} time:")
-            print(f"  {'model':<12} {'nodes':>5} {'max |joints - naive|':>21} {'best p50 ms':>12} {'vs naive':>9}  p50 per round (ms)")
+            print(
+                f"  {'model':<12} {'nodes':>5} {'max |joints - naive|':>21} {'best p50 ms':>12} {'vs naive':>9}  p50 "
+                f"per round (ms)"
+            )
             for name in files:
                 fmt = files[name].suffix[1:]
                 ratio = best[c][name] / best[c][f"naive.{fmt}"]
                 nodes = node_counts(files[name.replace(".ort", ".onnx")])
-                print(f"  {name:<12} {nodes:5d} {agree[name]:21.2e} {best[c][name]:12.3f} {ratio:8.2f}x  "
-                      + " ".join(f"{x:.3f}" for x in p50s[c][name]))
+                print(
+                    f"  {name:<12} {nodes:5d} {agree[name]:21.2e} {best[c][name]:12.3f} {ratio:8.2f}x  "
+                    + " ".join(f"{x:.3f}" for x in p50s[c][name])
+                )
             ratios[c] = {fmt: best[c][f"ours.{fmt}"] / best[c][f"naive.{fmt}"] for fmt in ("onnx", "ort")}
         for c, r in ratios.items():
             print(f"ours / naive, best p50 ({c} time): .onnx {r['onnx']:.2f}x, .ort {r['ort']:.2f}x")

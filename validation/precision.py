@@ -24,8 +24,20 @@ from smartposer.runtime_ref import SmartPoserRuntime
 from .validate import simulated_inputs
 
 #: op groups of the converted programs, for ``--choices``
-_MOVES = {"slice_by_index", "concat", "transpose", "reverse", "select", "tile", "expand_dims", "squeeze", "reshape",
-          "slice_update", "less", "cast"}
+_MOVES = {
+    "slice_by_index",
+    "concat",
+    "transpose",
+    "reverse",
+    "select",
+    "tile",
+    "expand_dims",
+    "squeeze",
+    "reshape",
+    "slice_update",
+    "less",
+    "cast",
+}
 _PROJECTION = {"sub", "mul", "add", "reduce_sum", "sqrt", "rsqrt", "real_div"}
 CHOICES = ("window plumbing", "heads", "projection", "corrector lstms", "pose lstms", "all lstms")
 
@@ -51,8 +63,10 @@ def choice_precision(choice: str):
 def gate_inputs() -> list[ParityInputs]:
     """The export's (seed 0), validate's (seed 11) and a third (seed 21) random inputs, and the simulated wearer."""
     sim = simulated_inputs()
-    sim = ParityInputs(windows={"held-out recording": sim.windows["held-out recording"][:6]},
-                       streams={"simulated stream": sim.streams["simulated stream"][:400]})
+    sim = ParityInputs(
+        windows={"held-out recording": sim.windows["held-out recording"][:6]},
+        streams={"simulated stream": sim.streams["simulated stream"][:400]},
+    )
     return [standard_inputs(seed=0), standard_inputs(seed=11), standard_inputs(seed=21), sim]
 
 
@@ -81,7 +95,9 @@ def measure(path: Path, spec, runtime: SmartPoserRuntime, inputs: list[ParityInp
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m smartposer.validation.precision", description=__doc__.splitlines()[0])
     p.add_argument("--checkpoint", type=Path, default=None)
-    p.add_argument("--choices", action="store_true", help="also each fp16 choice alone (one op group fp16, the rest fp32)")
+    p.add_argument(
+        "--choices", action="store_true", help="also each fp16 choice alone (one op group fp16, the rest fp32)"
+    )
     args = p.parse_args(argv)
     from smartposer.export import coreml_export
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
@@ -94,8 +110,10 @@ def main(argv: list[str] | None = None) -> int:
     inputs = gate_inputs()
     mm = 1000 * REPORT_ARM_SPAN_M
     print("Core ML program interpreter vs runtime_ref; mm at a 1.7 m span; bounds from export/config.py")
-    print(f"{'artifact':<38} {'precision':<17} {'lstm dtype':<15} {'KiB':>6} {'joints max':>10} {'p99':>6} {'bound':>11} "
-          f"{'dist max':>8} {'p99':>6} {'bound':>11}")
+    print(
+        f"{'artifact':<38} {'precision':<17} {'lstm dtype':<15} {'KiB':>6} {'joints max':>10} {'p99':>6} {'bound':>11} "
+        f"{'dist max':>8} {'p99':>6} {'bound':>11}"
+    )
     rows = [(spec, prec) for spec in TARGETS["coreml"] for prec in ("fp32", "mixed", "fp16")]
     if args.choices:
         rows += [(spec, f"fp16 {c}") for spec in TARGETS["coreml"] for c in CHOICES]
@@ -116,7 +134,11 @@ def main(argv: list[str] | None = None) -> int:
             cells = []
             for out in ("joints", "distance"):
                 x = e[out] * mm
-                bound = "" if choice else f"{tolerance(spec, precision, out) * mm:.3f}/{tolerance_p99(spec, precision, out) * mm:.3f}"
+                bound = (
+                    ""
+                    if choice
+                    else f"{tolerance(spec, precision, out) * mm:.3f}/{tolerance_p99(spec, precision, out) * mm:.3f}"
+                )
                 cells.append(f"{x.max():{10 if out == 'joints' else 8}.3f} {np.percentile(x, 99):6.3f} {bound:>11}")
             print(f"{spec.filename:<38} {precision:<17} {lstm:<15} {weights:6.1f} {cells[0]} {cells[1]}", flush=True)
     return 0

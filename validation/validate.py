@@ -85,8 +85,10 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
     for label, w in inputs.windows.items():
         rj, rd = inputs.reference(runtime, "window", label)
         tj, td = B.TorchWindow(model).run(w)
-        rows += [compare("checkpoint (torch)", "torch", label, "joints", rj, tj, 1e-5),
-                 compare("checkpoint (torch)", "torch", label, "distance", rd, td, 1e-5)]
+        rows += [
+            compare("checkpoint (torch)", "torch", label, "joints", rj, tj, 1e-5),
+            compare("checkpoint (torch)", "torch", label, "distance", rd, td, 1e-5),
+        ]
     for entry in manifest.artifacts:
         spec = by_file.get(entry.file)
         if spec is None:
@@ -99,7 +101,9 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
             raise ManifestError(f"{folder}: {entry.file}: precision {precision!r} is not one this toolkit writes")
         try:
             tol = {o.name: float(recorded.get(o.name, tolerance(spec, precision, o.name))) for o in spec.outputs}
-            tol99 = {o.name: float(recorded99.get(o.name, tolerance_p99(spec, precision, o.name))) for o in spec.outputs}
+            tol99 = {
+                o.name: float(recorded99.get(o.name, tolerance_p99(spec, precision, o.name))) for o in spec.outputs
+            }
         except (TypeError, ValueError):
             raise ManifestError(f"{folder}: {entry.file}: a recorded tolerance is not a number") from None
         log(f"validating {entry.file}")
@@ -113,8 +117,12 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
     }
     out = folder / PARITY_JSON  # beside the artifacts; not listed in the manifest, so verify ignores it
     write_json(out, report, PARITY_RECOGNISER, "parity report")
-    atomic_write(folder / PARITY_MD, lambda tmp: tmp.write_text(markdown(rows), encoding="utf-8"),
-                 replaces=PARITY_MD_RECOGNISER, what="parity report")
+    atomic_write(
+        folder / PARITY_MD,
+        lambda tmp: tmp.write_text(markdown(rows), encoding="utf-8"),
+        replaces=PARITY_MD_RECOGNISER,
+        what="parity report",
+    )
     return rows, out
 
 
@@ -126,12 +134,17 @@ PARITY_MD_RECOGNISER = text_starting_with(MARKDOWN_HEAD)
 
 
 def markdown(rows: list[Comparison]) -> str:
-    lines = [MARKDOWN_HEAD + " max abs | p99 | max mm (1.7 m) | PSNR dB | tolerance max / p99 | result |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        MARKDOWN_HEAD + " max abs | p99 | max mm (1.7 m) | PSNR dB | tolerance max / p99 | result |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         psnr = "inf" if r.psnr_db == float("inf") else f"{r.psnr_db:.1f}"
-        lines.append(f"| {r.artifact} | {r.backend} | {r.inputs} | {r.output} | {r.max_abs:.2e} | {r.p99_abs:.2e} | "
-                     f"{r.max_mm:.4f} | {psnr} | {r.tolerance:.1e} / {r.tolerance_p99:.1e} | {'pass' if r.passed else '**FAIL**'} |")
+        lines.append(
+            f"| {r.artifact} | {r.backend} | {r.inputs} | {r.output} | {r.max_abs:.2e} | {r.p99_abs:.2e} | "
+            f"{r.max_mm:.4f} | {psnr} | {r.tolerance:.1e} / {r.tolerance_p99:.1e} | "
+            f"{'pass' if r.passed else '**FAIL**'} |"
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -148,4 +161,3 @@ def summary_table(rows: list[Comparison]) -> str:
         ok = all(r.passed for r in rs)
         lines.append(f"{art:<40} {be:<22} {len(rs):7d} {worst:12.5f} {psnr:9.1f}  {'pass' if ok else 'FAIL'}")
     return "\n".join(lines)
-

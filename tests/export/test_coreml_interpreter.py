@@ -15,8 +15,13 @@ from smartposer.export.coreml_interpreter import CoreMLProgram, UnsupportedOpErr
 
 
 def _save(prog, tmp_path, name, target=ct.target.iOS16):
-    model = ct.convert(prog, convert_to="mlprogram", minimum_deployment_target=target,
-                       compute_precision=ct.precision.FLOAT32, skip_model_load=True)
+    model = ct.convert(
+        prog,
+        convert_to="mlprogram",
+        minimum_deployment_target=target,
+        compute_precision=ct.precision.FLOAT32,
+        skip_model_load=True,
+    )
     path = tmp_path / f"{name}.mlpackage"
     model.save(str(path))
     return CoreMLProgram(path)
@@ -43,7 +48,12 @@ def test_elementwise_and_shape_ops(tmp_path):
         lt = mb.less(x=r, y=0.0, name="lt")
         sel = mb.select(cond=mb.expand_dims(x=lt, axes=[-1]), a=x, b=mb.mul(x=x, y=-1.0), name="sel")
         rev = mb.reverse(x=x, axes=[1], name="rev")
-        lin = mb.linear(x=x, weight=np.arange(8, dtype=np.float32).reshape(2, 4) / 10, bias=np.array([1.0, -1.0], np.float32), name="lin")
+        lin = mb.linear(
+            x=x,
+            weight=np.arange(8, dtype=np.float32).reshape(2, 4) / 10,
+            bias=np.array([1.0, -1.0], np.float32),
+            name="lin",
+        )
         cast = mb.cast(x=mb.cast(x=x, dtype="fp16"), dtype="fp32", name="cast")
         sqrt = mb.sqrt(x=mb.add(x=mb.mul(x=x, y=x), y=1e-6), name="sqrt")  # the bone projection's norm
         rsqrt = mb.rsqrt(x=mb.mul(x=x, y=x), epsilon=1e-3, name="rsqrt")
@@ -56,9 +66,19 @@ def test_elementwise_and_shape_ops(tmp_path):
     sq = xv[1]
     r = (xv * np.stack([sq, sq])).sum(-1)
     want = [
-        xv.transpose(2, 0, 1), xv[0:2, 1:3, 0:4:2], xv[1], np.concatenate([xv, xv], -1), np.stack([sq, sq]), r,
-        np.where((r < 0)[..., None], xv, -xv), xv[:, ::-1], xv @ (np.arange(8).reshape(2, 4) / 10).T + [1, -1],
-        xv.astype(np.float16).astype(np.float32), np.sqrt(xv * xv + 1e-6), 1 / np.sqrt(xv * xv + 1e-3), xv / np.sqrt(xv * xv + 1e-6),
+        xv.transpose(2, 0, 1),
+        xv[0:2, 1:3, 0:4:2],
+        xv[1],
+        np.concatenate([xv, xv], -1),
+        np.stack([sq, sq]),
+        r,
+        np.where((r < 0)[..., None], xv, -xv),
+        xv[:, ::-1],
+        xv @ (np.arange(8).reshape(2, 4) / 10).T + [1, -1],
+        xv.astype(np.float16).astype(np.float32),
+        np.sqrt(xv * xv + 1e-6),
+        1 / np.sqrt(xv * xv + 1e-3),
+        xv / np.sqrt(xv * xv + 1e-6),
     ]
     for name, g, w in zip(p.output_names, got, want):
         np.testing.assert_allclose(g, w, rtol=1e-6, atol=1e-6, err_msg=name)
@@ -79,8 +99,16 @@ def test_elementwise_and_shape_ops(tmp_path):
     p2 = _save(prog2, tmp_path, "ops2")
     x2 = rng.standard_normal((2, 1, 4)).astype(np.float32)
     got2 = p2.predict({"x": x2})
-    want2 = [x2[:, 0], x2[:, 0], x2.reshape(4, 2), x2[:, 0] @ (np.arange(12).reshape(4, 3) / 7), x2[:, 0] @ x2[:, 0].T,
-             _sigmoid(x2) + np.tanh(x2 * x2), x2, np.sum(x2)]
+    want2 = [
+        x2[:, 0],
+        x2[:, 0],
+        x2.reshape(4, 2),
+        x2[:, 0] @ (np.arange(12).reshape(4, 3) / 7),
+        x2[:, 0] @ x2[:, 0].T,
+        _sigmoid(x2) + np.tanh(x2 * x2),
+        x2,
+        np.sum(x2),
+    ]
     for name, w in zip(p2.output_names, want2):
         np.testing.assert_allclose(got2[name], w, rtol=1e-5, atol=1e-6, err_msg=name)
     _batch_equals_runs(p2, {"x": np.stack([x2, -x2, 0.5 * x2, x2[::-1]])})
@@ -104,8 +132,17 @@ def test_lstm_op_semantics(tmp_path, direction):
     rng = np.random.default_rng(1)
     T, B, I, H = 7, 2, 5, 3  # noqa: E741 - the LSTM literature's names
     d = 2 if direction == "bidirectional" else 1
-    w = {k: rng.standard_normal(s).astype(np.float32) * 0.5 for k, s in
-         [("wih", (4 * H, I)), ("whh", (4 * H, H)), ("b", (4 * H,)), ("wihb", (4 * H, I)), ("whhb", (4 * H, H)), ("bb", (4 * H,))]}
+    w = {
+        k: rng.standard_normal(s).astype(np.float32) * 0.5
+        for k, s in [
+            ("wih", (4 * H, I)),
+            ("whh", (4 * H, H)),
+            ("b", (4 * H,)),
+            ("wihb", (4 * H, I)),
+            ("whhb", (4 * H, H)),
+            ("bb", (4 * H,)),
+        ]
+    }
     xv = rng.standard_normal((T, B, I)).astype(np.float32)
     h0 = rng.standard_normal((B, d * H)).astype(np.float32) * 0.1
     c0 = rng.standard_normal((B, d * H)).astype(np.float32) * 0.1
@@ -113,8 +150,17 @@ def test_lstm_op_semantics(tmp_path, direction):
     @mb.program(input_specs=[mb.TensorSpec(shape=(T, B, I))], opset_version=ct.target.iOS16)
     def prog(x):
         kw = dict(weight_ih_back=w["wihb"], weight_hh_back=w["whhb"], bias_back=w["bb"]) if d == 2 else {}
-        return mb.lstm(x=x, initial_h=h0, initial_c=c0, weight_ih=w["wih"], weight_hh=w["whh"], bias=w["b"],
-                       direction=direction, output_sequence=True, **kw)
+        return mb.lstm(
+            x=x,
+            initial_h=h0,
+            initial_c=c0,
+            weight_ih=w["wih"],
+            weight_hh=w["whh"],
+            bias=w["b"],
+            direction=direction,
+            output_sequence=True,
+            **kw,
+        )
 
     p = _save(prog, tmp_path, f"lstm_{direction}")
     seq, h, c = (p.predict({"x": xv})[n] for n in p.output_names)
@@ -123,7 +169,12 @@ def test_lstm_op_semantics(tmp_path, direction):
         outs = np.zeros((T, B, H))
         for t in order:
             g = xv[t] @ wih.T + hh @ whh.T + b
-            i, f, o, z = _sigmoid(g[:, :H]), _sigmoid(g[:, H:2 * H]), _sigmoid(g[:, 2 * H:3 * H]), np.tanh(g[:, 3 * H:])
+            i, f, o, z = (
+                _sigmoid(g[:, :H]),
+                _sigmoid(g[:, H : 2 * H]),
+                _sigmoid(g[:, 2 * H : 3 * H]),
+                np.tanh(g[:, 3 * H :]),
+            )
             cc = f * cc + i * z
             hh = o * np.tanh(cc)
             outs[t] = hh
@@ -141,11 +192,18 @@ def test_lstm_op_semantics(tmp_path, direction):
 
 
 def test_state_ops_replay_a_stream(tmp_path):
-    @mb.program(input_specs=[mb.TensorSpec(shape=(1, 3), dtype=types.fp16),
-                             mb.StateTensorSpec(shape=(1, 4, 3), dtype=types.fp16)], opset_version=ct.target.iOS18)
+    @mb.program(
+        input_specs=[
+            mb.TensorSpec(shape=(1, 3), dtype=types.fp16),
+            mb.StateTensorSpec(shape=(1, 4, 3), dtype=types.fp16),
+        ],
+        opset_version=ct.target.iOS18,
+    )
     def prog(x, buffer):
         buf = mb.read_state(input=buffer)
-        shifted = mb.concat(values=[mb.slice_by_index(x=buf, begin=[0, 1, 0], end=[1, 4, 3]), mb.expand_dims(x=x, axes=[1])], axis=1)
+        shifted = mb.concat(
+            values=[mb.slice_by_index(x=buf, begin=[0, 1, 0], end=[1, 4, 3]), mb.expand_dims(x=x, axes=[1])], axis=1
+        )
         new = mb.slice_update(x=buf, update=shifted, begin=[0, 0, 0], end=[1, 4, 3])
         mb.coreml_update_state(state=buffer, value=new)
         return mb.reduce_sum(x=new, axes=[1], name="total")
@@ -158,11 +216,15 @@ def test_state_ops_replay_a_stream(tmp_path):
     frames = np.arange(18, dtype=np.float16).reshape(6, 1, 3)
     for k, f in enumerate(frames):
         total = p.predict({"x": f}, state)["total"]
-        window = frames[max(0, k - 3): k + 1, 0]
+        window = frames[max(0, k - 3) : k + 1, 0]
         np.testing.assert_allclose(total[0], window.sum(0), atol=1e-2)
     assert state["buffer"].shape == (1, 4, 3)
     np.testing.assert_array_equal(state["buffer"][0], frames[2:, 0])
-    _batch_equals_runs(p, {"x": frames[:3]}, {"buffer": np.stack([state["buffer"], state["buffer"] * 2, np.zeros_like(state["buffer"])])})
+    _batch_equals_runs(
+        p,
+        {"x": frames[:3]},
+        {"buffer": np.stack([state["buffer"], state["buffer"] * 2, np.zeros_like(state["buffer"])])},
+    )
 
 
 def test_unknown_op_is_an_error_naming_it(tmp_path):
@@ -186,7 +248,7 @@ def test_our_models_at_fp32_match_torch(torch_predict, tmp_path, model, windows)
     p = CoreMLProgram(save_coreml(convert_coreml(model, COREML_WINDOW, "fp32", "x"), tmp_path / "w.mlpackage"))
     tj, td = torch_predict(model, windows[:3])
     for k in range(3):
-        out = p.predict({"window": windows[k:k + 1].astype(np.float32)})
+        out = p.predict({"window": windows[k : k + 1].astype(np.float32)})
         assert np.abs(out["joints"].reshape(125, 3, 3) - tj[k]).max() < 1e-5
         assert np.abs(out["distance"][0] - td[k]).max() < 1e-5
     s = CoreMLProgram(save_coreml(convert_coreml(model, COREML_STATELESS, "fp32", "x"), tmp_path / "s.mlpackage"))

@@ -12,7 +12,9 @@ import pytest
 
 pytestmark = [
     pytest.mark.macos,
-    pytest.mark.skipif(sys.platform != "darwin", reason="MLModel.predict needs macOS; the interpreter tests are the Linux counterpart"),
+    pytest.mark.skipif(
+        sys.platform != "darwin", reason="MLModel.predict needs macOS; the interpreter tests are the Linux counterpart"
+    ),
 ]
 
 
@@ -23,5 +25,9 @@ def test_native_coreml_matches_runtime_ref(tmp_path):
     run_export(tmp_path / "out", targets=["coreml"], log=lambda s: None)
     rows = [c for a in Manifest.read(tmp_path / "out").to_dict()["artifacts"] for c in a["parity"]]
     native = [c for c in rows if c["backend"] == "coreml (native)"]
-    assert {c["artifact"] for c in native} == {"SmartPoser.mlpackage", "SmartPoserStreaming.mlpackage", "SmartPoserStreamingStateless.mlpackage"}
+    assert {c["artifact"] for c in native} == {
+        "SmartPoser.mlpackage",
+        "SmartPoserStreaming.mlpackage",
+        "SmartPoserStreamingStateless.mlpackage",
+    }
     assert all(c["passed"] for c in native)

@@ -58,7 +58,9 @@ def test_onnx_artifacts(export_dir):
         assert all(w.split(".")[-1] in ("W", "R", "B") and ".l" in w for w in lstm_weights), sorted(lstm_weights)
         meta = {p.key: p.value for p in model.metadata_props}
         assert meta["com.smartposer.window"] == "125" and meta["com.smartposer.output_lag"] == "5"
-        assert meta["com.smartposer.rate_hz"] == "25" and meta["com.smartposer.layout_version"] == str(layout.LAYOUT_VERSION)
+        assert meta["com.smartposer.rate_hz"] == "25" and meta["com.smartposer.layout_version"] == str(
+            layout.LAYOUT_VERSION
+        )
         assert meta["author"] and meta["license"]
         for value in list(model.graph.input) + list(model.graph.output):
             dims = value.type.tensor_type.shape.dim
@@ -100,7 +102,11 @@ def test_onnx_dynamic_batch_serves_many_wearers(export_dir):
 def test_coreml_artifacts_metadata_and_targets(export_dir):
     import coremltools as ct
 
-    want_spec = {"SmartPoser.mlpackage": 7, "SmartPoserStreamingStateless.mlpackage": 7, "SmartPoserStreaming.mlpackage": 9}
+    want_spec = {
+        "SmartPoser.mlpackage": 7,
+        "SmartPoserStreamingStateless.mlpackage": 7,
+        "SmartPoserStreaming.mlpackage": 9,
+    }
     for name, spec_version in want_spec.items():
         model = ct.models.MLModel(str(export_dir / name), skip_model_load=True)
         spec = model.get_spec()
@@ -129,7 +135,11 @@ def test_mixed_precision_is_fp32_where_rounding_is_amplified(export_dir):
         for op in ("lstm", "linear", "sqrt", "real_div", "slice_by_index", "concat"):
             assert types[op] == {"float32"}, (name, op, types[op])
         fp16 = {op for op, dtypes in types.items() if "float16" in dtypes}
-        assert fp16 <= ({"read_state", "cast", "coreml_update_state", "slice_update"} if name == "SmartPoserStreaming.mlpackage" else set()), (name, fp16)
+        assert fp16 <= (
+            {"read_state", "cast", "coreml_update_state", "slice_update"}
+            if name == "SmartPoserStreaming.mlpackage"
+            else set()
+        ), (name, fp16)
 
 
 def test_verify_detects_altered_truncated_missing(repo, export_dir, tmp_path):
@@ -149,12 +159,12 @@ def test_verify_detects_altered_truncated_missing(repo, export_dir, tmp_path):
     assert problems["SmartPoserStreaming.mlpackage"] == "missing"
     with pytest.raises(ManifestError, match="does not match"):
         verified_path(copy, "smartposer.onnx")
-    res = subprocess.run([sys.executable, "-m", "smartposer.cli", "verify", str(copy)], capture_output=True, text=True, cwd=repo)
+    res = subprocess.run(
+        [sys.executable, "-m", "smartposer.cli", "verify", str(copy)], capture_output=True, text=True, cwd=repo
+    )
     assert res.returncode == 1 and "3 problem(s)" in res.stdout
     with pytest.raises(ManifestError, match="no manifest.json"):
         verify(tmp_path)
-
-
 
 
 def test_validate_every_backend_on_the_export(export_dir, monkeypatch):
@@ -212,7 +222,20 @@ def test_validate_refuses_bad_folders(cli, export_dir, tmp_path):
 
 def test_bench_and_soak_commands_run(cli, repo, export_dir, tmp_path):
     """The benchmark scripts work end to end (figures printed, JSON and PNG written); no timing is asserted."""
-    res = cli("bench", str(export_dir), "--steps", "40", "--warmup", "5", "--recording-frames", "60", "--throughput-seconds", "0.05", "--out", str(tmp_path / "bench"))
+    res = cli(
+        "bench",
+        str(export_dir),
+        "--steps",
+        "40",
+        "--warmup",
+        "5",
+        "--recording-frames",
+        "60",
+        "--throughput-seconds",
+        "0.05",
+        "--out",
+        str(tmp_path / "bench"),
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     assert "onnxruntime smartposer_streaming.onnx, 1 thread" in res.stdout and "p99/40ms" in res.stdout
     report = json.loads((tmp_path / "bench" / "bench.json").read_text())
@@ -220,13 +243,35 @@ def test_bench_and_soak_commands_run(cli, repo, export_dir, tmp_path):
     assert all(r["frames"] == 60 and r["predict_recording_fps"] > 0 for r in report["offline_recording"].values())
     assert report["artifact_sha256"]["smartposer.onnx"] and (tmp_path / "bench" / "bench.png").stat().st_size > 5_000
     assert verify(export_dir) == [] and not (export_dir / "bench.json").exists()  # never written into the export
-    soak = subprocess.run([sys.executable, "-m", "smartposer.validation.soak", "--frames", "400", "--sample-every", "100"],
-                          capture_output=True, text=True, cwd=repo)
+    soak = subprocess.run(
+        [sys.executable, "-m", "smartposer.validation.soak", "--frames", "400", "--sample-every", "100"],
+        capture_output=True,
+        text=True,
+        cwd=repo,
+    )
     assert soak.returncode == 0, soak.stderr[-2000:]
     assert "0 differ from a fresh window prediction" in soak.stdout
-    soak = subprocess.run([sys.executable, "-m", "smartposer.validation.soak", "--frames", "400", "--sample-every", "100",
-                           "--export", str(export_dir), "--backend", "onnxruntime"], capture_output=True, text=True, cwd=repo)
-    assert soak.returncode == 0 and "onnxruntime backend" in soak.stdout and "0 differ" in soak.stdout, soak.stderr[-2000:]
+    soak = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "smartposer.validation.soak",
+            "--frames",
+            "400",
+            "--sample-every",
+            "100",
+            "--export",
+            str(export_dir),
+            "--backend",
+            "onnxruntime",
+        ],
+        capture_output=True,
+        text=True,
+        cwd=repo,
+    )
+    assert soak.returncode == 0 and "onnxruntime backend" in soak.stdout and "0 differ" in soak.stdout, soak.stderr[
+        -2000:
+    ]
 
 
 def test_onnxruntime_backend_behind_runtime_ref_api_matches_numpy_on_every_path(export_dir):
@@ -248,7 +293,10 @@ def test_onnxruntime_backend_behind_runtime_ref_api_matches_numpy_on_every_path(
     for a, b in zip(ref.predict_recording(feats), ort_rt.predict_recording(feats)):
         assert a.shape == b.shape and np.abs(a - b).max() < 1e-5
     s_ref, s_ort = StreamingPoser(ref, 1.7), StreamingPoser(ort_rt, 1.7)
-    outs = [(s_ref.push(f, timestamp=k / 25), s_ort.push(f, timestamp=k / 25)) for k, f in enumerate(random_frames(rng, 140))]
+    outs = [
+        (s_ref.push(f, timestamp=k / 25), s_ort.push(f, timestamp=k / 25))
+        for k, f in enumerate(random_frames(rng, 140))
+    ]
     pairs = [(a, b) for a, b in outs if a is not None]
     assert len(pairs) == 135 and all((b is not None) and np.abs(a.joints_m - b.joints_m).max() < 2e-5 for a, b in pairs)
     with pytest.raises(Exception, match="backend"):

@@ -74,22 +74,50 @@ def test_cli_errors_are_one_line_with_exit_codes(cli, tmp_path, capsys):
         (["export", "--out", str(tmp_path / "o"), "--precision", "int4"], 2, "unknown precision 'int4'"),
         (["export", "--out", str(tmp_path / "o"), "--targets", "tflite"], 2, "unknown target(s) ['tflite']"),
         (["export", "--out", str(a_file)], 2, "exists and is not a folder"),
-        (["export", "--out", str(tmp_path / "o"), "--checkpoint", str(tmp_path / "none.pt")], 3, "checkpoint file not found"),
+        (
+            ["export", "--out", str(tmp_path / "o"), "--checkpoint", str(tmp_path / "none.pt")],
+            3,
+            "checkpoint file not found",
+        ),
         (["export", "--out", str(tmp_path / "o"), "--checkpoint", str(a_file)], 3, "not a readable torch checkpoint"),
         (["verify", str(tmp_path)], 3, "no manifest.json"),
         (["bundle", str(tmp_path / "none.pt"), str(tmp_path / "w.npz")], 3, "checkpoint file not found"),
         (["bundle", str(DEFAULT_CHECKPOINT), str(a_file)], 2, "already exists; pass --force"),
-        (["bundle", str(DEFAULT_CHECKPOINT), str(a_file), "--force"], 2, "not a weights bundle, refusing to replace it"),
+        (
+            ["bundle", str(DEFAULT_CHECKPOINT), str(a_file), "--force"],
+            2,
+            "not a weights bundle, refusing to replace it",
+        ),
         (["view", str(tmp_path / "none.npz")], 3, "recording not found"),
         (["view", str(a_file)], 3, "not an .npz archive"),
         (["evaluate", "--data", str(tmp_path / "none")], 3, "data folder not found"),
         (["train", "--data", str(tmp_path), "--epochs", "1"], 3, "no .npz recordings"),
         (["train", "--data", str(tmp_path), "--out", str(a_file)], 2, "already exists; pass --force"),
-        (["train", "--data", str(tmp_path), "--out", str(a_file), "--force"], 2, "not a checkpoint, refusing to replace it"),
-        (["train", "--data", str(tmp_path), "--val-clips", "run", "--out", str(tmp_path / "v.pt")], 2, "--val-clips chooses among"),
-        (["train", "--val-clips", "walk", "--out", str(tmp_path / "v.pt")], 2, "--val-clips walk: a held-out test clip"),
-        (["train", "--val-clips", "run, nope", "--out", str(tmp_path / "v.pt")], 2, "--val-clips nope: no such DeepMimic clip"),
-        (["train", "--val-clips", "run", "--procedural-only", "--out", str(tmp_path / "v.pt")], 2, "drop --procedural-only"),
+        (
+            ["train", "--data", str(tmp_path), "--out", str(a_file), "--force"],
+            2,
+            "not a checkpoint, refusing to replace it",
+        ),
+        (
+            ["train", "--data", str(tmp_path), "--val-clips", "run", "--out", str(tmp_path / "v.pt")],
+            2,
+            "--val-clips chooses among",
+        ),
+        (
+            ["train", "--val-clips", "walk", "--out", str(tmp_path / "v.pt")],
+            2,
+            "--val-clips walk: a held-out test clip",
+        ),
+        (
+            ["train", "--val-clips", "run, nope", "--out", str(tmp_path / "v.pt")],
+            2,
+            "--val-clips nope: no such DeepMimic clip",
+        ),
+        (
+            ["train", "--val-clips", "run", "--procedural-only", "--out", str(tmp_path / "v.pt")],
+            2,
+            "drop --procedural-only",
+        ),
         (["replay", str(a_file), "--to", "nowhere"], 2, "expected HOST:PORT"),
         (["validate", str(a_file)], 3, "not a folder"),
     ]
@@ -109,8 +137,12 @@ def test_cli_errors_are_one_line_with_exit_codes(cli, tmp_path, capsys):
 
 
 def test_python_m_export_is_the_export_command(repo, tmp_path):
-    res = subprocess.run([sys.executable, "-m", "smartposer.export", "--out", str(tmp_path / "o"), "--precision", "x"],
-                         capture_output=True, text=True, cwd=repo)
+    res = subprocess.run(
+        [sys.executable, "-m", "smartposer.export", "--out", str(tmp_path / "o"), "--precision", "x"],
+        capture_output=True,
+        text=True,
+        cwd=repo,
+    )
     assert res.returncode == 2 and "unknown precision" in res.stderr
 
 
@@ -122,7 +154,8 @@ def test_cli_unwritable_output_and_missing_dependency(cli, repo, tmp_path):
         "import sys, importlib.abc\n"
         "class B(importlib.abc.MetaPathFinder):\n"
         "    def find_spec(self, name, path=None, target=None):\n"
-        "        if name.split('.')[0] == 'coremltools': raise ModuleNotFoundError(\"No module named 'coremltools'\", name='coremltools')\n"
+        "        if name.split('.')[0] == 'coremltools': raise ModuleNotFoundError(\"No module named 'coremltools'\", "
+        "name='coremltools')\n"
         "sys.meta_path.insert(0, B())\n"
         "from smartposer.cli import main\n"
         f"raise SystemExit(main(['export', '--out', {str(tmp_path / 'o')!r}, '--targets', 'coreml']))\n"
@@ -144,7 +177,10 @@ def test_converter_failure_is_one_error_and_writes_nothing(tmp_path, monkeypatch
         raise RuntimeError("simulated converter crash")
 
     monkeypatch.setattr(ct, "convert", broken)
-    with pytest.raises(ConversionError, match="SmartPoser.mlpackage: coremltools conversion failed: RuntimeError: simulated converter crash") as err:
+    with pytest.raises(
+        ConversionError,
+        match="SmartPoser.mlpackage: coremltools conversion failed: RuntimeError: simulated converter crash",
+    ) as err:
         run_export(tmp_path / "out", targets=["coreml"], log=lambda s: None)
     assert _exit_code(err.value) == EXIT_CONVERSION
     assert list(tmp_path.iterdir()) == []
@@ -152,9 +188,22 @@ def test_converter_failure_is_one_error_and_writes_nothing(tmp_path, monkeypatch
 
 def test_a_team_ships_the_export_as_its_own(cli, tmp_path, small_checkpoint):
     """--author / --license / --model-version reach the artifacts; ONNX names the toolkit as its producer."""
-    res = cli("export", "--out", str(tmp_path / "ours"), "--checkpoint", str(small_checkpoint), "--targets", "onnx",
-               "--author", "Lab X", "--license", "Apache-2.0",
-               "--model-version", "2.1.3", "--json")
+    res = cli(
+        "export",
+        "--out",
+        str(tmp_path / "ours"),
+        "--checkpoint",
+        str(small_checkpoint),
+        "--targets",
+        "onnx",
+        "--author",
+        "Lab X",
+        "--license",
+        "Apache-2.0",
+        "--model-version",
+        "2.1.3",
+        "--json",
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     summary = json.loads(res.stdout)
     assert {a["file"] for a in summary["artifacts"]} == {"smartposer.onnx", "smartposer_streaming.onnx"}

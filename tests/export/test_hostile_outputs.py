@@ -31,8 +31,9 @@ def test_force_keeps_a_browser_extension_folder(cli, tmp_path, small_checkpoint)
     (ext / "src" / "background.js").write_text("chrome.runtime.onInstalled.addListener(() => {});")
     (ext / "README.txt").write_text("my extension")
     (ext / "manifest.json").write_text(json.dumps({"manifest_version": 3, "name": "mine", "version": "1.0"}))
-    res = cli("export", "--checkpoint", str(small_checkpoint), "--out", str(ext), "--targets", "onnx", "--force",
-              cwd=tmp_path)
+    res = cli(
+        "export", "--checkpoint", str(small_checkpoint), "--out", str(ext), "--targets", "onnx", "--force", cwd=tmp_path
+    )
     assert res.returncode == 2 and "not a SmartPoser export" in res.stderr and "Traceback" not in res.stderr
     assert sorted(p.name for p in ext.rglob("*")) == ["README.txt", "background.js", "manifest.json", "src"]
 
@@ -68,12 +69,16 @@ def _checkpoint_cases(small_checkpoint: Path) -> dict:
         return {**base, **changes}
 
     return {
-        "meta=[1,2]": ck(meta=[1, 2]), "meta='ab'": ck(meta="ab"), "config int keys": ck(config={1: 0, "x": 0}),
+        "meta=[1,2]": ck(meta=[1, 2]),
+        "meta='ab'": ck(meta="ab"),
+        "config int keys": ck(config={1: 0, "x": 0}),
         "state key 0": ck(state_dict={**sd, 0: torch.zeros(1)}),
         "state key zz": ck(state_dict={**sd, "zz": torch.zeros(1)}),
         "meta device": ck(state_dict={**sd, k0: torch.zeros(sd[k0].shape, device="meta")}),
-        "sparse": ck(state_dict={**sd, k0: sd[k0].to_sparse()}), "tensor in meta": ck(meta={"a": torch.zeros(2)}),
-        "plain state_dict int key": {**sd, 5: torch.zeros(1)}, "format only": {"format": CHECKPOINT_FORMAT},
+        "sparse": ck(state_dict={**sd, k0: sd[k0].to_sparse()}),
+        "tensor in meta": ck(meta={"a": torch.zeros(2)}),
+        "plain state_dict int key": {**sd, 5: torch.zeros(1)},
+        "format only": {"format": CHECKPOINT_FORMAT},
     }
 
 
@@ -88,8 +93,9 @@ def test_malformed_checkpoints_are_one_line_exit_3(tmp_path, small_checkpoint, c
         assert len(err.strip().splitlines()) == 1 and "Traceback" not in err and str(path) in err, (name, err)
         assert not (tmp_path / "out.npz").exists()
     torch.save(_checkpoint_cases(small_checkpoint)["tensor in meta"], tmp_path / "meta.pt")
-    code = _main("export", "--checkpoint", str(tmp_path / "meta.pt"), "--out", str(tmp_path / "exp"),
-                 "--targets", "onnx")
+    code = _main(
+        "export", "--checkpoint", str(tmp_path / "meta.pt"), "--out", str(tmp_path / "exp"), "--targets", "onnx"
+    )
     assert code == 3 and "'meta'" in capsys.readouterr().err and not (tmp_path / "exp").exists()
 
 
@@ -134,16 +140,24 @@ def test_bundle_force_replaces_only_a_bundle(tmp_path, small_checkpoint, capsys)
 
 # -- fuzzed checkpoints --------------------------------------------------------------------------------------
 VALUES = st.recursive(
-    st.none() | st.booleans() | st.integers(-2**70, 2**70) | st.floats() | st.text(max_size=5)
-    | st.just(torch.zeros(2)) | st.just(torch.zeros(0, dtype=torch.int8)),
-    lambda inner: st.lists(inner, max_size=3)
-    | st.dictionaries(st.one_of(st.text(max_size=4), st.integers(0, 3)), inner, max_size=3),
+    st.none()
+    | st.booleans()
+    | st.integers(-(2**70), 2**70)
+    | st.floats()
+    | st.text(max_size=5)
+    | st.just(torch.zeros(2))
+    | st.just(torch.zeros(0, dtype=torch.int8)),
+    lambda inner: (
+        st.lists(inner, max_size=3)
+        | st.dictionaries(st.one_of(st.text(max_size=4), st.integers(0, 3)), inner, max_size=3)
+    ),
     max_leaves=8,
 )
 
 
-@settings(max_examples=40, deadline=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+)
 @given(data=st.data())
 def test_fuzzed_checkpoints_load_or_raise_checkpoint_errors(tmp_path, small_checkpoint, data):
     from smartposer.export.checkpoint import load_checkpoint

@@ -9,12 +9,15 @@ import pytest
 from smartposer.runtime_ref.synthetic import random_frames, random_windows
 
 
-@pytest.mark.parametrize("sizes", [
-    {},
-    {"corrector_hidden": 4, "corrector_layers": 1, "pose_hidden": 8},
-    {"corrector_layers": 3, "pose_layers": 3, "pose_hidden": 16},
-    {"project_bones": 0},
-])
+@pytest.mark.parametrize(
+    "sizes",
+    [
+        {},
+        {"corrector_hidden": 4, "corrector_layers": 1, "pose_hidden": 8},
+        {"corrector_layers": 3, "pose_layers": 3, "pose_hidden": 16},
+        {"project_bones": 0},
+    ],
+)
 def test_streaming_graph_matches_torch(sizes, tmp_path):
     import onnx
     import onnxruntime as ort

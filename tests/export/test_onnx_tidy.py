@@ -12,16 +12,21 @@ from smartposer.export.onnx_tidy import fold_constants, name_initializers
 
 
 def _model() -> onnx.ModelProto:
-    two = helper.make_node("Constant", [], ["/c/two"], name="/c/Constant", value=numpy_helper.from_array(np.array([2.0], np.float32)))
+    two = helper.make_node(
+        "Constant", [], ["/c/two"], name="/c/Constant", value=numpy_helper.from_array(np.array([2.0], np.float32))
+    )
     sq = helper.make_node("Mul", ["/c/two", "onnx::Mul_7"], ["/c/four"], name="/c/Mul")  # constant * initializer: folds
     use = helper.make_node("Mul", ["x", "/c/four"], ["y0"], name="/model/head/Mul")  # depends on x: stays
     mm = helper.make_node("MatMul", ["y0", "onnx::MatMul_9"], ["y"], name="/model/head/MatMul")
     graph = helper.make_graph(
-        [two, sq, use, mm], "g",
+        [two, sq, use, mm],
+        "g",
         [helper.make_tensor_value_info("x", onnx.TensorProto.FLOAT, [1, 3])],
         [helper.make_tensor_value_info("y", onnx.TensorProto.FLOAT, [1, 2])],
-        [numpy_helper.from_array(np.array([2.0], np.float32), "onnx::Mul_7"),
-         numpy_helper.from_array(np.arange(6, dtype=np.float32).reshape(3, 2), "onnx::MatMul_9")],
+        [
+            numpy_helper.from_array(np.array([2.0], np.float32), "onnx::Mul_7"),
+            numpy_helper.from_array(np.arange(6, dtype=np.float32).reshape(3, 2), "onnx::MatMul_9"),
+        ],
     )
     return helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
 

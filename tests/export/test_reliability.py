@@ -77,8 +77,10 @@ def test_recovery_after_a_gap(one_runtime):
     first = next(i for i, o in enumerate(outs) if o is not None)
     ready = next(i for i, o in enumerate(outs) if o is not None and o.ready)
     assert first == 5 and ready == 124
-    print(f"after a 3 s gap: first pose {first} frames ({first * 0.04:.2f} s) after the data resumed, ready after "
-          f"{ready} frames ({ready * 0.04:.2f} s)")
+    print(
+        f"after a 3 s gap: first pose {first} frames ({first * 0.04:.2f} s) after the data resumed, ready after "
+        f"{ready} frames ({ready * 0.04:.2f} s)"
+    )
     # the recovered stream equals a fresh stream started at the first frame after the gap
     fresh = StreamingPoser(one_runtime, 1.7)
     for k, f in enumerate(frames[200:]):

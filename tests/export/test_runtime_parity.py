@@ -115,7 +115,9 @@ def test_push_many_is_push(runtime, rng):
         want.append(one.push(f, t))
         want_windows.append(one.current_window())
     windows: list = []
-    got = many.push_many(frames[:70], stamps[:70], chunk=16, windows_out=windows) + many.push_many(frames[70:], stamps[70:], windows_out=windows)
+    got = many.push_many(frames[:70], stamps[:70], chunk=16, windows_out=windows) + many.push_many(
+        frames[70:], stamps[70:], windows_out=windows
+    )
     assert many.gaps == one.gaps == 1 and many.frames_pushed == 160
     np.testing.assert_array_equal(np.stack(windows), np.stack(want_windows))
     for w, g in zip(want, got):

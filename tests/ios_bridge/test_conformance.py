@@ -62,9 +62,20 @@ def test_the_stream_exercises_the_outliers_and_the_recovery(written):
 def test_the_limits_are_the_sessions_and_the_quaternion_rule_is_the_layouts(written):
     lim = written["limits"]
     assert lim["quaternion_norm_tolerance"] == layout.QUATERNION_NORM_TOLERANCE
-    assert live_session.QUAT_NORM_RANGE == (1.0 - layout.QUATERNION_NORM_TOLERANCE, 1.0 + layout.QUATERNION_NORM_TOLERANCE)
-    assert (lim["max_acc_g"], lim["max_distance_m"], lim["max_lead_s"]) == (live_session.MAX_ACC_G, live_session.MAX_DISTANCE_M, live_session.MAX_LEAD_S)
-    assert (lim["max_phase_samples"], lim["max_waiting"], lim["max_gap_s"]) == (live_session.MAX_PHASE_SAMPLES, live_session.MAX_WAITING, StreamingPoser.MAX_GAP_S)
+    assert live_session.QUAT_NORM_RANGE == (
+        1.0 - layout.QUATERNION_NORM_TOLERANCE,
+        1.0 + layout.QUATERNION_NORM_TOLERANCE,
+    )
+    assert (lim["max_acc_g"], lim["max_distance_m"], lim["max_lead_s"]) == (
+        live_session.MAX_ACC_G,
+        live_session.MAX_DISTANCE_M,
+        live_session.MAX_LEAD_S,
+    )
+    assert (lim["max_phase_samples"], lim["max_waiting"], lim["max_gap_s"]) == (
+        live_session.MAX_PHASE_SAMPLES,
+        live_session.MAX_WAITING,
+        StreamingPoser.MAX_GAP_S,
+    )
 
 
 def test_replaying_the_written_file_gives_its_counters_and_poses(shipped_runtime, written):
@@ -78,9 +89,15 @@ def test_replaying_the_written_file_gives_its_counters_and_poses(shipped_runtime
     worst = 0.0
     for p, w in zip(poses, written["poses"]):
         assert (p.frame_index, p.timestamp, p.ready) == (w["frame_index"], w["timestamp"], w["ready"])
-        worst = max(worst, float(np.abs(p.joints_m.ravel() - np.array(w["joints_m"])).max()), abs(p.distance_m - w["distance_m"]))
+        worst = max(
+            worst,
+            float(np.abs(p.joints_m.ravel() - np.array(w["joints_m"])).max()),
+            abs(p.distance_m - w["distance_m"]),
+        )
     assert worst <= written["tolerance_joints_m"]
-    assert any(p.ready for p in poses) and not all(p.ready for p in poses), "warm-ups and gap restarts are in the stream"
+    assert any(p.ready for p in poses) and not all(p.ready for p in poses), (
+        "warm-ups and gap restarts are in the stream"
+    )
 
 
 def test_each_injected_sample_is_dropped_at_once_for_its_reason(shipped_runtime, written):
@@ -98,12 +115,24 @@ def test_each_injected_sample_is_dropped_at_once_for_its_reason(shipped_runtime,
 def test_dropped_samples_leave_the_session_as_it_was(shipped_runtime, written):
     session, poses, _ = replay(shipped_runtime, written, keep=lambda e: "expect" not in e)
     assert session.stats.accepted == written["expected"]["accepted"]
-    assert [(p.frame_index, p.timestamp) for p in poses] == [(w["frame_index"], w["timestamp"]) for w in written["poses"]]
-    assert np.allclose([p.joints_m.ravel() for p in poses], [w["joints_m"] for w in written["poses"]], rtol=0, atol=1e-12)
+    assert [(p.frame_index, p.timestamp) for p in poses] == [
+        (w["frame_index"], w["timestamp"]) for w in written["poses"]
+    ]
+    assert np.allclose(
+        [p.joints_m.ravel() for p in poses], [w["joints_m"] for w in written["poses"]], rtol=0, atol=1e-12
+    )
 
 
-@pytest.mark.parametrize("scale, kept", [(1.0 + 0.9 * layout.QUATERNION_NORM_TOLERANCE, True), (1.0 - 0.9 * layout.QUATERNION_NORM_TOLERANCE, True),
-                                         (1.0 + 1.1 * layout.QUATERNION_NORM_TOLERANCE, False), (1.05, False), (0.95, False)])
+@pytest.mark.parametrize(
+    "scale, kept",
+    [
+        (1.0 + 0.9 * layout.QUATERNION_NORM_TOLERANCE, True),
+        (1.0 - 0.9 * layout.QUATERNION_NORM_TOLERANCE, True),
+        (1.0 + 1.1 * layout.QUATERNION_NORM_TOLERANCE, False),
+        (1.05, False),
+        (0.95, False),
+    ],
+)
 def test_one_quaternion_norm_rule(shipped_runtime, scale, kept):
     session = live_session.SmartPoserSession(shipped_runtime, 1.7)
     session.push("phone", 1.0, [0.0, 0.0, 0.0, scale], [0.0, 0.0, 0.0], phase="still")

@@ -13,7 +13,9 @@ def test_bundled_weights_are_the_shipped_checkpoints(tmp_path):
     committed = resources.DEFAULT_FOLDER / "weights.json"
     assert committed.exists(), "run python -m smartposer.ios_bridge.resources"
     written = resources.write_package_resources(tmp_path)
-    assert written[0].read_bytes() == committed.read_bytes(), "stale: rerun python -m smartposer.ios_bridge.resources and commit"
+    assert written[0].read_bytes() == committed.read_bytes(), (
+        "stale: rerun python -m smartposer.ios_bridge.resources and commit"
+    )
     # the bundled Core ML models: the same weights, and numerically the same outputs on a stream
     import numpy as np
 
@@ -27,7 +29,9 @@ def test_bundled_weights_are_the_shipped_checkpoints(tmp_path):
         assert (fresh / weights).read_bytes() == (shipped / weights).read_bytes(), f"{spec.filename}: stale weights"
         a, b = run_stream(CoreMLInterpreterStep(fresh), frames), run_stream(CoreMLInterpreterStep(shipped), frames)
         for k in a:
-            assert np.array_equal(np.nan_to_num(a[k]), np.nan_to_num(b[k])), f"{spec.filename}: {k} differs; rerun resources"
+            assert np.array_equal(np.nan_to_num(a[k]), np.nan_to_num(b[k])), (
+                f"{spec.filename}: {k} differs; rerun resources"
+            )
 
 
 def test_io_spec_describes_the_streaming_models():

@@ -133,8 +133,9 @@ def serve(repo, tmp_path) -> Iterator[Callable[..., Served]]:
         for _ in range(3):  # a port taken between the probe and the bind: try another
             port = free_port_pair(host)
             argv = [sys.executable, "-c", BOOT, str(gate or ""), "--host", host, "--port", str(port), *args]
-            proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=repo,
-                                    env=full_env)
+            proc = subprocess.Popen(
+                argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=repo, env=full_env
+            )
             printed = []
             for line in proc.stdout:
                 printed.append(line.rstrip("\n"))

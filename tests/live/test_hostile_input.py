@@ -66,9 +66,11 @@ def test_force_replaces_only_an_empty_folder_or_an_export(cli, tmp_path, monkeyp
 
 def test_sigterm_cleans_up_and_a_killed_runs_leftovers_are_removed(tmp_path):
     out = tmp_path / "out"
-    code = ("import time, sys; from pathlib import Path; from smartposer.runtime_ref.files import atomic_dir\n"
-            "def build(folder):\n    (folder / 'part').write_text('x'); print('building', flush=True); time.sleep(60)\n"
-            f"atomic_dir(Path({str(out)!r}), build)\n")
+    code = (
+        "import time, sys; from pathlib import Path; from smartposer.runtime_ref.files import atomic_dir\n"
+        "def build(folder):\n    (folder / 'part').write_text('x'); print('building', flush=True); time.sleep(60)\n"
+        f"atomic_dir(Path({str(out)!r}), build)\n"
+    )
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "building"
     assert list(tmp_path.glob(".tmp-out-*")), "the build folder exists while building"
@@ -94,7 +96,9 @@ def test_manifest_entries_must_be_regular_files_inside_the_folder(tiny_export, t
     from smartposer.runtime_ref.files import tree_sha256
 
     for name in (str(outside), "../outside.bin", "sub/x", ".hidden"):
-        _rewrite(tiny_export, lambda d, n=name: d["artifacts"][0].update(file=n, sha256=tree_sha256(outside), size_bytes=6))
+        _rewrite(
+            tiny_export, lambda d, n=name: d["artifacts"][0].update(file=n, sha256=tree_sha256(outside), size_bytes=6)
+        )
         assert any("plain file name" in p.problem for p in verify(tiny_export)), name
         with pytest.raises(ManifestError, match="plain file name"):
             verified_path(tiny_export, name)
@@ -111,7 +115,9 @@ def test_manifest_entries_must_be_regular_files_inside_the_folder(tiny_export, t
 
 def test_a_manifest_that_names_no_model_is_invalid_and_unlisted_files_are_reported(cli, tiny_export):
     (tiny_export / "notes.txt").write_text("left here")
-    assert {p.file: p.problem for p in verify(tiny_export)}["notes.txt"] == "in the folder but not listed in the manifest"
+    assert {p.file: p.problem for p in verify(tiny_export)}[
+        "notes.txt"
+    ] == "in the folder but not listed in the manifest"
     _rewrite(tiny_export, lambda d: d.update(artifacts=[], weights=None))
     with pytest.raises(ManifestError, match="at least one model file"):
         verify(tiny_export)
@@ -146,8 +152,15 @@ def test_checkpoint_configs_outside_their_documented_ranges_are_refused_before_a
         path = tmp_path / f"big{hidden}.pt"
         from smartposer.export.checkpoint import CHECKPOINT_FORMAT, CHECKPOINT_FORMAT_VERSION
 
-        torch.save({"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_FORMAT_VERSION, "config": {"pose_hidden": hidden},
-                    "state_dict": {}}, path)
+        torch.save(
+            {
+                "format": CHECKPOINT_FORMAT,
+                "format_version": CHECKPOINT_FORMAT_VERSION,
+                "config": {"pose_hidden": hidden},
+                "state_dict": {},
+            },
+            path,
+        )
         t0 = time.perf_counter()
         res = cli("bundle", str(path), str(tmp_path / "b.npz"))
         assert res.returncode == 3 and "pose_hidden" in res.stderr and "1..256" in res.stderr, res.stderr
@@ -182,7 +195,10 @@ def test_malformed_user_input_is_one_line_with_its_exit_code(cli, tiny_export, t
         for args, code, text in cases:
             res = cli(*args)
             assert res.returncode == code, (args, res.returncode, res.stderr[-500:])
-            assert text in res.stderr and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1, (args, res.stderr)
+            assert text in res.stderr and "Traceback" not in res.stderr and len(res.stderr.strip().splitlines()) == 1, (
+                args,
+                res.stderr,
+            )
     finally:
         busy.close()
 
@@ -198,8 +214,20 @@ def test_viewer_escapes_a_hostile_file_name_in_chromium(chromium, shipped_runtim
     page = write_page(page_data(path, shipped_runtime), tmp_path / "hostile.html")
     text = page.read_text()
     assert "<img" not in text and "Content-Security-Policy" in text and "connect-src" not in text
-    res = subprocess.run([chromium, "--headless=new", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=3000", "--dump-dom",
-                          page.as_uri() + "#selftest"], capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [
+            chromium,
+            "--headless=new",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--virtual-time-budget=3000",
+            "--dump-dom",
+            page.as_uri() + "#selftest",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert 'data-status="ok"' in res.stdout and "data-pwned" not in res.stdout, res.stdout[-2000:]
     assert "&lt;img" in res.stdout  # shown as text
 
@@ -237,7 +265,11 @@ def _hello(token: str, span: float = 1.7) -> bytes:
 
 
 def test_receiver_needs_the_token_and_a_local_host_and_keeps_one_session(server):
-    assert _get(server, "/stats", None)[0] == 401 and _get(server, "/pose", "wrong")[0] == 401 and _get(server, "/", None)[0] == 401
+    assert (
+        _get(server, "/stats", None)[0] == 401
+        and _get(server, "/pose", "wrong")[0] == 401
+        and _get(server, "/", None)[0] == 401
+    )
     assert _get(server, "/stats", server.token, host="evil.example:80")[0] == 403  # DNS rebinding
     code, body = _get(server, "/", server.token)
     assert code == 200 and b"SmartPoser live" in body
@@ -258,15 +290,17 @@ def test_receiver_needs_the_token_and_a_local_host_and_keeps_one_session(server)
 
 
 def test_one_line_never_ends_the_session_and_every_line_is_counted(server):
-    lines = [_hello(server.token),
-             b'{"type": "phone", "t": ' + b"9" * 401 + b', "q": [0,0,0,1], "a": [0,0,0], "phase": "still"}\n',
-             b'{"type": "uwb", "t": 1.0, "d": ' + b"[" * 2000 + b"]" * 2000 + b"}\n",
-             b'{"type": "uwb", "t": 1.0, "d": 200, "phase": "live"}\n',
-             b'{"type": "uwb", "t": 1.1, "d": true, "phase": "live"}\n',
-             b'{"type": "hello", "arm_span": 1.2, "token": "' + server.token.encode() + b'"}\n',
-             b'{"type": "phone", "t": NaN, "q": [0,0,0,1], "a": [0,0,0]}\n',
-             b'{"type": "watch", "t": 2.0, "q": [0,0,0,0], "a": [0,0,0], "phase": "tpose"}\n',
-             b'{"type": "phone", "t": 2.0, "q": [0,0,0,1], "a": [0,0,0], "phase": "still"}\n']
+    lines = [
+        _hello(server.token),
+        b'{"type": "phone", "t": ' + b"9" * 401 + b', "q": [0,0,0,1], "a": [0,0,0], "phase": "still"}\n',
+        b'{"type": "uwb", "t": 1.0, "d": ' + b"[" * 2000 + b"]" * 2000 + b"}\n",
+        b'{"type": "uwb", "t": 1.0, "d": 200, "phase": "live"}\n',
+        b'{"type": "uwb", "t": 1.1, "d": true, "phase": "live"}\n',
+        b'{"type": "hello", "arm_span": 1.2, "token": "' + server.token.encode() + b'"}\n',
+        b'{"type": "phone", "t": NaN, "q": [0,0,0,1], "a": [0,0,0]}\n',
+        b'{"type": "watch", "t": 2.0, "q": [0,0,0,0], "a": [0,0,0], "phase": "tpose"}\n',
+        b'{"type": "phone", "t": 2.0, "q": [0,0,0,1], "a": [0,0,0], "phase": "still"}\n',
+    ]
     s = _send(server, lines)
     s.sendall(b'{"type": "phone", "t": 2.04, "q": [0,0,0,1], "a": [0,0,0], "phase": "still"}\n')
     time.sleep(0.3)
@@ -354,16 +388,37 @@ def line_server(shipped_runtime):
     srv.http.server_close()
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
-@given(st.lists(st.one_of(
-    st.binary(max_size=200),
-    st.recursive(st.none() | st.booleans() | st.floats() | st.integers() | st.text(max_size=10),
-                 lambda c: st.lists(c, max_size=4) | st.dictionaries(st.sampled_from(["type", "t", "q", "a", "d", "phase", "arm_span", "x"]), c, max_size=6),
-                 max_leaves=20).map(lambda v: json.dumps(v).encode()),
-    st.fixed_dictionaries({"type": st.sampled_from(["phone", "watch", "uwb"]), "t": st.floats(-1e3, 1e12) | st.integers(),
-                           "q": st.lists(st.floats(allow_nan=True), min_size=3, max_size=5), "a": st.lists(st.floats(), min_size=3, max_size=3),
-                           "d": st.none() | st.floats(), "phase": st.sampled_from(["still", "tpose", "live", "idle", "x"])}).map(lambda v: json.dumps(v).encode()),
-), max_size=40))
+@settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow]
+)
+@given(
+    st.lists(
+        st.one_of(
+            st.binary(max_size=200),
+            st.recursive(
+                st.none() | st.booleans() | st.floats() | st.integers() | st.text(max_size=10),
+                lambda c: (
+                    st.lists(c, max_size=4)
+                    | st.dictionaries(
+                        st.sampled_from(["type", "t", "q", "a", "d", "phase", "arm_span", "x"]), c, max_size=6
+                    )
+                ),
+                max_leaves=20,
+            ).map(lambda v: json.dumps(v).encode()),
+            st.fixed_dictionaries(
+                {
+                    "type": st.sampled_from(["phone", "watch", "uwb"]),
+                    "t": st.floats(-1e3, 1e12) | st.integers(),
+                    "q": st.lists(st.floats(allow_nan=True), min_size=3, max_size=5),
+                    "a": st.lists(st.floats(), min_size=3, max_size=3),
+                    "d": st.none() | st.floats(),
+                    "phase": st.sampled_from(["still", "tpose", "live", "idle", "x"]),
+                }
+            ).map(lambda v: json.dumps(v).encode()),
+        ),
+        max_size=40,
+    )
+)
 def test_fuzzed_wire_lines_never_escape_and_always_add_up(line_server, lines):
     from smartposer.live.receiver import Connection
 

@@ -36,8 +36,15 @@ def _closed(sock: socket.socket) -> bool:
 
 
 def _replay(cli, served, recording, speed: float = 20.0, **env):
-    return cli("replay", str(recording), "--to", served.to, "--speed", str(speed),
-               env={"SMARTPOSER_TOKEN": served.token, **env})
+    return cli(
+        "replay",
+        str(recording),
+        "--to",
+        served.to,
+        "--speed",
+        str(speed),
+        env={"SMARTPOSER_TOKEN": served.token, **env},
+    )
 
 
 def _sent(res) -> int:
@@ -47,6 +54,7 @@ def _sent(res) -> int:
 
 def _ended(n: int | None = None):
     """A /stats condition: the session has read ``n`` lines (if given) and made its last prediction."""
+
     def cond(st: dict) -> bool:
         s = st["session"]
         return bool(s) and (n is None or s["lines"] == n) and not s["predicting"]
@@ -163,8 +171,15 @@ def test_every_line_is_counted_once_whatever_its_encoding(serve, hello):
     assert _closed(s)
     assert served.stats()["refused"] == {"no_hello": 1}
     s = _connect(served)
-    lines = [hello(served.token), lone, b"\n", b"\r\n", b"\xff\xfe\n", b'{"type": "phone", "t": "\xed\xa0\x80"}\n',
-             b'{"type": "uwb", "t": 1.0, "d": 0.5, "phase": "still"}\n']
+    lines = [
+        hello(served.token),
+        lone,
+        b"\n",
+        b"\r\n",
+        b"\xff\xfe\n",
+        b'{"type": "phone", "t": "\xed\xa0\x80"}\n',
+        b'{"type": "uwb", "t": 1.0, "d": 0.5, "phase": "still"}\n',
+    ]
     s.sendall(b"".join(lines))
     stats = served.wait_for(lambda st: st["session"] and st["session"]["lines"] == len(lines), "every line read")
     session = stats["session"]

@@ -24,7 +24,9 @@ def _lines(n: int) -> list[bytes]:
         t = 10.0 + 0.04 * k
         phase = "still" if k < 10 else "tpose" if k < 20 else "live"
         out.append(json.dumps({"type": "phone", "t": t, "q": [0, 0, 0, 1], "a": [0, 0, 0.01], "phase": phase}).encode())
-        out.append(json.dumps({"type": "watch", "t": t + 0.01, "q": [0, 0, 0, 1], "a": [0.01, 0, 0], "phase": phase}).encode())
+        out.append(
+            json.dumps({"type": "watch", "t": t + 0.01, "q": [0, 0, 0, 1], "a": [0.01, 0, 0], "phase": phase}).encode()
+        )
         if k % 5 == 0:
             out.append(json.dumps({"type": "uwb", "t": t, "d": None if k % 10 else 0.5, "phase": phase}).encode())
     return out
@@ -37,7 +39,9 @@ def _session(srv, lines: list[bytes]) -> None:
         for line in lines:
             s.sendall(line + b"\n")
     deadline = time.monotonic() + 60  # a hang guard: the loop ends as soon as this session's connection is done
-    while (srv.current is None or srv.current is before or not srv.current.done.is_set()) and time.monotonic() < deadline:
+    while (
+        srv.current is None or srv.current is before or not srv.current.done.is_set()
+    ) and time.monotonic() < deadline:
         time.sleep(0.02)
 
 

@@ -28,8 +28,12 @@ def test_viewer_plays_in_headless_chromium(chromium, repo, recording, shipped_ru
     html = page.read_text()
     assert "http://" not in html and "https://" not in html, "the page must not reach the network"
     flags = ["--headless=new", "--no-sandbox", "--disable-gpu", "--enable-logging=stderr", "--v=0"]
-    res = subprocess.run([chromium, *flags, "--virtual-time-budget=4000", "--dump-dom", f"file://{page}#selftest"],
-                         capture_output=True, text=True, timeout=120)
+    res = subprocess.run(
+        [chromium, *flags, "--virtual-time-budget=4000", "--dump-dom", f"file://{page}#selftest"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     body = re.search(r"<body([^>]*)>", res.stdout)
     assert body, res.stderr[-2000:]
     attrs = dict(re.findall(r'data-([a-z-]+)="([^"]*)"', body.group(1)))
@@ -41,8 +45,18 @@ def test_viewer_plays_in_headless_chromium(chromium, repo, recording, shipped_ru
     artefacts = repo / ".build" / "test-artifacts"
     artefacts.mkdir(parents=True, exist_ok=True)
     shot = artefacts / "viewer.png"
-    subprocess.run([chromium, *flags[:3], "--window-size=960,660", "--virtual-time-budget=1500", f"--screenshot={shot}",
-                    f"file://{page}#frame=300"], capture_output=True, timeout=120)
+    subprocess.run(
+        [
+            chromium,
+            *flags[:3],
+            "--window-size=960,660",
+            "--virtual-time-budget=1500",
+            f"--screenshot={shot}",
+            f"file://{page}#frame=300",
+        ],
+        capture_output=True,
+        timeout=120,
+    )
     assert shot.exists() and shot.stat().st_size > 10_000
 
 
@@ -52,9 +66,14 @@ def test_live_receiver_over_loopback(recording, shipped_runtime):
 
     server = LiveServer(shipped_runtime, "127.0.0.1", 0).start()
     try:
-        garbage = [b"not json\n", b'{"type": "phone", "t": "soon"}\n', b'{"type": "teleport"}\n', b"[1, 2]\n",
-                   b'{"type": "phone", "t": 0.0, "q": [0, 0, 0, 1], "a": [0, 0, 0], "phase": "live"}\n',  # backwards
-                   b"x" * 10_000 + b"\n"]
+        garbage = [
+            b"not json\n",
+            b'{"type": "phone", "t": "soon"}\n',
+            b'{"type": "teleport"}\n',
+            b"[1, 2]\n",
+            b'{"type": "phone", "t": 0.0, "q": [0, 0, 0, 1], "a": [0, 0, 0], "phase": "live"}\n',  # backwards
+            b"x" * 10_000 + b"\n",
+        ]
         sent = replay(recording, "127.0.0.1", server.port, speed=200.0, token=server.token, extra_lines=garbage)
         assert server.session.drained.wait(600), "the receiver hung"  # a hang guard, not a deadline
         stats = server.session.stats()
@@ -64,7 +83,9 @@ def test_live_receiver_over_loopback(recording, shipped_runtime):
     finally:
         server.stop()
     assert "SmartPoser live" in page and '"joints_m"' in pose
-    assert stats["dropped"]["malformed"] == 4 and stats["dropped"]["oversized"] == 1 and stats["dropped"]["refused"] >= 1, stats
+    assert (
+        stats["dropped"]["malformed"] == 4 and stats["dropped"]["oversized"] == 1 and stats["dropped"]["refused"] >= 1
+    ), stats
     assert stats["lines"] == sent == stats["hello"] + stats["accepted"] + stats["dropped_total"], stats
     # the published poses are runtime_ref's offline result for the same frames; at 200 x real time the
     # receiver predicts the newest window and skips the stale ones (how many depends on the machine's load)

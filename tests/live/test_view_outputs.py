@@ -63,8 +63,13 @@ def test_view_of_a_non_ascii_name_under_the_c_locale(recording, tmp_path):
     name = tmp_path / "séance_日本.npz"
     name.write_bytes(recording.read_bytes())
     env = {**os.environ, "LC_ALL": "C", "LANG": "C", "PYTHONUTF8": "0", "PYTHONCOERCECLOCALE": "0"}
-    res = subprocess.run([sys.executable, "-m", "smartposer.cli", "view", str(name)], capture_output=True, text=True,
-                         env=env, timeout=180)
+    res = subprocess.run(
+        [sys.executable, "-m", "smartposer.cli", "view", str(name)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=180,
+    )
     assert res.returncode == 0, res.stderr
     page = name.with_suffix(".html").read_text(encoding="utf-8")
     assert "séance_日本.npz" in page

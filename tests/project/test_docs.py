@@ -13,8 +13,12 @@ def test_readme_is_short(repo):
 
 
 def test_relative_links_resolve(repo):
-    docs = [repo / "README.md", repo / "CHANGELOG.md", repo / "export" / "default_checkpoint" / "MODEL_CARD.md",
-            *sorted((repo / "docs").glob("*.md"))]
+    docs = [
+        repo / "README.md",
+        repo / "CHANGELOG.md",
+        repo / "export" / "default_checkpoint" / "MODEL_CARD.md",
+        *sorted((repo / "docs").glob("*.md")),
+    ]
     broken = []
     for doc in docs:
         for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", doc.read_text()):

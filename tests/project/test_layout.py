@@ -38,8 +38,12 @@ def _imports(repo, path: Path) -> list[tuple[int, str]]:
 
 
 def _modules(repo) -> dict[str, Path]:
-    return {".".join(["smartposer", *p.relative_to(repo).with_suffix("").parts]): p
-            for folder in FLOORS for p in sorted((repo / folder).rglob("*.py")) if ".build" not in p.parts}
+    return {
+        ".".join(["smartposer", *p.relative_to(repo).with_suffix("").parts]): p
+        for folder in FLOORS
+        for p in sorted((repo / folder).rglob("*.py"))
+        if ".build" not in p.parts
+    }
 
 
 def test_no_import_runs_up_a_floor_and_every_import_uses_the_namespace(repo):
@@ -62,8 +66,13 @@ def test_no_import_runs_up_a_floor_and_every_import_uses_the_namespace(repo):
 def test_runtime_ref_needs_numpy_only(repo):
     # onnxruntime: the optional backend (runtime_ref/ort_runtime.py), imported only when asked for
     allowed = {"numpy", "smartposer", "onnxruntime"} | set(sys.stdlib_module_names)
-    bad = [f"{p.name}:{line}: {name}" for p in (repo / "runtime_ref").glob("*.py") for line, name in _imports(repo, p)
-           if name.split(".")[0] not in allowed or (name.startswith("smartposer.") and not name.startswith("smartposer.runtime_ref"))]
+    bad = [
+        f"{p.name}:{line}: {name}"
+        for p in (repo / "runtime_ref").glob("*.py")
+        for line, name in _imports(repo, p)
+        if name.split(".")[0] not in allowed
+        or (name.startswith("smartposer.") and not name.startswith("smartposer.runtime_ref"))
+    ]
     assert not bad, bad
 
 
@@ -91,7 +100,7 @@ def test_no_import_circle_between_modules(repo):
         stack.append(m)
         for d in sorted(graph[m]):
             if state.get(d) == 1:
-                raise AssertionError("import circle: " + " -> ".join(stack[stack.index(d):] + [d]))
+                raise AssertionError("import circle: " + " -> ".join(stack[stack.index(d) :] + [d]))
             if d not in state:
                 visit(d)
         stack.pop()
@@ -103,11 +112,21 @@ def test_no_import_circle_between_modules(repo):
 
 
 def test_git_tracks_nothing_large_but_the_checkpoints(repo):
-    files = subprocess.run(["git", "ls-files", "-z"], cwd=repo, capture_output=True, check=True).stdout.decode().split("\0")
-    big = [f for f in files if f and (repo / f).is_file() and (repo / f).stat().st_size > 1024 * 1024
-           and not f.startswith("export/default_checkpoint/")]
+    files = (
+        subprocess.run(["git", "ls-files", "-z"], cwd=repo, capture_output=True, check=True).stdout.decode().split("\0")
+    )
+    big = [
+        f
+        for f in files
+        if f
+        and (repo / f).is_file()
+        and (repo / f).stat().st_size > 1024 * 1024
+        and not f.startswith("export/default_checkpoint/")
+    ]
     assert not big, f"generated or large files tracked: {big}"
-    generated = [f for f in files if f.endswith(("bench.json", "bench.png", "parity.json")) or "onnxruntime_profile" in f]
+    generated = [
+        f for f in files if f.endswith(("bench.json", "bench.png", "parity.json")) or "onnxruntime_profile" in f
+    ]
     assert not generated, generated
 
 
@@ -128,8 +147,22 @@ def fresh_venv(repo, tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("venv")
     venv.create(root / "env", with_pip=True)
     py = root / "env" / "bin" / "python"
-    res = subprocess.run([str(py), "-m", "pip", "install", "-q", "--disable-pip-version-check", "-c", str(repo / "constraints.txt"), str(repo)],
-                         capture_output=True, text=True, cwd=root)
+    res = subprocess.run(
+        [
+            str(py),
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--disable-pip-version-check",
+            "-c",
+            str(repo / "constraints.txt"),
+            str(repo),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=root,
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     return py
 
@@ -176,21 +209,52 @@ def test_installed_cli_verifies_an_export_with_numpy_only(make_tiny_export, fres
     res = subprocess.run([str(smartposer), "--version"], capture_output=True, text=True, cwd=app, env=env)
     assert res.returncode == 0 and res.stdout.startswith("smartposer ")
     res = subprocess.run([str(smartposer), "export", "--out", "x"], capture_output=True, text=True, cwd=app, env=env)
-    assert res.returncode == 5 and 'smartposer-deploy[export]' in res.stderr and "Traceback" not in res.stderr, res.stderr
-
-
+    assert res.returncode == 5 and "smartposer-deploy[export]" in res.stderr and "Traceback" not in res.stderr, (
+        res.stderr
+    )
 
 
 @pytest.mark.network
 @pytest.mark.slow
 def test_numpy_only_tests_run_on_the_core_install(repo, fresh_venv, tmp_path):
-    """tests/runtime_ref needs the core install (numpy) plus the test tools (pytest, hypothesis, scipy as an oracle): no torch."""
-    res = subprocess.run([str(fresh_venv), "-m", "pip", "install", "-q", "--disable-pip-version-check", "-c",
-                          str(repo / "constraints.txt"), "pytest", "hypothesis", "scipy"], capture_output=True, text=True)
+    """tests/runtime_ref needs the core install (numpy) plus the test tools (pytest, hypothesis, scipy as an
+    oracle): no torch."""
+    res = subprocess.run(
+        [
+            str(fresh_venv),
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--disable-pip-version-check",
+            "-c",
+            str(repo / "constraints.txt"),
+            "pytest",
+            "hypothesis",
+            "scipy",
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 0, res.stderr[-3000:]
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    res = subprocess.run([str(fresh_venv), "-m", "pytest", "-q", "-o", "addopts=", "-p", "no:cacheprovider",
-                          str(repo / "tests" / "runtime_ref")], capture_output=True, text=True, cwd=tmp_path, env=env,
-                         timeout=600)
+    res = subprocess.run(
+        [
+            str(fresh_venv),
+            "-m",
+            "pytest",
+            "-q",
+            "-o",
+            "addopts=",
+            "-p",
+            "no:cacheprovider",
+            str(repo / "tests" / "runtime_ref"),
+        ],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+        timeout=600,
+    )
     assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-2000:]
     assert " passed" in res.stdout and "torch" not in res.stdout

@@ -58,7 +58,9 @@ def test_rotation_invariance_of_relative_block(rng):
     np.testing.assert_allclose(a[:, 22:25], b[:, 22:25], atol=1e-12)
 
 
-GOOD = dict(phone_rot=np.eye(3), watch_rot=np.eye(3), phone_acc=np.zeros(3), watch_acc=np.zeros(3), distance_m=0.5, arm_span=1.7)
+GOOD = dict(
+    phone_rot=np.eye(3), watch_rot=np.eye(3), phone_acc=np.zeros(3), watch_acc=np.zeros(3), distance_m=0.5, arm_span=1.7
+)
 
 
 @pytest.mark.parametrize(

@@ -36,7 +36,9 @@ def corrupt_frame(draw, good: np.ndarray):
     return f
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+)
 @given(st.data())
 def test_fuzzed_stream(runtime, data):
     good = random_frames(np.random.default_rng(data.draw(st.integers(0, 10_000))), 40)
@@ -64,9 +66,18 @@ quats = st.one_of(
 
 
 @settings(max_examples=80, deadline=None)
-@given(st.lists(st.tuples(st.sampled_from(["phone", "watch", "uwb"]), st.one_of(st.floats(-1, 5), st.sampled_from([np.nan, np.inf])), quats,
-                          st.sampled_from([0.0, 1.0, np.nan, np.inf]), st.sampled_from([0.5, None, np.nan, -1.0, np.inf])),
-                max_size=60))
+@given(
+    st.lists(
+        st.tuples(
+            st.sampled_from(["phone", "watch", "uwb"]),
+            st.one_of(st.floats(-1, 5), st.sampled_from([np.nan, np.inf])),
+            quats,
+            st.sampled_from([0.0, 1.0, np.nan, np.inf]),
+            st.sampled_from([0.5, None, np.nan, -1.0, np.inf]),
+        ),
+        max_size=60,
+    )
+)
 def test_fuzzed_assembler(events):
     asm = FrameAssembler()
     for kind, t, q, a, d in events:

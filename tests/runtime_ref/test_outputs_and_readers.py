@@ -149,9 +149,11 @@ def test_a_full_or_read_only_disk_is_one_line_exit_2(tmp_path, monkeypatch, err)
 def test_sigterm_during_atomic_write_leaves_no_temporary(tmp_path):
     """SIGTERM during `simulate` left .tmp-*.npz behind."""
     out = tmp_path / "rec.npz"
-    code = ("import time; from pathlib import Path; from smartposer.runtime_ref.files import atomic_write\n"
-            "def write(tmp):\n    tmp.write_bytes(b'x'); print('writing', flush=True); time.sleep(60)\n"
-            f"atomic_write(Path({str(out)!r}), write)\n")
+    code = (
+        "import time; from pathlib import Path; from smartposer.runtime_ref.files import atomic_write\n"
+        "def write(tmp):\n    tmp.write_bytes(b'x'); print('writing', flush=True); time.sleep(60)\n"
+        f"atomic_write(Path({str(out)!r}), write)\n"
+    )
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout.readline().strip() == "writing"
     assert list(tmp_path.glob(".tmp-*.npz"))
@@ -215,11 +217,21 @@ def recording_data() -> dict:
 
     t = np.arange(300) / 25.0
     quat = np.tile([0.0, 0.0, 0.0, 1.0], (len(t), 1))
-    return {"format": np.array(RECORDING_FORMAT), "format_version": np.array(RECORDING_VERSION),
-            "arm_span_m": np.array(1.7), "phone_t": t, "phone_quat": quat, "phone_acc_g": np.zeros((len(t), 3)),
-            "watch_t": t, "watch_quat": quat, "watch_acc_g": np.zeros((len(t), 3)), "uwb_t": t,
-            "uwb_distance_m": np.full(len(t), 0.5), "calib_still": np.array([0.0, 3.0]),
-            "calib_tpose": np.array([3.5, 6.0])}
+    return {
+        "format": np.array(RECORDING_FORMAT),
+        "format_version": np.array(RECORDING_VERSION),
+        "arm_span_m": np.array(1.7),
+        "phone_t": t,
+        "phone_quat": quat,
+        "phone_acc_g": np.zeros((len(t), 3)),
+        "watch_t": t,
+        "watch_quat": quat,
+        "watch_acc_g": np.zeros((len(t), 3)),
+        "uwb_t": t,
+        "uwb_distance_m": np.full(len(t), 0.5),
+        "calib_still": np.array([0.0, 3.0]),
+        "calib_tpose": np.array([3.5, 6.0]),
+    }
 
 
 def test_the_hand_made_recording_loads(tmp_path, recording_data, npz_with_changes):
@@ -239,8 +251,7 @@ def test_ground_truth_of_1e308_is_refused(tmp_path, recording_data, npz_with_cha
     """Ground truth of 1e308 gave a page that never draws and an evaluation.json with NaN/Infinity."""
     gt = np.zeros((len(recording_data["phone_t"]), 3, 3))
     gt[3, 2, 0] = 1e308
-    path = npz_with_changes(tmp_path / "gt.npz", recording_data, gt_joints_m=gt,
-                            gt_distance_m=np.full(len(gt), 0.5))
+    path = npz_with_changes(tmp_path / "gt.npz", recording_data, gt_joints_m=gt, gt_distance_m=np.full(len(gt), 0.5))
     with pytest.raises(RecordingError, match="'gt_joints_m' at index 3"):
         load_recording(path)
 
@@ -307,8 +318,9 @@ def test_verify_flags_a_report_name_that_is_a_folder_or_a_link(tiny_export, tmp_
     else:
         (tiny_export / "parity.md").symlink_to(tmp_path / "elsewhere.md")
     problems = verify(tiny_export)
-    assert any(p.file in ("parity.json", "parity.md") and "symbolic link or not a regular file" in p.problem
-               for p in problems)
+    assert any(
+        p.file in ("parity.json", "parity.md") and "symbolic link or not a regular file" in p.problem for p in problems
+    )
 
 
 def test_verify_escapes_control_characters_it_prints(tiny_export, cli):
@@ -376,17 +388,31 @@ def test_four_threads_pushing_lose_no_frames(runtime):
 
 # -- fuzzed manifests ----------------------------------------------------------------------------------------
 JSON_VALUES = st.recursive(
-    st.none() | st.booleans() | st.integers(-2**80, 2**80) | st.floats(allow_nan=False) | st.text(max_size=6),
+    st.none() | st.booleans() | st.integers(-(2**80), 2**80) | st.floats(allow_nan=False) | st.text(max_size=6),
     lambda inner: st.lists(inner, max_size=3) | st.dictionaries(st.text(max_size=6), inner, max_size=3),
     max_leaves=10,
 )
-MANIFEST_PATHS = [("format",), ("format_version",), ("metadata",), ("weights",), ("weights", "file"),
-                  ("weights", "size_bytes"), ("artifacts",), ("artifacts", 0), ("artifacts", 0, "file"),
-                  ("artifacts", 0, "sha256"), ("companions",), ("source_checkpoint",), ("model_config",), ("identity",)]
+MANIFEST_PATHS = [
+    ("format",),
+    ("format_version",),
+    ("metadata",),
+    ("weights",),
+    ("weights", "file"),
+    ("weights", "size_bytes"),
+    ("artifacts",),
+    ("artifacts", 0),
+    ("artifacts", 0, "file"),
+    ("artifacts", 0, "sha256"),
+    ("companions",),
+    ("source_checkpoint",),
+    ("model_config",),
+    ("identity",),
+]
 
 
-@settings(max_examples=150, deadline=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+)
 @given(data=st.data())
 def test_fuzzed_manifests_read_and_verify_or_raise_manifest_errors(make_tiny_export, tmp_path_factory, data):
     folder = tmp_path_factory.mktemp("fuzz")

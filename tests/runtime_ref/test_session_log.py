@@ -31,7 +31,9 @@ def test_round_trip_and_never_overwrite(tmp_path):
     log = sl.read_session_log(first)
     assert log.complete and not log.dropped and log.header["wearer"] == "p01" and log.arm_span == 1.7
     assert (len(log.phone), len(log.watch), len(log.uwb)) == (10, 10, 10) and log.lines == 32
-    assert log.phone.phase.tolist() == [sl.PHASES.index("still")] * 10 and log.uwb.distance_m[1] != log.uwb.distance_m[1]
+    assert (
+        log.phone.phase.tolist() == [sl.PHASES.index("still")] * 10 and log.uwb.distance_m[1] != log.uwb.distance_m[1]
+    )
     assert log.watch.rx[3] == pytest.approx(0.19)
 
 
@@ -45,9 +47,15 @@ def test_size_limit_keeps_the_end_line(tmp_path):
 def test_bad_lines_are_counted_and_dropped(tmp_path):
     path, _ = _write(tmp_path, n=3)
     lines = path.read_bytes().splitlines(keepends=True)
-    bad = [b"not json\n", json.dumps({"type": "phone", "t": 1.0, "q": [0, 0, 0, 2], "a": [0, 0, 0], "rx": 1}).encode() + b"\n",
-           json.dumps({"type": "gyro", "t": 1.0, "rx": 1}).encode() + b"\n", b"[" * 10 + b"]" * 10 + b"\n",
-           b'{"type": "uwb", "t": NaN, "rx": 1}\n', b"x" * (sl.MAX_LINE_BYTES + 10) + b"\n", b"\xff\xfe\n"]
+    bad = [
+        b"not json\n",
+        json.dumps({"type": "phone", "t": 1.0, "q": [0, 0, 0, 2], "a": [0, 0, 0], "rx": 1}).encode() + b"\n",
+        json.dumps({"type": "gyro", "t": 1.0, "rx": 1}).encode() + b"\n",
+        b"[" * 10 + b"]" * 10 + b"\n",
+        b'{"type": "uwb", "t": NaN, "rx": 1}\n',
+        b"x" * (sl.MAX_LINE_BYTES + 10) + b"\n",
+        b"\xff\xfe\n",
+    ]
     path.write_bytes(lines[0] + b"".join(bad) + b"".join(lines[1:]) + lines[1])  # one sample after the end line
     log = sl.read_session_log(path)
     assert sum(log.dropped.values()) == len(bad) + 1 and log.samples == 9
@@ -55,11 +63,15 @@ def test_bad_lines_are_counted_and_dropped(tmp_path):
     assert log.dropped["field 'q' is not a unit quaternion"] == 1
 
 
-@pytest.mark.parametrize("header, field", [
-    ({"format": "other"}, "'format'"), ({"format": sl.SESSION_FORMAT, "version": 2}, "'version'"),
-    ({"format": sl.SESSION_FORMAT, "version": 1, "arm_span": 7, "start_time": "x"}, "arm_span"),
-    ({"format": sl.SESSION_FORMAT, "version": 1, "arm_span": 1.7}, "'start_time'"),
-])
+@pytest.mark.parametrize(
+    "header, field",
+    [
+        ({"format": "other"}, "'format'"),
+        ({"format": sl.SESSION_FORMAT, "version": 2}, "'version'"),
+        ({"format": sl.SESSION_FORMAT, "version": 1, "arm_span": 7, "start_time": "x"}, "arm_span"),
+        ({"format": sl.SESSION_FORMAT, "version": 1, "arm_span": 1.7}, "'start_time'"),
+    ],
+)
 def test_a_bad_header_names_line_1_and_the_field(tmp_path, header, field):
     path = tmp_path / "s.jsonl"
     path.write_text(json.dumps(header) + "\n")

@@ -43,7 +43,11 @@ def test_cli_writes_the_average_with_its_inputs_named(cli, pair, tmp_path):
     r = cli("average", str(pair[0]), str(pair[1]), "--out", str(out))
     assert r.returncode == 0, r.stderr
     ck = load_checkpoint(out)
-    assert "a.pt sha256" in ck.meta["averaged"] and "b.pt sha256" in ck.meta["averaged"] and "train b" in ck.meta["averaged"]
+    assert (
+        "a.pt sha256" in ck.meta["averaged"]
+        and "b.pt sha256" in ck.meta["averaged"]
+        and "train b" in ck.meta["averaged"]
+    )
     assert ck.meta["imu_only"] is False
     expect = average_models([load_checkpoint(p) for p in pair]).state_dict()
     for k, v in ck.model.state_dict().items():
@@ -52,7 +56,10 @@ def test_cli_writes_the_average_with_its_inputs_named(cli, pair, tmp_path):
     assert again.returncode == EXIT_USAGE and "--force" in again.stderr
 
 
-@pytest.mark.parametrize("case", ["one", "twice", "copy", "hard_link_out", "out_is_input", "imu_only", "unknown_objective", "config", "threads"])
+@pytest.mark.parametrize(
+    "case",
+    ["one", "twice", "copy", "hard_link_out", "out_is_input", "imu_only", "unknown_objective", "config", "threads"],
+)
 def test_refusals_are_one_line_usage_errors_that_write_nothing(cli, perturbed_model, pair, tmp_path, case):
     a, b = pair
     out = tmp_path / "out.pt"
@@ -78,7 +85,9 @@ def test_refusals_are_one_line_usage_errors_that_write_nothing(cli, perturbed_mo
         args = [str(a), str(other)]
     else:
         torch.manual_seed(0)
-        small = save_checkpoint(SmartPoser(ModelConfig(corrector_hidden=4, corrector_layers=1, pose_hidden=8)), tmp_path / "small.pt")
+        small = save_checkpoint(
+            SmartPoser(ModelConfig(corrector_hidden=4, corrector_layers=1, pose_hidden=8)), tmp_path / "small.pt"
+        )
         args = [str(a), str(small)]
     before = b.read_bytes()
     r = cli("average", *args, "--out", str(out), *(["--force"] if case in ("out_is_input", "hard_link_out") else []))
@@ -94,8 +103,12 @@ def test_validation_error_is_the_one_training_selects_by(perturbed_model):
     model = perturbed_model(0)
     data = windows(recs, model.config.window)
     with torch.no_grad():
-        expect = float(mpjpe(model(torch.as_tensor(data["features"], dtype=torch.float32))[0],
-                             torch.as_tensor(data["joints"], dtype=torch.float32)))
+        expect = float(
+            mpjpe(
+                model(torch.as_tensor(data["features"], dtype=torch.float32))[0],
+                torch.as_tensor(data["joints"], dtype=torch.float32),
+            )
+        )
     assert validation_mpjpe(model, recs, imu_only=False, batch_size=2) == pytest.approx(expect, rel=1e-5)
 
 
@@ -104,11 +117,20 @@ def test_default_validation_set_is_the_one_default_training_validates_on(monkeyp
     from smartposer.training import data
     from smartposer.training.simulator import mocap_sets
 
-    monkeypatch.setattr(data, "simulated", lambda seeds, duration_s=data.SESSION_S, extended=False: [("proc", tuple(seeds), duration_s, extended)])
+    monkeypatch.setattr(
+        data,
+        "simulated",
+        lambda seeds, duration_s=data.SESSION_S, extended=False: [("proc", tuple(seeds), duration_s, extended)],
+    )
     monkeypatch.setattr(mocap_sets, "clips", lambda: {"walk": 0, "run": 1, "roll": 2})
     monkeypatch.setattr(mocap_sets, "split", lambda c: ({k: v for k, v in c.items() if k != "walk"}, {"walk": 0}))
-    monkeypatch.setattr(mocap_sets, "training_sessions",
-                        lambda seeds, train_clips, **kw: [("mocap", tuple(seeds), tuple(sorted(train_clips)), tuple(sorted(kw.items())))])
+    monkeypatch.setattr(
+        mocap_sets,
+        "training_sessions",
+        lambda seeds, train_clips, **kw: [
+            ("mocap", tuple(seeds), tuple(sorted(train_clips)), tuple(sorted(kw.items())))
+        ],
+    )
     _, val, _ = data.default_training_sets()
     assert data.default_validation_set() == val
     assert ("mocap", tuple(mocap_sets.MOCAP_VAL_SEEDS), ("roll", "run"), ()) in val
@@ -120,7 +142,20 @@ def test_validate_on_a_folder_scores_the_wearers_training_held_out(cli, pair, tm
     rec = tmp_path / "rec"
     write_simulated(rec, wearers=5, seconds=20.0, seed=310, log=lambda _msg: None)
     out = tmp_path / "soup.pt"
-    r = cli("average", str(pair[0]), str(pair[1]), "--out", str(out), "--validate", "--data", str(rec), "--seed", "1", "--threads", "1")
+    r = cli(
+        "average",
+        str(pair[0]),
+        str(pair[1]),
+        "--out",
+        str(out),
+        "--validate",
+        "--data",
+        str(rec),
+        "--seed",
+        "1",
+        "--threads",
+        "1",
+    )
     assert r.returncode == 0, r.stderr
     val = processed(split_by_wearer(load_dir(rec), 0.2, 1)[1])
     expect = validation_mpjpe(load_checkpoint(out).model, val, imu_only=False) * 170

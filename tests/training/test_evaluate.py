@@ -21,7 +21,7 @@ def test_evaluate_on_a_data_folder_labels_its_source_and_writes_only_into_out(tm
     head = run.report.splitlines()[:2]
     assert "real sensors" in head[1] and "simulated wearers" not in run.report, head
     table = run.report.split("per recording", 1)[1].splitlines()
-    rows = [ln.split() for ln in table[2:table.index(next(ln for ln in table if ln.startswith("constant pose")))]]
+    rows = [ln.split() for ln in table[2 : table.index(next(ln for ln in table if ln.startswith("constant pose")))]]
     by_clip = run.report.split("by clip (elbow+wrist, cm)", 1)[1].splitlines()[1:]
     assert [r.split()[0] for r in by_clip] == ["sim"]  # recording ids less the seed: one source, no pooled row
     assert len(paths) == 2 and sorted(r[0] for r in rows) == ["sim-5", "sim-6"], table[:5]  # the two wearers' ids

@@ -25,12 +25,22 @@ def _main(*args: str) -> int:
     return main(list(args))
 
 
-@pytest.mark.parametrize("args", [
-    ("simulate", "--seconds", "inf"), ("simulate", "--seconds", "1e9"), ("simulate", "--seconds", "nan"),
-    ("simulate", "--seed", "-5"), ("simulate", "--wearers", "100000000"), ("simulate", "--wearers", "0"),
-    ("coverage", "--seconds", "inf"), ("coverage", "--wearers", "100000000"), ("check-sensors", "--seconds", "inf"),
-    ("check-sensors", "--seconds", "11"), ("average", "a.pt", "b.pt", "--out", "c.pt", "--threads", "0"),
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("simulate", "--seconds", "inf"),
+        ("simulate", "--seconds", "1e9"),
+        ("simulate", "--seconds", "nan"),
+        ("simulate", "--seed", "-5"),
+        ("simulate", "--wearers", "100000000"),
+        ("simulate", "--wearers", "0"),
+        ("coverage", "--seconds", "inf"),
+        ("coverage", "--wearers", "100000000"),
+        ("check-sensors", "--seconds", "inf"),
+        ("check-sensors", "--seconds", "11"),
+        ("average", "a.pt", "b.pt", "--out", "c.pt", "--threads", "0"),
+    ],
+)
 def test_numeric_options_are_bounded_with_a_usage_error(tmp_path, capsys, args):
     out = ["--out", str(tmp_path / "o")] if args[0] != "average" else []
     t0 = time.perf_counter()
@@ -65,8 +75,12 @@ def test_simulate_on_a_full_or_read_only_disk_is_one_line_exit_2(tmp_path, capsy
 
 def _simulate_until_first(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
     out = tmp_path / "sim"
-    proc = subprocess.Popen([sys.executable, "-m", "smartposer.cli", "simulate", "--out", str(out), "--wearers", "3",
-                             "--seconds", "300"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "smartposer.cli", "simulate", "--out", str(out), "--wearers", "3", "--seconds", "300"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     line = proc.stdout.readline()
     assert "[1/3]" in line, line + proc.stderr.read()
     return proc, out
@@ -145,8 +159,9 @@ def test_bvh_size_is_capped_before_reading(tmp_path, monkeypatch):
         mocap.bvh_forward_kinematics(tmp_path / "big.bvh")
 
 
-@settings(max_examples=80, deadline=None,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+)
 @given(data=st.data())
 def test_fuzzed_bvh_files_parse_or_raise_recording_errors(tmp_path, data):
     from smartposer.training.simulator.mocap import bvh_forward_kinematics
@@ -158,8 +173,16 @@ def test_fuzzed_bvh_files_parse_or_raise_recording_errors(tmp_path, data):
     elif kind == "replace":
         lines[data.draw(st.integers(0, len(lines) - 1))] = data.draw(st.text(max_size=20))
     elif kind == "insert":
-        extra = ["{", "}", "JOINT x", "CHANNELS 9 Xrotation", "Frames: 99999999999", "nan nan nan", "1e999 0 0",
-                 "MOTION"]
+        extra = [
+            "{",
+            "}",
+            "JOINT x",
+            "CHANNELS 9 Xrotation",
+            "Frames: 99999999999",
+            "nan nan nan",
+            "1e999 0 0",
+            "MOTION",
+        ]
         lines.insert(data.draw(st.integers(0, len(lines))), data.draw(st.sampled_from(extra)))
     elif kind == "garbage":
         lines = [data.draw(st.text(max_size=40)) for _ in range(data.draw(st.integers(0, 8)))]

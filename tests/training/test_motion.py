@@ -33,7 +33,13 @@ from smartposer.training.simulator.mocap import (
 )
 from smartposer.training.simulator.phases import FS, TPOSE_PHASE, clip_time
 from smartposer.training.simulator.procedural import Wearer, procedural_motion, simulate_motion
-from smartposer.training.simulator.trajectories import body_frame, body_joints, device_trajectories, forearm_frames, thigh_frames
+from smartposer.training.simulator.trajectories import (
+    body_frame,
+    body_joints,
+    device_trajectories,
+    forearm_frames,
+    thigh_frames,
+)
 
 
 @pytest.fixture(scope="module")
@@ -68,14 +74,18 @@ def test_deepmimic_clips_are_read_with_pybullets_kinematics(walk):
     assert j["neck"][:, 2].min() > j["pelvis"][:, 2].max()
     # link orientations agree with the positions: forearm x along elbow -> wrist, thigh z along knee -> hip
     fore = j["left_wrist"] - j["left_elbow"]
-    np.testing.assert_allclose(np.einsum("ti,ti->t", walk.orientations["left_forearm"][:, :, 0], fore),
-                               np.linalg.norm(fore, axis=1), rtol=1e-5)
+    np.testing.assert_allclose(
+        np.einsum("ti,ti->t", walk.orientations["left_forearm"][:, :, 0], fore), np.linalg.norm(fore, axis=1), rtol=1e-5
+    )
     thigh = j["left_hip"] - j["left_knee"]
-    np.testing.assert_allclose(np.einsum("ti,ti->t", walk.orientations["left_thigh"][:, :, 2], thigh),
-                               np.linalg.norm(thigh, axis=1), rtol=1e-5)
+    np.testing.assert_allclose(
+        np.einsum("ti,ti->t", walk.orientations["left_thigh"][:, :, 2], thigh), np.linalg.norm(thigh, axis=1), rtol=1e-5
+    )
     # the convention of frames derived from positions (bend axis = z) is the elbow link's, where bent
     upper = j["left_elbow"] - j["left_shoulder"]
-    bend = np.degrees(np.arccos(np.einsum("ti,ti->t", upper, fore) / np.linalg.norm(upper, axis=1) / np.linalg.norm(fore, axis=1)))
+    bend = np.degrees(
+        np.arccos(np.einsum("ti,ti->t", upper, fore) / np.linalg.norm(upper, axis=1) / np.linalg.norm(fore, axis=1))
+    )
     derived = forearm_frames(walk, R)
     assert (bend > 20).sum() > 10
     assert _angle_deg(derived, walk.orientations["left_forearm"])[bend > 20].max() < 0.01
@@ -86,10 +96,14 @@ def test_retarget_makes_the_arm_bones_exact(source, request, wearer):
     m = request.getfixturevalue(source)
     r = retarget(m, wearer.arm_span, wearer.upper_arm, wearer.forearm)
     j = r.joints
-    np.testing.assert_allclose(np.linalg.norm(j["left_elbow"] - j["left_shoulder"], axis=1), wearer.upper_arm, rtol=1e-12)
+    np.testing.assert_allclose(
+        np.linalg.norm(j["left_elbow"] - j["left_shoulder"], axis=1), wearer.upper_arm, rtol=1e-12
+    )
     np.testing.assert_allclose(np.linalg.norm(j["left_wrist"] - j["left_elbow"], axis=1), wearer.forearm, rtol=1e-12)
     default = retarget(m, 1.7)
-    np.testing.assert_allclose(np.linalg.norm(default.joints["left_elbow"] - default.joints["left_shoulder"], axis=1), 0.186 * 1.7)
+    np.testing.assert_allclose(
+        np.linalg.norm(default.joints["left_elbow"] - default.joints["left_shoulder"], axis=1), 0.186 * 1.7
+    )
 
 
 def test_mirror_twice_is_identity_and_swaps_sides(walk):
@@ -108,10 +122,16 @@ def test_deepmimic_clips_carry_both_sides_so_mirrored_clips_keep_real_forearm_an
     j = walk.joints
     for side in ("left", "right"):
         fore, thigh = j[f"{side}_wrist"] - j[f"{side}_elbow"], j[f"{side}_hip"] - j[f"{side}_knee"]
-        np.testing.assert_allclose(np.einsum("ti,ti->t", walk.orientations[f"{side}_forearm"][:, :, 0], fore),
-                                   np.linalg.norm(fore, axis=1), rtol=1e-5)
-        np.testing.assert_allclose(np.einsum("ti,ti->t", walk.orientations[f"{side}_thigh"][:, :, 2], thigh),
-                                   np.linalg.norm(thigh, axis=1), rtol=1e-5)
+        np.testing.assert_allclose(
+            np.einsum("ti,ti->t", walk.orientations[f"{side}_forearm"][:, :, 0], fore),
+            np.linalg.norm(fore, axis=1),
+            rtol=1e-5,
+        )
+        np.testing.assert_allclose(
+            np.einsum("ti,ti->t", walk.orientations[f"{side}_thigh"][:, :, 2], thigh),
+            np.linalg.norm(thigh, axis=1),
+            rtol=1e-5,
+        )
     # the mirrored clip's left forearm is the real right one by the left's rule: walking is symmetric, so the
     # back of the hand (z) points where the real left one does, in the body frame (a wrong sign would flip it)
     mm = mirror(walk)
@@ -137,8 +157,11 @@ def test_transplant_arm_puts_one_clips_arm_on_anothers_body(walk):
         np.testing.assert_array_equal(out.joints[k], body.joints[k][:n])
     np.testing.assert_array_equal(out.orientations["left_thigh"], body.orientations["left_thigh"][:n])
     Rb, Ra = body_frame(out)[1], body_frame(arm)[1][:n]
-    np.testing.assert_allclose(np.swapaxes(Rb, 1, 2) @ out.orientations["left_forearm"],
-                               np.swapaxes(Ra, 1, 2) @ arm.orientations["left_forearm"][:n], atol=1e-12)
+    np.testing.assert_allclose(
+        np.swapaxes(Rb, 1, 2) @ out.orientations["left_forearm"],
+        np.swapaxes(Ra, 1, 2) @ arm.orientations["left_forearm"][:n],
+        atol=1e-12,
+    )
 
 
 def test_twist_torso_turns_the_shoulders_about_the_spine_and_leaves_the_hips(walk):
@@ -152,14 +175,22 @@ def test_twist_torso_turns_the_shoulders_about_the_spine_and_leaves_the_hips(wal
     mid = [0.5 * (m.joints["left_shoulder"] + m.joints["right_shoulder"]) for m in (walk, out)]
     np.testing.assert_allclose(mid[1], mid[0], atol=1e-12)  # an axial twist: the spine stays where it was
     for a, b in (("left_shoulder", "left_elbow"), ("left_elbow", "left_wrist")):
-        np.testing.assert_allclose(np.linalg.norm(out.joints[b] - out.joints[a], axis=1),
-                                   np.linalg.norm(walk.joints[b] - walk.joints[a], axis=1), atol=1e-12)
+        np.testing.assert_allclose(
+            np.linalg.norm(out.joints[b] - out.joints[a], axis=1),
+            np.linalg.norm(walk.joints[b] - walk.joints[a], axis=1),
+            atol=1e-12,
+        )
     # the forearm's frame turns with the arm: relative to the elbow->wrist line it is unchanged
     fore = [(m.joints["left_wrist"] - m.joints["left_elbow"]) for m in (walk, out)]
-    proj = [np.einsum("tji,tj->ti", m.orientations["left_forearm"], f / np.linalg.norm(f, axis=1, keepdims=True)) for m, f in zip((walk, out), fore)]
+    proj = [
+        np.einsum("tji,tj->ti", m.orientations["left_forearm"], f / np.linalg.norm(f, axis=1, keepdims=True))
+        for m, f in zip((walk, out), fore)
+    ]
     np.testing.assert_allclose(proj[1], proj[0], atol=1e-9)
     # walking upright: the spine is near vertical, so the shoulder line turns ~25 degrees off the hip line
-    assert clip_postures(out)["torso_twist_median_deg"] == pytest.approx(clip_postures(walk)["torso_twist_median_deg"] + 25, abs=4)
+    assert clip_postures(out)["torso_twist_median_deg"] == pytest.approx(
+        clip_postures(walk)["torso_twist_median_deg"] + 25, abs=4
+    )
     with pytest.raises(InputError, match="angle has shape"):
         twist_torso(walk, np.zeros(3))
 
@@ -211,7 +242,9 @@ def test_extended_procedural_torso_twists_and_lies_down_with_arms_above_the_floo
 def test_resample_and_time_warp(walk):
     r = resample(walk, 4 * walk.rate_hz)
     assert r.rate_hz == 4 * walk.rate_hz and r.duration_s == pytest.approx(walk.duration_s, abs=1 / 120)
-    np.testing.assert_allclose(r.joints["left_wrist"][::4], walk.joints["left_wrist"][: len(r.joints["left_wrist"][::4])], atol=1e-12)
+    np.testing.assert_allclose(
+        r.joints["left_wrist"][::4], walk.joints["left_wrist"][: len(r.joints["left_wrist"][::4])], atol=1e-12
+    )
     smooth = lowpass(walk, 6.0)
     assert np.abs(smooth.joints["pelvis"] - walk.joints["pelvis"]).max() < 0.01
     assert np.allclose(np.linalg.det(smooth.orientations["left_forearm"]), 1)
@@ -227,7 +260,9 @@ def test_ground_truth_is_shoulder_origin_heading_frame_and_heading_invariant(pro
     j = proc.joints
     _, R = body_frame(proc)
     assert np.all(traj.joints_b[:, 0] == 0)
-    np.testing.assert_allclose(traj.joints_b[:, 2], np.einsum("tji,tj->ti", R, j["left_wrist"] - j["left_shoulder"]), atol=1e-12)
+    np.testing.assert_allclose(
+        traj.joints_b[:, 2], np.einsum("tji,tj->ti", R, j["left_wrist"] - j["left_shoulder"]), atol=1e-12
+    )
     np.testing.assert_allclose(np.linalg.norm(traj.joints_b[:, 1], axis=1), wearer.upper_arm, rtol=1e-9)
     turned = device_trajectories(rotate_heading(proc, 1.1), wearer)
     np.testing.assert_allclose(turned.joints_b, traj.joints_b, atol=1e-9)
@@ -238,9 +273,16 @@ def test_ground_truth_is_shoulder_origin_heading_frame_and_heading_invariant(pro
 def _standing(n: int, knee_pitch_deg: np.ndarray, yaw: float = 0.3) -> Motion:
     """A still body whose left thigh swings forward (knee lifted) by ``knee_pitch_deg`` (n,)."""
     R = Rotation.from_euler("z", yaw).as_matrix()
-    pose = {"pelvis": [0, 0, 0.95], "left_hip": [0, 0.09, 0.95], "right_hip": [0, -0.09, 0.95],
-            "left_shoulder": [0, 0.18, 1.45], "right_shoulder": [0, -0.18, 1.45], "left_elbow": [0.05, 0.2, 1.17],
-            "left_wrist": [0.3, 0.22, 1.1], "neck": [0, 0, 1.5]}
+    pose = {
+        "pelvis": [0, 0, 0.95],
+        "left_hip": [0, 0.09, 0.95],
+        "right_hip": [0, -0.09, 0.95],
+        "left_shoulder": [0, 0.18, 1.45],
+        "right_shoulder": [0, -0.18, 1.45],
+        "left_elbow": [0.05, 0.2, 1.17],
+        "left_wrist": [0.3, 0.22, 1.1],
+        "neck": [0, 0, 1.5],
+    }
     joints = {k: np.tile(R @ np.array(v, float), (n, 1)) for k, v in pose.items()}
     a = np.radians(knee_pitch_deg)
     joints["left_knee"] = joints["left_hip"] + 0.42 * np.stack([np.sin(a), np.zeros(n), -np.cos(a)], -1) @ R.T
@@ -328,7 +370,10 @@ def _bvh_body(frames: str, n: int) -> str:
 
     arm = joint("LeftArm", "18 50 0", joint("LeftForeArm", "28 0 0", joint("LeftHand", "25 0 0")))
     legs = joint("LeftUpLeg", "9 0 0", joint("LeftLeg", "0 -42 0")) + joint("RightUpLeg", "-9 0 0")
-    body = f"ROOT Hips\n{{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n{legs}{arm}{joint('RightArm', '-18 50 0')}}}\n"
+    body = (
+        f"ROOT Hips\n{{\nOFFSET 0 0 0\nCHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+        f"{legs}{arm}{joint('RightArm', '-18 50 0')}}}\n"
+    )
     return f"HIERARCHY\n{body}MOTION\nFrames: {n}\nFrame Time: 0.0333333\n{frames}"
 
 
@@ -360,7 +405,9 @@ def test_npz_motion_and_folder_loading(tmp_path):
     np.savez(tmp_path / "a.npz", rate_hz=np.array(200.0), **joints)
     cm_y = {k: (v @ np.array([[0.0, 0, 1], [1, 0, 0], [0, 1, 0]])) * 100 for k, v in joints.items()}  # ours -> y-up
     np.savez(tmp_path / "b.npz", rate_hz=np.array(200.0), up_axis=np.array("y"), units=np.array("cm"), **cm_y)
-    (tmp_path / "chain.bvh").write_text(_bvh_body("0 95 0 " + " ".join(["0"] * 21) + "\n0 95 1 " + " ".join(["0"] * 21) + "\n", 2))
+    (tmp_path / "chain.bvh").write_text(
+        _bvh_body("0 95 0 " + " ".join(["0"] * 21) + "\n0 95 1 " + " ".join(["0"] * 21) + "\n", 2)
+    )
     motions = load_motions(tmp_path)
     assert [m.name for m in motions] == ["a", "b", "chain"]
     np.testing.assert_allclose(motions[1].joints["left_wrist"], joints["left_wrist"], atol=1e-12)
@@ -409,7 +456,9 @@ def test_coverage_histograms(proc, tmp_path):
     pitch = np.linspace(0, 90, 100)
     cov = coverage([_standing(100, pitch)])
     assert cov.frames == 100 and cov.arm_fraction.sum() == pytest.approx(1.0)
-    assert cov.thigh_fraction[(cov.thigh_edges[:-1] >= 0) & (cov.thigh_edges[:-1] < 90)].sum() == pytest.approx(1.0, abs=0.02)
+    assert cov.thigh_fraction[(cov.thigh_edges[:-1] >= 0) & (cov.thigh_edges[:-1] < 90)].sum() == pytest.approx(
+        1.0, abs=0.02
+    )
     elev = np.degrees(np.arccos(-(np.array([0.05, 0.02, -0.28]) / np.linalg.norm([0.05, 0.02, -0.28]))[2]))
     assert cov.arm_fraction[int(elev // 10)] == 1.0
     rec_cov = coverage([simulate_motion(_standing(400, np.zeros(400)), seed=1)])
@@ -429,7 +478,9 @@ def test_extended_procedural_source_covers_postures_and_raised_arms(wearer):
     thigh_up = wide.joints["left_hip"] - wide.joints["left_knee"]
     # the phone turns with the thigh: its rotation is the thigh frame (z along knee -> hip) times the pocket
     z = (traj.R_phone @ wearer.pocket.T)[:, :, 2]
-    np.testing.assert_allclose(np.einsum("ti,ti->t", z, thigh_up / np.linalg.norm(thigh_up, axis=1, keepdims=True)), 1, atol=1e-9)
+    np.testing.assert_allclose(
+        np.einsum("ti,ti->t", z, thigh_up / np.linalg.norm(thigh_up, axis=1, keepdims=True)), 1, atol=1e-9
+    )
 
 
 def test_chained_clips_make_a_long_smooth_session(walk, wearer):
@@ -473,7 +524,11 @@ def test_ceiling_trains_on_the_held_out_clips_and_says_so(monkeypatch):
     calls = []
     monkeypatch.setattr(data, "default_training_sets", lambda: (["default-train"], ["default-val"], "the default mix"))
     monkeypatch.setattr(ms, "clips", lambda: {name: name for name in ("roll", "run", *ms.TEST_CLIPS)})
-    monkeypatch.setattr(ms, "training_sessions", lambda seeds, train_clips, transplant, twist: calls.append((seeds, train_clips, transplant)) or ["ceiling"])
+    monkeypatch.setattr(
+        ms,
+        "training_sessions",
+        lambda seeds, train_clips, transplant, twist: calls.append((seeds, train_clips, transplant)) or ["ceiling"],
+    )
     train, val, note = ceiling.ceiling_training_sets()
     assert train == ["default-train", "ceiling"] and val == ["default-val"]
     ((seeds, clips_used, transplant),) = calls
@@ -488,16 +543,44 @@ def test_simulate_motion_cli_writes_recordings_from_a_motion_file(tmp_path):
 
     m = _standing(60, np.zeros(60))
     np.savez(tmp_path / "stand.npz", rate_hz=np.array(m.rate_hz), **m.joints)
-    res = subprocess.run([sys.executable, "-m", "smartposer.cli", "simulate", "--motion", str(tmp_path / "stand.npz"), "--wearers", "1",
-                          "--out", str(tmp_path / "recs")], capture_output=True, text=True)
+    res = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "smartposer.cli",
+            "simulate",
+            "--motion",
+            str(tmp_path / "stand.npz"),
+            "--wearers",
+            "1",
+            "--out",
+            str(tmp_path / "recs"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert res.returncode == 0, res.stderr[-2000:]
     from smartposer.runtime_ref.recording import load_recording
 
     (path,) = sorted((tmp_path / "recs").glob("*.npz"))
     rec = load_recording(path)
     assert rec.gt_joints_m is not None and rec.phone_t[-1] > 30
-    again = subprocess.run([sys.executable, "-m", "smartposer.cli", "simulate", "--motion", str(tmp_path / "stand.npz"), "--wearers", "1",
-                            "--out", str(tmp_path / "recs")], capture_output=True, text=True)
+    again = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "smartposer.cli",
+            "simulate",
+            "--motion",
+            str(tmp_path / "stand.npz"),
+            "--wearers",
+            "1",
+            "--out",
+            str(tmp_path / "recs"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert again.returncode == 2 and "--force" in again.stderr
 
 
@@ -507,9 +590,11 @@ def test_reading_deepmimic_prints_nothing_of_pybullets_own():
     import subprocess
     import sys
 
-    code = ("from smartposer.training.simulator.mocap import deepmimic_clips, read_deepmimic\n"
-            "m = read_deepmimic(next(p for p in deepmimic_clips() if p.stem == 'humanoid3d_walk'))\n"
-            "print('read', m.name, m.n_frames > 0)\n")
+    code = (
+        "from smartposer.training.simulator.mocap import deepmimic_clips, read_deepmimic\n"
+        "m = read_deepmimic(next(p for p in deepmimic_clips() if p.stem == 'humanoid3d_walk'))\n"
+        "print('read', m.name, m.n_frames > 0)\n"
+    )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr[-2000:]
     assert res.stdout == "read walk True\n" and res.stderr == "", (res.stdout[:500], res.stderr[:500])
@@ -529,7 +614,9 @@ def test_clip_postures_reads_thigh_angle_thigh_heading_and_torso_pitch():
     # the shoulders turned 25° about the vertical through the pelvis, the hips not: the spine's twist
     T = Rotation.from_euler("z", np.radians(25)).as_matrix()
     p0 = m.joints["pelvis"]
-    twisted = m.replace(joints={**m.joints, **{k: (m.joints[k] - p0) @ T.T + p0 for k in ("left_shoulder", "right_shoulder")}})
+    twisted = m.replace(
+        joints={**m.joints, **{k: (m.joints[k] - p0) @ T.T + p0 for k in ("left_shoulder", "right_shoulder")}}
+    )
     assert clip_postures(twisted)["torso_twist_median_deg"] == pytest.approx(25.0, abs=1e-6)
     table = clip_posture_table({"a": m, "b": m}, held_out=("b",))
     assert table.splitlines()[1].startswith("b (held out)") and len(table.splitlines()) == 3

@@ -31,11 +31,16 @@ from smartposer.training.real_imu import (
 )
 from smartposer.training.simulator.procedural import simulate_session
 
-XSENS_HEAD = "// Start Time: 0\n// Sample rate: {rate}Hz\n// Scenario: 5.9\n// Firmware Version: 2.5.1\nCounter\tAcc_X\tAcc_Y\tAcc_Z\tGyr_X\tGyr_Y\tGyr_Z\t\n"
+XSENS_HEAD = (
+    "// Start Time: 0\n// Sample rate: {rate}Hz\n// Scenario: 5.9\n// Firmware Version: 2.5.1\n"
+    "Counter\tAcc_X\tAcc_Y\tAcc_Z\tGyr_X\tGyr_Y\tGyr_Z\t\n"
+)
 
 
 def _xsens(path, acc, gyro, rate=100.0):
-    rows = "".join(f"{k}\t" + "\t".join(f"{v:.6f}" for v in (*a, *w)) + "\t\n" for k, (a, w) in enumerate(zip(acc, gyro)))
+    rows = "".join(
+        f"{k}\t" + "\t".join(f"{v:.6f}" for v in (*a, *w)) + "\t\n" for k, (a, w) in enumerate(zip(acc, gyro))
+    )
     path.write_text(XSENS_HEAD.format(rate=rate) + rows)
     return path
 
@@ -54,9 +59,13 @@ def test_watch_loader_is_g_with_gravity_at_25_hz(watch):
     from seglearn.datasets import load_watch as raw_loader
 
     raw = raw_loader()["X"][:4]
-    assert watch.placement == "wrist" and watch.source == SOURCE_REAL and watch.rate_hz == 25.0 and len(watch.acc_g) == 4
+    assert (
+        watch.placement == "wrist" and watch.source == SOURCE_REAL and watch.rate_hz == 25.0 and len(watch.acc_g) == 4
+    )
     for a, x in zip(watch.acc_g, raw):
-        assert a.shape[1] == 3 and abs(len(a) - (len(x) / 2 - 25)) <= 2  # 50 -> 25 Hz, half a second trimmed at each end
+        assert (
+            a.shape[1] == 3 and abs(len(a) - (len(x) / 2 - 25)) <= 2
+        )  # 50 -> 25 Hz, half a second trimmed at each end
     med = np.median(np.linalg.norm(np.concatenate(watch.acc_g), axis=1))
     assert 0.95 < med < 1.15  # g, gravity included (m/s^2 would be ~9.8, user acceleration ~0.1)
     assert not np.concatenate(watch.still).any()  # the set has no still second (module docstring)
@@ -66,8 +75,10 @@ def test_thigh_loader_is_the_xsens_walk_in_g(thigh):
     assert real_imu.thigh_file().name == "walking_xsens_upperLeg.txt"
     assert thigh.placement == "thigh" and thigh.rate_hz == 25.0 and len(thigh.acc_g) == 1
     a, still = thigh.acc_g[0], thigh.still[0]
-    assert a.shape == (len(still), 3) and 27 * 25 < len(a) < 29 * 25  # 3511 samples at 120 Hz = 29.3 s, less 1 s of edges
-    assert still[:25].all() and not still[4 * 25:].any()  # standing for its first 2.5 s, then walking
+    assert (
+        a.shape == (len(still), 3) and 27 * 25 < len(a) < 29 * 25
+    )  # 3511 samples at 120 Hz = 29.3 s, less 1 s of edges
+    assert still[:25].all() and not still[4 * 25 :].any()  # standing for its first 2.5 s, then walking
     assert np.linalg.norm(a[still], axis=1).mean() == pytest.approx(1.0, abs=0.01)  # gravity alone while standing
 
 
@@ -77,7 +88,12 @@ def test_xsens_reader_units_and_bad_files(tmp_path):
     gyro = rng.normal(0, 0.01, (500, 3))
     rate, a1, w1 = read_xsens_text(_xsens(tmp_path / "ms2.txt", acc_g * 9.80665, gyro))
     _, a2, _ = read_xsens_text(_xsens(tmp_path / "g.txt", acc_g, gyro))
-    assert rate == 100.0 and a1.shape == (500, 3) and np.allclose(a1, acc_g, atol=1e-6) and np.allclose(a2, acc_g, atol=1e-6)
+    assert (
+        rate == 100.0
+        and a1.shape == (500, 3)
+        and np.allclose(a1, acc_g, atol=1e-6)
+        and np.allclose(a2, acc_g, atol=1e-6)
+    )
     with pytest.raises(RecordingError, match="neither"):
         read_xsens_text(_xsens(tmp_path / "cm.txt", acc_g * 980.665, gyro))
     with pytest.raises(RecordingError, match="no such file"):
@@ -114,7 +130,9 @@ def test_simulated_sets_are_simulate_session_and_mark_walking():
     assert walking.shape == rec.phone_t.shape and not walking[rec.phone_t < 8.0].any()
     wrist, thigh, walk = simulated_sets([905], 30.0)
     assert wrist.source == SOURCE_SIM and walk.subset == "walking" and wrist.rate_hz == 25.0
-    assert walk.use[0].sum() < thigh.use[0].sum() and walk.use[0].sum() == pytest.approx(walking[rec.phone_t >= 8.0].sum(), abs=5)
+    assert walk.use[0].sum() < thigh.use[0].sum() and walk.use[0].sum() == pytest.approx(
+        walking[rec.phone_t >= 8.0].sum(), abs=5
+    )
     # on the table the raw stream is gravity plus bias and noise
     assert np.linalg.norm(thigh.acc_g[0][thigh.still[0]], axis=1).mean() == pytest.approx(1.0, abs=0.1)
 
@@ -132,7 +150,9 @@ def test_measure_finds_the_band_and_the_noise_floor():
     fig = measure(_synthetic(acc))
     bands = list(fig.band_rms_mg.values())
     assert bands[3] == pytest.approx(200 / np.sqrt(2), rel=0.05) and max(bands[:3]) < 5  # all of it in 6-12 Hz
-    assert fig.percentiles_g["p50"] == pytest.approx(1.0, abs=0.02) and fig.percentiles_g["p99"] == pytest.approx(1.2, abs=0.01)
+    assert fig.percentiles_g["p50"] == pytest.approx(1.0, abs=0.02) and fig.percentiles_g["p99"] == pytest.approx(
+        1.2, abs=0.01
+    )
     assert sum(fig.hist_fraction) == pytest.approx(1.0)
     noisy = np.array([0.0, 0.0, 1.0]) + rng.normal(0, 0.004, (2500, 3))
     still = np.zeros(2500, bool)
@@ -149,7 +169,11 @@ def test_comparison_table_json_and_plot(tmp_path, watch, thigh):
     row = data["rows"][1]
     assert list(row["percentiles_g"]) == [f"p{p}" for p in PERCENTILES]
     assert list(row["band_rms_mg"]) == [f"{lo:g}-{hi:g} Hz" for lo, hi in BANDS_HZ]
-    assert row["placement"] == "thigh" and 1.0 < row["noise_floor_mg"] < 5.0 and row["origin"].startswith("scikit-kinematics")
+    assert (
+        row["placement"] == "thigh"
+        and 1.0 < row["noise_floor_mg"] < 5.0
+        and row["origin"].startswith("scikit-kinematics")
+    )
     table = check.table()
     assert "p95" in table and "6-12 Hz" in table and "real sensors" in table and "procedural simulation" in table
     path = plot_sensor_check(check, tmp_path / "s.png")
@@ -197,5 +221,8 @@ def test_noise_model_matches_the_real_sensors(thigh):
     real, sim = check.rows
     assert real.noise_floor_mg / 2 < sim.noise_floor_mg < 2 * real.noise_floor_mg
     band = "6-12 Hz"
-    assert real.band_rms_mg[band] / 2 < sim.band_rms_mg[band] < 2 * real.band_rms_mg[band], (sim.band_rms_mg, real.band_rms_mg)
+    assert real.band_rms_mg[band] / 2 < sim.band_rms_mg[band] < 2 * real.band_rms_mg[band], (
+        sim.band_rms_mg,
+        real.band_rms_mg,
+    )
     assert ACC_NOISE_G < 0.005 and set(VIBRATION) == {"phone", "watch"}

@@ -179,7 +179,9 @@ def test_training_refuses_too_little_data(tmp_path):
     from smartposer.training.train import train
 
     short = processed(simulated([11, 12], 20.0))
-    with pytest.raises(DatasetTooSmall, match=r"training data has \d+ windows of 125 frames; need at least 32 \(about 2.7 minutes"):
+    with pytest.raises(
+        DatasetTooSmall, match=r"training data has \d+ windows of 125 frames; need at least 32 \(about 2.7 minutes"
+    ):
         train(short, short, TrainConfig(epochs=1), progress=False)
     with pytest.raises(RecordingError, match="no .npz recordings"):
         load_dir(tmp_path)

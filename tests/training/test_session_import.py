@@ -31,7 +31,9 @@ def _session(folder, seed: int, seconds: float = 60.0):
     rng = np.random.default_rng(seed)
     wearer = Wearer.random(rng)
     motion, _ = procedural_motion(rng, seconds, wearer)
-    motion = Motion(joints=motion.joints, rate_hz=motion.rate_hz, name=f"take-{seed}", source="procedural")  # positions, as a take
+    motion = Motion(
+        joints=motion.joints, rate_hz=motion.rate_hz, name=f"take-{seed}", source="procedural"
+    )  # positions, as a take
     rec = simulate_motion(motion, seed, wearer, wearer_id=f"take-{seed}")
     played, _ = session_motion(motion, wearer)
     k0 = round(TAKE_START_S * played.rate_hz)
@@ -80,7 +82,9 @@ def test_offset_within_one_frame_and_evaluate_gives_the_same_figures(cli, sessio
     # the take's positions, ~1e-12 m apart)
     for key in ("full", "imu_only"):
         a, b = _leaves(reports[0][1][key]), _leaves(reports[1][1][key])
-        assert a.keys() == b.keys() and all(a[k] == pytest.approx(b[k], rel=1e-9, abs=1e-9) for k in a if k != "recording")
+        assert a.keys() == b.keys() and all(
+            a[k] == pytest.approx(b[k], rel=1e-9, abs=1e-9) for k in a if k != "recording"
+        )
 
 
 @pytest.mark.slow
@@ -111,7 +115,10 @@ def test_bad_and_truncated_session_logs_get_one_line_each(cli, session, tmp_path
         path.write_bytes(content)
         r = cli("import", str(path), "--out", str(tmp_path / "out"))
         assert r.returncode == EXIT_INPUT, (name, r.stderr)
-        assert len(r.stderr.strip().splitlines()) == 1 and str(path) in r.stderr and expect in r.stderr, (name, r.stderr)
+        assert len(r.stderr.strip().splitlines()) == 1 and str(path) in r.stderr and expect in r.stderr, (
+            name,
+            r.stderr,
+        )
     r = cli("import", str(tmp_path / "noend.jsonl"), "--partial", "--out", str(tmp_path / "out"))
     assert r.returncode == 0 and "no ground truth" in r.stdout, r.stderr
     again = cli("import", str(tmp_path / "noend.jsonl"), "--partial", "--out", str(tmp_path / "out"))

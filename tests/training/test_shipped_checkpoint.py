@@ -6,7 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint, load_runtime, to_bundle
+from smartposer.export.checkpoint import (
+    DEFAULT_CHECKPOINT,
+    IMU_ONLY_CHECKPOINT,
+    load_checkpoint,
+    load_runtime,
+    to_bundle,
+)
 from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.training.data import processed, simulated
 from smartposer.training.evaluate import constant_pose_baseline, evaluate
@@ -40,8 +46,9 @@ def test_shipped_checkpoints_load_and_are_trained():
         ck = load_checkpoint(path)
         assert ck.kind == "smartposer" and ck.meta["trained"] == "yes", path
         # trained, or the mean of trained checkpoints (``smartposer average``, each input's command recorded)
-        assert "smartposer train" in ck.meta["command"] or (ck.meta["command"].startswith("smartposer average")
-                                                             and ck.meta["averaged"].count("smartposer train") >= 2)
+        assert "smartposer train" in ck.meta["command"] or (
+            ck.meta["command"].startswith("smartposer average") and ck.meta["averaged"].count("smartposer train") >= 2
+        )
         assert path.stat().st_size < 300_000
     assert load_checkpoint(IMU_ONLY_CHECKPOINT).meta["imu_only"] is True
 
@@ -49,14 +56,18 @@ def test_shipped_checkpoints_load_and_are_trained():
 def test_shipped_checkpoint_accuracy_within_bound(recs):
     full = evaluate(load_runtime(DEFAULT_CHECKPOINT, backend="torch"), recs, "full").summary()["all"]
     imu = evaluate(load_runtime(IMU_ONLY_CHECKPOINT, backend="torch"), recs, "imu", imu_only=True).summary()["all"]
-    print(f"elbow+wrist median: full {full['elbow+wrist median']:.2f} cm, IMU-only {imu['elbow+wrist median']:.2f} cm; "
-          f"UWB raw {full['uwb raw mean']:.1f} -> corrected {full['uwb corrected mean']:.1f} cm")
+    print(
+        f"elbow+wrist median: full {full['elbow+wrist median']:.2f} cm, IMU-only {imu['elbow+wrist median']:.2f} cm; "
+        f"UWB raw {full['uwb raw mean']:.1f} -> corrected {full['uwb corrected mean']:.1f} cm"
+    )
     assert full["elbow+wrist median"] <= BOUND_ELBOW_WRIST_MEDIAN_CM
     assert full["uwb corrected mean"] <= BOUND_CORRECTED_UWB_CM
     assert full["uwb corrected mean"] < 0.5 * full["uwb raw mean"], "the corrector must clearly beat raw UWB"
     # UWB helps each joint, by the mean (the paper's ratio of means): elbow 7.12 vs 9.70 cm, wrist 8.55 vs
     # 10.65 cm (medians 6.75 vs 9.49, 8.77 vs 10.98; stage 6's elbow median went the other way).
-    assert full["elbow mean"] < 0.95 * imu["elbow mean"] and full["wrist mean"] < 0.95 * imu["wrist mean"], "UWB must help"
+    assert full["elbow mean"] < 0.95 * imu["elbow mean"] and full["wrist mean"] < 0.95 * imu["wrist mean"], (
+        "UWB must help"
+    )
     assert np.isfinite(full["shoulder median"]) and full["shoulder median"] < 1.0
 
 
@@ -65,7 +76,9 @@ def test_shipped_checkpoint_on_held_out_motion_capture():
     from smartposer.training.simulator import mocap_sets as ms
 
     _, test = ms.split(ms.clips())
-    recs = processed(ms.test_sessions(seeds=[7000], duration_s=25.0, test_clips={k: test[k] for k in ("walk", "punch")}))
+    recs = processed(
+        ms.test_sessions(seeds=[7000], duration_s=25.0, test_clips={k: test[k] for k in ("walk", "punch")})
+    )
     ev = evaluate(SmartPoserRuntime(to_bundle(load_checkpoint(DEFAULT_CHECKPOINT))), recs, "full")
     got = ev.summary()["all"]["elbow+wrist median"]
     const = constant_pose_baseline(ev, recs, train=processed(simulated([1000, 1001], 40.0)))
@@ -89,7 +102,12 @@ def test_uwb_gain_is_a_ratio_of_means_binned_by_what_imu_alone_gets_wrong():
     full = ev(np.array([5.0, 5.0, 15.0, 15.0]), [1.0, 1.0, 25.0, 25.0])
     g = uwb_gain(full, imu)
     assert g["all"]["gain"] == pytest.approx(1 - 40 / 70)
-    assert g["by_imu_only_error_cm"]["0-10"] == {"share": 0.5, "full_mean_cm": 5.0, "imu_only_mean_cm": 5.0, "gain": 0.0}
+    assert g["by_imu_only_error_cm"]["0-10"] == {
+        "share": 0.5,
+        "full_mean_cm": 5.0,
+        "imu_only_mean_cm": 5.0,
+        "gain": 0.0,
+    }
     assert g["by_imu_only_error_cm"]["20-inf"]["gain"] == pytest.approx(0.5)
     assert g["by_corrected_distance_error_cm"]["20-inf"]["share"] == 0.5
     with pytest.raises(ValueError, match="different frames"):

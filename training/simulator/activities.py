@@ -1,4 +1,4 @@
-"""The study's motions as arm-angle programs (SmartPoser paper, "Study procedure"; SPEC lists both sets).
+"""The study's motions as arm-angle programs (SmartPoser paper, "Study procedure": both sets).
 
 Arm angles (degrees), body frame x forward, y left, z up, left arm:
 ``az`` upper-arm azimuth (0 forward, 90 out to the left, negative across the body), ``el`` upper-arm

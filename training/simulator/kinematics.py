@@ -1,7 +1,6 @@
 """A ``Motion``: a body's joint positions over time, the one input of the device-trajectory stage.
 
-Why a separate type: the simulator used to generate arm angles and sensors in one function, so only its
-own procedural motions could drive it. With the body described as joint positions (what every motion
+Why a separate type: with the body described as joint positions (what every motion
 capture format can be reduced to), a DeepMimic clip, a BVH file or an AMASS export drives the same
 device and sensor models as the procedural generator (``trajectories``, ``sensors``).
 
@@ -30,7 +29,14 @@ from smartposer.runtime_ref.errors import InputError
 from .activities import min_jerk
 
 REQUIRED_JOINTS: tuple[str, ...] = (
-    "pelvis", "left_hip", "right_hip", "left_knee", "left_shoulder", "right_shoulder", "left_elbow", "left_wrist",
+    "pelvis",
+    "left_hip",
+    "right_hip",
+    "left_knee",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "left_wrist",
 )
 OPTIONAL_JOINTS: tuple[str, ...] = ("left_hand", "neck")
 ORIENTATIONS: tuple[str, ...] = ("left_forearm", "left_thigh")
@@ -62,8 +68,10 @@ class Motion:
 
     def replace(self, joints=None, rate_hz=None, name=None, orientations=None) -> Motion:
         return Motion(
-            joints=self.joints if joints is None else joints, rate_hz=self.rate_hz if rate_hz is None else rate_hz,
-            name=self.name if name is None else name, source=self.source,
+            joints=self.joints if joints is None else joints,
+            rate_hz=self.rate_hz if rate_hz is None else rate_hz,
+            name=self.name if name is None else name,
+            source=self.source,
             orientations=self.orientations if orientations is None else orientations,
         )
 
@@ -238,19 +246,32 @@ def concat(parts: list[Motion], name: str = "") -> Motion:
     keys = set.intersection(*(set(p.joints) for p in parts))
     okeys = set.intersection(*(set(p.orientations) for p in parts))
     return Motion(
-        joints={k: np.concatenate([p.joints[k] for p in parts]) for k in keys}, rate_hz=rate,
-        name=name or parts[-1].name, source=parts[-1].source,
+        joints={k: np.concatenate([p.joints[k] for p in parts]) for k in keys},
+        rate_hz=rate,
+        name=name or parts[-1].name,
+        source=parts[-1].source,
         orientations={k: np.concatenate([p.orientations[k] for p in parts]) for k in okeys},
     )
 
 
 #: Parent of each known joint (root: the pelvis), for blends that turn bones instead of stretching them.
 PARENTS: dict[str, str] = {
-    "left_hip": "pelvis", "right_hip": "pelvis", "neck": "pelvis", "chest": "pelvis",
-    "left_shoulder": "pelvis", "right_shoulder": "pelvis",
-    "left_knee": "left_hip", "right_knee": "right_hip", "left_ankle": "left_knee", "right_ankle": "right_knee",
-    "left_elbow": "left_shoulder", "right_elbow": "right_shoulder", "left_wrist": "left_elbow",
-    "right_wrist": "right_elbow", "left_hand": "left_wrist", "right_hand": "right_wrist",
+    "left_hip": "pelvis",
+    "right_hip": "pelvis",
+    "neck": "pelvis",
+    "chest": "pelvis",
+    "left_shoulder": "pelvis",
+    "right_shoulder": "pelvis",
+    "left_knee": "left_hip",
+    "right_knee": "right_hip",
+    "left_ankle": "left_knee",
+    "right_ankle": "right_knee",
+    "left_elbow": "left_shoulder",
+    "right_elbow": "right_shoulder",
+    "left_wrist": "left_elbow",
+    "right_wrist": "right_elbow",
+    "left_hand": "left_wrist",
+    "right_hand": "right_wrist",
 }
 
 
@@ -362,8 +383,20 @@ ARM_PARTS: tuple[str, ...] = ("left_elbow", "left_wrist", "left_hand")
 
 
 #: the joints and orientations that turn with the torso about the spine (``twist_torso``)
-UPPER_BODY: tuple[str, ...] = ("neck", "chest", "left_shoulder", "right_shoulder", "left_elbow", "right_elbow",
-                               "left_wrist", "right_wrist", "left_hand", "right_hand", "left_forearm", "right_forearm")
+UPPER_BODY: tuple[str, ...] = (
+    "neck",
+    "chest",
+    "left_shoulder",
+    "right_shoulder",
+    "left_elbow",
+    "right_elbow",
+    "left_wrist",
+    "right_wrist",
+    "left_hand",
+    "right_hand",
+    "left_forearm",
+    "right_forearm",
+)
 
 
 def twist_torso(m: Motion, angle: np.ndarray) -> Motion:
@@ -381,7 +414,9 @@ def twist_torso(m: Motion, angle: np.ndarray) -> Motion:
     axis = 0.5 * (m.joints["left_shoulder"] + m.joints["right_shoulder"]) - pelvis
     axis = axis / np.maximum(np.linalg.norm(axis, axis=1, keepdims=True), 1e-12)
     Q = Rotation.from_rotvec(axis * angle[:, None]).as_matrix()
-    joints = {k: (pelvis + np.einsum("tij,tj->ti", Q, v - pelvis) if k in UPPER_BODY else v) for k, v in m.joints.items()}
+    joints = {
+        k: (pelvis + np.einsum("tij,tj->ti", Q, v - pelvis) if k in UPPER_BODY else v) for k, v in m.joints.items()
+    }
     orient = {k: (Q @ v if k in UPPER_BODY else v) for k, v in m.orientations.items()}
     return m.replace(joints=joints, orientations=orient)
 
@@ -411,5 +446,10 @@ def transplant_arm(body: Motion, arm: Motion, name: str = "") -> Motion:
             joints[k] = sh_b + np.einsum("tij,tj->ti", turn, arm.joints[k][:n] - sh_a)
     orient = {k: v[:n] for k, v in body.orientations.items()}
     orient["left_forearm"] = turn @ arm.orientations["left_forearm"][:n]
-    return Motion(joints=joints, rate_hz=body.rate_hz, name=name or f"{body.name} + arm of {arm.name}",
-                  source=body.source, orientations=orient)
+    return Motion(
+        joints=joints,
+        rate_hz=body.rate_hz,
+        name=name or f"{body.name} + arm of {arm.name}",
+        source=body.source,
+        orientations=orient,
+    )

@@ -42,15 +42,37 @@ Z_UP_FACING_Y_TO_OURS = np.array([[0.0, 1.0, 0.0], [-1.0, 0.0, 0.0], [0.0, 0.0, 
 #:  left shoulder 4, left elbow 1] = 44 values. (joint index in humanoid.urdf, first value's offset)
 DEEPMIMIC_JOINTS: tuple[tuple[int, int, int], ...] = (
     # (urdf joint index, offset in the frame, dofs)
-    (1, 8, 4), (2, 12, 4), (3, 16, 4), (4, 20, 1), (5, 21, 4), (6, 25, 4), (7, 29, 1),
-    (9, 30, 4), (10, 34, 1), (11, 35, 4), (12, 39, 4), (13, 43, 1),
+    (1, 8, 4),
+    (2, 12, 4),
+    (3, 16, 4),
+    (4, 20, 1),
+    (5, 21, 4),
+    (6, 25, 4),
+    (7, 29, 1),
+    (9, 30, 4),
+    (10, 34, 1),
+    (11, 35, 4),
+    (12, 39, 4),
+    (13, 43, 1),
 )
 DEEPMIMIC_FRAME_LEN = 44
 #: Our joint name -> humanoid.urdf link index (-1: the base, the root/pelvis). Link frames sit at the joints.
 DEEPMIMIC_LINKS = {
-    "pelvis": -1, "chest": 1, "neck": 2, "right_hip": 3, "right_knee": 4, "right_ankle": 5, "right_shoulder": 6,
-    "right_elbow": 7, "right_wrist": 8, "left_hip": 9, "left_knee": 10, "left_ankle": 11, "left_shoulder": 12,
-    "left_elbow": 13, "left_wrist": 14,
+    "pelvis": -1,
+    "chest": 1,
+    "neck": 2,
+    "right_hip": 3,
+    "right_knee": 4,
+    "right_ankle": 5,
+    "right_shoulder": 6,
+    "right_elbow": 7,
+    "right_wrist": 8,
+    "left_hip": 9,
+    "left_knee": 10,
+    "left_ankle": 11,
+    "left_shoulder": 12,
+    "left_elbow": 13,
+    "left_wrist": 14,
 }
 DEEPMIMIC_SCALING = 0.25
 """pybullet's DeepMimic env loads ``humanoid/humanoid.urdf`` with ``globalScaling=0.25``; the clips' root
@@ -111,8 +133,9 @@ def _load_humanoid(pb, client):
     _, pybullet_data = _pybullet()
     urdf = os.path.join(pybullet_data.getDataPath(), "humanoid", "humanoid.urdf")
     with _native_output_silenced():
-        return pb.loadURDF(urdf, [0, 0, 0], globalScaling=DEEPMIMIC_SCALING, flags=pb.URDF_MAINTAIN_LINK_ORDER,
-                           physicsClientId=client)
+        return pb.loadURDF(
+            urdf, [0, 0, 0], globalScaling=DEEPMIMIC_SCALING, flags=pb.URDF_MAINTAIN_LINK_ORDER, physicsClientId=client
+        )
 
 
 def deepmimic_height() -> float:
@@ -121,14 +144,16 @@ def deepmimic_height() -> float:
     client = pb.connect(pb.DIRECT)
     try:
         h = _load_humanoid(pb, client)
-        boxes = [pb.getAABB(h, j, physicsClientId=client) for j in range(-1, pb.getNumJoints(h, physicsClientId=client))]
+        boxes = [
+            pb.getAABB(h, j, physicsClientId=client) for j in range(-1, pb.getNumJoints(h, physicsClientId=client))
+        ]
         return float(max(b[1][1] for b in boxes) - min(b[0][1] for b in boxes))
     finally:
         pb.disconnect(client)
 
 
 def _quat_xyzw(frame: list[float], offset: int) -> list[float]:
-    w, x, y, z = frame[offset:offset + 4]
+    w, x, y, z = frame[offset : offset + 4]
     return [x, y, z, w]
 
 
@@ -180,14 +205,21 @@ def read_deepmimic(path: str | os.PathLike, rate_hz: float | None = None) -> Mot
     M = DEEPMIMIC_TO_OURS
     joints = {k: DEEPMIMIC_METRES_PER_UNIT * v @ M.T for k, v in pos.items()}
     R = {k: M @ Rotation.from_quat(v).as_matrix() @ M.T for k, v in rot.items()}  # link -> world, in ours
-    orient = {"left_forearm": R["left_elbow"] @ _FOREARM_AT_REST, "left_thigh": R["left_hip"],
-              "right_forearm": R["right_elbow"] @ _RIGHT_FOREARM_AT_REST, "right_thigh": R["right_hip"]}
+    orient = {
+        "left_forearm": R["left_elbow"] @ _FOREARM_AT_REST,
+        "left_thigh": R["left_hip"],
+        "right_forearm": R["right_elbow"] @ _RIGHT_FOREARM_AT_REST,
+        "right_thigh": R["right_hip"],
+    }
     step = float(np.median(durations)) if rate_hz is None else 1.0 / rate_hz
     t = np.arange(int(np.floor(times[-1] / step + 1e-9)) + 1) * step
     name = path.stem.removeprefix("humanoid3d_")
     return Motion(
-        joints={k: CubicSpline(times, v, axis=0)(t) for k, v in joints.items()}, rate_hz=1.0 / step, name=name,
-        source=where, orientations={k: RotationSpline(times, Rotation.from_matrix(v))(t).as_matrix() for k, v in orient.items()},
+        joints={k: CubicSpline(times, v, axis=0)(t) for k, v in joints.items()},
+        rate_hz=1.0 / step,
+        name=name,
+        source=where,
+        orientations={k: RotationSpline(times, Rotation.from_matrix(v))(t).as_matrix() for k, v in orient.items()},
     )
 
 
@@ -200,9 +232,18 @@ def deepmimic_motions() -> list[Motion]:
 
 #: Our joint name -> BVH joint name, CMU/Mixamo style (a ``mixamorig:`` prefix is stripped when matching).
 BVH_JOINT_MAP: dict[str, str] = {
-    "pelvis": "Hips", "left_hip": "LeftUpLeg", "right_hip": "RightUpLeg", "left_knee": "LeftLeg",
-    "left_shoulder": "LeftArm", "right_shoulder": "RightArm", "left_elbow": "LeftForeArm", "left_wrist": "LeftHand",
-    "neck": "Neck", "right_knee": "RightLeg", "right_elbow": "RightForeArm", "right_wrist": "RightHand",
+    "pelvis": "Hips",
+    "left_hip": "LeftUpLeg",
+    "right_hip": "RightUpLeg",
+    "left_knee": "LeftLeg",
+    "left_shoulder": "LeftArm",
+    "right_shoulder": "RightArm",
+    "left_elbow": "LeftForeArm",
+    "left_wrist": "LeftHand",
+    "neck": "Neck",
+    "right_knee": "RightLeg",
+    "right_elbow": "RightForeArm",
+    "right_wrist": "RightHand",
 }
 _UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254}
 
@@ -228,8 +269,9 @@ def read_bvh_text(path: str | os.PathLike) -> str:
     try:
         text = read_regular_bytes(Path(path), RecordingError, "BVH file", MAX_BVH_BYTES).decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise RecordingError(f"{where}: not a readable BVH file: not UTF-8 text ({exc.reason} at byte "
-                             f"{exc.start})") from None
+        raise RecordingError(
+            f"{where}: not a readable BVH file: not UTF-8 text ({exc.reason} at byte {exc.start})"
+        ) from None
     head, _, _ = text.partition("MOTION")
     depth = deepest = joints = 0
     for token in head.split():
@@ -283,7 +325,7 @@ def _bvh_kinematics(doc, names, table: np.ndarray, n: int) -> tuple[dict[str, np
     rot: dict[str, np.ndarray] = {}
     for name in names:  # depth-first file order: parents before children, channels in this order
         channels = doc.joint_channels(name)
-        values = table[:, col:col + len(channels)]
+        values = table[:, col : col + len(channels)]
         col += len(channels)
         offset = np.array(doc.joint_offset(name), dtype=float)
         local_p = np.broadcast_to(offset, (n, 3)).copy()
@@ -306,8 +348,9 @@ def _bvh_kinematics(doc, names, table: np.ndarray, n: int) -> tuple[dict[str, np
     return pos, rot
 
 
-def read_bvh(path: str | os.PathLike, joint_map: dict[str, str] | None = None, units: str = "cm",
-             up_axis: str = "y") -> Motion:
+def read_bvh(
+    path: str | os.PathLike, joint_map: dict[str, str] | None = None, units: str = "cm", up_axis: str = "y"
+) -> Motion:
     """A BVH file -> ``Motion``.
 
     ``joint_map``: our name -> BVH joint name (default ``BVH_JOINT_MAP``; a ``prefix:`` such as Mixamo's
@@ -355,9 +398,18 @@ MAX_AMC_FRAMES = 2_000_000
 #: (``read_asf_amc``), so the shoulder joint is the clavicle's end, the elbow the humerus's, the wrist the
 #: radius's, the hip joint the hip bone's and the knee the femur's; the pelvis is the root.
 ASF_JOINT_MAP: dict[str, str] = {
-    "pelvis": "root", "left_hip": "lhipjoint", "right_hip": "rhipjoint", "left_knee": "lfemur", "right_knee": "rfemur",
-    "left_shoulder": "lclavicle", "right_shoulder": "rclavicle", "left_elbow": "lhumerus", "left_wrist": "lradius",
-    "right_elbow": "rhumerus", "right_wrist": "rradius", "neck": "lowerneck",
+    "pelvis": "root",
+    "left_hip": "lhipjoint",
+    "right_hip": "rhipjoint",
+    "left_knee": "lfemur",
+    "right_knee": "rfemur",
+    "left_shoulder": "lclavicle",
+    "right_shoulder": "rclavicle",
+    "left_elbow": "lhumerus",
+    "left_wrist": "lradius",
+    "right_elbow": "rhumerus",
+    "right_wrist": "rradius",
+    "neck": "lowerneck",
 }
 #: ASF length unit -> metres: ``:units length L`` means lengths and root positions are in inches times 1/L
 #: (CMU's ``length 0.45``: a value of 1 is 1/0.45 inch), the Acclaim convention the CMU documentation states
@@ -436,8 +488,9 @@ def parse_asf(text: str, where: str) -> dict:
                 if bone is None or "name" not in bone or bone["direction"] is None or bone["length"] is None:
                     raise RecordingError(f"{at}: a bone needs a name, a direction and a length before 'end'")
                 if bone["name"] in bones or bone["name"] == "root" or len(bones) >= MAX_ASF_BONES:
-                    raise RecordingError(f"{at}: bone {bone['name']!r} repeated, named root, "
-                                         f"or over {MAX_ASF_BONES} bones")
+                    raise RecordingError(
+                        f"{at}: bone {bone['name']!r} repeated, named root, or over {MAX_ASF_BONES} bones"
+                    )
                 bones[bone.pop("name")] = bone
                 bone = None
             elif bone is None:
@@ -476,8 +529,14 @@ def parse_asf(text: str, where: str) -> dict:
         raise RecordingError(f"{where}: the file ends inside a bone")
     if not bones or "root" not in children:
         raise RecordingError(f"{where}: an ASF skeleton needs :bonedata and a :hierarchy from root")
-    return {"length_unit": length_unit, "angle_deg": deg, "root_order": root_order, "root_axis": root_axis,
-            "bones": bones, "children": children}
+    return {
+        "length_unit": length_unit,
+        "angle_deg": deg,
+        "root_order": root_order,
+        "root_axis": root_axis,
+        "bones": bones,
+        "children": children,
+    }
 
 
 def parse_amc(text: str, skeleton: dict, where: str) -> dict[str, np.ndarray]:
@@ -554,8 +613,13 @@ def asf_amc_forward_kinematics(skeleton: dict, motion: dict[str, np.ndarray]) ->
     return pos
 
 
-def read_asf_amc(asf_path: str | os.PathLike, amc_path: str | os.PathLike, rate_hz: float = 120.0,
-                 joint_map: dict[str, str] | None = None, up_axis: str = "y") -> Motion:
+def read_asf_amc(
+    asf_path: str | os.PathLike,
+    amc_path: str | os.PathLike,
+    rate_hz: float = 120.0,
+    joint_map: dict[str, str] | None = None,
+    up_axis: str = "y",
+) -> Motion:
     """An Acclaim skeleton (``.asf``) and motion (``.amc``) -> ``Motion`` named after the motion file.
 
     Bounded like the other readers: regular files only, at most ``MAX_ASF_BYTES`` / ``MAX_AMC_BYTES``,

@@ -24,7 +24,12 @@ TPOSE_BLEND = (3.2, 4.0)  # first pose -> T-pose (the procedural program's keys)
 RETURN_BLEND = (7.0, MOTION_START)  # T-pose -> the motion's first frame
 EASE_IN_S = 1.0  # a clip's clock speeds up from 0 to 1 over this long after MOTION_START
 
-_PARENT = {"left_knee": "left_hip", "left_elbow": "left_shoulder", "left_wrist": "left_elbow", "left_hand": "left_wrist"}
+_PARENT = {
+    "left_knee": "left_hip",
+    "left_elbow": "left_shoulder",
+    "left_wrist": "left_elbow",
+    "left_hand": "left_wrist",
+}
 
 
 def tpose_weight(t: np.ndarray) -> np.ndarray:

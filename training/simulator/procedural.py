@@ -39,8 +39,17 @@ from .sensors import SensorProfile, sensor_streams
 from .trajectories import complete_orientations, device_trajectories
 from .wearer import Wearer
 
-__all__ = ["FS", "MOTION_START", "STILL", "TPOSE_PHASE", "Wearer", "procedural_motion", "simulate_dataset",
-           "simulate_motion", "simulate_session"]
+__all__ = [
+    "FS",
+    "MOTION_START",
+    "STILL",
+    "TPOSE_PHASE",
+    "Wearer",
+    "procedural_motion",
+    "simulate_dataset",
+    "simulate_motion",
+    "simulate_session",
+]
 
 
 def _rx(a):
@@ -77,8 +86,16 @@ def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
     return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
 
 
-def _wide_segment(rng: np.random.Generator, t: np.ndarray, clock: float, keys_t: list, keys_q: list, osc: np.ndarray,
-                  walk: np.ndarray, family: np.ndarray) -> float:
+def _wide_segment(
+    rng: np.random.Generator,
+    t: np.ndarray,
+    clock: float,
+    keys_t: list,
+    keys_q: list,
+    osc: np.ndarray,
+    walk: np.ndarray,
+    family: np.ndarray,
+) -> float:
     """One segment of the wide program from ``clock``: its arm keys and oscillation, walking speed and family
     written into the arrays; returns the segment's end. Kinds (``WIDE_KINDS``): a pose of
     ``HELD_POSE_FAMILIES`` held 3-30 s (log-uniform) with a slow sway, often while walking or running; arm swing
@@ -115,8 +132,15 @@ def _wide_segment(rng: np.random.Generator, t: np.ndarray, clock: float, keys_t:
     elif kind == "walk_swing":
         speed = float(rng.uniform(0.8, 3.3))
         running = speed > 2.0
-        base = np.array([rng.uniform(60, 100), rng.uniform(-88, -65), rng.uniform(-10, 10),
-                         rng.uniform(60, 100) if running else rng.uniform(5, 30), rng.uniform(30, 80)])
+        base = np.array(
+            [
+                rng.uniform(60, 100),
+                rng.uniform(-88, -65),
+                rng.uniform(-10, 10),
+                rng.uniform(60, 100) if running else rng.uniform(5, 30),
+                rng.uniform(30, 80),
+            ]
+        )
         length = move + float(rng.uniform(4.0, 20.0))
         scale = min(speed / 1.2, 2.0)
         amp = np.array([rng.uniform(3, 10), rng.uniform(8, 20) * scale, 0.0, rng.uniform(5, 20), 0.0])
@@ -125,8 +149,9 @@ def _wide_segment(rng: np.random.Generator, t: np.ndarray, clock: float, keys_t:
     else:  # fast swings
         base = np.array([rng.uniform(-20, 100), rng.uniform(-60, 30), 0.0, rng.uniform(10, 90), rng.uniform(0, 60)])
         length = move + float(rng.uniform(2.0, 8.0))
-        amp = np.array([rng.uniform(15, 60), rng.uniform(15, 60), rng.uniform(0, 20), rng.uniform(10, 50),
-                        rng.uniform(0, 40)])
+        amp = np.array(
+            [rng.uniform(15, 60), rng.uniform(15, 60), rng.uniform(0, 20), rng.uniform(10, 50), rng.uniform(0, 40)]
+        )
         hz = np.full(5, float(rng.uniform(1.0, 2.5)))
         speed = float(rng.uniform(0.5, 1.5)) if rng.random() < 0.3 else 0.0
         fam_label = 2
@@ -252,8 +277,16 @@ THIGH_STANCE_SD_DEG = 11.0
 THIGH_WANDER_SD_DEG = 8.0
 
 
-def _held_stances(rng: np.random.Generator, t: np.ndarray, sd_deg: float, hold_s: tuple[float, float], start: float = 0.0,
-                  move_s: tuple[float, float] | None = None, scale: float = 1.0, limit_deg: float = np.inf) -> np.ndarray:
+def _held_stances(
+    rng: np.random.Generator,
+    t: np.ndarray,
+    sd_deg: float,
+    hold_s: tuple[float, float],
+    start: float = 0.0,
+    move_s: tuple[float, float] | None = None,
+    scale: float = 1.0,
+    limit_deg: float = np.inf,
+) -> np.ndarray:
     """(N,) deg: from ``start``, stances of ``scale`` N(0, ``sd_deg``) (within +-``limit_deg``), each held
     U(``hold_s``) s, reached by a min-jerk turn of U(``move_s``) s (1 s when None): the thigh's and the torso's
     twists. Draws per stance, in order: the stance, its turn's length (when drawn), its hold."""
@@ -296,8 +329,18 @@ def trunk_twist(rng: np.random.Generator, t: np.ndarray, start: float = MOTION_S
     none before ``start`` (the calibration's T-pose faces the phone's frame). Also the mocap sessions'
     augmentation (``motion.twist_torso``)."""
     scale = float(rng.uniform(0.0, 1.5))
-    return np.radians(_held_stances(rng, t, TRUNK_TWIST_SD_DEG, hold_s=(3, 10), start=start, move_s=(0.6, 1.5),
-                                    scale=scale, limit_deg=TRUNK_TWIST_MAX_DEG))
+    return np.radians(
+        _held_stances(
+            rng,
+            t,
+            TRUNK_TWIST_SD_DEG,
+            hold_s=(3, 10),
+            start=start,
+            move_s=(0.6, 1.5),
+            scale=scale,
+            limit_deg=TRUNK_TWIST_MAX_DEG,
+        )
+    )
 
 
 #: the lowest a joint of the arm goes (m above the floor): the floor's side of a lying arm's thickness
@@ -338,8 +381,9 @@ POSTURES: tuple[dict, ...] = (
 )
 
 
-def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
-                      extended: bool = False, wide: bool = False) -> tuple[Motion, np.ndarray]:
+def procedural_motion(
+    rng: np.random.Generator, duration: float, wearer: Wearer, extended: bool = False, wide: bool = False
+) -> tuple[Motion, np.ndarray]:
     """The procedural source: the study's motions as a ``Motion`` at ``FS`` fitted to ``wearer``, with its
     thigh and forearm orientations (so the forearm's pronation survives), and the family (N,) per frame.
 
@@ -347,8 +391,8 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
     back) among the gross-motor transitions, body postures (``POSTURES``: sitting, bending, squatting
     to lift, kneeling, lying) that turn the thigh, lower the pelvis and pitch the torso, the torso's twist
     about the spine (``trunk_twist``; the shoulder and the arm turn with the torso; the targets stay in the
-    pelvis's heading frame) and the thigh's about its axis (``_thigh_twist``). Off by default: the shipped checkpoints and
-    their accuracy bounds were made with the plain program.
+    pelvis's heading frame) and the thigh's about its axis (``_thigh_twist``). Off by default: the shipped
+    checkpoints' accuracy bounds were made with the plain program.
 
     ``wide`` (implies ``extended``): also ``_program``'s wide segments (held poses of seconds to tens of
     seconds, arm swing while walking and running up to 3.3 m/s, fast swings and throws, poses over the joint
@@ -405,17 +449,29 @@ def procedural_motion(rng: np.random.Generator, duration: float, wearer: Wearer,
     neck_b = np.array([0.0, 0.0, 0.33 * wearer.arm_span])
     knee_b = wearer.hip + wearer.thigh * -R_thigh[:, :, 2]
     joints = {
-        "pelvis": pos.copy(), "left_hip": world(wearer.hip), "right_hip": world(wearer.hip * flip),
-        "left_knee": world(knee_b), "left_shoulder": world(shoulder_b),
-        "right_shoulder": world(on_torso(wearer.shoulder * flip)), "left_elbow": world(shoulder_b + elbow),
-        "left_wrist": world(shoulder_b + wrist), "neck": world(on_torso(neck_b)),
+        "pelvis": pos.copy(),
+        "left_hip": world(wearer.hip),
+        "right_hip": world(wearer.hip * flip),
+        "left_knee": world(knee_b),
+        "left_shoulder": world(shoulder_b),
+        "right_shoulder": world(on_torso(wearer.shoulder * flip)),
+        "left_elbow": world(shoulder_b + elbow),
+        "left_wrist": world(shoulder_b + wrist),
+        "neck": world(on_torso(neck_b)),
     }
     orient = {"left_thigh": R_body @ R_thigh, "left_forearm": R_body @ R_fore}
     return Motion(joints=joints, rate_hz=FS, name="procedural", source="procedural", orientations=orient), family
 
 
-def simulate_session(seed: int, duration_s: float = 120.0, wearer: Wearer | None = None, wearer_id: str = "",
-                     extended: bool = False, wide: bool = False, sensors: SensorProfile | None = None) -> Recording:
+def simulate_session(
+    seed: int,
+    duration_s: float = 120.0,
+    wearer: Wearer | None = None,
+    wearer_id: str = "",
+    extended: bool = False,
+    wide: bool = False,
+    sensors: SensorProfile | None = None,
+) -> Recording:
     """One simulated session: calibration phases, then motion; returned as a ``Recording``.
     ``extended``: the wider arm and body range of ``procedural_motion`` (off: the study's program); ``wide``:
     its wide program too. ``sensors``: a session's sensor and placement draws (``SensorProfile``; None: the
@@ -442,8 +498,9 @@ def session_motion(motion: Motion, wearer: Wearer) -> tuple[Motion, float]:
     return resample(session, FS), start
 
 
-def simulate_motion(motion: Motion, seed: int, wearer: Wearer | None = None, wearer_id: str = "",
-                    sensors: SensorProfile | None = None) -> Recording:
+def simulate_motion(
+    motion: Motion, seed: int, wearer: Wearer | None = None, wearer_id: str = "", sensors: SensorProfile | None = None
+) -> Recording:
     """A recording driven by any ``Motion`` (mocap): fitted to the wearer (``retarget`` to their arm span
     and exact arm bones), put behind the calibration prefix (``phases.with_calibration_prefix``), then the
     same device and sensor stages as ``simulate_session``."""

@@ -1,6 +1,6 @@
 """Stage 3 of the simulator: device trajectories -> what Core Motion and Nearby Interaction report.
 
-Figures used (SPEC, "UWB and IMU error figures"; none is Apple's own):
+Figures used (public UWB and IMU error figures, none of them Apple's own; docs/simulator.md):
 
 * UWB line-of-sight noise sigma 0.03 m rising linearly to 0.25 m as the line-of-sight fraction falls
   (umotion's synthesiser); under occlusion a *positive*, heavy-tailed bias (log-normal, median 0.8 m
@@ -8,7 +8,7 @@ Figures used (SPEC, "UWB and IMU error figures"; none is Apple's own):
   Rate ~5 Hz with jitter.
 * Core Motion: attitude in each device's own reference frame (z vertical, x at an arbitrary yaw per
   device), a slow per-device yaw drift (0.05 deg/s typical, random walk on top) and 0.3 deg noise; user
-  acceleration in the device frame in g with a per-session bias of order 30 mg (SPEC: 20-95 mg), white
+  acceleration in the device frame in g with a per-session bias of order 30 mg (published figures: 20-95 mg), white
   noise (``ACC_NOISE_G``) and a motion-linked vibration (``VIBRATION``), both set against real watch and
   thigh IMU recordings (``real_imu``).
 * Two devices and a radio: the phone at 25 Hz with 2 ms jitter, the watch at 25 Hz with its own phase and
@@ -102,19 +102,23 @@ class SensorProfile:
             p = p.with_family(f, rng)
         side = rng.random() < 0.3  # a side pocket, either way round
         return replace(
-            p, yaw_drift_sd_deg_s=float(rng.uniform(0.02, 0.3)), attitude_noise_deg=float(rng.uniform(0.1, 1.0)),
+            p,
+            yaw_drift_sd_deg_s=float(rng.uniform(0.02, 0.3)),
+            attitude_noise_deg=float(rng.uniform(0.1, 1.0)),
             tilt_error_deg=float(rng.uniform(0.0, 3.0)),
             loose_deg=float(rng.uniform(0.0, 8.0)) if rng.random() < 0.3 else 0.0,
             pocket_turn_deg=float(rng.choice([-1, 1]) * rng.uniform(60, 100)) if side else float(rng.normal(0, 15)),
-            strap_turn_deg=float(rng.normal(0, 20)))
+            strap_turn_deg=float(rng.normal(0, 20)),
+        )
 
     def with_family(self, family: str, rng: np.random.Generator) -> SensorProfile:
         """This profile with ``family`` on, its size drawn from ``rng``."""
         u = rng.uniform
         changes = {
             "los_noise": dict(los_sigma_m=float(u(0.01, 0.08)), occ_sigma_m=float(u(0.1, 0.4))),
-            "shadow_bias": dict(bias_median_m=float(u(0.2, 1.5)), bias_log_sd=float(u(0.3, 1.2)),
-                                bias_power=float(u(0.5, 2.0))),
+            "shadow_bias": dict(
+                bias_median_m=float(u(0.2, 1.5)), bias_log_sd=float(u(0.3, 1.2)), bias_power=float(u(0.5, 2.0))
+            ),
             "dropouts": dict(drop_base=float(u(0.0, 0.15)), drop_occ=float(u(0.0, 0.7))),
             "multipath": dict(multipath_p=float(u(0.02, 0.12)), multipath_max_m=float(u(0.5, 3.0))),
             "range_noise": dict(range_sigma_per_m=float(u(0.02, 0.12))),
@@ -134,8 +138,9 @@ class SensorProfile:
         return replace(wearer, pocket=pocket, strap=strap)
 
 
-def _slow_rotations(rng: np.random.Generator, t: np.ndarray, amp_deg: float, hz: tuple[float, float],
-                    tilt_only: bool = False) -> np.ndarray:
+def _slow_rotations(
+    rng: np.random.Generator, t: np.ndarray, amp_deg: float, hz: tuple[float, float], tilt_only: bool = False
+) -> np.ndarray:
     """(N, 3, 3): a rotation wandering by sums of sinusoids of up to ``amp_deg`` per axis, frequencies in ``hz``;
     ``tilt_only``: about the horizontal axes alone (no yaw)."""
     f = rng.uniform(*hz, (3, 3))
@@ -160,8 +165,13 @@ def _stamps(rng, duration, rate, jitter, phase=0.0):
     return t[(t > 0) & (t < duration - 1.0 / FS)]
 
 
-def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: np.ndarray, wearer_id: str,
-                   profile: SensorProfile | None = None) -> Recording:
+def sensor_streams(
+    traj: DeviceTrajectories,
+    rng: np.random.Generator,
+    family: np.ndarray,
+    wearer_id: str,
+    profile: SensorProfile | None = None,
+) -> Recording:
     """A ``Recording`` of the trajectories: table phase, sensor noise, drift, timestamps, radio.
 
     ``family`` (N,) labels each ``FS`` frame (``runtime_ref.recording.FAMILIES``). ``profile``: this session's
@@ -225,16 +235,18 @@ def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: n
     watch_t = _stamps(rng, duration_s, RATE_HZ, 0.003, phase=float(rng.uniform(0, 1 / RATE_HZ)))
     uwb_t = _stamps(rng, duration_s, 5.0, 0.01, phase=float(rng.uniform(0, 0.2)))
     drift = prof.yaw_drift_sd_deg_s
-    pq, pa, p_idx = device(R_phone, acc_phone_w, phone_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, drift)),
-                         VIBRATION["phone"])
-    wq, wa, _ = device(R_watch, acc_watch_w, watch_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, drift)),
-                       VIBRATION["watch"])
+    pq, pa, p_idx = device(
+        R_phone, acc_phone_w, phone_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, drift)), VIBRATION["phone"]
+    )
+    wq, wa, _ = device(
+        R_watch, acc_watch_w, watch_t, rng.uniform(-np.pi, np.pi), np.radians(rng.normal(0, drift)), VIBRATION["watch"]
+    )
     u_idx = np.clip(np.round(uwb_t * FS).astype(int), 0, len(t) - 1)
     occ = 1.0 - los[u_idx]
     if prof.occlusion_gamma != 1.0:
-        occ = occ ** prof.occlusion_gamma
+        occ = occ**prof.occlusion_gamma
     sigma = prof.los_sigma_m + (prof.occ_sigma_m - prof.los_sigma_m) * occ + prof.range_sigma_per_m * true_d[u_idx]
-    shadow = occ if prof.bias_power == 1.0 else occ ** prof.bias_power
+    shadow = occ if prof.bias_power == 1.0 else occ**prof.bias_power
     bias = shadow * np.exp(rng.normal(np.log(prof.bias_median_m), prof.bias_log_sd, len(u_idx)))
     meas = true_d[u_idx] + rng.normal(0, 1, len(u_idx)) * sigma + bias
     if prof.multipath_p > 0:  # a reflected path read as the direct one: too long, now and then
@@ -244,12 +256,20 @@ def sensor_streams(traj: DeviceTrajectories, rng: np.random.Generator, family: n
     meas = np.where(drop, np.nan, np.maximum(meas, 0.0))
     return Recording(
         arm_span_m=traj.arm_span,
-        phone_t=phone_t, phone_quat=pq, phone_acc_g=pa,
-        watch_t=watch_t, watch_quat=wq, watch_acc_g=wa,
-        uwb_t=uwb_t, uwb_distance_m=meas,
-        calib_still=np.array([0.3, 1.9]), calib_tpose=np.array(TPOSE_PHASE),
+        phone_t=phone_t,
+        phone_quat=pq,
+        phone_acc_g=pa,
+        watch_t=watch_t,
+        watch_quat=wq,
+        watch_acc_g=wa,
+        uwb_t=uwb_t,
+        uwb_distance_m=meas,
+        calib_still=np.array([0.3, 1.9]),
+        calib_tpose=np.array(TPOSE_PHASE),
         watch_arrival_t=watch_t + 0.05 + rng.uniform(0, 0.03, len(watch_t)),
         uwb_arrival_t=uwb_t + 0.01,
-        gt_joints_m=traj.joints_b[p_idx], gt_distance_m=true_d[p_idx], family=np.asarray(family)[p_idx],
+        gt_joints_m=traj.joints_b[p_idx],
+        gt_distance_m=true_d[p_idx],
+        family=np.asarray(family)[p_idx],
         wearer=wearer_id,
     )

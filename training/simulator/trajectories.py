@@ -165,7 +165,9 @@ def device_trajectories(m: Motion, wearer: Wearer) -> DeviceTrajectories:
     R_thigh, R_fore = m.orientations["left_thigh"], m.orientations["left_forearm"]
     hip, knee = j["left_hip"], j["left_knee"]
     thigh_len = np.linalg.norm(hip - knee, axis=1)
-    local = np.stack([np.full_like(thigh_len, PHONE_FRONT_M), np.zeros_like(thigh_len), -PHONE_ALONG_THIGH * thigh_len], -1)
+    local = np.stack(
+        [np.full_like(thigh_len, PHONE_FRONT_M), np.zeros_like(thigh_len), -PHONE_ALONG_THIGH * thigh_len], -1
+    )
     phone_w = hip + np.einsum("tij,tj->ti", R_thigh, local)
     watch_w = j["left_wrist"] + np.einsum("tij,j->ti", R_fore, np.array([0.0, 0.0, WATCH_OUT_M]))
 
@@ -174,11 +176,23 @@ def device_trajectories(m: Motion, wearer: Wearer) -> DeviceTrajectories:
 
     mid_sh = 0.5 * (j["left_shoulder"] + j["right_shoulder"])
     los = line_of_sight(
-        wearer.arm_span, to_body(phone_w), to_body(watch_w), to_body(hip),
-        np.einsum("tji,tj->ti", R_body, -R_thigh[:, :, 2]), thigh_len, to_body(mid_sh),
+        wearer.arm_span,
+        to_body(phone_w),
+        to_body(watch_w),
+        to_body(hip),
+        np.einsum("tji,tj->ti", R_body, -R_thigh[:, :, 2]),
+        thigh_len,
+        to_body(mid_sh),
     )
     return DeviceTrajectories(
-        t=np.arange(m.n_frames) / FS, joints_b=body_joints(m, R_body), R_body=R_body, pelvis_w=j["pelvis"],
-        phone_w=phone_w, watch_w=watch_w, R_phone=R_thigh @ wearer.pocket, R_watch=R_fore @ wearer.strap,
-        line_of_sight=los, arm_span=wearer.arm_span,
+        t=np.arange(m.n_frames) / FS,
+        joints_b=body_joints(m, R_body),
+        R_body=R_body,
+        pelvis_w=j["pelvis"],
+        phone_w=phone_w,
+        watch_w=watch_w,
+        R_phone=R_thigh @ wearer.pocket,
+        R_watch=R_fore @ wearer.strap,
+        line_of_sight=los,
+        arm_span=wearer.arm_span,
     )

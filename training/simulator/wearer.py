@@ -34,7 +34,9 @@ class Wearer:
         z = np.array([1.0, 0, 0]) if screen_out else np.array([-1.0, 0, 0])
         base = np.stack([np.cross(y, z), y, z], axis=1)
         tilt = Rotation.from_rotvec(rng.normal(0, np.radians(10), 3)).as_matrix()
-        strap = Rotation.from_euler("xyz", [rng.normal(0, 12), rng.normal(0, 4), rng.normal(0, 4)], degrees=True).as_matrix()
+        strap = Rotation.from_euler(
+            "xyz", [rng.normal(0, 12), rng.normal(0, 4), rng.normal(0, 4)], degrees=True
+        ).as_matrix()
         return cls(
             arm_span=H,
             shoulder=np.array([0.0, 0.105 * H * prop[0], 0.29 * H]),
