@@ -147,7 +147,7 @@ def load_checkpoint(
     meta: dict[str, Any] = {}
     if isinstance(obj, dict) and obj.get("format") == CHECKPOINT_FORMAT:
         version = obj.get("format_version")
-        if version != CHECKPOINT_FORMAT_VERSION:
+        if isinstance(version, bool) or not isinstance(version, int) or version != CHECKPOINT_FORMAT_VERSION:
             raise CheckpointError(
                 f"{path}: checkpoint format version {version!r}, this toolkit reads {CHECKPOINT_FORMAT_VERSION}"
             )

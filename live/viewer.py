@@ -40,8 +40,7 @@ PAGE_HEAD = '<!doctype html>\n<html lang="en"><head><meta charset="utf-8">\n<met
 
 _PAGE = r"""<!doctype html>
 <html lang="en"><head><meta charset="utf-8">
-<meta http-equiv="Content-Security-Policy" content="default-src 'none'; script-src '__SCRIPT_HASH__'; style-src "
-                                                   "'unsafe-inline'; img-src data:">
+<meta http-equiv="Content-Security-Policy" content="default-src 'none'; script-src '__SCRIPT_HASH__'; style-src 'unsafe-inline'; img-src data:">
 <title>SmartPoser viewer: __TITLE__</title>
 <style>
 body{font:14px system-ui,sans-serif;margin:16px;background:#fafafa;color:#222}
@@ -115,8 +114,7 @@ function drawDistance() {
     D.dist[key].forEach((v, k) => { const x = k / (N - 1) * W, y = H - 18 - Math.min(v, hi) / hi * (H - 30); if (k === 0) ctx.moveTo(x, y); else ctx.lineTo(x, y); });
     ctx.stroke();
   }
-  ctx.fillStyle = "#333"; ctx.fillText("UWB distance (m, 0 - " + hi.toFixed(2) + "): grey raw, blue corrected, red "
-                                                                                 "true", 8, H - 4);
+  ctx.fillStyle = "#333"; ctx.fillText("UWB distance (m, 0 - " + hi.toFixed(2) + "): grey raw, blue corrected, red true", 8, H - 4);
   const x = frame / (N - 1) * W; ctx.strokeStyle = "#000"; ctx.beginPath(); ctx.moveTo(x, 0); ctx.lineTo(x, H - 16); ctx.stroke();
 }
 function step() { frame = (frame + 1) % N; draw(); }

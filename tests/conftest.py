@@ -192,6 +192,17 @@ def make_tiny_export() -> Callable[[Path, Path], None]:
     return _tiny_export
 
 
+@pytest.fixture
+def tiny_export(make_tiny_export, tmp_path) -> Path:
+    """An export folder (the shipped weights, one stand-in artifact, a manifest), made without torch."""
+    from smartposer.runtime_ref.bundle import DEFAULT_BUNDLE
+
+    folder = tmp_path / "exp"
+    folder.mkdir()
+    make_tiny_export(folder, DEFAULT_BUNDLE)
+    return folder
+
+
 MAC_CHROME = "/Applications/Google Chrome.app/Contents/MacOS/Google Chrome"
 
 

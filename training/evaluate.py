@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -484,7 +485,7 @@ def run_evaluation(
         "uwb_gain": uwb_gain(full, ablation) if ablation else None,
         "bone_length": full.bone_length(),
     }
-    json_path = write_json(out / EVALUATION_JSON, summary, EVALUATION_RECOGNISER, "evaluation summary")
+    json_path = write_json(out / EVALUATION_JSON, _finite_or_null(summary), EVALUATION_RECOGNISER, "evaluation summary")
     report = format_report(full, ablation) + (
         f"\nconstant pose (the mean pose of the procedural training wearers, every frame): "
         f"elbow+wrist median {baseline:.2f} cm"
@@ -548,3 +549,15 @@ def by_source_table(
             f"{1 - np.mean(f) / np.mean(i):8.1%}"
         )
     return "\n".join(lines)
+
+
+def _finite_or_null(value: Any) -> Any:
+    """The summary with every NaN or infinity as ``null``: a figure with no frames behind it (an activity family
+    absent from the data, a gain without an ablation) has no value, and strict JSON carries none."""
+    if isinstance(value, dict):
+        return {k: _finite_or_null(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite_or_null(v) for v in value]
+    if isinstance(value, float | np.floating) and not np.isfinite(value):
+        return None
+    return value

@@ -209,7 +209,7 @@ def test_validate_refuses_bad_folders(cli, export_dir, tmp_path):
     m = json.loads((copy / MANIFEST_FILENAME).read_text())
     m["metadata"]["com.smartposer.layout_version"] = "2"
     (copy / MANIFEST_FILENAME).write_text(json.dumps(m))
-    with pytest.raises(ManifestError, match="feature layout version '2'"):
+    with pytest.raises(ManifestError, match="layout_version' is '2'"):
         run_validate(copy)
     shutil.rmtree(copy)
     shutil.copytree(export_dir, copy)

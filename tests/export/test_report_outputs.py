@@ -5,25 +5,14 @@ from __future__ import annotations
 
 import json
 import time
-from pathlib import Path
 
 import pytest
-
-from smartposer.runtime_ref.bundle import DEFAULT_BUNDLE
 
 
 def _main(*args: str) -> int:
     from smartposer.cli import main
 
     return main(list(args))
-
-
-@pytest.fixture
-def tiny_export(make_tiny_export, tmp_path) -> Path:
-    folder = tmp_path / "exp"
-    folder.mkdir()
-    make_tiny_export(folder, DEFAULT_BUNDLE)
-    return folder
 
 
 def test_validate_refuses_a_linked_or_foreign_report_before_any_work(tiny_export, tmp_path, capsys):

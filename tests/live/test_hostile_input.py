@@ -19,20 +19,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from smartposer.runtime_ref.bundle import DEFAULT_BUNDLE
 from smartposer.runtime_ref.errors import ManifestError, RecordingError, UsageError
 from smartposer.runtime_ref.files import OWNER_FILE, atomic_dir
 from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, verified_path, verify
-
-
-@pytest.fixture
-def tiny_export(make_tiny_export, tmp_path) -> Path:
-    """An export folder (weights + one artifact + manifest) made without torch, as the layout test does."""
-
-    folder = tmp_path / "exp"
-    folder.mkdir()
-    make_tiny_export(folder, DEFAULT_BUNDLE)
-    return folder
 
 
 def _rewrite(folder: Path, change) -> None:

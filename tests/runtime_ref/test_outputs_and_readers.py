@@ -41,14 +41,6 @@ def runtime() -> SmartPoserRuntime:
     return SmartPoserRuntime.from_bundle()
 
 
-@pytest.fixture
-def tiny_export(make_tiny_export, tmp_path) -> Path:
-    folder = tmp_path / "exp"
-    folder.mkdir()
-    make_tiny_export(folder, DEFAULT_BUNDLE)
-    return folder
-
-
 def _text(tmp: Path) -> None:
     tmp.write_text("new")
 
