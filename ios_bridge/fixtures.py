@@ -614,7 +614,8 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     }
     # an existing file of a fixture's name is replaced only if it is that fixture (a JSON object with its
     # fields), all checked before the first is written; and again at each rename
-    recognisers = {name: json_with_keys(*data) for name, data in files.items()}
+    # (by their first two fields, which every version of the fixtures has written: an older fixture is ours too)
+    recognisers = {name: json_with_keys(*list(data)[:2]) for name, data in files.items()}
     for name in files:
         check_fixed_output(out / name, recognisers[name], f"fixture {name}")
     written = []
