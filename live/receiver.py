@@ -22,8 +22,8 @@ rule: nothing a peer without the token sends can keep the phone out):
   its bytes; the session (``runtime_ref.live_session``) bounds its own memory.
 
 Real time: the connection's thread only parses and pushes (the session in real-time mode never runs the
-model in a push); a second thread per session predicts the newest due window, so a model slower than the
-samples skips stale windows (``skipped_windows``) instead of falling behind. ``/stats`` gives the
+model in a push); a second thread per session predicts the fresh due windows in one batched call, so a model
+slower than the samples skips stale windows (``skipped_windows``) instead of falling behind. ``/stats`` gives the
 latency from a sample's arrival to its pose, p50 and p99.
 """
 
@@ -241,7 +241,7 @@ class Connection:
 class LiveServer:
     """A TCP sample receiver and an HTTP page, on loopback by default, behind one token. ``host`` may be an
     IPv4 or IPv6 address or a name; ``""`` (every interface, implicitly) is refused: say ``0.0.0.0`` or ``::``.
-    ``realtime``: predictions on their own thread, newest window first (module docstring)."""
+    ``realtime``: predictions on their own thread, the fresh due windows batched (module docstring)."""
 
     def __init__(
         self,

@@ -12,7 +12,6 @@ from .enums import ArtifactFormat, ArtifactKind, Backend, Phase, Precision, Samp
 from .errors import BundleError, CheckpointError, InputError, RecordingError, SmartPoserError
 from .features import build_frame, build_frames
 from .live_session import SessionStats, SmartPoserSession
-from .loading import load_runtime
 from .model import SmartPoserRuntime
 from .runtime import PoseRuntime
 from .streaming_poser import StreamingPoser, StreamPose
@@ -23,7 +22,6 @@ __all__ = [
     "WeightsBundle",
     "load_bundle",
     "PoseRuntime",
-    "load_runtime",
     "Backend",
     "SmartPoserRuntime",
     "SmartPoserSession",

@@ -23,10 +23,10 @@ Everything is bounded and nothing one sample does can stop the session:
 * Poses are kept in a ring of ``HISTORY`` (a day at 25 Hz would be ~1.5 GiB).
 
 Real time (``realtime=True``, the live receiver's mode): a push never runs the model. The window that a
-push makes due is kept as the one pending window (the newest; one it replaces is counted in
-``stats.skipped_windows``), and another thread calls ``predict_pending``: when the model cannot keep up,
-the due windows still fresh (the newest always) are predicted in one batch and stale ones are skipped, so
-latency stays bounded on a starved CPU.
+push makes due joins the pending ones, and another thread calls ``predict_pending``: the pending windows
+still fresh (at most ``MAX_PENDING``, at most ``MAX_PENDING_AGE_S`` old; the newest always) are predicted in
+one batched call and the stale ones counted in ``stats.skipped_windows``, so latency stays bounded on a
+starved CPU.
 Either way ``stats.latency`` holds, for the last ``LATENCY_HISTORY`` poses, the time from the push that
 made a window due to its pose (the session's ``clock``, injectable) as p50 / p99. A lock makes each push,
 ``predict_pending`` and ``snapshot`` atomic: one thread pushes, one predicts, any may read.

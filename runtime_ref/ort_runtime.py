@@ -1,4 +1,4 @@
-"""An onnxruntime backend behind runtime_ref's API: ``load_runtime(DIR, Backend.ONNXRUNTIME)``.
+"""An onnxruntime backend behind runtime_ref's API: ``SmartPoserRuntime.from_export(DIR, Backend.ONNXRUNTIME)``.
 
 The same calls (``predict_window``, ``predict_windows``, ``predict_at_output``, ``predict_recording``) and the
 same ``StreamingPoser`` on top, run by the export's ONNX models instead of numpy: the window model for whole
@@ -24,7 +24,7 @@ from .config import ModelConfig
 from .enums import Backend
 from .errors import DependencyError
 from .manifest import Manifest, verified_path
-from .runtime import MAX_THREADS, BatchedRuntime, check_threads  # noqa: F401 - MAX_THREADS re-exported
+from .runtime import BatchedRuntime, check_threads
 
 WINDOW_ONNX = "smartposer.onnx"
 STREAMING_ONNX = "smartposer_streaming.onnx"

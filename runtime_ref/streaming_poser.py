@@ -12,9 +12,9 @@ after the gap is reported 5 frames after it; ``gaps`` counts such restarts. A ti
 increase is refused.
 
 Deferred prediction: ``advance`` takes a frame like ``push`` but returns the window that is due (a
-``DueWindow``, a copy) instead of predicting it; ``predict_due`` predicts one later. A live receiver whose
-model cannot keep up predicts only the newest due window and skips the stale ones (``SmartPoserSession``'s
-real-time mode); every pose equals ``push``'s for the same frame.
+``DueWindow``, a copy) instead of predicting it; ``predict_due_many`` predicts such windows later, in one
+batch. A live receiver whose model cannot keep up predicts the fresh due windows and skips the stale ones
+(``SmartPoserSession``'s real-time mode); every pose equals ``push``'s for the same frame.
 
 The buffer is stored twice over (2 x 125 rows) so the current window is always one contiguous slice:
 no ``np.roll`` or copy per step. A lock makes each push atomic, so several threads may share one poser
@@ -56,7 +56,7 @@ class StreamPose:
 
 @dataclass(frozen=True)
 class DueWindow:
-    """A window whose pose is due, taken by ``StreamingPoser.advance`` and predicted by ``predict_due``."""
+    """A window whose pose is due, taken by ``StreamingPoser.advance`` and predicted by ``predict_due_many``."""
 
     window: np.ndarray
     """(125, 25) feature frames, a copy (the poser's buffer moves on)."""
@@ -135,14 +135,10 @@ class StreamingPoser:
 
     def advance(self, frame: Any, timestamp: float | None = None) -> DueWindow | None:
         """``push`` without the prediction: the frame is checked and taken, and the window whose pose is now
-        due is returned (a copy; None during the first 5 pushes) for ``predict_due``."""
+        due is returned (a copy; None during the first 5 pushes) for ``predict_due_many``."""
         with self._lock:
             due = self._take(frame, timestamp)
             return None if due is None else DueWindow(due[0].copy(), due[1], due[2], due[3])
-
-    def predict_due(self, due: DueWindow) -> StreamPose:
-        """The pose of a window ``advance`` returned (thread-safe: it reads only the copy)."""
-        return self.predict_due_many([due])[0]
 
     def predict_due_many(self, dues: list[DueWindow]) -> list[StreamPose]:
         """The poses of several windows ``advance`` returned, in one batched model call (a batch of a few
