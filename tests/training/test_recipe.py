@@ -53,19 +53,19 @@ def _variant(tmp_path: Path, repo: Path, old: str, new: str) -> Path:
     [
         ("version = 1", "version = 2", "version"),
         ('name = "default"', 'name = "default"\nflavour = "x"', "unknown key 'flavour'"),
-        ("epochs = 20", 'epochs = "30"', "stages[0].epochs"),
-        ("epochs = 20", "epochs = 0", "stages[0].epochs"),
+        ("epochs = 60", 'epochs = "30"', "stages[0].epochs"),
+        ("epochs = 60", "epochs = 0", "stages[0].epochs"),
         ("lr = 1e-3", "lr = 5.0", "stages[0].lr"),
         ("lr = 1e-3", "lr = nan", "stages[0].lr"),
-        ("patience = 6", "patience = true", "stages[0].patience"),
-        ("average_from = 2", "average_from = 10", "average_from"),
+        ("patience = 15", "patience = true", "stages[0].patience"),
+        ("average_from = 5", "average_from = 40", "average_from"),
         ('program = "wide"', 'program = "everything"', "[data].program"),
         ("transplant = 0.5", "transplant = 1.5", "[data].transplant"),
         ('held_out_uwb_family = "multipath"', 'held_out_uwb_family = "cosmic rays"', "held_out_uwb_family"),
         ("procedural_seeds = [2000, 2006]", "procedural_seeds = [1030, 1040]", "overlaps"),
         ("procedural_seeds = [2000, 2006]", "procedural_seeds = [3000, 3002]", "test wearers"),
         ("procedural_seeds = [2000, 2006]", "procedural_seeds = [2006, 2000]", "[validation].procedural_seeds"),
-        ('stages = ["fast", "settle"]', 'stages = ["fast", "nope"]', "[average].stages"),
+        ('stages = ["long", "restart", "polish"]', 'stages = ["long", "nope"]', "[average].stages"),
         ("imu_only = true", "imu_only = 1", "[ablation].imu_only"),
         ("epochs = 1\n", "epochs = 1\nepochz = 2\n", "[quick]"),
         ("version = 1", "version = [", "not valid TOML"),
@@ -93,7 +93,7 @@ def test_recipe_refuses_non_files_and_huge_files(tmp_path, cli):
 
 def test_default_recipe_parses():
     r = parse_recipe(RECIPE)
-    assert r.program == "wide" and r.imu_only and [s.name for s in r.stages] == ["fast", "settle"]
+    assert r.program == "wide" and r.imu_only and [s.name for s in r.stages] == ["fast", "long", "restart", "polish"]
     assert r.held_out_uwb_family in UWB_FAMILIES
     q = r.quick_version()
     assert len(q.mocap_train_seeds) == 0 and all(s.epochs == 1 for s in q.stages)
