@@ -11,7 +11,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TypeVar
+from typing import Literal, TypeVar, overload
 
 import numpy as np
 
@@ -43,13 +43,28 @@ class Split:
         return sum(len(r.t) for r in self.recordings)
 
 
-def processed(recs: list[Recording]) -> list[ProcessedRecording]:
-    out = []
+@overload
+def processed(recs: list[Recording], drop_failed: Literal[False] = False) -> list[ProcessedRecording]: ...
+
+
+@overload
+def processed(recs: list[Recording], drop_failed: Literal[True]) -> tuple[list[ProcessedRecording], list[str]]: ...
+
+
+def processed(recs, drop_failed=False):
+    """Each recording through the reference pipeline. With ``drop_failed``, (the ones it accepts, a message per
+    one it refused) instead of raising on the first refusal."""
+    out, dropped = [], []
     for rec in recs:
         if rec.gt_joints_m is None or rec.gt_distance_m is None:
             raise RecordingError(f"{rec.source}: training and evaluation need 'gt_joints_m' and 'gt_distance_m'")
-        out.append(process_recording(rec))
-    return out
+        try:
+            out.append(process_recording(rec))
+        except RecordingError as exc:
+            if not drop_failed:
+                raise
+            dropped.append(str(exc))
+    return (out, dropped) if drop_failed else out
 
 
 def simulated(seeds, duration_s: float = SESSION_S, extended: bool = False) -> list[Recording]:

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from smartposer.runtime_ref.errors import UsageError
+from smartposer.runtime_ref.errors import DatasetTooSmall, UsageError
 
 logger = logging.getLogger(__name__)
 
@@ -355,8 +355,11 @@ def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info, workers
 
     def session(s: int, seconds: float, plain: bool = False) -> Callable[[], Any]:
         if plain:
-            return lambda: simulate_session(s, seconds)
-        return lambda: simulate_session(s, seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s))
+            return lambda: _named(simulate_session(s, seconds), f"procedural wearer {s} (plain program)")
+        return lambda: _named(
+            simulate_session(s, seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s)),
+            f"procedural wearer {s}",
+        )
 
     n_train, n_val = len(recipe.procedural_train_seeds), len(recipe.val_procedural_seeds)
     made = _parallel(
@@ -380,16 +383,22 @@ def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info, workers
         train_clips, dev_clips = ms.split(ms.clips())
 
         def mocap_train(s: int) -> Callable[[], Any]:
-            return lambda: ms.training_sessions(
-                [s],
-                recipe.mocap_seconds,
-                train_clips=train_clips,
-                transplant=recipe.transplant,
-                sensors=lambda x: sensor_profile_for(recipe, x),
-            )[0]
+            return lambda: _named(
+                ms.training_sessions(
+                    [s],
+                    recipe.mocap_seconds,
+                    train_clips=train_clips,
+                    transplant=recipe.transplant,
+                    sensors=lambda x: sensor_profile_for(recipe, x),
+                )[0],
+                f"mocap session {s}",
+            )
 
         def mocap_val(name: str, s: int) -> Callable[[], Any]:
-            return lambda: ms.test_sessions([s], recipe.val_mocap_seconds, test_clips={name: dev_clips[name]})[0]
+            return lambda: _named(
+                ms.test_sessions([s], recipe.val_mocap_seconds, test_clips={name: dev_clips[name]})[0],
+                f"mocap session {s} ({name})",
+            )
 
         n = len(recipe.mocap_train_seeds)
         made = _parallel(
@@ -410,6 +419,11 @@ def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info, workers
             f"{_span(recipe.val_mocap_seeds)}, {recipe.val_mocap_seconds:g} s"
         )
     return train, val, note
+
+
+def _named(rec: Any, source: str) -> Any:
+    """``rec`` with its source named (a simulated recording is ``<memory>``), so a dropped one can be told."""
+    return replace(rec, source=source)
 
 
 def _span(r: range) -> str:
@@ -455,7 +469,16 @@ def prepare(
 
     t0 = time.perf_counter()
     tr_recs, va_recs, note = build_sets(recipe.quick_version() if quick else recipe, log, workers)
-    tr, va = processed(tr_recs), processed(va_recs)
+    # a simulated session the reference pipeline refuses (as it would a real one: e.g. a wearer who moved
+    # during calibration) is counted and dropped; the validation set must be whole
+    tr, dropped = processed(tr_recs, drop_failed=True)
+    va = processed(va_recs)
+    for msg in dropped:
+        log(f"dropped a training session: {msg}")
+    if dropped:
+        note += f"; {len(dropped)} of {len(tr_recs)} training sessions dropped by the pipeline ({'; '.join(dropped)})"
+    if len(tr) < max(1, len(tr_recs) // 2):
+        raise DatasetTooSmall(f"{len(dropped)} of {len(tr_recs)} training sessions failed processing")
     log(
         f"data: {len(tr)} training, {len(va)} validation sessions, {sum(len(x.t) for x in tr)} training frames, "
         f"ready in {time.perf_counter() - t0:.0f} s"
