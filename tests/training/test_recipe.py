@@ -288,3 +288,27 @@ def test_wide_program_holds_poses_and_runs():
     speed = np.linalg.norm(np.diff(wrist, axis=0), axis=1) * 25
     still = np.convolve(speed < 0.05, np.ones(75), "valid") == 75  # 3 s with the wrist nearly still
     assert still.any()
+
+
+def test_a_session_the_pipeline_refuses_is_counted_and_dropped_from_training():
+    """A simulated training session the reference pipeline refuses (here the phone turns during the T-pose
+    phase) is dropped with a message naming it; without ``drop_failed`` it raises, as for a user's file."""
+    from dataclasses import replace
+
+    from scipy.spatial.transform import Rotation
+
+    from smartposer.training.data import processed
+    from smartposer.training.simulator.procedural import simulate_session
+
+    good = simulate_session(1000, 30.0)
+    quat = good.phone_quat.copy()
+    t0, t1 = good.calib_tpose
+    inside = (good.phone_t >= t0) & (good.phone_t < t1)
+    spin = Rotation.from_euler("z", np.linspace(0, 90, inside.sum()), degrees=True)
+    quat[inside] = (spin * Rotation.from_quat(quat[inside])).as_quat()
+    bad = replace(good, phone_quat=quat, source="procedural wearer 1000 (turned)")
+    kept, dropped = processed([good, bad], drop_failed=True)
+    assert len(kept) == 1 and len(dropped) == 1
+    assert "procedural wearer 1000 (turned)" in dropped[0] and "T-pose" in dropped[0]
+    with pytest.raises(RecordingError, match="T-pose"):
+        processed([good, bad])
