@@ -34,7 +34,7 @@ from .activities import (
     min_jerk,
 )
 from .kinematics import Motion, arc_rotvec, resample, retarget
-from .phases import FS, MOTION_START, STILL, TPOSE_PHASE, with_calibration_prefix
+from .phases import FS, MOTION_START, RETURN_BLEND, STILL, TPOSE_PHASE, with_calibration_prefix
 from .sensors import SensorProfile, sensor_streams
 from .trajectories import complete_orientations, device_trajectories
 from .wearer import Wearer
@@ -311,7 +311,10 @@ def _thigh_twist(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
     hz = rng.uniform(0.05, 0.4, 3)
     phase = rng.uniform(0, 2 * np.pi, 3)
     wander = np.sin(2 * np.pi * hz[None] * t[:, None] + phase[None]).sum(1) * THIGH_WANDER_SD_DEG / np.sqrt(1.5)
-    return np.radians(scale * (twist + wander))
+    # none until the T-pose is over (as the trunk's twist): a wearer stands still for calibration, and a pocket
+    # turning by up to 15 deg there failed the reference pipeline's T-pose check in 6 of 36 wide sessions
+    hold = min_jerk((t - RETURN_BLEND[0]) / (RETURN_BLEND[1] - RETURN_BLEND[0]))
+    return np.radians(scale * (twist + wander) * hold)
 
 
 #: trunk axial rotation (the shoulders turning off the hips about the spine), deg: stances held 3-10 s with
