@@ -25,7 +25,11 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint", type=Path, default=None, help="checkpoint (default: the shipped one)")
     p.add_argument("--out", type=Path, default=Path("artifacts"), help="output folder (default: ./artifacts)")
     p.add_argument("--targets", default="coreml,onnx,ort", help="comma-separated: coreml,onnx,ort (default: all)")
-    p.add_argument("--precision", default="mixed", help="Core ML precision: mixed (default), fp16 or fp32")
+    p.add_argument(
+        "--precision",
+        default="mixed",
+        help="Core ML precision: mixed (default) or fp32; on this model both make fp32 programs (docs/export.md)",
+    )
     p.add_argument("--force", action="store_true", help="replace an existing output folder (only once all checks pass)")
     p.add_argument("--trust-checkpoint-code", action="store_true", help=TRUST_HELP)
     p.add_argument(

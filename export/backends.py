@@ -16,6 +16,8 @@ import numpy as np
 
 from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
 
+from .config import WINDOW_STATE, WINDOW_STATE_LOW
+
 N9 = layout.N_OUTPUTS
 
 
@@ -210,40 +212,54 @@ class CoreMLInterpreterStep:
         from the true window. So each step always ran on the window stepping would have given it."""
         self.reset()
         frames = np.asarray(frames, np.float32)
-        state: dict[str, np.ndarray] = self.state or {}
-        carried = state[self.program.state_names[0]] if self.stateful else self.window
-        dtype = carried.dtype if self.stateful else self._window_dtype()
+        # what each step carries to the next: the state(s), or window_out for the stateless form
+        carried = dict(self.state) if self.state is not None else {"window_out": self.window}
+        dtype = None if self.stateful else self._window_dtype()
         outs: dict[str, list[np.ndarray]] = {"joints": [], "distance": [], "window_out": []}
         T, t = len(frames), 0
         while t < T:
             end = min(T, t + INTERPRETER_RUNS)
-            guesses = _rolling_windows(frames, dtype, t, end).astype(
-                carried.dtype
-            )  # guesses[k]: the window after step t + k
-            incoming = np.concatenate([carried[None], guesses[:-1, None]])  # (R, 1, 125, 25)
+            guesses = self._guesses(frames, dtype, t, end)  # guesses[name][k]: the window after step t + k
+            incoming = {n: np.concatenate([carried[n][None], g[:-1, None]]) for n, g in guesses.items()}
             inputs = {"frame": frames[t:end, None]}
             states: dict[str, np.ndarray] = {}
             if self.stateful:
-                states = {self.program.state_names[0]: incoming.copy()}
+                states = {n: v.copy() for n, v in incoming.items()}
             else:
-                inputs["window_in"] = incoming
+                inputs["window_in"] = incoming["window_out"]
             out = self.program.predict_batch(inputs, states if self.stateful else None)
-            outgoing = states[self.program.state_names[0]] if self.stateful else out["window_out"]
-            same = np.all(outgoing[:, 0] == guesses, axis=(1, 2))
+            outgoing = states if self.stateful else {"window_out": out["window_out"]}
+            same = np.logical_and.reduce([np.all(outgoing[n][:, 0] == g, axis=(1, 2)) for n, g in guesses.items()])
             keep = (
                 end - t if same.all() else int(np.argmin(same)) + 1
             )  # steps up to the first mismatch ran on true windows
             outs["joints"].append(out["joints"][:keep, 0])
             outs["distance"].append(out["distance"][:keep, 0])
-            outs["window_out"].append(outgoing[:keep, 0])
-            carried, t = outgoing[keep - 1], t + keep
-        result = {k: np.concatenate(v) for k, v in outs.items()}
-        if self.stateful:
-            self.state = {self.program.state_names[0]: carried.copy()}
-            del result["window_out"]  # the stateful model returns no window; its state stays inside
+            if not self.stateful:
+                outs["window_out"].append(outgoing["window_out"][:keep, 0])
+            carried, t = {n: v[keep - 1] for n, v in outgoing.items()}, t + keep
+        result = {k: np.concatenate(v) for k, v in outs.items() if v}
+        if self.stateful:  # the stateful model returns no window; its state stays inside
+            self.state = {n: v.copy() for n, v in carried.items()}
         else:
-            self.window = carried
+            self.window = carried["window_out"]
         return result
+
+    def _guesses(self, frames: np.ndarray, dtype, start: int, stop: int) -> dict[str, np.ndarray]:
+        """Per carried array, the window after each step ``start`` .. ``stop - 1`` as the program would hold it:
+        the stateless window in ``dtype``; one fp16 state, the frames rounded to fp16; the split state
+        (``window`` + ``window_low``), each frame's fp16 rounding and what that rounding lost, in fp16."""
+        if not self.stateful:
+            return {"window_out": _rolling_windows(frames, dtype, start, stop)}
+        names = self.program.state_names
+        if set(names) == {WINDOW_STATE.name, WINDOW_STATE_LOW.name}:
+            high = _rolling_windows(frames, np.float16, start, stop)
+            low = (_rolling_windows(frames, np.float32, start, stop) - high).astype(np.float16)
+            return {WINDOW_STATE.name: high.astype(np.float16), WINDOW_STATE_LOW.name: low}
+        if len(names) != 1:
+            raise ValueError(f"{self.program.path.name}: states {names}: the replay knows the window states only")
+        dt = self.state[names[0]].dtype  # type: ignore[index]  # stateful: reset made the state
+        return {names[0]: _rolling_windows(frames, dt, start, stop).astype(dt)}
 
 
 def _rolling_windows(frames: np.ndarray, dtype, start: int, stop: int) -> np.ndarray:

@@ -6,7 +6,7 @@ Converters, the manifest, validation and the Swift fixtures all read this; nothi
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from smartposer.runtime_ref import layout
 from smartposer.runtime_ref.enums import ArtifactFormat, ArtifactKind, Precision
@@ -70,6 +70,24 @@ WINDOW_STATE_OUT = TensorSpec(
 )
 
 
+#: The stateful Core ML model's rolling window lives in Core ML states, which are fp16 by Core ML's rule. One
+#: state (every value rounded to fp16) moved the pose by 0.67 mm; so a second state holds what that rounding
+#: lost (``window + window_low`` is the fp32 window to about 2^-22), and the stateful model is fp32 everywhere
+#: for 6 KiB more state.
+WINDOW_STATE = TensorSpec(
+    "window",
+    (1, layout.WINDOW, layout.N_FEATURES),
+    "float16",
+    "rolling window (fp16 state); zeros (a new state) start a stream: the first frame fills it",
+)
+WINDOW_STATE_LOW = TensorSpec(
+    "window_low",
+    (1, layout.WINDOW, layout.N_FEATURES),
+    "float16",
+    "what rounding the window to fp16 lost (fp16 state): window + window_low is the fp32 window",
+)
+
+
 def _batch(spec: TensorSpec) -> TensorSpec:
     return TensorSpec(spec.name, ("batch",) + spec.shape[1:], spec.dtype, spec.description)
 
@@ -119,6 +137,16 @@ class ArtifactSpec:
     description: str
     states: tuple[TensorSpec, ...] = field(default_factory=tuple)
 
+    @property
+    def split_window(self) -> bool:
+        """Whether the window is held as two fp16 states, high and low halves."""
+        return WINDOW_STATE_LOW in self.states
+
+    def with_one_window_state(self) -> ArtifactSpec:
+        """The stateful model as release 0.2.0 exported it: the window in one fp16 state (its ``validate``
+        bound is ``_STATE_FP16``)."""
+        return replace(self, states=tuple(s for s in self.states if s != WINDOW_STATE_LOW))
+
 
 COREML_WINDOW = ArtifactSpec(
     "coreml_window",
@@ -139,14 +167,7 @@ COREML_STATEFUL = ArtifactSpec(
     (JOINTS_ONE, DISTANCE_ONE),
     "iOS18",
     "SmartPoser streaming: one 25 Hz frame in, the pose of frame n-5 out; the 125-frame window is a Core ML state",
-    states=(
-        TensorSpec(
-            "window",
-            (1, layout.WINDOW, layout.N_FEATURES),
-            "float16",
-            "rolling window (fp16 state); zeros (a new state) start a stream: the first frame fills it",
-        ),
-    ),
+    states=(WINDOW_STATE, WINDOW_STATE_LOW),
 )
 COREML_STATELESS = ArtifactSpec(
     "coreml_streaming_stateless",
@@ -236,42 +257,28 @@ COREML_MAX_BOUND = 2e-3 / REPORT_ARM_SPAN_M
 
 #: Core ML bounds (arm-span units) per precision, artifact kind and output: (max, p99) of the absolute error
 #: against runtime_ref, both gated. Measured with ``python -m smartposer.validation.precision`` (the Core ML
-#: program interpreter, the shipped checkpoint, random windows and streams of two seeds plus a simulated
-#: wearer), in mm at a 1.7 m span, joints max / p99, distance max / p99:
-#:
-#: * fp32 and mixed compute every op in fp32 (``coreml_export``: every fp16 choice was measured to move the
-#:   pose): window and stateless streaming 0.004 / 0.000, distance 0.000; they share the fp32 bound of every
-#:   other artifact (1e-5 spans, 0.017 mm). The stateful model holds its window in a Core ML state, which is
-#:   fp16 by Core ML's rule: joints 0.665 / 0.115, distance 0.208 / 0.169.
-#: * fp16 (LSTMs in fp16 where the target allows: iOS 18, the stateful model; everything else fp32): window
-#:   and stateless as fp32 (their iOS 16 target keeps LSTMs fp32); stateful joints 2.313 / 0.441, distance
-#:   0.492 / 0.306 -- the one Core ML bound above 2 mm, for an opt-in precision (see docs/export.md).
-#:
-#: Each bound is 2x the figure measured (fp32 ones: the fp32 floor), so a conversion error of 2 mm fails.
+#: program interpreter, the shipped checkpoint, random windows and streams of three seeds plus a simulated
+#: wearer), max in mm at a 1.7 m span: window 0.004, stateless streaming 0.001, stateful streaming (window in
+#: two fp16 states) 0.002; distance 0.000 (p99 0.000 everywhere). Every program computes in fp32 at both
+#: precisions (``coreml_export``: every fp16 choice was measured to move the pose), so every artifact shares
+#: the fp32 bound of the ONNX ones (1e-5 spans, 0.017 mm): a conversion error of 2 mm fails, and so does one
+#: of 0.02 mm.
 _FP32_PAIR = (FP32_TOLERANCE, FP32_TOLERANCE)
-_STATE_FP16 = {"joints": (7.8e-4, 1.4e-4), "distance": (2.5e-4, 2.0e-4)}
+_FP32_BOUNDS = {"joints": _FP32_PAIR, "distance": _FP32_PAIR}
 COREML_TOLERANCES: dict[str, dict[str, dict[str, tuple[float, float]]]] = {
-    "fp32": {
-        "window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-        "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-        "streaming_stateful": _STATE_FP16,
-    },
-    "mixed": {
-        "window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-        "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-        "streaming_stateful": _STATE_FP16,
-    },
-    "fp16": {
-        "window": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-        "streaming_stateless": {"joints": _FP32_PAIR, "distance": _FP32_PAIR},
-        "streaming_stateful": {"joints": (2.8e-3, 5.2e-4), "distance": (5.8e-4, 3.6e-4)},
-    },
+    precision: {kind: _FP32_BOUNDS for kind in ("window", "streaming_stateless", "streaming_stateful")}
+    for precision in ("fp32", "mixed")
 }
+#: An 0.2.0 export's stateful model (one fp16 window state), as validate still checks it: 2x the measured
+#: joints 0.665 / 0.115 mm, distance 0.208 / 0.169 mm (max / p99).
+_STATE_FP16 = {"joints": (7.8e-4, 1.4e-4), "distance": (2.5e-4, 2.0e-4)}
 
 
 def _bounds(spec: ArtifactSpec, precision: str, output: str) -> tuple[float, float]:
     if spec.format != "coreml" or output == "window_out":  # the stateless window travels in fp32 at every precision
         return _FP32_PAIR
+    if spec.kind == ArtifactKind.STREAMING_STATEFUL and not spec.split_window:
+        return _STATE_FP16[output]
     return COREML_TOLERANCES[precision][spec.kind][output]
 
 

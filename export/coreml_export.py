@@ -6,22 +6,20 @@ joint error at a 1.7 m span). The bone projection divides by the network's raw s
 before it is amplified where that segment is short: fp16 window plumbing (slices, concats, transposes, which
 rounds the input window) 2.3 mm on the window model and 3.0 mm on the stateful one, fp16 heads 13.1 / 4.8 mm,
 an fp16 projection 4.8 / 1.4 mm, fp16 LSTMs (iOS 18 only) 2.3 mm (corrector alone 1.8, pose alone 1.8). None
-saves time: Core ML runs LSTMs on the CPU (BNNS), and the rest is a few kilobytes of data movement. So:
+saves time: Core ML runs LSTMs on the CPU (BNNS), and the rest is a few kilobytes of data movement; only fp16
+LSTMs save memory (86 KiB), at 2.3 mm, above the 2 mm parity bound, so no precision offers them. So every
+program computes in float32, and the precisions differ in the stateful model's window, which Core ML keeps in
+fp16 states:
 
-* ``fp32``: every op in float32.
-* ``mixed`` (default): the same program as fp32 -- fp16 only where it moves no pose, which on this model is
-  nowhere; the stateful model's window state is fp16 because Core ML requires fp16 states (0.67 mm max).
-* ``fp16``: fp16 LSTMs where the target allows (iOS 18, the stateful model: weights 90 KiB instead of 176),
-  fp32 where rounding is amplified (the window, the heads, the projection). On the iOS 16 targets the MIL
-  ``lstm`` op is fp32-only, so there it is the fp32 program.
+* ``mixed`` (default): one fp16 state (the window rounded to fp16: 0.67 mm max).
+* ``fp32``: two fp16 states, the window and what its rounding lost (``config.WINDOW_STATE_LOW``): fp32
+  everywhere.
 """
 
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -31,9 +29,6 @@ from smartposer.runtime_ref.errors import ConversionError
 from .config import DEFAULT_IDENTITY, ArtifactIdentity, ArtifactSpec, artifact_metadata
 from .model import SmartPoser
 from .wrappers import StatefulStreaming, StatelessStreaming, WindowModel
-
-#: the ops ``--precision fp16`` computes in fp16 (where the target allows): the LSTMs only
-FP16_OPS = frozenset({"lstm"})
 
 
 def _ct():
@@ -45,21 +40,15 @@ def _ct():
 
 
 def compute_precision(precision: str) -> object:
-    ct = _ct()
-    if precision in ("fp32", "mixed"):
-        return ct.precision.FLOAT32
-    if precision == "fp16":
-        in_fp16: Callable[[Any], bool] = lambda op: op.op_type in FP16_OPS  # noqa: E731
-        return ct.transform.FP16ComputePrecision(op_selector=in_fp16)
-    raise ConversionError(f"unknown precision {precision!r}; choose one of mixed, fp16, fp32")
+    if precision not in ("fp32", "mixed"):
+        raise ConversionError(f"unknown precision {precision!r}; choose one of mixed, fp32")
+    return _ct().precision.FLOAT32
 
 
 def _module_for(spec: ArtifactSpec, model: SmartPoser) -> torch.nn.Module:
-    return {
-        "window": WindowModel,
-        "streaming_stateless": StatelessStreaming,
-        "streaming_stateful": StatefulStreaming,
-    }[spec.kind](model).eval()
+    if spec.kind == "streaming_stateful":
+        return StatefulStreaming(model, split=spec.split_window).eval()
+    return {"window": WindowModel, "streaming_stateless": StatelessStreaming}[spec.kind](model).eval()
 
 
 def convert_coreml(
@@ -110,7 +99,7 @@ def convert_coreml(
     meta = artifact_metadata() | {
         "com.smartposer.kind": spec.kind,
         "com.smartposer.precision": precision,
-        "com.smartposer.fp32_ops": "all but lstm (fp32-only before iOS17)" if precision == "fp16" else "all",
+        "com.smartposer.fp32_ops": "all",
         "com.smartposer.source_checkpoint_sha256": checkpoint_sha256,
     }
     for k, v in meta.items():

@@ -226,6 +226,11 @@ def run_export(
     parity [4/5], manifest [5/5]; the folder is renamed into place only after all passed.
     """
     t_start = time.perf_counter()
+    if precision == "fp16":
+        raise UsageError(
+            "--precision fp16: not offered: fp16 LSTMs move the pose by 2.3 mm, above the 2 mm parity bound "
+            "(docs/export.md, Precision); choose mixed (the default) or fp32"
+        )
     if precision not in PRECISIONS:
         raise UsageError(f"--precision: unknown precision {precision!r}; choose from {','.join(PRECISIONS)}")
     targets = targets or list(TARGETS)

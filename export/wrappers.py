@@ -106,17 +106,30 @@ class StatelessStreaming(nn.Module):
 class StatefulStreaming(nn.Module):
     """frame (1, 25) -> (joints (1, 9), distance (1,)); the window is the registered buffer ``window``.
 
-    The buffer is updated with in-place slice assignment, the form coremltools turns into a Core ML state
-    write (``copy_`` into a state does not convert).
+    The buffers are updated with in-place slice assignment, the form coremltools turns into a Core ML state
+    write (``copy_`` into a state does not convert). Core ML states are fp16; with ``split`` the window is
+    held as two of them, ``window`` (the fp16 rounding) and ``window_low`` (what the rounding lost), whose sum
+    is the fp32 window to about 2^-22 relative.
     """
 
-    def __init__(self, model: SmartPoser) -> None:
+    def __init__(self, model: SmartPoser, split: bool = False) -> None:
         super().__init__()
         self.pruned = PrunedSmartPoser(model)
-        self.register_buffer("window", torch.zeros(1, model.config.window, model.config.n_features))
+        self.split = split
+        shape = (1, model.config.window, model.config.n_features)
+        self.register_buffer("window", torch.zeros(shape))
+        if split:
+            self.register_buffer("window_low", torch.zeros(shape))
 
     def forward(self, frame: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         window: torch.Tensor = self.window  # type: ignore[assignment]  # a registered buffer
-        new = roll_in(window, frame)
-        window[:, :, :] = new
-        return self.pruned(window)
+        if not self.split:
+            new = roll_in(window, frame)
+            window[:, :, :] = new
+            return self.pruned(window)
+        low: torch.Tensor = self.window_low  # type: ignore[assignment]
+        new = roll_in(window + low, frame)
+        high = new.to(torch.float16).to(torch.float32)
+        window[:, :, :] = high
+        low[:, :, :] = new - high
+        return self.pruned(new)

@@ -18,10 +18,11 @@ class Backend(StrEnum):
 
 
 class Precision(StrEnum):
-    """Core ML compute precision of an export (ONNX artifacts are always fp32)."""
+    """Core ML precision of an export (ONNX artifacts are always fp32). ``mixed`` takes fp16 wherever it saves
+    memory or time without moving the pose; on this model no measured choice qualifies, so both precisions
+    make the same fp32 programs (docs/export.md, Precision)."""
 
     MIXED = "mixed"
-    FP16 = "fp16"
     FP32 = "fp32"
 
 

@@ -1,7 +1,7 @@
 """The precision study behind ``export.coreml_export``'s precisions and ``export.config.COREML_TOLERANCES``.
 
 ``python -m smartposer.validation.precision [--checkpoint CKPT] [--choices]`` converts every Core ML variant
-at fp32, mixed and fp16, runs each through the Core ML program interpreter on the inputs every gate uses
+at fp32 and mixed, runs each through the Core ML program interpreter on the inputs every gate uses
 (random windows and streams of the export's, validate's and a third seed, and a simulated wearer), and prints
 per output the max and p99 of the abs error in mm (1.7 m arm span) against runtime_ref (fp64), the bounds
 ``export.config`` sets and the weight size of each package. ``--choices`` adds each fp16 choice alone (one op
@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from smartposer.export import backends as B
-from smartposer.export.config import REPORT_ARM_SPAN_M, TARGETS, tolerance, tolerance_p99
+from smartposer.export.config import COREML_STATEFUL, REPORT_ARM_SPAN_M, TARGETS, tolerance, tolerance_p99
 from smartposer.export.parity import ParityInputs, standard_inputs
 from smartposer.runtime_ref import SmartPoserRuntime
 
@@ -39,6 +39,8 @@ _MOVES = {
     "cast",
 }
 _PROJECTION = {"sub", "mul", "add", "reduce_sum", "sqrt", "rsqrt", "real_div"}
+#: the row of the stateful model with its window in one fp16 state (as 0.2.0 exported it)
+ONE_STATE = "one fp16 state"
 CHOICES = ("window plumbing", "heads", "projection", "corrector lstms", "pose lstms", "all lstms")
 
 
@@ -114,17 +116,19 @@ def main(argv: list[str] | None = None) -> int:
         f"{'artifact':<38} {'precision':<17} {'lstm dtype':<15} {'KiB':>6} {'joints max':>10} {'p99':>6} {'bound':>11} "
         f"{'dist max':>8} {'p99':>6} {'bound':>11}"
     )
-    rows = [(spec, prec) for spec in TARGETS["coreml"] for prec in ("fp32", "mixed", "fp16")]
+    rows = [(spec, prec) for spec in TARGETS["coreml"] for prec in ("fp32", "mixed")]
+    rows.append((COREML_STATEFUL.with_one_window_state(), ONE_STATE))
     if args.choices:
         rows += [(spec, f"fp16 {c}") for spec in TARGETS["coreml"] for c in CHOICES]
     original = coreml_export.compute_precision
     with tempfile.TemporaryDirectory() as tmp:
         for k, (spec, precision) in enumerate(rows):
             choice = precision.removeprefix("fp16 ") if precision.startswith("fp16 ") else None
+            made_at = "mixed" if choice or precision == ONE_STATE else precision
             try:
                 if choice:
                     coreml_export.compute_precision = lambda _p, c=choice: choice_precision(c)  # type: ignore[assignment]
-                mlmodel = convert_coreml(ck.model, spec, "mixed" if choice else precision, ck.sha256)
+                mlmodel = convert_coreml(ck.model, spec, made_at, ck.sha256)
             finally:
                 coreml_export.compute_precision = original
             path = save_coreml(mlmodel, Path(tmp) / f"{k}-{spec.filename}")
@@ -137,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
                 bound = (
                     ""
                     if choice
-                    else f"{tolerance(spec, precision, out) * mm:.3f}/{tolerance_p99(spec, precision, out) * mm:.3f}"
+                    else f"{tolerance(spec, made_at, out) * mm:.3f}/{tolerance_p99(spec, made_at, out) * mm:.3f}"
                 )
                 cells.append(f"{x.max():{10 if out == 'joints' else 8}.3f} {np.percentile(x, 99):6.3f} {bound:>11}")
             print(f"{spec.filename:<38} {precision:<17} {lstm:<15} {weights:6.1f} {cells[0]} {cells[1]}", flush=True)

@@ -16,7 +16,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from smartposer.export import backends as B
-from smartposer.export.config import ARTIFACTS, tolerance, tolerance_p99
+from smartposer.export.config import ARTIFACTS, PRECISIONS, WINDOW_STATE, tolerance, tolerance_p99
 from smartposer.export.metrics import Comparison, compare
 from smartposer.export.parity import ParityInputs, check_artifact, standard_inputs
 from smartposer.runtime_ref import SmartPoserRuntime, load_bundle
@@ -62,6 +62,23 @@ def _torch_from_bundle(bundle):
     return model.eval()
 
 
+def _name(entry: object) -> object:
+    return entry.get("name") if isinstance(entry, dict) else None
+
+
+def _bounds(recorded: object, spec, precision: str, ours, folder: Path, file: str) -> dict[str, float]:
+    """Per output: the smaller of the manifest's recorded bound (where it records one) and the toolkit's."""
+    table = recorded if isinstance(recorded, dict) else {}
+    out = {}
+    for o in spec.outputs:
+        bound = ours(spec, precision, o.name)
+        value = table.get(o.name, bound)
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value >= 0:
+            raise ManifestError(f"{folder}: {file}: tolerance of {o.name!r} is not a number of 0 or more: {value!r}")
+        out[o.name] = min(float(value), bound)
+    return out
+
+
 def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tuple[list[Comparison], Path]:
     folder = Path(folder)
     manifest = Manifest.read(folder)
@@ -94,18 +111,20 @@ def run_validate(folder: Path, log: Callable[[str], None] = logger.info) -> tupl
         if spec is None:
             raise ManifestError(f"{folder}: manifest lists {entry.file!r}, which this toolkit does not know")
         path = paths[entry.file]
-        recorded = entry.fields.get("tolerance") if isinstance(entry.fields.get("tolerance"), dict) else {}
-        recorded99 = entry.fields.get("tolerance_p99") if isinstance(entry.fields.get("tolerance_p99"), dict) else {}
         precision = entry.fields.get("precision", "fp32")
-        if precision not in ("fp32", "fp16", "mixed"):
+        if precision == "fp16":
+            raise ManifestError(
+                f"{folder}: {entry.file}: precision 'fp16' (an earlier release's fp16 LSTMs) is outside the 2 mm "
+                "parity bound this toolkit gates on; export again with --precision mixed or fp32"
+            )
+        if precision not in PRECISIONS:
             raise ManifestError(f"{folder}: {entry.file}: precision {precision!r} is not one this toolkit writes")
-        try:
-            tol = {o.name: float(recorded.get(o.name, tolerance(spec, precision, o.name))) for o in spec.outputs}
-            tol99 = {
-                o.name: float(recorded99.get(o.name, tolerance_p99(spec, precision, o.name))) for o in spec.outputs
-            }
-        except (TypeError, ValueError):
-            raise ManifestError(f"{folder}: {entry.file}: a recorded tolerance is not a number") from None
+        states = entry.fields.get("states")
+        if spec.split_window and isinstance(states, list) and [_name(s) for s in states] == [WINDOW_STATE.name]:
+            spec = spec.with_one_window_state()  # an 0.2.0 export: the window in one fp16 state
+        # the toolkit's bounds gate; a manifest's recorded bound can tighten one, never loosen it
+        tol = _bounds(entry.fields.get("tolerance"), spec, precision, tolerance, folder, entry.file)
+        tol99 = _bounds(entry.fields.get("tolerance_p99"), spec, precision, tolerance_p99, folder, entry.file)
         log(f"validating {entry.file}")
         rows += check_artifact(spec, path, runtime, precision, inputs, log=log, tolerances=tol, tolerances_p99=tol99)
     report = {

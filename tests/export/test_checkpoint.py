@@ -181,13 +181,21 @@ def test_runtime_ref_imports_and_runs_without_torch(repo, model, tmp_path):
 
 
 def test_every_coreml_bound_is_within_2_mm_and_gates_p99():
-    """Every default-precision (mixed) and fp32 Core ML bound is under 2 mm at a 1.7 m span; p99 bounds never
-    looser than max bounds. fp16's stateful model (opt-in, fp16 LSTMs) is the documented exception."""
-    from smartposer.export.config import COREML_MAX_BOUND, COREML_TOLERANCES, TARGETS, tolerance, tolerance_p99
+    """Every Core ML bound, at every precision offered (mixed, fp32), and the one validate keeps for 0.2.0's
+    one-state stateful model, is under 2 mm at a 1.7 m span; p99 bounds never looser than max bounds."""
+    from smartposer.export.config import (
+        COREML_MAX_BOUND,
+        COREML_STATEFUL,
+        COREML_TOLERANCES,
+        PRECISIONS,
+        TARGETS,
+        tolerance,
+        tolerance_p99,
+    )
 
-    for precision in ("fp32", "mixed"):
-        for spec in TARGETS["coreml"]:
+    for precision in PRECISIONS:
+        for spec in (*TARGETS["coreml"], COREML_STATEFUL.with_one_window_state()):
             for out in ("joints", "distance"):
                 assert tolerance(spec, precision, out) < COREML_MAX_BOUND, (precision, spec.filename, out)
                 assert tolerance_p99(spec, precision, out) <= tolerance(spec, precision, out)
-    assert set(COREML_TOLERANCES) == {"fp32", "mixed", "fp16"}
+    assert set(COREML_TOLERANCES) == set(PRECISIONS) == {"fp32", "mixed"}

@@ -119,15 +119,14 @@ def test_coreml_artifacts_metadata_and_targets(export_dir):
         for f in list(spec.description.input) + list(spec.description.output):
             assert f.shortDescription, f"{name}:{f.name} has no description"
     stateful = ct.models.MLModel(str(export_dir / "SmartPoserStreaming.mlpackage"), skip_model_load=True).get_spec()
-    (state,) = stateful.description.state
-    assert state.name == "window"
-    assert state.type.stateType.arrayType.dataType == ct.proto.FeatureTypes_pb2.ArrayFeatureType.FLOAT16
-    assert "rolling window" in state.shortDescription
+    window, low = stateful.description.state
+    assert window.name == "window" and "rolling window" in window.shortDescription
+    assert low.name == "window_low" and "lost" in low.shortDescription
 
 
 def test_mixed_precision_is_fp32_where_rounding_is_amplified(export_dir):
     """mixed keeps the window, the LSTMs, the heads and the projection in fp32 (every fp16 choice moved the pose);
-    only the stateful model's window state is fp16 (Core ML's rule)."""
+    only the stateful model's two window states are fp16 (Core ML's rule), with the casts to and from them."""
     from smartposer.export.coreml_interpreter import CoreMLProgram
 
     for name in ("SmartPoser.mlpackage", "SmartPoserStreaming.mlpackage", "SmartPoserStreamingStateless.mlpackage"):
@@ -306,7 +305,8 @@ def test_onnxruntime_backend_behind_runtime_ref_api_matches_numpy_on_every_path(
 def test_validate_fails_a_2_mm_error_in_a_converted_model(cli, export_dir, tmp_path):
     """A conversion that moves every joint by 2 mm (at a 1.7 m span) fails `smartposer validate`: the export's
     weights, with the pose head's x biases raised by 2 mm (a pure translation of the arm), converted to Core ML
-    and listed in a manifest whose hashes match, so only parity can catch it."""
+    and listed in a manifest whose hashes match and whose recorded bounds are loosened to a whole arm span, so
+    only the toolkit's own parity bounds can catch it."""
     import shutil
 
     import torch
@@ -331,7 +331,11 @@ def test_validate_fails_a_2_mm_error_in_a_converted_model(cli, export_dir, tmp_p
     for spec in (COREML_WINDOW, COREML_STATEFUL):
         path = save_coreml(convert_coreml(model.eval(), spec, "mixed", "0" * 64), folder / spec.filename)
         entry = next(a for a in manifest["artifacts"] if a["file"] == spec.filename)
-        kept.append(entry | {"sha256": tree_sha256(path), "size_bytes": tree_size(path)})
+        loose = {"joints": 1.0, "distance": 1.0}  # a manifest's own bounds cannot loosen the toolkit's gate
+        kept.append(
+            entry
+            | {"sha256": tree_sha256(path), "size_bytes": tree_size(path), "tolerance": loose, "tolerance_p99": loose}
+        )
     manifest["artifacts"] = kept
     manifest.pop("companions", None)
     (folder / MANIFEST_FILENAME).write_text(json.dumps(manifest))
@@ -344,3 +348,65 @@ def test_validate_fails_a_2_mm_error_in_a_converted_model(cli, export_dir, tmp_p
         assert joints and not any(r["passed"] for r in joints), spec.filename
         assert max(r["max_mm"] for r in joints) > 1.9, spec.filename
     assert all(r["passed"] for r in rows if r["artifact"] == "checkpoint (torch)")
+
+
+def test_stateful_model_holds_its_window_in_two_fp16_states_and_fp16_is_refused(cli, export_dir, tmp_path):
+    """The stateful model keeps its window as two fp16 states (high and low halves), so it meets the fp32 bound
+    (0.017 mm) that one fp16 state (0.67 mm) cannot; `--precision fp16` (fp16 LSTMs, 2.3 mm) is refused."""
+    import coremltools as ct
+
+    from smartposer.export.config import FP32_TOLERANCE
+
+    spec = ct.models.MLModel(str(export_dir / "SmartPoserStreaming.mlpackage"), skip_model_load=True).get_spec()
+    assert [s.name for s in spec.description.state] == ["window", "window_low"]
+    assert all(
+        s.type.stateType.arrayType.dataType == ct.proto.FeatureTypes_pb2.ArrayFeatureType.FLOAT16
+        for s in spec.description.state
+    )
+    entry = next(a for a in Manifest.read(export_dir).artifacts if a.file == "SmartPoserStreaming.mlpackage")
+    assert [s["name"] for s in entry.fields["states"]] == ["window", "window_low"]
+    assert entry.fields["tolerance"]["joints"] == FP32_TOLERANCE
+    for res in entry.fields["parity"]:
+        assert res["passed"] and res["max_abs"] <= FP32_TOLERANCE, res
+    res = cli("export", "--targets", "coreml", "--precision", "fp16", "--out", str(tmp_path / "fp16"))
+    assert res.returncode == 2 and len(res.stderr.strip().splitlines()) == 1 and "2 mm" in res.stderr
+    assert not (tmp_path / "fp16").exists()
+
+
+def test_validate_checks_a_0_2_0_stateful_model_by_its_one_state_bound(cli, export_dir, tmp_path):
+    """An export of 0.2.0 (the stateful window in one fp16 state, 0.67 mm) still validates, against the bound
+    measured for that form; a manifest saying fp16 (0.2.0's fp16 LSTMs) is refused in one line, exit 3."""
+    import shutil
+
+    from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
+    from smartposer.export.config import COREML_STATEFUL
+    from smartposer.export.coreml_export import convert_coreml, save_coreml
+    from smartposer.runtime_ref.files import tree_sha256, tree_size
+
+    spec = COREML_STATEFUL.with_one_window_state()
+    folder = tmp_path / "old"
+    folder.mkdir()
+    shutil.copy(export_dir / WEIGHTS_FILENAME, folder / WEIGHTS_FILENAME)
+    ck = load_checkpoint(DEFAULT_CHECKPOINT)
+    path = save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), folder / spec.filename)
+    manifest = Manifest.read(export_dir).to_dict()
+    entry = next(a for a in manifest["artifacts"] if a["file"] == spec.filename)
+    entry |= {"sha256": tree_sha256(path), "size_bytes": tree_size(path), "states": entry["states"][:1]}
+    entry |= {  # the bounds 0.2.0 recorded for it
+        "tolerance": {"joints": 7.8e-4, "distance": 2.5e-4},
+        "tolerance_p99": {"joints": 1.4e-4, "distance": 2.0e-4},
+    }
+    manifest["artifacts"] = [entry]
+    manifest.pop("companions", None)
+    (folder / MANIFEST_FILENAME).write_text(json.dumps(manifest))
+    res = cli("validate", str(folder), timeout=600)
+    assert res.returncode == 0, res.stdout[-2000:]
+    rows = [
+        r for r in json.loads((folder / "parity.json").read_text())["comparisons"] if r["artifact"] == spec.filename
+    ]
+    joints = [r for r in rows if r["output"] == "joints"]
+    assert joints and all(r["tolerance"] == 7.8e-4 for r in joints)
+    assert max(r["max_mm"] for r in joints) > 0.05  # one fp16 state rounds: this is the old form, not the new
+    (folder / MANIFEST_FILENAME).write_text(json.dumps(manifest | {"artifacts": [entry | {"precision": "fp16"}]}))
+    res = cli("validate", str(folder))
+    assert res.returncode == 3 and len(res.stderr.strip().splitlines()) == 1 and "fp16" in res.stderr, res.stderr

@@ -43,5 +43,6 @@ def test_io_spec_describes_the_streaming_models():
     assert [t["name"] for t in stateless["outputs"]] == ["joints", "distance", "window_out"]
     assert stateless["inputs"][1]["strides"] == [3125, 25, 1]
     stateful = arts[COREML_STATEFUL.key]
-    assert [t["name"] for t in stateful["states"]] == ["window"] and stateful["states"][0]["dtype"] == "float16"
+    assert [t["name"] for t in stateful["states"]] == ["window", "window_low"]
+    assert all(t["dtype"] == "float16" for t in stateful["states"])
     assert arts["onnx_streaming"]["inputs"][0]["strides"] is None  # dynamic batch axis

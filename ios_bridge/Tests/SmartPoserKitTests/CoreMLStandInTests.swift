@@ -95,7 +95,7 @@ final class CoreMLStandInTests: XCTestCase {
             let inputs = tensors("inputs"), outputs = tensors("outputs"), states = tensors("states")
             XCTAssertEqual(ExportIO.inputs(stateful: stateful), inputs.mapValues { $0.shape }, "\(key) inputs")
             XCTAssertEqual(ExportIO.outputs(stateful: stateful), outputs.mapValues { $0.shape }, "\(key) outputs")
-            XCTAssertEqual(stateful ? [ExportIO.stateWindow: ExportIO.windowShape] : [:], states.mapValues { $0.shape }, "\(key) states")
+            XCTAssertEqual(ExportIO.states(stateful: stateful), states.mapValues { $0.shape }, "\(key) states")
             // what the adapter actually sends
             let fake = FakeStreamingModel(stateful: stateful)
             let model = try CoreMLPoseModel(model: fake.model())

@@ -32,7 +32,7 @@ final class FakeStreamingModel {
     }
 
     var behavior: MLStandInBehavior {
-        let states = stateful ? [ExportIO.stateWindow: ExportIO.windowShape] : [:]
+        let states = ExportIO.states(stateful: stateful)
         let description = MLModelDescription(creatorDefined: creatorDefined, inputs: inputs, outputs: outputs, states: states)
         return MLStandInBehavior(description: description) { [unowned self] provider, state in try self.predict(provider, state) }
     }

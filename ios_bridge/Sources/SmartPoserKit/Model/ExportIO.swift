@@ -1,7 +1,8 @@
 /// The I/O of the exported streaming models, as `smartposer.export.config` (the ArtifactSpecs) writes them:
-/// tensor names, shapes (row-major, float32; the stateful model's window state is float16).
+/// tensor names, shapes (row-major, float32; the stateful model's window states are float16).
 ///
-/// - `SmartPoserStreaming` (stateful, iOS 18+): input `frame` [1, 25]; state `window` [1, 125, 25];
+/// - `SmartPoserStreaming` (stateful, iOS 18+): input `frame` [1, 25]; states `window` and `window_low`
+///   [1, 125, 25] (the window rounded to fp16 and what that rounding lost: their sum is the fp32 window);
 ///   outputs `joints` [1, 9], `distance` [1].
 /// - `SmartPoserStreamingStateless` (iOS 16/17): inputs `frame` [1, 25], `window_in` [1, 125, 25];
 ///   outputs `joints` [1, 9], `distance` [1], `window_out` [1, 125, 25].
@@ -11,8 +12,9 @@ public enum ExportIO {
     public static let windowOut = "window_out"
     public static let joints = "joints"
     public static let distance = "distance"
-    /// The stateful model's state name.
+    /// The stateful model's state names: the window rounded to fp16, and what that rounding lost.
     public static let stateWindow = "window"
+    public static let stateWindowLow = "window_low"
 
     public static let frameShape = [1, Layout.nFeatures]
     public static let windowShape = [1, Layout.window, Layout.nFeatures]
@@ -22,6 +24,11 @@ public enum ExportIO {
     /// Input names of the stateful (`stateful == true`) or stateless streaming model.
     public static func inputs(stateful: Bool) -> [String: [Int]] {
         stateful ? [frame: frameShape] : [frame: frameShape, windowIn: windowShape]
+    }
+
+    /// State names and shapes of the stateful (`stateful == true`) or stateless streaming model.
+    public static func states(stateful: Bool) -> [String: [Int]] {
+        stateful ? [stateWindow: windowShape, stateWindowLow: windowShape] : [:]
     }
 
     /// Output names and shapes of the stateful or stateless streaming model.
