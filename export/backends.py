@@ -257,7 +257,9 @@ class CoreMLInterpreterStep:
             low = (_rolling_windows(frames, np.float32, start, stop) - high).astype(np.float16)
             return {WINDOW_STATE.name: high.astype(np.float16), WINDOW_STATE_LOW.name: low}
         if len(names) != 1:
-            raise ValueError(f"{self.program.path.name}: states {names}: the replay knows the window states only")
+            from .coreml_interpreter import InterpreterError
+
+            raise InterpreterError(f"{self.program.path.name}: states {names}: the replay knows the window states only")
         dt = self.state[names[0]].dtype  # type: ignore[index]  # stateful: reset made the state
         return {names[0]: _rolling_windows(frames, dt, start, stop).astype(dt)}
 
