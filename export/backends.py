@@ -253,15 +253,30 @@ class CoreMLInterpreterStep:
             return {"window_out": _rolling_windows(frames, dtype, start, stop)}
         names = self.program.state_names
         if set(names) == {WINDOW_STATE.name, WINDOW_STATE_LOW.name}:
-            high = _rolling_windows(frames, np.float16, start, stop)
-            low = (_rolling_windows(frames, np.float32, start, stop) - high).astype(np.float16)
-            return {WINDOW_STATE.name: high.astype(np.float16), WINDOW_STATE_LOW.name: low}
+            # a frame enters as split(frame); every later step re-splits high + low, which can move a value
+            # that rounds to a tie (tiny ones, near fp16's subnormals) once and then holds
+            entered = _split(frames)
+            held = _split(entered[0].astype(np.float32) + entered[1].astype(np.float32))
+            out = {}
+            for name, now, later in zip((WINDOW_STATE.name, WINDOW_STATE_LOW.name), entered, held, strict=True):
+                w = _rolling_windows(later.astype(np.float32), np.float32, start, stop)
+                w[:, -1] = now[start:stop]  # the newest row has not been re-split yet
+                if start == 0:  # the first frame fills the empty window: every row is newly entered
+                    w[0] = now[0]
+                out[name] = w.astype(np.float16)
+            return out
         if len(names) != 1:
             from .coreml_interpreter import InterpreterError
 
             raise InterpreterError(f"{self.program.path.name}: states {names}: the replay knows the window states only")
         dt = self.state[names[0]].dtype  # type: ignore[index]  # stateful: reset made the state
         return {names[0]: _rolling_windows(frames, dt, start, stop).astype(dt)}
+
+
+def _split(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(high, low) in fp16: ``x`` rounded to fp16 and what that rounding lost, as the stateful model stores it."""
+    high = x.astype(np.float16)
+    return high, (x - high.astype(np.float32)).astype(np.float16)
 
 
 def _rolling_windows(frames: np.ndarray, dtype, start: int, stop: int) -> np.ndarray:

@@ -293,7 +293,18 @@ def test_batched_stream_replay_is_stepping(tmp_path, model, kind, monkeypatch):
                 return w
 
             monkeypatch.setattr(B, "_rolling_windows", wrong)
+        batches = []
+        real_batch = backend.program.predict_batch
+        monkeypatch.setattr(
+            backend.program,
+            "predict_batch",
+            lambda i, s=None, b=batches, real=real_batch: b.append(1) or real(i, s),
+            raising=False,
+        )
         got = B.run_stream(backend, frames)
+        monkeypatch.setattr(backend.program, "predict_batch", real_batch)
         assert got.keys() == want.keys(), label
         for k in want:
             np.testing.assert_array_equal(got[k], want[k], err_msg=f"{label}: {k}")
+        if not corrupt:  # right predictions: one batch per 16 steps (both states of the stateful model predicted)
+            assert len(batches) == 3, (label, len(batches))
