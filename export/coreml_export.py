@@ -8,12 +8,9 @@ rounds the input window) 2.3 mm on the window model and 3.0 mm on the stateful o
 an fp16 projection 4.8 / 1.4 mm, fp16 LSTMs (iOS 18 only) 2.3 mm (corrector alone 1.8, pose alone 1.8). None
 saves time: Core ML runs LSTMs on the CPU (BNNS), and the rest is a few kilobytes of data movement; only fp16
 LSTMs save memory (86 KiB), at 2.3 mm, above the 2 mm parity bound, so no precision offers them. So every
-program computes in float32, and the precisions differ in the stateful model's window, which Core ML keeps in
-fp16 states:
-
-* ``mixed`` (default): one fp16 state (the window rounded to fp16: 0.67 mm max).
-* ``fp32``: two fp16 states, the window and what its rounding lost (``config.WINDOW_STATE_LOW``): fp32
-  everywhere.
+program computes in float32 at both precisions (``mixed``, the default, and ``fp32`` make the same programs on
+this model). The stateful model keeps its window in two fp16 states, the window and what its rounding lost
+(``config.WINDOW_STATE_LOW``), because one fp16 state moved the pose by 0.67 mm: it is fp32 everywhere.
 """
 
 from __future__ import annotations
