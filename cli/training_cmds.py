@@ -312,10 +312,8 @@ def run_recipe_cmd(args) -> int:
     ]
     if given:
         raise UsageError(f"--recipe declares the whole run: {given[0]} does not apply (edit the recipe instead)")
-    if isinstance(args.seed_offset, bool) or not 0 <= args.seed_offset <= 1_000_000:
-        raise UsageError(f"--seed-offset {args.seed_offset}: needs a whole number from 0 to 1,000,000")
-    if not 1 <= args.threads <= 256:
-        raise UsageError(f"--threads {args.threads}: needs a whole number from 1 to 256")
+    check_range(args.seed_offset, "--seed-offset", 0, 1_000_000)
+    check_range(args.threads, "--threads", 1, 256)
     runs = run_recipe(
         args.recipe,
         args.out_dir,
