@@ -302,19 +302,39 @@ def test_onnxruntime_backend_behind_runtime_ref_api_matches_numpy_on_every_path(
         SmartPoserRuntime.from_export(export_dir, backend="tpu")
 
 
+def _converted_export(export_dir, folder, model, specs, fields, checkpoint_sha256: str = "0" * 64) -> dict:
+    """``folder``: ``export_dir``'s weights and ``model`` converted to each Core ML spec of ``specs``, listed in a
+    manifest (``export_dir``'s entries with the new hashes and ``fields(entry)``) that ``verify`` accepts, so
+    only parity can tell it from a real export. Returns the manifest written."""
+    import shutil
+
+    from smartposer.export.coreml_export import convert_coreml, save_coreml
+    from smartposer.runtime_ref.files import tree_sha256, tree_size
+
+    folder.mkdir()
+    shutil.copy(export_dir / WEIGHTS_FILENAME, folder / WEIGHTS_FILENAME)
+    manifest = Manifest.read(export_dir).to_dict()
+    entries = []
+    for spec in specs:
+        path = save_coreml(convert_coreml(model, spec, "mixed", checkpoint_sha256), folder / spec.filename)
+        entry = next(a for a in manifest["artifacts"] if a["file"] == spec.filename)
+        entries.append(entry | {"sha256": tree_sha256(path), "size_bytes": tree_size(path)} | fields(entry))
+    manifest["artifacts"] = entries
+    manifest.pop("companions", None)
+    (folder / MANIFEST_FILENAME).write_text(json.dumps(manifest))
+    return manifest
+
+
 def test_validate_fails_a_2_mm_error_in_a_converted_model(cli, export_dir, tmp_path):
     """A conversion that moves every joint by 2 mm (at a 1.7 m span) fails `smartposer validate`: the export's
     weights, with the pose head's x biases raised by 2 mm (a pure translation of the arm), converted to Core ML
     and listed in a manifest whose hashes match and whose recorded bounds are loosened to a whole arm span, so
     only the toolkit's own parity bounds can catch it."""
-    import shutil
 
     import torch
 
     from smartposer.export.config import COREML_MAX_BOUND, COREML_STATEFUL, COREML_WINDOW, REPORT_ARM_SPAN_M
-    from smartposer.export.coreml_export import convert_coreml, save_coreml
     from smartposer.export.model import SmartPoser
-    from smartposer.runtime_ref.files import tree_sha256, tree_size
 
     bundle = load_bundle(export_dir / WEIGHTS_FILENAME)
     model = SmartPoser(bundle.config)
@@ -324,21 +344,14 @@ def test_validate_fails_a_2_mm_error_in_a_converted_model(cli, export_dir, tmp_p
     with torch.no_grad():
         model.pose.head.bias[[0, 3, 6]] += shift  # shoulder, elbow and wrist x: the projected arm moves by `shift`
     folder = tmp_path / "shifted"
-    folder.mkdir()
-    shutil.copy(export_dir / WEIGHTS_FILENAME, folder / WEIGHTS_FILENAME)
-    manifest = Manifest.read(export_dir).to_dict()
-    kept = []
-    for spec in (COREML_WINDOW, COREML_STATEFUL):
-        path = save_coreml(convert_coreml(model.eval(), spec, "mixed", "0" * 64), folder / spec.filename)
-        entry = next(a for a in manifest["artifacts"] if a["file"] == spec.filename)
-        loose = {"joints": 1.0, "distance": 1.0}  # a manifest's own bounds cannot loosen the toolkit's gate
-        kept.append(
-            entry
-            | {"sha256": tree_sha256(path), "size_bytes": tree_size(path), "tolerance": loose, "tolerance_p99": loose}
-        )
-    manifest["artifacts"] = kept
-    manifest.pop("companions", None)
-    (folder / MANIFEST_FILENAME).write_text(json.dumps(manifest))
+    loose = {"joints": 1.0, "distance": 1.0}  # a manifest's own bounds cannot loosen the toolkit's gate
+    _converted_export(
+        export_dir,
+        folder,
+        model.eval(),
+        (COREML_WINDOW, COREML_STATEFUL),
+        lambda e: {"tolerance": loose, "tolerance_p99": loose},
+    )
     assert verify(folder) == []
     res = cli("validate", str(folder), timeout=600)
     assert res.returncode != 0, res.stdout[-2000:]
@@ -376,29 +389,19 @@ def test_stateful_model_holds_its_window_in_two_fp16_states_and_fp16_is_refused(
 def test_validate_checks_a_0_2_0_stateful_model_by_its_one_state_bound(cli, export_dir, tmp_path):
     """An export of 0.2.0 (the stateful window in one fp16 state, 0.67 mm) still validates, against the bound
     measured for that form; a manifest saying fp16 (0.2.0's fp16 LSTMs) is refused in one line, exit 3."""
-    import shutil
-
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
     from smartposer.export.config import COREML_STATEFUL
-    from smartposer.export.coreml_export import convert_coreml, save_coreml
-    from smartposer.runtime_ref.files import tree_sha256, tree_size
 
     spec = COREML_STATEFUL.with_one_window_state()
     folder = tmp_path / "old"
-    folder.mkdir()
-    shutil.copy(export_dir / WEIGHTS_FILENAME, folder / WEIGHTS_FILENAME)
-    ck = load_checkpoint(DEFAULT_CHECKPOINT)
-    path = save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), folder / spec.filename)
-    manifest = Manifest.read(export_dir).to_dict()
-    entry = next(a for a in manifest["artifacts"] if a["file"] == spec.filename)
-    entry |= {"sha256": tree_sha256(path), "size_bytes": tree_size(path), "states": entry["states"][:1]}
-    entry |= {  # the bounds 0.2.0 recorded for it
+    old = {  # one state, and the bounds 0.2.0 recorded for it
         "tolerance": {"joints": 7.8e-4, "distance": 2.5e-4},
         "tolerance_p99": {"joints": 1.4e-4, "distance": 2.0e-4},
     }
-    manifest["artifacts"] = [entry]
-    manifest.pop("companions", None)
-    (folder / MANIFEST_FILENAME).write_text(json.dumps(manifest))
+    ck = load_checkpoint(DEFAULT_CHECKPOINT)
+    one_state = lambda e: old | {"states": e["states"][:1]}  # noqa: E731
+    manifest = _converted_export(export_dir, folder, ck.model, (spec,), one_state, ck.sha256)
+    (entry,) = manifest["artifacts"]
     res = cli("validate", str(folder), timeout=600)
     assert res.returncode == 0, res.stdout[-2000:]
     rows = [

@@ -537,50 +537,18 @@ def test_ceiling_trains_on_the_held_out_clips_and_says_so(monkeypatch):
     assert note.startswith("ANALYSIS ONLY, NEVER SHIP") and note.endswith("the default mix")
 
 
-def test_simulate_motion_cli_writes_recordings_from_a_motion_file(tmp_path):
-    import subprocess
-    import sys
-
+def test_simulate_motion_cli_writes_recordings_from_a_motion_file(tmp_path, cli):
     m = _standing(60, np.zeros(60))
     np.savez(tmp_path / "stand.npz", rate_hz=np.array(m.rate_hz), **m.joints)
-    res = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "smartposer.cli",
-            "simulate",
-            "--motion",
-            str(tmp_path / "stand.npz"),
-            "--wearers",
-            "1",
-            "--out",
-            str(tmp_path / "recs"),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    args = ("simulate", "--motion", str(tmp_path / "stand.npz"), "--wearers", "1", "--out", str(tmp_path / "recs"))
+    res = cli(*args)
     assert res.returncode == 0, res.stderr[-2000:]
     from smartposer.runtime_ref.recording import load_recording
 
     (path,) = sorted((tmp_path / "recs").glob("*.npz"))
     rec = load_recording(path)
     assert rec.gt_joints_m is not None and rec.phone_t[-1] > 30
-    again = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "smartposer.cli",
-            "simulate",
-            "--motion",
-            str(tmp_path / "stand.npz"),
-            "--wearers",
-            "1",
-            "--out",
-            str(tmp_path / "recs"),
-        ],
-        capture_output=True,
-        text=True,
-    )
+    again = cli(*args)
     assert again.returncode == 2 and "--force" in again.stderr
 
 
