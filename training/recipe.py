@@ -29,12 +29,13 @@ from smartposer.runtime_ref.errors import DatasetTooSmall, UsageError
 
 logger = logging.getLogger(__name__)
 
-RECIPE_VERSION = 1
+RECIPE_VERSION = 2
 MAX_RECIPE_BYTES = 64 * 1024
 PROGRAMS = ("plain", "extended", "wide")
 MAX_SEED = 2**31 - 1
 MAX_SESSIONS = 5000
 MAX_STAGES = 16
+MAX_BLOCKS = 8
 MODELS = ("full", "imu_only")
 FILES = {"full": "smartposer_default.pt", "imu_only": "smartposer_imu_only.pt"}
 
@@ -49,13 +50,29 @@ class Stage:
 
 
 @dataclass(frozen=True)
+class ProceduralBlock:
+    """One ``[[data.procedural]]`` table: training wearers simulated in one program, this share of them with
+    randomised sensors (the rest keep the fixed sensor models)."""
+
+    program: str
+    seeds: range
+    seconds: float
+    sensor_randomisation: float
+
+    @property
+    def label(self) -> str:
+        return (
+            f"{self.program} program, wearers {_span(self.seeds)}, {self.seconds:g} s, "
+            f"{self.sensor_randomisation:.0%} with randomised sensors"
+        )
+
+
+@dataclass(frozen=True)
 class Recipe:
     path: Path
     sha256: str
     name: str
-    program: str
-    procedural_train_seeds: range
-    procedural_seconds: float
+    procedural: tuple[ProceduralBlock, ...]
     mocap_train_seeds: range
     mocap_seconds: float
     transplant: float
@@ -73,18 +90,30 @@ class Recipe:
     imu_only: bool
     quick: dict[str, Any] = field(default_factory=dict)
 
+    @property
+    def program(self) -> str:
+        """The first block's program: the validation wearers with randomised sensors are simulated in it."""
+        return self.procedural[0].program
+
+    @property
+    def procedural_train_seeds(self) -> list[int]:
+        return [s for b in self.procedural for s in b.seeds]
+
     def quick_version(self) -> Recipe:
-        """The ``[quick]`` smoke run: a few short procedural wearers, no motion capture unless asked, each
-        stage ``epochs`` long."""
+        """The ``[quick]`` smoke run: a few short procedural wearers of the first block, no motion capture
+        unless asked, each stage ``epochs`` long."""
         q = self.quick
         mocap = q.get("mocap", False)
+        first = self.procedural[0]
         return replace(
             self,
-            procedural_train_seeds=q.get(
-                "procedural_train_seeds",
-                range(self.procedural_train_seeds.start, self.procedural_train_seeds.start + 3),
+            procedural=(
+                replace(
+                    first,
+                    seeds=q.get("procedural_train_seeds", range(first.seeds.start, first.seeds.start + 3)),
+                    seconds=q.get("procedural_seconds", 80.0),  # 3 x 80 s: enough windows to train on
+                ),
             ),
-            procedural_seconds=q.get("procedural_seconds", 80.0),  # 3 x 80 s: enough windows to train on
             val_procedural_seeds=q.get(
                 "validation_procedural_seeds",
                 range(self.val_procedural_seeds.start, self.val_procedural_seeds.start + 1),
@@ -192,9 +221,7 @@ def parse_recipe(path: str | Path) -> Recipe:
     d = _keys(
         doc["data"],
         {
-            "program",
-            "procedural_train_seeds",
-            "procedural_seconds",
+            "procedural",
             "mocap_train_seeds",
             "mocap_seconds",
             "transplant",
@@ -202,9 +229,29 @@ def parse_recipe(path: str | Path) -> Recipe:
             "sensor_seed",
             "held_out_uwb_family",
         },
-        {"program", "procedural_train_seeds", "procedural_seconds"},
+        {"procedural"},
         f"{w}: [data]",
     )
+    randomisation = _num(d.get("sensor_randomisation", 0.0), f"{w}: [data].sensor_randomisation", 0.0, 1.0)
+    blocks_raw = d["procedural"]
+    if not isinstance(blocks_raw, list) or not 1 <= len(blocks_raw) <= MAX_BLOCKS:
+        _fail(f"{w}: [data].procedural", f"needs 1 to {MAX_BLOCKS} [[data.procedural]] tables")
+    blocks: list[ProceduralBlock] = []
+    for k, b in enumerate(blocks_raw):
+        bw = f"{w}: [data].procedural[{k}]"
+        _keys(b, {"program", "seeds", "seconds", "sensor_randomisation"}, {"program", "seeds", "seconds"}, bw)
+        block = ProceduralBlock(
+            program=_str(b["program"], f"{bw}.program", PROGRAMS),
+            seeds=_seeds(b["seeds"], f"{bw}.seeds"),
+            seconds=_num(b["seconds"], f"{bw}.seconds", 20.0, 3600.0),
+            sensor_randomisation=_num(
+                b.get("sensor_randomisation", randomisation), f"{bw}.sensor_randomisation", 0.0, 1.0
+            ),
+        )
+        for other in blocks:
+            if set(block.seeds) & set(other.seeds):
+                _fail(f"{bw}.seeds", f"overlaps the seeds of an earlier block ({_span(other.seeds)})")
+        blocks.append(block)
     v = _keys(
         doc["validation"],
         {"procedural_seeds", "procedural_seconds", "mocap_seeds", "mocap_seconds"},
@@ -266,15 +313,13 @@ def parse_recipe(path: str | Path) -> Recipe:
         path=path,
         sha256=hashlib.sha256(raw).hexdigest(),
         name=_str(doc["name"], f"{w}: name"),
-        program=_str(d["program"], f"{w}: [data].program", PROGRAMS),
-        procedural_train_seeds=_seeds(d["procedural_train_seeds"], f"{w}: [data].procedural_train_seeds"),
-        procedural_seconds=_num(d["procedural_seconds"], f"{w}: [data].procedural_seconds", 20.0, 3600.0),
+        procedural=tuple(blocks),
         mocap_train_seeds=_seeds(
             d.get("mocap_train_seeds", [0, 0]), f"{w}: [data].mocap_train_seeds", allow_empty=True
         ),
         mocap_seconds=_num(d.get("mocap_seconds", 60.0), f"{w}: [data].mocap_seconds", 10.0, 3600.0),
         transplant=_num(d.get("transplant", 0.0), f"{w}: [data].transplant", 0.0, 1.0),
-        sensor_randomisation=_num(d.get("sensor_randomisation", 0.0), f"{w}: [data].sensor_randomisation", 0.0, 1.0),
+        sensor_randomisation=randomisation,
         sensor_seed=_int(d.get("sensor_seed", 0), f"{w}: [data].sensor_seed", 0, MAX_SEED),
         held_out_uwb_family=None if held is None else _str(held, f"{w}: [data].held_out_uwb_family", UWB_FAMILIES),
         val_procedural_seeds=_seeds(v["procedural_seeds"], f"{w}: [validation].procedural_seeds"),
@@ -294,7 +339,7 @@ def parse_recipe(path: str | Path) -> Recipe:
     if train_seeds & set(recipe.val_procedural_seeds):
         _fail(
             f"{w}: [validation].procedural_seeds",
-            "overlaps [data].procedural_train_seeds: validation wearers must be new",
+            "overlaps the seeds of a [[data.procedural]] block: validation wearers must be new",
         )
     if set(recipe.mocap_train_seeds) & set(recipe.val_mocap_seeds):
         _fail(f"{w}: [validation].mocap_seeds", "overlaps [data].mocap_train_seeds")
@@ -312,12 +357,13 @@ def parse_recipe(path: str | Path) -> Recipe:
 # ---------------------------------------------------------------------------------------------- data
 
 
-def sensor_profile_for(recipe: Recipe, seed: int):
-    """The ``SensorProfile`` of training session ``seed`` (None: the fixed models), from its own stream."""
+def sensor_profile_for(recipe: Recipe, seed: int, share: float | None = None):
+    """The ``SensorProfile`` of training session ``seed`` (None: the fixed models), from its own stream;
+    ``share``: the chance of a random profile (a procedural block's; default the recipe's)."""
     from smartposer.training.simulator.sensors import SensorProfile
 
     rng = np.random.default_rng([recipe.sensor_seed, int(seed)])
-    if rng.random() >= recipe.sensor_randomisation:
+    if rng.random() >= (recipe.sensor_randomisation if share is None else share):
         return None
     exclude = (recipe.held_out_uwb_family,) if recipe.held_out_uwb_family else ()
     return SensorProfile.random(rng, exclude=exclude)
@@ -350,31 +396,30 @@ def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info, workers
     processes simulate the sessions (each session is made from its own seed: the same recordings either way)."""
     from smartposer.training.simulator.procedural import simulate_session
 
-    wide, extended = recipe.program == "wide", recipe.program in ("extended", "wide")
     t0 = time.perf_counter()
 
-    def session(s: int, seconds: float, plain: bool = False) -> Callable[[], Any]:
-        if plain:
-            return lambda: _named(simulate_session(s, seconds), f"procedural wearer {s} (plain program)")
+    def session(s: int, seconds: float, program: str, share: float | None = None) -> Callable[[], Any]:
+        wide, extended = program == "wide", program in ("extended", "wide")
         return lambda: _named(
-            simulate_session(s, seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s)),
-            f"procedural wearer {s}",
+            simulate_session(s, seconds, extended=extended, wide=wide, sensors=sensor_profile_for(recipe, s, share)),
+            f"procedural wearer {s} ({program} program)",
         )
 
     n_train, n_val = len(recipe.procedural_train_seeds), len(recipe.val_procedural_seeds)
     made = _parallel(
-        [session(s, recipe.procedural_seconds) for s in recipe.procedural_train_seeds]
-        + [session(s, recipe.val_procedural_seconds) for s in recipe.val_procedural_seeds]
-        + [session(s, recipe.val_procedural_seconds, plain=True) for s in recipe.val_procedural_seeds],
+        [session(s, b.seconds, b.program, b.sensor_randomisation) for b in recipe.procedural for s in b.seeds]
+        + [session(s, recipe.val_procedural_seconds, recipe.program) for s in recipe.val_procedural_seeds]
+        + [session(s, recipe.val_procedural_seconds, "plain", 0.0) for s in recipe.val_procedural_seeds],
         workers,
     )
     train, val = made[:n_train], made[n_train : n_train + 2 * n_val]
     log(f"procedural: {len(train)} training, {len(val)} validation sessions in {time.perf_counter() - t0:.0f} s")
     note = (
-        f"procedural simulation ({recipe.program} program), wearers {_span(recipe.procedural_train_seeds)} (train, "
-        f"{recipe.procedural_seconds:g} s, {recipe.sensor_randomisation:.0%} with randomised sensors, UWB family "
-        f"{recipe.held_out_uwb_family or 'none'} held out), {_span(recipe.val_procedural_seeds)} (validation, "
-        f"{recipe.program} program with randomised sensors and the plain program with the fixed ones)"
+        "procedural simulation: "
+        + "; ".join(b.label for b in recipe.procedural)
+        + f" (train, UWB family {recipe.held_out_uwb_family or 'none'} held out), wearers "
+        f"{_span(recipe.val_procedural_seeds)} (validation, {recipe.program} program with randomised sensors and "
+        "the plain program with the fixed ones)"
     )
     if len(recipe.mocap_train_seeds) or len(recipe.val_mocap_seeds):
         from smartposer.training.simulator import mocap_sets as ms

@@ -51,7 +51,7 @@ def _variant(tmp_path: Path, repo: Path, old: str, new: str) -> Path:
 @pytest.mark.parametrize(
     "old, new, says",
     [
-        ("version = 1", "version = 2", "version"),
+        ("version = 2", "version = 3", "version"),
         ('name = "default"', 'name = "default"\nflavour = "x"', "unknown key 'flavour'"),
         ("epochs = 60", 'epochs = "30"', "stages[0].epochs"),
         ("epochs = 60", "epochs = 0", "stages[0].epochs"),
@@ -59,7 +59,9 @@ def _variant(tmp_path: Path, repo: Path, old: str, new: str) -> Path:
         ("lr = 1e-3", "lr = nan", "stages[0].lr"),
         ("patience = 15", "patience = true", "stages[0].patience"),
         ("average_from = 5", "average_from = 40", "average_from"),
-        ('program = "wide"', 'program = "everything"', "[data].program"),
+        ('program = "wide"', 'program = "everything"', "[data].procedural[0].program"),
+        ("seeds = [1100, 1136]", "seeds = [1060, 1080]", "overlaps the seeds of an earlier block"),
+        ("sensor_randomisation = 0.0", "sensor_randomisation = 2", "[data].procedural[1].sensor_randomisation"),
         ("transplant = 0.5", "transplant = 1.5", "[data].transplant"),
         ('held_out_uwb_family = "multipath"', 'held_out_uwb_family = "cosmic rays"', "held_out_uwb_family"),
         ("procedural_seeds = [2000, 2006]", "procedural_seeds = [1030, 1040]", "overlaps"),
@@ -68,7 +70,7 @@ def _variant(tmp_path: Path, repo: Path, old: str, new: str) -> Path:
         ('stages = ["long", "restart", "polish"]', 'stages = ["long", "nope"]', "[average].stages"),
         ("imu_only = true", "imu_only = 1", "[ablation].imu_only"),
         ("epochs = 1\n", "epochs = 1\nepochz = 2\n", "[quick]"),
-        ("version = 1", "version = [", "not valid TOML"),
+        ("version = 2", "version = [", "not valid TOML"),
     ],
 )
 def test_recipe_refuses_bad_input_in_one_line(tmp_path, repo, old, new, says):
@@ -93,10 +95,13 @@ def test_recipe_refuses_non_files_and_huge_files(tmp_path, cli):
 
 def test_default_recipe_parses():
     r = parse_recipe(RECIPE)
-    assert r.program == "wide" and r.imu_only and [s.name for s in r.stages] == ["fast", "long", "restart", "polish"]
+    assert [b.program for b in r.procedural] == ["wide", "extended"] and r.program == "wide" and r.imu_only
+    assert [s.name for s in r.stages] == ["fast", "long", "restart", "polish"]
     assert r.held_out_uwb_family in UWB_FAMILIES
     q = r.quick_version()
     assert len(q.mocap_train_seeds) == 0 and all(s.epochs == 1 for s in q.stages)
+    assert len(q.procedural) == 1 and q.procedural[0].program == "wide"
+    assert [b.sensor_randomisation for b in r.procedural] == [r.sensor_randomisation, 0.0]
 
 
 # --------------------------------------------------------------------------------------------- ASF/AMC
