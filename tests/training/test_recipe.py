@@ -317,3 +317,38 @@ def test_a_session_the_pipeline_refuses_is_counted_and_dropped_from_training():
     assert "procedural wearer 1000 (turned)" in dropped[0] and "T-pose" in dropped[0]
     with pytest.raises(RecordingError, match="T-pose"):
         processed([good, bad])
+
+
+def test_each_procedural_block_is_simulated_in_its_program_with_its_sensor_share(tmp_path, repo):
+    """``build_sets`` makes every block's wearers in that block's program: a block with share 0 keeps the fixed
+    sensor models (the session equals a plain ``simulate_session`` of that program), a block with share 1 draws
+    a profile for every wearer (the UWB stream differs)."""
+    from smartposer.training.recipe import build_sets, sensor_profile_for
+
+    text = (repo / RECIPE).read_text()
+    text = text.replace("seeds = [1000, 1072]", "seeds = [1000, 1001]").replace(
+        "seeds = [1100, 1136]", "seeds = [1100, 1101]"
+    )
+    text = text.replace("seconds = 150.0", "seconds = 40.0").replace(
+        "sensor_randomisation = 0.6", "sensor_randomisation = 1.0"
+    )
+    text = text.replace("procedural_seeds = [2000, 2006]", "procedural_seeds = [2000, 2001]")
+    text = text.replace("procedural_seconds = 120.0", "procedural_seconds = 30.0")
+    text = text.replace("mocap_train_seeds = [6000, 6180]", "mocap_train_seeds = [0, 0]")
+    text = text.replace("mocap_seeds = [6500, 6502]", "mocap_seeds = [0, 0]")
+    p = tmp_path / "two_blocks.toml"
+    p.write_text(text)
+    r = parse_recipe(p)
+    assert [(b.program, b.sensor_randomisation) for b in r.procedural] == [("wide", 1.0), ("extended", 0.0)]
+    assert sensor_profile_for(r, 1100, 0.0) is None and sensor_profile_for(r, 1000) is not None
+    train, val, note = build_sets(r)
+    assert [x.source for x in train] == [
+        "procedural wearer 1000 (wide program)",
+        "procedural wearer 1100 (extended program)",
+    ]
+    assert len(val) == 2 and "extended program, wearers 1100-1100" in note and "wide program, wearers 1000-1000" in note
+    fixed = simulate_session(1100, 40.0, extended=True)
+    np.testing.assert_array_equal(train[1].uwb_distance_m, fixed.uwb_distance_m)
+    drawn = simulate_session(1000, 40.0, extended=True, wide=True)
+    np.testing.assert_array_equal(train[0].gt_joints_m, drawn.gt_joints_m)
+    assert not np.array_equal(train[0].uwb_distance_m, drawn.uwb_distance_m, equal_nan=True)
