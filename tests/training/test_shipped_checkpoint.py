@@ -22,18 +22,17 @@ pytestmark = [pytest.mark.slow]
 # Two held-out simulated wearers (test seeds, never trained on), 60 s each, run through the checkpoint's
 # torch model (`export.torch_runtime`, what `smartposer evaluate` uses; runtime_ref agrees to 1e-7 arm
 # spans and is the runtime of the motion-capture test below). Measured with the shipped checkpoints on
-# this machine (the mean of five stage-12-14 checkpoints and the IMU-only mean of four, `smartposer average`),
-# with the sensor noise set against real IMU (real_imu): elbow+wrist median 7.58 cm full, 10.25 cm IMU-only
-# (mean 7.84 vs 10.18), UWB raw 18.6 -> corrected 5.1 cm. The bounds sit 9-18 % above, so the platform's
-# float rounding passes and a real regression fails. (Stage 11, the previous default, measured 7.50 cm here
-# and 6.07 cm on all 8 test wearers: these two wearers are the harder ones.)
+# this machine (the recipe's pair, `smartposer train --recipe training/recipes/default.toml --seed-offset 1`),
+# with the sensor noise set against real IMU (real_imu): elbow+wrist median 6.52 cm full, 8.06 cm IMU-only
+# (mean 6.87 vs 8.52), UWB raw 18.6 -> corrected 4.7 cm. The bounds sit 10-15 % above, so the platform's
+# float rounding passes and a real regression fails. (The earlier shipped chain measured 7.58 cm here.)
 SEEDS = (3000, 3001)
-BOUND_ELBOW_WRIST_MEDIAN_CM = 8.3
-BOUND_CORRECTED_UWB_CM = 6.0
+BOUND_ELBOW_WRIST_MEDIAN_CM = 7.2
+BOUND_CORRECTED_UWB_CM = 5.4
 # Held-out motion capture (clips never trained on, with simulated sensors): one wearer each of walk and
-# punch, 25 s. Measured: elbow+wrist median 7.63 cm (runtime_ref, numpy; stage 11 7.24 cm, stage 6 8.14 cm,
-# stage 4 9.66 cm), the mean-pose constant 38.52 cm.
-BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM = 8.5
+# punch, 25 s. Measured: elbow+wrist median 7.15 cm (runtime_ref, numpy; the earlier chain 7.63 cm), the
+# mean-pose constant 38.52 cm.
+BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM = 7.9
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +52,22 @@ def test_shipped_checkpoints_load_and_are_trained():
     assert load_checkpoint(IMU_ONLY_CHECKPOINT).meta["imu_only"] is True
 
 
+def test_shipped_checkpoints_are_the_recipes_output():
+    """Both shipped checkpoints come from one run of the committed recipe: the same file (sha256), command and
+    commit; editing the recipe without remaking the checkpoints fails here."""
+    import hashlib
+    from pathlib import Path
+
+    recipe = Path(__file__).resolve().parents[2] / "training" / "recipes" / "default.toml"
+    sha = hashlib.sha256(recipe.read_bytes()).hexdigest()
+    metas = [load_checkpoint(p).meta for p in (DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT)]
+    for meta in metas:
+        assert meta["recipe"] == "training/recipes/default.toml" and meta["recipe_sha256"] == sha
+        assert meta["quick"] is False and meta["command"].startswith("smartposer train --recipe")
+        assert "+dirty" not in meta["git_commit"] and len(meta["git_commit"]) == 40
+    assert metas[0]["git_commit"] == metas[1]["git_commit"] and metas[0]["command"] == metas[1]["command"]
+
+
 def test_shipped_checkpoint_accuracy_within_bound(recs):
     full = evaluate(load_runtime(DEFAULT_CHECKPOINT, backend="torch"), recs, "full").summary()["all"]
     imu = evaluate(load_runtime(IMU_ONLY_CHECKPOINT, backend="torch"), recs, "imu", imu_only=True).summary()["all"]
@@ -63,8 +78,8 @@ def test_shipped_checkpoint_accuracy_within_bound(recs):
     assert full["elbow+wrist median"] <= BOUND_ELBOW_WRIST_MEDIAN_CM
     assert full["uwb corrected mean"] <= BOUND_CORRECTED_UWB_CM
     assert full["uwb corrected mean"] < 0.5 * full["uwb raw mean"], "the corrector must clearly beat raw UWB"
-    # UWB helps each joint, by the mean (the paper's ratio of means): elbow 7.12 vs 9.70 cm, wrist 8.55 vs
-    # 10.65 cm (medians 6.75 vs 9.49, 8.77 vs 10.98; stage 6's elbow median went the other way).
+    # UWB helps each joint, by the mean (the paper's ratio of means): elbow 6.35 vs 7.95 cm, wrist 7.38 vs
+    # 9.09 cm (medians 5.85 vs 7.27, 7.09 vs 8.81).
     assert full["elbow mean"] < 0.95 * imu["elbow mean"] and full["wrist mean"] < 0.95 * imu["wrist mean"], (
         "UWB must help"
     )
