@@ -38,6 +38,19 @@ def test_quick_recipe_through_the_cli(cli, repo, tmp_path):
     assert (out / "recipe_run.json").is_file()
     again = cli("train", "--recipe", str(RECIPE), "--quick", "--out-dir", str(out), timeout=120)
     assert again.returncode == 2 and "already exists" in again.stderr
+    # the same recipe and seed remake the same weights, bit for bit, also when the data is made by two
+    # processes and the two models train in two (how the shipped pair was made)
+    out2 = tmp_path / "run2"
+    r = cli(
+        "train", "--recipe", str(RECIPE), "--quick", "--out-dir", str(out2), "--threads", "1", "--jobs", "2",
+        "--data-workers", "2", timeout=900,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    import torch
+
+    for name in ("smartposer_default.pt", "smartposer_imu_only.pt"):
+        a, b = load_checkpoint(out / name).model.state_dict(), load_checkpoint(out2 / name).model.state_dict()
+        assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), name
 
 
 def _variant(tmp_path: Path, repo: Path, old: str, new: str) -> Path:
