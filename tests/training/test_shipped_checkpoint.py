@@ -52,14 +52,12 @@ def test_shipped_checkpoints_load_and_are_trained():
     assert load_checkpoint(IMU_ONLY_CHECKPOINT).meta["imu_only"] is True
 
 
-def test_shipped_checkpoints_are_the_recipes_output():
+def test_shipped_checkpoints_are_the_recipes_output(repo):
     """Both shipped checkpoints come from one run of the committed recipe: the same file (sha256), command and
     commit; editing the recipe without remaking the checkpoints fails here."""
-    import hashlib
-    from pathlib import Path
+    from smartposer.training.recipe import parse_recipe
 
-    recipe = Path(__file__).resolve().parents[2] / "training" / "recipes" / "default.toml"
-    sha = hashlib.sha256(recipe.read_bytes()).hexdigest()
+    sha = parse_recipe(repo / "training" / "recipes" / "default.toml").sha256
     metas = [load_checkpoint(p).meta for p in (DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT)]
     for meta in metas:
         assert meta["recipe"] == "training/recipes/default.toml" and meta["recipe_sha256"] == sha
