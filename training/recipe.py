@@ -29,7 +29,9 @@ from smartposer.runtime_ref.errors import DatasetTooSmall, UsageError
 
 logger = logging.getLogger(__name__)
 
-RECIPE_VERSION = 2
+RECIPE_VERSION = 3
+#: recipe versions this smartposer reads (2 has no [full] table: its full model starts from scratch)
+READ_VERSIONS = (2, 3)
 MAX_RECIPE_BYTES = 64 * 1024
 PROGRAMS = ("plain", "extended", "wide")
 MAX_SEED = 2**31 - 1
@@ -89,6 +91,17 @@ class Recipe:
     average: tuple[str, ...]
     imu_only: bool
     quick: dict[str, Any] = field(default_factory=dict)
+    full_init: str = "scratch"
+    """``imu_only``: the UWB+IMU model starts from the IMU-only model's kept weights (``uwb_start``) and runs
+    ``full_stages``; ``scratch``: it runs ``stages`` from a fresh initialisation, as the ablation does."""
+    full_stages: tuple[Stage, ...] = ()
+    full_average: tuple[str, ...] = ()
+
+    def stages_for(self, kind: str) -> tuple[tuple[Stage, ...], tuple[str, ...]]:
+        """The stages and averaged stage names that train ``kind`` (``full`` or ``imu_only``)."""
+        if kind == "full" and self.full_init == "imu_only":
+            return self.full_stages, self.full_average
+        return self.stages, self.average
 
     @property
     def program(self) -> str:
@@ -121,11 +134,13 @@ class Recipe:
             val_procedural_seconds=q.get("procedural_seconds", 80.0),
             mocap_train_seeds=self.mocap_train_seeds[:2] if mocap else range(0),
             val_mocap_seeds=self.val_mocap_seeds[:1] if mocap else range(0),
-            stages=tuple(
-                replace(s, epochs=q.get("epochs", 1), patience=1, average_from=None if s.average_from is None else 0)
-                for s in self.stages
-            ),
+            stages=tuple(_quick_stage(s, q) for s in self.stages),
+            full_stages=tuple(_quick_stage(s, q) for s in self.full_stages),
         )
+
+
+def _quick_stage(s: Stage, q: dict[str, Any]) -> Stage:
+    return replace(s, epochs=q.get("epochs", 1), patience=1, average_from=None if s.average_from is None else 0)
 
 
 # ------------------------------------------------------------------------------------------- parsing
@@ -195,6 +210,35 @@ def _bool(v: Any, where: str) -> bool:
     return v
 
 
+def _stages(raw: Any, average: Any, w: str, aw: str) -> tuple[tuple[Stage, ...], tuple[str, ...]]:
+    """A list of stage tables (at ``w``) and the names of those averaged (at ``aw``), checked."""
+    if not isinstance(raw, list) or not 1 <= len(raw) <= MAX_STAGES:
+        _fail(w, f"needs 1 to {MAX_STAGES} stage tables")
+    stages = []
+    for k, s in enumerate(raw):
+        sw = f"{w}[{k}]"
+        _keys(s, {"name", "epochs", "patience", "lr", "average_from"}, {"name", "epochs", "lr"}, sw)
+        epochs = _int(s["epochs"], f"{sw}.epochs", 1, 10_000)
+        avg = s.get("average_from")
+        stages.append(
+            Stage(
+                name=_str(s["name"], f"{sw}.name"),
+                epochs=epochs,
+                patience=_int(s.get("patience", epochs), f"{sw}.patience", 0, 10_000),
+                lr=_num(s["lr"], f"{sw}.lr", 0.0, 0.1, open_lo=True),
+                average_from=None if avg is None else _int(avg, f"{sw}.average_from", 0, epochs - 1),
+            )
+        )
+    names = [s.name for s in stages]
+    if len(set(names)) != len(names):
+        _fail(w, f"stage names must differ, got {names}")
+    if not isinstance(average, list) or any(n not in names for n in average) or len(set(average)) != len(average):
+        _fail(aw, f"needs distinct stage names among {names}, got {average!r}")
+    if len(average) == 1:
+        _fail(aw, "needs two or more stages, or none")
+    return tuple(stages), tuple(average)
+
+
 def parse_recipe(path: str | Path) -> Recipe:
     """Read and check a recipe file: every failure is one ``UsageError`` line naming the file and the key."""
     from smartposer.training.simulator.sensors import UWB_FAMILIES
@@ -212,12 +256,17 @@ def parse_recipe(path: str | Path) -> Recipe:
     w = str(path)
     _keys(
         doc,
-        {"version", "name", "data", "validation", "train", "stages", "average", "ablation", "quick"},
+        {"version", "name", "data", "validation", "train", "stages", "average", "ablation", "quick", "full"},
         {"version", "name", "data", "validation", "train", "stages"},
         w,
     )
-    if doc["version"] != RECIPE_VERSION or isinstance(doc["version"], bool):
-        _fail(f"{w}: version", f"this smartposer reads recipe version {RECIPE_VERSION}, got {doc['version']!r}")
+    if doc["version"] not in READ_VERSIONS or isinstance(doc["version"], bool):
+        _fail(
+            f"{w}: version",
+            f"this smartposer reads recipe versions {', '.join(map(str, READ_VERSIONS))}, got {doc['version']!r}",
+        )
+    if "full" in doc and doc["version"] < 3:
+        _fail(f"{w}: [full]", "needs recipe version 3")
     d = _keys(
         doc["data"],
         {
@@ -259,33 +308,19 @@ def parse_recipe(path: str | Path) -> Recipe:
         f"{w}: [validation]",
     )
     t = _keys(doc["train"], {"seed", "batch_size"}, set(), f"{w}: [train]")
-    stages_raw = doc["stages"]
-    if not isinstance(stages_raw, list) or not 1 <= len(stages_raw) <= MAX_STAGES:
-        _fail(f"{w}: stages", f"needs 1 to {MAX_STAGES} [[stages]] tables")
-    stages = []
-    for k, s in enumerate(stages_raw):
-        sw = f"{w}: stages[{k}]"
-        _keys(s, {"name", "epochs", "patience", "lr", "average_from"}, {"name", "epochs", "lr"}, sw)
-        epochs = _int(s["epochs"], f"{sw}.epochs", 1, 10_000)
-        avg = s.get("average_from")
-        stages.append(
-            Stage(
-                name=_str(s["name"], f"{sw}.name"),
-                epochs=epochs,
-                patience=_int(s.get("patience", epochs), f"{sw}.patience", 0, 10_000),
-                lr=_num(s["lr"], f"{sw}.lr", 0.0, 0.1, open_lo=True),
-                average_from=None if avg is None else _int(avg, f"{sw}.average_from", 0, epochs - 1),
-            )
-        )
-    names = [s.name for s in stages]
-    if len(set(names)) != len(names):
-        _fail(f"{w}: stages", f"stage names must differ, got {names}")
     avg_t = _keys(doc.get("average", {"stages": []}), {"stages"}, {"stages"}, f"{w}: [average]")
-    average = avg_t["stages"]
-    if not isinstance(average, list) or any(n not in names for n in average) or len(set(average)) != len(average):
-        _fail(f"{w}: [average].stages", f"needs distinct stage names among {names}, got {average!r}")
-    if len(average) == 1:
-        _fail(f"{w}: [average].stages", "needs two or more stages, or none")
+    stages, average = _stages(doc["stages"], avg_t["stages"], f"{w}: stages", f"{w}: [average].stages")
+    full_init, full_stages, full_average = "scratch", (), ()
+    if "full" in doc:
+        fw = f"{w}: [full]"
+        f = _keys(doc["full"], {"init", "stages", "average"}, {"init"}, fw)
+        full_init = _str(f["init"], f"{fw}.init", ("scratch", "imu_only"))
+        if full_init == "imu_only":
+            if "stages" not in f:
+                _fail(f"{fw}.stages", 'init = "imu_only" needs the [[full.stages]] that teach it the distance')
+            full_stages, full_average = _stages(f["stages"], f.get("average", []), f"{fw}.stages", f"{fw}.average")
+        elif "stages" in f or "average" in f:
+            _fail(fw, 'stages and average belong to init = "imu_only"; a model from scratch runs [[stages]]')
     abl = _keys(doc.get("ablation", {}), {"imu_only"}, set(), f"{w}: [ablation]")
     q_raw = _keys(
         doc.get("quick", {}),
@@ -330,11 +365,16 @@ def parse_recipe(path: str | Path) -> Recipe:
         val_mocap_seconds=_num(v.get("mocap_seconds", 40.0), f"{w}: [validation].mocap_seconds", 10.0, 3600.0),
         seed=_int(t.get("seed", 0), f"{w}: [train].seed", 0, MAX_SEED),
         batch_size=_int(t.get("batch_size", 32), f"{w}: [train].batch_size", 1, 65_536),
-        stages=tuple(stages),
-        average=tuple(average),
+        stages=stages,
+        average=average,
         imu_only=_bool(abl.get("imu_only", True), f"{w}: [ablation].imu_only"),
         quick=quick,
+        full_init=full_init,
+        full_stages=full_stages,
+        full_average=full_average,
     )
+    if full_init == "imu_only" and not recipe.imu_only:
+        _fail(f"{w}: [full].init", "starts from the IMU-only model, which [ablation].imu_only = false does not train")
     train_seeds = set(recipe.procedural_train_seeds)
     if train_seeds & set(recipe.val_procedural_seeds):
         _fail(
@@ -541,10 +581,13 @@ def train_model(
     log: Callable[[str], None] = logger.info,
     commit: str | None = None,
     data: tuple[list, list, str] | None = None,
+    start: Any = None,
 ) -> ModelRun:
     """One of the recipe's models (``full`` or ``imu_only``): data (``data``: ``prepare``'s, made once for both
     models), stages in order, the average, saved as ``out_dir / FILES[kind]`` with the recipe's provenance
-    (``commit``: the code's, read when the run began)."""
+    (``commit``: the code's, read when the run began). ``start``: the IMU-only model a ``[full] init =
+    "imu_only"`` recipe's full model starts from (``uwb_start`` of it; each of its stages keeps its start
+    unless an epoch validates better)."""
     commit = commit or git_commit()
     import torch
 
@@ -561,8 +604,13 @@ def train_model(
     imu_only = kind == "imu_only"
     tr, va, note = data if data is not None else prepare(recipe, quick, log)
     cm = layout.REPORT_ARM_SPAN_M * 100
-    model, kept, history, stage_models = None, "", [], {}
-    for k, st in enumerate(r.stages):
+    stages, average = r.stages_for(kind)
+    from_imu = kind == "full" and r.full_init == "imu_only"
+    if from_imu and start is None:
+        raise ValueError("this recipe's full model starts from the IMU-only model: pass it as start")
+    model = uwb_start(start) if from_imu else None
+    kept, history, stage_models = "", [], {}
+    for k, st in enumerate(stages):
         cfg = TrainConfig(
             epochs=st.epochs,
             patience=st.patience,
@@ -574,7 +622,13 @@ def train_model(
             threads=threads,
         )
         res = train(
-            tr, va, cfg, progress=False, log=lambda m, kind=kind, name=st.name: log(f"[{kind}/{name}] {m}"), init=model
+            tr,
+            va,
+            cfg,
+            progress=False,
+            log=lambda m, kind=kind, name=st.name: log(f"[{kind}/{name}] {m}"),
+            init=model,
+            keep_init=from_imu,
         )
         model = res.model
         stage_models[st.name] = {k2: v.detach().clone() for k2, v in model.state_dict().items()}
@@ -594,20 +648,20 @@ def train_model(
         log(f"[{kind}/{st.name}] {res.epochs} epochs, validation {res.best_val_mpjpe_span * cm:.2f} cm (1.7 m span)")
     assert model is not None
     best_val = validation_mpjpe(model, va, imu_only)
-    if r.average:
+    if average:
         mean = SmartPoser(model.config)
-        states = [stage_models[n] for n in r.average]
+        states = [stage_models[n] for n in average]
         mean.load_state_dict(
             {k2: torch.stack([s[k2].double() for s in states]).mean(0).to(states[0][k2].dtype) for k2 in states[0]}
         )
         mean_val = validation_mpjpe(mean.eval(), va, imu_only)
         log(
-            f"[{kind}] the mean of stages {', '.join(r.average)}: validation {mean_val * cm:.2f} cm against the last "
+            f"[{kind}] the mean of stages {', '.join(average)}: validation {mean_val * cm:.2f} cm against the last "
             f"stage's {best_val * cm:.2f}"
         )
-        history.append({"stage": "average of " + "+".join(r.average), "val_cm_at_1p7m": round(mean_val * cm, 3)})
+        history.append({"stage": "average of " + "+".join(average), "val_cm_at_1p7m": round(mean_val * cm, 3)})
         if mean_val < best_val:
-            model, best_val, kept = mean.eval(), mean_val, "the mean of stages " + ", ".join(r.average)
+            model, best_val, kept = mean.eval(), mean_val, "the mean of stages " + ", ".join(average)
     seconds = time.perf_counter() - t0
     out = out_dir / FILES[kind]
     meta = {
@@ -621,6 +675,7 @@ def train_model(
         "quick": quick,
         "seed": r.seed + seed_offset,
         "imu_only": imu_only,
+        "init": "the IMU-only model's kept weights" if from_imu else "scratch",
         "data": note,
         "kept": kept,
         "best_val_mpjpe_cm_at_1p7m": round(best_val * cm, 2),
@@ -630,6 +685,24 @@ def train_model(
     save_checkpoint(model, out, meta=meta)
     log(f"[{kind}] wrote {out}: {kept}, validation {best_val * cm:.2f} cm, {seconds / 60:.1f} min")
     return ModelRun(kind, out, round(best_val * cm, 3), kept, history, seconds)
+
+
+def uwb_start(imu_model: Any) -> Any:
+    """A copy of the IMU-only model that computes exactly what it does, ready to learn the distance: the
+    corrector's input weights on the raw distance (zero in every IMU-only window, so never trained) are set to
+    zero. From here the full objective (the corrector loss, the distance fed) moves it only where validation
+    says the distance helps."""
+    import copy
+
+    import torch
+
+    from smartposer.runtime_ref import layout
+
+    model = copy.deepcopy(imu_model)
+    with torch.no_grad():
+        for name in ("weight_ih_l0", "weight_ih_l0_reverse"):
+            getattr(model.corrector.lstm, name)[:, layout.DISTANCE].zero_()
+    return model
 
 
 #: the prepared sets a forked job trains on (``run_recipe`` with ``jobs`` 2: made once, shared copy-on-write)
@@ -682,7 +755,15 @@ def run_recipe(
     t0 = time.perf_counter()
     commit = git_commit()  # now: the worktree may change while the run goes on
     data = prepare(recipe, quick, log, data_workers)
-    if jobs == 1 or len(kinds) == 1:
+    if recipe.full_init == "imu_only":  # the full model starts where the IMU-only one ends: in turn
+        if jobs == 2:
+            log("this recipe's full model starts from the IMU-only model: the two train in turn, not side by side")
+        from smartposer.export.checkpoint import load_checkpoint
+
+        imu = train_model(recipe, "imu_only", out_dir, quick, seed_offset, threads, log, commit, data)
+        start = load_checkpoint(imu.path).model
+        runs = [train_model(recipe, "full", out_dir, quick, seed_offset, threads, log, commit, data, start), imu]
+    elif jobs == 1 or len(kinds) == 1:
         runs = [train_model(recipe, k, out_dir, quick, seed_offset, threads, log, commit, data) for k in kinds]
     else:  # one process per model, forked after the data is made (no torch thread pool has started yet)
         import multiprocessing as mp

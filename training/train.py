@@ -163,6 +163,7 @@ def train(
     init: SmartPoser | None = None,
     device: str | torch.device = "cpu",
     env: DistEnv | None = None,
+    keep_init: bool = False,
 ) -> TrainResult:
     """``options`` (``TrainConfig``) gives epochs, patience, seed, batch size, step size (``lr``), the IMU-only
     objective and ``average_from``; ``config`` the model's sizes. Adam at the paper's learning rate on
@@ -178,6 +179,8 @@ def train(
     ``train_recs``/``val_recs``: processed recordings (all windows in memory) or ``WindowStream``s (one
     recording at a time through a shuffle buffer). ``device``: where the model, batches and validation run
     (``env``'s when given).
+    ``keep_init``: ``init`` validated before the first epoch counts as an epoch, so it is returned if no
+    epoch beats it (a model that learns a new input keeps what it had unless the input helps).
     ``env``: this process's rank in a torchrun job (default: ``distributed.current``, one process unless a
     process group is joined). With several ranks, each trains on its share of every global batch of
     ``batch_size`` and DDP averages the gradients; each share's loss is weighted by its part of the global
@@ -241,6 +244,9 @@ def train(
     bar = tqdm(range(epochs), disable=None if progress and env.is_main else True, desc="train", unit="epoch")
     quiet_log = progress and bar.disable
     say = log if env.is_main else (lambda _msg: None)
+    if keep_init and init is not None and np.isfinite(start := validate(model)):
+        best, best_state = start, {k: v.detach().clone() for k, v in model.state_dict().items()}
+        say(f"the start validates at {start * layout.REPORT_ARM_SPAN_M * 100:.2f} cm (1.7 m span)")
     epoch = -1
     for epoch in bar:
         offset = int(rng.integers(W))  # non-overlapping, new phase each epoch
