@@ -33,9 +33,13 @@ def test_quick_recipe_through_the_cli(cli, repo, tmp_path):
     for name, imu_only in (("smartposer_default.pt", False), ("smartposer_imu_only.pt", True)):
         meta = load_checkpoint(out / name).meta
         assert meta["trained"] == "yes" and meta["quick"] is True and meta["imu_only"] is imu_only
+        assert meta["init"] == ("scratch" if imu_only else "the IMU-only model's kept weights")
         assert meta["recipe"] == str(RECIPE) and meta["recipe_sha256"] == sha
         assert meta["git_commit"] and meta["command"].startswith("smartposer train --recipe")
     assert (out / "recipe_run.json").is_file()
+    # the full model's first stage began from the IMU-only model: validated at the same figure
+    imu_val = load_checkpoint(out / "smartposer_imu_only.pt").meta["best_val_mpjpe_cm_at_1p7m"]
+    assert f"[full/uwb] the start validates at {imu_val:.2f} cm" in r.stderr + r.stdout
     again = cli("train", "--recipe", str(RECIPE), "--quick", "--out-dir", str(out), timeout=120)
     assert again.returncode == 2 and "already exists" in again.stderr
     # the same recipe and seed remake the same weights, bit for bit, also when the data is made by two
@@ -64,7 +68,14 @@ def _variant(tmp_path: Path, repo: Path, old: str, new: str) -> Path:
 @pytest.mark.parametrize(
     "old, new, says",
     [
-        ("version = 2", "version = 3", "version"),
+        ("version = 3", "version = 4", "version"),
+        ("version = 3", "version = 2", "[full]: needs recipe version 3"),
+        ('init = "imu_only"', 'init = "imagenet"', "[full].init"),
+        ('init = "imu_only"', 'init = "scratch"', "[full]: stages and average belong"),
+        ("imu_only = true", "imu_only = false", "[full].init"),
+        ('average = ["uwb", "uwb_polish"]', 'average = ["uwb", "fast"]', "[full].average"),
+        ('name = "uwb_polish"', 'name = "uwb"', "[full].stages"),
+        ('name = "uwb_polish"\nepochs = 30', 'name = "uwb_polish"\nepochs = 0', "[full].stages[1].epochs"),
         ('name = "default"', 'name = "default"\nflavour = "x"', "unknown key 'flavour'"),
         ("epochs = 60", 'epochs = "30"', "stages[0].epochs"),
         ("epochs = 60", "epochs = 0", "stages[0].epochs"),
@@ -83,7 +94,7 @@ def _variant(tmp_path: Path, repo: Path, old: str, new: str) -> Path:
         ('stages = ["long", "restart", "polish"]', 'stages = ["long", "nope"]', "[average].stages"),
         ("imu_only = true", "imu_only = 1", "[ablation].imu_only"),
         ("epochs = 1\n", "epochs = 1\nepochz = 2\n", "[quick]"),
-        ("version = 2", "version = [", "not valid TOML"),
+        ("version = 3", "version = [", "not valid TOML"),
     ],
 )
 def test_recipe_refuses_bad_input_in_one_line(tmp_path, repo, old, new, says):
@@ -110,9 +121,11 @@ def test_default_recipe_parses():
     r = parse_recipe(RECIPE)
     assert [b.program for b in r.procedural] == ["wide", "extended"] and r.program == "wide" and r.imu_only
     assert [s.name for s in r.stages] == ["fast", "long", "restart", "polish"]
+    assert r.full_init == "imu_only" and r.stages_for("full")[0] == r.full_stages
+    assert [s.name for s in r.full_stages] == ["uwb", "uwb_polish"] and r.stages_for("imu_only")[0] == r.stages
     assert r.held_out_uwb_family in UWB_FAMILIES
     q = r.quick_version()
-    assert len(q.mocap_train_seeds) == 0 and all(s.epochs == 1 for s in q.stages)
+    assert len(q.mocap_train_seeds) == 0 and all(s.epochs == 1 for s in q.stages + q.full_stages)
     assert len(q.procedural) == 1 and q.procedural[0].program == "wide"
     assert [b.sensor_randomisation for b in r.procedural] == [r.sensor_randomisation, 0.0]
 
@@ -365,3 +378,52 @@ def test_each_procedural_block_is_simulated_in_its_program_with_its_sensor_share
     drawn = simulate_session(1000, 40.0, extended=True, wide=True)
     np.testing.assert_array_equal(train[0].gt_joints_m, drawn.gt_joints_m)
     assert not np.array_equal(train[0].uwb_distance_m, drawn.uwb_distance_m, equal_nan=True)
+
+
+# ------------------------------------------------------------------------ the full model from the IMU-only
+
+
+def test_uwb_start_computes_what_the_imu_only_model_does(perturbed_model):
+    """The full model's start, fed the distance, gives the IMU-only model's output on its distance-zeroed input:
+    the corrector's raw-distance weights (never trained by the IMU-only objective) are what ``uwb_start``
+    zeroes, and nothing else changes."""
+    import torch
+
+    from smartposer.training.recipe import uwb_start
+    from smartposer.training.train import _inputs
+
+    imu = perturbed_model(3)
+    x = torch.randn(2, 125, 25) * 0.3
+    x[..., 0] = 0.5 + torch.rand(2, 125)  # a distance the IMU-only model never sees
+    start = uwb_start(imu)
+    want, got = imu(_inputs(x, imu_only=True))[0], start(x)[0]
+    assert torch.equal(want, got)
+    assert not torch.equal(imu(x)[0], want)  # the weights it zeroes did act on the distance
+    changed = [k for k, v in start.state_dict().items() if not torch.equal(v, imu.state_dict()[k])]
+    assert changed == ["corrector.lstm.weight_ih_l0", "corrector.lstm.weight_ih_l0_reverse"]
+
+
+@pytest.mark.slow
+def test_keep_init_returns_the_start_unless_an_epoch_validates_better(perturbed_model):
+    """At a step size too small to move validation by the threshold, an epoch never beats the start: with
+    ``keep_init`` the start comes back unchanged, and without it the epoch does; at a real step size the
+    epoch beats this (untrained) start and is returned either way."""
+    import torch
+
+    from smartposer.training.config import TrainConfig
+    from smartposer.training.data import processed, simulated
+    from smartposer.training.train import train
+
+    tr, va = processed(simulated([4200], duration_s=200.0)), processed(simulated([4201], duration_s=30.0))
+    init = perturbed_model(4)
+    s0 = init.state_dict()
+
+    def run(lr: float, keep: bool):
+        cfg = TrainConfig(epochs=1, patience=1, lr=lr, seed=0)
+        return train(tr, va, cfg, progress=False, init=init, keep_init=keep, log=lambda _m: None)
+
+    kept, plain, learnt = run(1e-9, True), run(1e-9, False), run(1e-3, True)
+    assert kept.best_epoch == -1 and all(torch.equal(v, s0[k]) for k, v in kept.model.state_dict().items())
+    assert plain.best_epoch == 0
+    assert learnt.best_epoch == 0 and learnt.best_val_mpjpe_span < kept.best_val_mpjpe_span
+    assert not all(torch.equal(v, s0[k]) for k, v in learnt.model.state_dict().items())
