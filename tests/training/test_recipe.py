@@ -33,13 +33,10 @@ def test_quick_recipe_through_the_cli(cli, repo, tmp_path):
     for name, imu_only in (("smartposer_default.pt", False), ("smartposer_imu_only.pt", True)):
         meta = load_checkpoint(out / name).meta
         assert meta["trained"] == "yes" and meta["quick"] is True and meta["imu_only"] is imu_only
-        assert meta["init"] == ("scratch" if imu_only else "the IMU-only model's kept weights")
+        assert meta["init"] == "scratch"
         assert meta["recipe"] == str(RECIPE) and meta["recipe_sha256"] == sha
         assert meta["git_commit"] and meta["command"].startswith("smartposer train --recipe")
     assert (out / "recipe_run.json").is_file()
-    # the full model's first stage began from the IMU-only model: validated at the same figure
-    imu_val = load_checkpoint(out / "smartposer_imu_only.pt").meta["best_val_mpjpe_cm_at_1p7m"]
-    assert f"[full/uwb] the start validates at {imu_val:.2f} cm" in r.stderr + r.stdout
     again = cli("train", "--recipe", str(RECIPE), "--quick", "--out-dir", str(out), timeout=120)
     assert again.returncode == 2 and "already exists" in again.stderr
     # the same recipe and seed remake the same weights, bit for bit, also when the data is made by two
@@ -68,14 +65,7 @@ def _variant(tmp_path: Path, repo: Path, old: str, new: str) -> Path:
 @pytest.mark.parametrize(
     "old, new, says",
     [
-        ("version = 3", "version = 4", "version"),
-        ("version = 3", "version = 2", "[full]: needs recipe version 3"),
-        ('init = "imu_only"', 'init = "imagenet"', "[full].init"),
-        ('init = "imu_only"', 'init = "scratch"', "[full]: stages and average belong"),
-        ("imu_only = true", "imu_only = false", "[full].init"),
-        ('average = ["uwb", "uwb_polish"]', 'average = ["uwb", "fast"]', "[full].average"),
-        ('name = "uwb_polish"', 'name = "uwb"', "[full].stages"),
-        ('name = "uwb_polish"\nepochs = 30', 'name = "uwb_polish"\nepochs = 0', "[full].stages[1].epochs"),
+        ("version = 2", "version = 4", "version"),
         ('name = "default"', 'name = "default"\nflavour = "x"', "unknown key 'flavour'"),
         ("epochs = 60", 'epochs = "30"', "stages[0].epochs"),
         ("epochs = 60", "epochs = 0", "stages[0].epochs"),
@@ -94,7 +84,7 @@ def _variant(tmp_path: Path, repo: Path, old: str, new: str) -> Path:
         ('stages = ["long", "restart", "polish"]', 'stages = ["long", "nope"]', "[average].stages"),
         ("imu_only = true", "imu_only = 1", "[ablation].imu_only"),
         ("epochs = 1\n", "epochs = 1\nepochz = 2\n", "[quick]"),
-        ("version = 3", "version = [", "not valid TOML"),
+        ("version = 2", "version = [", "not valid TOML"),
     ],
 )
 def test_recipe_refuses_bad_input_in_one_line(tmp_path, repo, old, new, says):
@@ -121,11 +111,10 @@ def test_default_recipe_parses():
     r = parse_recipe(RECIPE)
     assert [b.program for b in r.procedural] == ["wide", "extended"] and r.program == "wide" and r.imu_only
     assert [s.name for s in r.stages] == ["fast", "long", "restart", "polish"]
-    assert r.full_init == "imu_only" and r.stages_for("full")[0] == r.full_stages
-    assert [s.name for s in r.full_stages] == ["uwb", "uwb_polish"] and r.stages_for("imu_only")[0] == r.stages
+    assert r.full_init == "scratch" and r.stages_for("full") == r.stages_for("imu_only") == (r.stages, r.average)
     assert r.held_out_uwb_family in UWB_FAMILIES
     q = r.quick_version()
-    assert len(q.mocap_train_seeds) == 0 and all(s.epochs == 1 for s in q.stages + q.full_stages)
+    assert len(q.mocap_train_seeds) == 0 and all(s.epochs == 1 for s in q.stages)
     assert len(q.procedural) == 1 and q.procedural[0].program == "wide"
     assert [b.sensor_randomisation for b in r.procedural] == [r.sensor_randomisation, 0.0]
 
@@ -381,6 +370,73 @@ def test_each_procedural_block_is_simulated_in_its_program_with_its_sensor_share
 
 
 # ------------------------------------------------------------------------ the full model from the IMU-only
+
+FULL = """
+[full]
+init = "imu_only"
+average = ["uwb", "uwb_polish"]
+
+[[full.stages]]
+name = "uwb"
+epochs = 100
+patience = 20
+lr = 3e-4
+
+[[full.stages]]
+name = "uwb_polish"
+epochs = 30
+patience = 10
+lr = 1e-4
+average_from = 5
+"""
+
+
+def _full_recipe(tmp_path: Path, repo: Path, old: str = "", new: str = "") -> Path:
+    """The default recipe as version 3 with a ``[full] init = "imu_only"`` table (and ``old`` -> ``new``)."""
+    text = (repo / RECIPE).read_text().replace("version = 2", "version = 3", 1) + FULL
+    assert old in text, old
+    p = tmp_path / "r.toml"
+    p.write_text(text.replace(old, new, 1))
+    return p
+
+
+def test_full_from_imu_only_through_the_cli(cli, repo, tmp_path):
+    """``[full] init = "imu_only"``: the ablation trains first, the full model starts from its kept weights
+    (validated at the same figure) and says so in its provenance."""
+    from smartposer.export.checkpoint import load_checkpoint
+
+    recipe, out = _full_recipe(tmp_path, repo), tmp_path / "run"
+    r = cli("train", "--recipe", str(recipe), "--quick", "--out-dir", str(out), "--threads", "1", "--jobs", "2")
+    assert r.returncode == 0, r.stderr
+    full, imu = (load_checkpoint(out / n).meta for n in ("smartposer_default.pt", "smartposer_imu_only.pt"))
+    assert full["init"] == "the IMU-only model's kept weights" and imu["init"] == "scratch"
+    assert "uwb" in full["stages"] and "uwb" not in imu["stages"]
+    log = r.stderr + r.stdout
+    assert f"[full/uwb] the start validates at {imu['best_val_mpjpe_cm_at_1p7m']:.2f} cm" in log
+    assert "train in turn" in log  # --jobs 2 does not apply
+
+
+@pytest.mark.parametrize(
+    "old, new, says",
+    [
+        ("version = 3", "version = 2", "[full]: needs recipe version 3"),
+        ('init = "imu_only"', 'init = "imagenet"', "[full].init"),
+        ('init = "imu_only"', 'init = "scratch"', "[full]: stages and average belong"),
+        ("imu_only = true", "imu_only = false", "[full].init"),
+        ('average = ["uwb", "uwb_polish"]', 'average = ["uwb", "fast"]', "[full].average"),
+        ('name = "uwb_polish"', 'name = "uwb"', "[full].stages"),
+        ('name = "uwb_polish"\nepochs = 30', 'name = "uwb_polish"\nepochs = 0', "[full].stages[1].epochs"),
+        ('init = "imu_only"', 'init = "imu_only"\nfreeze = true', "unknown key 'freeze'"),
+    ],
+)
+def test_full_table_refuses_bad_input_in_one_line(tmp_path, repo, old, new, says):
+    with pytest.raises(UsageError) as exc:
+        parse_recipe(_full_recipe(tmp_path, repo, old, new))
+    msg = str(exc.value)
+    assert says in msg and "\n" not in msg and "r.toml" in msg
+    ok = parse_recipe(_full_recipe(tmp_path, repo))
+    assert ok.full_init == "imu_only" and ok.stages_for("full") == (ok.full_stages, ("uwb", "uwb_polish"))
+    assert all(s.epochs == 1 for s in ok.quick_version().full_stages)
 
 
 def test_uwb_start_computes_what_the_imu_only_model_does(perturbed_model):
