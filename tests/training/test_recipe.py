@@ -371,29 +371,12 @@ def test_each_procedural_block_is_simulated_in_its_program_with_its_sensor_share
 
 # ------------------------------------------------------------------------ the full model from the IMU-only
 
-FULL = """
-[full]
-init = "imu_only"
-average = ["uwb", "uwb_polish"]
-
-[[full.stages]]
-name = "uwb"
-epochs = 100
-patience = 20
-lr = 3e-4
-
-[[full.stages]]
-name = "uwb_polish"
-epochs = 30
-patience = 10
-lr = 1e-4
-average_from = 5
-"""
+FULL_RECIPE = Path("training/recipes/uwb_from_imu_only.toml")
 
 
 def _full_recipe(tmp_path: Path, repo: Path, old: str = "", new: str = "") -> Path:
-    """The default recipe as version 3 with a ``[full] init = "imu_only"`` table (and ``old`` -> ``new``)."""
-    text = (repo / RECIPE).read_text().replace("version = 2", "version = 3", 1) + FULL
+    """The fourth run's recipe (``[full] init = "imu_only"``), with ``old`` -> ``new``."""
+    text = (repo / FULL_RECIPE).read_text()
     assert old in text, old
     p = tmp_path / "r.toml"
     p.write_text(text.replace(old, new, 1))
@@ -405,8 +388,8 @@ def test_full_from_imu_only_through_the_cli(cli, repo, tmp_path):
     (validated at the same figure) and says so in its provenance."""
     from smartposer.export.checkpoint import load_checkpoint
 
-    recipe, out = _full_recipe(tmp_path, repo), tmp_path / "run"
-    r = cli("train", "--recipe", str(recipe), "--quick", "--out-dir", str(out), "--threads", "1", "--jobs", "2")
+    out = tmp_path / "run"
+    r = cli("train", "--recipe", str(FULL_RECIPE), "--quick", "--out-dir", str(out), "--threads", "1", "--jobs", "2")
     assert r.returncode == 0, r.stderr
     full, imu = (load_checkpoint(out / n).meta for n in ("smartposer_default.pt", "smartposer_imu_only.pt"))
     assert full["init"] == "the IMU-only model's kept weights" and imu["init"] == "scratch"
