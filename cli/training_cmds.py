@@ -127,7 +127,13 @@ def register(sub, common: argparse.ArgumentParser) -> None:
         default=Path("recipe_out"),
         help="with --recipe: folder for smartposer_default.pt, smartposer_imu_only.pt, recipe_run.json",
     )
-    p.add_argument("--jobs", type=int, default=1, help="with --recipe: 2 trains the two models in parallel processes")
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="with --recipe: 2 trains the two models in parallel processes (a recipe whose [full] starts from "
+        "the IMU-only model trains them in turn)",
+    )
     p.add_argument(
         "--data-workers",
         type=int,
