@@ -466,3 +466,25 @@ def test_keep_init_returns_the_start_unless_an_epoch_validates_better(perturbed_
     assert plain.best_epoch == 0
     assert learnt.best_epoch == 0 and learnt.best_val_mpjpe_span < kept.best_val_mpjpe_span
     assert not all(torch.equal(v, s0[k]) for k, v in learnt.model.state_dict().items())
+
+
+def test_distance_oracle_replaces_only_the_distance(perturbed_model):
+    """A pose network blind to its distance input scores the same with the corrected, the true and the raw
+    distance; one that reads it does not; the IMU-only row is the ablation's own MPJPE."""
+    import torch
+
+    from smartposer.training.data import processed, simulated
+    from smartposer.training.distance_oracle import oracle_rows
+    from smartposer.training.train import validation_mpjpe
+
+    recs = processed(simulated([4300], duration_s=40.0))
+    reads, imu = perturbed_model(5), perturbed_model(6)
+    blind = perturbed_model(5)
+    with torch.no_grad():
+        for name in ("weight_ih_l0", "weight_ih_l0_reverse"):
+            getattr(blind.pose.lstm, name)[:, 0].zero_()
+    b, r = oracle_rows(blind, imu, recs), oracle_rows(reads, imu, recs)
+    assert b["UWB+IMU"] == b["true distance"] == b["raw distance"]
+    assert len({r["UWB+IMU"], r["true distance"], r["raw distance"]}) == 3
+    assert r["IMU-only"] == pytest.approx(validation_mpjpe(imu, recs, imu_only=True), rel=1e-6)
+    assert r["corrected distance error"] == b["corrected distance error"] > 0 and r["raw distance error"] > 0

@@ -1,0 +1,90 @@
+"""Does the pose network use the distance? The UWB+IMU model on the recipe's validation parts with its corrected
+distance kept, replaced by the true phone-watch distance (an oracle corrector) or by the raw UWB reading (no
+corrector), beside the IMU-only ablation.
+
+``python -m smartposer.training.distance_oracle [--recipe R] [--checkpoint C] [--ablation-checkpoint A]`` builds
+the recipe's validation set (procedural wearers in its first block's program with randomised sensors, in the
+study's plain program with the fixed ones, and the DeepMimic development clips; a few minutes) and prints
+validation MPJPE (1.7 m span) per part, with the corrector's and the raw reading's mean distance error. Every
+figure is a development figure: the recipe chooses its epochs on this set. Where the true distance does not
+beat the corrected one, a better corrector cannot help; the pose network is what does not use the distance.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from smartposer.runtime_ref import layout
+
+ROWS = ("UWB+IMU", "true distance", "raw distance", "IMU-only")
+
+
+def validation_parts(recipe_path: Path) -> dict[str, list]:
+    """The recipe's validation recordings, processed, by part (``build_sets``' order), without its training set."""
+    from .data import processed
+    from .recipe import build_sets, parse_recipe
+
+    r = parse_recipe(recipe_path)
+    bare = replace(r, procedural=tuple(replace(b, seeds=range(0)) for b in r.procedural), mocap_train_seeds=range(0))
+    _, val, _ = build_sets(bare, log=lambda _m: None)
+    recs, n = processed(val), len(r.val_procedural_seeds)
+    parts = {f"{r.program} program, randomised sensors": recs[:n], "plain program, fixed sensors": recs[n : 2 * n]}
+    if len(recs) > 2 * n:
+        parts["development clips"] = recs[2 * n :]
+    return parts
+
+
+def oracle_rows(full: Any, imu_only: Any, recs: list, window: int = 125) -> dict[str, float]:
+    """MPJPE (arm spans) of ``full`` as it is, with the true and with the raw distance in place of its corrected
+    one, and of ``imu_only``; and the corrected and raw distances' mean absolute error (arm spans)."""
+    import torch
+
+    from smartposer.export.model import project_bones
+
+    from .data import windows
+    from .train import _inputs, mpjpe
+
+    w = windows(recs, window)
+    x, j, d = (torch.from_numpy(w[k]).float() for k in ("features", "joints", "distance"))
+
+    def pose_with(distance: torch.Tensor) -> torch.Tensor:
+        joints = full.pose(torch.cat([distance[..., None], x[..., layout.DISTANCE.stop :]], dim=-1))
+        return project_bones(joints) if full.config.project_bones else joints
+
+    with torch.no_grad():
+        pj, pd = full(x)
+        return {
+            "UWB+IMU": float(mpjpe(pj, j)),
+            "true distance": float(mpjpe(pose_with(d), j)),
+            "raw distance": float(mpjpe(pose_with(x[..., 0]), j)),
+            "IMU-only": float(mpjpe(imu_only(_inputs(x, True))[0], j)),
+            "corrected distance error": float((pd - d).abs().mean()),
+            "raw distance error": float((x[..., 0] - d).abs().mean()),
+        }
+
+
+def main(argv: list[str] | None = None) -> int:
+    from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint
+
+    p = argparse.ArgumentParser(prog="python -m smartposer.training.distance_oracle", description=__doc__)
+    p.add_argument("--recipe", type=Path, default=Path("training/recipes/default.toml"))
+    p.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT)
+    p.add_argument("--ablation-checkpoint", type=Path, default=IMU_ONLY_CHECKPOINT)
+    args = p.parse_args(argv)
+    full, imu = load_checkpoint(args.checkpoint).model, load_checkpoint(args.ablation_checkpoint).model
+    cm = layout.REPORT_ARM_SPAN_M * 100
+    print(f"validation MPJPE (cm, 1.7 m span), development figures; {args.checkpoint}")
+    print(f"{'part':<40}" + "".join(f"{k:>15}" for k in ROWS) + f"{'dist. err corr/raw':>22}")
+    for name, recs in validation_parts(args.recipe).items():
+        row = oracle_rows(full, imu, recs)
+        cells = "".join(f"{row[k] * cm:15.2f}" for k in ROWS)
+        errs = f"{row['corrected distance error'] * cm:.2f} / {row['raw distance error'] * cm:.2f}"
+        print(f"{name:<40}{cells}{errs:>22}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
