@@ -70,9 +70,13 @@ class SmartPoser(nn.Module):
 
     def forward(self, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         distance = self.corrector(window)  # (B, T, 1)
-        pose_in = torch.cat([distance, window[..., layout.DISTANCE.stop :]], dim=-1)
-        joints = self.pose(pose_in)
-        return (project_bones(joints) if self.config.project_bones else joints), distance[..., 0]
+        return self.pose_from(window, distance), distance[..., 0]
+
+    def pose_from(self, window: torch.Tensor, distance: torch.Tensor) -> torch.Tensor:
+        """The joints the pose network gives for ``window`` with ``distance`` (B, T, 1) in its distance's place
+        (``forward`` passes the corrected one; ``training.distance_oracle`` the true or the raw one)."""
+        joints = self.pose(torch.cat([distance, window[..., layout.DISTANCE.stop :]], dim=-1))
+        return project_bones(joints) if self.config.project_bones else joints
 
 
 def parameter_counts(model: SmartPoser) -> dict[str, int]:

@@ -13,7 +13,6 @@ beat the corrected one, a better corrector cannot help; the pose network is what
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -22,52 +21,33 @@ from smartposer.runtime_ref import layout
 ROWS = ("UWB+IMU", "true distance", "raw distance", "IMU-only")
 
 
-def validation_parts(recipe_path: Path) -> dict[str, list]:
-    """The recipe's validation recordings, processed, by part (``build_sets``' order), without its training set."""
-    from .data import processed
-    from .recipe import build_sets, parse_recipe
-
-    r = parse_recipe(recipe_path)
-    bare = replace(r, procedural=tuple(replace(b, seeds=range(0)) for b in r.procedural), mocap_train_seeds=range(0))
-    _, val, _ = build_sets(bare, log=lambda _m: None)
-    recs, n = processed(val), len(r.val_procedural_seeds)
-    parts = {f"{r.program} program, randomised sensors": recs[:n], "plain program, fixed sensors": recs[n : 2 * n]}
-    if len(recs) > 2 * n:
-        parts["development clips"] = recs[2 * n :]
-    return parts
-
-
 def oracle_rows(full: Any, imu_only: Any, recs: list, window: int = 125) -> dict[str, float]:
     """MPJPE (arm spans) of ``full`` as it is, with the true and with the raw distance in place of its corrected
     one, and of ``imu_only``; and the corrected and raw distances' mean absolute error (arm spans)."""
     import torch
-
-    from smartposer.export.model import project_bones
 
     from .data import windows
     from .train import _inputs, mpjpe
 
     w = windows(recs, window)
     x, j, d = (torch.from_numpy(w[k]).float() for k in ("features", "joints", "distance"))
-
-    def pose_with(distance: torch.Tensor) -> torch.Tensor:
-        joints = full.pose(torch.cat([distance[..., None], x[..., layout.DISTANCE.stop :]], dim=-1))
-        return project_bones(joints) if full.config.project_bones else joints
-
+    raw = x[..., layout.DISTANCE]
     with torch.no_grad():
         pj, pd = full(x)
         return {
             "UWB+IMU": float(mpjpe(pj, j)),
-            "true distance": float(mpjpe(pose_with(d), j)),
-            "raw distance": float(mpjpe(pose_with(x[..., 0]), j)),
+            "true distance": float(mpjpe(full.pose_from(x, d[..., None]), j)),
+            "raw distance": float(mpjpe(full.pose_from(x, raw), j)),
             "IMU-only": float(mpjpe(imu_only(_inputs(x, True))[0], j)),
             "corrected distance error": float((pd - d).abs().mean()),
-            "raw distance error": float((x[..., 0] - d).abs().mean()),
+            "raw distance error": float((raw[..., 0] - d).abs().mean()),
         }
 
 
 def main(argv: list[str] | None = None) -> int:
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint
+
+    from .recipe import parse_recipe, validation_parts
 
     p = argparse.ArgumentParser(prog="python -m smartposer.training.distance_oracle", description=__doc__)
     p.add_argument("--recipe", type=Path, default=Path("training/recipes/default.toml"))
@@ -78,7 +58,7 @@ def main(argv: list[str] | None = None) -> int:
     cm = layout.REPORT_ARM_SPAN_M * 100
     print(f"validation MPJPE (cm, 1.7 m span), development figures; {args.checkpoint}")
     print(f"{'part':<40}" + "".join(f"{k:>15}" for k in ROWS) + f"{'dist. err corr/raw':>22}")
-    for name, recs in validation_parts(args.recipe).items():
+    for name, recs in validation_parts(parse_recipe(args.recipe)).items():
         row = oracle_rows(full, imu, recs)
         cells = "".join(f"{row[k] * cm:15.2f}" for k in ROWS)
         errs = f"{row['corrected distance error'] * cm:.2f} / {row['raw distance error'] * cm:.2f}"

@@ -97,9 +97,13 @@ class Recipe:
     full_stages: tuple[Stage, ...] = ()
     full_average: tuple[str, ...] = ()
 
+    def starts_from_imu_only(self, kind: str) -> bool:
+        """Whether ``kind`` (``full`` or ``imu_only``) trains from the IMU-only model's kept weights."""
+        return kind == "full" and self.full_init == "imu_only"
+
     def stages_for(self, kind: str) -> tuple[tuple[Stage, ...], tuple[str, ...]]:
         """The stages and averaged stage names that train ``kind`` (``full`` or ``imu_only``)."""
-        if kind == "full" and self.full_init == "imu_only":
+        if self.starts_from_imu_only(kind):
             return self.full_stages, self.full_average
         return self.stages, self.average
 
@@ -506,6 +510,23 @@ def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info, workers
     return train, val, note
 
 
+def validation_parts(recipe: Recipe) -> dict[str, list]:
+    """The recipe's validation recordings, processed, by part (in ``build_sets``' order), without simulating
+    its training set: the first block's program with randomised sensors, the plain program with the fixed
+    ones, and the development clips when the recipe has them."""
+    from .data import processed
+
+    bare = replace(
+        recipe, procedural=tuple(replace(b, seeds=range(0)) for b in recipe.procedural), mocap_train_seeds=range(0)
+    )
+    _, val, _ = build_sets(bare, log=lambda _m: None)
+    recs, n = processed(val), len(recipe.val_procedural_seeds)
+    parts = {f"{recipe.program} program, randomised sensors": recs[:n], "plain program, fixed sensors": recs[n : 2 * n]}
+    if len(recs) > 2 * n:
+        parts["development clips"] = recs[2 * n :]
+    return parts
+
+
 def _named(rec: Any, source: str) -> Any:
     """``rec`` with its source named (a simulated recording is ``<memory>``), so a dropped one can be told."""
     return replace(rec, source=source)
@@ -605,7 +626,7 @@ def train_model(
     tr, va, note = data if data is not None else prepare(recipe, quick, log)
     cm = layout.REPORT_ARM_SPAN_M * 100
     stages, average = r.stages_for(kind)
-    from_imu = kind == "full" and r.full_init == "imu_only"
+    from_imu = r.starts_from_imu_only(kind)
     if from_imu and start is None:
         raise ValueError("this recipe's full model starts from the IMU-only model: pass it as start")
     model = uwb_start(start) if from_imu else None
@@ -755,7 +776,7 @@ def run_recipe(
     t0 = time.perf_counter()
     commit = git_commit()  # now: the worktree may change while the run goes on
     data = prepare(recipe, quick, log, data_workers)
-    if recipe.full_init == "imu_only":  # the full model starts where the IMU-only one ends: in turn
+    if recipe.starts_from_imu_only("full"):  # the full model starts where the IMU-only one ends: in turn
         if jobs == 2:
             log("this recipe's full model starts from the IMU-only model: the two train in turn, not side by side")
         from smartposer.export.checkpoint import load_checkpoint

@@ -21,6 +21,8 @@ from smartposer.training.simulator.procedural import simulate_session
 from smartposer.training.simulator.sensors import UWB_FAMILIES, SensorProfile
 
 RECIPE = Path("training/recipes/default.toml")
+#: the fourth run's recipe: [full] init = "imu_only" (measured, not shipped)
+FULL_RECIPE = Path("training/recipes/uwb_from_imu_only.toml")
 
 
 def test_quick_recipe_through_the_cli(cli, repo, tmp_path):
@@ -54,42 +56,54 @@ def test_quick_recipe_through_the_cli(cli, repo, tmp_path):
         assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a), name
 
 
-def _variant(tmp_path: Path, repo: Path, old: str, new: str) -> Path:
-    text = (repo / RECIPE).read_text()
+def _variant(tmp_path: Path, repo: Path, old: str, new: str, recipe: Path = RECIPE) -> Path:
+    text = (repo / recipe).read_text()
     assert old in text, old
     p = tmp_path / "r.toml"
     p.write_text(text.replace(old, new, 1))
     return p
 
 
+_REFUSALS = [
+    ("version = 2", "version = 4", "version"),
+    ('name = "default"', 'name = "default"\nflavour = "x"', "unknown key 'flavour'"),
+    ("epochs = 60", 'epochs = "30"', "stages[0].epochs"),
+    ("epochs = 60", "epochs = 0", "stages[0].epochs"),
+    ("lr = 1e-3", "lr = 5.0", "stages[0].lr"),
+    ("lr = 1e-3", "lr = nan", "stages[0].lr"),
+    ("patience = 15", "patience = true", "stages[0].patience"),
+    ("average_from = 5", "average_from = 40", "average_from"),
+    ('program = "wide"', 'program = "everything"', "[data].procedural[0].program"),
+    ("seeds = [1100, 1136]", "seeds = [1060, 1080]", "overlaps the seeds of an earlier block"),
+    ("sensor_randomisation = 0.0", "sensor_randomisation = 2", "[data].procedural[1].sensor_randomisation"),
+    ("transplant = 0.5", "transplant = 1.5", "[data].transplant"),
+    ('held_out_uwb_family = "multipath"', 'held_out_uwb_family = "cosmic rays"', "held_out_uwb_family"),
+    ("procedural_seeds = [2000, 2006]", "procedural_seeds = [1030, 1040]", "overlaps"),
+    ("procedural_seeds = [2000, 2006]", "procedural_seeds = [3000, 3002]", "test wearers"),
+    ("procedural_seeds = [2000, 2006]", "procedural_seeds = [2006, 2000]", "[validation].procedural_seeds"),
+    ('stages = ["long", "restart", "polish"]', 'stages = ["long", "nope"]', "[average].stages"),
+    ("imu_only = true", "imu_only = 1", "[ablation].imu_only"),
+    ("epochs = 1\n", "epochs = 1\nepochz = 2\n", "[quick]"),
+    ("version = 2", "version = [", "not valid TOML"),
+]
+_FULL_REFUSALS = [
+    ("version = 3", "version = 2", "[full]: needs recipe version 3"),
+    ('init = "imu_only"', 'init = "imagenet"', "[full].init"),
+    ('init = "imu_only"', 'init = "scratch"', "[full]: stages and average belong"),
+    ("imu_only = true", "imu_only = false", "[full].init"),
+    ('average = ["uwb", "uwb_polish"]', 'average = ["uwb", "fast"]', "[full].average"),
+    ('name = "uwb_polish"', 'name = "uwb"', "[full].stages"),
+    ('name = "uwb_polish"\nepochs = 30', 'name = "uwb_polish"\nepochs = 0', "[full].stages[1].epochs"),
+    ('init = "imu_only"', 'init = "imu_only"\nfreeze = true', "unknown key 'freeze'"),
+]
+
+
 @pytest.mark.parametrize(
-    "old, new, says",
-    [
-        ("version = 2", "version = 4", "version"),
-        ('name = "default"', 'name = "default"\nflavour = "x"', "unknown key 'flavour'"),
-        ("epochs = 60", 'epochs = "30"', "stages[0].epochs"),
-        ("epochs = 60", "epochs = 0", "stages[0].epochs"),
-        ("lr = 1e-3", "lr = 5.0", "stages[0].lr"),
-        ("lr = 1e-3", "lr = nan", "stages[0].lr"),
-        ("patience = 15", "patience = true", "stages[0].patience"),
-        ("average_from = 5", "average_from = 40", "average_from"),
-        ('program = "wide"', 'program = "everything"', "[data].procedural[0].program"),
-        ("seeds = [1100, 1136]", "seeds = [1060, 1080]", "overlaps the seeds of an earlier block"),
-        ("sensor_randomisation = 0.0", "sensor_randomisation = 2", "[data].procedural[1].sensor_randomisation"),
-        ("transplant = 0.5", "transplant = 1.5", "[data].transplant"),
-        ('held_out_uwb_family = "multipath"', 'held_out_uwb_family = "cosmic rays"', "held_out_uwb_family"),
-        ("procedural_seeds = [2000, 2006]", "procedural_seeds = [1030, 1040]", "overlaps"),
-        ("procedural_seeds = [2000, 2006]", "procedural_seeds = [3000, 3002]", "test wearers"),
-        ("procedural_seeds = [2000, 2006]", "procedural_seeds = [2006, 2000]", "[validation].procedural_seeds"),
-        ('stages = ["long", "restart", "polish"]', 'stages = ["long", "nope"]', "[average].stages"),
-        ("imu_only = true", "imu_only = 1", "[ablation].imu_only"),
-        ("epochs = 1\n", "epochs = 1\nepochz = 2\n", "[quick]"),
-        ("version = 2", "version = [", "not valid TOML"),
-    ],
+    "recipe, old, new, says", [(RECIPE, *c) for c in _REFUSALS] + [(FULL_RECIPE, *c) for c in _FULL_REFUSALS]
 )
-def test_recipe_refuses_bad_input_in_one_line(tmp_path, repo, old, new, says):
+def test_recipe_refuses_bad_input_in_one_line(tmp_path, repo, recipe, old, new, says):
     with pytest.raises(UsageError) as exc:
-        parse_recipe(_variant(tmp_path, repo, old, new))
+        parse_recipe(_variant(tmp_path, repo, old, new, recipe))
     msg = str(exc.value)
     assert says in msg and "\n" not in msg and "r.toml" in msg
 
@@ -371,17 +385,6 @@ def test_each_procedural_block_is_simulated_in_its_program_with_its_sensor_share
 
 # ------------------------------------------------------------------------ the full model from the IMU-only
 
-FULL_RECIPE = Path("training/recipes/uwb_from_imu_only.toml")
-
-
-def _full_recipe(tmp_path: Path, repo: Path, old: str = "", new: str = "") -> Path:
-    """The fourth run's recipe (``[full] init = "imu_only"``), with ``old`` -> ``new``."""
-    text = (repo / FULL_RECIPE).read_text()
-    assert old in text, old
-    p = tmp_path / "r.toml"
-    p.write_text(text.replace(old, new, 1))
-    return p
-
 
 def test_full_from_imu_only_through_the_cli(cli, repo, tmp_path):
     """``[full] init = "imu_only"``: the ablation trains first, the full model starts from its kept weights
@@ -399,26 +402,10 @@ def test_full_from_imu_only_through_the_cli(cli, repo, tmp_path):
     assert "train in turn" in log  # --jobs 2 does not apply
 
 
-@pytest.mark.parametrize(
-    "old, new, says",
-    [
-        ("version = 3", "version = 2", "[full]: needs recipe version 3"),
-        ('init = "imu_only"', 'init = "imagenet"', "[full].init"),
-        ('init = "imu_only"', 'init = "scratch"', "[full]: stages and average belong"),
-        ("imu_only = true", "imu_only = false", "[full].init"),
-        ('average = ["uwb", "uwb_polish"]', 'average = ["uwb", "fast"]', "[full].average"),
-        ('name = "uwb_polish"', 'name = "uwb"', "[full].stages"),
-        ('name = "uwb_polish"\nepochs = 30', 'name = "uwb_polish"\nepochs = 0', "[full].stages[1].epochs"),
-        ('init = "imu_only"', 'init = "imu_only"\nfreeze = true', "unknown key 'freeze'"),
-    ],
-)
-def test_full_table_refuses_bad_input_in_one_line(tmp_path, repo, old, new, says):
-    with pytest.raises(UsageError) as exc:
-        parse_recipe(_full_recipe(tmp_path, repo, old, new))
-    msg = str(exc.value)
-    assert says in msg and "\n" not in msg and "r.toml" in msg
-    ok = parse_recipe(_full_recipe(tmp_path, repo))
+def test_full_recipe_parses():
+    ok = parse_recipe(FULL_RECIPE)
     assert ok.full_init == "imu_only" and ok.stages_for("full") == (ok.full_stages, ("uwb", "uwb_polish"))
+    assert ok.starts_from_imu_only("full") and not ok.starts_from_imu_only("imu_only")
     assert all(s.epochs == 1 for s in ok.quick_version().full_stages)
 
 
