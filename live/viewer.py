@@ -153,10 +153,11 @@ def display_name(path: str | os.PathLike) -> str:
     return os.fsencode(Path(path).name).decode("utf-8", errors="replace")
 
 
-def page_data(recording: Path, runtime: SmartPoserRuntime, max_frames: int = MAX_PAGE_FRAMES) -> dict:
-    """The page's data: the first ``max_frames`` predicted frames (``truncated`` says how many of how many
-    when the recording is longer; a warning is logged). Values that are not finite (ground truth of 1e308
-    overflows the error) are refused: JSON has no NaN, and the page would never draw."""
+def page_data(recording: Path, runtime: SmartPoserRuntime, max_frames: int | None = None) -> dict:
+    """The page's data: the first ``max_frames`` (default ``MAX_PAGE_FRAMES``) predicted frames (``truncated``
+    says how many of how many when the recording is longer; a warning is logged). Values that are not finite
+    (ground truth of 1e308 overflows the error) are refused: JSON has no NaN, and the page would never draw."""
+    max_frames = MAX_PAGE_FRAMES if max_frames is None else max_frames
     rec = load_recording(recording)
     proc = process_recording(rec)
     joints, distance = runtime.predict_recording(proc.features)

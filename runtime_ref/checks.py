@@ -32,17 +32,16 @@ def as_float_array(
     frame index.
     """
     arr = np.asarray(value)
-    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+    # by dtype kind, not np.issubdtype: the live path checks every sample, and issubdtype costs more than the
+    # rest of this check. Floats and signed or unsigned integers only (bool, complex, object, strings refused).
+    if arr.dtype.kind not in "fiu":
         raise InputError(f"{_where(field, index)}: expected real numbers, got dtype {arr.dtype}")
-    if np.issubdtype(arr.dtype, np.bool_):
-        raise InputError(f"{_where(field, index)}: expected real numbers, got dtype bool")
     if arr.ndim != len(shape) or any(want is not None and got != want for got, want in zip(arr.shape, shape)):
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
         raise InputError(f"{_where(field, index)}: expected shape {want}, got {arr.shape}")
     arr = arr.astype(np.float64, copy=False)
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        first = np.argwhere(bad)[0]
+    if not np.isfinite(arr).all():
+        first = np.argwhere(~np.isfinite(arr))[0]
         if time_axis and arr.ndim >= 1:
             if frame_offset is not None:  # a stream: the frame index is the stream's
                 raise InputError(f"{field} at frame {frame_offset + int(first[0])}: contains NaN or inf")

@@ -20,7 +20,7 @@ def check_quaternions(q: Any, field: str, index: int | None = None, time_axis: b
     arr = np.asarray(q)
     shape = (None, 4) if time_axis else (4,)
     arr = as_float_array(arr, field, shape, index=index, time_axis=time_axis)
-    norm = np.linalg.norm(arr, axis=-1)
+    norm = np.sqrt(np.add.reduce(arr * arr, axis=-1))  # np.linalg.norm's own sum, without its overhead
     bad = np.abs(norm - 1.0) > layout.QUATERNION_NORM_TOLERANCE
     if np.any(bad):
         i = int(np.argmax(np.atleast_1d(bad)))

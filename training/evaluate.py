@@ -13,6 +13,7 @@ measured their arm would). Bone-length error is |predicted length - true length|
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -499,17 +500,29 @@ def constant_pose_baseline(
     ev: Evaluation, recs: list[ProcessedRecording], train: list[ProcessedRecording] | None = None
 ) -> float:
     """Median elbow+wrist error (cm) over ``ev``'s scored frames of predicting one arm pose for every frame: the
-    mean pose (arm-span units) of ``train`` (default: 8 procedural training wearers), scaled by each wearer's
-    span. A model must beat this to be of use."""
-    from .data import TRAIN_SEEDS, processed, simulated
-
-    train = train if train is not None else processed(simulated(TRAIN_SEEDS[:8]))
-    mean = np.concatenate([r.gt_joints_m / r.arm_span_m for r in train]).mean(0)
+    mean pose (arm-span units) of ``train`` (default: ``training_mean_pose``), scaled by each wearer's span. A
+    model must beat this to be of use."""
+    mean = _mean_pose(train) if train is not None else training_mean_pose()
     errs = []
     for r, w in zip(recs, ev.wearers):
         k = np.searchsorted(r.t, w.t)
         errs.append(np.linalg.norm(mean * r.arm_span_m - r.gt_joints_m[k], axis=-1)[:, 1:].ravel() * 100)
     return float(np.median(np.concatenate(errs)))
+
+
+def _mean_pose(train: list[ProcessedRecording]) -> np.ndarray:
+    return np.concatenate([r.gt_joints_m / r.arm_span_m for r in train]).mean(0)
+
+
+@functools.lru_cache(maxsize=1)
+def training_mean_pose() -> np.ndarray:
+    """The constant pose: the mean (3, 3) joints, arm-span units, of 8 procedural training wearers. Made once per
+    process and read-only: simulating the wearers takes longer than scoring most recordings."""
+    from .data import TRAIN_SEEDS, processed, simulated
+
+    mean = _mean_pose(processed(simulated(TRAIN_SEEDS[:8])))
+    mean.setflags(write=False)
+    return mean
 
 
 def _clip_of(wearer: str) -> str:
@@ -524,8 +537,8 @@ def by_source_table(
     train: list[ProcessedRecording] | None = None,
 ) -> str:
     """Per clip (the recording id less its seed) and pooled: median and mean elbow+wrist of the model and the
-    IMU-only ablation, the constant pose's median (the mean pose of ``train``, default: 8 procedural training
-    wearers) and the UWB gain by the mean."""
+    IMU-only ablation, the constant pose's median (the mean pose of ``train``, default: ``training_mean_pose``)
+    and the UWB gain by the mean."""
     groups: dict[str, list[int]] = {}
     for k, w in enumerate(full.wearers):
         groups.setdefault(_clip_of(w.wearer), []).append(k)
@@ -533,10 +546,6 @@ def by_source_table(
         f"{'by clip (elbow+wrist, cm)':<28}{'median':>8}{'mean':>8}{'IMU med':>9}{'IMU mean':>9}{'const':>8}{'gain':>8}"
     ]
     keys = list(groups) + (["pooled"] if len(groups) > 1 else [])
-    if train is None:
-        from .data import TRAIN_SEEDS, processed, simulated
-
-        train = processed(simulated(TRAIN_SEEDS[:8]))  # constant_pose_baseline's default, made once
     for name in keys:
         idx = list(range(len(full.wearers))) if name == "pooled" else groups[name]
         f = np.concatenate([full.wearers[k].joint_cm[:, 1:].ravel() for k in idx])

@@ -47,14 +47,16 @@ def test_view_never_replaces_the_recording_or_a_file_that_is_not_a_page(recordin
     assert _main("view", str(recording), "--out", str(page)) == 0  # an earlier page of ours is replaced
 
 
-def test_view_says_when_it_truncates(tmp_path, capsys):
-    """`view` kept the first 3000 frames of a 200 s recording without a word."""
+def test_view_says_when_it_truncates(tmp_path, capsys, monkeypatch):
+    """`view` kept the first 3000 frames of a 200 s recording without a word. The limit is lowered to 500
+    frames here so that the recording past it is 30 s, not over 2 minutes."""
     from smartposer.training.simulator.procedural import simulate_session
 
-    long = simulate_session(6, 130.0).save(tmp_path / "long.npz")
+    monkeypatch.setattr("smartposer.live.viewer.MAX_PAGE_FRAMES", 500)
+    long = simulate_session(6, 30.0).save(tmp_path / "long.npz")
     assert _main("view", str(long), "--out", str(tmp_path / "long.html")) == 0
     out = capsys.readouterr().out
-    assert "the first 3000 of" in out and "shows the first 3000" in out
+    assert "the first 500 of" in out and "shows the first 500" in out
     assert '"truncated": true' in (tmp_path / "long.html").read_text(encoding="utf-8")
 
 
