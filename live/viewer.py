@@ -160,22 +160,27 @@ def page_data(recording: Path, runtime: SmartPoserRuntime, max_frames: int | Non
     max_frames = MAX_PAGE_FRAMES if max_frames is None else max_frames
     rec = load_recording(recording)
     proc = process_recording(rec)
-    joints, distance = runtime.predict_recording(proc.features)
+    # predict_recording gives a row per frame but the last `lag`, each from frames up to its own + lag: a cut
+    # page predicts only the frames it shows (the same rows), not an hour of recording it then drops
+    lag = runtime.config.window - 1 - runtime.config.output_index
+    total = len(proc.features) - lag
+    frames = proc.features if total <= max_frames else proc.features[: max_frames + lag]
+    joints, distance = runtime.predict_recording(frames)
     n = min(len(joints), max_frames)
-    if len(joints) > n:
+    if total > n:
         logger.warning(
             "the page shows the first %d of %d frames (%.0f of %.0f s); it embeds at most %d",
             n,
-            len(joints),
+            total,
             n / 25,
-            len(joints) / 25,
+            total / 25,
             max_frames,
         )
     span = proc.arm_span_m
     data = {
         "title": display_name(recording),
-        "frames_total": int(len(joints)),
-        "truncated": len(joints) > n,
+        "frames_total": int(total),
+        "truncated": total > n,
         "rate": 25,
         "arm_span": span,
         "t": proc.t[:n].round(3).tolist(),

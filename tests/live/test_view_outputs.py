@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from smartposer.live.viewer import PAGE_HEAD
@@ -57,6 +58,21 @@ def test_view_says_when_it_truncates(tmp_path, capsys, monkeypatch):
     assert _main("view", str(long), "--out", str(tmp_path / "long.html")) == 0
     out = capsys.readouterr().out
     assert "the first 500 of" in out and "shows the first 500" in out
+    # the cut page predicts only what it shows: the same frames as the whole recording's prediction
+    from smartposer.export.checkpoint import load_runtime
+    from smartposer.live.viewer import page_data
+
+    rt = load_runtime(None)
+    whole, real, seen = page_data(long, rt, max_frames=10**6), rt.predict_recording, []
+    monkeypatch.setattr(rt, "predict_recording", lambda frames: (seen.append(len(frames)), real(frames))[1])
+    cut = page_data(long, rt)
+    assert seen == [500 + rt.config.window - 1 - rt.config.output_index]  # the shown frames and the lag, no more
+    assert cut["truncated"] and not whole["truncated"] and cut["frames_total"] == whole["frames_total"] > 500
+    assert len(cut["pred"]) == 500 and cut["t"] == whole["t"][:500]
+    # to the page's rounding (0.1 mm, 0.01 cm): the batches differ in size, so BLAS may differ in the last bit
+    for key, atol in (("pred", 2e-4), ("err", 2e-2)):
+        assert np.allclose(cut[key], whole[key][:500], rtol=0, atol=atol), key
+    assert np.allclose(cut["dist"]["corrected"], whole["dist"]["corrected"][:500], rtol=0, atol=2e-4)
     assert '"truncated": true' in (tmp_path / "long.html").read_text(encoding="utf-8")
 
 
