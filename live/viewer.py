@@ -162,7 +162,7 @@ def page_data(recording: Path, runtime: SmartPoserRuntime, max_frames: int | Non
     proc = process_recording(rec)
     # predict_recording gives a row per frame but the last `lag`, each from frames up to its own + lag: a cut
     # page predicts only the frames it shows (the same rows), not an hour of recording it then drops
-    lag = runtime.config.window - 1 - runtime.config.output_index
+    lag = runtime.config.lag
     total = len(proc.features) - lag
     frames = proc.features if total <= max_frames else proc.features[: max_frames + lag]
     joints, distance = runtime.predict_recording(frames)

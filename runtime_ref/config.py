@@ -62,6 +62,11 @@ class ModelConfig:
         if not self.output_index < self.window:
             raise SmartPoserError(f"model config: output_index {self.output_index} must be < window {self.window}")
 
+    @property
+    def lag(self) -> int:
+        """Frames between a window's newest frame and the frame whose pose it reports (derived, not a field)."""
+        return self.window - 1 - self.output_index
+
     def to_dict(self) -> dict[str, int]:
         return dataclasses.asdict(self)
 

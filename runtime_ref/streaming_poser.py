@@ -81,7 +81,7 @@ class StreamingPoser:
         self.bones = BoneLengths.for_wearer(self.arm_span, upper_arm_m, forearm_m)
         cfg = runtime.config
         self.window = cfg.window
-        self.lag = cfg.window - 1 - cfg.output_index
+        self.lag = cfg.lag
         self._buf = np.zeros((2 * self.window, layout.N_FEATURES))
         self._stamps: list[float | None] = [None] * self.window
         self.gaps = 0

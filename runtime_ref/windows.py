@@ -15,8 +15,7 @@ def recording_windows(frames: Any, config: ModelConfig) -> np.ndarray:
     """Every window streaming sees over a recording, as strided views: (T - lag, W, 25); row k ends at frame
     k + lag, with the start padded by repeating frame 0 exactly as ``StreamingPoser`` does."""
     f = check_feature_frames(frames, "frames")
-    W, idx = config.window, config.output_index
-    lag = W - 1 - idx
+    W, lag = config.window, config.lag
     if f.shape[0] <= lag:
         raise InputError(f"frames: a recording needs more than {lag} frames, got {f.shape[0]}")
     padded = np.concatenate([np.repeat(f[:1], W - 1, axis=0), f])

@@ -21,7 +21,7 @@ from smartposer.runtime_ref import layout
 ROWS = ("UWB+IMU", "true distance", "raw distance", "IMU-only")
 
 
-def oracle_rows(full: Any, imu_only: Any, recs: list, window: int = 125) -> dict[str, float]:
+def oracle_rows(full: Any, imu_only: Any, recs: list, window: int = layout.WINDOW) -> dict[str, float]:
     """MPJPE (arm spans) of ``full`` as it is, with the true and with the raw distance in place of its corrected
     one, and of ``imu_only``; and the corrected and raw distances' mean absolute error (arm spans)."""
     import torch

@@ -152,8 +152,7 @@ def evaluate(
     measured_bones: bool = False,
 ) -> Evaluation:
     ev = Evaluation(label, source=source)
-    W, idx = runtime.config.window, runtime.config.output_index
-    lag = W - 1 - idx
+    W, lag = runtime.config.window, runtime.config.lag
     for r in recs:
         feats = r.features.copy()
         if imu_only:

@@ -66,7 +66,7 @@ def test_view_says_when_it_truncates(tmp_path, capsys, monkeypatch):
     whole, real, seen = page_data(long, rt, max_frames=10**6), rt.predict_recording, []
     monkeypatch.setattr(rt, "predict_recording", lambda frames: (seen.append(len(frames)), real(frames))[1])
     cut = page_data(long, rt)
-    assert seen == [500 + rt.config.window - 1 - rt.config.output_index]  # the shown frames and the lag, no more
+    assert seen == [500 + rt.config.lag]  # the shown frames and the lag, no more
     assert cut["truncated"] and not whole["truncated"] and cut["frames_total"] == whole["frames_total"] > 500
     assert len(cut["pred"]) == 500 and cut["t"] == whole["t"][:500]
     # to the page's rounding (0.1 mm, 0.01 cm): the batches differ in size, so BLAS may differ in the last bit
