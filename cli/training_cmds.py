@@ -96,6 +96,14 @@ def register(sub, common: argparse.ArgumentParser) -> None:
         "if its validation error beats the best epoch's",
     )
     p.add_argument(
+        "--distance-dropout",
+        type=float,
+        default=0.0,
+        metavar="SHARE",
+        help="this share of the training windows reach the pose network with the distance zeroed, as the IMU-only "
+        "model sees it (modality dropout; default 0)",
+    )
+    p.add_argument(
         "--from-disk",
         "--stream",
         dest="from_disk",
@@ -313,6 +321,7 @@ def run_recipe_cmd(args) -> int:
             ("--from-disk", args.from_disk),
             ("--lr", args.lr is not None),
             ("--average-from", args.average_from is not None),
+            ("--distance-dropout", args.distance_dropout != 0.0),
         )
         if on
     ]
@@ -366,6 +375,7 @@ def run_train_cmd(args) -> int:
         lr=LEARNING_RATE if args.lr is None else args.lr,
         average_from=args.average_from,
         split_seed=args.split_seed,
+        distance_dropout=args.distance_dropout,
         val_clips=tuple(c.strip() for c in args.val_clips.split(",") if c.strip()),
     )
     result = run_training(cfg)

@@ -51,6 +51,10 @@ class TrainConfig:
     """Also average every epoch's weights from this one on; keep the mean if it validates better."""
     split_seed: int | None = None
     """The seed of ``data``'s wearer split (default ``seed``)."""
+    distance_dropout: float = 0.0
+    """Modality dropout: this share of the UWB+IMU model's training windows reach the pose network with the
+    distance zeroed (as the IMU-only model sees it), so it learns the IMU's cues as the ablation does and adds
+    the distance to them instead of leaning on it alone (the corrector still learns on every window)."""
 
     @property
     def wearer_split_seed(self) -> int:
@@ -80,6 +84,10 @@ class TrainConfig:
             raise UsageError("--split-seed draws the wearer split of --data DIR; the default mix's split is fixed")
         if self.val_clips and self.data:
             raise UsageError("--val-clips chooses among the default mix's DeepMimic clips: not with --data")
+        if not 0.0 <= self.distance_dropout <= 1.0:
+            raise UsageError(f"--distance-dropout {self.distance_dropout}: needs to be a share from 0 to 1")
+        if self.distance_dropout and self.imu_only:
+            raise UsageError("--distance-dropout drops the distance of a UWB+IMU model: not with --imu-only")
         if self.device not in ("auto", "cpu", "cuda"):
             raise UsageError(f"--device {self.device}: choose auto, cpu or cuda")
         return self
@@ -99,6 +107,7 @@ class TrainConfig:
             f"--lr {self.lr!r}" if self.lr != LEARNING_RATE else "",
             f"--average-from {self.average_from}" if self.average_from is not None else "",
             f"--split-seed {self.split_seed}" if self.split_seed is not None else "",
+            f"--distance-dropout {self.distance_dropout!r}" if self.distance_dropout else "",
             f"--from-disk --buffer {self.buffer}" if self.from_disk else "",
         ]
         return "smartposer train " + " ".join(x for x in parts if x)

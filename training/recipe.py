@@ -96,6 +96,9 @@ class Recipe:
     ``full_stages``; ``scratch``: it runs ``stages`` from a fresh initialisation, as the ablation does."""
     full_stages: tuple[Stage, ...] = ()
     full_average: tuple[str, ...] = ()
+    distance_dropout: float = 0.0
+    """The share of the UWB+IMU model's training windows whose distance the pose network does not get
+    (``TrainConfig.distance_dropout``); the IMU-only model never gets it."""
 
     def starts_from_imu_only(self, kind: str) -> bool:
         """Whether ``kind`` (``full`` or ``imu_only``) trains from the IMU-only model's kept weights."""
@@ -311,7 +314,7 @@ def parse_recipe(path: str | Path) -> Recipe:
         {"procedural_seeds"},
         f"{w}: [validation]",
     )
-    t = _keys(doc["train"], {"seed", "batch_size"}, set(), f"{w}: [train]")
+    t = _keys(doc["train"], {"seed", "batch_size", "distance_dropout"}, set(), f"{w}: [train]")
     avg_t = _keys(doc.get("average", {"stages": []}), {"stages"}, {"stages"}, f"{w}: [average]")
     stages, average = _stages(doc["stages"], avg_t["stages"], f"{w}: stages", f"{w}: [average].stages")
     full_init, full_stages, full_average = "scratch", (), ()
@@ -376,6 +379,7 @@ def parse_recipe(path: str | Path) -> Recipe:
         full_init=full_init,
         full_stages=full_stages,
         full_average=full_average,
+        distance_dropout=_num(t.get("distance_dropout", 0.0), f"{w}: [train].distance_dropout", 0.0, 1.0),
     )
     if full_init == "imu_only" and not recipe.imu_only:
         _fail(f"{w}: [full].init", "starts from the IMU-only model, which [ablation].imu_only = false does not train")
@@ -641,6 +645,7 @@ def train_model(
             lr=st.lr,
             average_from=st.average_from,
             threads=threads,
+            distance_dropout=0.0 if imu_only else r.distance_dropout,
         )
         res = train(
             tr,

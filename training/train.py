@@ -181,6 +181,8 @@ def train(
     (``env``'s when given).
     ``keep_init``: ``init`` validated before the first epoch counts as an epoch, so it is returned if no
     epoch beats it (a model that learns a new input keeps what it had unless the input helps).
+    ``distance_dropout`` (options): this share of each epoch's windows, drawn afresh, reach the pose network
+    with the distance zeroed (``SmartPoser.forward``'s ``distance_keep``); the corrector's loss counts them all.
     ``env``: this process's rank in a torchrun job (default: ``distributed.current``, one process unless a
     process group is joined). With several ranks, each trains on its share of every global batch of
     ``batch_size`` and DDP averages the gradients; each share's loss is weighted by its part of the global
@@ -190,6 +192,8 @@ def train(
     """
     epochs, seed, batch_size, patience = options.epochs, options.seed, options.batch_size, options.patience
     imu_only, lr, average_from = options.imu_only, options.lr, options.average_from
+    if options.distance_dropout and imu_only:
+        raise UsageError("distance dropout drops the distance of a UWB+IMU model: not with the IMU-only objective")
     config = config or ModelConfig()
     env = env or current(device)
     device = env.device
@@ -216,6 +220,9 @@ def train(
 
         net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
+    dropout = options.distance_dropout
+    # its own stream, drawn only when asked: a run without dropout draws exactly what it did before
+    drop_rng = np.random.default_rng([seed, 0xD15]) if dropout else None
     if not streaming:
         vx = _inputs(_to(device, val["features"]), imu_only)
         vj = _to(device, val["joints"])
@@ -265,7 +272,11 @@ def train(
             x = _inputs(_to(device, part["features"]), imu_only)
             j = _to(device, part["joints"])
             d = _to(device, part["distance"])
-            pj, pd = net(x)
+            keep = None
+            if drop_rng is not None:
+                kept = drop_rng.random(len(x)) >= dropout
+                keep = torch.as_tensor(kept, dtype=x.dtype, device=device)[:, None, None]
+            pj, pd = net(x, keep)
             loss = mpjpe(pj, j) + (0.0 if imu_only else torch.mean((pd - d) ** 2))
             if env.world_size > 1:  # DDP divides the summed gradients by world_size: undo it, weight by share
                 loss = loss * (share * env.world_size)

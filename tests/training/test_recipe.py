@@ -83,6 +83,7 @@ _REFUSALS = [
     ("procedural_seeds = [2000, 2006]", "procedural_seeds = [2006, 2000]", "[validation].procedural_seeds"),
     ('stages = ["long", "restart", "polish"]', 'stages = ["long", "nope"]', "[average].stages"),
     ("imu_only = true", "imu_only = 1", "[ablation].imu_only"),
+    ("batch_size = 32", "batch_size = 32\ndistance_dropout = 1.5", "[train].distance_dropout"),
     ("epochs = 1\n", "epochs = 1\nepochz = 2\n", "[quick]"),
     ("version = 2", "version = [", "not valid TOML"),
 ]

@@ -133,6 +133,38 @@ def test_a_lower_step_size_moves_the_weights_less_and_is_recorded(folder, tmp_pa
     assert moved[3e-5] < 0.3 * moved[3e-4]
 
 
+def test_distance_dropout_hides_the_distance_from_the_pose_network_only(folder, tmp_path, capsys):
+    """With every window's distance dropped the pose network's distance input weights get no gradient (Adam
+    leaves them at the seed's initialisation) while the corrector still learns; without dropout both move.
+    Through the CLI, as a user trains; the command in the checkpoint names the share."""
+    from smartposer.export.model import seeded_model
+
+    start = seeded_model(0).state_dict()  # train() initialises from torch.manual_seed(seed)
+    moved = {}
+    for share in ("1", "0"):
+        out = tmp_path / f"drop{share}.pt"
+        args = ["train", "--data", str(folder), "--epochs", "1", "--threads", "1", "--out", str(out)]
+        assert main([*args, "--distance-dropout", share]) == 0
+        ck = torch.load(out, weights_only=True)
+        sd = ck["state_dict"]
+        moved[share] = {
+            "pose distance input": max(
+                float((sd[k][:, 0] - start[k][:, 0]).abs().max())
+                for k in ("pose.lstm.weight_ih_l0", "pose.lstm.weight_ih_l0_reverse")
+            ),
+            "corrector": float((sd["corrector.head.weight"] - start["corrector.head.weight"]).abs().max()),
+        }
+        assert ("--distance-dropout 1.0" in ck["meta"]["command"]) == (share == "1")
+    assert moved["1"]["pose distance input"] == 0.0 and moved["1"]["corrector"] > 0
+    assert moved["0"]["pose distance input"] > 0 and moved["0"]["corrector"] > 0
+    for bad in (["--distance-dropout", "1.5"], ["--distance-dropout", "0.5", "--imu-only"]):
+        capsys.readouterr()
+        assert main(["train", "--data", str(tmp_path / "none"), *bad, "--out", str(tmp_path / "x.pt")]) == EXIT_USAGE
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--distance-dropout" in err[0], err
+    assert not (tmp_path / "x.pt").exists()
+
+
 def test_weight_averaging_validates_the_mean_and_keeps_the_better(folder, prepared, tmp_path):
     """The mean over the last epoch alone is that epoch's weights (its validation error is the epoch's). Over
     four epochs at a large step (3e-3: the epochs scatter), the mean validates better than every epoch (on
