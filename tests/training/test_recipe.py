@@ -403,6 +403,24 @@ def test_full_from_imu_only_through_the_cli(cli, repo, tmp_path):
     assert "train in turn" in log  # --jobs 2 does not apply
 
 
+@pytest.mark.parametrize(
+    "kept, changed",
+    [("transplant_all.toml", {"transplant": 1.0}), ("distance_dropout.toml", {"distance_dropout": 0.1})],
+)
+def test_a_kept_recipe_is_the_default_with_the_one_change_it_names(kept, changed):
+    """The recipes kept beside the default record runs that changed one thing: any other difference would make
+    their figures a comparison of more than that change."""
+    import dataclasses
+
+    default, other = parse_recipe(RECIPE), parse_recipe(RECIPE.parent / kept)
+    differs = {
+        f.name: getattr(other, f.name)
+        for f in dataclasses.fields(other)
+        if f.name not in ("path", "sha256", "name") and getattr(other, f.name) != getattr(default, f.name)
+    }
+    assert differs == changed
+
+
 def test_full_recipe_parses():
     ok = parse_recipe(FULL_RECIPE)
     assert ok.full_init == "imu_only" and ok.stages_for("full") == (ok.full_stages, ("uwb", "uwb_polish"))
