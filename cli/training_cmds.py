@@ -104,6 +104,14 @@ def register(sub, common: argparse.ArgumentParser) -> None:
         "model sees it (modality dropout; default 0)",
     )
     p.add_argument(
+        "--geometry-loss",
+        type=float,
+        default=0.0,
+        metavar="WEIGHT",
+        help="add WEIGHT times the geometry loss: the predicted wrist's distance to the phone against the true one "
+        "(needs recordings with gt_phone_m, as the simulator writes; default 0, the paper's loss)",
+    )
+    p.add_argument(
         "--from-disk",
         "--stream",
         dest="from_disk",
@@ -322,6 +330,7 @@ def run_recipe_cmd(args) -> int:
             ("--lr", args.lr is not None),
             ("--average-from", args.average_from is not None),
             ("--distance-dropout", args.distance_dropout != 0.0),
+            ("--geometry-loss", args.geometry_loss != 0.0),
         )
         if on
     ]
@@ -376,6 +385,7 @@ def run_train_cmd(args) -> int:
         average_from=args.average_from,
         split_seed=args.split_seed,
         distance_dropout=args.distance_dropout,
+        geometry_loss=args.geometry_loss,
         val_clips=tuple(c.strip() for c in args.val_clips.split(",") if c.strip()),
     )
     result = run_training(cfg)

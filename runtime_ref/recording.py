@@ -23,6 +23,8 @@ optional:
 ``gt_joints_m``             (N_p, 3, 3)     true shoulder, elbow, wrist at each phone sample, metres,
                                             shoulder-origin body frame
 ``gt_distance_m``           (N_p,)          true phone-watch distance at each phone sample
+``gt_phone_m``              (N_p, 3)        true phone position at each phone sample, metres, in the
+                                            frame of ``gt_joints_m`` (training's geometry loss)
 ``family``                  (N_p,)          int: 0 calibration, 1 daily activity, 2 gross motor, 3 idle
 ``wearer``                  ()              a wearer id string (for leave-one-wearer-out splits)
 ==========================  ==============  ========================================================
@@ -81,6 +83,7 @@ class Recording:
     uwb_arrival_t: np.ndarray | None = None
     gt_joints_m: np.ndarray | None = None
     gt_distance_m: np.ndarray | None = None
+    gt_phone_m: np.ndarray | None = None
     family: np.ndarray | None = None
     wearer: str = ""
     source: str = field(default="<memory>", compare=False)
@@ -175,6 +178,7 @@ def validate(rec: Recording) -> Recording:
     for name, extra, n in (
         ("gt_joints_m", (3, 3), n_p),
         ("gt_distance_m", (), n_p),
+        ("gt_phone_m", (3,), n_p),
         ("family", (), n_p),
         ("watch_arrival_t", (), n_w),
         ("uwb_arrival_t", (), n_u),
@@ -192,7 +196,7 @@ def validate(rec: Recording) -> Recording:
                 f"{where}: array 'family' has the unknown code {int(rec.family[idx])} at index {idx} "
                 f"(codes: {', '.join(f'{k} {n}' for k, n in enumerate(FAMILIES))})"
             )
-    for name in ("gt_joints_m", "gt_distance_m"):
+    for name in ("gt_joints_m", "gt_distance_m", "gt_phone_m"):
         value = getattr(rec, name)
         if value is not None and value.size and np.abs(value).max() > MAX_GT_M:
             idx = int(np.argmax((np.abs(value) > MAX_GT_M).reshape(len(value), -1).any(axis=1)))
@@ -240,6 +244,7 @@ def load_recording(path: str | os.PathLike) -> Recording:
         uwb_arrival_t=_arr(data, "uwb_arrival_t", where, (None,)) if "uwb_arrival_t" in data else None,
         gt_joints_m=_arr(data, "gt_joints_m", where, (None, 3, 3)) if "gt_joints_m" in data else None,
         gt_distance_m=_arr(data, "gt_distance_m", where, (None,)) if "gt_distance_m" in data else None,
+        gt_phone_m=_arr(data, "gt_phone_m", where, (None, 3)) if "gt_phone_m" in data else None,
         family=_arr(data, "family", where, (None,), np.int64) if "family" in data else None,
         wearer=str(data.get("wearer", "")),
         source=where,

@@ -30,6 +30,7 @@ class ProcessedRecording:
     gt_joints_m: np.ndarray | None  # (T, 3, 3)
     gt_distance_m: np.ndarray | None  # (T,)
     family: np.ndarray | None  # (T,)
+    gt_phone_m: np.ndarray | None = None  # (T, 3), in the frame of gt_joints_m
 
 
 def frame_features(frames: list[AssembledFrame], calibration: Calibration, arm_span: float) -> np.ndarray:
@@ -96,6 +97,7 @@ def process_recording(rec: Recording, assembler: FrameAssembler | None = None) -
         gt_joints_m=None if rec.gt_joints_m is None else rec.gt_joints_m[phone_index],
         gt_distance_m=None if rec.gt_distance_m is None else rec.gt_distance_m[phone_index],
         family=None if rec.family is None else rec.family[phone_index],
+        gt_phone_m=None if rec.gt_phone_m is None else rec.gt_phone_m[phone_index],
     )
 
 

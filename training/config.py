@@ -20,6 +20,7 @@ MAX_EPOCHS = 100_000
 MAX_BUFFER = 1_000_000
 MAX_BATCH = 65_536
 MAX_THREADS = 256
+MAX_GEOMETRY_WEIGHT = 100.0  # the pose loss's weight is 1: a hundred times it would drown it
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,10 @@ class TrainConfig:
     distance zeroed (as the IMU-only model sees it), so it learns the IMU's cues as the ablation does and adds
     the distance to them instead of leaning on it alone (the corrector still learns on every window)."""
 
+    geometry_loss: float = 0.0
+    """The weight of the geometry loss (``train.geometry_error``: the predicted wrist's distance to the phone
+    against the true one), added to the pose loss of both objectives; 0: the paper's loss alone."""
+
     @property
     def wearer_split_seed(self) -> int:
         return self.seed if self.split_seed is None else self.split_seed
@@ -88,6 +93,10 @@ class TrainConfig:
             raise UsageError(f"--distance-dropout {self.distance_dropout}: needs to be a share from 0 to 1")
         if self.distance_dropout and self.imu_only:
             raise UsageError("--distance-dropout drops the distance of a UWB+IMU model: not with --imu-only")
+        if not 0.0 <= self.geometry_loss <= MAX_GEOMETRY_WEIGHT:
+            raise UsageError(
+                f"--geometry-loss {self.geometry_loss}: needs to be a weight from 0 to {MAX_GEOMETRY_WEIGHT:g}"
+            )
         if self.device not in ("auto", "cpu", "cuda"):
             raise UsageError(f"--device {self.device}: choose auto, cpu or cuda")
         return self
@@ -108,6 +117,7 @@ class TrainConfig:
             f"--average-from {self.average_from}" if self.average_from is not None else "",
             f"--split-seed {self.split_seed}" if self.split_seed is not None else "",
             f"--distance-dropout {self.distance_dropout!r}" if self.distance_dropout else "",
+            f"--geometry-loss {self.geometry_loss!r}" if self.geometry_loss else "",
             f"--from-disk --buffer {self.buffer}" if self.from_disk else "",
         ]
         return "smartposer train " + " ".join(x for x in parts if x)

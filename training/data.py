@@ -184,8 +184,11 @@ def split_by_wearer(recs: list[Recording], val_fraction: float, seed: int) -> tu
 
 
 def windows(recs: list[ProcessedRecording], window: int, offset: int = 0) -> dict[str, np.ndarray]:
-    """Non-overlapping windows (starting ``offset`` frames into each recording), with targets in arm-span units."""
-    feats, joints, dist = [], [], []
+    """Non-overlapping windows (starting ``offset`` frames into each recording), with targets in arm-span units.
+
+    ``phone``: the phone's true position in the joints' frame (the geometry loss's anchor), NaN for a
+    recording without ``gt_phone_m`` (a team's own recordings rarely have it; the loss skips those)."""
+    feats, joints, dist, phone = [], [], [], []
     for r in recs:
         T = len(r.t)
         for start in range(offset, T - window + 1, window):
@@ -193,13 +196,20 @@ def windows(recs: list[ProcessedRecording], window: int, offset: int = 0) -> dic
             feats.append(r.features[sl])
             joints.append(r.gt_joints_m[sl].reshape(window, layout.N_OUTPUTS) / r.arm_span_m)
             dist.append(r.gt_distance_m[sl] / r.arm_span_m)
+            phone.append(np.full((window, 3), np.nan) if r.gt_phone_m is None else r.gt_phone_m[sl] / r.arm_span_m)
     if not feats:
         return {
             "features": np.zeros((0, window, layout.N_FEATURES)),
             "joints": np.zeros((0, window, 9)),
             "distance": np.zeros((0, window)),
+            "phone": np.zeros((0, window, 3)),
         }
-    return {"features": np.stack(feats), "joints": np.stack(joints), "distance": np.stack(dist)}
+    return {
+        "features": np.stack(feats),
+        "joints": np.stack(joints),
+        "distance": np.stack(dist),
+        "phone": np.stack(phone),
+    }
 
 
 def _write_recordings(out: Path, jobs: list, force: bool, log, note: str = "") -> tuple[list[Path], int, float]:

@@ -36,6 +36,7 @@ class Window:
     features: np.ndarray  # (W, 25)
     joints: np.ndarray  # (W, 9)
     distance: np.ndarray  # (W,)
+    phone: np.ndarray  # (W, 3); NaN where the recording has no gt_phone_m
 
 
 def wearer_of(path: Path) -> str:
@@ -103,6 +104,7 @@ class WindowStream:
                 win["features"][k].astype(np.float32),
                 win["joints"][k].astype(np.float32),
                 win["distance"][k].astype(np.float32),
+                win["phone"][k].astype(np.float32),
             )
 
     def stream(self, offset: int = 0, rng: np.random.Generator | None = None) -> Iterator[Window]:
@@ -145,9 +147,11 @@ def stack(batch: Sequence[Window], window: int) -> dict[str, np.ndarray]:
             "features": np.zeros((0, window, layout.N_FEATURES), np.float32),
             "joints": np.zeros((0, window, layout.N_OUTPUTS), np.float32),
             "distance": np.zeros((0, window), np.float32),
+            "phone": np.zeros((0, window, 3), np.float32),
         }
     return {
         "features": np.stack([w.features for w in batch]),
         "joints": np.stack([w.joints for w in batch]),
         "distance": np.stack([w.distance for w in batch]),
+        "phone": np.stack([w.phone for w in batch]),
     }

@@ -27,6 +27,8 @@ import numpy as np
 
 from smartposer.runtime_ref.errors import DatasetTooSmall, UsageError
 
+from .config import MAX_GEOMETRY_WEIGHT
+
 logger = logging.getLogger(__name__)
 
 RECIPE_VERSION = 3
@@ -99,6 +101,8 @@ class Recipe:
     distance_dropout: float = 0.0
     """The share of the UWB+IMU model's training windows whose distance the pose network does not get
     (``TrainConfig.distance_dropout``); the IMU-only model never gets it."""
+    geometry_loss: float = 0.0
+    """The geometry loss's weight (``TrainConfig.geometry_loss``), for both models."""
 
     def starts_from_imu_only(self, kind: str) -> bool:
         """Whether ``kind`` (``full`` or ``imu_only``) trains from the IMU-only model's kept weights."""
@@ -314,7 +318,7 @@ def parse_recipe(path: str | Path) -> Recipe:
         {"procedural_seeds"},
         f"{w}: [validation]",
     )
-    t = _keys(doc["train"], {"seed", "batch_size", "distance_dropout"}, set(), f"{w}: [train]")
+    t = _keys(doc["train"], {"seed", "batch_size", "distance_dropout", "geometry_loss"}, set(), f"{w}: [train]")
     avg_t = _keys(doc.get("average", {"stages": []}), {"stages"}, {"stages"}, f"{w}: [average]")
     stages, average = _stages(doc["stages"], avg_t["stages"], f"{w}: stages", f"{w}: [average].stages")
     full_init, full_stages, full_average = "scratch", (), ()
@@ -380,6 +384,7 @@ def parse_recipe(path: str | Path) -> Recipe:
         full_stages=full_stages,
         full_average=full_average,
         distance_dropout=_num(t.get("distance_dropout", 0.0), f"{w}: [train].distance_dropout", 0.0, 1.0),
+        geometry_loss=_num(t.get("geometry_loss", 0.0), f"{w}: [train].geometry_loss", 0.0, MAX_GEOMETRY_WEIGHT),
     )
     if full_init == "imu_only" and not recipe.imu_only:
         _fail(f"{w}: [full].init", "starts from the IMU-only model, which [ablation].imu_only = false does not train")
@@ -646,6 +651,7 @@ def train_model(
             average_from=st.average_from,
             threads=threads,
             distance_dropout=0.0 if imu_only else r.distance_dropout,
+            geometry_loss=r.geometry_loss,
         )
         res = train(
             tr,

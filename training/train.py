@@ -62,6 +62,22 @@ def mpjpe(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     )
 
 
+def geometry_error(pred: torch.Tensor, target: torch.Tensor, phone: torch.Tensor) -> torch.Tensor:
+    """Mean absolute error of the predicted wrist's distance to the phone against the true wrist's (arm-span
+    units), over the frames whose phone position is known (``phone`` (..., 3), NaN where not; 0 if none is).
+
+    Why a loss of its own: the wrist-phone distance is the one thing the UWB reading measures, a fact of
+    geometry that holds on any motion; the pose loss spreads the wrist's error over every direction, so the
+    network can do well on the simulator's motions while placing the wrist off the sphere the distance
+    draws about the phone."""
+    known = torch.isfinite(phone).all(-1)
+    anchor = torch.where(known[..., None], phone, torch.zeros_like(phone))
+    got = (pred[..., 6:9] - anchor).norm(dim=-1)
+    want = (target[..., 6:9] - anchor).norm(dim=-1)
+    err = torch.where(known, (got - want).abs(), torch.zeros_like(got))
+    return err.sum() / known.sum().clamp(min=1)
+
+
 def _inputs(x: torch.Tensor, imu_only: bool) -> torch.Tensor:
     if imu_only:
         x = x.clone()
@@ -183,6 +199,8 @@ def train(
     epoch beats it (a model that learns a new input keeps what it had unless the input helps).
     ``distance_dropout`` (options): this share of each epoch's windows, drawn afresh, reach the pose network
     with the distance zeroed (``SmartPoser.forward``'s ``distance_keep``); the corrector's loss counts them all.
+    ``geometry_loss`` (options): the weight of ``geometry_error`` in the loss (both objectives: the IMU-only
+    ablation is trained on the same loss, so the two differ only in the distance input).
     ``env``: this process's rank in a torchrun job (default: ``distributed.current``, one process unless a
     process group is joined). With several ranks, each trains on its share of every global batch of
     ``batch_size`` and DDP averages the gradients; each share's loss is weighted by its part of the global
@@ -221,6 +239,7 @@ def train(
         net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     dropout = options.distance_dropout
+    geometry = options.geometry_loss
     # its own stream, drawn only when asked: a run without dropout draws exactly what it did before
     drop_rng = np.random.default_rng([seed, 0xD15]) if dropout else None
     if not streaming:
@@ -278,6 +297,8 @@ def train(
                 keep = torch.as_tensor(kept, dtype=x.dtype, device=device)[:, None, None]
             pj, pd = net(x, keep)
             loss = mpjpe(pj, j) + (0.0 if imu_only else torch.mean((pd - d) ** 2))
+            if geometry:
+                loss = loss + geometry * geometry_error(pj, j, _to(device, part["phone"]))
             if env.world_size > 1:  # DDP divides the summed gradients by world_size: undo it, weight by share
                 loss = loss * (share * env.world_size)
             opt.zero_grad()

@@ -84,6 +84,7 @@ _REFUSALS = [
     ('stages = ["long", "restart", "polish"]', 'stages = ["long", "nope"]', "[average].stages"),
     ("imu_only = true", "imu_only = 1", "[ablation].imu_only"),
     ("batch_size = 32", "batch_size = 32\ndistance_dropout = 1.5", "[train].distance_dropout"),
+    ("batch_size = 32", "batch_size = 32\ngeometry_loss = -0.5", "[train].geometry_loss"),
     ("epochs = 1\n", "epochs = 1\nepochz = 2\n", "[quick]"),
     ("version = 2", "version = [", "not valid TOML"),
 ]

@@ -34,6 +34,30 @@ def test_simulator_is_seeded_and_plausible(rec):
     assert reach.max() < 0.40 * rec.arm_span_m and reach.min() > 0.05
 
 
+def test_the_phone_position_is_where_the_distance_says_it_is(rec, npz_with_changes, tmp_path):
+    """``gt_phone_m`` (the geometry loss's anchor) is in the joints' frame: after the T-pose the true wrist is as
+    far from it as the watch is from the phone, up to the watch's offset from the wrist; it survives a save and
+    the pipeline, and a wrong shape or a far value is refused by name."""
+    from smartposer.training.simulator.trajectories import WATCH_OUT_M
+
+    after = rec.phone_t > rec.calib_tpose[1]
+    wrist_phone = np.linalg.norm(rec.gt_joints_m[:, 2] - rec.gt_phone_m, axis=1)
+    gap = np.abs(wrist_phone - rec.gt_distance_m)[after]
+    assert gap.max() <= WATCH_OUT_M + 1e-9 and gap.max() > 0.5 * WATCH_OUT_M
+    path = rec.save(tmp_path / "r.npz")
+    back = load_recording(path)
+    np.testing.assert_array_equal(back.gt_phone_m, rec.gt_phone_m)
+    proc = process_recording(back)
+    np.testing.assert_array_equal(proc.gt_phone_m, rec.gt_phone_m[np.searchsorted(rec.phone_t, proc.t)])
+    data = dict(np.load(path))
+    with pytest.raises(RecordingError, match="'gt_phone_m' has shape"):
+        load_recording(npz_with_changes(tmp_path / "bad.npz", data, gt_phone_m=data["gt_phone_m"][:, :2]))
+    far = data["gt_phone_m"].copy()
+    far[9, 1] = 40.0
+    with pytest.raises(RecordingError, match="'gt_phone_m' at index 9 is farther than"):
+        load_recording(npz_with_changes(tmp_path / "bad.npz", data, gt_phone_m=far))
+
+
 def test_recording_roundtrip_and_errors(npz_with_changes, rec, tmp_path):
     path = rec.save(tmp_path / "r.npz")
     back = load_recording(path)

@@ -165,6 +165,59 @@ def test_distance_dropout_hides_the_distance_from_the_pose_network_only(folder, 
     assert not (tmp_path / "x.pt").exists()
 
 
+def test_the_geometry_error_measures_the_wrist_off_the_sphere_about_the_phone():
+    """A wrist moved along the sphere about the phone costs nothing, one moved towards the phone costs the move;
+    frames with no phone position are left out of the mean, and a window with none costs 0 (no NaN)."""
+    from smartposer.training.train import geometry_error
+
+    target = torch.tensor([[[0.0, 0.0, 0.0, 0.0, 0.1, -0.2, 0.0, 0.3, -0.3]]]).repeat(1, 4, 1)
+    phone = torch.tensor([[[0.0, 0.0, -0.6]]]).repeat(1, 4, 1)  # 0.3 right of and 0.3 above the phone: r = 0.3 * 2**0.5
+    pred = target.clone()
+    assert float(geometry_error(pred, target, phone)) == 0.0
+    r = 0.3 * 2**0.5
+    pred[0, 1, 6:9] = torch.tensor([r, 0.0, -0.6])  # in front of the phone at r: on the sphere
+    pred[0, 2, 6:9] = torch.tensor([0.0, 0.15, -0.45])  # halfway towards it: r / 2 off
+    assert abs(float(geometry_error(pred, target, phone)) - r / 2 / 4) < 1e-6
+    phone[0, 3] = float("nan")
+    assert abs(float(geometry_error(pred, target, phone)) - r / 2 / 3) < 1e-6
+    none = torch.full_like(phone, float("nan"))
+    pred.requires_grad_(True)
+    loss = geometry_error(pred, target, none)
+    loss.backward()
+    assert float(loss) == 0.0 and torch.isfinite(pred.grad).all()
+
+
+def test_geometry_loss_trains_through_the_cli_and_is_recorded(folder, tmp_path, capsys):
+    """The geometry loss changes what one epoch learns (the same seed, the same data), for the UWB+IMU model and
+    the IMU-only ablation alike; the checkpoint's command names the weight; a bad weight, or one beside
+    --recipe, is one line with exit code 2 before any data is made."""
+    base = ["train", "--data", str(folder), "--epochs", "1", "--threads", "1"]
+    states = {}
+    for extra in ([], ["--geometry-loss", "2"], ["--imu-only"], ["--imu-only", "--geometry-loss", "2"]):
+        out = tmp_path / f"g{len(states)}.pt"
+        assert main([*base, *extra, "--out", str(out)]) == 0
+        ck = torch.load(out, weights_only=True)
+        assert ("--geometry-loss 2.0" in ck["meta"]["command"]) == ("--geometry-loss" in extra)
+        states[" ".join(extra)] = ck["state_dict"]
+
+    def moved(a, b):
+        return max(float((states[a][k] - states[b][k]).abs().max()) for k in states[a] if k.startswith("pose."))
+
+    assert moved("", "--geometry-loss 2") > 1e-4
+    assert moved("--imu-only", "--imu-only --geometry-loss 2") > 1e-4
+    none = ["--data", str(tmp_path / "none"), "--out", str(tmp_path / "x.pt")]
+    for bad in (
+        [*none, "--geometry-loss", "-1"],
+        [*none, "--geometry-loss", "1000"],
+        ["--recipe", "r.toml", "--out-dir", str(tmp_path / "x.pt"), "--geometry-loss", "1"],
+    ):
+        capsys.readouterr()
+        assert main(["train", *bad]) == EXIT_USAGE
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--geometry-loss" in err[0], err
+    assert not (tmp_path / "x.pt").exists()
+
+
 def test_weight_averaging_validates_the_mean_and_keeps_the_better(folder, prepared, tmp_path):
     """The mean over the last epoch alone is that epoch's weights (its validation error is the epoch's). Over
     four epochs at a large step (3e-3: the epochs scatter), the mean validates better than every epoch (on

@@ -270,6 +270,7 @@ def sensor_streams(
         uwb_arrival_t=uwb_t + 0.01,
         gt_joints_m=traj.joints_b[p_idx],
         gt_distance_m=true_d[p_idx],
+        gt_phone_m=np.einsum("tji,tj->ti", traj.R_body, phone_w - traj.shoulder_w)[p_idx],
         family=np.asarray(family)[p_idx],
         wearer=wearer_id,
     )

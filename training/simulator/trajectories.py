@@ -48,6 +48,7 @@ class DeviceTrajectories:
     joints_b: np.ndarray  # (N, 3, 3) shoulder, elbow, wrist; shoulder origin, body frame; m
     R_body: np.ndarray  # (N, 3, 3)
     pelvis_w: np.ndarray  # (N, 3) world, m (where the calibration table stands)
+    shoulder_w: np.ndarray  # (N, 3) world, m: the left shoulder, origin of ``joints_b``
     phone_w: np.ndarray  # (N, 3) world positions, m
     watch_w: np.ndarray
     R_phone: np.ndarray  # (N, 3, 3) device -> world
@@ -189,6 +190,7 @@ def device_trajectories(m: Motion, wearer: Wearer) -> DeviceTrajectories:
         joints_b=body_joints(m, R_body),
         R_body=R_body,
         pelvis_w=j["pelvis"],
+        shoulder_w=j["left_shoulder"],
         phone_w=phone_w,
         watch_w=watch_w,
         R_phone=R_thigh @ wearer.pocket,
