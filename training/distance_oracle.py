@@ -2,12 +2,14 @@
 distance kept, replaced by the true phone-watch distance (an oracle corrector) or by the raw UWB reading (no
 corrector), beside the IMU-only ablation.
 
-``python -m smartposer.training.distance_oracle [--recipe R] [--checkpoint C] [--ablation-checkpoint A]`` builds
+``python -m smartposer.training.distance_oracle [--recipe R] [--checkpoint C ...] [--ablation-checkpoint A ...]`` builds
 the recipe's validation set (procedural wearers in its first block's program with randomised sensors, in the
 study's plain program with the fixed ones, and the DeepMimic development clips; a few minutes) and prints
 validation MPJPE (1.7 m span) per part, with the corrector's and the raw reading's mean distance error. Every
 figure is a development figure: the recipe chooses its epochs on this set. Where the true distance does not
 beat the corrected one, a better corrector cannot help; the pose network is what does not use the distance.
+Several checkpoints (one per seed) are scored as their ensemble, the mean of their outputs (``MeanOf``): whether
+a gain that changes sign between seeds survives in their mean.
 """
 
 from __future__ import annotations
@@ -19,6 +21,24 @@ from typing import Any
 from smartposer.runtime_ref import layout
 
 ROWS = ("UWB+IMU", "true distance", "raw distance", "IMU-only")
+
+
+class MeanOf:
+    """Models scored as one: every output (joints, distance) is the mean of theirs (an analysis ensemble,
+    never exported)."""
+
+    def __init__(self, models: list[Any]) -> None:
+        if not models:
+            raise ValueError("MeanOf needs at least one model")
+        self.models = models
+
+    def __call__(self, x: Any) -> tuple[Any, Any]:
+        outs = [m(x) for m in self.models]
+        n = len(outs)
+        return sum(o[0] for o in outs) / n, sum(o[1] for o in outs) / n
+
+    def pose_from(self, x: Any, distance: Any) -> Any:
+        return sum(m.pose_from(x, distance) for m in self.models) / len(self.models)
 
 
 def oracle_rows(full: Any, imu_only: Any, recs: list, window: int = layout.WINDOW) -> dict[str, float]:
@@ -51,12 +71,14 @@ def main(argv: list[str] | None = None) -> int:
 
     p = argparse.ArgumentParser(prog="python -m smartposer.training.distance_oracle", description=__doc__)
     p.add_argument("--recipe", type=Path, default=Path("training/recipes/default.toml"))
-    p.add_argument("--checkpoint", type=Path, default=DEFAULT_CHECKPOINT)
-    p.add_argument("--ablation-checkpoint", type=Path, default=IMU_ONLY_CHECKPOINT)
+    p.add_argument("--checkpoint", type=Path, nargs="+", default=[DEFAULT_CHECKPOINT])
+    p.add_argument("--ablation-checkpoint", type=Path, nargs="+", default=[IMU_ONLY_CHECKPOINT])
     args = p.parse_args(argv)
-    full, imu = load_checkpoint(args.checkpoint).model, load_checkpoint(args.ablation_checkpoint).model
+    full = MeanOf([load_checkpoint(c).model for c in args.checkpoint])
+    imu = MeanOf([load_checkpoint(c).model for c in args.ablation_checkpoint])
     cm = layout.REPORT_ARM_SPAN_M * 100
-    print(f"validation MPJPE (cm, 1.7 m span), development figures; {args.checkpoint}")
+    names = ", ".join(str(c) for c in args.checkpoint)
+    print(f"validation MPJPE (cm, 1.7 m span), development figures; {names}")
     print(f"{'part':<40}" + "".join(f"{k:>15}" for k in ROWS) + f"{'dist. err corr/raw':>22}")
     for name, recs in validation_parts(parse_recipe(args.recipe)).items():
         row = oracle_rows(full, imu, recs)

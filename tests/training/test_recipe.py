@@ -499,3 +499,24 @@ def test_distance_oracle_replaces_only_the_distance(perturbed_model):
     assert len({r["UWB+IMU"], r["true distance"], r["raw distance"]}) == 3
     assert r["IMU-only"] == pytest.approx(validation_mpjpe(imu, recs, imu_only=True), rel=1e-6)
     assert r["corrected distance error"] == b["corrected distance error"] > 0 and r["raw distance error"] > 0
+
+
+def test_the_oracles_ensemble_scores_the_mean_of_its_models_outputs(perturbed_model):
+    """``MeanOf`` of one model is that model; of two, each row is the MPJPE of their mean output, which is not
+    either model's own figure."""
+    import torch
+
+    from smartposer.training.data import processed, simulated, windows
+    from smartposer.training.distance_oracle import MeanOf, oracle_rows
+    from smartposer.training.train import mpjpe
+
+    recs = processed(simulated([4301], duration_s=40.0))
+    a, b, imu = perturbed_model(7), perturbed_model(8), perturbed_model(9)
+    assert oracle_rows(MeanOf([a]), MeanOf([imu]), recs) == oracle_rows(a, imu, recs)
+    w = windows(recs, 125)
+    x, j = torch.from_numpy(w["features"]).float(), torch.from_numpy(w["joints"]).float()
+    with torch.no_grad():
+        want = float(mpjpe((a(x)[0] + b(x)[0]) / 2, j))
+    both = oracle_rows(MeanOf([a, b]), imu, recs)
+    assert both["UWB+IMU"] == pytest.approx(want, rel=1e-6)
+    assert both["UWB+IMU"] not in (oracle_rows(a, imu, recs)["UWB+IMU"], oracle_rows(b, imu, recs)["UWB+IMU"])
