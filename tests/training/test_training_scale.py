@@ -39,7 +39,7 @@ def folder(tmp_path_factory) -> Path:
 
 def _keys(ws) -> Counter:
     """A multiset of windows, each by the exact bytes of its float32 arrays."""
-    return Counter(w.features.tobytes() + w.joints.tobytes() + w.distance.tobytes() for w in ws)
+    return Counter(w.features.tobytes() + w.joints.tobytes() + w.distance.tobytes() + w.phone.tobytes() for w in ws)
 
 
 @pytest.fixture(scope="module")
@@ -49,10 +49,8 @@ def prepared(folder) -> list:
 
 def _memory_keys(prepared, offset: int) -> Counter:
     data = windows(prepared, W, offset)
-    rows = zip(
-        data["features"].astype(np.float32), data["joints"].astype(np.float32), data["distance"].astype(np.float32)
-    )
-    return Counter(f.tobytes() + j.tobytes() + d.tobytes() for f, j, d in rows)
+    rows = zip(*(data[k].astype(np.float32) for k in ("features", "joints", "distance", "phone")))
+    return Counter(b"".join(a.tobytes() for a in row) for row in rows)
 
 
 def test_streamed_windows_are_the_in_memory_windows_and_the_buffer_bounds_what_is_held(folder, prepared):
