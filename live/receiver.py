@@ -59,6 +59,12 @@ BACKLOG = 64
 OVERSIZED = b"\0oversized"  # the line reader's marker for a line longer than MAX_LINE
 
 
+def new_token() -> str:
+    """A random 128-bit token in hexadecimal. Hex, not URL-safe base64: a base64 token can begin with ``-``,
+    and ``smartposer replay --token -x...`` then reads as a missing value (argparse takes it for an option)."""
+    return secrets.token_hex(16)
+
+
 def same_token(given: str, token: str) -> bool:
     """Constant-time comparison of two texts, whatever they hold (lone surrogates included)."""
     return hmac.compare_digest(given.encode("utf-8", "surrogatepass"), token.encode("utf-8", "surrogatepass"))
@@ -263,7 +269,7 @@ class LiveServer:
         self.runtime = runtime
         self.recorder = recorder  # live.recorder.SessionRecorder, or None: nothing recorded
         self.host = host
-        self.token = token or secrets.token_urlsafe(16)
+        self.token = token or new_token()
         self.realtime = realtime
         self.current: Connection | None = None  # the session being shown: the active one, or the last one
         self.refused: Counter = Counter()  # connections and requests refused (bad token, busy, host, evicted...)

@@ -86,6 +86,16 @@ def test_serve_honours_the_token_option_and_the_environment(cli, serve, recordin
     assert short.token == "T" and any(ln.startswith("note:") for ln in short.printed)
 
 
+def test_a_made_token_never_reads_as_an_option():
+    # a token that begins with '-' cannot follow --token on the command line (argparse reads it as an option);
+    # URL-safe base64 began with '-' once in 64 and failed CI so
+    from smartposer.live.receiver import new_token
+
+    tokens = [new_token() for _ in range(2000)]
+    assert not [t for t in tokens if t.startswith("-")]
+    assert len(set(tokens)) == len(tokens) and all(len(t) == 32 for t in tokens)
+
+
 def test_replay_takes_the_token_from_the_environment_and_discourages_the_option(cli, serve, recording_file):
     served = serve()
     res = cli("replay", str(recording_file), "--to", served.to, "--speed", "40", "--token", served.token)
