@@ -10,6 +10,12 @@ figure is a development figure: the recipe chooses its epochs on this set. Where
 beat the corrected one, a better corrector cannot help; the pose network is what does not use the distance.
 Several checkpoints (one per seed) are scored as their ensemble, the mean of their outputs (``MeanOf``): whether
 a gain that changes sign between seeds survives in their mean.
+
+The geometric ceiling (two more columns): the IMU-only model's wrist moved along the line from the phone onto
+the sphere the distance draws about it (``onto_sphere``), with the phone's **true** position (``gt_phone_m``,
+which only the simulator knows) and the true or the corrected distance. It bounds what the distance can give as
+geometry alone, whatever network reads it: the one fact UWB measures is the wrist's distance to the phone. A
+part whose recordings lack ``gt_phone_m`` gets NaN there.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ from typing import Any
 
 from smartposer.runtime_ref import layout
 
-ROWS = ("UWB+IMU", "true distance", "raw distance", "IMU-only")
+ROWS = ("UWB+IMU", "true distance", "raw distance", "IMU-only", "IMU+sphere true", "IMU+sphere corr.")
 
 
 class MeanOf:
@@ -41,24 +47,49 @@ class MeanOf:
         return sum(m.pose_from(x, distance) for m in self.models) / len(self.models)
 
 
+def onto_sphere(pred: Any, phone: Any, distance: Any) -> Any:
+    """``pred`` (..., 9: shoulder, elbow, wrist) with the wrist moved along the phone-wrist line to ``distance``
+    (..., 1) from ``phone`` (..., 3); shoulder and elbow unchanged, and frames whose phone is NaN unchanged."""
+    import torch
+
+    out = pred.clone()
+    wrist = pred[..., 6:9]
+    away = wrist - phone
+    moved = phone + away * (distance / away.norm(dim=-1, keepdim=True).clamp(min=1e-9))
+    out[..., 6:9] = torch.where(torch.isfinite(phone).all(-1, keepdim=True), moved, wrist)
+    return out
+
+
 def oracle_rows(full: Any, imu_only: Any, recs: list, window: int = layout.WINDOW) -> dict[str, float]:
     """MPJPE (arm spans) of ``full`` as it is, with the true and with the raw distance in place of its corrected
-    one, and of ``imu_only``; and the corrected and raw distances' mean absolute error (arm spans)."""
+    one, and of ``imu_only``, alone and with its wrist put on the true or the corrected distance from the true
+    phone (NaN where no recording has the phone's position); and the corrected and raw distances' mean absolute
+    error (arm spans)."""
     import torch
 
     from .data import windows
     from .train import _inputs, mpjpe
 
     w = windows(recs, window)
-    x, j, d = (torch.from_numpy(w[k]).float() for k in ("features", "joints", "distance"))
+    x, j, d, phone = (torch.from_numpy(w[k]).float() for k in ("features", "joints", "distance", "phone"))
     raw = x[..., layout.DISTANCE]
+    known = torch.isfinite(phone).all(-1)
     with torch.no_grad():
         pj, pd = full(x)
+        pi = imu_only(_inputs(x, True))[0]
+
+        def ceiling(distance: Any) -> float:
+            if not bool(known.any()):
+                return float("nan")
+            return float(mpjpe(onto_sphere(pi, phone, distance)[known], j[known]))
+
         return {
             "UWB+IMU": float(mpjpe(pj, j)),
             "true distance": float(mpjpe(full.pose_from(x, d[..., None]), j)),
             "raw distance": float(mpjpe(full.pose_from(x, raw), j)),
-            "IMU-only": float(mpjpe(imu_only(_inputs(x, True))[0], j)),
+            "IMU-only": float(mpjpe(pi, j)),
+            "IMU+sphere true": ceiling(d[..., None]),
+            "IMU+sphere corr.": ceiling(pd[..., None]),
             "corrected distance error": float((pd - d).abs().mean()),
             "raw distance error": float((raw[..., 0] - d).abs().mean()),
         }
@@ -79,10 +110,10 @@ def main(argv: list[str] | None = None) -> int:
     cm = layout.REPORT_ARM_SPAN_M * 100
     names = ", ".join(str(c) for c in args.checkpoint)
     print(f"validation MPJPE (cm, 1.7 m span), development figures; {names}")
-    print(f"{'part':<40}" + "".join(f"{k:>15}" for k in ROWS) + f"{'dist. err corr/raw':>22}")
+    print(f"{'part':<40}" + "".join(f"{k:>17}" for k in ROWS) + f"{'dist. err corr/raw':>22}")
     for name, recs in validation_parts(parse_recipe(args.recipe)).items():
         row = oracle_rows(full, imu, recs)
-        cells = "".join(f"{row[k] * cm:15.2f}" for k in ROWS)
+        cells = "".join(f"{row[k] * cm:17.2f}" for k in ROWS)
         errs = f"{row['corrected distance error'] * cm:.2f} / {row['raw distance error'] * cm:.2f}"
         print(f"{name:<40}{cells}{errs:>22}", flush=True)
     return 0

@@ -520,3 +520,38 @@ def test_the_oracles_ensemble_scores_the_mean_of_its_models_outputs(perturbed_mo
     both = oracle_rows(MeanOf([a, b]), imu, recs)
     assert both["UWB+IMU"] == pytest.approx(want, rel=1e-6)
     assert both["UWB+IMU"] not in (oracle_rows(a, imu, recs)["UWB+IMU"], oracle_rows(b, imu, recs)["UWB+IMU"])
+
+
+def test_the_geometric_ceiling_moves_only_the_wrist_onto_the_distance(perturbed_model):
+    """``onto_sphere`` puts the wrist at the given distance from the phone, on the phone-wrist line, and leaves the
+    shoulder, the elbow and frames without a phone position alone; the ceiling rows are the IMU-only model's
+    MPJPE after it, and NaN for recordings without ``gt_phone_m``."""
+    import dataclasses
+    import math
+
+    import torch
+
+    from smartposer.training.data import processed, simulated, windows
+    from smartposer.training.distance_oracle import onto_sphere, oracle_rows
+    from smartposer.training.train import _inputs, mpjpe
+
+    arm = [0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 1.0, 0.0, 0.0]  # shoulder, elbow, wrist
+    pred = torch.tensor([[arm, arm]])
+    phone = torch.tensor([[[0.0, 0.0, -1.0], [math.nan, math.nan, math.nan]]])
+    out = onto_sphere(pred, phone, torch.full((1, 2, 1), 0.5))
+    assert torch.equal(out[..., :6], pred[..., :6]) and torch.equal(out[0, 1], pred[0, 1])
+    assert float((out[0, 0, 6:9] - phone[0, 0]).norm()) == pytest.approx(0.5)
+    assert torch.allclose(out[0, 0, 6:9], phone[0, 0] + 0.5 * torch.tensor([1.0, 0.0, 1.0]) / math.sqrt(2))
+
+    recs = processed(simulated([4302], duration_s=40.0))
+    full, imu = perturbed_model(10), perturbed_model(11)
+    row = oracle_rows(full, imu, recs)
+    w = windows(recs, 125)
+    x, j, d, ph = (torch.from_numpy(w[k]).float() for k in ("features", "joints", "distance", "phone"))
+    with torch.no_grad():
+        want = float(mpjpe(onto_sphere(imu(_inputs(x, True))[0], ph, d[..., None]), j))
+    assert row["IMU+sphere true"] == pytest.approx(want, rel=1e-6) and row["IMU+sphere true"] != row["IMU-only"]
+    assert math.isfinite(row["IMU+sphere corr."]) and row["IMU+sphere corr."] != row["IMU+sphere true"]
+    blind = oracle_rows(full, imu, [dataclasses.replace(r, gt_phone_m=None) for r in recs])
+    assert math.isnan(blind["IMU+sphere true"]) and math.isnan(blind["IMU+sphere corr."])
+    assert blind["IMU-only"] == row["IMU-only"]
