@@ -337,8 +337,8 @@ class LiveServer:
                         self.refused["hello_timeout"] += 1
                     break
                 if line is None:
-                    if conn.session is None and conn.lines == 0 and not self.tcp_slots.evicted(sock):
-                        self.refused["no_hello"] += 1
+                    if conn.session is None and conn.lines == 0:
+                        self._no_hello(conn)
                     break
                 conn.lines += 1
                 conn.last_seen = time.monotonic()
@@ -382,6 +382,12 @@ class LiveServer:
         finally:
             conn.drained.set()
 
+    def _no_hello(self, conn: Connection) -> None:
+        """Count a connection refused for not starting with a hello, unless it was evicted first: an evicted
+        socket's unread lines can still be read, and each intruder is counted once, by the first reason."""
+        if conn.sock is None or not self.tcp_slots.evicted(conn.sock):
+            self.refused["no_hello"] += 1
+
     def _line(self, conn: Connection, line: bytes) -> bool:
         """Handle one line (stripped; ``OVERSIZED`` for one too long); False ends the connection (no valid
         hello first, or the session is taken). Every line lands in exactly one counter."""
@@ -394,14 +400,14 @@ class LiveServer:
         except WireError as exc:
             conn.dropped[exc.reason] += 1
             if conn.session is None:  # before a hello, anything else ends the connection
-                self.refused["no_hello"] += 1
+                self._no_hello(conn)
                 return False
             return True
         if isinstance(msg, Hello):
             return self._hello(conn, msg)
         if conn.session is None:
             conn.dropped["no_hello"] += 1
-            self.refused["no_hello"] += 1
+            self._no_hello(conn)
             return False
         try:
             conn.session.push(msg.kind, msg.t, msg.q, msg.a, msg.d, msg.phase)

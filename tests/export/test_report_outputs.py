@@ -4,7 +4,6 @@ through a link or over a file that is not an earlier report, and that is known b
 from __future__ import annotations
 
 import json
-import time
 
 import pytest
 
@@ -15,12 +14,16 @@ def _main(*args: str) -> int:
     return main(list(args))
 
 
-def test_validate_refuses_a_linked_or_foreign_report_before_any_work(tiny_export, tmp_path, capsys):
+def test_validate_refuses_a_linked_or_foreign_report_before_any_work(tiny_export, tmp_path, capsys, monkeypatch):
     """`verify` passed an export whose parity.md was a symlink; `validate` then failed late."""
+
+    def worked(*_a, **_k):
+        raise AssertionError("validate loaded the weights before refusing the report")
+
+    monkeypatch.setattr("smartposer.validation.validate.load_bundle", worked)  # the checks' first step
     victim = tmp_path / "victim.md"
     victim.write_text("precious")
     (tiny_export / "parity.md").symlink_to(victim)
-    t0 = time.perf_counter()
     assert _main("validate", str(tiny_export)) == 3
     assert "parity.md" in capsys.readouterr().err and victim.read_text() == "precious"
     (tiny_export / "parity.md").unlink()
@@ -28,7 +31,6 @@ def test_validate_refuses_a_linked_or_foreign_report_before_any_work(tiny_export
     assert _main("validate", str(tiny_export)) == 2
     assert "not a parity report" in capsys.readouterr().err
     assert json.loads((tiny_export / "parity.json").read_text()) == {"my": "notes"}
-    assert time.perf_counter() - t0 < 30
 
 
 def test_bench_refuses_a_link_at_bench_json_before_timing(tmp_path, capsys):

@@ -126,10 +126,8 @@ def test_a_small_npz_declaring_a_huge_array_is_refused_before_loading(cli, tmp_p
     assert path.stat().st_size < 20_000_000
     from smartposer.runtime_ref.recording import load_recording
 
-    t0 = time.perf_counter()
-    with pytest.raises(RecordingError, match="declares .* bytes uncompressed"):
+    with pytest.raises(RecordingError, match="declares .* bytes uncompressed"):  # the header's size, not a read
         load_recording(path)
-    assert time.perf_counter() - t0 < 2.0
     res = cli("view", str(path))
     assert res.returncode == 3 and "declares" in res.stderr and "Traceback" not in res.stderr
 
@@ -150,10 +148,8 @@ def test_checkpoint_configs_outside_their_documented_ranges_are_refused_before_a
             },
             path,
         )
-        t0 = time.perf_counter()
-        res = cli("bundle", str(path), str(tmp_path / "b.npz"))
+        res = cli("bundle", str(path), str(tmp_path / "b.npz"))  # a model of that size would take minutes or GiB
         assert res.returncode == 3 and "pose_hidden" in res.stderr and "1..256" in res.stderr, res.stderr
-        assert time.perf_counter() - t0 < 30
 
 
 def test_malformed_user_input_is_one_line_with_its_exit_code(cli, tiny_export, tmp_path):
@@ -235,18 +231,26 @@ def _get(srv, path: str, token: str | None, host: str | None = None) -> tuple[in
     url = f"http://127.0.0.1:{srv.http_port}{path}" + (f"?token={token}" if token is not None else "")
     req = urllib.request.Request(url, headers={"Host": host} if host else {})
     try:
-        with urllib.request.urlopen(req, timeout=5) as r:
+        with urllib.request.urlopen(req, timeout=60) as r:
             return r.status, r.read()
     except urllib.error.HTTPError as e:
         return e.code, e.read()
 
 
-def _send(srv, lines: list[bytes], wait: float = 0.3) -> socket.socket:
-    s = socket.create_connection(("127.0.0.1", srv.port), timeout=5)
+def _send(srv, lines: list[bytes]) -> socket.socket:
+    s = socket.create_connection(("127.0.0.1", srv.port), timeout=60)  # a hang guard: recv waits for the close
     for line in lines:
         s.sendall(line)
-    time.sleep(wait)
     return s
+
+
+def _until(check, what: str) -> None:
+    """Wait until the receiver's threads have done ``what`` (polled; the limit is a hang guard, not a deadline)."""
+    for _ in range(6000):
+        if check():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"the receiver never got to: {what}")
 
 
 def _hello(token: str, span: float = 1.7) -> bytes:
@@ -268,12 +272,13 @@ def test_receiver_needs_the_token_and_a_local_host_and_keeps_one_session(server)
     post = _send(server, [b"POST / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"])  # a web page's form post to the sample port
     assert post.recv(10) == b"" and server.current is None
     first = _send(server, [_hello(server.token)])
+    _until(lambda: server.current is not None and server.current.stats()["hello"] == 1, "the first hello")
     second = _send(server, [_hello(server.token)])
     assert second.recv(10) == b"" and server.refused["busy"] == 1  # one session at a time
     stats = json.loads(_get(server, "/stats", server.token)[1])
     assert stats["session"]["hello"] == 1 and stats["session"]["active"]
     first.close()
-    time.sleep(0.3)
+    _until(lambda: not server.current.stats()["active"], "the first session's end")
     stats = json.loads(_get(server, "/stats", server.token)[1])
     assert stats["session"]["active"] is False and stats["session"]["lines"] == 1  # the last session's counters stay
 
@@ -292,7 +297,12 @@ def test_one_line_never_ends_the_session_and_every_line_is_counted(server):
     ]
     s = _send(server, lines)
     s.sendall(b'{"type": "phone", "t": 2.04, "q": [0,0,0,1], "a": [0,0,0], "phase": "still"}\n')
-    time.sleep(0.3)
+
+    def counted() -> bool:
+        st = server.current.stats() if server.current is not None else {"lines": 0}
+        return st["lines"] == 10 == st["hello"] + st["accepted"] + st["dropped_total"]
+
+    _until(counted, "all ten lines counted")
     stats = server.current.stats()
     s.close()
     assert stats["lines"] == 10 == stats["hello"] + stats["accepted"] + stats["dropped_total"], stats
@@ -375,6 +385,31 @@ def line_server(shipped_runtime):
     yield srv
     srv.tcp.server_close()
     srv.http.server_close()
+
+
+def test_an_evicted_connection_is_counted_once_even_if_its_first_line_is_read_after(shipped_runtime):
+    """An evicted socket's unread bytes can still be read: its blank first line was counted as ``no_hello`` beside
+    ``evicted`` (seen as a rare count of 20 where 18 were sent)."""
+    from smartposer.live import receiver
+    from smartposer.live.receiver import Connection, LiveServer
+
+    srv = LiveServer(shipped_runtime, "127.0.0.1", 0, http_port=0)
+    pairs = [socket.socketpair() for _ in range(receiver.MAX_CONNECTIONS + 1)]
+    try:
+        for a, _ in pairs:
+            assert srv.tcp_slots.admit(a)
+        oldest, newest = Connection(pairs[0][0]), Connection(pairs[-1][0])
+        assert srv.tcp_slots.evicted(oldest.sock) and srv.refused["evicted"] == 1
+        assert srv._line(oldest, b"") is False and srv.refused["no_hello"] == 0  # already counted, as evicted
+        assert srv._line(newest, b"") is False and srv.refused["no_hello"] == 1
+        assert srv._line(Connection(pairs[-2][0]), b'{"type": "uwb", "t": 1.0, "d": 1.0}') is False
+        assert srv.refused["no_hello"] == 2
+    finally:
+        for a, b in pairs:
+            a.close()
+            b.close()
+        srv.tcp.server_close()
+        srv.http.server_close()
 
 
 @settings(

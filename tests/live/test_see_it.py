@@ -64,7 +64,7 @@ def test_live_receiver_over_loopback(recording, shipped_runtime):
     from smartposer.live.receiver import LiveServer
     from smartposer.live.replay import replay
 
-    server = LiveServer(shipped_runtime, "127.0.0.1", 0).start()
+    server = LiveServer(shipped_runtime, "127.0.0.1", 0, http_port=0).start()  # port + 1 may be a client's
     try:
         garbage = [
             b"not json\n",
@@ -78,8 +78,8 @@ def test_live_receiver_over_loopback(recording, shipped_runtime):
         assert server.session.drained.wait(600), "the receiver hung"  # a hang guard, not a deadline
         stats = server.session.stats()
         q = f"?token={server.token}"
-        page = urllib.request.urlopen(f"http://127.0.0.1:{server.http_port}/{q}", timeout=5).read().decode()
-        pose = urllib.request.urlopen(f"http://127.0.0.1:{server.http_port}/pose{q}", timeout=5).read().decode()
+        page = urllib.request.urlopen(f"http://127.0.0.1:{server.http_port}/{q}", timeout=60).read().decode()
+        pose = urllib.request.urlopen(f"http://127.0.0.1:{server.http_port}/pose{q}", timeout=60).read().decode()
     finally:
         server.stop()
     assert "SmartPoser live" in page and '"joints_m"' in pose

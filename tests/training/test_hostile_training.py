@@ -9,7 +9,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -23,6 +22,17 @@ def _main(*args: str) -> int:
     from smartposer.cli import main
 
     return main(list(args))
+
+
+def _no_work(monkeypatch, *targets: str) -> None:
+    """Every named function fails the test if called: the refusal must come before the work (a check on what
+    runs, not on how long it took)."""
+
+    def worked(*_a, **_k):
+        raise AssertionError("the work started before the input was refused")
+
+    for target in targets:
+        monkeypatch.setattr(target, worked)
 
 
 @pytest.mark.parametrize(
@@ -41,13 +51,20 @@ def _main(*args: str) -> int:
         ("average", "a.pt", "b.pt", "--out", "c.pt", "--threads", "0"),
     ],
 )
-def test_numeric_options_are_bounded_with_a_usage_error(tmp_path, capsys, args):
+def test_numeric_options_are_bounded_with_a_usage_error(tmp_path, capsys, monkeypatch, args):
+    _no_work(
+        monkeypatch,
+        "smartposer.training.data.write_simulated",
+        "smartposer.training.data.write_from_motions",
+        "smartposer.training.coverage.source_coverage",
+        "smartposer.training.real_imu.run_sensor_check",
+        "smartposer.training.averaging.run_average",
+    )
     out = ["--out", str(tmp_path / "o")] if args[0] != "average" else []
-    t0 = time.perf_counter()
     assert _main(*args, *out) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and args[1 if args[0] != "average" else -2] in err, err
-    assert time.perf_counter() - t0 < 5 and not (tmp_path / "o").exists()
+    assert not (tmp_path / "o").exists()
 
 
 def test_simulate_force_replaces_only_recordings(tmp_path, capsys):
@@ -76,13 +93,13 @@ def test_simulate_on_a_full_or_read_only_disk_is_one_line_exit_2(tmp_path, capsy
 def _simulate_until_first(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
     out = tmp_path / "sim"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "smartposer.cli", "simulate", "--out", str(out), "--wearers", "3", "--seconds", "300"],
+        [sys.executable, "-m", "smartposer.cli", "simulate", "--out", str(out), "--wearers", "20", "--seconds", "300"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
     )
     line = proc.stdout.readline()
-    assert "[1/3]" in line, line + proc.stderr.read()
+    assert "[1/20]" in line, line + proc.stderr.read()  # 20 files: the signal lands long before the last
     return proc, out
 
 
@@ -222,13 +239,13 @@ def test_coverage_replaces_its_own_plot_but_not_another_file(tmp_path, capsys):
     assert (out / "coverage.png").read_text() == "my drawing" and "not a plot" in capsys.readouterr().err
 
 
-def test_evaluate_out_is_checked_before_evaluating(tmp_path):
+def test_evaluate_out_is_checked_before_evaluating(tmp_path, monkeypatch):
     """`evaluate --out FILE` failed only after the whole evaluation."""
     from smartposer.training.evaluate import run_evaluation
 
+    _no_work(monkeypatch, "smartposer.export.checkpoint.load_runtime", "smartposer.training.data.processed")
     file = tmp_path / "results.txt"
     file.write_text("x")
-    t0 = time.perf_counter()
     with pytest.raises(UsageError, match="exists and is not a folder"):
         run_evaluation(out=file)
     folder = tmp_path / "ev"
@@ -236,7 +253,7 @@ def test_evaluate_out_is_checked_before_evaluating(tmp_path):
     (folder / "error_cdf.png").symlink_to(file)
     with pytest.raises(UsageError, match="symbolic link"):
         run_evaluation(out=folder)
-    assert time.perf_counter() - t0 < 5 and file.read_text() == "x"
+    assert file.read_text() == "x"
 
 
 # -- average -------------------------------------------------------------------------------------------------

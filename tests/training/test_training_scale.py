@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import socket
 import subprocess
 import textwrap
 from collections import Counter
@@ -333,12 +332,6 @@ if r.rank == 0:
 """
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.mark.skipif(shutil.which("torchrun") is None, reason="torchrun not on PATH")
 def test_two_torchrun_processes_train_the_weights_one_process_trains(folder, tmp_path):
     """Same global batch (17, split 9/8 over the ranks; an epoch of 35 windows ends in a batch of one, which
@@ -358,10 +351,7 @@ def test_two_torchrun_processes_train_the_weights_one_process_trains(folder, tmp
         shutil.which("torchrun"),
         "--nproc_per_node",
         "2",
-        "--master_addr",
-        "127.0.0.1",
-        "--master_port",
-        str(_free_port()),
+        "--standalone",  # torchrun picks a free port itself: none taken between a probe and its bind
         str(worker),
         str(folder),
         str(tmp_path / "two.pt"),
