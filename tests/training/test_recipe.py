@@ -410,6 +410,7 @@ def test_full_from_imu_only_through_the_cli(cli, repo, tmp_path):
         ("transplant_all.toml", {"transplant": 1.0}),
         ("distance_dropout.toml", {"distance_dropout": 0.1}),
         ("geometry_loss.toml", {"geometry_loss": 1.0}),
+        ("geometry_transplant.toml", {"transplant": 1.0, "geometry_loss": 1.0}),
     ],
 )
 def test_a_kept_recipe_is_the_default_with_the_one_change_it_names(kept, changed):
