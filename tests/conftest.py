@@ -219,3 +219,18 @@ def chromium() -> str:
     if sys.platform == "darwin":
         pytest.skip("no Chrome or Chromium on this Mac (install Google Chrome to run the browser tests)")
     raise AssertionError("Chromium is needed for this test (the README's set-up line installs Debian's chromium)")
+
+
+@pytest.fixture
+def forbid(monkeypatch) -> Callable[..., None]:
+    """``forbid(*targets, why=...)``: each named function fails the test if it is called. A refusal "before any
+    work" is checked by what runs, never by how long it took."""
+
+    def patch(*targets: str, why: str = "the work started before the input was refused") -> None:
+        def worked(*_a: Any, **_k: Any) -> None:
+            raise AssertionError(why)
+
+        for target in targets:
+            monkeypatch.setattr(target, worked)
+
+    return patch

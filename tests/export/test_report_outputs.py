@@ -14,13 +14,11 @@ def _main(*args: str) -> int:
     return main(list(args))
 
 
-def test_validate_refuses_a_linked_or_foreign_report_before_any_work(tiny_export, tmp_path, capsys, monkeypatch):
+def test_validate_refuses_a_linked_or_foreign_report_before_any_work(tiny_export, tmp_path, capsys, forbid):
     """`verify` passed an export whose parity.md was a symlink; `validate` then failed late."""
-
-    def worked(*_a, **_k):
-        raise AssertionError("validate loaded the weights before refusing the report")
-
-    monkeypatch.setattr("smartposer.validation.validate.load_bundle", worked)  # the checks' first step
+    forbid(  # the checks' first step
+        "smartposer.validation.validate.load_bundle", why="validate loaded the weights before refusing the report"
+    )
     victim = tmp_path / "victim.md"
     victim.write_text("precious")
     (tiny_export / "parity.md").symlink_to(victim)

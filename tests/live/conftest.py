@@ -34,6 +34,21 @@ sys.exit(main(["serve", *sys.argv[1:]]))
 """
 
 
+def poll_until(check: Callable[[], bool], what: str | Callable[[], str], guard_s: float = 120.0) -> None:
+    """Poll ``check`` until it holds. ``guard_s`` only turns a hang into a failure: the outcome never depends on
+    how fast the machine is. ``what`` names the awaited event (a callable: made when it is needed)."""
+    end = time.monotonic() + guard_s
+    while not check():
+        assert time.monotonic() < end, f"never: {what() if callable(what) else what}"
+        time.sleep(0.05)
+
+
+@pytest.fixture
+def until() -> Callable[..., None]:
+    """``until(check, what)``: ``poll_until``, for a test that watches an in-process receiver."""
+    return poll_until
+
+
 def free_port_pair(host: str = "127.0.0.1") -> int:
     """A port P with P and P + 1 free just now (serve takes both)."""
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
@@ -85,15 +100,15 @@ class Served:
         return json.loads(body)
 
     def wait_for(self, cond: Callable[[dict], bool], what: str, guard_s: float = 120.0) -> dict:
-        """Poll ``/stats`` until ``cond`` holds. ``guard_s`` only turns a hang into a failure: the outcome
-        never depends on how fast the machine is."""
-        end = time.monotonic() + guard_s
-        while True:
-            stats = self.stats()
-            if cond(stats):
-                return stats
-            assert time.monotonic() < end, f"never: {what}; last /stats: {stats}"
-            time.sleep(0.05)
+        """Poll ``/stats`` until ``cond`` holds (``poll_until``)."""
+        last: list[dict] = [{}]
+
+        def met() -> bool:
+            last[0] = self.stats()
+            return cond(last[0])
+
+        poll_until(met, lambda: f"{what}; last /stats: {last[0]}", guard_s)
+        return last[0]
 
     def open_gate(self) -> None:
         if self.gate is not None:

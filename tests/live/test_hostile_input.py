@@ -8,7 +8,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 import urllib.error
 import urllib.request
 import zipfile
@@ -244,20 +243,11 @@ def _send(srv, lines: list[bytes]) -> socket.socket:
     return s
 
 
-def _until(check, what: str) -> None:
-    """Wait until the receiver's threads have done ``what`` (polled; the limit is a hang guard, not a deadline)."""
-    for _ in range(6000):
-        if check():
-            return
-        time.sleep(0.01)
-    raise AssertionError(f"the receiver never got to: {what}")
-
-
 def _hello(token: str, span: float = 1.7) -> bytes:
     return json.dumps({"type": "hello", "arm_span": span, "token": token}).encode() + b"\n"
 
 
-def test_receiver_needs_the_token_and_a_local_host_and_keeps_one_session(server):
+def test_receiver_needs_the_token_and_a_local_host_and_keeps_one_session(server, until):
     assert (
         _get(server, "/stats", None)[0] == 401
         and _get(server, "/pose", "wrong")[0] == 401
@@ -272,18 +262,18 @@ def test_receiver_needs_the_token_and_a_local_host_and_keeps_one_session(server)
     post = _send(server, [b"POST / HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n"])  # a web page's form post to the sample port
     assert post.recv(10) == b"" and server.current is None
     first = _send(server, [_hello(server.token)])
-    _until(lambda: server.current is not None and server.current.stats()["hello"] == 1, "the first hello")
+    until(lambda: server.current is not None and server.current.stats()["hello"] == 1, "the first hello")
     second = _send(server, [_hello(server.token)])
     assert second.recv(10) == b"" and server.refused["busy"] == 1  # one session at a time
     stats = json.loads(_get(server, "/stats", server.token)[1])
     assert stats["session"]["hello"] == 1 and stats["session"]["active"]
     first.close()
-    _until(lambda: not server.current.stats()["active"], "the first session's end")
+    until(lambda: not server.current.stats()["active"], "the first session's end")
     stats = json.loads(_get(server, "/stats", server.token)[1])
     assert stats["session"]["active"] is False and stats["session"]["lines"] == 1  # the last session's counters stay
 
 
-def test_one_line_never_ends_the_session_and_every_line_is_counted(server):
+def test_one_line_never_ends_the_session_and_every_line_is_counted(server, until):
     lines = [
         _hello(server.token),
         b'{"type": "phone", "t": ' + b"9" * 401 + b', "q": [0,0,0,1], "a": [0,0,0], "phase": "still"}\n',
@@ -302,7 +292,7 @@ def test_one_line_never_ends_the_session_and_every_line_is_counted(server):
         st = server.current.stats() if server.current is not None else {"lines": 0}
         return st["lines"] == 10 == st["hello"] + st["accepted"] + st["dropped_total"]
 
-    _until(counted, "all ten lines counted")
+    until(counted, "all ten lines counted")
     stats = server.current.stats()
     s.close()
     assert stats["lines"] == 10 == stats["hello"] + stats["accepted"] + stats["dropped_total"], stats

@@ -24,17 +24,6 @@ def _main(*args: str) -> int:
     return main(list(args))
 
 
-def _no_work(monkeypatch, *targets: str) -> None:
-    """Every named function fails the test if called: the refusal must come before the work (a check on what
-    runs, not on how long it took)."""
-
-    def worked(*_a, **_k):
-        raise AssertionError("the work started before the input was refused")
-
-    for target in targets:
-        monkeypatch.setattr(target, worked)
-
-
 @pytest.mark.parametrize(
     "args",
     [
@@ -51,9 +40,8 @@ def _no_work(monkeypatch, *targets: str) -> None:
         ("average", "a.pt", "b.pt", "--out", "c.pt", "--threads", "0"),
     ],
 )
-def test_numeric_options_are_bounded_with_a_usage_error(tmp_path, capsys, monkeypatch, args):
-    _no_work(
-        monkeypatch,
+def test_numeric_options_are_bounded_with_a_usage_error(tmp_path, capsys, forbid, args):
+    forbid(
         "smartposer.training.data.write_simulated",
         "smartposer.training.data.write_from_motions",
         "smartposer.training.coverage.source_coverage",
@@ -239,11 +227,11 @@ def test_coverage_replaces_its_own_plot_but_not_another_file(tmp_path, capsys):
     assert (out / "coverage.png").read_text() == "my drawing" and "not a plot" in capsys.readouterr().err
 
 
-def test_evaluate_out_is_checked_before_evaluating(tmp_path, monkeypatch):
+def test_evaluate_out_is_checked_before_evaluating(tmp_path, forbid):
     """`evaluate --out FILE` failed only after the whole evaluation."""
     from smartposer.training.evaluate import run_evaluation
 
-    _no_work(monkeypatch, "smartposer.export.checkpoint.load_runtime", "smartposer.training.data.processed")
+    forbid("smartposer.export.checkpoint.load_runtime", "smartposer.training.data.processed")
     file = tmp_path / "results.txt"
     file.write_text("x")
     with pytest.raises(UsageError, match="exists and is not a folder"):
