@@ -104,6 +104,12 @@ def register(sub, common: argparse.ArgumentParser) -> None:
         "model sees it (modality dropout; default 0)",
     )
     p.add_argument(
+        "--distance-mark",
+        action="store_true",
+        help="with --distance-dropout: the pose network is also told which windows had the distance dropped (a mask "
+        "input, folded into its biases; the saved model is the plain one)",
+    )
+    p.add_argument(
         "--geometry-loss",
         type=float,
         default=0.0,
@@ -330,6 +336,7 @@ def run_recipe_cmd(args) -> int:
             ("--lr", args.lr is not None),
             ("--average-from", args.average_from is not None),
             ("--distance-dropout", args.distance_dropout != 0.0),
+            ("--distance-mark", args.distance_mark),
             ("--geometry-loss", args.geometry_loss != 0.0),
         )
         if on
@@ -385,6 +392,7 @@ def run_train_cmd(args) -> int:
         average_from=args.average_from,
         split_seed=args.split_seed,
         distance_dropout=args.distance_dropout,
+        distance_mark=args.distance_mark,
         geometry_loss=args.geometry_loss,
         val_clips=tuple(c.strip() for c in args.val_clips.split(",") if c.strip()),
     )

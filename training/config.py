@@ -57,6 +57,11 @@ class TrainConfig:
     distance zeroed (as the IMU-only model sees it), so it learns the IMU's cues as the ablation does and adds
     the distance to them instead of leaning on it alone (the corrector still learns on every window)."""
 
+    distance_mark: bool = False
+    """With ``distance_dropout``: tell the pose network which windows had the distance dropped (a mask input,
+    folded into its biases for the windows that have it; ``training.distance_mark``), so a zero is no longer a
+    distance it must read."""
+
     geometry_loss: float = 0.0
     """The weight of the geometry loss (``train.geometry_error``: the predicted wrist's distance to the phone
     against the true one), added to the pose loss of both objectives; 0: the paper's loss alone."""
@@ -93,6 +98,8 @@ class TrainConfig:
             raise UsageError(f"--distance-dropout {self.distance_dropout}: needs to be a share from 0 to 1")
         if self.distance_dropout and self.imu_only:
             raise UsageError("--distance-dropout drops the distance of a UWB+IMU model: not with --imu-only")
+        if self.distance_mark and not self.distance_dropout:
+            raise UsageError("--distance-mark marks the windows --distance-dropout drops: give a share above 0")
         if not 0.0 <= self.geometry_loss <= MAX_GEOMETRY_WEIGHT:
             raise UsageError(
                 f"--geometry-loss {self.geometry_loss}: needs to be a weight from 0 to {MAX_GEOMETRY_WEIGHT:g}"
@@ -117,6 +124,7 @@ class TrainConfig:
             f"--average-from {self.average_from}" if self.average_from is not None else "",
             f"--split-seed {self.split_seed}" if self.split_seed is not None else "",
             f"--distance-dropout {self.distance_dropout!r}" if self.distance_dropout else "",
+            "--distance-mark" if self.distance_mark else "",
             f"--geometry-loss {self.geometry_loss!r}" if self.geometry_loss else "",
             f"--from-disk --buffer {self.buffer}" if self.from_disk else "",
         ]

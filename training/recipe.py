@@ -101,6 +101,8 @@ class Recipe:
     distance_dropout: float = 0.0
     """The share of the UWB+IMU model's training windows whose distance the pose network does not get
     (``TrainConfig.distance_dropout``); the IMU-only model never gets it."""
+    distance_mark: bool = False
+    """Mark the dropped windows for the pose network (``TrainConfig.distance_mark``); needs ``distance_dropout``."""
     geometry_loss: float = 0.0
     """The geometry loss's weight (``TrainConfig.geometry_loss``), for both models."""
 
@@ -318,7 +320,9 @@ def parse_recipe(path: str | Path) -> Recipe:
         {"procedural_seeds"},
         f"{w}: [validation]",
     )
-    t = _keys(doc["train"], {"seed", "batch_size", "distance_dropout", "geometry_loss"}, set(), f"{w}: [train]")
+    t = _keys(
+        doc["train"], {"seed", "batch_size", "distance_dropout", "distance_mark", "geometry_loss"}, set(), f"{w}: [train]"
+    )
     avg_t = _keys(doc.get("average", {"stages": []}), {"stages"}, {"stages"}, f"{w}: [average]")
     stages, average = _stages(doc["stages"], avg_t["stages"], f"{w}: stages", f"{w}: [average].stages")
     full_init, full_stages, full_average = "scratch", (), ()
@@ -384,8 +388,11 @@ def parse_recipe(path: str | Path) -> Recipe:
         full_stages=full_stages,
         full_average=full_average,
         distance_dropout=_num(t.get("distance_dropout", 0.0), f"{w}: [train].distance_dropout", 0.0, 1.0),
+        distance_mark=_bool(t.get("distance_mark", False), f"{w}: [train].distance_mark"),
         geometry_loss=_num(t.get("geometry_loss", 0.0), f"{w}: [train].geometry_loss", 0.0, MAX_GEOMETRY_WEIGHT),
     )
+    if recipe.distance_mark and not recipe.distance_dropout:
+        _fail(f"{w}: [train].distance_mark", "marks the windows distance_dropout drops: give it a share above 0")
     if full_init == "imu_only" and not recipe.imu_only:
         _fail(f"{w}: [full].init", "starts from the IMU-only model, which [ablation].imu_only = false does not train")
     train_seeds = set(recipe.procedural_train_seeds)
@@ -651,6 +658,7 @@ def train_model(
             average_from=st.average_from,
             threads=threads,
             distance_dropout=0.0 if imu_only else r.distance_dropout,
+            distance_mark=r.distance_mark and not imu_only,
             geometry_loss=r.geometry_loss,
         )
         res = train(

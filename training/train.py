@@ -25,6 +25,7 @@ from smartposer.runtime_ref.recording_pipeline import ProcessedRecording
 
 from .config import LEARNING_RATE, TrainConfig
 from .data import windows
+from .distance_mark import MARK_SHIFT, DistanceMark
 from .distributed import DistEnv, all_sum, current, from_rank0, setup, shard_sizes, teardown
 from .folder_windows import WindowStream, stack
 
@@ -199,6 +200,9 @@ def train(
     epoch beats it (a model that learns a new input keeps what it had unless the input helps).
     ``distance_dropout`` (options): this share of each epoch's windows, drawn afresh, reach the pose network
     with the distance zeroed (``SmartPoser.forward``'s ``distance_keep``); the corrector's loss counts them all.
+    ``distance_mark`` (options): the dropped windows also reach the pose network marked as dropped
+    (``distance_mark.DistanceMark``: a learnt shift of its first-layer biases, carried from ``init`` to the
+    returned model's ``MARK_SHIFT`` attribute); the model returned is the plain one, for a distance that is there.
     ``geometry_loss`` (options): the weight of ``geometry_error`` in the loss (both objectives: the IMU-only
     ablation is trained on the same loss, so the two differ only in the distance input).
     ``env``: this process's rank in a torchrun job (default: ``distributed.current``, one process unless a
@@ -233,11 +237,15 @@ def train(
         model.load_state_dict(init.state_dict())
     model.to(device)
     net: torch.nn.Module = model
+    marked: DistanceMark | None = None
+    if options.distance_mark:
+        marked = DistanceMark(model, getattr(init, MARK_SHIFT, None)).to(device)
+        net = marked
     if env.world_size > 1:
         from torch.nn.parallel import DistributedDataParallel
 
-        net = DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None)
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
+        net = DistributedDataParallel(net, device_ids=[device.index] if device.type == "cuda" else None)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
     dropout = options.distance_dropout
     geometry = options.geometry_loss
     # its own stream, drawn only when asked: a run without dropout draws exactly what it did before
@@ -262,6 +270,7 @@ def train(
     mean_state: dict[str, torch.Tensor] | None = None
     n_mean = 0
     best, best_state, best_epoch, stale = float("inf"), None, -1, 0
+    best_shift = None
     history = []
     t_start = time.perf_counter()
     from tqdm import tqdm
@@ -328,6 +337,7 @@ def train(
         if val_mpjpe < best - 1e-5:
             best, best_epoch, stale = val_mpjpe, epoch, 0
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            best_shift = marked.shifts() if marked is not None else None
         else:
             stale += 1
             if stale >= patience:
@@ -359,6 +369,9 @@ def train(
             best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
     model.load_state_dict(best_state)
     model.cpu()
+    if marked is not None:  # the kept epoch's shift, for the next stage (the mean of epochs keeps the last one's)
+        shift = best_shift if best_shift is not None and not averaged else marked.shifts()
+        setattr(model, MARK_SHIFT, tuple(t.cpu() for t in shift))
     return TrainResult(
         model.eval(),
         epoch + 1,
