@@ -320,9 +320,8 @@ def parse_recipe(path: str | Path) -> Recipe:
         {"procedural_seeds"},
         f"{w}: [validation]",
     )
-    t = _keys(
-        doc["train"], {"seed", "batch_size", "distance_dropout", "distance_mark", "geometry_loss"}, set(), f"{w}: [train]"
-    )
+    train_keys = {"seed", "batch_size", "distance_dropout", "distance_mark", "geometry_loss"}
+    t = _keys(doc["train"], train_keys, set(), f"{w}: [train]")
     avg_t = _keys(doc.get("average", {"stages": []}), {"stages"}, {"stages"}, f"{w}: [average]")
     stages, average = _stages(doc["stages"], avg_t["stages"], f"{w}: stages", f"{w}: [average].stages")
     full_init, full_stages, full_average = "scratch", (), ()
