@@ -60,9 +60,7 @@ class DistanceMark(nn.Module):
             joints[kept] = model.pose(inputs[kept])
         if not bool(kept.all()):
             lstm = model.pose.lstm
-            moved = {
-                name: getattr(lstm, name.split(".", 1)[1]) - shift for name, shift in zip(BIASES, self.shift)
-            }
+            moved = {name: getattr(lstm, name.split(".", 1)[1]) - shift for name, shift in zip(BIASES, self.shift)}
             joints[~kept] = functional_call(model.pose, moved, (inputs[~kept],))
         out = project_bones(joints) if model.config.project_bones else joints
         return out, distance[..., 0]
