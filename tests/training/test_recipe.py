@@ -85,6 +85,8 @@ _REFUSALS = [
     ("imu_only = true", "imu_only = 1", "[ablation].imu_only"),
     ("batch_size = 32", "batch_size = 32\ndistance_dropout = 1.5", "[train].distance_dropout"),
     ("batch_size = 32", "batch_size = 32\ngeometry_loss = -0.5", "[train].geometry_loss"),
+    ("batch_size = 32", "batch_size = 32\ndistance_mark = true", "[train].distance_mark"),
+    ("batch_size = 32", "batch_size = 32\ndistance_dropout = 0.5\ndistance_mark = 1", "[train].distance_mark"),
     ("epochs = 1\n", "epochs = 1\nepochz = 2\n", "[quick]"),
     ("version = 2", "version = [", "not valid TOML"),
 ]
@@ -411,6 +413,7 @@ def test_full_from_imu_only_through_the_cli(cli, repo, tmp_path):
         ("distance_dropout.toml", {"distance_dropout": 0.1}),
         ("geometry_loss.toml", {"geometry_loss": 1.0}),
         ("geometry_transplant.toml", {"transplant": 1.0, "geometry_loss": 1.0}),
+        ("distance_mark.toml", {"distance_dropout": 0.5, "distance_mark": True}),
     ],
 )
 def test_a_kept_recipe_is_the_default_with_the_one_change_it_names(kept, changed):
