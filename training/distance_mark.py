@@ -20,8 +20,8 @@ from torch.func import functional_call
 from smartposer.export.model import SmartPoser, project_bones
 from smartposer.runtime_ref import layout
 
-BIASES = ("lstm.bias_ih_l0", "lstm.bias_ih_l0_reverse")
-"""The pose network's first-layer input biases: where a constant input's weights live."""
+BIASES = ("bias_ih_l0", "bias_ih_l0_reverse")
+"""The pose network's first-layer input biases (``nn.LSTM`` names): where a constant input's weights live."""
 MARK_SHIFT = "distance_mark_shift"
 """The attribute of a trained model that holds its shift, for the next stage of a recipe (not in its state)."""
 
@@ -38,7 +38,7 @@ class DistanceMark(nn.Module):
     def __init__(self, model: SmartPoser, start: tuple[torch.Tensor, torch.Tensor] | None = None) -> None:
         super().__init__()
         self.model = model
-        sizes = [getattr(model.pose.lstm, name.split(".", 1)[1]).shape for name in BIASES]
+        sizes = [getattr(model.pose.lstm, name).shape for name in BIASES]
         first = start or tuple(torch.zeros(s) for s in sizes)
         self.shift = nn.ParameterList([nn.Parameter(t.detach().clone().to(torch.float32)) for t in first])
 
@@ -51,6 +51,7 @@ class DistanceMark(nn.Module):
         model = self.model
         if keep is None:
             return model(window)
+        # the corrector on the whole batch, as SmartPoser.forward runs it (a split batch rounds differently)
         distance = model.corrector(window)  # (B, T, 1)
         given = distance * keep
         inputs = torch.cat([given, window[..., layout.DISTANCE.stop :]], dim=-1)
@@ -60,7 +61,7 @@ class DistanceMark(nn.Module):
             joints[kept] = model.pose(inputs[kept])
         if not bool(kept.all()):
             lstm = model.pose.lstm
-            moved = {name: getattr(lstm, name.split(".", 1)[1]) - shift for name, shift in zip(BIASES, self.shift)}
+            moved = {f"lstm.{name}": getattr(lstm, name) - shift for name, shift in zip(BIASES, self.shift)}
             joints[~kept] = functional_call(model.pose, moved, (inputs[~kept],))
         out = project_bones(joints) if model.config.project_bones else joints
         return out, distance[..., 0]

@@ -26,7 +26,7 @@ def _shifted(model: SmartPoser, shift: tuple[torch.Tensor, torch.Tensor]) -> Sma
     other.load_state_dict(model.state_dict())
     with torch.no_grad():
         for name, s in zip(BIASES, shift):
-            getattr(other.pose.lstm, name.split(".", 1)[1]).sub_(s)
+            getattr(other.pose.lstm, name).sub_(s)
     return other.eval()
 
 
