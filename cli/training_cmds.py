@@ -96,26 +96,11 @@ def register(sub, common: argparse.ArgumentParser) -> None:
         "if its validation error beats the best epoch's",
     )
     p.add_argument(
-        "--distance-dropout",
-        type=float,
-        default=0.0,
-        metavar="SHARE",
-        help="this share of the training windows reach the pose network with the distance zeroed, as the IMU-only "
-        "model sees it (modality dropout; default 0)",
-    )
-    p.add_argument(
-        "--distance-mark",
-        action="store_true",
-        help="with --distance-dropout: the pose network is also told which windows had the distance dropped (a mask "
-        "input, folded into its biases; the saved model is the plain one)",
-    )
-    p.add_argument(
-        "--geometry-loss",
-        type=float,
-        default=0.0,
-        metavar="WEIGHT",
-        help="add WEIGHT times the geometry loss: the predicted wrist's distance to the phone against the true one "
-        "(needs recordings with gt_phone_m, as the simulator writes; default 0, the paper's loss)",
+        "--workers",
+        type=int,
+        default=0,
+        help="DataLoader worker processes that cut (with --from-disk also read) the windows beside training "
+        "(default 0: in the training process)",
     )
     p.add_argument(
         "--from-disk",
@@ -153,8 +138,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
         "--jobs",
         type=int,
         default=1,
-        help="with --recipe: 2 trains the two models in parallel processes (a recipe whose [full] starts from "
-        "the IMU-only model trains them in turn)",
+        help="with --recipe: 2 trains the two models in parallel processes",
     )
     p.add_argument(
         "--data-workers",
@@ -335,9 +319,7 @@ def run_recipe_cmd(args) -> int:
             ("--from-disk", args.from_disk),
             ("--lr", args.lr is not None),
             ("--average-from", args.average_from is not None),
-            ("--distance-dropout", args.distance_dropout != 0.0),
-            ("--distance-mark", args.distance_mark),
-            ("--geometry-loss", args.geometry_loss != 0.0),
+            ("--workers", args.workers != 0),
         )
         if on
     ]
@@ -391,9 +373,7 @@ def run_train_cmd(args) -> int:
         lr=LEARNING_RATE if args.lr is None else args.lr,
         average_from=args.average_from,
         split_seed=args.split_seed,
-        distance_dropout=args.distance_dropout,
-        distance_mark=args.distance_mark,
-        geometry_loss=args.geometry_loss,
+        workers=args.workers,
         val_clips=tuple(c.strip() for c in args.val_clips.split(",") if c.strip()),
     )
     result = run_training(cfg)

@@ -68,20 +68,13 @@ class SmartPoser(nn.Module):
         self.corrector = UWBCorrector(self.config)
         self.pose = PoseEstimator(self.config)
 
-    def forward(
-        self, window: torch.Tensor, distance_keep: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """``distance_keep`` (training only; B, 1, 1 of 0 or 1): the corrected distance the pose network gets is
-        multiplied by it, so a 0 hands that window to the pose network as the IMU-only model sees it (modality
-        dropout, ``TrainConfig.distance_dropout``); the returned distance is the corrector's either way. Exported
-        models never pass it."""
+    def forward(self, window: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         distance = self.corrector(window)  # (B, T, 1)
-        given = distance if distance_keep is None else distance * distance_keep
-        return self.pose_from(window, given), distance[..., 0]
+        return self.pose_from(window, distance), distance[..., 0]
 
     def pose_from(self, window: torch.Tensor, distance: torch.Tensor) -> torch.Tensor:
         """The joints the pose network gives for ``window`` with ``distance`` (B, T, 1) in its distance's place
-        (``forward`` passes the corrected one; ``training.distance_oracle`` the true or the raw one)."""
+        (``forward`` passes the corrected one; ``tools/distance_oracle.py`` the true or the raw one)."""
         joints = self.pose(torch.cat([distance, window[..., layout.DISTANCE.stop :]], dim=-1))
         return project_bones(joints) if self.config.project_bones else joints
 

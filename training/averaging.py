@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
+from torch.optim.swa_utils import AveragedModel
 
 from smartposer.export.checkpoint import LoadedCheckpoint, load_checkpoint, save_checkpoint
 from smartposer.export.model import SmartPoser
@@ -70,7 +71,7 @@ def _weights_digest(ck: LoadedCheckpoint) -> str:
 
 
 def average_models(checkpoints: list[LoadedCheckpoint]) -> SmartPoser:
-    """The element-wise mean of the checkpoints' weights (accumulated in float64), as a new model.
+    """The element-wise mean of the checkpoints' weights (``mean_model``), as a new model.
 
     All must share the model config (every tensor's shape follows from it) and the training objective
     (the IMU-only ablation's weights never mix with the UWB model's): a ``UsageError`` names the first
@@ -108,10 +109,16 @@ def average_models(checkpoints: list[LoadedCheckpoint]) -> SmartPoser:
                 f"{ck.path}: {says(ck)}, {first.path}: {says(first)}; the ablation and the UWB model are not "
                 "averaged together (nor one whose objective is unknown)"
             )
-    states = [ck.model.state_dict() for ck in checkpoints]
-    mean = {k: (sum(s[k].double() for s in states) / len(states)).to(v.dtype) for k, v in states[0].items()}
-    model = SmartPoser(first.config)
-    model.load_state_dict(mean)
+    return mean_model([ck.model for ck in checkpoints])
+
+
+def mean_model(models: list[SmartPoser]) -> SmartPoser:
+    """The element-wise mean of ``models``' weights (``swa_utils.AveragedModel``'s running mean), as a new model."""
+    mean = AveragedModel(models[0])
+    for m in models:
+        mean.update_parameters(m)
+    model = SmartPoser(models[0].config)
+    model.load_state_dict(mean.module.state_dict())
     return model.eval()
 
 

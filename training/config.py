@@ -20,7 +20,7 @@ MAX_EPOCHS = 100_000
 MAX_BUFFER = 1_000_000
 MAX_BATCH = 65_536
 MAX_THREADS = 256
-MAX_GEOMETRY_WEIGHT = 100.0  # the pose loss's weight is 1: a hundred times it would drown it
+MAX_WORKERS = 64
 
 
 @dataclass(frozen=True)
@@ -52,19 +52,8 @@ class TrainConfig:
     """Also average every epoch's weights from this one on; keep the mean if it validates better."""
     split_seed: int | None = None
     """The seed of ``data``'s wearer split (default ``seed``)."""
-    distance_dropout: float = 0.0
-    """Modality dropout: this share of the UWB+IMU model's training windows reach the pose network with the
-    distance zeroed (as the IMU-only model sees it), so it learns the IMU's cues as the ablation does and adds
-    the distance to them instead of leaning on it alone (the corrector still learns on every window)."""
-
-    distance_mark: bool = False
-    """With ``distance_dropout``: tell the pose network which windows had the distance dropped (a mask input,
-    folded into its biases for the windows that have it; ``training.distance_mark``), so a zero is no longer a
-    distance it must read."""
-
-    geometry_loss: float = 0.0
-    """The weight of the geometry loss (``train.geometry_error``: the predicted wrist's distance to the phone
-    against the true one), added to the pose loss of both objectives; 0: the paper's loss alone."""
+    workers: int = 0
+    """``DataLoader`` worker processes that cut (and, with ``from_disk``, read) windows beside training."""
 
     @property
     def wearer_split_seed(self) -> int:
@@ -94,16 +83,8 @@ class TrainConfig:
             raise UsageError("--split-seed draws the wearer split of --data DIR; the default mix's split is fixed")
         if self.val_clips and self.data:
             raise UsageError("--val-clips chooses among the default mix's DeepMimic clips: not with --data")
-        if not 0.0 <= self.distance_dropout <= 1.0:
-            raise UsageError(f"--distance-dropout {self.distance_dropout}: needs to be a share from 0 to 1")
-        if self.distance_dropout and self.imu_only:
-            raise UsageError("--distance-dropout drops the distance of a UWB+IMU model: not with --imu-only")
-        if self.distance_mark and not self.distance_dropout:
-            raise UsageError("--distance-mark marks the windows --distance-dropout drops: give a share above 0")
-        if not 0.0 <= self.geometry_loss <= MAX_GEOMETRY_WEIGHT:
-            raise UsageError(
-                f"--geometry-loss {self.geometry_loss}: needs to be a weight from 0 to {MAX_GEOMETRY_WEIGHT:g}"
-            )
+        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or not 0 <= self.workers <= MAX_WORKERS:
+            raise UsageError(f"--workers {self.workers}: needs to be a whole number from 0 to {MAX_WORKERS}")
         if self.device not in ("auto", "cpu", "cuda"):
             raise UsageError(f"--device {self.device}: choose auto, cpu or cuda")
         return self
@@ -123,9 +104,7 @@ class TrainConfig:
             f"--lr {self.lr!r}" if self.lr != LEARNING_RATE else "",
             f"--average-from {self.average_from}" if self.average_from is not None else "",
             f"--split-seed {self.split_seed}" if self.split_seed is not None else "",
-            f"--distance-dropout {self.distance_dropout!r}" if self.distance_dropout else "",
-            "--distance-mark" if self.distance_mark else "",
-            f"--geometry-loss {self.geometry_loss!r}" if self.geometry_loss else "",
             f"--from-disk --buffer {self.buffer}" if self.from_disk else "",
+            f"--workers {self.workers}" if self.workers else "",
         ]
         return "smartposer train " + " ".join(x for x in parts if x)

@@ -140,7 +140,7 @@ def default_training_sets(
 
 
 def recording_files(folder: str | os.PathLike) -> list[Path]:
-    """The ``.npz`` recordings of ``folder``, sorted: what ``load_dir`` loads and ``stream.WindowStream`` streams."""
+    """The ``.npz`` recordings of ``folder``, sorted: what ``load_dir`` loads and ``windows.FolderWindows`` streams."""
     folder = Path(folder)
     if not folder.is_dir():
         raise RecordingError(f"{folder}: data folder not found")

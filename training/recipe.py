@@ -15,24 +15,24 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import math
 import subprocess
 import time
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 
 from smartposer.runtime_ref.errors import DatasetTooSmall, UsageError
-
-from .config import MAX_GEOMETRY_WEIGHT
+from smartposer.runtime_ref.files import atomic_write, check_replaceable, json_with_keys
 
 logger = logging.getLogger(__name__)
 
 RECIPE_VERSION = 3
-#: recipe versions this smartposer reads (2 has no [full] table: its full model starts from scratch)
+#: recipe versions this smartposer reads (3 differs from 2 only by the experiments' tables, now gone)
 READ_VERSIONS = (2, 3)
 MAX_RECIPE_BYTES = 64 * 1024
 PROGRAMS = ("plain", "extended", "wide")
@@ -42,6 +42,7 @@ MAX_STAGES = 16
 MAX_BLOCKS = 8
 MODELS = ("full", "imu_only")
 FILES = {"full": "smartposer_default.pt", "imu_only": "smartposer_imu_only.pt"}
+RUN_SUMMARY = "recipe_run.json"
 
 
 @dataclass(frozen=True)
@@ -93,28 +94,6 @@ class Recipe:
     average: tuple[str, ...]
     imu_only: bool
     quick: dict[str, Any] = field(default_factory=dict)
-    full_init: str = "scratch"
-    """``imu_only``: the UWB+IMU model starts from the IMU-only model's kept weights (``uwb_start``) and runs
-    ``full_stages``; ``scratch``: it runs ``stages`` from a fresh initialisation, as the ablation does."""
-    full_stages: tuple[Stage, ...] = ()
-    full_average: tuple[str, ...] = ()
-    distance_dropout: float = 0.0
-    """The share of the UWB+IMU model's training windows whose distance the pose network does not get
-    (``TrainConfig.distance_dropout``); the IMU-only model never gets it."""
-    distance_mark: bool = False
-    """Mark the dropped windows for the pose network (``TrainConfig.distance_mark``); needs ``distance_dropout``."""
-    geometry_loss: float = 0.0
-    """The geometry loss's weight (``TrainConfig.geometry_loss``), for both models."""
-
-    def starts_from_imu_only(self, kind: str) -> bool:
-        """Whether ``kind`` (``full`` or ``imu_only``) trains from the IMU-only model's kept weights."""
-        return kind == "full" and self.full_init == "imu_only"
-
-    def stages_for(self, kind: str) -> tuple[tuple[Stage, ...], tuple[str, ...]]:
-        """The stages and averaged stage names that train ``kind`` (``full`` or ``imu_only``)."""
-        if self.starts_from_imu_only(kind):
-            return self.full_stages, self.full_average
-        return self.stages, self.average
 
     @property
     def program(self) -> str:
@@ -147,109 +126,243 @@ class Recipe:
             val_procedural_seconds=q.get("procedural_seconds", 80.0),
             mocap_train_seeds=self.mocap_train_seeds[:2] if mocap else range(0),
             val_mocap_seeds=self.val_mocap_seeds[:1] if mocap else range(0),
-            stages=tuple(_quick_stage(s, q) for s in self.stages),
-            full_stages=tuple(_quick_stage(s, q) for s in self.full_stages),
+            stages=tuple(
+                replace(s, epochs=q.get("epochs", 1), patience=1, average_from=None if s.average_from is None else 0)
+                for s in self.stages
+            ),
         )
-
-
-def _quick_stage(s: Stage, q: dict[str, Any]) -> Stage:
-    return replace(s, epochs=q.get("epochs", 1), patience=1, average_from=None if s.average_from is None else 0)
 
 
 # ------------------------------------------------------------------------------------------- parsing
+# A small strict loader: each table is a spec of key -> (checker, default); REQUIRED keys must be there, an
+# unknown key is an error, and every checker refuses by type first (a bool is not a number, 2.0 is not a
+# version), so any failure is one ``UsageError`` line naming the file and the key.
+
+REQUIRED = object()
+Check = Callable[[Any, str], Any]
 
 
-def _fail(where: str, msg: str):
+def _fail(where: str, msg: str) -> NoReturn:
     raise UsageError(f"{where}: {msg}")
 
 
-def _keys(table: Any, allowed: set[str], required: set[str], where: str) -> dict:
+def _shown(v: Any) -> str:
+    """``v`` for an error line: a huge integer by its size (its repr would need thousands of digits, or fail),
+    anything else cut to 60 characters."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) > 10**30:
+        return f"an integer of about {int(v.bit_length() * 0.30103) + 1} digits"
+    if isinstance(v, (dict, list)):
+        return f"a {'table' if isinstance(v, dict) else 'list'}"
+    text = repr(v)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _read(table: Any, spec: dict[str, tuple[Check, Any]], where: str, top: bool = False) -> dict[str, Any]:
+    """``table`` checked against ``spec``; keys are named as the file writes them (``file: [data].transplant``,
+    ``file: stages[0].lr``)."""
     if not isinstance(table, dict):
-        _fail(where, f"must be a table, got {type(table).__name__}")
-    unknown = sorted(set(table) - allowed)
+        _fail(where, f"must be a table, got {_shown(table)}")
+    unknown = sorted(set(table) - set(spec))
     if unknown:
-        _fail(where, f"unknown key {unknown[0]!r} (known: {', '.join(sorted(allowed))})")
-    missing = sorted(required - set(table))
-    if missing:
-        _fail(where, f"missing key {missing[0]!r}")
-    return table
+        _fail(where, f"unknown key {_shown(unknown[0])} (known: {', '.join(sorted(spec))})")
+    out = {}
+    for key, (check, default) in spec.items():
+        if key in table:
+            v = table[key]
+            out[key] = check(
+                v, (f"{where}: [{key}]" if isinstance(v, dict) else f"{where}: {key}") if top else f"{where}.{key}"
+            )
+        elif default is REQUIRED:
+            _fail(where, f"missing key {key!r}")
+        else:
+            out[key] = default
+    return out
 
 
-def _int(v: Any, where: str, lo: int, hi: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or not lo <= v <= hi:
-        _fail(where, f"needs a whole number from {lo:,} to {hi:,}, got {v!r}")
-    return v
+def Int(lo: int, hi: int) -> Check:
+    def check(v: Any, where: str) -> int:
+        if type(v) is not int or not lo <= v <= hi:
+            _fail(where, f"needs a whole number from {lo:,} to {hi:,}, got {_shown(v)}")
+        return v
+
+    return check
 
 
-def _num(v: Any, where: str, lo: float, hi: float, open_lo: bool = False) -> float:
-    if (
-        isinstance(v, bool)
-        or not isinstance(v, (int, float))
-        or not np.isfinite(v)
-        or v > hi
-        or v < lo
-        or (open_lo and v == lo)
-    ):
-        _fail(
-            where,
-            f"needs a number {'above' if open_lo else 'from'} {lo:g} {'and at most' if open_lo else 'to'} {hi:g}, "
-            f"got {v!r}",
+def Num(lo: float, hi: float, open_lo: bool = False) -> Check:
+    def check(v: Any, where: str) -> float:
+        ok = (
+            type(v) in (int, float)
+            and (type(v) is int or math.isfinite(v))
+            and lo <= v <= hi
+            and not (open_lo and v == lo)
         )
-    return float(v)
+        if not ok:
+            _fail(
+                where,
+                f"needs a number {'above' if open_lo else 'from'} {lo:g} {'and at most' if open_lo else 'to'} {hi:g}, "
+                f"got {_shown(v)}",
+            )
+        return float(v)
+
+    return check
 
 
-def _str(v: Any, where: str, choices: tuple[str, ...] | None = None) -> str:
-    if not isinstance(v, str) or not v or len(v) > 100 or (choices and v not in choices):
-        _fail(where, f"needs {'one of ' + ', '.join(choices) if choices else 'a name (1-100 characters)'}, got {v!r}")
-    return v
+def Str(choices: tuple[str, ...] | None = None) -> Check:
+    def check(v: Any, where: str) -> str:
+        if not isinstance(v, str) or not 1 <= len(v) <= 100 or not v.isprintable() or (choices and v not in choices):
+            _fail(
+                where,
+                f"needs {'one of ' + ', '.join(choices) if choices else 'a name (1-100 printable characters)'}, "
+                f"got {_shown(v)}",
+            )
+        return v
+
+    return check
 
 
-def _seeds(v: Any, where: str, allow_empty: bool = False) -> range:
-    if not isinstance(v, list) or len(v) != 2:
-        _fail(where, f"needs [first, stop): two whole numbers, got {v!r}")
-    a, b = (_int(x, where, 0, MAX_SEED) for x in v)
-    if b < a or (b == a and not allow_empty) or b - a > MAX_SESSIONS:
-        _fail(
-            where,
-            f"needs first <= stop{'' if allow_empty else ' (at least one seed)'} and at most {MAX_SESSIONS:,} seeds, "
-            f"got {v!r}",
-        )
-    return range(a, b)
+def Seeds(allow_empty: bool = False) -> Check:
+    def check(v: Any, where: str) -> range:
+        if not isinstance(v, list) or len(v) != 2:
+            _fail(where, f"needs [first, stop): two whole numbers, got {_shown(v)}")
+        a, b = (Int(0, MAX_SEED)(x, where) for x in v)
+        if b < a or (b == a and not allow_empty) or b - a > MAX_SESSIONS:
+            _fail(
+                where,
+                f"needs first <= stop{'' if allow_empty else ' (at least one seed)'} and at most {MAX_SESSIONS:,} "
+                f"seeds, got {v!r}",
+            )
+        return range(a, b)
+
+    return check
 
 
-def _bool(v: Any, where: str) -> bool:
+def Bool(v: Any, where: str) -> bool:
     if not isinstance(v, bool):
-        _fail(where, f"needs true or false, got {v!r}")
+        _fail(where, f"needs true or false, got {_shown(v)}")
     return v
 
 
-def _stages(raw: Any, average: Any, w: str, aw: str) -> tuple[tuple[Stage, ...], tuple[str, ...]]:
-    """A list of stage tables (at ``w``) and the names of those averaged (at ``aw``), checked."""
-    if not isinstance(raw, list) or not 1 <= len(raw) <= MAX_STAGES:
-        _fail(w, f"needs 1 to {MAX_STAGES} stage tables")
+def Tables(spec: dict[str, tuple[Check, Any]], most: int) -> Check:
+    def check(v: Any, where: str) -> list[dict[str, Any]]:
+        if not isinstance(v, list) or not 1 <= len(v) <= most:
+            _fail(where, f"needs 1 to {most} tables")
+        return [_read(t, spec, f"{where}[{k}]") for k, t in enumerate(v)]
+
+    return check
+
+
+def Names(v: Any, where: str) -> tuple[str, ...]:
+    if not isinstance(v, list) or len(v) > MAX_STAGES:
+        _fail(where, f"needs a list of at most {MAX_STAGES} stage names, got {_shown(v)}")
+    return tuple(Str()(x, where) for x in v)
+
+
+def _version(v: Any, where: str) -> int:
+    if type(v) is not int or v not in READ_VERSIONS:
+        _fail(where, f"this smartposer reads recipe versions {', '.join(map(str, READ_VERSIONS))}, got {_shown(v)}")
+    return v
+
+
+STAGE = {
+    "name": (Str(), REQUIRED),
+    "epochs": (Int(1, 10_000), REQUIRED),
+    "patience": (Int(0, 10_000), None),
+    "lr": (Num(0.0, 0.1, open_lo=True), REQUIRED),
+    "average_from": (Int(0, 9_999), None),
+}
+BLOCK = {
+    "program": (Str(PROGRAMS), REQUIRED),
+    "seeds": (Seeds(), REQUIRED),
+    "seconds": (Num(20.0, 3600.0), REQUIRED),
+    "sensor_randomisation": (Num(0.0, 1.0), None),
+}
+DATA = {
+    "procedural": (Tables(BLOCK, MAX_BLOCKS), REQUIRED),
+    "mocap_train_seeds": (Seeds(allow_empty=True), range(0)),
+    "mocap_seconds": (Num(10.0, 3600.0), 60.0),
+    "transplant": (Num(0.0, 1.0), 0.0),
+    "sensor_randomisation": (Num(0.0, 1.0), 0.0),
+    "sensor_seed": (Int(0, MAX_SEED), 0),
+    "held_out_uwb_family": (Str(), None),
+}
+VALIDATION = {
+    "procedural_seeds": (Seeds(), REQUIRED),
+    "procedural_seconds": (Num(20.0, 3600.0), 150.0),
+    "mocap_seeds": (Seeds(allow_empty=True), range(0)),
+    "mocap_seconds": (Num(10.0, 3600.0), 40.0),
+}
+TRAIN = {"seed": (Int(0, MAX_SEED), 0), "batch_size": (Int(1, 65_536), 32)}
+QUICK = {
+    "procedural_train_seeds": (Seeds(), None),
+    "procedural_seconds": (Num(20.0, 600.0), None),
+    "validation_procedural_seeds": (Seeds(), None),
+    "mocap": (Bool, None),
+    "epochs": (Int(1, 100), None),
+}
+
+
+def _table(spec: dict[str, tuple[Check, Any]]) -> Check:
+    return lambda v, where: _read(v, spec, where)
+
+
+RECIPE = {
+    "version": (_version, REQUIRED),
+    "name": (Str(), REQUIRED),
+    "data": (_table(DATA), REQUIRED),
+    "validation": (_table(VALIDATION), REQUIRED),
+    "train": (_table(TRAIN), REQUIRED),
+    "stages": (Tables(STAGE, MAX_STAGES), REQUIRED),
+    "average": (_table({"stages": (Names, REQUIRED)}), {"stages": ()}),
+    "ablation": (_table({"imu_only": (Bool, True)}), {"imu_only": True}),
+    "quick": (_table(QUICK), {}),
+}
+
+
+def _stages(raw: list[dict[str, Any]], average: tuple[str, ...], w: str) -> tuple[Stage, ...]:
     stages = []
     for k, s in enumerate(raw):
-        sw = f"{w}[{k}]"
-        _keys(s, {"name", "epochs", "patience", "lr", "average_from"}, {"name", "epochs", "lr"}, sw)
-        epochs = _int(s["epochs"], f"{sw}.epochs", 1, 10_000)
-        avg = s.get("average_from")
+        if s["average_from"] is not None and s["average_from"] >= s["epochs"]:
+            _fail(
+                f"{w}: stages[{k}].average_from", f"needs an epoch from 0 to {s['epochs'] - 1}, got {s['average_from']}"
+            )
         stages.append(
             Stage(
-                name=_str(s["name"], f"{sw}.name"),
-                epochs=epochs,
-                patience=_int(s.get("patience", epochs), f"{sw}.patience", 0, 10_000),
-                lr=_num(s["lr"], f"{sw}.lr", 0.0, 0.1, open_lo=True),
-                average_from=None if avg is None else _int(avg, f"{sw}.average_from", 0, epochs - 1),
+                s["name"],
+                s["epochs"],
+                s["epochs"] if s["patience"] is None else s["patience"],
+                s["lr"],
+                s["average_from"],
             )
         )
     names = [s.name for s in stages]
     if len(set(names)) != len(names):
-        _fail(w, f"stage names must differ, got {names}")
-    if not isinstance(average, list) or any(n not in names for n in average) or len(set(average)) != len(average):
-        _fail(aw, f"needs distinct stage names among {names}, got {average!r}")
+        _fail(f"{w}: stages", f"stage names must differ, got {names}")
+    if any(n not in names for n in average) or len(set(average)) != len(average):
+        _fail(f"{w}: [average].stages", f"needs distinct stage names among {names}, got {list(average)}")
     if len(average) == 1:
-        _fail(aw, "needs two or more stages, or none")
-    return tuple(stages), tuple(average)
+        _fail(f"{w}: [average].stages", "needs two or more stages, or none")
+    return tuple(stages)
+
+
+def _load_toml(path: Path) -> tuple[dict[str, Any], bytes]:
+    """The file's TOML, read only as far as the size bound (a huge file is refused, never read whole)."""
+    if path.is_symlink() or not path.is_file():
+        raise UsageError(f"--recipe {path}: not a regular file")
+    try:
+        with path.open("rb") as f:
+            raw = f.read(MAX_RECIPE_BYTES + 1)
+    except OSError as exc:
+        raise UsageError(f"--recipe {path}: cannot read it ({exc.strerror})") from None
+    if len(raw) > MAX_RECIPE_BYTES:
+        raise UsageError(f"--recipe {path}: larger than {MAX_RECIPE_BYTES // 1024} KiB, not a recipe")
+    try:
+        return tomllib.loads(raw.decode("utf-8")), raw
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise UsageError(f"--recipe {path}: not valid TOML: {exc}") from None
+    except RecursionError:
+        raise UsageError(f"--recipe {path}: not valid TOML: arrays or tables nested too deeply") from None
+    except ValueError as exc:  # an integer of more digits than Python converts (over 4,300)
+        raise UsageError(f"--recipe {path}: not valid TOML: {exc}") from None
 
 
 def parse_recipe(path: str | Path) -> Recipe:
@@ -257,160 +370,70 @@ def parse_recipe(path: str | Path) -> Recipe:
     from smartposer.training.simulator.sensors import UWB_FAMILIES
 
     path = Path(path)
-    if not path.is_file():
-        raise UsageError(f"--recipe {path}: not a regular file")
-    raw = path.read_bytes()[: MAX_RECIPE_BYTES + 1]
-    if len(raw) > MAX_RECIPE_BYTES:
-        raise UsageError(f"--recipe {path}: larger than {MAX_RECIPE_BYTES // 1024} KiB, not a recipe")
-    try:
-        doc = tomllib.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise UsageError(f"--recipe {path}: not valid TOML: {exc}") from None
+    doc, raw = _load_toml(path)
     w = str(path)
-    _keys(
-        doc,
-        {"version", "name", "data", "validation", "train", "stages", "average", "ablation", "quick", "full"},
-        {"version", "name", "data", "validation", "train", "stages"},
-        w,
-    )
-    if doc["version"] not in READ_VERSIONS or isinstance(doc["version"], bool):
-        _fail(
-            f"{w}: version",
-            f"this smartposer reads recipe versions {', '.join(map(str, READ_VERSIONS))}, got {doc['version']!r}",
-        )
-    if "full" in doc and doc["version"] < 3:
-        _fail(f"{w}: [full]", "needs recipe version 3")
-    d = _keys(
-        doc["data"],
-        {
-            "procedural",
-            "mocap_train_seeds",
-            "mocap_seconds",
-            "transplant",
-            "sensor_randomisation",
-            "sensor_seed",
-            "held_out_uwb_family",
-        },
-        {"procedural"},
-        f"{w}: [data]",
-    )
-    randomisation = _num(d.get("sensor_randomisation", 0.0), f"{w}: [data].sensor_randomisation", 0.0, 1.0)
-    blocks_raw = d["procedural"]
-    if not isinstance(blocks_raw, list) or not 1 <= len(blocks_raw) <= MAX_BLOCKS:
-        _fail(f"{w}: [data].procedural", f"needs 1 to {MAX_BLOCKS} [[data.procedural]] tables")
+    r = _read(doc, RECIPE, w, top=True)
+    d, v, t = r["data"], r["validation"], r["train"]
     blocks: list[ProceduralBlock] = []
-    for k, b in enumerate(blocks_raw):
-        bw = f"{w}: [data].procedural[{k}]"
-        _keys(b, {"program", "seeds", "seconds", "sensor_randomisation"}, {"program", "seeds", "seconds"}, bw)
-        block = ProceduralBlock(
-            program=_str(b["program"], f"{bw}.program", PROGRAMS),
-            seeds=_seeds(b["seeds"], f"{bw}.seeds"),
-            seconds=_num(b["seconds"], f"{bw}.seconds", 20.0, 3600.0),
-            sensor_randomisation=_num(
-                b.get("sensor_randomisation", randomisation), f"{bw}.sensor_randomisation", 0.0, 1.0
-            ),
-        )
+    for k, b in enumerate(d["procedural"]):
+        share = d["sensor_randomisation"] if b["sensor_randomisation"] is None else b["sensor_randomisation"]
+        block = ProceduralBlock(b["program"], b["seeds"], b["seconds"], share)
         for other in blocks:
             if set(block.seeds) & set(other.seeds):
-                _fail(f"{bw}.seeds", f"overlaps the seeds of an earlier block ({_span(other.seeds)})")
+                _fail(
+                    f"{w}: [data].procedural[{k}].seeds",
+                    f"overlaps the seeds of an earlier block ({_span(other.seeds)})",
+                )
         blocks.append(block)
-    v = _keys(
-        doc["validation"],
-        {"procedural_seeds", "procedural_seconds", "mocap_seeds", "mocap_seconds"},
-        {"procedural_seeds"},
-        f"{w}: [validation]",
-    )
-    train_keys = {"seed", "batch_size", "distance_dropout", "distance_mark", "geometry_loss"}
-    t = _keys(doc["train"], train_keys, set(), f"{w}: [train]")
-    avg_t = _keys(doc.get("average", {"stages": []}), {"stages"}, {"stages"}, f"{w}: [average]")
-    stages, average = _stages(doc["stages"], avg_t["stages"], f"{w}: stages", f"{w}: [average].stages")
-    full_init, full_stages, full_average = "scratch", (), ()
-    if "full" in doc:
-        fw = f"{w}: [full]"
-        f = _keys(doc["full"], {"init", "stages", "average"}, {"init"}, fw)
-        full_init = _str(f["init"], f"{fw}.init", ("scratch", "imu_only"))
-        if full_init == "imu_only":
-            if "stages" not in f:
-                _fail(f"{fw}.stages", 'init = "imu_only" needs the [[full.stages]] that teach it the distance')
-            full_stages, full_average = _stages(f["stages"], f.get("average", []), f"{fw}.stages", f"{fw}.average")
-        elif "stages" in f or "average" in f:
-            _fail(fw, 'stages and average belong to init = "imu_only"; a model from scratch runs [[stages]]')
-    abl = _keys(doc.get("ablation", {}), {"imu_only"}, set(), f"{w}: [ablation]")
-    q_raw = _keys(
-        doc.get("quick", {}),
-        {"procedural_train_seeds", "procedural_seconds", "validation_procedural_seeds", "mocap", "epochs"},
-        set(),
-        f"{w}: [quick]",
-    )
-    quick: dict[str, Any] = {}
-    if "procedural_train_seeds" in q_raw:
-        quick["procedural_train_seeds"] = _seeds(
-            q_raw["procedural_train_seeds"], f"{w}: [quick].procedural_train_seeds"
-        )
-    if "validation_procedural_seeds" in q_raw:
-        quick["validation_procedural_seeds"] = _seeds(
-            q_raw["validation_procedural_seeds"], f"{w}: [quick].validation_procedural_seeds"
-        )
-    if "procedural_seconds" in q_raw:
-        quick["procedural_seconds"] = _num(q_raw["procedural_seconds"], f"{w}: [quick].procedural_seconds", 20.0, 600.0)
-    if "mocap" in q_raw:
-        quick["mocap"] = _bool(q_raw["mocap"], f"{w}: [quick].mocap")
-    if "epochs" in q_raw:
-        quick["epochs"] = _int(q_raw["epochs"], f"{w}: [quick].epochs", 1, 100)
-    held = d.get("held_out_uwb_family")
+    held = d["held_out_uwb_family"]
+    if held is not None:
+        Str(UWB_FAMILIES)(held, f"{w}: [data].held_out_uwb_family")
+    quick = {k: x for k, x in r["quick"].items() if x is not None}
     recipe = Recipe(
         path=path,
         sha256=hashlib.sha256(raw).hexdigest(),
-        name=_str(doc["name"], f"{w}: name"),
+        name=r["name"],
         procedural=tuple(blocks),
-        mocap_train_seeds=_seeds(
-            d.get("mocap_train_seeds", [0, 0]), f"{w}: [data].mocap_train_seeds", allow_empty=True
-        ),
-        mocap_seconds=_num(d.get("mocap_seconds", 60.0), f"{w}: [data].mocap_seconds", 10.0, 3600.0),
-        transplant=_num(d.get("transplant", 0.0), f"{w}: [data].transplant", 0.0, 1.0),
-        sensor_randomisation=randomisation,
-        sensor_seed=_int(d.get("sensor_seed", 0), f"{w}: [data].sensor_seed", 0, MAX_SEED),
-        held_out_uwb_family=None if held is None else _str(held, f"{w}: [data].held_out_uwb_family", UWB_FAMILIES),
-        val_procedural_seeds=_seeds(v["procedural_seeds"], f"{w}: [validation].procedural_seeds"),
-        val_procedural_seconds=_num(
-            v.get("procedural_seconds", 150.0), f"{w}: [validation].procedural_seconds", 20.0, 3600.0
-        ),
-        val_mocap_seeds=_seeds(v.get("mocap_seeds", [0, 0]), f"{w}: [validation].mocap_seeds", allow_empty=True),
-        val_mocap_seconds=_num(v.get("mocap_seconds", 40.0), f"{w}: [validation].mocap_seconds", 10.0, 3600.0),
-        seed=_int(t.get("seed", 0), f"{w}: [train].seed", 0, MAX_SEED),
-        batch_size=_int(t.get("batch_size", 32), f"{w}: [train].batch_size", 1, 65_536),
-        stages=stages,
-        average=average,
-        imu_only=_bool(abl.get("imu_only", True), f"{w}: [ablation].imu_only"),
+        mocap_train_seeds=d["mocap_train_seeds"],
+        mocap_seconds=d["mocap_seconds"],
+        transplant=d["transplant"],
+        sensor_randomisation=d["sensor_randomisation"],
+        sensor_seed=d["sensor_seed"],
+        held_out_uwb_family=held,
+        val_procedural_seeds=v["procedural_seeds"],
+        val_procedural_seconds=v["procedural_seconds"],
+        val_mocap_seeds=v["mocap_seeds"],
+        val_mocap_seconds=v["mocap_seconds"],
+        seed=t["seed"],
+        batch_size=t["batch_size"],
+        stages=_stages(r["stages"], r["average"]["stages"], w),
+        average=r["average"]["stages"],
+        imu_only=r["ablation"]["imu_only"],
         quick=quick,
-        full_init=full_init,
-        full_stages=full_stages,
-        full_average=full_average,
-        distance_dropout=_num(t.get("distance_dropout", 0.0), f"{w}: [train].distance_dropout", 0.0, 1.0),
-        distance_mark=_bool(t.get("distance_mark", False), f"{w}: [train].distance_mark"),
-        geometry_loss=_num(t.get("geometry_loss", 0.0), f"{w}: [train].geometry_loss", 0.0, MAX_GEOMETRY_WEIGHT),
     )
-    if recipe.distance_mark and not recipe.distance_dropout:
-        _fail(f"{w}: [train].distance_mark", "marks the windows distance_dropout drops: give it a share above 0")
-    if full_init == "imu_only" and not recipe.imu_only:
-        _fail(f"{w}: [full].init", "starts from the IMU-only model, which [ablation].imu_only = false does not train")
+    _check_seeds(recipe, w)
+    _check_seeds(recipe.quick_version(), f"{w}: [quick]")  # the smoke run keeps the same rules
+    return recipe
+
+
+def _check_seeds(recipe: Recipe, w: str) -> None:
+    """Validation wearers and sessions are new, and the procedural test wearers are never trained or validated on."""
+    from smartposer.training.data import TEST_SEEDS
+
     train_seeds = set(recipe.procedural_train_seeds)
     if train_seeds & set(recipe.val_procedural_seeds):
         _fail(
             f"{w}: [validation].procedural_seeds",
-            "overlaps the seeds of a [[data.procedural]] block: validation wearers must be new",
+            "overlaps the training wearers' seeds: validation wearers must be new",
         )
     if set(recipe.mocap_train_seeds) & set(recipe.val_mocap_seeds):
         _fail(f"{w}: [validation].mocap_seeds", "overlaps [data].mocap_train_seeds")
-    from smartposer.training.data import TEST_SEEDS
-
     if (train_seeds | set(recipe.val_procedural_seeds)) & set(TEST_SEEDS):
         _fail(
             f"{w}: [data]",
-            f"procedural seeds {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1} are the test wearers: "
-            "never train or validate on them",
+            f"procedural seeds {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1} are the test wearers: never train or "
+            "validate on them",
         )
-    return recipe
 
 
 # ---------------------------------------------------------------------------------------------- data
@@ -617,36 +640,29 @@ def train_model(
     log: Callable[[str], None] = logger.info,
     commit: str | None = None,
     data: tuple[list, list, str] | None = None,
-    start: Any = None,
 ) -> ModelRun:
-    """One of the recipe's models (``full`` or ``imu_only``): data (``data``: ``prepare``'s, made once for both
-    models), stages in order, the average, saved as ``out_dir / FILES[kind]`` with the recipe's provenance
-    (``commit``: the code's, read when the run began). ``start``: the IMU-only model a ``[full] init =
-    "imu_only"`` recipe's full model starts from (``uwb_start`` of it; each of its stages keeps its start
-    unless an epoch validates better)."""
-    commit = commit or git_commit()
+    """One of the recipe's models (``full``: UWB+IMU, or ``imu_only``): data (``data``: ``prepare``'s, made once
+    for both models), stages in order, each from the last one's kept weights, then the stages' weight mean
+    (``swa_utils.AveragedModel``) if it validates better, saved as ``out_dir / FILES[kind]`` with the
+    recipe's provenance (``commit``: the code's, read when the run began)."""
     import torch
+    from torch.optim.swa_utils import AveragedModel
 
     from smartposer.export.checkpoint import save_checkpoint
-    from smartposer.export.model import SmartPoser
     from smartposer.runtime_ref import layout
 
     from .config import TrainConfig
     from .train import train, validation_mpjpe
 
+    commit = commit or git_commit()
     torch.set_num_threads(threads)
     t0 = time.perf_counter()
     r = recipe.quick_version() if quick else recipe
     imu_only = kind == "imu_only"
     tr, va, note = data if data is not None else prepare(recipe, quick, log)
     cm = layout.REPORT_ARM_SPAN_M * 100
-    stages, average = r.stages_for(kind)
-    from_imu = r.starts_from_imu_only(kind)
-    if from_imu and start is None:
-        raise ValueError("this recipe's full model starts from the IMU-only model: pass it as start")
-    model = uwb_start(start) if from_imu else None
-    kept, history, stage_models = "", [], {}
-    for k, st in enumerate(stages):
+    model, kept, history, mean = None, "", [], None
+    for k, st in enumerate(r.stages):
         cfg = TrainConfig(
             epochs=st.epochs,
             patience=st.patience,
@@ -656,21 +672,12 @@ def train_model(
             lr=st.lr,
             average_from=st.average_from,
             threads=threads,
-            distance_dropout=0.0 if imu_only else r.distance_dropout,
-            distance_mark=r.distance_mark and not imu_only,
-            geometry_loss=r.geometry_loss,
         )
-        res = train(
-            tr,
-            va,
-            cfg,
-            progress=False,
-            log=lambda m, kind=kind, name=st.name: log(f"[{kind}/{name}] {m}"),
-            init=model,
-            keep_init=from_imu,
-        )
-        model = res.model
-        stage_models[st.name] = {k2: v.detach().clone() for k2, v in model.state_dict().items()}
+        res = train(tr, va, cfg, progress=False, log=lambda m, name=st.name: log(f"[{kind}/{name}] {m}"), init=model)
+        model, kept = res.model, st.name
+        if st.name in r.average:
+            mean = AveragedModel(model) if mean is None else mean
+            mean.update_parameters(model)
         history.append(
             {
                 "stage": st.name,
@@ -683,24 +690,18 @@ def train_model(
                 "seed": cfg.seed,
             }
         )
-        kept = st.name
         log(f"[{kind}/{st.name}] {res.epochs} epochs, validation {res.best_val_mpjpe_span * cm:.2f} cm (1.7 m span)")
     assert model is not None
     best_val = validation_mpjpe(model, va, imu_only)
-    if average:
-        mean = SmartPoser(model.config)
-        states = [stage_models[n] for n in average]
-        mean.load_state_dict(
-            {k2: torch.stack([s[k2].double() for s in states]).mean(0).to(states[0][k2].dtype) for k2 in states[0]}
-        )
-        mean_val = validation_mpjpe(mean.eval(), va, imu_only)
+    if mean is not None:
+        mean_val = validation_mpjpe(mean.module, va, imu_only)
         log(
-            f"[{kind}] the mean of stages {', '.join(average)}: validation {mean_val * cm:.2f} cm against the last "
+            f"[{kind}] the mean of stages {', '.join(r.average)}: validation {mean_val * cm:.2f} cm against the last "
             f"stage's {best_val * cm:.2f}"
         )
-        history.append({"stage": "average of " + "+".join(average), "val_cm_at_1p7m": round(mean_val * cm, 3)})
+        history.append({"stage": "average of " + "+".join(r.average), "val_cm_at_1p7m": round(mean_val * cm, 3)})
         if mean_val < best_val:
-            model, best_val, kept = mean.eval(), mean_val, "the mean of stages " + ", ".join(average)
+            model, best_val, kept = mean.module.eval(), mean_val, "the mean of stages " + ", ".join(r.average)
     seconds = time.perf_counter() - t0
     out = out_dir / FILES[kind]
     meta = {
@@ -714,7 +715,7 @@ def train_model(
         "quick": quick,
         "seed": r.seed + seed_offset,
         "imu_only": imu_only,
-        "init": "the IMU-only model's kept weights" if from_imu else "scratch",
+        "init": "scratch",
         "data": note,
         "kept": kept,
         "best_val_mpjpe_cm_at_1p7m": round(best_val * cm, 2),
@@ -724,24 +725,6 @@ def train_model(
     save_checkpoint(model, out, meta=meta)
     log(f"[{kind}] wrote {out}: {kept}, validation {best_val * cm:.2f} cm, {seconds / 60:.1f} min")
     return ModelRun(kind, out, round(best_val * cm, 3), kept, history, seconds)
-
-
-def uwb_start(imu_model: Any) -> Any:
-    """A copy of the IMU-only model that computes exactly what it does, ready to learn the distance: the
-    corrector's input weights on the raw distance (zero in every IMU-only window, so never trained) are set to
-    zero. From here the full objective (the corrector loss, the distance fed) moves it only where validation
-    says the distance helps."""
-    import copy
-
-    import torch
-
-    from smartposer.runtime_ref import layout
-
-    model = copy.deepcopy(imu_model)
-    with torch.no_grad():
-        for name in ("weight_ih_l0", "weight_ih_l0_reverse"):
-            getattr(model.corrector.lstm, name)[:, layout.DISTANCE].zero_()
-    return model
 
 
 #: the prepared sets a forked job trains on (``run_recipe`` with ``jobs`` 2: made once, shared copy-on-write)
@@ -763,6 +746,23 @@ def _job(args: tuple) -> ModelRun:
     )
 
 
+def _is_run_summary(path: Path) -> None:
+    """Accepts a ``recipe_run.json`` this command wrote (a JSON object with its keys); raises on anything else."""
+    json_with_keys("recipe", "recipe_sha256", "models", max_bytes=1 << 20)(path)
+
+
+def check_outputs(out_dir: Path, kinds: list[str], force: bool) -> None:
+    """Before any data is made: ``out_dir`` is a folder (or will be), and each output in it (the checkpoints and
+    ``recipe_run.json``) is new, or with ``force`` one of ours; a link, a foreign file or folder is refused."""
+    from smartposer.export.checkpoint import load_checkpoint
+
+    if out_dir.is_symlink() or (out_dir.exists() and not out_dir.is_dir()):
+        raise UsageError(f"--out-dir {out_dir}: exists and is not a folder")
+    for k in kinds:
+        check_replaceable(out_dir / FILES[k], force, load_checkpoint, "checkpoint", UsageError)
+    check_replaceable(out_dir / RUN_SUMMARY, force, _is_run_summary, "recipe run summary", UsageError)
+
+
 def run_recipe(
     recipe_path: Path,
     out_dir: Path,
@@ -777,32 +777,18 @@ def run_recipe(
     """``smartposer train --recipe``: every model of the recipe into ``out_dir``; the data made once (by
     ``data_workers`` processes), then ``jobs`` 2 trains the two models in parallel processes. Writes
     ``recipe_run.json``."""
-    from smartposer.runtime_ref.files import atomic_write
-
     recipe = parse_recipe(recipe_path)
     if not 1 <= jobs <= 2:
         raise UsageError(f"--jobs {jobs}: 1 or 2 (one process per model)")
     if not 1 <= data_workers <= 16:
         raise UsageError(f"--data-workers {data_workers}: 1 to 16")
-    if out_dir.exists() and not out_dir.is_dir():
-        raise UsageError(f"--out-dir {out_dir}: exists and is not a folder")
     kinds = [k for k in MODELS if k == "full" or recipe.imu_only]
-    clash = [out_dir / FILES[k] for k in kinds if (out_dir / FILES[k]).exists()]
-    if clash and not force:
-        raise UsageError(f"--out-dir {out_dir}: {clash[0].name} already exists; pass --force to replace it")
+    check_outputs(out_dir, kinds, force)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     commit = git_commit()  # now: the worktree may change while the run goes on
     data = prepare(recipe, quick, log, data_workers)
-    if recipe.starts_from_imu_only("full"):  # the full model starts where the IMU-only one ends: in turn
-        if jobs == 2:
-            log("this recipe's full model starts from the IMU-only model: the two train in turn, not side by side")
-        from smartposer.export.checkpoint import load_checkpoint
-
-        imu = train_model(recipe, "imu_only", out_dir, quick, seed_offset, threads, log, commit, data)
-        start = load_checkpoint(imu.path).model
-        runs = [train_model(recipe, "full", out_dir, quick, seed_offset, threads, log, commit, data, start), imu]
-    elif jobs == 1 or len(kinds) == 1:
+    if jobs == 1 or len(kinds) == 1:
         runs = [train_model(recipe, k, out_dir, quick, seed_offset, threads, log, commit, data) for k in kinds]
     else:  # one process per model, forked after the data is made (no torch thread pool has started yet)
         import multiprocessing as mp
@@ -832,5 +818,10 @@ def run_recipe(
             for m in runs
         ],
     }
-    atomic_write(out_dir / "recipe_run.json", lambda tmp: tmp.write_text(json.dumps(summary, indent=2)))
+    atomic_write(
+        out_dir / RUN_SUMMARY,
+        lambda tmp: tmp.write_text(json.dumps(summary, indent=2)),
+        replaces=_is_run_summary,
+        what="recipe run summary",
+    )
     return runs

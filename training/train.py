@@ -1,12 +1,12 @@
 """End-to-end training as the paper does it: corrector MSE (against the true distance) + pose MPJPE, Adam at
 3e-4, non-overlapping 125-frame windows; seeded, with early stopping on held-out wearers.
 
-``imu_only`` is the paper's ablation: the distance input is zeroed and the corrector loss dropped.
+``imu_only`` is the paper's ablation: the distance input is zeroed and the corrector loss dropped. Windows
+reach the model through ``torch.utils.data`` (``windows``); the mean of epochs is ``swa_utils.AveragedModel``.
 """
 
 from __future__ import annotations
 
-import itertools
 import logging
 import time
 from collections.abc import Callable, Iterator
@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.optim.swa_utils import AveragedModel
+from torch.utils.data import DataLoader
 
 from smartposer.export.checkpoint import save_checkpoint
 from smartposer.export.model import SmartPoser
@@ -24,10 +26,17 @@ from smartposer.runtime_ref.errors import DatasetTooSmall, TrainingDiverged, Usa
 from smartposer.runtime_ref.recording_pipeline import ProcessedRecording
 
 from .config import LEARNING_RATE, TrainConfig
-from .data import windows
-from .distance_mark import MARK_SHIFT, DistanceMark
 from .distributed import DistEnv, all_sum, current, from_rank0, setup, shard_sizes, teardown
-from .folder_windows import WindowStream, stack
+from .windows import (
+    Batch,
+    FolderWindows,
+    GlobalBatchShards,
+    RecordingWindows,
+    empty,
+    folder_loader,
+    memory_loader,
+    to_batch,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -63,22 +72,6 @@ def mpjpe(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     )
 
 
-def geometry_error(pred: torch.Tensor, target: torch.Tensor, phone: torch.Tensor) -> torch.Tensor:
-    """Mean absolute error of the predicted wrist's distance to the phone against the true wrist's (arm-span
-    units), over the frames whose phone position is known (``phone`` (..., 3), NaN where not; 0 if none is).
-
-    Why a loss of its own: the wrist-phone distance is the one thing the UWB reading measures, a fact of
-    geometry that holds on any motion; the pose loss spreads the wrist's error over every direction, so the
-    network can do well on the simulator's motions while placing the wrist off the sphere the distance
-    draws about the phone."""
-    known = torch.isfinite(phone).all(-1)
-    anchor = torch.where(known[..., None], phone, torch.zeros_like(phone))
-    got = (pred[..., 6:9] - anchor).norm(dim=-1)
-    want = (target[..., 6:9] - anchor).norm(dim=-1)
-    err = torch.where(known, (got - want).abs(), torch.zeros_like(got))
-    return err.sum() / known.sum().clamp(min=1)
-
-
 def _inputs(x: torch.Tensor, imu_only: bool) -> torch.Tensor:
     if imu_only:
         x = x.clone()
@@ -88,7 +81,7 @@ def _inputs(x: torch.Tensor, imu_only: bool) -> torch.Tensor:
 
 def _check_size(n: int, need: int, what: str, W: int) -> None:
     """Refuse a split too small to train or to stop early on, saying how much recording it takes: the
-    in-memory path counts all windows, the streamed one only until ``need`` (``WindowStream.count_at_least``)."""
+    in-memory path counts all windows, the streamed one only until ``need`` (``FolderWindows.count_at_least``)."""
     if n >= need:
         return
     if what == "training":
@@ -102,56 +95,69 @@ def _check_size(n: int, need: int, what: str, W: int) -> None:
     )
 
 
-#: a batch as one rank trains on it: (its arrays, how many windows the whole global batch has)
-Shard = tuple[dict[str, np.ndarray], int]
+#: what a training run reads: processed recordings (all windows in memory) or a folder dataset (streamed)
+Source = list[ProcessedRecording] | FolderWindows
 
 
-def _memory_shards(data: dict[str, np.ndarray], order: np.ndarray, batch_size: int, env: DistEnv) -> Iterator[Shard]:
-    """Global batches of ``batch_size`` in ``order``; each rank takes its ``np.array_split`` share, so the
-    ranks together see each global batch once, whatever the world size."""
-    for start in range(0, len(order), batch_size):
-        b = order[start : start + batch_size]
-        mine = b if env.world_size == 1 else np.array_split(b, env.world_size)[env.rank]
-        yield {k: v[mine] for k, v in data.items()}, len(b)
+class Windows:
+    """One split's windows as this rank trains or validates on them: each epoch's shards of the global batches
+    (with each batch's global size), and the validation batches."""
 
+    def __init__(self, source: Source, options: TrainConfig, window: int, env: DistEnv, val_batch: int = 256) -> None:
+        self.options, self.window, self.env, self.val_batch = options, window, env, val_batch
+        self.folder = source if isinstance(source, FolderWindows) else None
+        self.memory = None if self.folder is not None else RecordingWindows(list(source), window)
 
-def _stream_shards(
-    stream: WindowStream, offset: int, rng: np.random.Generator, batch_size: int, env: DistEnv
-) -> Iterator[Shard]:
-    """Each rank batches its own files' windows, ``shard_sizes(batch_size)[rank]`` at a time; the global
-    batch size is their sum over ranks (one small all-reduce a step). Ranks whose files ran out send empty
-    shards until every rank has, so all take the same number of steps (DDP needs every rank in each)."""
-    mine = shard_sizes(batch_size, env.world_size)[env.rank]
-    it = stream.stream(offset, rng)
-    while True:
-        local = list(itertools.islice(it, mine))
-        n = int(all_sum(env, [len(local)])[0])
-        if n == 0:
+    def count_at_least(self, n: int) -> int:
+        return self.folder.count_at_least(n) if self.folder is not None else len(self.memory or ())
+
+    def epoch(self, offset: int, rng: np.random.Generator, seed: list[int]) -> Iterator[tuple[Batch, int]]:
+        """This rank's share of every global batch of the epoch, and that batch's global size."""
+        bs, env = self.options.batch_size, self.env
+        if self.memory is not None:
+            self.memory.set_offset(offset)
+            sampler = GlobalBatchShards(len(self.memory), bs, env.rank, env.world_size)
+            sampler.order = rng.permutation(len(self.memory))
+            yield from zip(memory_loader(self.memory, sampler, self.options.workers), sampler.global_sizes())
             return
-        yield stack(local, stream.window), n
+        assert self.folder is not None
+        self.folder.set_epoch(offset, seed)
+        yield from self._aligned(
+            folder_loader(self.folder, shard_sizes(bs, env.world_size)[env.rank], self.options.workers)
+        )
+
+    def validation(self) -> Iterator[Batch]:
+        """This rank's validation windows (offset 0), in batches: partial sums add up over ranks."""
+        if self.memory is not None:
+            self.memory.set_offset(0)
+            n = self.val_batch * self.env.world_size
+            sampler = GlobalBatchShards(len(self.memory), n, self.env.rank, self.env.world_size)
+            return iter(memory_loader(self.memory, sampler))
+        assert self.folder is not None
+        self.folder.set_epoch(0, None)
+        return iter(folder_loader(self.folder, self.val_batch))
+
+    def _aligned(self, loader: DataLoader) -> Iterator[tuple[Batch, int]]:
+        """Each rank batches its own files' windows; ranks whose files ran out send empty shards until every
+        rank has, so all take the same number of steps (DDP needs every rank in each)."""
+        it = iter(loader)
+        while True:
+            part = next(it, None) or to_batch(empty(self.window))
+            n = int(all_sum(self.env, [len(part["features"])])[0])
+            if n == 0:
+                return
+            yield part, n
 
 
-def _chunks(it: Iterator, n: int) -> Iterator[list]:
-    """Consecutive lists of ``n`` items (the last one shorter): validation in batches, memory bounded."""
-    while chunk := list(itertools.islice(it, n)):
-        yield chunk
-
-
-def _to(device: torch.device, a: np.ndarray) -> torch.Tensor:
-    return torch.as_tensor(a, dtype=torch.float32).to(device)
-
-
-def _val_sums(
-    model: SmartPoser, batches: Iterator[dict[str, np.ndarray]], imu_only: bool, device: torch.device
-) -> tuple[float, float]:
-    """(sum of per-joint errors, number of them) over ``batches``: partial sums add up over ranks."""
+def _val_sums(model: SmartPoser, batches: Iterator[Batch], imu_only: bool, device: torch.device) -> tuple[float, float]:
+    """(sum of per-joint errors, number of them) over ``batches``."""
     total, count = 0.0, 0
     with torch.no_grad():
         for b in batches:
             if len(b["features"]) == 0:
                 continue
-            pj = model(_inputs(_to(device, b["features"]), imu_only))[0]
-            j = _to(device, b["joints"])
+            pj = model(_inputs(b["features"].to(device), imu_only))[0]
+            j = b["joints"].to(device)
             err = (pj.reshape(*pj.shape[:-1], layout.N_JOINTS, 3) - j.reshape(*j.shape[:-1], layout.N_JOINTS, 3)).norm(
                 dim=-1
             )
@@ -163,226 +169,185 @@ def _val_sums(
 def validation_mpjpe(model: SmartPoser, recs: list[ProcessedRecording], imu_only: bool, batch_size: int = 256) -> float:
     """The validation error ``train`` selects epochs by (MPJPE in arm-span units over the non-overlapping windows
     at offset 0), for a model trained elsewhere: checkpoints compared on the same recordings as training did."""
-    data = windows(recs, model.config.window)
-    n = len(data["features"])
-    batches = ({k: v[i : i + batch_size] for k, v in data.items()} for i in range(0, n, batch_size))
-    total, count = _val_sums(model.eval(), batches, imu_only, torch.device("cpu"))
+    val = Windows(recs, TrainConfig(), model.config.window, DistEnv(), val_batch=batch_size)
+    total, count = _val_sums(model.eval(), val.validation(), imu_only, torch.device("cpu"))
     return total / max(count, 1)
 
 
+class EarlyStopping:
+    """The best validation error so far and its weights; ``step`` says when ``patience`` epochs brought none."""
+
+    def __init__(self, patience: int) -> None:
+        self.patience, self.stale = patience, 0
+        self.best, self.best_epoch = float("inf"), -1
+        self.best_state: dict[str, torch.Tensor] | None = None
+
+    def step(self, epoch: int, val: float, model: torch.nn.Module) -> bool:
+        if val < self.best - 1e-5:
+            self.best, self.best_epoch, self.stale = val, epoch, 0
+            self.best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            return False
+        self.stale += 1
+        return self.stale >= self.patience
+
+
+def _train_epoch(
+    net: torch.nn.Module, opt: torch.optim.Optimizer, shards: Iterator[tuple[Batch, int]], imu_only: bool, env: DistEnv
+) -> tuple[float, int]:
+    """One pass of Adam steps; (the mean of the global batches' losses, windows seen). Each share's loss is
+    weighted by its part of the global batch (DDP divides the summed gradients by the world size: undone), so
+    N ranks step as one process does on the whole batch, also for a rank whose share is empty."""
+    net.train()
+    losses, seen = [], 0
+    for part, n_global in shards:
+        seen += n_global
+        share = len(part["features"]) / n_global
+        if share == 0:  # a rank with nothing in this batch still takes part in DDP's all-reduce
+            part = {k: torch.zeros((1, *v.shape[1:])) for k, v in part.items()}
+        x = _inputs(part["features"].to(env.device), imu_only)
+        pj, pd = net(x)
+        loss = mpjpe(pj, part["joints"].to(env.device))
+        if not imu_only:
+            loss = loss + torch.mean((pd - part["distance"].to(env.device)) ** 2)
+        if env.world_size > 1:
+            loss = loss * (share * env.world_size)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(float(loss))
+    if env.world_size > 1:  # each batch's global mean loss: the weighted shares summed over ranks
+        losses = [v / env.world_size for v in all_sum(env, losses)]
+    return float(np.mean(losses)), seen
+
+
+def _averaged(
+    swa: AveragedModel | None, stop: EarlyStopping, validate: Callable[[torch.nn.Module], float]
+) -> tuple[int, float | None]:
+    """With weight averaging: validate the mean of the epochs (``swa_utils.AveragedModel``) and keep it in
+    ``stop`` if it beats the best epoch; (epochs averaged if kept else 0, the mean's validation error)."""
+    if swa is None:
+        return 0, None
+    mean_val = validate(swa.module)
+    if mean_val >= stop.best:
+        return 0, mean_val
+    stop.best, stop.best_state = mean_val, {k: v.detach().clone() for k, v in swa.module.state_dict().items()}
+    return int(swa.n_averaged), mean_val
+
+
 def train(
-    train_recs: list[ProcessedRecording] | WindowStream,
-    val_recs: list[ProcessedRecording] | WindowStream,
+    train_data: Source,
+    val_data: Source,
     options: TrainConfig = TrainConfig(epochs=60, patience=12),
     config: ModelConfig | None = None,
     progress: bool = True,
     log: Callable[[str], None] = logger.info,
     init: SmartPoser | None = None,
-    device: str | torch.device = "cpu",
     env: DistEnv | None = None,
-    keep_init: bool = False,
 ) -> TrainResult:
-    """``options`` (``TrainConfig``) gives epochs, patience, seed, batch size, step size (``lr``), the IMU-only
-    objective and ``average_from``; ``config`` the model's sizes. Adam at the paper's learning rate on
-    non-overlapping windows (a new phase each epoch), early stopping on validation MPJPE; the best epoch's
-    weights are returned, on the CPU. ``init``: start from these weights (continue a run whose validation error
-    was still falling) instead of a fresh initialisation. ``lr``: Adam's step size (the paper's 3e-4 by default;
-    a lower one for a last stage that settles a continued run).
-    ``average_from``: also keep the running mean of the weights after every epoch from this one on (stochastic
-    weight averaging, Izmailov et al. 2018: at a constant step size the epochs scatter around a minimum that
-    their mean sits nearer); at the end the mean is validated like an epoch and returned if it beats the best
-    epoch, which is returned otherwise.
-
-    ``train_recs``/``val_recs``: processed recordings (all windows in memory) or ``WindowStream``s (one
-    recording at a time through a shuffle buffer). ``device``: where the model, batches and validation run
-    (``env``'s when given).
-    ``keep_init``: ``init`` validated before the first epoch counts as an epoch, so it is returned if no
-    epoch beats it (a model that learns a new input keeps what it had unless the input helps).
-    ``distance_dropout`` (options): this share of each epoch's windows, drawn afresh, reach the pose network
-    with the distance zeroed (``SmartPoser.forward``'s ``distance_keep``); the corrector's loss counts them all.
-    ``distance_mark`` (options): the dropped windows also reach the pose network marked as dropped
-    (``distance_mark.DistanceMark``: a learnt shift of its first-layer biases, carried from ``init`` to the
-    returned model's ``MARK_SHIFT`` attribute); the model returned is the plain one, for a distance that is there.
-    ``geometry_loss`` (options): the weight of ``geometry_error`` in the loss (both objectives: the IMU-only
-    ablation is trained on the same loss, so the two differ only in the distance input).
-    ``env``: this process's rank in a torchrun job (default: ``distributed.current``, one process unless a
-    process group is joined). With several ranks, each trains on its share of every global batch of
-    ``batch_size`` and DDP averages the gradients; each share's loss is weighted by its part of the global
-    batch, so the average is the global batch's mean, as one process computes it (also for the last,
-    smaller batch, and for a rank whose share is empty). Validation sums are added over ranks and rank 0's
-    result is sent to all, so every rank stops at the same epoch.
-    """
-    epochs, seed, batch_size, patience = options.epochs, options.seed, options.batch_size, options.patience
-    imu_only, lr, average_from = options.imu_only, options.lr, options.average_from
-    if options.distance_dropout and imu_only:
-        raise UsageError("distance dropout drops the distance of a UWB+IMU model: not with the IMU-only objective")
-    config = config or ModelConfig()
-    env = env or current(device)
-    device = env.device
-    W = config.window
-    streaming = isinstance(train_recs, WindowStream)
-    if streaming:
-        if not isinstance(val_recs, WindowStream):
-            raise TypeError("streamed training takes a WindowStream for validation too")
-        _check_size(train_recs.count_at_least(MIN_TRAIN_WINDOWS), MIN_TRAIN_WINDOWS, "training", W)
-        _check_size(val_recs.count_at_least(MIN_VAL_WINDOWS), MIN_VAL_WINDOWS, "validation", W)
-    else:
-        val = windows(val_recs, W)
-        _check_size(len(windows(train_recs, W)["features"]), MIN_TRAIN_WINDOWS, "training", W)
-        _check_size(len(val["features"]), MIN_VAL_WINDOWS, "validation", W)
-    torch.manual_seed(seed)
-    rng = np.random.default_rng(seed)
+    """Adam at ``options.lr`` on non-overlapping windows (a new phase each epoch), early stopping on validation
+    MPJPE; the best epoch's weights (or, with ``average_from``, the mean of the epochs from it on if that
+    validates better: stochastic weight averaging, Izmailov et al. 2018) are returned, on the CPU. ``init``:
+    start from these weights instead of a fresh initialisation. Under torchrun (``env``, default
+    ``distributed.current``) each rank trains on its share of every global batch and DDP averages the
+    gradients; validation sums are added over ranks and rank 0's result sent to all, so all stop together."""
+    config, env = config or ModelConfig(), env or current(options.device)
+    tr, va = (Windows(d, options, config.window, env) for d in (train_data, val_data))
+    _check_size(tr.count_at_least(MIN_TRAIN_WINDOWS), MIN_TRAIN_WINDOWS, "training", config.window)
+    _check_size(va.count_at_least(MIN_VAL_WINDOWS), MIN_VAL_WINDOWS, "validation", config.window)
+    torch.manual_seed(options.seed)
+    rng = np.random.default_rng(options.seed)
     model = SmartPoser(config)
     if init is not None:
         model.load_state_dict(init.state_dict())
-    model.to(device)
+    model.to(env.device)
     net: torch.nn.Module = model
-    marked: DistanceMark | None = None
-    if options.distance_mark:
-        marked = DistanceMark(model, getattr(init, MARK_SHIFT, None)).to(device)
-        net = marked
     if env.world_size > 1:
         from torch.nn.parallel import DistributedDataParallel
 
-        net = DistributedDataParallel(net, device_ids=[device.index] if device.type == "cuda" else None)
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
-    dropout = options.distance_dropout
-    geometry = options.geometry_loss
-    # its own stream, drawn only when asked: a run without dropout draws exactly what it did before
-    drop_rng = np.random.default_rng([seed, 0xD15]) if dropout else None
-    if not streaming:
-        vx = _inputs(_to(device, val["features"]), imu_only)
-        vj = _to(device, val["joints"])
+        net = DistributedDataParallel(model, device_ids=[env.device.index] if env.device.type == "cuda" else None)
+    opt = torch.optim.Adam(net.parameters(), lr=options.lr)
+    swa = AveragedModel(model) if options.average_from is not None else None
 
-    def validate(m: SmartPoser) -> float:
-        m.eval()
-        if streaming or env.world_size > 1:
-            if streaming:
-                vb = (stack(c, W) for c in _chunks(val_recs.stream(0), batch_size))
-            else:
-                mine = np.array_split(np.arange(len(val["features"])), env.world_size)[env.rank]
-                vb = iter([{k: v[mine] for k, v in val.items()}])
-            total, count = all_sum(env, _val_sums(m, vb, imu_only, device))
-            return from_rank0(env, total / max(count, 1))
-        with torch.no_grad():
-            return float(mpjpe(m(vx)[0], vj))
+    def validate(m: torch.nn.Module) -> float:
+        total, count = all_sum(env, _val_sums(m.eval(), va.validation(), options.imu_only, env.device))
+        return from_rank0(env, total / max(count, 1))
 
-    mean_state: dict[str, torch.Tensor] | None = None
-    n_mean = 0
-    best, best_state, best_epoch, stale = float("inf"), None, -1, 0
-    best_shift = None
-    history = []
-    t_start = time.perf_counter()
-    from tqdm import tqdm
-
-    # tqdm draws a bar on a terminal; in a log (CI) it is off and a line every 10 epochs says the same
-    bar = tqdm(range(epochs), disable=None if progress and env.is_main else True, desc="train", unit="epoch")
-    quiet_log = progress and bar.disable
-    say = log if env.is_main else (lambda _msg: None)
-    if keep_init and init is not None and np.isfinite(start := validate(model)):
-        best, best_state = start, {k: v.detach().clone() for k, v in model.state_dict().items()}
-        say(f"the start validates at {start * layout.REPORT_ARM_SPAN_M * 100:.2f} cm (1.7 m span)")
-    epoch = -1
-    for epoch in bar:
-        offset = int(rng.integers(W))  # non-overlapping, new phase each epoch
-        if streaming:
-            shards = _stream_shards(train_recs, offset, np.random.default_rng([seed, epoch]), batch_size, env)
-        else:
-            data = windows(train_recs, W, offset=offset)
-            shards = _memory_shards(data, rng.permutation(len(data["features"])), batch_size, env)
-        net.train()
-        losses, seen = [], 0
-        for part, n_global in shards:
-            seen += n_global
-            share = len(part["features"]) / n_global
-            if share == 0:  # a rank with nothing in this batch still takes part in DDP's all-reduce
-                part = {k: np.zeros((1, *v.shape[1:]), np.float32) for k, v in part.items()}
-            x = _inputs(_to(device, part["features"]), imu_only)
-            j = _to(device, part["joints"])
-            d = _to(device, part["distance"])
-            keep = None
-            if drop_rng is not None:
-                kept = drop_rng.random(len(x)) >= dropout
-                keep = torch.as_tensor(kept, dtype=x.dtype, device=device)[:, None, None]
-            pj, pd = net(x, keep)
-            loss = mpjpe(pj, j) + (0.0 if imu_only else torch.mean((pd - d) ** 2))
-            if geometry:
-                loss = loss + geometry * geometry_error(pj, j, _to(device, part["phone"]))
-            if env.world_size > 1:  # DDP divides the summed gradients by world_size: undo it, weight by share
-                loss = loss * (share * env.world_size)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            losses.append(float(loss))
-        if env.world_size > 1:  # each batch's global mean loss: the weighted shares summed over ranks
-            losses = [v / env.world_size for v in all_sum(env, losses)]
-        val_mpjpe = validate(model)
-        if average_from is not None and epoch >= average_from:
-            n_mean += 1
-            state = model.state_dict()
-            if mean_state is None:
-                mean_state = {k: v.detach().double().clone() for k, v in state.items()}
-            else:
-                for k, v in state.items():
-                    mean_state[k] += (v.detach().double() - mean_state[k]) / n_mean
-        history.append(
-            {"epoch": epoch, "train_loss": float(np.mean(losses)), "val_mpjpe_span": val_mpjpe, "windows": seen}
-        )
-        bar.set_postfix(loss=f"{np.mean(losses):.4f}", val_mpjpe_cm=f"{val_mpjpe * layout.REPORT_ARM_SPAN_M * 100:.1f}")
-        if quiet_log and epoch % 10 == 0:
-            say(
-                f"epoch {epoch}: train loss {np.mean(losses):.4f}, validation MPJPE "
-                f"{val_mpjpe * layout.REPORT_ARM_SPAN_M * 100:.2f} cm (1.7 m span)"
-            )
-        if val_mpjpe < best - 1e-5:
-            best, best_epoch, stale = val_mpjpe, epoch, 0
-            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-            best_shift = marked.shifts() if marked is not None else None
-        else:
-            stale += 1
-            if stale >= patience:
-                say(f"early stop at epoch {epoch}: no validation improvement for {patience} epochs")
-                break
+    stop, history, report = EarlyStopping(options.patience), [], _Reporter(options, progress, log, env)
+    t_start, epoch = time.perf_counter(), -1
+    for epoch in report.epochs():
+        offset = int(rng.integers(config.window))  # non-overlapping, new phase each epoch
+        loss, seen = _train_epoch(net, opt, tr.epoch(offset, rng, [options.seed, epoch]), options.imu_only, env)
+        val = validate(model)
+        if swa is not None and epoch >= (options.average_from or 0):
+            swa.update_parameters(model)
+        history.append({"epoch": epoch, "train_loss": loss, "val_mpjpe_span": val, "windows": seen})
+        report.epoch(epoch, loss, val)
+        if stop.step(epoch, val, model):
+            report.say(f"early stop at epoch {epoch}: no validation improvement for {options.patience} epochs")
+            break
     seconds = time.perf_counter() - t_start
-    if best_state is None:
+    if stop.best_state is None:
         raise TrainingDiverged(
-            f"training diverged: no epoch of {epoch + 1} had a finite validation error (step size {lr:g}; "
+            f"training diverged: no epoch of {epoch + 1} had a finite validation error (step size {options.lr:g}; "
             f"try a lower --lr, the paper's is {LEARNING_RATE:g})"
         )
-    averaged, mean_val = 0, None
-    if average_from is not None and mean_state is None:
-        say(
-            f"the run stopped at epoch {epoch}, before --average-from {average_from}: nothing averaged, the best "
-            f"epoch kept"
-        )
-    if mean_state is not None:
-        model.load_state_dict({k: v.to(best_state[k].dtype) for k, v in mean_state.items()})
-        mean_val = validate(model)
-        say(
-            f"the mean of epochs {average_from}-{epoch} ({n_mean}): validation MPJPE "
-            f"{mean_val * layout.REPORT_ARM_SPAN_M * 100:.2f} cm "
-            f"against the best epoch's {best * layout.REPORT_ARM_SPAN_M * 100:.2f}; keeping "
-            f"{'the mean' if mean_val < best else 'the best epoch'}"
-        )
-        if mean_val < best:
-            best, averaged = mean_val, n_mean
-            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-    model.load_state_dict(best_state)
-    model.cpu()
-    if marked is not None:  # the kept epoch's shift, for the next stage (the mean of epochs keeps the last one's)
-        shift = best_shift if best_shift is not None and not averaged else marked.shifts()
-        setattr(model, MARK_SHIFT, tuple(t.cpu() for t in shift))
+    if swa is not None and int(swa.n_averaged) == 0:
+        report.nothing_averaged(epoch)
+        swa = None
+    best_epoch_val = stop.best
+    averaged, mean_val = _averaged(swa, stop, validate)
+    report.mean(swa, epoch, mean_val, best_epoch_val, averaged)
+    model.load_state_dict(stop.best_state)
     return TrainResult(
-        model.eval(),
+        model.cpu().eval(),
         epoch + 1,
-        best_epoch,
-        best,
+        stop.best_epoch,
+        stop.best,
         seconds / max(epoch + 1, 1),
         history,
         averaged_epochs=averaged,
         average_val_mpjpe_span=mean_val,
-        average_from=average_from,
+        average_from=options.average_from,
     )
+
+
+class _Reporter:
+    """What a run says: a tqdm bar on a terminal; in a log (CI) a line every 10 epochs says the same."""
+
+    def __init__(self, options: TrainConfig, progress: bool, log: Callable[[str], None], env: DistEnv) -> None:
+        from tqdm import tqdm
+
+        self.options = options
+        self.bar = tqdm(
+            range(options.epochs), disable=None if progress and env.is_main else True, desc="train", unit="epoch"
+        )
+        self.quiet_log = progress and self.bar.disable
+        self.say = log if env.is_main else (lambda _msg: None)
+
+    def epochs(self) -> Iterator[int]:
+        return iter(self.bar)
+
+    def epoch(self, epoch: int, loss: float, val: float) -> None:
+        cm = val * layout.REPORT_ARM_SPAN_M * 100
+        self.bar.set_postfix(loss=f"{loss:.4f}", val_mpjpe_cm=f"{cm:.1f}")
+        if self.quiet_log and epoch % 10 == 0:
+            self.say(f"epoch {epoch}: train loss {loss:.4f}, validation MPJPE {cm:.2f} cm (1.7 m span)")
+
+    def nothing_averaged(self, epoch: int) -> None:
+        self.say(
+            f"the run stopped at epoch {epoch}, before --average-from {self.options.average_from}: nothing "
+            "averaged, the best epoch kept"
+        )
+
+    def mean(self, swa: AveragedModel | None, epoch: int, mean_val: float | None, best: float, averaged: int) -> None:
+        if swa is None or mean_val is None:
+            return
+        cm = layout.REPORT_ARM_SPAN_M * 100
+        self.say(
+            f"the mean of epochs {self.options.average_from}-{epoch} ({int(swa.n_averaged)}): validation MPJPE "
+            f"{mean_val * cm:.2f} cm against the best epoch's {best * cm:.2f}; keeping "
+            f"{'the mean' if averaged else 'the best epoch'}"
+        )
 
 
 def save_trained(result: TrainResult, out: Path, meta: dict) -> Path:
@@ -415,7 +380,7 @@ def run_training(cfg: TrainConfig, log: Callable[[str], None] = logger.info) -> 
     default mix (``data.default_training_sets``: procedural wearers and motion-capture sessions; ``cfg.mocap``
     False for the procedural wearers alone; ``cfg.val_clips``: validate on these DeepMimic training clips, held
     out of training). ``cfg.from_disk``: read ``data`` one recording at a time through a shuffle buffer of
-    ``cfg.buffer`` windows (``folder_windows.WindowStream``) instead of loading it all. Under torchrun
+    ``cfg.buffer`` windows (``windows.FolderWindows``) instead of loading it all. Under torchrun
     (``WORLD_SIZE`` in the environment) every process runs this; they train together (``distributed.setup``)
     and rank 0 alone logs and writes ``cfg.out``. ``cfg.split_seed`` fixes the wearer split, so stages with
     different seeds validate on the same wearers and their scores (and ``smartposer average``'s) compare.
@@ -426,7 +391,7 @@ def run_training(cfg: TrainConfig, log: Callable[[str], None] = logger.info) -> 
     from smartposer.runtime_ref.files import check_replaceable
 
     from .data import default_training_sets, load_dir, processed, recording_files, split_by_wearer
-    from .folder_windows import split_files_by_wearer
+    from .windows import split_files_by_wearer
 
     cfg.check()
     check_replaceable(cfg.out, cfg.force, load_checkpoint, "checkpoint", UsageError)  # before hours of training
@@ -441,8 +406,8 @@ def run_training(cfg: TrainConfig, log: Callable[[str], None] = logger.info) -> 
         if cfg.from_disk:
             assert data is not None  # cfg.check: --from-disk needs --data
             train_files, val_files = split_files_by_wearer(recording_files(data), 0.2, split)
-            tr = WindowStream(train_files, W, buffer, env.rank, env.world_size)
-            va = WindowStream(val_files, W, buffer, env.rank, env.world_size)
+            tr: Source = FolderWindows(train_files, W, buffer, env.rank, env.world_size)
+            va: Source = FolderWindows(val_files, W, buffer, env.rank, env.world_size)
             data_note = f"recordings in {data}, streamed (validation: 20% of wearers, seed {split})"
             log(
                 f"data: {len(train_files)} training and {len(val_files)} validation recordings, streamed through a "

@@ -21,8 +21,6 @@ from smartposer.training.simulator.procedural import simulate_session
 from smartposer.training.simulator.sensors import UWB_FAMILIES, SensorProfile
 
 RECIPE = Path("training/recipes/default.toml")
-#: the fourth run's recipe: [full] init = "imu_only" (measured, not shipped)
-FULL_RECIPE = Path("training/recipes/uwb_from_imu_only.toml")
 
 
 def test_quick_recipe_through_the_cli(cli, repo, tmp_path):
@@ -83,28 +81,22 @@ _REFUSALS = [
     ("procedural_seeds = [2000, 2006]", "procedural_seeds = [2006, 2000]", "[validation].procedural_seeds"),
     ('stages = ["long", "restart", "polish"]', 'stages = ["long", "nope"]', "[average].stages"),
     ("imu_only = true", "imu_only = 1", "[ablation].imu_only"),
-    ("batch_size = 32", "batch_size = 32\ndistance_dropout = 1.5", "[train].distance_dropout"),
-    ("batch_size = 32", "batch_size = 32\ngeometry_loss = -0.5", "[train].geometry_loss"),
-    ("batch_size = 32", "batch_size = 32\ndistance_mark = true", "[train].distance_mark"),
-    ("batch_size = 32", "batch_size = 32\ndistance_dropout = 0.5\ndistance_mark = 1", "[train].distance_mark"),
+    ("batch_size = 32", "batch_size = 32\ndistance_dropout = 0.5", "unknown key 'distance_dropout'"),
+    ("version = 2", "version = 2.0", "version"),
+    ("version = 2", "version = true", "version"),
+    ('name = "default"', 'name = "de\\u0007fault"', "name"),
+    ("lr = 1e-3", "lr = 100000000000000000000000000000000000000000000", "stages[0].lr"),
+    ("transplant = 0.5", "transplant = 9223372036854775808", "[data].transplant"),
+    ("sensor_seed = 26", "sensor_seed = 1" + "0" * 4000, "about 4001 digits"),
+    ("sensor_seed = 26", "sensor_seed = 1" + "0" * 5000, "not valid TOML"),
+    ("validation_procedural_seeds = [2000, 2001]", "validation_procedural_seeds = [3000, 3002]", "[quick]: [data]"),
+    ("procedural_train_seeds = [1000, 1003]", "procedural_train_seeds = [2000, 2003]", "[quick]: [validation]"),
     ("epochs = 1\n", "epochs = 1\nepochz = 2\n", "[quick]"),
     ("version = 2", "version = [", "not valid TOML"),
 ]
-_FULL_REFUSALS = [
-    ("version = 3", "version = 2", "[full]: needs recipe version 3"),
-    ('init = "imu_only"', 'init = "imagenet"', "[full].init"),
-    ('init = "imu_only"', 'init = "scratch"', "[full]: stages and average belong"),
-    ("imu_only = true", "imu_only = false", "[full].init"),
-    ('average = ["uwb", "uwb_polish"]', 'average = ["uwb", "fast"]', "[full].average"),
-    ('name = "uwb_polish"', 'name = "uwb"', "[full].stages"),
-    ('name = "uwb_polish"\nepochs = 30', 'name = "uwb_polish"\nepochs = 0', "[full].stages[1].epochs"),
-    ('init = "imu_only"', 'init = "imu_only"\nfreeze = true', "unknown key 'freeze'"),
-]
 
 
-@pytest.mark.parametrize(
-    "recipe, old, new, says", [(RECIPE, *c) for c in _REFUSALS] + [(FULL_RECIPE, *c) for c in _FULL_REFUSALS]
-)
+@pytest.mark.parametrize("recipe, old, new, says", [(RECIPE, *c) for c in _REFUSALS])
 def test_recipe_refuses_bad_input_in_one_line(tmp_path, repo, recipe, old, new, says):
     with pytest.raises(UsageError) as exc:
         parse_recipe(_variant(tmp_path, repo, old, new, recipe))
@@ -119,6 +111,13 @@ def test_recipe_refuses_non_files_and_huge_files(tmp_path, cli):
     big.write_text("# " + "x" * 70_000)
     with pytest.raises(UsageError, match="larger than"):
         parse_recipe(big)
+    deep = tmp_path / "deep.toml"
+    deep.write_text("x = " + "[" * 20_000 + "]" * 20_000)
+    with pytest.raises(UsageError, match="nested too deeply"):
+        parse_recipe(deep)
+    (tmp_path / "link.toml").symlink_to(RECIPE.resolve())
+    with pytest.raises(UsageError, match="not a regular file"):
+        parse_recipe(tmp_path / "link.toml")
     r = cli("train", "--recipe", str(big), "--quick", "--out-dir", str(tmp_path / "o"))
     assert r.returncode == 2 and len(r.stderr.strip().splitlines()) == 1
     r = cli("train", "--recipe", str(RECIPE), "--imu-only", "--out-dir", str(tmp_path / "o"))
@@ -129,7 +128,6 @@ def test_default_recipe_parses():
     r = parse_recipe(RECIPE)
     assert [b.program for b in r.procedural] == ["wide", "extended"] and r.program == "wide" and r.imu_only
     assert [s.name for s in r.stages] == ["fast", "long", "restart", "polish"]
-    assert r.full_init == "scratch" and r.stages_for("full") == r.stages_for("imu_only") == (r.stages, r.average)
     assert r.held_out_uwb_family in UWB_FAMILIES
     q = r.quick_version()
     assert len(q.mocap_train_seeds) == 0 and all(s.epochs == 1 for s in q.stages)
@@ -387,109 +385,28 @@ def test_each_procedural_block_is_simulated_in_its_program_with_its_sensor_share
     assert not np.array_equal(train[0].uwb_distance_m, drawn.uwb_distance_m, equal_nan=True)
 
 
-# ------------------------------------------------------------------------ the full model from the IMU-only
+# ------------------------------------------------------------------------ maintainer analyses (tools/)
 
 
-def test_full_from_imu_only_through_the_cli(cli, repo, tmp_path):
-    """``[full] init = "imu_only"``: the ablation trains first, the full model starts from its kept weights
-    (validated at the same figure) and says so in its provenance."""
-    from smartposer.export.checkpoint import load_checkpoint
+def _tool(repo: Path, name: str):
+    """A maintainer script of ``tools/`` (not installed) imported from the checkout."""
+    import importlib.util
 
-    out = tmp_path / "run"
-    r = cli("train", "--recipe", str(FULL_RECIPE), "--quick", "--out-dir", str(out), "--threads", "1", "--jobs", "2")
-    assert r.returncode == 0, r.stderr
-    full, imu = (load_checkpoint(out / n).meta for n in ("smartposer_default.pt", "smartposer_imu_only.pt"))
-    assert full["init"] == "the IMU-only model's kept weights" and imu["init"] == "scratch"
-    assert "uwb" in full["stages"] and "uwb" not in imu["stages"]
-    log = r.stderr + r.stdout
-    assert f"[full/uwb] the start validates at {imu['best_val_mpjpe_cm_at_1p7m']:.2f} cm" in log
-    assert "train in turn" in log  # --jobs 2 does not apply
+    spec = importlib.util.spec_from_file_location(f"tools_{name}", repo / "tools" / f"{name}.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
-@pytest.mark.parametrize(
-    "kept, changed",
-    [
-        ("transplant_all.toml", {"transplant": 1.0}),
-        ("distance_dropout.toml", {"distance_dropout": 0.1}),
-        ("geometry_loss.toml", {"geometry_loss": 1.0}),
-        ("geometry_transplant.toml", {"transplant": 1.0, "geometry_loss": 1.0}),
-        ("distance_mark.toml", {"distance_dropout": 0.5, "distance_mark": True}),
-    ],
-)
-def test_a_kept_recipe_is_the_default_with_the_one_change_it_names(kept, changed):
-    """The recipes kept beside the default record runs that changed one thing: any other difference would make
-    their figures a comparison of more than that change."""
-    import dataclasses
-
-    default, other = parse_recipe(RECIPE), parse_recipe(RECIPE.parent / kept)
-    differs = {
-        f.name: getattr(other, f.name)
-        for f in dataclasses.fields(other)
-        if f.name not in ("path", "sha256", "name") and getattr(other, f.name) != getattr(default, f.name)
-    }
-    assert differs == changed
-
-
-def test_full_recipe_parses():
-    ok = parse_recipe(FULL_RECIPE)
-    assert ok.full_init == "imu_only" and ok.stages_for("full") == (ok.full_stages, ("uwb", "uwb_polish"))
-    assert ok.starts_from_imu_only("full") and not ok.starts_from_imu_only("imu_only")
-    assert all(s.epochs == 1 for s in ok.quick_version().full_stages)
-
-
-def test_uwb_start_computes_what_the_imu_only_model_does(perturbed_model):
-    """The full model's start, fed the distance, gives the IMU-only model's output on its distance-zeroed input:
-    the corrector's raw-distance weights (never trained by the IMU-only objective) are what ``uwb_start``
-    zeroes, and nothing else changes."""
-    import torch
-
-    from smartposer.training.recipe import uwb_start
-    from smartposer.training.train import _inputs
-
-    imu = perturbed_model(3)
-    x = torch.randn(2, 125, 25) * 0.3
-    x[..., 0] = 0.5 + torch.rand(2, 125)  # a distance the IMU-only model never sees
-    start = uwb_start(imu)
-    want, got = imu(_inputs(x, imu_only=True))[0], start(x)[0]
-    assert torch.equal(want, got)
-    assert not torch.equal(imu(x)[0], want)  # the weights it zeroes did act on the distance
-    changed = [k for k, v in start.state_dict().items() if not torch.equal(v, imu.state_dict()[k])]
-    assert changed == ["corrector.lstm.weight_ih_l0", "corrector.lstm.weight_ih_l0_reverse"]
-
-
-@pytest.mark.slow
-def test_keep_init_returns_the_start_unless_an_epoch_validates_better(perturbed_model):
-    """At a step size too small to move validation by the threshold, an epoch never beats the start: with
-    ``keep_init`` the start comes back unchanged, and without it the epoch does; at a real step size the
-    epoch beats this (untrained) start and is returned either way."""
-    import torch
-
-    from smartposer.training.config import TrainConfig
-    from smartposer.training.data import processed, simulated
-    from smartposer.training.train import train
-
-    tr, va = processed(simulated([4200], duration_s=200.0)), processed(simulated([4201], duration_s=30.0))
-    init = perturbed_model(4)
-    s0 = init.state_dict()
-
-    def run(lr: float, keep: bool):
-        cfg = TrainConfig(epochs=1, patience=1, lr=lr, seed=0)
-        return train(tr, va, cfg, progress=False, init=init, keep_init=keep, log=lambda _m: None)
-
-    kept, plain, learnt = run(1e-9, True), run(1e-9, False), run(1e-3, True)
-    assert kept.best_epoch == -1 and all(torch.equal(v, s0[k]) for k, v in kept.model.state_dict().items())
-    assert plain.best_epoch == 0
-    assert learnt.best_epoch == 0 and learnt.best_val_mpjpe_span < kept.best_val_mpjpe_span
-    assert not all(torch.equal(v, s0[k]) for k, v in learnt.model.state_dict().items())
-
-
-def test_distance_oracle_replaces_only_the_distance(perturbed_model):
+def test_distance_oracle_replaces_only_the_distance(perturbed_model, repo):
     """A pose network blind to its distance input scores the same with the corrected, the true and the raw
     distance; one that reads it does not; the IMU-only row is the ablation's own MPJPE."""
     import torch
 
     from smartposer.training.data import processed, simulated
-    from smartposer.training.distance_oracle import oracle_rows
+
+    oracle_rows = _tool(repo, "distance_oracle").oracle_rows
     from smartposer.training.train import validation_mpjpe
 
     recs = processed(simulated([4300], duration_s=40.0))
@@ -505,13 +422,15 @@ def test_distance_oracle_replaces_only_the_distance(perturbed_model):
     assert r["corrected distance error"] == b["corrected distance error"] > 0 and r["raw distance error"] > 0
 
 
-def test_the_oracles_ensemble_scores_the_mean_of_its_models_outputs(perturbed_model):
+def test_the_oracles_ensemble_scores_the_mean_of_its_models_outputs(perturbed_model, repo):
     """``MeanOf`` of one model is that model; of two, each row is the MPJPE of their mean output, which is not
     either model's own figure."""
     import torch
 
     from smartposer.training.data import processed, simulated, windows
-    from smartposer.training.distance_oracle import MeanOf, oracle_rows
+
+    tool = _tool(repo, "distance_oracle")
+    MeanOf, oracle_rows = tool.MeanOf, tool.oracle_rows
     from smartposer.training.train import mpjpe
 
     recs = processed(simulated([4301], duration_s=40.0))
@@ -526,7 +445,7 @@ def test_the_oracles_ensemble_scores_the_mean_of_its_models_outputs(perturbed_mo
     assert both["UWB+IMU"] not in (oracle_rows(a, imu, recs)["UWB+IMU"], oracle_rows(b, imu, recs)["UWB+IMU"])
 
 
-def test_the_geometric_ceiling_moves_only_the_wrist_onto_the_distance(perturbed_model):
+def test_the_geometric_ceiling_moves_only_the_wrist_onto_the_distance(perturbed_model, repo):
     """``onto_sphere`` puts the wrist at the given distance from the phone, on the phone-wrist line, and leaves the
     shoulder, the elbow and frames without a phone position alone; the ceiling rows are the IMU-only model's
     MPJPE after it, and NaN for recordings without ``gt_phone_m``."""
@@ -536,7 +455,9 @@ def test_the_geometric_ceiling_moves_only_the_wrist_onto_the_distance(perturbed_
     import torch
 
     from smartposer.training.data import processed, simulated, windows
-    from smartposer.training.distance_oracle import onto_sphere, oracle_rows
+
+    tool = _tool(repo, "distance_oracle")
+    onto_sphere, oracle_rows = tool.onto_sphere, tool.oracle_rows
     from smartposer.training.train import _inputs, mpjpe
 
     arm = [0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 1.0, 0.0, 0.0]  # shoulder, elbow, wrist

@@ -20,8 +20,8 @@ from smartposer.runtime_ref.errors import EXIT_USAGE, UsageError
 from smartposer.training.config import TrainConfig
 from smartposer.training.data import load_dir, processed, recording_files, split_by_wearer, windows, write_simulated
 from smartposer.training.distributed import resolve_device, shard_sizes
-from smartposer.training.folder_windows import WindowStream, split_files_by_wearer
 from smartposer.training.train import run_training
+from smartposer.training.windows import FolderWindows, split_files_by_wearer
 
 pytestmark = [pytest.mark.slow]
 
@@ -38,7 +38,7 @@ def folder(tmp_path_factory) -> Path:
 
 def _keys(ws) -> Counter:
     """A multiset of windows, each by the exact bytes of its float32 arrays."""
-    return Counter(w.features.tobytes() + w.joints.tobytes() + w.distance.tobytes() + w.phone.tobytes() for w in ws)
+    return Counter(b"".join(w[k].tobytes() for k in ("features", "joints", "distance", "phone")) for w in ws)
 
 
 @pytest.fixture(scope="module")
@@ -55,22 +55,31 @@ def _memory_keys(prepared, offset: int) -> Counter:
 def test_streamed_windows_are_the_in_memory_windows_and_the_buffer_bounds_what_is_held(folder, prepared):
     offset = 37
     expected = _memory_keys(prepared, offset)
-    stream = WindowStream(recording_files(folder), W, buffer=5)
-    got = list(stream.stream(offset, np.random.default_rng(1)))
+    stream = FolderWindows(recording_files(folder), W, buffer=5)
+    stream.set_epoch(offset, 1)
+    got = list(stream)
     assert _keys(got) == expected
     assert len(got) > 5 * stream.buffer  # the data set is far larger than the buffer...
     assert stream.peak_held == stream.buffer  # ...which filled, and never held more
-    in_order = list(stream.stream(offset))  # no rng: file order, no buffer
+    stream.set_epoch(offset, None)
+    in_order = list(stream)  # no seed: file order, no buffer
     assert _keys(in_order) == expected
-    assert [w.features.tobytes() for w in got] != [w.features.tobytes() for w in in_order]  # it did shuffle
+    assert [w["features"].tobytes() for w in got] != [w["features"].tobytes() for w in in_order]  # it did shuffle
 
 
 def test_streamed_ranks_read_disjoint_shares_that_cover_the_epoch(folder, prepared):
     files = recording_files(folder)
-    shares = [
-        _keys(WindowStream(files, W, buffer=4, rank=r, world_size=2).stream(0, np.random.default_rng(7)))
-        for r in range(2)
-    ]
+    shares = []
+    for r in range(2):
+        ds = FolderWindows(files, W, buffer=4, rank=r, world_size=2)
+        ds.set_epoch(0, 7)
+        shares.append(_keys(ds))
+    from torch.utils.data import DataLoader
+
+    ds = FolderWindows(files, W, buffer=4)
+    ds.set_epoch(0, 7)  # two DataLoader workers read disjoint shares of the files: every window once
+    by_workers = DataLoader(ds, batch_size=None, num_workers=2)
+    assert _keys({k: v.numpy() for k, v in w.items()} for w in by_workers) == _memory_keys(prepared, 0)
     assert not set(shares[0]) & set(shares[1])
     assert shares[0] + shares[1] == _memory_keys(prepared, 0)
     assert min(sum(s.values()) for s in shares) > 0
@@ -130,89 +139,15 @@ def test_a_lower_step_size_moves_the_weights_less_and_is_recorded(folder, tmp_pa
     assert moved[3e-5] < 0.3 * moved[3e-4]
 
 
-def test_distance_dropout_hides_the_distance_from_the_pose_network_only(folder, tmp_path, capsys):
-    """With every window's distance dropped the pose network's distance input weights get no gradient (Adam
-    leaves them at the seed's initialisation) while the corrector still learns; without dropout both move.
-    Through the CLI, as a user trains; the command in the checkpoint names the share."""
-    from smartposer.export.model import seeded_model
-
-    start = seeded_model(0).state_dict()  # train() initialises from torch.manual_seed(seed)
-    moved = {}
-    for share in ("1", "0"):
-        out = tmp_path / f"drop{share}.pt"
-        args = ["train", "--data", str(folder), "--epochs", "1", "--threads", "1", "--out", str(out)]
-        assert main([*args, "--distance-dropout", share]) == 0
-        ck = torch.load(out, weights_only=True)
-        sd = ck["state_dict"]
-        moved[share] = {
-            "pose distance input": max(
-                float((sd[k][:, 0] - start[k][:, 0]).abs().max())
-                for k in ("pose.lstm.weight_ih_l0", "pose.lstm.weight_ih_l0_reverse")
-            ),
-            "corrector": float((sd["corrector.head.weight"] - start["corrector.head.weight"]).abs().max()),
-        }
-        assert ("--distance-dropout 1.0" in ck["meta"]["command"]) == (share == "1")
-    assert moved["1"]["pose distance input"] == 0.0 and moved["1"]["corrector"] > 0
-    assert moved["0"]["pose distance input"] > 0 and moved["0"]["corrector"] > 0
-    for bad in (["--distance-dropout", "1.5"], ["--distance-dropout", "0.5", "--imu-only"]):
-        capsys.readouterr()
-        assert main(["train", "--data", str(tmp_path / "none"), *bad, "--out", str(tmp_path / "x.pt")]) == EXIT_USAGE
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "--distance-dropout" in err[0], err
-    assert not (tmp_path / "x.pt").exists()
-
-
-def test_the_geometry_error_measures_the_wrist_off_the_sphere_about_the_phone():
-    """A wrist moved along the sphere about the phone costs nothing, one moved towards the phone costs the move;
-    frames with no phone position are left out of the mean, and a window with none costs 0 (no NaN)."""
-    from smartposer.training.train import geometry_error
-
-    target = torch.tensor([[[0.0, 0.0, 0.0, 0.0, 0.1, -0.2, 0.0, 0.3, -0.3]]]).repeat(1, 4, 1)
-    phone = torch.tensor([[[0.0, 0.0, -0.6]]]).repeat(1, 4, 1)  # 0.3 right of and 0.3 above the phone: r = 0.3 * 2**0.5
-    pred = target.clone()
-    assert float(geometry_error(pred, target, phone)) == 0.0
-    r = 0.3 * 2**0.5
-    pred[0, 1, 6:9] = torch.tensor([r, 0.0, -0.6])  # in front of the phone at r: on the sphere
-    pred[0, 2, 6:9] = torch.tensor([0.0, 0.15, -0.45])  # halfway towards it: r / 2 off
-    assert abs(float(geometry_error(pred, target, phone)) - r / 2 / 4) < 1e-6
-    phone[0, 3] = float("nan")
-    assert abs(float(geometry_error(pred, target, phone)) - r / 2 / 3) < 1e-6
-    none = torch.full_like(phone, float("nan"))
-    pred.requires_grad_(True)
-    loss = geometry_error(pred, target, none)
-    loss.backward()
-    assert float(loss) == 0.0 and torch.isfinite(pred.grad).all()
-
-
-def test_geometry_loss_trains_through_the_cli_and_is_recorded(folder, tmp_path, capsys):
-    """The geometry loss changes what one epoch learns (the same seed, the same data), for the UWB+IMU model and
-    the IMU-only ablation alike; the checkpoint's command names the weight; a bad weight, or one beside
-    --recipe, is one line with exit code 2 before any data is made."""
+def test_workers_cut_the_same_windows_and_are_recorded(folder, tmp_path):
+    """``--workers 2`` (DataLoader worker processes) trains on the same in-memory windows in the same order as
+    the training process alone: the same weights; the command in the checkpoint names the workers."""
     base = ["train", "--data", str(folder), "--epochs", "1", "--threads", "1"]
-    states = {}
-    for extra in ([], ["--geometry-loss", "2"], ["--imu-only"], ["--imu-only", "--geometry-loss", "2"]):
-        out = tmp_path / f"g{len(states)}.pt"
-        assert main([*base, *extra, "--out", str(out)]) == 0
-        ck = torch.load(out, weights_only=True)
-        assert ("--geometry-loss 2.0" in ck["meta"]["command"]) == ("--geometry-loss" in extra)
-        states[" ".join(extra)] = ck["state_dict"]
-
-    def moved(a, b):
-        return max(float((states[a][k] - states[b][k]).abs().max()) for k in states[a] if k.startswith("pose."))
-
-    assert moved("", "--geometry-loss 2") > 1e-4
-    assert moved("--imu-only", "--imu-only --geometry-loss 2") > 1e-4
-    none = ["--data", str(tmp_path / "none"), "--out", str(tmp_path / "x.pt")]
-    for bad in (
-        [*none, "--geometry-loss", "-1"],
-        [*none, "--geometry-loss", "1000"],
-        ["--recipe", "r.toml", "--out-dir", str(tmp_path / "x.pt"), "--geometry-loss", "1"],
-    ):
-        capsys.readouterr()
-        assert main(["train", *bad]) == EXIT_USAGE
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "--geometry-loss" in err[0], err
-    assert not (tmp_path / "x.pt").exists()
+    assert main([*base, "--out", str(tmp_path / "w0.pt")]) == 0
+    assert main([*base, "--workers", "2", "--out", str(tmp_path / "w2.pt")]) == 0
+    w0, w2 = (torch.load(tmp_path / n, weights_only=True) for n in ("w0.pt", "w2.pt"))
+    assert all(torch.equal(w0["state_dict"][k], w2["state_dict"][k]) for k in w0["state_dict"])
+    assert w2["meta"]["command"].endswith("--workers 2") and "--workers" not in w0["meta"]["command"]
 
 
 def test_weight_averaging_validates_the_mean_and_keeps_the_better(folder, prepared, tmp_path):

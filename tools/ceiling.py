@@ -8,7 +8,7 @@ error is motion no training clip covers, and how much the sensors cannot tell ap
 training. A checkpoint from here has seen the test clips: its ``data`` note says so, and it must never ship
 nor choose anything.
 
-``python -m smartposer.training.ceiling --init CHECKPOINT --out ceiling.pt [--epochs N --seed S --threads T]``
+``python tools/ceiling.py --init CHECKPOINT --out ceiling.pt [--epochs N --seed S --threads T]``
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ CEILING_SEEDS = range(6200, 6245)
 def ceiling_training_sets():
     """(training, validation recordings, note): the default mix plus ``CEILING_SEEDS`` sessions chaining the
     held-out clips (augmented, half with a transplanted arm). Validation is the default's."""
-    from .data import default_training_sets
-    from .simulator import mocap_sets as ms
+    from smartposer.training.data import default_training_sets
+    from smartposer.training.simulator import mocap_sets as ms
 
     train, val, note = default_training_sets()
     _, test_clips = ms.split(ms.clips())
@@ -42,12 +42,11 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     from smartposer.export.checkpoint import load_checkpoint
+    from smartposer.training.config import TrainConfig
+    from smartposer.training.data import processed
+    from smartposer.training.train import save_trained, train
 
-    from .config import TrainConfig
-    from .data import processed
-    from .train import save_trained, train
-
-    p = argparse.ArgumentParser(prog="python -m smartposer.training.ceiling", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python tools/ceiling.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--init", type=Path, required=True)
     p.add_argument("--out", type=Path, required=True)
     p.add_argument("--epochs", type=int, default=100)
@@ -76,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         result,
         args.out,
         {
-            "command": f"python -m smartposer.training.ceiling --init {args.init} --epochs {args.epochs} "
+            "command": f"python tools/ceiling.py --init {args.init} --epochs {args.epochs} "
             f"--patience {args.patience} --seed {args.seed}",
             "seed": args.seed,
             "data": note,

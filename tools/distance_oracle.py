@@ -2,7 +2,7 @@
 distance kept, replaced by the true phone-watch distance (an oracle corrector) or by the raw UWB reading (no
 corrector), beside the IMU-only ablation.
 
-``python -m smartposer.training.distance_oracle [--recipe R] [--checkpoint C ...] [--ablation-checkpoint A ...]`` builds
+``python tools/distance_oracle.py [--recipe R] [--checkpoint C ...] [--ablation-checkpoint A ...]`` builds
 the recipe's validation set (procedural wearers in its first block's program with randomised sensors, in the
 study's plain program with the fixed ones, and the DeepMimic development clips; a few minutes) and prints
 validation MPJPE (1.7 m span) per part, with the corrector's and the raw reading's mean distance error. Every
@@ -67,8 +67,8 @@ def oracle_rows(full: Any, imu_only: Any, recs: list, window: int = layout.WINDO
     error (arm spans)."""
     import torch
 
-    from .data import windows
-    from .train import _inputs, mpjpe
+    from smartposer.training.data import windows
+    from smartposer.training.train import _inputs, mpjpe
 
     w = windows(recs, window)
     x, j, d, phone = (torch.from_numpy(w[k]).float() for k in ("features", "joints", "distance", "phone"))
@@ -97,10 +97,9 @@ def oracle_rows(full: Any, imu_only: Any, recs: list, window: int = layout.WINDO
 
 def main(argv: list[str] | None = None) -> int:
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint
+    from smartposer.training.recipe import parse_recipe, validation_parts
 
-    from .recipe import parse_recipe, validation_parts
-
-    p = argparse.ArgumentParser(prog="python -m smartposer.training.distance_oracle", description=__doc__)
+    p = argparse.ArgumentParser(prog="python tools/distance_oracle.py", description=__doc__)
     p.add_argument("--recipe", type=Path, default=Path("training/recipes/default.toml"))
     p.add_argument("--checkpoint", type=Path, nargs="+", default=[DEFAULT_CHECKPOINT])
     p.add_argument("--ablation-checkpoint", type=Path, nargs="+", default=[IMU_ONLY_CHECKPOINT])
