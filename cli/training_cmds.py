@@ -149,6 +149,13 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--seed-offset", type=int, default=0, help="with --recipe: added to the recipe's training seeds (a second run)"
     )
+    p.add_argument(
+        "--motion-dir",
+        type=Path,
+        default=None,
+        help="with --recipe: the motion library's folder (its archives, or its files; `smartposer data check DIR`) "
+        "for a recipe that trains on real people's motion capture ([real])",
+    )
     p.set_defaults(func=run_train_cmd)
 
     p = sub.add_parser(
@@ -337,6 +344,7 @@ def run_recipe_cmd(args) -> int:
         threads=args.threads,
         log=say,
         data_workers=args.data_workers,
+        motion_dir=args.motion_dir,
     )
     for r in runs:
         say(
@@ -354,6 +362,8 @@ def run_train_cmd(args) -> int:
         return run_recipe_cmd(args)
     if args.quick:
         raise UsageError("--quick is the smoke run of a recipe: pass --recipe FILE")
+    if args.motion_dir is not None:
+        raise UsageError("--motion-dir is a recipe's motion library: pass --recipe FILE (or simulate the folder first)")
 
     cfg = TrainConfig(
         data=args.data,

@@ -29,6 +29,8 @@ import numpy as np
 from smartposer.runtime_ref.errors import DatasetTooSmall, UsageError
 from smartposer.runtime_ref.files import atomic_write, check_replaceable, json_with_keys
 
+from .real_motion import RealPlan
+
 logger = logging.getLogger(__name__)
 
 RECIPE_VERSION = 3
@@ -94,6 +96,8 @@ class Recipe:
     average: tuple[str, ...]
     imu_only: bool
     quick: dict[str, Any] = field(default_factory=dict)
+    real: RealPlan | None = None
+    """Real people's motion capture from the motion library (``real_motion``); None: none."""
 
     @property
     def program(self) -> str:
@@ -130,6 +134,9 @@ class Recipe:
                 replace(s, epochs=q.get("epochs", 1), patience=1, average_from=None if s.average_from is None else 0)
                 for s in self.stages
             ),
+            real=None
+            if self.real is None or not q.get("real", False)
+            else replace(self.real, train_seeds=self.real.train_seeds[:3]),
         )
 
 
@@ -298,6 +305,35 @@ QUICK = {
     "validation_procedural_seeds": (Seeds(), None),
     "mocap": (Bool, None),
     "epochs": (Int(1, 100), None),
+    "real": (Bool, None),
+}
+
+
+def People(v: Any, where: str) -> tuple[str, ...]:
+    if not isinstance(v, list) or len(v) > 200:
+        _fail(where, f"needs a list of at most 200 person ids, got {_shown(v)}")
+    return tuple(Str()(x, where) for x in v)
+
+
+def Weights(v: Any, where: str) -> dict[str, float]:
+    from .real_motion import BODY_SOURCES
+
+    if not isinstance(v, dict) or not v:
+        _fail(where, f"needs a table of source = weight ({', '.join(BODY_SOURCES)}), got {_shown(v)}")
+    out = {Str(BODY_SOURCES)(k, f"{where}.{k}"): Num(0.0, 1.0)(x, f"{where}.{k}") for k, x in v.items()}
+    if not sum(out.values()) > 0:
+        _fail(where, "needs a weight above 0")
+    return out
+
+
+REAL = {
+    "train_seeds": (Seeds(), REQUIRED),
+    "seconds": (Num(10.0, 600.0), 60.0),
+    "weights": (Weights, REQUIRED),
+    "arm_transplant": (Num(0.0, 1.0), 0.0),
+    "validation_people": (People, ()),
+    "test_people": (People, ()),
+    "validation_seed": (Int(0, MAX_SEED), 0),
 }
 
 
@@ -315,6 +351,7 @@ RECIPE = {
     "average": (_table({"stages": (Names, REQUIRED)}), {"stages": ()}),
     "ablation": (_table({"imu_only": (Bool, True)}), {"imu_only": True}),
     "quick": (_table(QUICK), {}),
+    "real": (_table(REAL), None),
 }
 
 
@@ -410,10 +447,20 @@ def parse_recipe(path: str | Path) -> Recipe:
         average=r["average"]["stages"],
         imu_only=r["ablation"]["imu_only"],
         quick=quick,
+        real=None if r["real"] is None else _real(r["real"], w),
     )
     _check_seeds(recipe, w)
     _check_seeds(recipe.quick_version(), f"{w}: [quick]")  # the smoke run keeps the same rules
     return recipe
+
+
+def _real(t: dict[str, Any], w: str) -> RealPlan:
+    plan = RealPlan(**t)
+    try:
+        plan.check_people()
+    except UsageError as exc:
+        raise UsageError(f"{w}: {exc}") from None
+    return plan
 
 
 def _check_seeds(recipe: Recipe, w: str) -> None:
@@ -473,9 +520,12 @@ def _parallel(tasks: list[Callable[[], Any]], workers: int) -> list:
         _TASKS.clear()
 
 
-def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info, workers: int = 1) -> tuple[list, list, str]:
+def build_sets(
+    recipe: Recipe, log: Callable[[str], None] = logger.info, workers: int = 1, motion_dir: Path | None = None
+) -> tuple[list, list, str]:
     """(training recordings, validation recordings, a provenance note) as the recipe declares them; ``workers``
-    processes simulate the sessions (each session is made from its own seed: the same recordings either way)."""
+    processes simulate the sessions (each session is made from its own seed: the same recordings either way);
+    ``motion_dir``: the motion library's folder, for a recipe with ``[real]``."""
     from smartposer.training.simulator.procedural import simulate_session
 
     t0 = time.perf_counter()
@@ -545,6 +595,42 @@ def build_sets(recipe: Recipe, log: Callable[[str], None] = logger.info, workers
             f"validation on the development clips {list(dev_clips)} (whole clips never trained on), wearers "
             f"{_span(recipe.val_mocap_seeds)}, {recipe.val_mocap_seconds:g} s"
         )
+    if recipe.real is not None:
+        t2 = time.perf_counter()
+        more_train, more_val, real_note = _real_sets(recipe, recipe.real, motion_dir, workers)
+        train += more_train
+        val += more_val
+        note += real_note
+        took = time.perf_counter() - t2
+        log(f"real motion: {len(more_train)} training, {len(more_val)} validation sessions in {took:.0f} s")
+    return train, val, note
+
+
+def _real_sets(recipe: Recipe, plan: RealPlan, motion_dir: Path | None, workers: int) -> tuple[list, list, str]:
+    """The ``[real]`` table's training and validation sessions (``real_motion``), from ``motion_dir``."""
+    from . import real_motion
+
+    if motion_dir is None:
+        raise UsageError(
+            f"{recipe.path}: [real] trains on the motion library: pass --motion-dir DIR (the folder of its archives "
+            "or files; `smartposer data check DIR` verifies it)"
+        )
+    bodies, arms = real_motion.training_pool(motion_dir, plan)
+
+    def one(seed: int) -> Callable[[], Any]:
+        plan_one = replace(plan, train_seeds=range(seed, seed + 1))
+        return lambda: real_motion.training_sessions(bodies, arms, plan_one, lambda x: sensor_profile_for(recipe, x))[0]
+
+    train = _parallel([one(s) for s in plan.train_seeds], workers)
+    val = real_motion.held_out_sessions(motion_dir, plan, "validation")
+    pieces = {k: sum(len(v) for v in bodies.values()) if k == "body" else len(arms) for k in ("body", "arm")}
+    note = (
+        f"; motion capture with simulated sensors, real people (motion library): sessions {_span(plan.train_seeds)} "
+        f"({plan.seconds:g} s) of {pieces['body']} pieces of the training people's takes (weights {plan.weights}), "
+        f"{plan.arm_transplant:g} of them with a TUM-HRC arm ({pieces['arm']} pieces); validation people "
+        f"{', '.join(plan.validation_people)} and every {real_motion.TUM_VALIDATION_EVERY}th TUM-HRC take; test "
+        f"people (never trained on or chosen by) {', '.join(plan.test_people)}"
+    )
     return train, val, note
 
 
@@ -606,13 +692,17 @@ class ModelRun:
 
 
 def prepare(
-    recipe: Recipe, quick: bool = False, log: Callable[[str], None] = logger.info, workers: int = 1
+    recipe: Recipe,
+    quick: bool = False,
+    log: Callable[[str], None] = logger.info,
+    workers: int = 1,
+    motion_dir: Path | None = None,
 ) -> tuple[list, list, str]:
     """The recipe's (or its ``[quick]`` run's) training and validation sets, processed, and their note."""
     from .data import processed
 
     t0 = time.perf_counter()
-    tr_recs, va_recs, note = build_sets(recipe.quick_version() if quick else recipe, log, workers)
+    tr_recs, va_recs, note = build_sets(recipe.quick_version() if quick else recipe, log, workers, motion_dir)
     # a simulated session the reference pipeline refuses (as it would a real one: e.g. a wearer who moved
     # during calibration) is counted and dropped; the validation set must be whole
     tr, dropped = processed(tr_recs, drop_failed=True)
@@ -640,6 +730,7 @@ def train_model(
     log: Callable[[str], None] = logger.info,
     commit: str | None = None,
     data: tuple[list, list, str] | None = None,
+    motion_dir: Path | None = None,
 ) -> ModelRun:
     """One of the recipe's models (``full``: UWB+IMU, or ``imu_only``): data (``data``: ``prepare``'s, made once
     for both models), stages in order, each from the last one's kept weights, then the stages' weight mean
@@ -659,7 +750,7 @@ def train_model(
     t0 = time.perf_counter()
     r = recipe.quick_version() if quick else recipe
     imu_only = kind == "imu_only"
-    tr, va, note = data if data is not None else prepare(recipe, quick, log)
+    tr, va, note = data if data is not None else prepare(recipe, quick, log, motion_dir=motion_dir)
     cm = layout.REPORT_ARM_SPAN_M * 100
     model, kept, history, mean = None, "", [], None
     for k, st in enumerate(r.stages):
@@ -708,7 +799,8 @@ def train_model(
         "trained": "yes",
         "command": f"smartposer train --recipe {recipe.path}"
         + (" --quick" if quick else "")
-        + (f" --seed-offset {seed_offset}" if seed_offset else ""),
+        + (f" --seed-offset {seed_offset}" if seed_offset else "")
+        + (f" --motion-dir {motion_dir}" if motion_dir is not None and r.real is not None else ""),
         "recipe": str(recipe.path),
         "recipe_sha256": recipe.sha256,
         "git_commit": commit,
@@ -732,7 +824,7 @@ _SHARED: dict[str, Any] = {}
 
 
 def _job(args: tuple) -> ModelRun:
-    kind, out_dir, quick, seed_offset, threads, commit = args
+    kind, out_dir, quick, seed_offset, threads, commit, motion_dir = args
     return train_model(
         _SHARED["recipe"],
         kind,
@@ -743,6 +835,7 @@ def _job(args: tuple) -> ModelRun:
         log=lambda m: print(time.strftime("%H:%M:%S"), m, flush=True),
         commit=commit,
         data=_SHARED["data"],
+        motion_dir=motion_dir,
     )
 
 
@@ -773,6 +866,7 @@ def run_recipe(
     threads: int = 1,
     log: Callable[[str], None] = logger.info,
     data_workers: int = 1,
+    motion_dir: Path | None = None,
 ) -> list[ModelRun]:
     """``smartposer train --recipe``: every model of the recipe into ``out_dir``; the data made once (by
     ``data_workers`` processes), then ``jobs`` 2 trains the two models in parallel processes. Writes
@@ -787,16 +881,19 @@ def run_recipe(
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     commit = git_commit()  # now: the worktree may change while the run goes on
-    data = prepare(recipe, quick, log, data_workers)
+    data = prepare(recipe, quick, log, data_workers, motion_dir)
     if jobs == 1 or len(kinds) == 1:
-        runs = [train_model(recipe, k, out_dir, quick, seed_offset, threads, log, commit, data) for k in kinds]
+        runs = [
+            train_model(recipe, k, out_dir, quick, seed_offset, threads, log, commit, data, motion_dir) for k in kinds
+        ]
     else:  # one process per model, forked after the data is made (no torch thread pool has started yet)
         import multiprocessing as mp
 
         _SHARED.update(recipe=recipe, data=data)
         try:
             with mp.get_context("fork").Pool(len(kinds)) as pool:
-                runs = pool.map(_job, [(k, str(out_dir), quick, seed_offset, threads, commit) for k in kinds])
+                jobs_args = [(k, str(out_dir), quick, seed_offset, threads, commit, motion_dir) for k in kinds]
+                runs = pool.map(_job, jobs_args)
         finally:
             _SHARED.clear()
     summary = {
