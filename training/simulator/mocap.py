@@ -261,13 +261,18 @@ MAX_BVH_DEPTH = 64
 MAX_BVH_JOINTS = 1024
 
 
-def read_bvh_text(path: str | os.PathLike) -> str:
+def read_bvh_text(path: str | os.PathLike, data: bytes | None = None) -> str:
     """A BVH file's text, bounded like the ``.npz`` reader: a regular file (no link, FIFO or device) of at
     most ``MAX_BVH_BYTES``, whose hierarchy is at most ``MAX_BVH_DEPTH`` deep and ``MAX_BVH_JOINTS`` joints
-    (counted before parsing: the parser recurses), else a ``RecordingError`` naming the file."""
+    (counted before parsing: the parser recurses), else a ``RecordingError`` naming the file. ``data``: the
+    file's bytes already read (an archive member, ``motion_library``); ``path`` then only names it."""
     where = str(path)
     try:
-        text = read_regular_bytes(Path(path), RecordingError, "BVH file", MAX_BVH_BYTES).decode("utf-8")
+        if data is None:
+            data = read_regular_bytes(Path(path), RecordingError, "BVH file", MAX_BVH_BYTES)
+        elif len(data) > MAX_BVH_BYTES:
+            raise RecordingError(f"{where}: BVH file is {len(data):,} bytes, more than the {MAX_BVH_BYTES:,} read")
+        text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise RecordingError(
             f"{where}: not a readable BVH file: not UTF-8 text ({exc.reason} at byte {exc.start})"
@@ -286,20 +291,24 @@ def read_bvh_text(path: str | os.PathLike) -> str:
             joints += 1
             if joints > MAX_BVH_JOINTS:
                 raise RecordingError(f"{where}: BVH hierarchy has more than {MAX_BVH_JOINTS} joints; refused")
-    return text
+    return text if text.endswith("\n") else text + "\n"  # the bvh package drops an unterminated last frame
 
 
-def bvh_forward_kinematics(path: str | os.PathLike) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], float]:
+def bvh_forward_kinematics(
+    path: str | os.PathLike, data: bytes | None = None, positions_replace_offsets: bool = False
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray], float]:
     """Global joint positions (T, 3) and rotations (T, 3, 3) of every joint of a BVH file, in the file's
     own axes and units, and its frame time. Parsing by the ``bvh`` package (it has no kinematics), forward
     kinematics here: ``R = R_parent R_local``, ``p = p_parent + R_parent offset`` (+ the root's position
-    channels), rotation channels in their file order as intrinsic rotations."""
+    channels), rotation channels in their file order as intrinsic rotations. ``positions_replace_offsets``:
+    a non-root joint's position channels are its whole local position (Blender's exporter writes the offset
+    into them: ReActIdle), not added to its offset. ``data``: as ``read_bvh_text``."""
     try:
         from bvh import Bvh
     except ImportError as exc:  # pragma: no cover
         raise RecordingError("BVH files need the bvh package: pip install 'smartposer-deploy[train]'") from exc
     where = str(path)
-    text = read_bvh_text(path)
+    text = read_bvh_text(path, data)
     try:
         doc = Bvh(text)
         names = doc.get_joints_names()
@@ -312,13 +321,15 @@ def bvh_forward_kinematics(path: str | os.PathLike) -> tuple[dict[str, np.ndarra
     if n < 2 or table.shape[0] != n or not np.isfinite(table).all() or not dt > 0:
         raise RecordingError(f"{where}: BVH needs >= 2 frames of finite numbers and a positive Frame Time")
     try:
-        pos, rot = _bvh_kinematics(doc, names, table, n)
+        pos, rot = _bvh_kinematics(doc, names, table, n, positions_replace_offsets)
     except (ValueError, IndexError, LookupError, AttributeError, TypeError) as exc:
         raise RecordingError(f"{where}: not a readable BVH file: {type(exc).__name__}: {str(exc)[:200]}") from None
     return pos, rot, float(dt)
 
 
-def _bvh_kinematics(doc, names, table: np.ndarray, n: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+def _bvh_kinematics(
+    doc, names, table: np.ndarray, n: int, replace: bool = False
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Global positions and rotations of every joint (see ``bvh_forward_kinematics``)."""
     col = 0
     pos: dict[str, np.ndarray] = {}
@@ -330,6 +341,8 @@ def _bvh_kinematics(doc, names, table: np.ndarray, n: int) -> tuple[dict[str, np
         offset = np.array(doc.joint_offset(name), dtype=float)
         local_p = np.broadcast_to(offset, (n, 3)).copy()
         order, angles = "", []
+        if replace and doc.joint_parent(name) is not None and any(c.lower().endswith("position") for c in channels):
+            local_p[:] = 0.0
         for c, v in zip(channels, values.T):
             axis = c[0].lower()
             if c.lower().endswith("position"):
@@ -574,10 +587,13 @@ def parse_amc(text: str, skeleton: dict, where: str) -> dict[str, np.ndarray]:
     return out
 
 
-def asf_amc_forward_kinematics(skeleton: dict, motion: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def asf_amc_forward_kinematics(
+    skeleton: dict, motion: dict[str, np.ndarray], rotations: dict[str, np.ndarray] | None = None
+) -> dict[str, np.ndarray]:
     """Each bone's distal end (T, 3) in the file's axes and units (the root: its position), by the Acclaim rule:
     ``L = C M C^-1`` per bone (``C`` from its ``axis``, ``M`` from its dof angles, both as rotations about the
-    fixed axes in their stated order), ``R = R_parent L``, ``end = parent end + length R direction``."""
+    fixed axes in their stated order), ``R = R_parent L``, ``end = parent end + length R direction``.
+    ``rotations``: a dict to receive each bone's ``R`` (T, 3, 3), if given."""
     deg = skeleton["angle_deg"]
     root = motion["root"]
     T = len(root)
@@ -610,6 +626,8 @@ def asf_amc_forward_kinematics(skeleton: dict, motion: dict[str, np.ndarray]) ->
             visit(name, depth + 1)
 
     visit("root", 0)
+    if rotations is not None:
+        rotations.update(rot)
     return pos
 
 
