@@ -3,7 +3,8 @@ that owns the work, and prints; exit codes come from the error classes (``runtim
 
 One module per command group: ``export_cmds`` (export, bundle, verify), ``validation_cmds`` (validate,
 bench), ``training_cmds`` (simulate, train, evaluate, check-sensors, coverage), ``live_cmds`` (view, serve, replay),
-``collect_cmds`` (import), ``ios_cmds`` (fixtures). ``--debug`` (anywhere on the line) shows the traceback of an error.
+``collect_cmds`` (import), ``ios_cmds`` (fixtures), ``data_cmds`` (data check, data fetch).
+``--debug`` (anywhere on the line) shows the traceback of an error.
 """
 
 from __future__ import annotations
@@ -14,10 +15,10 @@ import traceback
 
 from smartposer.runtime_ref.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, exit_code_of, install_hint
 
-from . import collect_cmds, export_cmds, ios_cmds, live_cmds, training_cmds, validation_cmds
+from . import collect_cmds, data_cmds, export_cmds, ios_cmds, live_cmds, training_cmds, validation_cmds
 from .output import configure_output, printable
 
-GROUPS = (export_cmds, validation_cmds, training_cmds, live_cmds, collect_cmds, ios_cmds)
+GROUPS = (export_cmds, validation_cmds, training_cmds, live_cmds, collect_cmds, ios_cmds, data_cmds)
 
 
 def _version() -> str:

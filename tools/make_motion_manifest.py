@@ -39,6 +39,7 @@ EXCLUDED = {
     "PickPlaceCloseHuman/2.bvh": "left wrist at 42 m/s (a marker glitch)",
     "RobotHandball/0.bvh": "left is not left by the elbows' bend (-0.05 m)",
     "RobotHandball/1.bvh": "left is not left by the elbows' bend (-0.07 m)",
+    "public/shared/bvh/60/60_15_scaled.bvh": "left wrist at 32 m/s at frame 731 (a one-frame glitch)",
 }
 T_POSE_FIRST = {
     "DragonForgedTheArtist/IClone-CMU-Mocap": 1,
@@ -96,7 +97,7 @@ def main(shared: Path) -> int:
                 "description": r["source_description"],
                 "licence": licence,
                 "use": use,
-                "excluded": EXCLUDED.get(path, "") if repo == "JakobThumm/human-robot-animations" else "",
+                "excluded": EXCLUDED.get(path, ""),
             }
         )
     with OUT.open("w", encoding="utf-8", newline="") as fh:

@@ -160,6 +160,7 @@ def select(
         and (persons is None or e.person in persons)
         and (activities is None or e.activity in activities)
         and (e.use == "arm") == arms
+        and not e.excluded
         and not (purpose == "train" and e.use == "evaluation")
     ]
     if not out:

@@ -88,6 +88,8 @@ def _archive_members(path: Path, wanted: dict[str, Entry]) -> Iterator[tuple[Ent
                 data = fobj.read(e.bytes + 1) if fobj is not None else b""
                 seen.add(m.name)
                 yield e, verify(e, data, f"{where}: {m.name}")
+                if len(seen) == len(wanted):
+                    return  # the rest of the archive is not decompressed
     except (tarfile.TarError, lzma.LZMAError, EOFError, OSError) as exc:
         raise RecordingError(f"{where}: not a readable .tar.xz ({type(exc).__name__}: {exc})") from None
     lost = sorted(set(wanted) - seen)
@@ -131,7 +133,7 @@ def read_files(root: str | os.PathLike, wanted: Iterable[Entry]) -> Iterator[tup
         by_archive.setdefault(e.archive, {})[e.file] = e
     for archive, files in by_archive.items():
         if layout(root, archive) == "archive":
-            log.info("reading %d file(s) from %s", len(files), root / archive)
+            log.debug("reading %d file(s) from %s", len(files), root / archive)
             yield from _archive_members(root / archive, files)
         else:
             for e in files.values():
