@@ -34,8 +34,8 @@ REPO = "someone/cgspeed"
 COMMIT = "a" * 40
 
 
-def _chain(name, offset, children, channels="Zrotation Xrotation Yrotation", root=False):
-    return {"name": name, "offset": offset, "children": children, "channels": channels, "root": root}
+def _chain(name, offset, children, channels="Zrotation Xrotation Yrotation", root=False, end=(0, -5, 0)):
+    return {"name": name, "offset": offset, "children": children, "channels": channels, "root": root, "end": end}
 
 
 def _rig(mirror: bool = False) -> dict:
@@ -56,7 +56,9 @@ def _rig(mirror: bool = False) -> dict:
     def leg(p):
         x = s if p == "l" else -s
         return _chain(
-            f"{p}Thigh", (x * 9, 0, 0), [_chain(f"{p}Shin", (0, -45, 0), [_chain(f"{p}Foot", (0, -45, 0), [])])]
+            f"{p}Thigh",
+            (x * 9, 0, 0),
+            [_chain(f"{p}Shin", (0, -45, 0), [_chain(f"{p}Foot", (0, -45, 0), [], end=(0, -5, 12))])],
         )
 
     chest = _chain(
@@ -90,7 +92,7 @@ def _bvh(n: int = 40, mirror: bool = False, glitch: bool = False) -> bytes:
         if not j["children"]:
             lines.append(f"{pad}  End Site")
             lines.append(pad + "  {")
-            lines.append(f"{pad}    OFFSET 0 -5 0")
+            lines.append(f"{pad}    OFFSET {' '.join(f'{v:g}' for v in j['end'])}")
             lines.append(pad + "  }")
         lines.append(pad + "}")
 

@@ -63,17 +63,17 @@ def _both(left: dict[str, str], swap: tuple[str, str]) -> dict[str, str]:
 
 
 _CGSPEED = {"left_hip": "lThigh", "left_knee": "lShin", "left_ankle": "lFoot", "left_shoulder": "lShldr"}
-_CGSPEED |= {"left_elbow": "lForeArm", "left_wrist": "lHand", "left_hand": "lMid1"}
+_CGSPEED |= {"left_elbow": "lForeArm", "left_wrist": "lHand", "left_hand": "lMid1", "left_toe": "lFoot/end"}
 _CC = {"left_hip": "CC_Base_L_Thigh", "left_knee": "CC_Base_L_Calf", "left_ankle": "CC_Base_L_Foot"}
 _CC |= {"left_shoulder": "CC_Base_L_Upperarm", "left_elbow": "CC_Base_L_Forearm", "left_wrist": "CC_Base_L_Hand"}
-_CC |= {"left_hand": "CC_Base_L_Mid1"}
+_CC |= {"left_hand": "CC_Base_L_Mid1", "left_toe": "CC_Base_L_ToeBase"}
 _ASF_BVH = {"left_hip": "lfemur", "left_knee": "ltibia", "left_ankle": "lfoot", "left_shoulder": "lhumerus"}
-_ASF_BVH |= {"left_elbow": "lradius", "left_wrist": "lwrist", "left_hand": "lfingers"}
+_ASF_BVH |= {"left_elbow": "lradius", "left_wrist": "lwrist", "left_hand": "lfingers", "left_toe": "ltoes"}
 _REACT = {"left_hip": "thigh.L", "left_knee": "shin.L", "left_ankle": "foot.L", "left_shoulder": "upper_arm.L"}
-_REACT |= {"left_elbow": "forearm.L", "left_wrist": "forearm.L/end"}  # the wrist: forearm.L's End Site
+_REACT |= {"left_elbow": "forearm.L", "left_wrist": "forearm.L/end", "left_toe": "foot.L/end"}  # End Sites
 _TUM = {"left_shoulder": "left_upper_arm", "left_elbow": "left_forearm", "left_wrist": "left_hand"}
 _ASF = {"left_hip": "lhipjoint", "left_knee": "lfemur", "left_ankle": "ltibia", "left_shoulder": "lclavicle"}
-_ASF |= {"left_elbow": "lhumerus", "left_wrist": "lradius", "left_hand": "lhand"}
+_ASF |= {"left_elbow": "lhumerus", "left_wrist": "lradius", "left_hand": "lhand", "left_toe": "ltoes"}
 
 RIGS: dict[str, Rig] = {
     "cmu_cgspeed": Rig(
@@ -261,22 +261,25 @@ def check(m: Motion, entry: Entry) -> None:
         fail(f"left wrist faster than {MAX_WRIST_SPEED:g} m/s:", speed, "m/s")
     side = left_side(m, legs=not RIGS[entry.rig].arm_only)
     if side < 0.0:
-        fail("left is not left: left shoulder on the body's right by", -side, "m")
+        fail("left is not left: the left shoulder (and hip) on the body's right by", -side, "m")
 
 
 def left_side(m: Motion, legs: bool = True) -> float:
-    """Median (m) over the frames with a bent knee (a body) or elbow (an arm-only source) of how far the left
-    shoulder (and hip) are to the left of the right ones along the joint's flexion axis, which points to the
-    body's left at either knee (``thigh x shank``) and to its right at either elbow (``upper arm x forearm``)
-    in any posture: not the hip line, which a mirrored file mirrors too."""
+    """Median (m) over the frames of how far the left shoulder and hip are to the body's left of the right
+    ones, the body's left found without the hip line (which a mirrored file mirrors too): ``trunk x foot``
+    (pelvis -> neck, ankle -> toe: the feet point forward), or for a source without legs, along the elbows'
+    flexion axis (``upper arm x forearm`` points to the body's right at either elbow) where they bend."""
     j = m.joints
-    chain, sign = (("hip", "knee", "ankle"), 1.0) if legs else (("shoulder", "elbow", "wrist"), -1.0)
-    across = j["left_shoulder"] - j["right_shoulder"] + (j["left_hip"] - j["right_hip"] if legs else 0.0)
+    across = j["left_shoulder"] - j["right_shoulder"]
+    if legs:
+        trunk = _unit(j["neck"] - j["pelvis"])
+        across = across + j["left_hip"] - j["right_hip"]
+        left = [np.cross(trunk, _unit(j[f"{s}_toe"] - j[f"{s}_ankle"])) for s in _SIDES]
+        return float(np.median(np.concatenate([np.sum(across * v, axis=1) for v in left])))
     out = []
     for s in _SIDES:
-        a, b, c = (j[f"{s}_{n}"] for n in chain)
-        axis = np.cross(_unit(b - a), _unit(c - b))
+        axis = np.cross(_unit(j[f"{s}_elbow"] - j[f"{s}_shoulder"]), _unit(j[f"{s}_wrist"] - j[f"{s}_elbow"]))
         bent = np.linalg.norm(axis, axis=1) > 0.3
-        out.append(sign * np.sum(across[bent] * _unit(axis[bent]), axis=1))
+        out.append(-np.sum(across[bent] * _unit(axis[bent]), axis=1))
     both = np.concatenate(out)
     return float(np.median(both)) if len(both) else 0.0
