@@ -185,6 +185,10 @@ def test_a_synthetic_cgspeed_take_reads_in_metres_z_up_with_the_left_arm_on_the_
     F = m.orientations["left_forearm"]
     assert np.allclose(np.einsum("tji,tjk->tik", F, F), np.eye(3), atol=1e-9)
     assert np.allclose(F[:, :, 0], (j["left_wrist"] - j["left_elbow"]) / 0.22, atol=1e-6)
+    # the T-pose's palm-down hand turned down 70 deg about the forward axis: its back faces out, 20 deg up from level
+    assert np.allclose(F[:, :, 2], [0.0, np.sin(np.radians(70)), np.cos(np.radians(70))], atol=1e-6)
+    M = np.diag([1.0, -1.0, 1.0])  # the take is mirror-symmetric: the right forearm is the left's mirror image
+    assert np.allclose(m.orientations["right_forearm"], M @ F @ M, atol=1e-9)
 
 
 def test_a_mirrored_take_a_glitch_and_a_wrong_unit_are_refused_by_name(library):

@@ -139,7 +139,7 @@ def _forearms(rig: Rig, pos: dict, rot: dict, joints: dict, A: np.ndarray) -> di
         el, wr = joints[f"{side}_elbow"], joints[f"{side}_wrist"]
         if kind == "hand":
             w, t, m = (pos[_side(n, rig, side)] @ A.T for n in rig.forearm[1:])
-            back = np.cross(t - w, m - w)
+            back = np.cross(t - w, m - w) * (1.0 if side == "left" else -1.0)  # a right hand's cross turns over
         elif kind == "segment":
             back = np.einsum("tij,j->ti", rot[_side(rig.forearm[1], rig, side)], [0.0, 1.0, 0.0]) @ A.T
         else:
@@ -147,7 +147,7 @@ def _forearms(rig: Rig, pos: dict, rot: dict, joints: dict, A: np.ndarray) -> di
         if side == "left":
             out["left_forearm"] = forearm_frame(el, wr, back)
         else:  # the right side's frame is the mirror image of a left one made from the mirrored points
-            out["right_forearm"] = _M @ forearm_frame(el @ _M, wr @ _M, -(back @ _M)) @ _M
+            out["right_forearm"] = _M @ forearm_frame(el @ _M, wr @ _M, back @ _M) @ _M
     return out
 
 
