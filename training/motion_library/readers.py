@@ -28,7 +28,7 @@ import numpy as np
 
 from smartposer.runtime_ref.errors import InputError, RecordingError
 
-from ..simulator.kinematics import Motion, body_frame
+from ..simulator.kinematics import Motion, body_frame, mirror
 from ..simulator.mocap import (
     INCH_M,
     Y_UP_FACING_Z_TO_OURS,
@@ -197,8 +197,14 @@ def read_entry(entry: Entry, data: bytes, skeleton: bytes | None = None) -> Moti
         )
     except InputError as exc:
         raise RecordingError(str(exc)) from None
-    if rig.forearm[0] == "positions":
-        m = m.replace(orientations={"left_forearm": forearm_frames(m, body_frame(m)[1])})
+    if rig.forearm[0] == "positions":  # both sides, so a mirrored take (augmentation) keeps a left forearm
+        flipped = mirror(m)
+        m = m.replace(
+            orientations={
+                "left_forearm": forearm_frames(m, body_frame(m)[1]),
+                "right_forearm": _M @ forearm_frames(flipped, body_frame(flipped)[1]) @ _M,
+            }
+        )
     check(m, entry)
     return m
 
