@@ -1,7 +1,9 @@
-// swift-tools-version:5.9
+// swift-tools-version:6.0
 // SmartPoserKit: sensor frames -> features -> model -> joints, for iOS apps (added by URL) and tested on Linux.
-// No dependencies. The one product is the library; SmartPoserBench is an executable target only (SwiftPM
-// still builds it: `swift run SmartPoserBench FIXTURES_DIR`, `python -m smartposer.ios_bridge.bench`).
+// No dependencies. Swift 6 language mode for every target: complete strict concurrency checking, so the
+// compiler proves the package free of data races. The one product is the library; SmartPoserBench and
+// SmartPoserReplay are executable targets only (SwiftPM still builds them: `swift run SmartPoserBench
+// FIXTURES_DIR`, `python -m smartposer.ios_bridge.bench`; `swift run SmartPoserReplay FIXTURE`).
 import PackageDescription
 
 let package = Package(
@@ -24,10 +26,13 @@ let package = Package(
             resources: [.copy("Resources/DefaultModel")]
         ),
         .executableTarget(name: "SmartPoserBench", dependencies: ["SmartPoserKit"], path: "ios_bridge/Sources/SmartPoserBench"),
+        // replays a conformance fixture or session events through the async tracker and prints the poses
+        .executableTarget(name: "SmartPoserReplay", dependencies: ["SmartPoserKit"], path: "ios_bridge/Sources/SmartPoserReplay"),
         .testTarget(
             name: "SmartPoserKitTests",
             dependencies: ["SmartPoserKit", .target(name: "AppleStandIns", condition: .when(platforms: [.linux]))],
             path: "ios_bridge/Tests/SmartPoserKitTests"
         ),
-    ]
+    ],
+    swiftLanguageModes: [.v6]
 )

@@ -5,7 +5,7 @@
 import Foundation
 
 /// What a stand-in refuses: a framework feature this platform does not have, or a value Apple's API would reject.
-public enum StandInError: Error, Equatable, CustomStringConvertible {
+public enum StandInError: Error, Equatable, CustomStringConvertible, Sendable {
     /// The real framework would be needed (no model loader, no compiler, no paired device).
     case unavailable(String)
     /// An argument the real API refuses (e.g. an invalid MLMultiArray shape).

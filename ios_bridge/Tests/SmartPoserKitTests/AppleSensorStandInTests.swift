@@ -28,16 +28,49 @@ final class CoreMotionStandInTests: XCTestCase {
     func testMotionSourceRunsAt25HzInTheZVerticalFrame() throws {
         let manager = CMMotionManager()
         let source = MotionSource(manager: manager)
-        var got: [DeviceSample] = []
-        source.start { got.append($0) }
+        let received = Locked<[DeviceSample]>([])  // the handler is @Sendable: it runs on Core Motion's queue
+        source.start { sample in received.withLock { $0.append(sample) } }
         XCTAssertEqual(manager.deviceMotionUpdateInterval, 0.04, accuracy: 1e-12)
         XCTAssertEqual(manager.referenceFrame, .xArbitraryZVertical)
         manager.standInDeliver(CMDeviceMotion(timestamp: 1, quaternion: CMQuaternion(), userAcceleration: CMAcceleration()))
         manager.standInDeliver(nil)  // an error update carries no motion: skipped
-        XCTAssertEqual(got, [DeviceSample(timestamp: 1, attitude: Quaternion(x: 0, y: 0, z: 0, w: 1), userAccelerationG: .zero)])
+        XCTAssertEqual(received.current, [DeviceSample(timestamp: 1, attitude: Quaternion(x: 0, y: 0, z: 0, w: 1), userAccelerationG: .zero)])
+        XCTAssertTrue(source.isRunning)
         source.stop()
+        XCTAssertFalse(source.isRunning)
         manager.standInDeliver(CMDeviceMotion(timestamp: 2, quaternion: CMQuaternion(), userAcceleration: CMAcceleration()))
-        XCTAssertEqual(got.count, 1, "no samples after stop")
+        XCTAssertEqual(received.current.count, 1, "no samples after stop")
+    }
+
+    func motion(_ k: Int) -> CMDeviceMotion {
+        CMDeviceMotion(timestamp: Double(k) * 0.04, quaternion: CMQuaternion(), userAcceleration: CMAcceleration(x: 0, y: 0, z: Double(k)))
+    }
+
+    func testSamplesStreamKeepsTheNewestForASlowConsumerAndCountsTheDropped() async throws {
+        let manager = CMMotionManager()
+        let source = MotionSource(manager: manager)
+        let samples = source.samples
+        XCTAssertTrue(source.isRunning, "reading samples starts the updates")
+        let n = StreamLimits.sampleBuffer + 40
+        for k in 0..<n { manager.standInDeliver(motion(k)) }  // nobody reads yet
+        source.stop()
+        var got: [DeviceSample] = []
+        for await s in samples { got.append(s) }
+        XCTAssertEqual(got, (40..<n).map { DeviceSample(motion: motion($0)) }, "the newest \(StreamLimits.sampleBuffer), in order")
+        XCTAssertEqual(source.droppedSamples, 40)
+    }
+
+    func testSamplesStreamStopsTheUpdatesWhenItsConsumerGoesAway() async throws {
+        let manager = CMMotionManager()
+        let source = MotionSource(manager: manager)
+        let samples = source.samples
+        manager.standInDeliver(motion(0))
+        let consumer = Task { await samples.reduce(0) { n, _ in n + 1 } }
+        XCTAssertTrue(source.isRunning)
+        consumer.cancel()
+        _ = await consumer.value
+        XCTAssertFalse(source.isRunning, "the consumer was cancelled: Core Motion's updates are stopped")
+        XCTAssertFalse(manager.isDeviceMotionActive)
     }
 }
 #endif
@@ -51,14 +84,16 @@ final class NearbyInteractionStandInTests: XCTestCase {
     }
 
     func testUWBSourceStampsReadingsWithTheMotionClockAndRunsThePeer() throws {
-        var got: [UWBSample] = []
-        let source = UWBSource(clock: { 42.0 }) { got.append($0) }
+        let received = Locked<[UWBSample]>([])  // the handler is @Sendable: it runs on the delegate queue
+        let source = UWBSource(clock: { 42.0 }) { sample in received.withLock { $0.append(sample) } }
         XCTAssertTrue(source.session.delegate === source)
         source.session(source.session, didUpdate: [NINearbyObject(distance: 0.5), NINearbyObject(distance: nil)])
+        let got = received.current
         XCTAssertEqual(got, [UWBSample(timestamp: 42, distance: 0.5), UWBSample(timestamp: 42, distance: nil)])
         let token = NIDiscoveryToken(name: "watch")
         source.run(peer: token)
         XCTAssertTrue((source.session.configuration as? NINearbyPeerConfiguration)?.peerDiscoveryToken === token)
+        XCTAssertTrue(source.session.standInRunning)
         // a nil reading holds the previous distance in the assembler
         var asm = FrameAssembler()
         let id = Quaternion(x: 0, y: 0, z: 0, w: 1)
@@ -67,6 +102,33 @@ final class NearbyInteractionStandInTests: XCTestCase {
         _ = try asm.push(watch: DeviceSample(timestamp: 42.2, attitude: id, userAccelerationG: .zero))
         let frames = try asm.push(phone: DeviceSample(timestamp: 42.2, attitude: id, userAccelerationG: .zero))
         XCTAssertEqual(frames.first?.distance, 0.5)
+    }
+
+    func testUWBSamplesStreamPausesTheSessionWhenItsConsumerGoesAway() async throws {
+        let clock = Locked(0.0)
+        let source = UWBSource(clock: { clock.current })
+        source.run(peer: NIDiscoveryToken(name: "watch"))
+        let samples = source.samples
+        for k in 0..<(StreamLimits.sampleBuffer + 3) {
+            clock.withLock { $0 = Double(k) * 0.2 }
+            source.session(source.session, didUpdate: [NINearbyObject(distance: Float(k % 10) / 10)])
+        }
+        let consumer = Task { () -> [UWBSample] in
+            var got: [UWBSample] = []
+            for await s in samples {
+                got.append(s)
+                if got.count == StreamLimits.sampleBuffer { break }
+            }
+            return got
+        }
+        let got = await consumer.value
+        XCTAssertEqual(got.first?.timestamp, 3 * 0.2, "the newest kept")
+        XCTAssertEqual(source.droppedSamples, 3)
+        XCTAssertTrue(source.session.standInRunning, "the stream is still held: still ranging")
+        let next = Task { await samples.reduce(0) { n, _ in n + 1 } }
+        next.cancel()
+        _ = await next.value
+        XCTAssertFalse(source.session.standInRunning, "the consumer was cancelled: ranging paused")
     }
 }
 #endif

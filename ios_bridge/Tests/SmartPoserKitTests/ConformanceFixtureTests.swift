@@ -8,7 +8,10 @@ import XCTest
 /// same counters along the way, and the same poses to the fixture's tolerance. Its Python twin is
 /// tests/ios_bridge/test_conformance.py.
 final class ConformanceFixtureTests: XCTestCase {
-    func fixture() throws -> ConformanceFixture {
+    func fixture() throws -> ConformanceFixture { try Self.fixture() }
+
+    /// The fixture, or a failure naming the command that writes it.
+    static func fixture() throws -> ConformanceFixture {
         let url = GoldenFixtureTests.dir.appendingPathComponent("conformance.json")
         guard FileManager.default.fileExists(atPath: url.path) else {
             XCTFail("missing fixture \(url.path): run `python3 -m smartposer.ios_bridge.fixtures \(GoldenFixtureTests.dir.path)` first")
@@ -75,6 +78,10 @@ final class ConformanceFixtureTests: XCTestCase {
     }
 
     func assertStats(_ got: SessionStats, _ want: ConformanceFixture.Stats, _ when: String, file: StaticString = #filePath, line: UInt = #line) {
+        Self.assertStats(got, want, when, file: file, line: line)
+    }
+
+    static func assertStats(_ got: SessionStats, _ want: ConformanceFixture.Stats, _ when: String, file: StaticString = #filePath, line: UInt = #line) {
         XCTAssertEqual(got.accepted, want.accepted, "accepted \(when)", file: file, line: line)
         XCTAssertEqual(got.fixtureDropped, want.dropped.filter { $0.value != 0 }, "dropped \(when)", file: file, line: line)
         XCTAssertEqual(got.staleFrames, want.staleFrames, "stale frames \(when)", file: file, line: line)

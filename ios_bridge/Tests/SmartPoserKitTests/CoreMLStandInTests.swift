@@ -150,11 +150,10 @@ final class CoreMLStandInTests: XCTestCase {
             try Data(url.lastPathComponent.utf8).write(to: out.appendingPathComponent("model.espresso"))
             return out
         }
-        let fake = FakeStreamingModel(stateful: false)
-        var loaded: [(URL, MLModelConfiguration)] = []
-        MLModel.standInLoader = { url, config in
-            loaded.append((url, config))
-            return fake.behavior
+        let urls = Locked<[URL]>([])  // the loader may run on any thread: it is @Sendable
+        MLModel.standInLoader = { url, _ in
+            urls.withLock { $0.append(url) }
+            return FakeStreamingModel(stateful: false).behavior
         }
         defer { MLModel.standInLoader = nil }
 
@@ -172,8 +171,9 @@ final class CoreMLStandInTests: XCTestCase {
         XCTAssertEqual(compiles, 1, "the same package version is compiled once")
         XCTAssertEqual(cache.compileCount, 1)
         XCTAssertEqual(m2.model.configuration.computeUnits, .cpuOnly, "the default configuration is CPU-only")
-        XCTAssertEqual(loaded.map { $0.0 }, [loaded[0].0, loaded[0].0], "both load the cached .mlmodelc")
-        XCTAssertTrue(loaded[0].0.path.hasPrefix(cache.directory.path))
+        let loaded = urls.current
+        XCTAssertEqual(loaded, [loaded[0], loaded[0]], "both load the cached .mlmodelc")
+        XCTAssertTrue(loaded[0].path.hasPrefix(cache.directory.path))
         let key = try cache.key(for: pkg)
         XCTAssertTrue(key.contains("-v0.9.0-"), key)
 

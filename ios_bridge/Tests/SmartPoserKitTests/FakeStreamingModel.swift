@@ -34,7 +34,7 @@ final class FakeStreamingModel {
     var behavior: MLStandInBehavior {
         let states = ExportIO.states(stateful: stateful)
         let description = MLModelDescription(creatorDefined: creatorDefined, inputs: inputs, outputs: outputs, states: states)
-        return MLStandInBehavior(description: description) { [unowned self] provider, state in try self.predict(provider, state) }
+        return MLStandInBehavior(description: description) { provider, state in try self.predict(provider, state) }
     }
 
     func model(configuration: MLModelConfiguration = MLModelConfiguration()) -> MLModel {

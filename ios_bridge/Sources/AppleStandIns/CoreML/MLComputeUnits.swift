@@ -7,7 +7,7 @@
 import Foundation
 
 /// Stand-in of `MLComputeUnits`.
-public enum MLComputeUnits: Int {
+public enum MLComputeUnits: Int, Sendable {
     case cpuOnly = 0, cpuAndGPU = 1, all = 2, cpuAndNeuralEngine = 3
 }
 #endif

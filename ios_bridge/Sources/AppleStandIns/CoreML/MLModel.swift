@@ -5,6 +5,7 @@
 // `MLModel(standIn:configuration:)`), never by real inference.
 #if !canImport(CoreML)
 import Foundation
+import Synchronization
 
 /// Stand-in of `MLModel`: `init(contentsOf:configuration:)`, `modelDescription`, `configuration`,
 /// `prediction(from:)`, `prediction(from:using:)`, `makeState()`, `compileModel(at:)`.
@@ -15,7 +16,12 @@ public final class MLModel {
     let behavior: MLStandInBehavior
 
     /// How `init(contentsOf:configuration:)` makes a model on this platform (tests set it; nil = unavailable).
-    static var standInLoader: ((URL, MLModelConfiguration) throws -> MLStandInBehavior)?
+    /// Kept in a `Mutex`: a test may set it while another thread loads a model.
+    static var standInLoader: (@Sendable (URL, MLModelConfiguration) throws -> MLStandInBehavior)? {
+        get { loader.withLock { $0 } }
+        set { loader.withLock { $0 = newValue } }
+    }
+    private static let loader = Mutex<(@Sendable (URL, MLModelConfiguration) throws -> MLStandInBehavior)?>(nil)
 
     init(standIn behavior: MLStandInBehavior, configuration: MLModelConfiguration = MLModelConfiguration()) {
         self.behavior = behavior

@@ -7,7 +7,7 @@
 import Foundation
 
 /// Stand-in of `MLModelMetadataKey` (`creatorDefinedKey`, `versionString`, `author`, `description`, `license`).
-public struct MLModelMetadataKey: Hashable, RawRepresentable {
+public struct MLModelMetadataKey: Hashable, RawRepresentable, Sendable {
     public let rawValue: String
     public init(rawValue: String) { self.rawValue = rawValue }
     /// `static let creatorDefinedKey: MLModelMetadataKey`: the model's `[String: String]` user metadata.

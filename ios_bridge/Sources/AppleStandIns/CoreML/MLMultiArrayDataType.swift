@@ -7,7 +7,7 @@
 import Foundation
 
 /// Stand-in of Core ML's `MLMultiArrayDataType`.
-public enum MLMultiArrayDataType: Int {
+public enum MLMultiArrayDataType: Int, Sendable {
     case float16 = 65552, float32 = 65568, float64 = 65600, int32 = 131104
     public static var double: MLMultiArrayDataType { .float64 }
     public static var float: MLMultiArrayDataType { .float32 }

@@ -6,7 +6,7 @@
 import Foundation
 
 /// Stand-in of `CMAcceleration` (x, y, z in g).
-public struct CMAcceleration {
+public struct CMAcceleration: Sendable {
     public var x: Double, y: Double, z: Double
     public init() { x = 0; y = 0; z = 0 }
     public init(x: Double, y: Double, z: Double) { self.x = x; self.y = y; self.z = z }

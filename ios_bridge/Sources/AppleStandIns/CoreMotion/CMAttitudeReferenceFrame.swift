@@ -6,7 +6,7 @@
 import Foundation
 
 /// Stand-in of `CMAttitudeReferenceFrame`.
-public struct CMAttitudeReferenceFrame: OptionSet {
+public struct CMAttitudeReferenceFrame: OptionSet, Sendable {
     public let rawValue: UInt
     public init(rawValue: UInt) { self.rawValue = rawValue }
     public static let xArbitraryZVertical = CMAttitudeReferenceFrame(rawValue: 1 << 0)

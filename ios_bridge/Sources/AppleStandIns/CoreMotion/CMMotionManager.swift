@@ -6,11 +6,14 @@
 import Foundation
 
 /// Stand-in of `CMMotionManager`: `deviceMotionUpdateInterval`,
-/// `startDeviceMotionUpdates(using:to:withHandler:)`, `stopDeviceMotionUpdates()`.
+/// `startDeviceMotionUpdates(using:to:withHandler:)`, `stopDeviceMotionUpdates()`, `isDeviceMotionActive`.
 public final class CMMotionManager {
     public var deviceMotionUpdateInterval: TimeInterval = 0.01
     private(set) var handler: CMDeviceMotionHandler?
     private(set) var referenceFrame: CMAttitudeReferenceFrame?
+
+    /// `var isDeviceMotionActive: Bool { get }`
+    public var isDeviceMotionActive: Bool { handler != nil }
 
     public init() {}
 

@@ -6,7 +6,7 @@
 import Foundation
 
 /// Stand-in of `CMQuaternion` (x, y, z, w; `q.x*i + q.y*j + q.z*k + q.w`).
-public struct CMQuaternion {
+public struct CMQuaternion: Sendable {
     public var x: Double, y: Double, z: Double, w: Double
     public init() { x = 0; y = 0; z = 0; w = 1 }
     public init(x: Double, y: Double, z: Double, w: Double) { self.x = x; self.y = y; self.z = z; self.w = w }

@@ -9,7 +9,10 @@ import Foundation
 /// `activationState`, `sendMessageData(_:replyHandler:errorHandler:)`. With no counterpart device,
 /// `sendMessageData` reports an error.
 public class WCSession: NSObject {
-    private static let shared = WCSession()
+    // nonisolated(unsafe): WCSession is not Sendable (nor is Apple's), and `default` hands out one process-wide
+    // instance as Apple's does. Safe here: this constant is written once (lazily, by the runtime's once-only
+    // global initialisation) and the stand-in session's own state is only touched by the tests that use it.
+    nonisolated(unsafe) private static let shared = WCSession()
     /// `class var default: WCSession { get }`
     public class var `default`: WCSession { shared }
     /// `class func isSupported() -> Bool`: false, no watch pairing here.

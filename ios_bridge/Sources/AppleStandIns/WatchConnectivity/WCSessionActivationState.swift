@@ -6,7 +6,7 @@
 import Foundation
 
 /// Stand-in of `WCSessionActivationState`.
-public enum WCSessionActivationState: Int {
+public enum WCSessionActivationState: Int, Sendable {
     case notActivated = 0, inactive = 1, activated = 2
 }
 #endif

@@ -11,10 +11,15 @@ import WatchConnectivity
 /// Thread-safe: `send` may be called from the Core Motion queue while WatchConnectivity reports errors
 /// on its own queue. A batch that fails to send is counted in `failedBatches` and dropped (the assembler
 /// marks the frames it leaves without watch data as stale).
-public final class WatchLinkSender: NSObject, WCSessionDelegate {
+public final class WatchLinkSender: NSObject, WCSessionDelegate, @unchecked Sendable {
+    // @unchecked Sendable, and why it is safe: `WCSession` is not Sendable, and `send` runs on whatever thread
+    // calls it (Core Motion's queue) while failures are reported on WatchConnectivity's. The batch and the
+    // counters are touched only under `lock`; the session is touched under `sessionLock` (a second lock: a
+    // session may report a failure from inside `sendMessageData`, and that report takes `lock`).
     public let session: WCSession
     public let batchSize: Int
     private let lock = NSLock()
+    private let sessionLock = NSLock()
     private var pending: [WatchSample] = []
     private var sent = 0, failed = 0
 
@@ -26,6 +31,8 @@ public final class WatchLinkSender: NSObject, WCSessionDelegate {
 
     /// Become the session's delegate and activate it (call once, before sending).
     public func activate() {
+        sessionLock.lock()
+        defer { sessionLock.unlock() }
         session.delegate = self
         session.activate()
     }
@@ -61,6 +68,8 @@ public final class WatchLinkSender: NSObject, WCSessionDelegate {
     private func transmit(_ batch: [WatchSample]) {
         guard let data = try? WatchSampleCodec.encode(batch) else { return }
         lock.lock(); sent += 1; lock.unlock()
+        sessionLock.lock()
+        defer { sessionLock.unlock() }
         session.sendMessageData(data, replyHandler: nil) { [weak self] _ in
             guard let self else { return }
             self.lock.lock(); self.failed += 1; self.lock.unlock()

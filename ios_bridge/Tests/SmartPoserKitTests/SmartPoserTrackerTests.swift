@@ -1,0 +1,134 @@
+import Foundation
+import XCTest
+
+@testable import SmartPoserKit
+
+/// The async tracker drives the synchronous session: the same poses and counters on the conformance fixture,
+/// the newest poses and a count of the dropped for a slow consumer, and two producers serialised.
+final class SmartPoserTrackerTests: XCTestCase {
+    func conformance() throws -> ConformanceFixture { try ConformanceFixtureTests.fixture() }
+
+    static func referenceModel() throws -> ReferencePoseModel {
+        try ReferencePoseModel(url: GoldenFixtureTests.dir.appendingPathComponent("weights.json"))
+    }
+
+    func testTrackerGivesTheSessionsPosesAndCountersOnTheConformanceFixture() async throws {
+        let fx = try conformance()
+        let events = fx.events.map(\.sample)
+        let sync = TrackerInputs.synchronous(events.map(SampleInput.event), try SmartPoserSession(model: Self.referenceModel(), armSpan: fx.armSpan))
+
+        let session = try SmartPoserSession(model: Self.referenceModel(), armSpan: fx.armSpan)
+        let tracker = SmartPoserTracker(session: session, sources: [.recording(events)], poseBuffer: events.count)
+        var poses: [Pose] = []
+        for await pose in tracker.poses { poses.append(pose) }
+
+        XCTAssertEqual(poses.count, fx.poses.count)
+        XCTAssertEqual(poses, sync.poses, "the tracker's poses are the session's, bit for bit")
+        let stats = await tracker.stats
+        XCTAssertEqual(stats, sync.stats, "the same counters, outliers and calibration error")
+        ConformanceFixtureTests.assertStats(stats, fx.expected, "through the tracker")
+        XCTAssertEqual(stats.accepted + stats.droppedTotal, events.count, "every sample counted once")
+        let dropped = await tracker.droppedPoses
+        XCTAssertEqual(dropped, 0)
+        let running = await tracker.isRunning
+        XCTAssertFalse(running, "the recording ended: so did the run")
+        var again = 0
+        for await _ in tracker.poses { again += 1 }
+        XCTAssertEqual(again, 0, "one run per tracker: a later read is a finished stream")
+    }
+
+    func testASlowConsumerGetsTheNewestPosesAndTheCountOfTheDropped() async throws {
+        let inputs = TrackerInputs.steady(frames: 200)
+        let sync = TrackerInputs.synchronous(inputs, try SmartPoserSession(model: FixedArmModel(), armSpan: 1.7, calibration: TrackerInputs.calibration))
+        XCTAssertGreaterThan(sync.poses.count, 150)
+
+        let session = try SmartPoserSession(model: FixedArmModel(), armSpan: 1.7, calibration: TrackerInputs.calibration)
+        let tracker = SmartPoserTracker(session: session, sources: [.replay(inputs)], poseBuffer: 16)
+        let poses = tracker.poses
+        await tracker.waitUntilFinished()  // the consumer reads nothing until every pose was made
+        let got = await TrackerInputs.collect(poses)
+        XCTAssertEqual(got, Array(sync.poses.suffix(16)), "the newest 16, in order")
+        let dropped = await tracker.droppedPoses
+        XCTAssertEqual(dropped, sync.poses.count - 16)
+        let stats = await tracker.stats
+        XCTAssertEqual(stats, sync.stats, "a slow consumer changes what it sees, not what the session counted")
+    }
+
+    func testTrackerTagsTypedSamplesWithItsPhase() async throws {
+        // a live phone sample waits for calibration; one in the still phase is kept for it (the session's rules)
+        let session = try SmartPoserSession(model: FixedArmModel(), armSpan: 1.7)
+        let (inputs, feed) = AsyncStream.makeStream(of: SampleInput.self)
+        let tracker = SmartPoserTracker(session: session, sources: [SampleSource(name: "test") { inputs }], phase: .still)
+        let phase = await tracker.phase
+        XCTAssertEqual(phase, .still)
+        let poses = tracker.poses
+        feed.yield(.phone(TrackerInputs.phone(0)))
+        feed.finish()
+        _ = await TrackerInputs.collect(poses)
+        let stats = await tracker.stats
+        XCTAssertEqual(stats.accepted, 1)
+        let calibration = await tracker.calibration
+        XCTAssertNil(calibration, "a still-phase sample alone does not calibrate")
+    }
+
+    /// Two producers at once: each feeds its stream from its own task, the tracker takes both. Every sample is
+    /// counted exactly once and the poses come out in frame order: the session was never entered twice.
+    ///
+    /// The unsafe form is refused by the compiler (Swift 6 language mode), so it cannot be written here:
+    ///
+    ///     let session = try SmartPoserSession(model: FixedArmModel(), armSpan: 1.7, calibration: cal)
+    ///     Task.detached { session.push(phone: p) }  // error: capture of 'session' with non-Sendable type
+    ///     Task.detached { session.push(watch: w) }  //   'SmartPoserSession' in a '@Sendable' closure
+    ///
+    /// and a session handed to a tracker (`sending`) can no longer be used by the code that made it.
+    func testTwoConcurrentProducersAreSerialisedByTheTracker() async throws {
+        let frames = 300
+        let session = try SmartPoserSession(model: FixedArmModel(), armSpan: 1.7, calibration: TrackerInputs.calibration)
+        let (phones, phoneFeed) = AsyncStream.makeStream(of: SampleInput.self)
+        let (others, otherFeed) = AsyncStream.makeStream(of: SampleInput.self)
+        let tracker = SmartPoserTracker(session: session, sources: [SampleSource(name: "phone") { phones }, SampleSource(name: "watch and uwb") { others }],
+                                        poseBuffer: 4 * frames)
+        let poses = tracker.poses
+        let producers = [
+            Task.detached {
+                for k in 0..<frames { phoneFeed.yield(.phone(TrackerInputs.phone(k))) }
+                phoneFeed.finish()
+            },
+            Task.detached {
+                for k in 0..<frames {
+                    if k % 5 == 0 { otherFeed.yield(.uwb(TrackerInputs.uwb(k))) }
+                    otherFeed.yield(.watch(TrackerInputs.watch(k)))
+                }
+                otherFeed.finish()
+            },
+        ]
+        for p in producers { await p.value }
+        let got = await TrackerInputs.collect(poses)
+        let stats = await tracker.stats
+        XCTAssertEqual(stats.accepted + stats.droppedTotal, frames + frames + frames / 5, "every sample counted exactly once")
+        XCTAssertEqual(got.count, stats.poses)
+        XCTAssertGreaterThan(got.count, 0)
+        XCTAssertEqual(got.map(\.frameIndex), got.map(\.frameIndex).sorted(), "poses in frame order")
+        XCTAssertEqual(Set(got.map(\.frameIndex)).count, got.count, "no frame twice")
+        let dropped = await tracker.droppedPoses
+        XCTAssertEqual(dropped, 0)
+    }
+
+    func testStopEndsTheRunAndFinishesThePoses() async throws {
+        let session = try SmartPoserSession(model: FixedArmModel(), armSpan: 1.7, calibration: TrackerInputs.calibration)
+        let (inputs, feed) = AsyncStream.makeStream(of: SampleInput.self)
+        let tracker = SmartPoserTracker(session: session, sources: [SampleSource(name: "test") { inputs }])
+        let poses = tracker.poses
+        for input in TrackerInputs.steady(frames: 20) { feed.yield(input) }
+        let running = await tracker.isRunning
+        XCTAssertTrue(running)
+        await tracker.stop()
+        let after = await tracker.isRunning
+        XCTAssertFalse(after)
+        let got = await TrackerInputs.collect(poses)  // finishes: the run ended
+        XCTAssertLessThanOrEqual(got.count, 15)
+        var terminated = false
+        if case .terminated = feed.yield(.phone(TrackerInputs.phone(99))) { terminated = true }
+        XCTAssertTrue(terminated, "the source's stream was ended by the stop")
+    }
+}
