@@ -17,6 +17,8 @@ final class FakeStreamingModel {
     var outputs: [String: [Int]]
     private(set) var calls: [[String: MLMultiArray]] = []
     private(set) var returnedWindows: [MLMultiArray] = []
+    /// When set, each prediction notes whether it ran on the main thread.
+    var onMainThread: Locked<[Bool]>?
 
     init(stateful: Bool) {
         self.stateful = stateful
@@ -45,6 +47,7 @@ final class FakeStreamingModel {
         var seen: [String: MLMultiArray] = [:]
         for name in provider.featureNames { seen[name] = provider.featureValue(for: name)?.multiArrayValue }
         calls.append(seen)
+        onMainThread?.withLock { $0.append(Thread.isMainThread) }
         guard let frame = seen[ExportIO.frame] else { throw SmartPoserError.modelMismatch("fake: no frame") }
         let T = Layout.window, F = Layout.nFeatures
         let source: MLMultiArray?
