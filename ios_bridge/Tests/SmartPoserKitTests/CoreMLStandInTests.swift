@@ -142,10 +142,10 @@ final class CoreMLStandInTests: XCTestCase {
         let tmp = FileManager.default.temporaryDirectory.appendingPathComponent("smartposer-cache-\(UUID().uuidString)")
         defer { try? FileManager.default.removeItem(at: tmp) }
         let pkg = try makePackage(in: tmp, version: "0.9.0", weights: [1, 2, 3])
-        var compiles = 0
+        let compiled = Locked(0)  // the compiler is @Sendable: models may load on any task
         let cache = CompiledModelCache(directory: tmp.appendingPathComponent("cache")) { url in
-            compiles += 1
-            let out = tmp.appendingPathComponent("compiled-\(compiles).mlmodelc")
+            let n = compiled.withLock { $0 += 1; return $0 }
+            let out = tmp.appendingPathComponent("compiled-\(n).mlmodelc")
             try FileManager.default.createDirectory(at: out, withIntermediateDirectories: true)
             try Data(url.lastPathComponent.utf8).write(to: out.appendingPathComponent("model.espresso"))
             return out
@@ -160,7 +160,7 @@ final class CoreMLStandInTests: XCTestCase {
         let mine = MLModelConfiguration()
         mine.computeUnits = .all
         let m1 = try CoreMLPoseModel(url: pkg, configuration: mine, cache: cache)
-        XCTAssertEqual(compiles, 1)
+        XCTAssertEqual(compiled.current, 1)
         XCTAssertEqual(mine.computeUnits, .all, "the caller's configuration is not modified")
         XCTAssertFalse(m1.model.configuration === mine, "the model holds a copy")
         XCTAssertEqual(m1.model.configuration.computeUnits, .all, "the caller's choice is respected")
@@ -168,7 +168,7 @@ final class CoreMLStandInTests: XCTestCase {
         XCTAssertEqual(m1.model.configuration.computeUnits, .all, "later changes to the caller's object do not reach the model")
 
         let m2 = try CoreMLPoseModel(url: pkg, cache: cache)
-        XCTAssertEqual(compiles, 1, "the same package version is compiled once")
+        XCTAssertEqual(compiled.current, 1, "the same package version is compiled once")
         XCTAssertEqual(cache.compileCount, 1)
         XCTAssertEqual(m2.model.configuration.computeUnits, .cpuOnly, "the default configuration is CPU-only")
         let loaded = urls.current
@@ -180,10 +180,10 @@ final class CoreMLStandInTests: XCTestCase {
         // a new export (new weights) is a new version: compiled again, the old entry replaced
         try Data([9, 9, 9, 9]).write(to: pkg.appendingPathComponent("Data/com.apple.CoreML/weight.bin"))
         _ = try CoreMLPoseModel(url: pkg, cache: cache)
-        XCTAssertEqual(compiles, 2)
+        XCTAssertEqual(compiled.current, 2)
         XCTAssertEqual(try FileManager.default.contentsOfDirectory(atPath: cache.directory.path).count, 1)
         _ = try CoreMLPoseModel(url: pkg, cache: cache)
-        XCTAssertEqual(compiles, 2)
+        XCTAssertEqual(compiled.current, 2)
 
         // without a loader (a real Linux box) loading is a package error, not a crash
         MLModel.standInLoader = nil

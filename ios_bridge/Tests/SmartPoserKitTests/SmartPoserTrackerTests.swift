@@ -74,11 +74,11 @@ final class SmartPoserTrackerTests: XCTestCase {
     /// Two producers at once: each feeds its stream from its own task, the tracker takes both. Every sample is
     /// counted exactly once and the poses come out in frame order: the session was never entered twice.
     ///
-    /// The unsafe form is refused by the compiler (Swift 6 language mode), so it cannot be written here:
+    /// The unsafe form is refused by the compiler (Swift 6 language mode), so it cannot be written here
+    /// (CompilerRefusalTests compiles it and checks the errors):
     ///
-    ///     let session = try SmartPoserSession(model: FixedArmModel(), armSpan: 1.7, calibration: cal)
-    ///     Task.detached { session.push(phone: p) }  // error: capture of 'session' with non-Sendable type
-    ///     Task.detached { session.push(watch: w) }  //   'SmartPoserSession' in a '@Sendable' closure
+    ///     Task.detached { _ = session.push(phone: p) }  // error: passing closure as a 'sending' parameter
+    ///     Task.detached { _ = session.push(watch: w) }  //   risks causing data races ...
     ///
     /// and a session handed to a tracker (`sending`) can no longer be used by the code that made it.
     func testTwoConcurrentProducersAreSerialisedByTheTracker() async throws {

@@ -4,7 +4,7 @@
 // A model whose metadata disagrees with these numbers is refused (see ModelMetadata).
 
 /// The numbers of the frame layout (layout version 1): window, rate, lag, feature offsets, tolerances.
-public enum Layout {
+public enum Layout: Sendable {
     /// Layout version a model must carry in `com.smartposer.layout_version`.
     public static let version = 1
     /// Frames per model window (5 s).

@@ -4,7 +4,7 @@ import Foundation
 ///
 /// The one error type of the package. `description` and `errorDescription` (LocalizedError) give the same
 /// one-line message, so `error.localizedDescription` is readable in an app's UI or log.
-public enum SmartPoserError: Error, Equatable, CustomStringConvertible, LocalizedError {
+public enum SmartPoserError: Error, Equatable, CustomStringConvertible, LocalizedError, Sendable {
     /// A sample or value is not usable (NaN, not a unit quaternion, negative distance...).
     case invalidSample(field: String, index: Int?, reason: String)
     /// A phone sample whose timestamp is not after the previous one.

@@ -9,7 +9,7 @@ import Foundation
 ///   value); `uwbStale` when the hold is older than `uwbStaleLimit` or no reading arrived yet;
 /// - phone timestamps must increase; watch and UWB samples may arrive out of order (kept sorted), a repeated
 ///   timestamp is an error. After any error the assembler is unchanged.
-public struct FrameAssembler: FrameAssembling {
+public struct FrameAssembler: FrameAssembling, Sendable {
     public static let watchStaleLimit = 0.2
     public static let uwbStaleLimit = 1.0
     public static let watchWait = 0.12

@@ -9,7 +9,7 @@ import Foundation
 /// {"type":"uwb","t":12.3,"d":0.62,"phase":"live","rx":12.31}
 /// {"type":"end","samples":2,"over_limit":0}
 /// ```
-public enum SessionLogFormat {
+public enum SessionLogFormat: Sendable {
     public static let format = "smartposer-session"
     public static let version = 1
     /// runtime_ref's `MAX_LOG_BYTES`: about 8 hours of the three streams.
@@ -131,9 +131,9 @@ public final class SessionRecorder {
 
 /// A session log read back (``SessionLogReader``): the samples of each stream in file order with their phase
 /// and arrival time, bad lines counted by reason (the live session's value rules), and whether the end line
-/// was there.
+/// was there. Not Sendable: `header` holds the log's JSON header as decoded (`Any` values).
 public struct SessionLog {
-    public struct Recorded<Sample> {
+    public struct Recorded<Sample: Sendable>: Sendable {
         public var sample: Sample
         public var phase: LivePhase
         public var rx: Double
@@ -151,7 +151,7 @@ public struct SessionLog {
 
 /// Reads a session log, bounded as runtime_ref's reader: a regular file of at most `maxLogBytes`, lines of at
 /// most `maxLineBytes`; a bad header throws, a bad sample line is counted in `dropped` and skipped.
-public enum SessionLogReader {
+public enum SessionLogReader: Sendable {
     public static func read(_ url: URL) throws -> SessionLog {
         let attrs = try FileManager.default.attributesOfItem(atPath: url.path)
         guard (attrs[.type] as? FileAttributeType) == .typeRegular else { throw SmartPoserError.fixture("\(url.path): not a regular file") }

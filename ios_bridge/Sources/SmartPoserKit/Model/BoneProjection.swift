@@ -4,7 +4,7 @@ import Foundation
 /// the elbow moves along shoulder->elbow to `Layout.upperArmPerSpan` from the shoulder, the wrist along the
 /// network's elbow->wrist direction to `Layout.forearmPerSpan` from the new elbow (arm-span units).
 /// Exported Core ML models already contain it; the reference model applies it here.
-public enum BoneProjection {
+public enum BoneProjection: Sendable {
     public static func project(_ j: [Double]) -> [Double] {
         let s = Vec3(j[0], j[1], j[2]), e = Vec3(j[3], j[4], j[5]), w = Vec3(j[6], j[7], j[8])
         let u = e - s, f = w - e

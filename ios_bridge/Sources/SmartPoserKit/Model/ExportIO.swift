@@ -6,7 +6,7 @@
 ///   outputs `joints` [1, 9], `distance` [1].
 /// - `SmartPoserStreamingStateless` (iOS 16/17): inputs `frame` [1, 25], `window_in` [1, 125, 25];
 ///   outputs `joints` [1, 9], `distance` [1], `window_out` [1, 125, 25].
-public enum ExportIO {
+public enum ExportIO: Sendable {
     public static let frame = "frame"
     public static let windowIn = "window_in"
     public static let windowOut = "window_out"

@@ -4,7 +4,8 @@ import Foundation
 /// A stateless `WindowPoseModel`; `streaming()` makes it a `StreamingPoseModel` for `SmartPoserSession`.
 /// Like runtime_ref, it computes only what frame `outputIndex` needs: the corrector and the pose network's
 /// lower layers in full, the last layer forward over 0...index and backward over index..<T.
-public final class ReferencePoseModel: WindowPoseModel {
+/// Sendable: immutable once loaded, so one instance may serve any number of sessions on any threads.
+public final class ReferencePoseModel: WindowPoseModel, Sendable {
     public let window: Int
     public let outputIndex: Int
     let corrector: [(LSTMDirection, LSTMDirection)]

@@ -26,3 +26,7 @@ public final class RollingWindowModel: StreamingPoseModel {
 
     public func reset() { rolling.reset() }
 }
+
+/// The rolling window is mutable state without a lock: it stays in one isolation domain.
+@available(*, unavailable, message: "a RollingWindowModel's rolling window belongs to one isolation domain (its session's)")
+extension RollingWindowModel: Sendable {}

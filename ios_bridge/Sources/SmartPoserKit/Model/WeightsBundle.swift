@@ -3,9 +3,9 @@ import Foundation
 /// The weights bundle as JSON (`python -m smartposer.ios_bridge.fixtures` / `smartposer fixtures` writes it
 /// from the same arrays as runtime_ref's weights.npz; torch's parameter names). JSON keys are snake_case,
 /// mapped by `CodingKeys`.
-public struct WeightsBundle: Decodable {
+public struct WeightsBundle: Decodable, Sendable {
     /// The architecture and layout the weights were trained for.
-    public struct Config: Decodable, Equatable {
+    public struct Config: Decodable, Equatable, Sendable {
         public var nFeatures: Int, correctorHidden: Int, correctorLayers: Int, poseHidden: Int, poseLayers: Int
         public var nOutputs: Int, window: Int, outputIndex: Int, layoutVersion: Int
         /// 1 (or absent, as in bundles from before bone projection): joints are projected onto the bone lengths.
@@ -19,7 +19,7 @@ public struct WeightsBundle: Decodable {
     }
 
     /// One tensor: its shape and its values, row-major.
-    public struct Tensor: Decodable {
+    public struct Tensor: Decodable, Sendable {
         public var shape: [Int]
         public var data: [Double]
     }

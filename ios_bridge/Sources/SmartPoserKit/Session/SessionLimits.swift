@@ -1,7 +1,7 @@
 /// The bounds of `SmartPoserSession`, the constants of runtime_ref/live_session.py (the conformance fixture
 /// carries them and ConformanceFixtureTests compares): what a sample's values may be, and how much the
 /// session keeps while it waits for calibration. The quaternion rule is `Layout.quaternionNormTolerance`.
-public enum SessionLimits {
+public enum SessionLimits: Sendable {
     /// A component of user acceleration beyond this (g) is not a measurement (a watch's accelerometer range).
     public static let maxAccelerationG = 16.0
     /// A UWB distance beyond this (metres) is not a distance (Nearby Interaction's useful range is ~9 m).

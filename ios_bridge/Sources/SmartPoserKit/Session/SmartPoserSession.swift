@@ -20,7 +20,11 @@ import Foundation
 /// `calibrate(...)` skips that. A silence of more than
 /// `SessionLimits.maxGap` between frames restarts the model's warm-up. Only configuration errors
 /// throw: a model of another window or lag, an implausible arm span or bone length.
-/// Not thread-safe: push from one serial queue.
+///
+/// Not Sendable (its conformance is unavailable, below): the compiler keeps a session, and the model it
+/// drives, in one isolation domain, so two threads or tasks can never push into it at once. Use it
+/// synchronously from one place (tests, benchmarks, an app's own serial context), or hand it to a
+/// `SmartPoserTracker` (an actor), which gives the poses as an `AsyncStream`.
 public final class SmartPoserSession: SampleSink {
     public let model: StreamingPoseModel
     public let encoder: any FeatureEncoding
@@ -298,3 +302,8 @@ public final class SmartPoserSession: SampleSink {
         return poses
     }
 }
+
+/// A session is mutable state without a lock: it must never be shared across isolation domains (hand it
+/// over with `sending`, as `SmartPoserTracker.init` takes it).
+@available(*, unavailable, message: "a SmartPoserSession belongs to one isolation domain; share it through a SmartPoserTracker")
+extension SmartPoserSession: Sendable {}

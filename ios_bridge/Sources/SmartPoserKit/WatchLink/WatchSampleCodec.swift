@@ -15,7 +15,7 @@ import Foundation
 /// magic or version, a count of 0 or above `maxSamples`, and data shorter (truncated) or longer
 /// (oversized) than the count says; it never traps. Values are carried as sent: the frame assembler
 /// checks timestamps, quaternions and finiteness when the samples are fed.
-public enum WatchSampleCodec {
+public enum WatchSampleCodec: Sendable {
     public static let magic: [UInt8] = [0x53, 0x50, 0x57]
     public static let version: UInt8 = 1
     /// The largest batch a message may carry (2.6 s at 25 Hz).

@@ -10,18 +10,20 @@ import CoreML
 /// size in bytes and a 64-bit FNV-1a digest of every file (relative path and contents). Any change to the
 /// package (a new export, new weights, new metadata) gives a new key; the entry of an older key with the
 /// same name is removed when the new one is stored. The digest is for cache identity, not security.
-public final class CompiledModelCache {
+/// Sendable: models may be loaded from any task (the count of compiles is kept under a lock).
+public final class CompiledModelCache: Sendable {
     /// The folder holding `<name>-<version>-<size>-<digest>.mlmodelc` entries.
     public let directory: URL
-    private let compile: (URL) throws -> URL
+    private let compile: @Sendable (URL) throws -> URL
+    private let compiles = Locked(0)
     /// How many times this cache compiled a model (tests and diagnostics).
-    public private(set) var compileCount = 0
+    public var compileCount: Int { compiles.current }
 
     /// - Parameters:
     ///   - directory: where entries live (created when needed).
     ///   - compile: the compiler; Core ML's `MLModel.compileModel(at:)` by default (its output is a
     ///     temporary `.mlmodelc`, moved into the cache).
-    public init(directory: URL, compile: @escaping (URL) throws -> URL = CompiledModelCache.coreMLCompile) {
+    public init(directory: URL, compile: @escaping @Sendable (URL) throws -> URL = CompiledModelCache.coreMLCompile) {
         self.directory = directory
         self.compile = compile
     }
@@ -84,7 +86,7 @@ public final class CompiledModelCache {
         let target = directory.appendingPathComponent(key + ".mlmodelc", isDirectory: true)
         if fm.fileExists(atPath: target.path) { return target }
         let fresh = try compile(package)
-        compileCount += 1
+        compiles.withLock { $0 += 1 }
         do {
             try fm.createDirectory(at: directory, withIntermediateDirectories: true)
             let prefix = package.deletingPathExtension().lastPathComponent + "-v"

@@ -13,6 +13,10 @@ import CoreML
 /// layout version) and its inputs and outputs must be the names and shapes of `ExportIO`; otherwise
 /// `SmartPoserError.modelMismatch` is thrown. On Linux the same code compiles against a stand-in of
 /// Core ML (Apple/StandIns) and is tested with fake models.
+///
+/// Not Sendable (its conformance is unavailable, below): the model's state (the `MLState` or the window) is
+/// owned by one isolation domain, the session's. Inside a `SmartPoserTracker` every prediction runs on the
+/// tracker's actor, off the caller's (an app's main actor).
 public final class CoreMLPoseModel: StreamingPoseModel {
     public let window = Layout.window
     public let outputLag = Layout.outputLag
@@ -134,3 +138,7 @@ public final class CoreMLPoseModel: StreamingPoseModel {
         return pushed > outputLag ? (joints, d[[0]].doubleValue) : nil
     }
 }
+
+/// The Core ML state must stay in one isolation domain: predictions that read and write it cannot overlap.
+@available(*, unavailable, message: "a CoreMLPoseModel's Core ML state belongs to one isolation domain (its session's)")
+extension CoreMLPoseModel: Sendable {}
