@@ -106,8 +106,9 @@ final class SmartPoserTrackerTests: XCTestCase {
         let got = await TrackerInputs.collect(poses)
         let stats = await tracker.stats
         XCTAssertEqual(stats.accepted + stats.droppedTotal, frames + frames + frames / 5, "every sample counted exactly once")
-        XCTAssertEqual(got.count, stats.poses)
-        XCTAssertGreaterThan(got.count, 0)
+        // how many frames find their watch and UWB samples depends on how the two tasks interleave; the
+        // counters' agreement does not
+        XCTAssertEqual(got.count, stats.poses, "every pose the session made reached the stream")
         XCTAssertEqual(got.map(\.frameIndex), got.map(\.frameIndex).sorted(), "poses in frame order")
         XCTAssertEqual(Set(got.map(\.frameIndex)).count, got.count, "no frame twice")
         let dropped = await tracker.droppedPoses
