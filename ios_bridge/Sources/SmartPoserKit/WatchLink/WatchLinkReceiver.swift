@@ -53,9 +53,9 @@ public final class WatchLinkReceiver: NSObject, WCSessionDelegate, @unchecked Se
     }
 
     /// The watch samples of every batch from now on, in order of arrival, until the stream's consumer goes
-    /// away (cancelled, or the stream released), which detaches the link from the session (`activate()`
-    /// attaches it again; the watch keeps sending, the phone no longer takes it), or `stop()`. The receiver
-    /// becomes the session's delegate (activate the session once, with `activate()`). At most
+    /// away (cancelled, or the stream released), which detaches the link from the session (`activate()` or a
+    /// new `samples` attaches it again; the watch keeps sending, the phone no longer takes it), or `stop()`.
+    /// The receiver becomes the session's delegate and activates the session if it is not active. At most
     /// `StreamLimits.sampleBuffer` are held for a slow consumer (the newest; the others are counted in
     /// `droppedSamples`).
     public var samples: AsyncStream<WatchSample> {
@@ -87,6 +87,7 @@ public final class WatchLinkReceiver: NSObject, WCSessionDelegate, @unchecked Se
         lock.lock()
         defer { lock.unlock() }
         session.delegate = self
+        if session.activationState != .activated { session.activate() }
     }
 
     private func detach() {
