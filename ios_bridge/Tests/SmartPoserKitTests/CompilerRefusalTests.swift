@@ -51,6 +51,26 @@ final class CompilerRefusalTests: XCTestCase {
         XCTAssertEqual(r.status, 0, r.diagnostics)
     }
 
+    /// The README's Swift snippet compiles as written (Swift 6 language mode), with its free names declared.
+    func testTheReadmesSwiftSnippetCompiles() throws {
+        let readme = URL(fileURLWithPath: #filePath).deletingLastPathComponent().deletingLastPathComponent()
+            .deletingLastPathComponent().deletingLastPathComponent().appendingPathComponent("README.md")
+        let text = try String(contentsOf: readme, encoding: .utf8)
+        let swift = try XCTUnwrap(text.components(separatedBy: "```swift\n").dropFirst().first?.components(separatedBy: "```").first,
+                                  "README.md has no ```swift block")
+        XCTAssertTrue(swift.contains("for await pose in tracker.poses"), "the README shows the async API")
+        let r = try compile("""
+            import SmartPoserKit
+            func show(_ pose: Pose) {}
+            func readme(stored: Calibration, link: WatchLinkReceiver, uwb: UWBSource, mine: SmartPoserSession,
+                        p: PhoneSample, w: WatchSample) async throws {
+            \(swift)
+            _ = poses
+            }
+            """)
+        XCTAssertEqual(r.status, 0, r.diagnostics)
+    }
+
     func testTwoTasksCannotShareASession() throws {
         let r = try compile("""
             import SmartPoserKit
