@@ -126,6 +126,31 @@ final class CoreMLStandInTests: XCTestCase {
         return pkg
     }
 
+    /// Loading (compile and load) runs off the caller's actor: an app's main actor awaits it.
+    @MainActor
+    func testLoadRunsOffTheCallersActor() async throws {
+        XCTAssertTrue(Thread.isMainThread, "the test runs on the main actor")
+        let tmp = FileManager.default.temporaryDirectory.appendingPathComponent("smartposer-load-\(UUID().uuidString)")
+        defer { try? FileManager.default.removeItem(at: tmp) }
+        let pkg = try makePackage(in: tmp, version: "0.9.0", weights: [4, 5, 6])
+        let onMain = Locked<[Bool]>([])
+        let cache = CompiledModelCache(directory: tmp.appendingPathComponent("cache")) { url in
+            onMain.withLock { $0.append(Thread.isMainThread) }
+            let out = tmp.appendingPathComponent("compiled.mlmodelc")
+            try FileManager.default.createDirectory(at: out, withIntermediateDirectories: true)
+            return out
+        }
+        MLModel.standInLoader = { _, _ in
+            onMain.withLock { $0.append(Thread.isMainThread) }
+            return FakeStreamingModel(stateful: true).behavior
+        }
+        defer { MLModel.standInLoader = nil }
+        let model = try await CoreMLPoseModel.load(url: pkg, cache: cache)
+        XCTAssertEqual(onMain.current, [false, false], "compiled and loaded, both off the main thread")
+        XCTAssertTrue(model.isStateful)
+        XCTAssertNil(try model.push(frame: frame(0)), "a working model, the caller's to use")
+    }
+
     func testCacheKeyOfTheRealExportCarriesItsToolkitVersion() throws {
         // the package's bundled export (Resources/DefaultModel, written by the converter like any export):
         // the fixtures write their own Core ML packages on Apple platforms only
