@@ -54,21 +54,73 @@ final class SmartPoserTrackerTests: XCTestCase {
         XCTAssertEqual(stats, sync.stats, "a slow consumer changes what it sees, not what the session counted")
     }
 
+    /// The user goes through the still and T-pose phases and then moves: the tracker tags each typed sample
+    /// with its phase at the time, so the session calibrates from the first two and tracks the third, exactly
+    /// as a synchronous session given the same tags.
     func testTrackerTagsTypedSamplesWithItsPhase() async throws {
-        // a live phone sample waits for calibration; one in the still phase is kept for it (the session's rules)
+        let cal = CalibrationSamples()
+        func pairs(_ phone: [DeviceSample], _ watch: [DeviceSample]) -> [SampleInput] {
+            zip(phone, watch).flatMap { [SampleInput.phone($0), .watch($1)] }
+        }
+        func later(_ input: SampleInput) -> SampleInput {  // live samples from t = 10 s on
+            switch input {
+            case var .phone(s): s.timestamp += 10; return .phone(s)
+            case var .watch(s): s.timestamp += 10; return .watch(s)
+            case var .uwb(s): s.timestamp += 10; return .uwb(s)
+            case .event: return input
+            }
+        }
+        let plan: [(phase: LivePhase, inputs: [SampleInput])] = [
+            (.still, pairs(cal.stillPhone, cal.stillWatch)), (.tpose, pairs(cal.tposePhone, cal.tposeWatch)),
+            (.live, TrackerInputs.steady(frames: 40).map(later)),
+        ]
+        // the steps, with the phase switch before the first sample of each phase
+        let steps = plan.flatMap { phase, inputs in inputs.enumerated().map { (switchTo: $0.offset == 0 ? phase : nil, input: $0.element) } }
+
+        let sync = try SmartPoserSession(model: FixedArmModel(), armSpan: 1.7)
+        var syncPoses: [Pose] = []
+        for (phase, inputs) in plan {
+            for input in inputs {
+                switch input {
+                case let .phone(s): syncPoses += sync.push(phone: s, phase: phase)
+                case let .watch(s): syncPoses += sync.push(watch: s, phase: phase)
+                case let .uwb(s): syncPoses += sync.push(uwb: s, phase: phase)
+                case let .event(e): syncPoses += sync.push(e)
+                }
+            }
+        }
+        syncPoses += sync.finish()
+
+        let box = Locked<SmartPoserTracker?>(nil)
+        let next = Locked(0)
+        // a source made on demand: it switches the phase when it reaches a new one, after every earlier sample
+        // was taken (the tracker awaits each delivery before asking for the next)
+        let user = SampleSource(name: "user") {
+            AsyncStream(unfolding: {
+                let k = next.withLock { n in
+                    defer { n += 1 }
+                    return n
+                }
+                guard k < steps.count else { return nil }
+                if let phase = steps[k].switchTo { await box.current?.setPhase(phase) }
+                return steps[k].input
+            })
+        }
         let session = try SmartPoserSession(model: FixedArmModel(), armSpan: 1.7)
-        let (inputs, feed) = AsyncStream.makeStream(of: SampleInput.self)
-        let tracker = SmartPoserTracker(session: session, sources: [SampleSource(name: "test") { inputs }], phase: .still)
-        let phase = await tracker.phase
-        XCTAssertEqual(phase, .still)
-        let poses = tracker.poses
-        feed.yield(.phone(TrackerInputs.phone(0)))
-        feed.finish()
-        _ = await TrackerInputs.collect(poses)
+        let tracker = SmartPoserTracker(session: session, sources: [user], phase: .idle)
+        box.withLock { $0 = tracker }
+        defer { box.withLock { $0 = nil } }
+        let poses = await TrackerInputs.collect(tracker.poses)
         let stats = await tracker.stats
-        XCTAssertEqual(stats.accepted, 1)
+        let phase = await tracker.phase
         let calibration = await tracker.calibration
-        XCTAssertNil(calibration, "a still-phase sample alone does not calibrate")
+        XCTAssertEqual(phase, .live)
+        XCTAssertEqual(calibration, sync.calibration)
+        XCTAssertNotNil(calibration, "calibrated from the still and T-pose samples")
+        XCTAssertEqual(stats.calibrationsFailed, 0)
+        XCTAssertEqual(stats, sync.stats)
+        XCTAssertEqual(poses, syncPoses)
+        XCTAssertGreaterThan(poses.count, 20)
     }
 
     /// Two producers at once: each feeds its stream from its own task, the tracker takes both. Every sample is
@@ -113,6 +165,23 @@ final class SmartPoserTrackerTests: XCTestCase {
         XCTAssertEqual(Set(got.map(\.frameIndex)).count, got.count, "no frame twice")
         let dropped = await tracker.droppedPoses
         XCTAssertEqual(dropped, 0)
+    }
+
+    func testReleasingThePosesStreamEndsTheRunAndItsSources() async throws {
+        let session = try SmartPoserSession(model: FixedArmModel(), armSpan: 1.7, calibration: TrackerInputs.calibration)
+        let (inputs, feed) = AsyncStream.makeStream(of: SampleInput.self)
+        let tracker = SmartPoserTracker(session: session, sources: [SampleSource(name: "endless") { inputs }])
+        do {
+            var poses = tracker.poses.makeAsyncIterator()
+            for input in TrackerInputs.steady(frames: 10) { feed.yield(input) }
+            _ = await poses.next()  // a pose: the run is going
+        }  // the consumer breaks off: stream and iterator released, nobody cancelled anything
+        await tracker.waitUntilFinished()
+        let running = await tracker.isRunning
+        XCTAssertFalse(running)
+        guard case .terminated = feed.yield(.phone(TrackerInputs.phone(99))) else {
+            return XCTFail("the source's stream must have been ended with the run")
+        }
     }
 
     func testStopEndsTheRunAndFinishesThePoses() async throws {

@@ -112,7 +112,11 @@ public final class WatchLinkReceiver: NSObject, WCSessionDelegate, @unchecked Se
 
     #if os(iOS) || !canImport(Darwin)
     public func sessionDidBecomeInactive(_ session: WCSession) {}
-    public func sessionDidDeactivate(_ session: WCSession) { session.activate() }  // switching watches
+    public func sessionDidDeactivate(_ session: WCSession) {  // switching watches
+        lock.lock()
+        defer { lock.unlock() }
+        session.activate()
+    }
     #endif
 }
 #endif
