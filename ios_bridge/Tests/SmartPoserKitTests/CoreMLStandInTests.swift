@@ -126,6 +126,31 @@ final class CoreMLStandInTests: XCTestCase {
         return pkg
     }
 
+    /// Loading (compile and load) runs off the caller's actor: an app's main actor awaits it.
+    @MainActor
+    func testLoadRunsOffTheCallersActor() async throws {
+        XCTAssertTrue(Thread.isMainThread, "the test runs on the main actor")
+        let tmp = FileManager.default.temporaryDirectory.appendingPathComponent("smartposer-load-\(UUID().uuidString)")
+        defer { try? FileManager.default.removeItem(at: tmp) }
+        let pkg = try makePackage(in: tmp, version: "0.9.0", weights: [4, 5, 6])
+        let onMain = Locked<[Bool]>([])
+        let cache = CompiledModelCache(directory: tmp.appendingPathComponent("cache")) { url in
+            onMain.withLock { $0.append(Thread.isMainThread) }
+            let out = tmp.appendingPathComponent("compiled.mlmodelc")
+            try FileManager.default.createDirectory(at: out, withIntermediateDirectories: true)
+            return out
+        }
+        MLModel.standInLoader = { _, _ in
+            onMain.withLock { $0.append(Thread.isMainThread) }
+            return FakeStreamingModel(stateful: true).behavior
+        }
+        defer { MLModel.standInLoader = nil }
+        let model = try await CoreMLPoseModel.load(url: pkg, cache: cache)
+        XCTAssertEqual(onMain.current, [false, false], "compiled and loaded, both off the main thread")
+        XCTAssertTrue(model.isStateful)
+        XCTAssertNil(try model.push(frame: frame(0)), "a working model, the caller's to use")
+    }
+
     func testCacheKeyOfTheRealExportCarriesItsToolkitVersion() throws {
         // the package's bundled export (Resources/DefaultModel, written by the converter like any export):
         // the fixtures write their own Core ML packages on Apple platforms only
@@ -142,26 +167,25 @@ final class CoreMLStandInTests: XCTestCase {
         let tmp = FileManager.default.temporaryDirectory.appendingPathComponent("smartposer-cache-\(UUID().uuidString)")
         defer { try? FileManager.default.removeItem(at: tmp) }
         let pkg = try makePackage(in: tmp, version: "0.9.0", weights: [1, 2, 3])
-        var compiles = 0
+        let compiled = Locked(0)  // the compiler is @Sendable: models may load on any task
         let cache = CompiledModelCache(directory: tmp.appendingPathComponent("cache")) { url in
-            compiles += 1
-            let out = tmp.appendingPathComponent("compiled-\(compiles).mlmodelc")
+            let n = compiled.withLock { $0 += 1; return $0 }
+            let out = tmp.appendingPathComponent("compiled-\(n).mlmodelc")
             try FileManager.default.createDirectory(at: out, withIntermediateDirectories: true)
             try Data(url.lastPathComponent.utf8).write(to: out.appendingPathComponent("model.espresso"))
             return out
         }
-        let fake = FakeStreamingModel(stateful: false)
-        var loaded: [(URL, MLModelConfiguration)] = []
-        MLModel.standInLoader = { url, config in
-            loaded.append((url, config))
-            return fake.behavior
+        let urls = Locked<[URL]>([])  // the loader may run on any thread: it is @Sendable
+        MLModel.standInLoader = { url, _ in
+            urls.withLock { $0.append(url) }
+            return FakeStreamingModel(stateful: false).behavior
         }
         defer { MLModel.standInLoader = nil }
 
         let mine = MLModelConfiguration()
         mine.computeUnits = .all
         let m1 = try CoreMLPoseModel(url: pkg, configuration: mine, cache: cache)
-        XCTAssertEqual(compiles, 1)
+        XCTAssertEqual(compiled.current, 1)
         XCTAssertEqual(mine.computeUnits, .all, "the caller's configuration is not modified")
         XCTAssertFalse(m1.model.configuration === mine, "the model holds a copy")
         XCTAssertEqual(m1.model.configuration.computeUnits, .all, "the caller's choice is respected")
@@ -169,21 +193,22 @@ final class CoreMLStandInTests: XCTestCase {
         XCTAssertEqual(m1.model.configuration.computeUnits, .all, "later changes to the caller's object do not reach the model")
 
         let m2 = try CoreMLPoseModel(url: pkg, cache: cache)
-        XCTAssertEqual(compiles, 1, "the same package version is compiled once")
+        XCTAssertEqual(compiled.current, 1, "the same package version is compiled once")
         XCTAssertEqual(cache.compileCount, 1)
         XCTAssertEqual(m2.model.configuration.computeUnits, .cpuOnly, "the default configuration is CPU-only")
-        XCTAssertEqual(loaded.map { $0.0 }, [loaded[0].0, loaded[0].0], "both load the cached .mlmodelc")
-        XCTAssertTrue(loaded[0].0.path.hasPrefix(cache.directory.path))
+        let loaded = urls.current
+        XCTAssertEqual(loaded, [loaded[0], loaded[0]], "both load the cached .mlmodelc")
+        XCTAssertTrue(loaded[0].path.hasPrefix(cache.directory.path))
         let key = try cache.key(for: pkg)
         XCTAssertTrue(key.contains("-v0.9.0-"), key)
 
         // a new export (new weights) is a new version: compiled again, the old entry replaced
         try Data([9, 9, 9, 9]).write(to: pkg.appendingPathComponent("Data/com.apple.CoreML/weight.bin"))
         _ = try CoreMLPoseModel(url: pkg, cache: cache)
-        XCTAssertEqual(compiles, 2)
+        XCTAssertEqual(compiled.current, 2)
         XCTAssertEqual(try FileManager.default.contentsOfDirectory(atPath: cache.directory.path).count, 1)
         _ = try CoreMLPoseModel(url: pkg, cache: cache)
-        XCTAssertEqual(compiles, 2)
+        XCTAssertEqual(compiled.current, 2)
 
         // without a loader (a real Linux box) loading is a package error, not a crash
         MLModel.standInLoader = nil
