@@ -32,6 +32,20 @@ class ProcessedRecording:
     family: np.ndarray | None  # (T,)
     gt_phone_m: np.ndarray | None = None  # (T, 3), in the frame of gt_joints_m
 
+    @property
+    def true_joints_m(self) -> np.ndarray:
+        """``gt_joints_m``, for code that trains or scores on it: a recording without it is refused by name."""
+        if self.gt_joints_m is None:
+            raise RecordingError(f"{self.source}: no 'gt_joints_m'; training and evaluation need ground truth")
+        return self.gt_joints_m
+
+    @property
+    def true_distance_m(self) -> np.ndarray:
+        """``gt_distance_m``, refused by name where it is missing (as ``true_joints_m``)."""
+        if self.gt_distance_m is None:
+            raise RecordingError(f"{self.source}: no 'gt_distance_m'; training and evaluation need ground truth")
+        return self.gt_distance_m
+
 
 def frame_features(frames: list[AssembledFrame], calibration: Calibration, arm_span: float) -> np.ndarray:
     """Assembled frames (each with a UWB distance) -> calibrated (N, 25) feature frames."""

@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import torch
 from torch.optim.swa_utils import AveragedModel
@@ -169,11 +170,11 @@ def run_average(
         log(f"validation: {len(val)} sessions {where}, prepared in {time.perf_counter() - t0:.1f} s")
         to_cm = layout.REPORT_ARM_SPAN_M * 100
         for ck in checkpoints:
-            result.validation_cm[str(ck.path)] = validation_mpjpe(ck.model, val, imu_only) * to_cm
-        result.validation_cm["average"] = validation_mpjpe(model, val, imu_only) * to_cm
+            result.validation_cm[str(ck.path)] = validation_mpjpe(ck.model, val, result.imu_only) * to_cm
+        result.validation_cm["average"] = validation_mpjpe(model, val, result.imu_only) * to_cm
     # provenance says only what every input says: trained if all were, their data if they share it
     sources = sorted({str(ck.meta.get("data", "not recorded")) for ck in checkpoints})
-    meta = {
+    meta: dict[str, Any] = {
         "trained": "yes"
         if all(ck.meta.get("trained") == "yes" for ck in checkpoints)
         else "not recorded for every input",

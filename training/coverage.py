@@ -14,6 +14,7 @@ for this sensing setup (the watch's reach around the body; the pocket phone's or
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -114,7 +115,7 @@ class Coverage:
 
 
 def coverage(
-    items: list[Motion | Recording], arm_bins: np.ndarray = ARM_BINS, thigh_bins: np.ndarray = THIGH_BINS
+    items: Sequence[Motion | Recording], arm_bins: np.ndarray = ARM_BINS, thigh_bins: np.ndarray = THIGH_BINS
 ) -> Coverage:
     """Histograms over all frames of ``items`` (a recording's calibration frames, family 0, left out).
     Values outside the bins are counted in the end bins."""

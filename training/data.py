@@ -144,7 +144,8 @@ def recording_files(folder: str | os.PathLike) -> list[Path]:
     folder = Path(folder)
     if not folder.is_dir():
         raise RecordingError(f"{folder}: data folder not found")
-    files, skipped = [], []
+    files: list[Path] = []
+    skipped: list[Path] = []
     for f in sorted(folder.glob("*.npz")):
         (skipped if f.name.startswith(".") else files).append(f)
     if skipped:  # .tmp-*.npz: a write that was killed; hidden files are never recordings we wrote
@@ -194,8 +195,8 @@ def windows(recs: list[ProcessedRecording], window: int, offset: int = 0) -> dic
         for start in range(offset, T - window + 1, window):
             sl = slice(start, start + window)
             feats.append(r.features[sl])
-            joints.append(r.gt_joints_m[sl].reshape(window, layout.N_OUTPUTS) / r.arm_span_m)
-            dist.append(r.gt_distance_m[sl] / r.arm_span_m)
+            joints.append(r.true_joints_m[sl].reshape(window, layout.N_OUTPUTS) / r.arm_span_m)
+            dist.append(r.true_distance_m[sl] / r.arm_span_m)
             phone.append(np.full((window, 3), np.nan) if r.gt_phone_m is None else r.gt_phone_m[sl] / r.arm_span_m)
     if not feats:
         return {

@@ -158,17 +158,18 @@ def evaluate(
         if imu_only:
             feats[:, 0] = 0.0
         joints, distance = runtime.predict_recording(feats)
-        k = np.arange(len(joints))
+        k: np.ndarray = np.arange(len(joints))
         scored = k + lag >= W - 1  # window full of real frames
         k = k[scored]
-        true_up, true_fo = _segment_lengths(r.gt_joints_m[k])
+        true_j, true_d = r.true_joints_m[k], r.true_distance_m[k]
+        true_up, true_fo = _segment_lengths(true_j)
         bones = (
             BoneLengths(float(np.median(true_up)), float(np.median(true_fo)))
             if measured_bones
             else BoneLengths.for_wearer(r.arm_span_m)
         )
         pred = joints_in_metres(joints[scored], r.arm_span_m, bones, bool(runtime.config.project_bones))
-        err = np.linalg.norm(pred - r.gt_joints_m[k], axis=-1) * 100
+        err = np.linalg.norm(pred - true_j, axis=-1) * 100
         pred_up, pred_fo = _segment_lengths(pred)
         corrected = distance[scored] * r.arm_span_m
         ev.wearers.append(
@@ -176,12 +177,12 @@ def evaluate(
                 wearer=r.wearer,
                 joint_cm=err,
                 family=r.family[k] if r.family is not None else np.full(len(k), 1),
-                raw_cm=np.abs(r.raw_distance_m[k] - r.gt_distance_m[k]) * 100,
-                corrected_cm=np.abs(corrected - r.gt_distance_m[k]) * 100,
+                raw_cm=np.abs(r.raw_distance_m[k] - true_d) * 100,
+                corrected_cm=np.abs(corrected - true_d) * 100,
                 t=r.t[k],
                 raw_m=r.raw_distance_m[k],
                 corrected_m=corrected,
-                true_m=r.gt_distance_m[k],
+                true_m=true_d,
                 upper_rel=np.abs(pred_up - true_up) / true_up,
                 fore_rel=np.abs(pred_fo - true_fo) / true_fo,
             )
@@ -505,12 +506,12 @@ def constant_pose_baseline(
     errs = []
     for r, w in zip(recs, ev.wearers):
         k = np.searchsorted(r.t, w.t)
-        errs.append(np.linalg.norm(mean * r.arm_span_m - r.gt_joints_m[k], axis=-1)[:, 1:].ravel() * 100)
+        errs.append(np.linalg.norm(mean * r.arm_span_m - r.true_joints_m[k], axis=-1)[:, 1:].ravel() * 100)
     return float(np.median(np.concatenate(errs)))
 
 
 def _mean_pose(train: list[ProcessedRecording]) -> np.ndarray:
-    return np.concatenate([r.gt_joints_m / r.arm_span_m for r in train]).mean(0)
+    return np.concatenate([r.true_joints_m / r.arm_span_m for r in train]).mean(0)
 
 
 @functools.lru_cache(maxsize=1)

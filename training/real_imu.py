@@ -359,6 +359,7 @@ def measure(s: ImuSet) -> SensorFigures:
         m, u = max(((m, u) for m, u in zip(mags, s.use)), key=lambda mu: mu[1].sum())
         f, psd_sum = signal.welch(m[u], fs=s.rate_hz, nperseg=min(nper, int(u.sum())), detrend="constant")
         weight = 1
+    assert f is not None  # set by welch on either path
     psd = psd_sum / weight
     df = f[1] - f[0]
     bands = {}

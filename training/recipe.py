@@ -22,12 +22,15 @@ import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn, cast
 
 import numpy as np
 
 from smartposer.runtime_ref.errors import DatasetTooSmall, UsageError
 from smartposer.runtime_ref.files import atomic_write, check_replaceable, json_with_keys
+
+if TYPE_CHECKING:
+    from smartposer.export.model import SmartPoser
 
 logger = logging.getLogger(__name__)
 
@@ -673,7 +676,11 @@ def train_model(
             average_from=st.average_from,
             threads=threads,
         )
-        res = train(tr, va, cfg, progress=False, log=lambda m, name=st.name: log(f"[{kind}/{name}] {m}"), init=model)
+
+        def stage_log(m: str, name: str = st.name) -> None:
+            log(f"[{kind}/{name}] {m}")
+
+        res = train(tr, va, cfg, progress=False, log=stage_log, init=model)
         model, kept = res.model, st.name
         if st.name in r.average:
             mean = AveragedModel(model) if mean is None else mean
@@ -694,14 +701,15 @@ def train_model(
     assert model is not None
     best_val = validation_mpjpe(model, va, imu_only)
     if mean is not None:
-        mean_val = validation_mpjpe(mean.module, va, imu_only)
+        averaged = cast("SmartPoser", mean.module)  # AveragedModel's deep copy of the SmartPoser it was built on
+        mean_val = validation_mpjpe(averaged, va, imu_only)
         log(
             f"[{kind}] the mean of stages {', '.join(r.average)}: validation {mean_val * cm:.2f} cm against the last "
             f"stage's {best_val * cm:.2f}"
         )
         history.append({"stage": "average of " + "+".join(r.average), "val_cm_at_1p7m": round(mean_val * cm, 3)})
         if mean_val < best_val:
-            model, best_val, kept = mean.module.eval(), mean_val, "the mean of stages " + ", ".join(r.average)
+            model, best_val, kept = averaged.eval(), mean_val, "the mean of stages " + ", ".join(r.average)
     seconds = time.perf_counter() - t0
     out = out_dir / FILES[kind]
     meta = {

@@ -109,6 +109,13 @@ def _span(log_: SessionLog, phase: str) -> np.ndarray:
     return np.array([t.min(), t.max()])
 
 
+def _column(values: np.ndarray | None, name: str, where: str) -> np.ndarray:
+    """A stream's column the recording needs (the reader fills it for that kind; a log built otherwise may not)."""
+    if values is None:
+        raise SessionLogError(f"{where}: no {name} samples")
+    return values
+
+
 def session_recording(log_: SessionLog, wearer: str = "") -> Recording:
     """The session's streams as a recording without ground truth: each stream in time order (repeated
     timestamps dropped), the calibration spans from the samples tagged ``still`` and ``tpose``, arrival times
@@ -127,13 +134,13 @@ def session_recording(log_: SessionLog, wearer: str = "") -> Recording:
     rec = Recording(
         arm_span_m=log_.arm_span,
         phone_t=log_.phone.t[ip],
-        phone_quat=log_.phone.quat[ip],
-        phone_acc_g=log_.phone.acc_g[ip],  # type: ignore[index]
+        phone_quat=_column(log_.phone.quat, "phone quat", where)[ip],
+        phone_acc_g=_column(log_.phone.acc_g, "phone acc_g", where)[ip],
         watch_t=w.t[iw],
-        watch_quat=w.quat[iw],
-        watch_acc_g=w.acc_g[iw],  # type: ignore[index]
+        watch_quat=_column(w.quat, "watch quat", where)[iw],
+        watch_acc_g=_column(w.acc_g, "watch acc_g", where)[iw],
         uwb_t=u.t[iu],
-        uwb_distance_m=u.distance_m[iu],  # type: ignore[index]
+        uwb_distance_m=_column(u.distance_m, "uwb distance_m", where)[iu],
         calib_still=_span(log_, "still"),
         calib_tpose=_span(log_, "tpose"),
         watch_arrival_t=np.maximum(w.rx[iw] - delay, w.t[iw]),

@@ -149,7 +149,9 @@ class Windows:
             yield part, n
 
 
-def _val_sums(model: SmartPoser, batches: Iterator[Batch], imu_only: bool, device: torch.device) -> tuple[float, float]:
+def _val_sums(
+    model: torch.nn.Module, batches: Iterator[Batch], imu_only: bool, device: torch.device
+) -> tuple[float, float]:
     """(sum of per-joint errors, number of them) over ``batches``."""
     total, count = 0.0, 0
     with torch.no_grad():

@@ -83,7 +83,7 @@ class GlobalBatchShards(Sampler[list[int]]):
     ``global_sizes`` gives each batch's global size (the loss of a share is weighted by its part of it)."""
 
     def __init__(self, n: int, batch_size: int, rank: int = 0, world_size: int = 1) -> None:
-        self.order = np.arange(n)
+        self.order: np.ndarray = np.arange(n)
         self.batch_size, self.rank, self.world_size = batch_size, rank, world_size
 
     def __iter__(self) -> Iterator[list[int]]:
@@ -139,7 +139,8 @@ class FolderWindows(IterableDataset):
             raise RecordingError(f"shuffle buffer of {buffer} windows: need at least 1")
         self.files, self.window, self.buffer = list(files), window, buffer
         self.rank, self.world_size = rank, world_size
-        self.offset, self.seed = 0, None
+        self.offset = 0
+        self.seed: int | list[int] | None = None
         self.peak_held = 0
 
     def set_epoch(self, offset: int, seed: int | list[int] | None) -> None:

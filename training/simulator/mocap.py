@@ -17,6 +17,7 @@ import os
 import sys
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -446,9 +447,10 @@ def parse_asf(text: str, where: str) -> dict:
     (``:documentation``, ``limits``) are skipped."""
     length_unit, deg = 1.0, True
     root_order, root_axis = ["tx", "ty", "tz", "rx", "ry", "rz"], "xyz"
-    bones: dict[str, dict] = {}
+    bones: dict[str, dict[str, Any]] = {}
     children: dict[str, list[str]] = {}
-    section, bone = "", None
+    section = ""
+    bone: dict[str, Any] | None = None  # the bone between 'begin' and 'end'
     for n, raw in enumerate(text.splitlines(), 1):
         line = raw.split("#", 1)[0].strip()
         if not line:
@@ -597,7 +599,7 @@ def asf_amc_forward_kinematics(skeleton: dict, motion: dict[str, np.ndarray]) ->
             b = skeleton["bones"][name]
             C = Rotation.from_euler(b["axis_order"], b["axis"], degrees=True).as_matrix()  # ASF axis: always degrees
             values = motion.get(name)
-            angles = {a: np.zeros(T) for a in ("rx", "ry", "rz")}
+            angles: dict[str, np.ndarray] = {a: np.zeros(T) for a in ("rx", "ry", "rz")}
             if values is not None:
                 for k, dof in enumerate(b["dof"]):
                     if dof in angles:

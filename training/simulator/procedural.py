@@ -76,7 +76,7 @@ WIDE_SHARE = 0.5
 WIDE_KINDS = {"hold": 0.35, "walk_swing": 0.2, "swing": 0.15, "throws": 0.1, "limits": 0.2}
 
 
-def step_hz(speed: np.ndarray) -> np.ndarray:
+def step_hz(speed: float | np.ndarray) -> np.ndarray:
     """Stride frequency (Hz, one left step a cycle) at walking or running ``speed`` m/s: 0.9 Hz walking,
     rising to about 1.5 Hz running at 3 m/s."""
     return 0.9 + 0.3 * np.clip(np.asarray(speed) - 1.2, 0.0, 2.0)
@@ -217,13 +217,13 @@ def _program(rng: np.random.Generator, duration: float, wearer: Wearer, poses: l
                 if rng.random() < 0.25:
                     walk[seg] = 1.1 * min_jerk((t[seg] - clock) / 0.8) * min_jerk((clock + move + hold - t[seg]) / 0.8)
                 clock += move + hold
-    keys_t = np.array(keys_t)
-    keys_q = np.array(keys_q)
+    key_t = np.array(keys_t)
+    key_q = np.array(keys_q)
     q = np.empty((n, 5))
-    seg_i = np.clip(np.searchsorted(keys_t, t, side="right") - 1, 0, len(keys_t) - 2)
-    span = np.maximum(keys_t[seg_i + 1] - keys_t[seg_i], 1e-6)
-    s = min_jerk((t - keys_t[seg_i]) / span)[:, None]
-    q = keys_q[seg_i] * (1 - s) + keys_q[seg_i + 1] * s
+    seg_i = np.clip(np.searchsorted(key_t, t, side="right") - 1, 0, len(key_t) - 2)
+    span = np.maximum(key_t[seg_i + 1] - key_t[seg_i], 1e-6)
+    s = min_jerk((t - key_t[seg_i]) / span)[:, None]
+    q = key_q[seg_i] * (1 - s) + key_q[seg_i + 1] * s
     q = clip_angles(q + osc)
     # heading: random turns while moving, none during calibration
     heading = np.zeros(n)

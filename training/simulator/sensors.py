@@ -23,6 +23,7 @@ The random draws come in a fixed order from the caller's generator, so one seed 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -114,7 +115,7 @@ class SensorProfile:
     def with_family(self, family: str, rng: np.random.Generator) -> SensorProfile:
         """This profile with ``family`` on, its size drawn from ``rng``."""
         u = rng.uniform
-        changes = {
+        changes: dict[str, dict[str, Any]] = {
             "los_noise": dict(los_sigma_m=float(u(0.01, 0.08)), occ_sigma_m=float(u(0.1, 0.4))),
             "shadow_bias": dict(
                 bias_median_m=float(u(0.2, 1.5)), bias_log_sd=float(u(0.3, 1.2)), bias_power=float(u(0.5, 2.0))
