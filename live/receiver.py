@@ -230,7 +230,7 @@ class Connection:
         self.wake = threading.Event()  # a window is pending, or the sender is gone
 
     def stats(self) -> dict:
-        s = self.session.snapshot() if self.session else {"accepted": 0, "dropped": {}, "poses": 0}
+        s: dict[str, Any] = self.session.snapshot() if self.session else {"accepted": 0, "dropped": {}, "poses": 0}
         dropped = Counter(self.dropped)
         dropped.update(s.get("dropped", {}))
         return {
@@ -502,7 +502,7 @@ class LiveServer:
                 conn = server.current
                 if url.path == "/pose":
                     p = conn.session.latest_pose() if conn and conn.session else None
-                    body = (
+                    body: dict[str, Any] = (
                         {"pose": None}
                         if p is None
                         else {
