@@ -40,6 +40,7 @@ from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout, li
 from smartposer.runtime_ref.assembler import FrameAssembler, assemble_streams
 from smartposer.runtime_ref.bones import BONE_RANGE_M
 from smartposer.runtime_ref.bundle import WeightsBundle, weights_digest
+from smartposer.runtime_ref.enums import SampleKind
 from smartposer.runtime_ref.files import (
     atomic_write,
     check_fixed_output,
@@ -48,7 +49,13 @@ from smartposer.runtime_ref.files import (
     write_json,
 )
 from smartposer.runtime_ref.live_session import KINDS
-from smartposer.runtime_ref.recording_pipeline import calibration_of, live_frames, process_recording, recording_events
+from smartposer.runtime_ref.recording_pipeline import (
+    SampleEvent,
+    calibration_of,
+    live_frames,
+    process_recording,
+    recording_events,
+)
 from smartposer.runtime_ref.session_log import PHASES
 
 TOLERANCES = {"features": 1e-6, "joints_span": 1e-5, "calibration": 1e-9}
@@ -189,6 +196,12 @@ def _turned(q, degrees: float) -> list[float]:
     return [w * rx + x * rw, y * rw + z * rx, z * rw - y * rx, w * rw - x * rx]
 
 
+def _imu(e: SampleEvent) -> tuple[np.ndarray, np.ndarray]:
+    """A phone or watch event's (quat, acc_g): ``recording_events`` fills both for those kinds."""
+    assert e.quat is not None and e.acc_g is not None, e.kind
+    return e.quat, e.acc_g
+
+
 def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list[dict], float]:
     """The conformance event stream (wire keys ``type, t, q, a, d, phase``; ``expect``: the reason an
     injected sample is dropped for, at once) and the wearer's arm span.
@@ -232,7 +245,7 @@ def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list
     )
     outlier = {
         id(still_p[20]): {"q": _turned(still_p[20].quat, 8.0)},
-        id(still_w[25]): {"a": [float(x) for x in still_w[25].acc_g + [0.5, 0.0, 0.0]]},
+        id(still_w[25]): {"a": [float(x) for x in _imu(still_w[25])[1] + [0.5, 0.0, 0.0]]},
         id(tpose_w[30]): {"q": _turned(tpose_w[30].quat, 30.0)},
     }
     events: list[dict] = []
@@ -269,8 +282,8 @@ def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list
         60,
         wire(p, t=p.t + 1e-4, q=[nan, 0.0, 0.0, 1.0], expect="bad_quaternion"),
         wire(w, t=w.t + 1e-4, q=[0.0, 0.0, 0.0, 0.0], expect="bad_quaternion"),
-        wire(p, t=p.t + 2e-4, q=[x * 0.95 for x in p.quat], expect="bad_quaternion"),
-        wire(w, t=w.t + 2e-4, q=[x * 1.05 for x in w.quat], expect="bad_quaternion"),  # 0.9-1.1 was kept before
+        wire(p, t=p.t + 2e-4, q=[x * 0.95 for x in _imu(p)[0]], expect="bad_quaternion"),
+        wire(w, t=w.t + 2e-4, q=[x * 1.05 for x in _imu(w)[0]], expect="bad_quaternion"),  # 0.9-1.1 was kept before
         wire(p, t=p.t + 3e-4, q=[0.0, 0.0, 1.0], expect="bad_quaternion"),
         wire(w, t=w.t + 3e-4, q=None, expect="bad_quaternion"),
     )
@@ -306,16 +319,16 @@ def conformance_events(seed: int = 9090, duration_s: float = 14.0) -> tuple[list
     }
     at(
         120,
-        wire(last["phone"][-1], expect="refused"),  # the phone sample just pushed, again
-        wire(last["phone"][-3], expect="refused"),  # backwards
-        wire(last["watch"][-2], expect="refused"),  # a watch timestamp already held
-        wire(last["uwb"][-1], expect="refused"),
+        wire(last[SampleKind.PHONE][-1], expect="refused"),  # the phone sample just pushed, again
+        wire(last[SampleKind.PHONE][-3], expect="refused"),  # backwards
+        wire(last[SampleKind.WATCH][-2], expect="refused"),  # a watch timestamp already held
+        wire(last[SampleKind.UWB][-1], expect="refused"),
     )
     scaled = phones[30]
     live_events: list[dict] = []
     for k, e in enumerate(kept):
         if e is scaled:
-            live_events.append(wire(e, q=[x * 1.005 for x in e.quat]))  # within the tolerance: kept, normalised
+            live_events.append(wire(e, q=[x * 1.005 for x in _imu(e)[0]]))  # within the tolerance: kept, normalised
         else:
             live_events.append(wire(e))
         live_events += inject.get(k, [])
@@ -418,6 +431,7 @@ def session_log_fixture(out: Path, seed: int = 4343, duration_s: float = 12.0) -
     with tempfile.TemporaryDirectory(dir=out) as tmp:
         made = log_recording(rec, Path(tmp), rx_offset=0.25, start_unix=1738318923.0)
         log = read_session_log(made)
+        assert log.phone.quat is not None and log.phone.acc_g is not None and log.uwb.distance_m is not None
         target = out / "session_log.jsonl"
         atomic_write(
             target,
@@ -517,6 +531,7 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     arec = simulate_session(777, 24.0)
     keep_w = ~((arec.watch_t > 15.0) & (arec.watch_t < 15.5))
     keep_u = ~((arec.uwb_t > 18.0) & (arec.uwb_t < 19.6))
+    assert arec.watch_arrival_t is not None and arec.uwb_arrival_t is not None  # simulate_session sets them
     arrival = arec.watch_arrival_t.copy()
     i = int(np.searchsorted(arec.watch_t, 13.0))
     arrival[i], arrival[i + 1] = arrival[i + 1], arrival[i]
