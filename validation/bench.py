@@ -1,8 +1,8 @@
 """The latency benchmark: one streaming step per backend, p50/p99/max against the 40 ms budget.
 
 A benchmark, never a test: it prints figures and never fails because a machine is slow. Run it as
-``python -m smartposer.validation.bench`` (runtime_ref and torch on the shipped checkpoint) or
-``smartposer bench DIR`` (adds every artifact of an export). It measures, per backend:
+``smartposer bench`` (runtime_ref and torch on the shipped checkpoint) or ``smartposer bench DIR`` (adds every
+artifact of an export). It measures, per backend:
 
 * one streaming step over ``--steps`` steps after ``--warmup`` (one thread; ONNX Runtime also all threads),
 * the model load time,
@@ -13,7 +13,6 @@ records machine, versions and artifact hashes in ``bench.json`` and saves ``benc
 
 from __future__ import annotations
 
-import argparse
 import logging
 import os
 import platform
@@ -110,7 +109,7 @@ def offline_recording(runtime, frames: np.ndarray, chunk: int = 256) -> dict[str
 def machine() -> dict:
     import importlib.metadata as md
 
-    versions = {}
+    versions: dict[str, str | None] = {}
     for pkg in ("numpy", "torch", "onnxruntime", "onnx", "coremltools"):
         try:
             versions[pkg] = md.version(pkg)
@@ -146,7 +145,8 @@ def _plot(rows: list[Latency], out: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 0.6 * len(rows) + 1.5))
-    ax.boxplot([r.samples_ms for r in rows], vert=False, labels=[r.name for r in rows], showfliers=False, whis=(1, 99))
+    ax.boxplot([r.samples_ms for r in rows], vert=False, showfliers=False, whis=(1, 99))
+    ax.set_yticks(range(1, len(rows) + 1), [r.name for r in rows])  # boxplot's labels= is deprecated in 3.9
     ax.set_xscale("log")
     ax.axvline(BUDGET_MS, color="r", ls="--", label="40 ms budget (25 Hz)")
     ax.axvline(BUDGET_MS / 10, color="orange", ls=":", label="1/10 of the budget")
@@ -259,12 +259,12 @@ def run(
         log(f"  {name}: " + ", ".join(f"batch {b}: {v:,.0f}" for b, v in by_batch.items()))
     if offline:
         log(f"offline predict_recording, one thread ({recording_frames:,} frames; a day is {DAY_FRAMES:,}):")
-        for name, r in offline.items():
+        for name, o in offline.items():
             log(
-                f"  {name}: {r['predict_recording_fps']:,.0f} frames/s (a day in "
-                f"{DAY_FRAMES / r['predict_recording_fps'] / 60:,.1f} min); "
-                f"full network per window {r['full_network_fps']:,.0f} frames/s "
-                f"({r['predict_recording_fps'] / r['full_network_fps']:.1f}x)"
+                f"  {name}: {o['predict_recording_fps']:,.0f} frames/s (a day in "
+                f"{DAY_FRAMES / o['predict_recording_fps'] / 60:,.1f} min); "
+                f"full network per window {o['full_network_fps']:,.0f} frames/s "
+                f"({o['predict_recording_fps'] / o['full_network_fps']:.1f}x)"
             )
     report = {
         "machine": info,
@@ -280,25 +280,3 @@ def run(
     _plot(rows, out_dir / BENCH_PNG)
     log(f"wrote {out_dir / 'bench.json'} and {out_dir / 'bench.png'}")
     return report
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m smartposer.validation.bench", description=__doc__.splitlines()[0])
-    parser.add_argument("--checkpoint", type=Path, default=None, help="checkpoint (default: the shipped one)")
-    parser.add_argument("--dir", type=Path, default=None, help="an export folder: adds its ONNX / .ort artifacts")
-    parser.add_argument("--steps", type=int, default=2000, help="timed steps per backend (default 2000)")
-    parser.add_argument("--warmup", type=int, default=200, help="untimed steps before timing (default 200)")
-    parser.add_argument(
-        "--out", type=Path, default=None, help=f"where bench.json / bench.png go (default: ./{DEFAULT_OUT})"
-    )
-    parser.add_argument(
-        "--recording-frames", type=int, default=1500, help="offline predict_recording run length (0 skips it)"
-    )
-    parser.add_argument("--throughput-seconds", type=float, default=1.5, help="seconds per window-throughput figure")
-    args = parser.parse_args(argv)
-    run(args.dir, args.checkpoint, args.steps, args.warmup, args.out, args.recording_frames, args.throughput_seconds)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

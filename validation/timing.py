@@ -5,10 +5,13 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 
 from smartposer.runtime_ref import layout
+
+T = TypeVar("T")
 
 BUDGET_MS: float = 1000.0 / layout.RATE_HZ
 """One frame's time at the system rate: 40 ms."""
@@ -41,7 +44,7 @@ class Latency:
         }
 
 
-def time_calls(name: str, step: Callable[[object], object], inputs: Sequence[object], warmup: int) -> Latency:
+def time_calls(name: str, step: Callable[[T], object], inputs: Sequence[T], warmup: int) -> Latency:
     """Call ``step`` on each input; the first ``warmup`` calls are run but not recorded."""
     samples = []
     clock = time.perf_counter
