@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import sys
 from pathlib import Path
 
 from smartposer.runtime_ref.errors import EXIT_OK, EXIT_PARITY
@@ -60,6 +62,21 @@ def register(sub, common: argparse.ArgumentParser) -> None:
         help="seconds each window-throughput figure is measured over (default 1.5)",
     )
     p.add_argument("--json", action="store_true", help="print the bench.json report on stdout instead of the tables")
+    soak = p.add_argument_group(
+        "soak (--soak)",
+        "a day of frames through the streaming path: memory growth and drift from a fresh window's pose; DIR "
+        "(optional) is then the export whose runtime runs; the timing options above do not apply",
+    )
+    soak.add_argument("--soak", action="store_true", help="run the soak instead of the latency benchmark")
+    soak.add_argument("--frames", type=int, default=None, help="frames to push (default 2,160,000: a day at 25 Hz)")
+    soak.add_argument("--sample-every", type=int, default=None, help="compare every Nth step (default 10,000)")
+    soak.add_argument("--max-growth-mib", type=float, default=None, help="fail above this RSS growth (default 20)")
+    soak.add_argument(
+        "--backend",
+        choices=["numpy", "onnxruntime"],
+        default=None,
+        help="with DIR: runtime_ref's numpy reference (default) or its onnxruntime backend",
+    )
     p.set_defaults(func=run_bench_cmd)
 
 
@@ -90,10 +107,20 @@ def run_validate_cmd(args) -> int:
     return EXIT_OK
 
 
+#: bench's timing options and their defaults: refused with --soak when changed (the soak does not use them)
+BENCH_TIMING = {"steps": 2000, "warmup": 200, "out": None, "recording_frames": 1500, "throughput_seconds": 1.5}
+SOAK_OPTIONS = ("frames", "sample_every", "max_growth_mib", "backend")
+
+
 def run_bench_cmd(args) -> int:
     from smartposer.runtime_ref.errors import UsageError
     from smartposer.validation.bench import run
 
+    if args.soak:
+        return run_soak_cmd(args)
+    given = [name for name in SOAK_OPTIONS if getattr(args, name) is not None]
+    if given:
+        raise UsageError(f"--{given[0].replace('_', '-')} is a --soak option; add --soak")
     if args.steps < 1 or args.warmup < 0:
         raise UsageError(f"--steps {args.steps} --warmup {args.warmup}: need steps >= 1 and warmup >= 0")
     if not 0 < args.throughput_seconds <= 600:
@@ -118,4 +145,45 @@ def run_bench_cmd(args) -> int:
         say(json.dumps(report))
         return EXIT_OK
     run(args.dir, args.checkpoint, args.steps, args.warmup, args.out, args.recording_frames, args.throughput_seconds)
+    return EXIT_OK
+
+
+def run_soak_cmd(args) -> int:
+    import math
+
+    from smartposer.runtime_ref import layout
+    from smartposer.runtime_ref.errors import UsageError
+    from smartposer.validation.soak import DAY_FRAMES, run_soak
+
+    changed = [name for name, default in BENCH_TIMING.items() if getattr(args, name) != default]
+    if changed:
+        raise UsageError(f"--{changed[0].replace('_', '-')}: a latency benchmark option; --soak does not use it")
+    frames = DAY_FRAMES if args.frames is None else args.frames
+    sample_every = 10_000 if args.sample_every is None else args.sample_every
+    max_growth = 20.0 if args.max_growth_mib is None else args.max_growth_mib
+    if not (math.isfinite(max_growth) and max_growth >= 0):
+        raise UsageError(f"--max-growth-mib {args.max_growth_mib}: a finite number of MiB, 0 or more")
+    backend = args.backend or "numpy"
+    if not args.json:
+        say(
+            f"soak: {frames:,} frames ({frames / layout.RATE_HZ / 3600:.2f} h at 25 Hz) on the {backend} backend, "
+            f"checking every {sample_every:,}"
+        )
+    r = run_soak(frames, sample_every, args.checkpoint, args.dir, backend, log=(lambda s: None) if args.json else say)
+    if args.json:
+        say(json.dumps(dataclasses.asdict(r) | {"growth_mib": r.growth_mib, "max_growth_mib": max_growth}))
+    else:
+        say(
+            f"wall {r.seconds:.0f} s ({r.seconds / r.frames * 1e3:.3f} ms/frame, "
+            f"{r.frames / r.seconds / layout.RATE_HZ:.1f}x real time); "
+            f"RSS {r.rss_start_mib:.1f} -> {r.rss_end_mib:.1f} MiB ({r.growth_mib:+.1f}); "
+            f"{r.checked} sampled steps, {r.mismatches} differ from a fresh window prediction"
+        )
+    if r.failed(max_growth):
+        print(
+            f"soak failed: {r.mismatches} of {r.checked} sampled poses differ from a fresh window prediction; "
+            f"RSS grew {r.growth_mib:+.1f} MiB (allowed {max_growth:g})",
+            file=sys.stderr,
+        )
+        return EXIT_PARITY
     return EXIT_OK

@@ -1,25 +1,46 @@
-"""A day at 25 Hz through runtime_ref's streaming path (a benchmark script, not a test).
+"""A day at 25 Hz through runtime_ref's streaming path (a benchmark, not a test).
 
-``python -m smartposer.validation.soak [--frames 2160000]`` pushes frames from a repeating simulated recording (so
+``smartposer bench --soak [DIR] [--frames 2160000]`` pushes frames from a repeating simulated recording (so
 the stream looks like motion) and reports resident memory at the start and the end, the wall time, and
 whether the pose at every sampled step is identical to a fresh prediction of the same 125-frame window
-(no state drift). Exits non-zero on a mismatch or on memory growth beyond ``--max-growth-mib``.
+(no state drift). It fails (exit 1) on a mismatch or on memory growth beyond ``--max-growth-mib``.
 """
 
 from __future__ import annotations
 
-import argparse
 import logging
 import resource
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from smartposer.runtime_ref import SmartPoserRuntime, StreamingPoser, layout
+from smartposer.runtime_ref import PoseRuntime, SmartPoserRuntime, StreamingPoser, layout
 
 logger = logging.getLogger(__name__)
+
+DAY_FRAMES = int(24 * 3600 * layout.RATE_HZ)
+SOAK_BACKENDS = ("numpy", "onnxruntime")
+
+
+@dataclass(frozen=True)
+class SoakReport:
+    frames: int
+    seconds: float
+    rss_start_mib: float
+    rss_end_mib: float
+    checked: int  # sampled steps compared with a fresh prediction
+    mismatches: int
+
+    @property
+    def growth_mib(self) -> float:
+        return self.rss_end_mib - self.rss_start_mib
+
+    def failed(self, max_growth_mib: float) -> bool:
+        """Drift (a sampled pose differs from a fresh window's) or memory grown beyond ``max_growth_mib``."""
+        return bool(self.mismatches) or self.growth_mib > max_growth_mib
 
 
 def rss_mib() -> float:
@@ -32,8 +53,10 @@ def rss_mib() -> float:
 
 
 def soak(
-    runtime: SmartPoserRuntime, frames: np.ndarray, n: int, sample_every: int, log: Callable[[str], None] = logger.info
-) -> dict:
+    runtime: PoseRuntime, frames: np.ndarray, n: int, sample_every: int, log: Callable[[str], None] = logger.info
+) -> SoakReport:
+    """Push ``n`` frames (``frames`` repeated) through a ``StreamingPoser``; every ``sample_every``-th full
+    window, compare its pose with a fresh prediction of the same window."""
     stream = StreamingPoser(runtime, layout.REPORT_ARM_SPAN_M)
     W = layout.WINDOW
     mismatches, checked = 0, 0
@@ -46,68 +69,54 @@ def soak(
             idx = np.arange(k - W + 1, k + 1) % T
             j, d = runtime.predict_at_output(frames[idx][None])  # fresh prediction, same window
             checked += 1
-            if not (np.array_equal(out.joints_span, j[0]) and out.frame_index == k - layout.OUTPUT_LAG):
+            fresh = (
+                out is not None and out.frame_index == k - layout.OUTPUT_LAG and np.array_equal(out.joints_span, j[0])
+            )
+            if not fresh:
                 mismatches += 1
         if k and k % (n // 10 or 1) == 0:
             log(f"  {k:>9,} frames, {time.perf_counter() - t0:7.1f} s, RSS {rss_mib():.1f} MiB")
-    return {
-        "frames": n,
-        "seconds": time.perf_counter() - t0,
-        "rss_start_mib": start_rss,
-        "rss_end_mib": rss_mib(),
-        "checked": checked,
-        "mismatches": mismatches,
-    }
+    return SoakReport(
+        frames=n,
+        seconds=time.perf_counter() - t0,
+        rss_start_mib=start_rss,
+        rss_end_mib=rss_mib(),
+        checked=checked,
+        mismatches=mismatches,
+    )
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m smartposer.validation.soak", description=__doc__.splitlines()[0])
-    p.add_argument("--frames", type=int, default=int(24 * 3600 * layout.RATE_HZ))
-    p.add_argument("--sample-every", type=int, default=10_000)
-    p.add_argument("--max-growth-mib", type=float, default=20.0)
-    p.add_argument(
-        "--checkpoint", type=Path, default=None, help="checkpoint for the numpy runtime (default: the shipped one)"
-    )
-    p.add_argument(
-        "--export",
-        type=Path,
-        default=None,
-        help="an export folder: run its runtime (verified) instead of a checkpoint's",
-    )
-    p.add_argument(
-        "--backend",
-        choices=["numpy", "onnxruntime"],
-        default="numpy",
-        help="with --export: runtime_ref's numpy reference or its onnxruntime backend (about 10x faster steps)",
-    )
-    args = p.parse_args(argv)
+#: a soak's largest run: a week at 25 Hz (a day is 2.16 M frames)
+MAX_SOAK_FRAMES = 7 * DAY_FRAMES
+
+
+def run_soak(
+    frames: int = DAY_FRAMES,
+    sample_every: int = 10_000,
+    checkpoint: Path | None = None,
+    export_dir: Path | None = None,
+    backend: str = "numpy",
+    log: Callable[[str], None] = logger.info,
+) -> SoakReport:
+    """``soak`` on the runtime of ``export_dir`` (verified; ``backend`` numpy or onnxruntime) or of
+    ``checkpoint`` (default: the shipped one), over a 120 s simulated session repeated to ``frames``."""
     from smartposer.export.checkpoint import load_runtime
+    from smartposer.runtime_ref.errors import UsageError
     from smartposer.runtime_ref.recording_pipeline import process_recording
     from smartposer.training.simulator.procedural import simulate_session
 
-    if args.backend != "numpy" and args.export is None:
-        p.error("--backend onnxruntime needs --export DIR")
-    runtime = (
-        SmartPoserRuntime.from_export(args.export, backend=args.backend)
-        if args.export
-        else load_runtime(args.checkpoint)
+    if not 1 <= frames <= MAX_SOAK_FRAMES:
+        raise UsageError(f"--frames {frames}: 1 to {MAX_SOAK_FRAMES:,} (a week at 25 Hz)")
+    if sample_every < 1:
+        raise UsageError(f"--sample-every {sample_every}: needs to be at least 1")
+    if backend not in SOAK_BACKENDS:
+        raise UsageError(f"--backend {backend!r}: one of {', '.join(SOAK_BACKENDS)}")
+    if backend != "numpy" and export_dir is None:
+        raise UsageError(f"--backend {backend} runs an export's ONNX models: give the export folder (DIR)")
+    if export_dir is not None and checkpoint is not None:
+        raise UsageError("--soak runs either an export folder (DIR) or --checkpoint, not both")
+    runtime: PoseRuntime = (
+        SmartPoserRuntime.from_export(export_dir, backend=backend) if export_dir else load_runtime(checkpoint)
     )
-    frames = process_recording(simulate_session(5000, 120.0)).features
-    print(
-        f"soak: {args.frames:,} frames ({args.frames / layout.RATE_HZ / 3600:.2f} h at 25 Hz) on the {args.backend} "
-        f"backend, "
-        f"checking every {args.sample_every:,}"
-    )
-    r = soak(runtime, frames, args.frames, args.sample_every)
-    growth = r["rss_end_mib"] - r["rss_start_mib"]
-    print(
-        f"wall {r['seconds']:.0f} s ({r['seconds'] / r['frames'] * 1e3:.3f} ms/frame, "
-        f"{r['frames'] / r['seconds'] / layout.RATE_HZ:.1f}x real time); "
-        f"RSS {r['rss_start_mib']:.1f} -> {r['rss_end_mib']:.1f} MiB ({growth:+.1f}); "
-        f"{r['checked']} sampled steps, {r['mismatches']} differ from a fresh window prediction"
-    )
-    return 1 if r["mismatches"] or growth > args.max_growth_mib else 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    features = process_recording(simulate_session(5000, 120.0)).features
+    return soak(runtime, features, frames, sample_every, log)

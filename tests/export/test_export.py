@@ -242,31 +242,11 @@ def test_bench_and_soak_commands_run(cli, repo, export_dir, tmp_path):
     assert all(r["frames"] == 60 and r["predict_recording_fps"] > 0 for r in report["offline_recording"].values())
     assert report["artifact_sha256"]["smartposer.onnx"] and (tmp_path / "bench" / "bench.png").stat().st_size > 5_000
     assert verify(export_dir) == [] and not (export_dir / "bench.json").exists()  # never written into the export
-    soak = subprocess.run(
-        [sys.executable, "-m", "smartposer.validation.soak", "--frames", "400", "--sample-every", "100"],
-        capture_output=True,
-        text=True,
-        cwd=repo,
-    )
+    soak = cli("bench", "--soak", "--frames", "400", "--sample-every", "100")
     assert soak.returncode == 0, soak.stderr[-2000:]
     assert "0 differ from a fresh window prediction" in soak.stdout
-    soak = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "smartposer.validation.soak",
-            "--frames",
-            "400",
-            "--sample-every",
-            "100",
-            "--export",
-            str(export_dir),
-            "--backend",
-            "onnxruntime",
-        ],
-        capture_output=True,
-        text=True,
-        cwd=repo,
+    soak = cli(
+        "bench", "--soak", str(export_dir), "--frames", "400", "--sample-every", "100", "--backend", "onnxruntime"
     )
     assert soak.returncode == 0 and "onnxruntime backend" in soak.stdout and "0 differ" in soak.stdout, soak.stderr[
         -2000:

@@ -218,3 +218,22 @@ def test_a_team_ships_the_export_as_its_own(cli, tmp_path, small_checkpoint):
     assert Manifest.read(tmp_path / "ours")["identity"]["author"] == "Lab X"
     bad = cli("export", "--out", str(tmp_path / "x"), "--targets", "onnx", "--model-version", "v2!")
     assert bad.returncode == 2 and "--model-version" in bad.stderr
+
+
+def test_bench_soak_options_are_checked_before_anything_runs(capsys, tmp_path):
+    """``smartposer bench --soak``'s options: each wrong one a usage error naming it (exit 2), nothing loaded."""
+    cases = [
+        (["bench", "--frames", "10"], "--frames is a --soak option"),
+        (["bench", "--backend", "numpy"], "--backend is a --soak option"),
+        (["bench", "--soak", "--steps", "5"], "--steps: a latency benchmark option"),
+        (["bench", "--soak", "--frames", "0"], "--frames 0: 1 to 15,120,000"),
+        (["bench", "--soak", "--sample-every", "0"], "--sample-every 0: needs to be at least 1"),
+        (["bench", "--soak", "--max-growth-mib", "nan"], "--max-growth-mib nan: a finite number"),
+        (["bench", "--soak", "--backend", "onnxruntime"], "give the export folder (DIR)"),
+        (["bench", "--soak", str(tmp_path), "--checkpoint", str(tmp_path / "c.pt")], "not both"),
+    ]
+    for argv, text in cases:
+        got, stderr = _cli_here(capsys, *argv)
+        assert got == 2 and "Traceback" not in stderr, (argv, got, stderr)
+        err_lines = [ln for ln in stderr.splitlines() if ln.startswith("error:")]
+        assert len(err_lines) == 1 and text in err_lines[0], (argv, stderr)
