@@ -16,7 +16,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p = sub.add_parser(
         "fixtures",
         parents=[common],
-        help="write the Swift package's golden fixtures (same as python -m smartposer.ios_bridge.fixtures)",
+        help="write the Swift package's golden fixtures (swift test reads them)",
     )
     p.add_argument("out", type=Path, help="folder for the fixtures (swift test reads .build/smartposer-fixtures)")
     p.add_argument("--checkpoint", type=Path, default=None, help="default: the shipped checkpoint")

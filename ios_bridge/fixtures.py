@@ -1,4 +1,4 @@
-"""Golden fixtures for the Swift package, written by the Python side (``python -m smartposer.ios_bridge.fixtures OUT``).
+"""Golden fixtures for the Swift package, written by the Python side (``smartposer fixtures OUT``).
 
 Each file holds inputs and the outputs runtime_ref computed from them; ``swift test`` replays them with
 the same tolerances (``TOLERANCES`` below, also written into every file):
@@ -679,23 +679,3 @@ def add_coreml_flags(p: argparse.ArgumentParser) -> None:
         "them)",
     )
     g.add_argument("--no-coreml", dest="coreml", action="store_false", help="never write the Core ML packages")
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m smartposer.ios_bridge.fixtures", description="write the Swift golden fixtures"
-    )
-    p.add_argument("out", type=Path)
-    p.add_argument("--checkpoint", type=Path, default=None)
-    add_coreml_flags(p)
-    args = p.parse_args(argv)
-    from smartposer.export.quiet import configure
-
-    configure(verbose=False)  # converter logs and progress bars off, as in the CLI
-    for path in write_fixtures(args.out, args.checkpoint, with_coreml=args.coreml):
-        print(f"wrote {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -4,14 +4,14 @@ import XCTest
 @testable import SmartPoserKit
 
 /// The Swift `SmartPoserSession` on the conformance fixture that runtime_ref's `SmartPoserSession` wrote
-/// (`python -m smartposer.ios_bridge.fixtures DIR`): the same accepted and dropped counts by reason, the
+/// (`smartposer fixtures DIR`): the same accepted and dropped counts by reason, the
 /// same counters along the way, and the same poses to the fixture's tolerance. Its Python twin is
 /// tests/ios_bridge/test_conformance.py.
 final class ConformanceFixtureTests: XCTestCase {
     func fixture() throws -> ConformanceFixture {
         let url = GoldenFixtureTests.dir.appendingPathComponent("conformance.json")
         guard FileManager.default.fileExists(atPath: url.path) else {
-            XCTFail("missing fixture \(url.path): run `python3 -m smartposer.ios_bridge.fixtures \(GoldenFixtureTests.dir.path)` first")
+            XCTFail("missing fixture \(url.path): run `smartposer fixtures \(GoldenFixtureTests.dir.path)` first")
             throw SmartPoserError.fixture("missing conformance.json")
         }
         return try ConformanceFixture.load(url)

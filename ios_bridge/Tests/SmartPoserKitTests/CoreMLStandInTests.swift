@@ -81,7 +81,7 @@ final class CoreMLStandInTests: XCTestCase {
     func testInputsAndOutputsAreTheExportsNamesShapesAndStrides() throws {
         let url = GoldenFixtureTests.dir.appendingPathComponent("io_spec.json")
         guard FileManager.default.fileExists(atPath: url.path) else {
-            return XCTFail("missing fixture \(url.path): run `python3 -m smartposer.ios_bridge.fixtures \(GoldenFixtureTests.dir.path)` first")
+            return XCTFail("missing fixture \(url.path): run `smartposer fixtures \(GoldenFixtureTests.dir.path)` first")
         }
         let spec = try JSONSerialization.jsonObject(with: Data(contentsOf: url)) as! [String: Any]
         let artifacts = spec["artifacts"] as! [String: [String: Any]]

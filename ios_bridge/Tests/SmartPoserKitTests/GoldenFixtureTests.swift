@@ -3,7 +3,7 @@ import XCTest
 
 @testable import SmartPoserKit
 
-/// Replays the golden fixtures that `python3 -m smartposer.ios_bridge.fixtures DIR` writes (CI writes them to
+/// Replays the golden fixtures that `smartposer fixtures DIR` writes (CI writes them to
 /// .build/smartposer-fixtures; SMARTPOSER_FIXTURES overrides). Missing fixtures fail, never skip.
 final class GoldenFixtureTests: XCTestCase {
     static var dir: URL {
@@ -16,7 +16,7 @@ final class GoldenFixtureTests: XCTestCase {
     func json(_ name: String) throws -> [String: Any] {
         let url = Self.dir.appendingPathComponent(name)
         guard FileManager.default.fileExists(atPath: url.path) else {
-            XCTFail("missing fixture \(url.path): run `python3 -m smartposer.ios_bridge.fixtures \(Self.dir.path)` first")
+            XCTFail("missing fixture \(url.path): run `smartposer fixtures \(Self.dir.path)` first")
             throw SmartPoserError.fixture("missing \(name)")
         }
         return try JSONSerialization.jsonObject(with: try Data(contentsOf: url)) as! [String: Any]

@@ -4,7 +4,7 @@ import XCTest
 @testable import SmartPoserKit
 
 /// Every `Layout` constant (and the bone-length range) equal to runtime_ref's: `layout.json`, written by
-/// `python -m smartposer.ios_bridge.fixtures DIR` from `runtime_ref.layout.layout_metadata()` and the
+/// `smartposer fixtures DIR` from `runtime_ref.layout.layout_metadata()` and the
 /// constants behind it. A constant changed on one side only fails here.
 final class LayoutFixtureTests: XCTestCase {
     struct LayoutFixture: Decodable {
@@ -36,7 +36,7 @@ final class LayoutFixtureTests: XCTestCase {
     func fixture() throws -> LayoutFixture {
         let url = GoldenFixtureTests.dir.appendingPathComponent("layout.json")
         guard FileManager.default.fileExists(atPath: url.path) else {
-            XCTFail("missing fixture \(url.path): run `python3 -m smartposer.ios_bridge.fixtures \(GoldenFixtureTests.dir.path)` first")
+            XCTFail("missing fixture \(url.path): run `smartposer fixtures \(GoldenFixtureTests.dir.path)` first")
             throw SmartPoserError.fixture("missing layout.json")
         }
         return try JSONDecoder().decode(LayoutFixture.self, from: try Data(contentsOf: url))

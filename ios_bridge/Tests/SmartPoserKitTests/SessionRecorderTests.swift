@@ -83,7 +83,7 @@ final class SessionRecorderTests: XCTestCase {
     func testTheReaderReadsPythonsLog() throws {
         let specURL = GoldenFixtureTests.dir.appendingPathComponent("session_log.json")
         guard FileManager.default.fileExists(atPath: specURL.path) else {
-            return XCTFail("missing fixture \(specURL.path): run `python3 -m smartposer.ios_bridge.fixtures \(GoldenFixtureTests.dir.path)` first")
+            return XCTFail("missing fixture \(specURL.path): run `smartposer fixtures \(GoldenFixtureTests.dir.path)` first")
         }
         let spec = try JSONSerialization.jsonObject(with: Data(contentsOf: specURL)) as! [String: Any]
         let log = try SessionLogReader.read(GoldenFixtureTests.dir.appendingPathComponent(spec["file"] as! String))

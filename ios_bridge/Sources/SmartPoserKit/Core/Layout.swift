@@ -1,5 +1,5 @@
 // The frame layout of runtime_ref/layout.py and docs/frame_layout.md (layout v1). LayoutFixtureTests compares
-// every constant here with the `layout.json` that `python -m smartposer.ios_bridge.fixtures` writes from
+// every constant here with the `layout.json` that `smartposer fixtures` writes from
 // runtime_ref (`layout_metadata()` and the constants behind it), so a change on either side fails the tests.
 // A model whose metadata disagrees with these numbers is refused (see ModelMetadata).
 

@@ -1,6 +1,6 @@
 import Foundation
 
-/// The weights bundle as JSON (`python -m smartposer.ios_bridge.fixtures` / `smartposer fixtures` writes it
+/// The weights bundle as JSON (`smartposer fixtures` writes it
 /// from the same arrays as runtime_ref's weights.npz; torch's parameter names). JSON keys are snake_case,
 /// mapped by `CodingKeys`.
 public struct WeightsBundle: Decodable {
