@@ -1,7 +1,7 @@
 // swift-tools-version:5.9
 // SmartPoserKit: sensor frames -> features -> model -> joints, for iOS apps (added by URL) and tested on Linux.
 // No dependencies. The one product is the library; SmartPoserBench is an executable target only (SwiftPM
-// still builds it: `swift run SmartPoserBench FIXTURES_DIR`, `python -m smartposer.ios_bridge.bench`).
+// still builds it: `swift run SmartPoserBench FIXTURES_DIR`, `python tools/swift_bench.py FIXTURES_DIR`).
 import PackageDescription
 
 let package = Package(

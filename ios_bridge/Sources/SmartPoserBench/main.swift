@@ -1,6 +1,6 @@
 // Release-build benchmark: the pure-Swift reference model's streaming step, p50/p99, on fixtures written by
-// `python -m smartposer.ios_bridge.fixtures OUT`. Usage: SmartPoserBench FIXTURES_DIR [steps]
-// (`swift run -c release SmartPoserBench DIR`; `python -m smartposer.ios_bridge.bench DIR` builds and runs it).
+// `smartposer fixtures OUT`. Usage: SmartPoserBench FIXTURES_DIR [steps]
+// (`swift run -c release SmartPoserBench DIR`; `python tools/swift_bench.py DIR` builds and runs it).
 import Foundation
 import SmartPoserKit
 

@@ -1,8 +1,10 @@
 """The Swift reference model next to runtime_ref, in the same run, on the same fixture frames.
 
-``python -m smartposer.ios_bridge.bench FIXTURES_DIR`` builds the release benchmark (``swift build -c release``), times
-runtime_ref's streaming step on ``stream.json``'s frames, then runs the ``SmartPoserBench`` executable on the same
-fixtures and prints both p50/p99 and their ratio. A benchmark: it prints figures and never fails for speed.
+``python tools/swift_bench.py FIXTURES_DIR [--steps N]`` (a maintainer's script: it builds the checkout's Swift
+package; ``smartposer fixtures FIXTURES_DIR`` writes the fixtures) builds the release benchmark (``swift build -c
+release``), times runtime_ref's streaming step on ``stream.json``'s frames, then runs the ``SmartPoserBench``
+executable on the same fixtures and prints both p50/p99 and their ratio. A benchmark: it prints figures and never
+fails for speed.
 """
 
 from __future__ import annotations
@@ -19,10 +21,16 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m smartposer.ios_bridge.bench", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python tools/swift_bench.py", description=__doc__.splitlines()[0])
     p.add_argument("fixtures", type=Path)
     p.add_argument("--steps", type=int, default=2000)
     args = p.parse_args(argv)
+    if not (args.fixtures / "stream.json").is_file():
+        print(
+            f"error: {args.fixtures / 'stream.json'}: not found; run smartposer fixtures {args.fixtures}",
+            file=sys.stderr,
+        )
+        return 3
     from smartposer.export.checkpoint import load_runtime
     from smartposer.runtime_ref import StreamingPoser, layout
     from smartposer.validation.timing import time_calls
