@@ -1,6 +1,6 @@
 """The streaming step as an ONNX graph written op by op from the model's weights (not traced by torch).
 
-Why not ``torch.onnx.export``: onnxruntime's profiler (``python -m smartposer.validation.onnx_step --profile``)
+Why not ``torch.onnx.export``: onnxruntime's profiler (``python tools/onnx_step.py --profile``)
 showed the traced pruned step spending over a third of its time outside its five ``LSTM`` ops, in ~90 small
 nodes: each LSTM's batch-first transposes and its zero initial state rebuilt from ``Shape`` of the dynamic
 batch, the gathers and slices that pick frame 119 out of whole output sequences, ``Flip`` for the backward

@@ -1,7 +1,8 @@
 """The streaming ONNX step against a naive export of the same model, op by op and as a ratio of times.
 
-``python -m smartposer.validation.onnx_step [--checkpoint CKPT] [--rounds 6] [--steps 600] [--profile]``
-builds, side by side in a temporary folder, from the same weights:
+``python tools/onnx_step.py [--checkpoint CKPT] [--rounds 6] [--steps 600] [--profile]`` (a maintainer's
+script, not installed: the evidence for ``export.onnx_streaming``'s hand-built graph) builds, side by side
+in a temporary folder, from the same weights:
 
 * ``ours``: the shipped streaming step (``export.onnx_export``, the graph of ``export.onnx_streaming``),
 * ``traced``: the pruned step as ``torch.onnx.export`` traces it (the form shipped before it; for reference),
@@ -65,8 +66,8 @@ def _export_traced(module, spec, out: Path) -> Path:
         torch.onnx.export(
             module,
             _example_inputs(spec),
-            buf,
-            input_names=[t.name for t in spec.inputs],  # type: ignore[arg-type]
+            buf,  # type: ignore[arg-type]  # torch's stub names paths only; a file object works (and is documented)
+            input_names=[t.name for t in spec.inputs],
             output_names=[t.name for t in spec.outputs],
             dynamic_axes=_dynamic_axes(spec),
             opset_version=ONNX_OPSET,
@@ -166,8 +167,7 @@ def run(
     import torch
 
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint
-
-    from .bench import machine
+    from smartposer.validation.bench import machine
 
     torch.set_num_threads(1)
     ck = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
@@ -219,7 +219,7 @@ def run(
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m smartposer.validation.onnx_step", description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(prog="python tools/onnx_step.py", description=__doc__.splitlines()[0])
     p.add_argument("--checkpoint", type=Path, default=None, help="checkpoint (default: the shipped one)")
     p.add_argument("--rounds", type=int, default=6, help="interleaved rounds (default 6)")
     p.add_argument("--steps", type=int, default=600, help="timed steps per model and round (default 600)")
