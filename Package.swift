@@ -20,7 +20,7 @@ let package = Package(
             dependencies: [.target(name: "AppleStandIns", condition: .when(platforms: [.linux]))],
             path: "ios_bridge/Sources/SmartPoserKit",
             // the shipped checkpoint's weights (and, when bundled, its Core ML model):
-            // regenerate with `python -m smartposer.ios_bridge.resources`
+            // regenerate with `python tools/ios_resources.py`
             resources: [.copy("Resources/DefaultModel")]
         ),
         .executableTarget(name: "SmartPoserBench", dependencies: ["SmartPoserKit"], path: "ios_bridge/Sources/SmartPoserBench"),

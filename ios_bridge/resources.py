@@ -1,6 +1,6 @@
 """The Swift package's bundled default model (``SmartPoserKit.defaultModel()``), written from the shipped checkpoint.
 
-``python -m smartposer.ios_bridge.resources`` (re)writes ``ios_bridge/Sources/SmartPoserKit/Resources/DefaultModel/``:
+``python tools/ios_resources.py`` (re)writes ``ios_bridge/Sources/SmartPoserKit/Resources/DefaultModel/``:
 
 * ``weights.json``: the reference model's weights, the same JSON as the fixtures' ``weights.json``
   (``fixtures.weights_json``), which ``ReferencePoseModel`` reads on every platform;
@@ -13,7 +13,6 @@ Rerun it whenever the shipped checkpoint or the model's output changes, then com
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 DEFAULT_FOLDER = Path(__file__).resolve().parent / "Sources" / "SmartPoserKit" / "Resources" / "DefaultModel"
@@ -46,21 +45,3 @@ def write_package_resources(
 
         written += write_streaming_coreml(ck, folder)
     return written
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m smartposer.ios_bridge.resources", description=__doc__.splitlines()[0])
-    p.add_argument("folder", type=Path, nargs="?", default=None, help=f"default: {DEFAULT_FOLDER}")
-    p.add_argument("--checkpoint", type=Path, default=None)
-    p.add_argument("--no-coreml", action="store_true", help="only weights.json (skip the streaming .mlpackages)")
-    args = p.parse_args(argv)
-    from smartposer.export.quiet import configure
-
-    configure(verbose=False)  # converter logs and progress bars off, as in the CLI
-    for path in write_package_resources(args.folder, args.checkpoint, with_coreml=not args.no_coreml):
-        print(f"wrote {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -9,13 +9,11 @@ from smartposer.ios_bridge import fixtures, resources
 
 
 def test_bundled_weights_are_the_shipped_checkpoints(tmp_path):
-    """Fails when the checkpoint (or the weights JSON) changed without `python -m smartposer.ios_bridge.resources`."""
+    """Fails when the checkpoint (or the weights JSON) changed without `python tools/ios_resources.py`."""
     committed = resources.DEFAULT_FOLDER / "weights.json"
-    assert committed.exists(), "run python -m smartposer.ios_bridge.resources"
+    assert committed.exists(), "run python tools/ios_resources.py"
     written = resources.write_package_resources(tmp_path)
-    assert written[0].read_bytes() == committed.read_bytes(), (
-        "stale: rerun python -m smartposer.ios_bridge.resources and commit"
-    )
+    assert written[0].read_bytes() == committed.read_bytes(), "stale: rerun python tools/ios_resources.py and commit"
     # the bundled Core ML models: the same weights, and numerically the same outputs on a stream
     import numpy as np
 

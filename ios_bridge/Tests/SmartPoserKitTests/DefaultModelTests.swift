@@ -38,7 +38,7 @@ final class DefaultModelTests: XCTestCase {
         let fixture = GoldenFixtureTests.dir.appendingPathComponent("weights.json")
         if FileManager.default.fileExists(atPath: fixture.path) {  // when fixtures exist, they are the same checkpoint
             XCTAssertEqual(try WeightsBundle.load(fixture).sourceSha256, bundle.sourceSha256,
-                           "rerun `python -m smartposer.ios_bridge.resources` after changing the shipped checkpoint")
+                           "rerun `python tools/ios_resources.py` after changing the shipped checkpoint")
         }
     }
 }

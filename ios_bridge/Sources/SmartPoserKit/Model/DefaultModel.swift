@@ -4,7 +4,7 @@ import CoreML
 #endif
 
 /// The shipped checkpoint, bundled with the package (`Resources/DefaultModel`, written by
-/// `python -m smartposer.ios_bridge.resources`): call it as `SmartPoserKit.defaultModel()`.
+/// `python tools/ios_resources.py`): call it as `SmartPoserKit.defaultModel()`.
 ///
 /// On Apple platforms, a `CoreMLPoseModel` on the CPU from the bundled `.mlmodelc` or `.mlpackage` (the
 /// latter compiled once into the caches directory): `SmartPoserStreaming` (stateful) on iOS 18 / macOS 15 /
