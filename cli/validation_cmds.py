@@ -25,8 +25,20 @@ def register(sub, common: argparse.ArgumentParser) -> None:
         description="Check an export folder: hashes first, then every artifact on every backend that can "
         "run it, against runtime_ref; parity.json and parity.md go beside the artifacts.",
     )
-    p.add_argument("dir", type=Path, help="an export folder (the output of `smartposer export`)")
+    p.add_argument(
+        "dir", type=Path, nargs="?", default=None, help="an export folder (the output of `smartposer export`)"
+    )
     p.add_argument("--json", action="store_true", help="print one machine-readable summary on stdout")
+    study = p.add_argument_group(
+        "precision (--precision)",
+        "instead of an export folder: convert a checkpoint to every Core ML variant at fp32 and mixed and print "
+        "each one's error against runtime_ref (mm at a 1.7 m span) beside export's bounds and its weight size",
+    )
+    study.add_argument("--precision", action="store_true", help="measure the Core ML precisions of a checkpoint")
+    study.add_argument("--checkpoint", type=Path, default=None, help="with --precision (default: the shipped one)")
+    study.add_argument(
+        "--choices", action="store_true", help="with --precision: also each fp16 choice alone (one op group fp16)"
+    )
     p.set_defaults(func=run_validate_cmd)
 
     p = sub.add_parser(
@@ -82,8 +94,15 @@ def register(sub, common: argparse.ArgumentParser) -> None:
 
 def run_validate_cmd(args) -> int:
     from smartposer.export.parity import format_comparisons
+    from smartposer.runtime_ref.errors import UsageError
     from smartposer.validation.validate import run_validate, summary_table
 
+    if args.precision:
+        return run_precision_cmd(args)
+    if args.checkpoint is not None or args.choices:
+        raise UsageError(f"{'--checkpoint' if args.checkpoint is not None else '--choices'} goes with --precision")
+    if args.dir is None:
+        raise UsageError("validate: give an export folder (DIR), or --precision to measure a checkpoint's Core ML")
     rows, out = run_validate(args.dir, log=(lambda s: None) if args.json else print)
     failed = [r for r in rows if not r.passed]
     if args.json:
@@ -109,6 +128,7 @@ def run_validate_cmd(args) -> int:
 
 #: bench's timing options and their defaults: refused with --soak when changed (the soak does not use them)
 BENCH_TIMING = {"steps": 2000, "warmup": 200, "out": None, "recording_frames": 1500, "throughput_seconds": 1.5}
+OUTPUTS = ("joints", "distance")
 SOAK_OPTIONS = ("frames", "sample_every", "max_growth_mib", "backend")
 
 
@@ -186,4 +206,30 @@ def run_soak_cmd(args) -> int:
             file=sys.stderr,
         )
         return EXIT_PARITY
+    return EXIT_OK
+
+
+def run_precision_cmd(args) -> int:
+    from smartposer.runtime_ref.errors import UsageError
+    from smartposer.validation.precision import precision_rows
+
+    if args.dir is not None:
+        raise UsageError(f"{args.dir}: --precision converts a checkpoint (--checkpoint), not an export folder")
+    rows = precision_rows(args.checkpoint, args.choices)
+    if args.json:
+        say(json.dumps([dataclasses.asdict(r) for r in rows]))
+        return EXIT_OK
+    say("Core ML program interpreter vs runtime_ref; mm at a 1.7 m span; bounds (max/p99) from export/config.py")
+    say(
+        f"{'artifact':<38} {'precision':<17} {'lstm dtype':<15} {'KiB':>6} {'joints max':>10} {'p99':>6} {'bound':>11} "
+        f"{'dist max':>8} {'p99':>6} {'bound':>11}"
+    )
+    for r in rows:
+        bounds = {out: "" if r.bounds_mm is None else "{:.3f}/{:.3f}".format(*r.bounds_mm[out]) for out in OUTPUTS}
+        say(
+            f"{r.artifact:<38} {r.precision:<17} {r.lstm_dtype:<15} {r.weights_kib:6.1f} "
+            f"{r.joints_max_mm:10.3f} {r.joints_p99_mm:6.3f} {bounds['joints']:>11} "
+            f"{r.distance_max_mm:8.3f} {r.distance_p99_mm:6.3f} {bounds['distance']:>11}",
+            flush=True,
+        )
     return EXIT_OK

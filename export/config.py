@@ -256,7 +256,7 @@ FP16_STORAGE_TOLERANCE = 2.0**-10
 COREML_MAX_BOUND = 2e-3 / REPORT_ARM_SPAN_M
 
 #: Core ML bounds (arm-span units) per precision, artifact kind and output: (max, p99) of the absolute error
-#: against runtime_ref, both gated. Measured with ``python -m smartposer.validation.precision`` (the Core ML
+#: against runtime_ref, both gated. Measured with ``smartposer validate --precision`` (the Core ML
 #: program interpreter, the shipped checkpoint, random windows and streams of three seeds plus a simulated
 #: wearer), max in mm at a 1.7 m span: window 0.004, stateless streaming 0.001, stateful streaming (window in
 #: two fp16 states) 0.002; distance 0.000 (p99 0.000 everywhere). Every program computes in fp32 at both

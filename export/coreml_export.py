@@ -1,7 +1,7 @@
 """Core ML conversion (mlprogram ``.mlpackage``) of the window model and both streaming forms.
 
-Precision, per ``--precision``; every choice measured with ``python -m smartposer.validation.precision
---choices`` (each op group alone in fp16, the rest fp32; shipped checkpoint, Core ML program interpreter, max
+Precision, per ``--precision``; every choice measured with ``smartposer validate --precision --choices``
+(each op group alone in fp16, the rest fp32; shipped checkpoint, Core ML program interpreter, max
 joint error at a 1.7 m span). The bone projection divides by the network's raw segment, so rounding anywhere
 before it is amplified where that segment is short: fp16 window plumbing (slices, concats, transposes, which
 rounds the input window) 2.3 mm on the window model and 3.0 mm on the stateful one, fp16 heads 13.1 / 4.8 mm,

@@ -237,3 +237,40 @@ def test_bench_soak_options_are_checked_before_anything_runs(capsys, tmp_path):
         assert got == 2 and "Traceback" not in stderr, (argv, got, stderr)
         err_lines = [ln for ln in stderr.splitlines() if ln.startswith("error:")]
         assert len(err_lines) == 1 and text in err_lines[0], (argv, stderr)
+
+
+def test_validate_precision_options_and_its_table(capsys, monkeypatch, tmp_path):
+    """``smartposer validate --precision``: a checkpoint's study, not an export's check (each mix-up one usage
+    line); its table prints each row as the study yields it, a choice alone without bounds."""
+    from dataclasses import replace
+
+    from smartposer.cli import main
+    from smartposer.validation import precision
+
+    cases = [
+        (["validate"], "give an export folder (DIR), or --precision"),
+        (["validate", str(tmp_path), "--precision"], "not an export folder"),
+        (["validate", str(tmp_path), "--choices"], "--choices goes with --precision"),
+        (["validate", str(tmp_path), "--checkpoint", str(tmp_path / "c.pt")], "--checkpoint goes with --precision"),
+    ]
+    for argv, text in cases:
+        got, stderr = _cli_here(capsys, *argv)
+        err_lines = [ln for ln in stderr.splitlines() if ln.startswith("error:")]
+        assert got == 2 and len(err_lines) == 1 and text in err_lines[0], (argv, stderr)
+    bounds = {"joints": (0.017, 0.005), "distance": (0.0102, 0.003)}
+    row = precision.PrecisionRow("SmartPoser.mlpackage", "mixed", "fp32", 96.5, 0.0041, 0.0012, 0.0023, 0.0004, bounds)
+    asked = []
+    monkeypatch.setattr(
+        precision,
+        "precision_rows",
+        lambda checkpoint, choices: (
+            asked.append((checkpoint, choices)) or iter([row, replace(row, precision="fp16 heads", bounds_mm=None)])
+        ),
+    )
+    capsys.readouterr()
+    assert main(["validate", "--precision", "--choices", "--checkpoint", str(tmp_path / "c.pt")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert asked == [(tmp_path / "c.pt", True)] and len(lines) == 4
+    mixed = "SmartPoser.mlpackage mixed fp32 96.5 0.004 0.001 0.017/0.005 0.002 0.000 0.010/0.003"
+    assert lines[2].split() == mixed.split()
+    assert lines[3].split() == "SmartPoser.mlpackage fp16 heads fp32 96.5 0.004 0.001 0.002 0.000".split()
