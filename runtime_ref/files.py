@@ -223,7 +223,7 @@ def _sigterm_unwinds() -> Iterator[None]:
         yield
         return
 
-    def on_term(signum, frame):
+    def on_term(signum: int, frame: object) -> None:
         raise _Terminated()
 
     previous = signal.signal(signal.SIGTERM, on_term)

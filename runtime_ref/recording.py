@@ -107,7 +107,7 @@ class Recording:
         )
 
 
-def _arr(data, name, where, shape, dtype=np.float64):
+def _arr(data: Any, name: str, where: str, shape: tuple[int | None, ...], dtype: type = np.float64) -> np.ndarray:
     if name not in data:
         raise RecordingError(f"{where}: missing array {name!r}")
     a = np.asarray(data[name])
@@ -119,14 +119,14 @@ def _arr(data, name, where, shape, dtype=np.float64):
     return a.astype(dtype)
 
 
-def _finite(a, name, where, allow_nan=False):
+def _finite(a: np.ndarray, name: str, where: str, allow_nan: bool = False) -> None:
     bad = ~np.isfinite(a) if not allow_nan else np.isinf(a)
     if bad.any():
         idx = int(np.argwhere(bad)[0][0])
         raise RecordingError(f"{where}: array {name!r} has {'inf' if allow_nan else 'NaN/inf'} at index {idx}")
 
 
-def _increasing(t, name, where):
+def _increasing(t: np.ndarray, name: str, where: str) -> None:
     d = np.diff(t)
     if (d <= 0).any():
         idx = int(np.argmax(d <= 0)) + 1

@@ -59,7 +59,7 @@ def frame_features(frames: list[AssembledFrame], calibration: Calibration, arm_s
 
 
 def calibration_of(rec: Recording) -> Calibration:
-    def within(t, span):
+    def within(t: np.ndarray, span: np.ndarray) -> np.ndarray:
         return (t >= span[0]) & (t <= span[1])
 
     ps, ws = within(rec.phone_t, rec.calib_still), within(rec.watch_t, rec.calib_still)
@@ -115,7 +115,9 @@ def process_recording(rec: Recording, assembler: FrameAssembler | None = None) -
     )
 
 
-def live_frames(rec: Recording, calibration: Calibration, start: float, assembler: FrameAssembler | None = None):
+def live_frames(
+    rec: Recording, calibration: Calibration, start: float, assembler: FrameAssembler | None = None
+) -> tuple[list[AssembledFrame], np.ndarray]:
     """What a live app computes from the samples after ``start`` (the end of the T-pose): frames assembled
     from those samples only, then those with a UWB reading and fresh streams, calibrated into features.
 

@@ -35,7 +35,7 @@ from array import array
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, TypeGuard
+from typing import IO, TYPE_CHECKING, Any, TypeGuard
 
 import numpy as np
 
@@ -43,6 +43,9 @@ from .checks import check_arm_span, json_depth
 from .enums import Phase, SampleKind
 from .errors import InputError, SessionLogError
 from .live_session import MAX_ACC_G, MAX_DISTANCE_M, QUAT_NORM_RANGE
+
+if TYPE_CHECKING:
+    from .recording import Recording
 
 SESSION_FORMAT = "smartposer-session"
 SESSION_VERSION = 1
@@ -184,7 +187,7 @@ class SessionLogWriter:
         return self.path
 
 
-def log_recording(rec, folder: Path, rx_offset: float = 0.0, start_unix: float | None = None) -> Path:
+def log_recording(rec: Recording, folder: Path, rx_offset: float = 0.0, start_unix: float | None = None) -> Path:
     """A recording's samples as a session log in ``folder``, as a receiver would have logged them: in arrival
     order (``recording_pipeline.recording_events``, which tags each with its calibration phase), ``rx`` the
     arrival time plus ``rx_offset``. For tests and fixtures: a simulated session in the recorder's format."""
