@@ -515,10 +515,18 @@ def test_mocap_split_holds_test_clips_out_of_training_entirely():
             ms.split_validation(train, bad)
 
 
-def test_ceiling_trains_on_the_held_out_clips_and_says_so(monkeypatch):
-    """The analysis-only ceiling adds sessions of exactly the held-out test clips, on seeds no test wearer
-    has, and its provenance note says it must not ship (simulators replaced by recorders)."""
-    from smartposer.training import ceiling, data
+def test_ceiling_trains_on_the_held_out_clips_and_says_so(monkeypatch, repo):
+    """The analysis-only ceiling (``tools/ceiling.py``, not installed) adds sessions of exactly the held-out
+    test clips, on seeds no test wearer has, and its provenance note says it must not ship (simulators
+    replaced by recorders)."""
+    import importlib.util
+
+    from smartposer.training import data
+
+    spec = importlib.util.spec_from_file_location("tools_ceiling", repo / "tools" / "ceiling.py")
+    assert spec is not None and spec.loader is not None
+    ceiling = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(ceiling)
     from smartposer.training.simulator import mocap_sets as ms
 
     calls = []
