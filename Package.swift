@@ -3,7 +3,7 @@
 // No dependencies. Swift 6 language mode for every target: complete strict concurrency checking, so the
 // compiler proves the package free of data races. The one product is the library; SmartPoserBench and
 // SmartPoserReplay are executable targets only (SwiftPM still builds them: `swift run SmartPoserBench
-// FIXTURES_DIR`, `python -m smartposer.ios_bridge.bench`; `swift run SmartPoserReplay FIXTURE`).
+// FIXTURES_DIR`, `python tools/swift_bench.py FIXTURES_DIR`; `swift run SmartPoserReplay FIXTURE`).
 import PackageDescription
 
 let package = Package(
@@ -22,7 +22,7 @@ let package = Package(
             dependencies: [.target(name: "AppleStandIns", condition: .when(platforms: [.linux]))],
             path: "ios_bridge/Sources/SmartPoserKit",
             // the shipped checkpoint's weights (and, when bundled, its Core ML model):
-            // regenerate with `python -m smartposer.ios_bridge.resources`
+            // regenerate with `python tools/ios_resources.py`
             resources: [.copy("Resources/DefaultModel")]
         ),
         .executableTarget(name: "SmartPoserBench", dependencies: ["SmartPoserKit"], path: "ios_bridge/Sources/SmartPoserBench"),

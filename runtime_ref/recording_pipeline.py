@@ -32,6 +32,20 @@ class ProcessedRecording:
     family: np.ndarray | None  # (T,)
     gt_phone_m: np.ndarray | None = None  # (T, 3), in the frame of gt_joints_m
 
+    @property
+    def true_joints_m(self) -> np.ndarray:
+        """``gt_joints_m``, for code that trains or scores on it: a recording without it is refused by name."""
+        if self.gt_joints_m is None:
+            raise RecordingError(f"{self.source}: no 'gt_joints_m'; training and evaluation need ground truth")
+        return self.gt_joints_m
+
+    @property
+    def true_distance_m(self) -> np.ndarray:
+        """``gt_distance_m``, refused by name where it is missing (as ``true_joints_m``)."""
+        if self.gt_distance_m is None:
+            raise RecordingError(f"{self.source}: no 'gt_distance_m'; training and evaluation need ground truth")
+        return self.gt_distance_m
+
 
 def frame_features(frames: list[AssembledFrame], calibration: Calibration, arm_span: float) -> np.ndarray:
     """Assembled frames (each with a UWB distance) -> calibrated (N, 25) feature frames."""
@@ -45,7 +59,7 @@ def frame_features(frames: list[AssembledFrame], calibration: Calibration, arm_s
 
 
 def calibration_of(rec: Recording) -> Calibration:
-    def within(t, span):
+    def within(t: np.ndarray, span: np.ndarray) -> np.ndarray:
         return (t >= span[0]) & (t <= span[1])
 
     ps, ws = within(rec.phone_t, rec.calib_still), within(rec.watch_t, rec.calib_still)
@@ -101,7 +115,9 @@ def process_recording(rec: Recording, assembler: FrameAssembler | None = None) -
     )
 
 
-def live_frames(rec: Recording, calibration: Calibration, start: float, assembler: FrameAssembler | None = None):
+def live_frames(
+    rec: Recording, calibration: Calibration, start: float, assembler: FrameAssembler | None = None
+) -> tuple[list[AssembledFrame], np.ndarray]:
     """What a live app computes from the samples after ``start`` (the end of the T-pose): frames assembled
     from those samples only, then those with a UWB reading and fresh streams, calibrated into features.
 

@@ -218,3 +218,59 @@ def test_a_team_ships_the_export_as_its_own(cli, tmp_path, small_checkpoint):
     assert Manifest.read(tmp_path / "ours")["identity"]["author"] == "Lab X"
     bad = cli("export", "--out", str(tmp_path / "x"), "--targets", "onnx", "--model-version", "v2!")
     assert bad.returncode == 2 and "--model-version" in bad.stderr
+
+
+def test_bench_soak_options_are_checked_before_anything_runs(capsys, tmp_path):
+    """``smartposer bench --soak``'s options: each wrong one a usage error naming it (exit 2), nothing loaded."""
+    cases = [
+        (["bench", "--frames", "10"], "--frames is a --soak option"),
+        (["bench", "--backend", "numpy"], "--backend is a --soak option"),
+        (["bench", "--soak", "--steps", "5"], "--steps: a latency benchmark option"),
+        (["bench", "--soak", "--frames", "0"], "--frames 0: 1 to 15,120,000"),
+        (["bench", "--soak", "--sample-every", "0"], "--sample-every 0: needs to be at least 1"),
+        (["bench", "--soak", "--max-growth-mib", "nan"], "--max-growth-mib nan: a finite number"),
+        (["bench", "--soak", "--backend", "onnxruntime"], "give the export folder (DIR)"),
+        (["bench", "--soak", str(tmp_path), "--checkpoint", str(tmp_path / "c.pt")], "not both"),
+    ]
+    for argv, text in cases:
+        got, stderr = _cli_here(capsys, *argv)
+        assert got == 2 and "Traceback" not in stderr, (argv, got, stderr)
+        err_lines = [ln for ln in stderr.splitlines() if ln.startswith("error:")]
+        assert len(err_lines) == 1 and text in err_lines[0], (argv, stderr)
+
+
+def test_validate_precision_options_and_its_table(capsys, monkeypatch, tmp_path):
+    """``smartposer validate --precision``: a checkpoint's study, not an export's check (each mix-up one usage
+    line); its table prints each row as the study yields it, a choice alone without bounds."""
+    from dataclasses import replace
+
+    from smartposer.cli import main
+    from smartposer.validation import precision
+
+    cases = [
+        (["validate"], "give an export folder (DIR), or --precision"),
+        (["validate", str(tmp_path), "--precision"], "not an export folder"),
+        (["validate", str(tmp_path), "--choices"], "--choices goes with --precision"),
+        (["validate", str(tmp_path), "--checkpoint", str(tmp_path / "c.pt")], "--checkpoint goes with --precision"),
+    ]
+    for argv, text in cases:
+        got, stderr = _cli_here(capsys, *argv)
+        err_lines = [ln for ln in stderr.splitlines() if ln.startswith("error:")]
+        assert got == 2 and len(err_lines) == 1 and text in err_lines[0], (argv, stderr)
+    bounds = {"joints": (0.017, 0.005), "distance": (0.0102, 0.003)}
+    row = precision.PrecisionRow("SmartPoser.mlpackage", "mixed", "fp32", 96.5, 0.0041, 0.0012, 0.0023, 0.0004, bounds)
+    asked = []
+    monkeypatch.setattr(
+        precision,
+        "precision_rows",
+        lambda checkpoint, choices: (
+            asked.append((checkpoint, choices)) or iter([row, replace(row, precision="fp16 heads", bounds_mm=None)])
+        ),
+    )
+    capsys.readouterr()
+    assert main(["validate", "--precision", "--choices", "--checkpoint", str(tmp_path / "c.pt")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert asked == [(tmp_path / "c.pt", True)] and len(lines) == 4
+    mixed = "SmartPoser.mlpackage mixed fp32 96.5 0.004 0.001 0.017/0.005 0.002 0.000 0.010/0.003"
+    assert lines[2].split() == mixed.split()
+    assert lines[3].split() == "SmartPoser.mlpackage fp16 heads fp32 96.5 0.004 0.001 0.002 0.000".split()
