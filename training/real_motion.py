@@ -98,11 +98,20 @@ def training_pool(root: str | os.PathLike, plan: RealPlan) -> tuple[dict[str, li
             bodies[e.source] += _pieces(m, PIECE_S, _name(e))
     arms = [
         p
-        for k, (m, e) in enumerate(load(root, sources=["tum_hrc"], purpose="train", arms=True))
+        for k, (m, e) in enumerate(_arm_takes(root, "train"))
         if k % TUM_VALIDATION_EVERY
         for p in _pieces(m, PIECE_S, _name(e))
     ]
     return bodies, arms
+
+
+def _arm_takes(root: str | os.PathLike, purpose: str) -> list:
+    """The library's arm-only takes (TUM-HRC), none if its manifest has none."""
+    from .motion_library import entries, load
+
+    if not any(e.is_take and e.use == "arm" for e in entries()):
+        return []
+    return load(root, sources=["tum_hrc"], purpose=purpose, arms=True)
 
 
 def training_sessions(
@@ -152,13 +161,12 @@ def held_out_sessions(root: str | os.PathLike, plan: RealPlan, purpose: str) -> 
 
 def _tum_validation(root: str | os.PathLike, bodies: list[Motion]) -> list[Motion]:
     """The held-out TUM-HRC takes, each as an arm on a validation body piece (in turn)."""
-    from .motion_library import load
     from .simulator.kinematics import transplant_arm
 
     full = [b for b in bodies if not b.name.startswith("tum_hrc")]
     arms = [
         p
-        for k, (m, e) in enumerate(load(root, sources=["tum_hrc"], purpose="validation", arms=True))
+        for k, (m, e) in enumerate(_arm_takes(root, "validation"))
         if k % TUM_VALIDATION_EVERY == 0
         for p in _pieces(m, VALIDATION_PIECE_S, _name(e))
     ]

@@ -3,7 +3,7 @@ import SmartPoserKit
 
 /// What the replay reads: a JSON object with the wearer's `arm_span` (metres) and `events`, the tagged samples
 /// in arrival order as the live wire spells them (`SampleEvent`: `type`, `t`, `q`, `a`, `d`, `phase`; the
-/// non-finite numbers "nan", "inf", "-inf"). The conformance fixture (`python -m smartposer.ios_bridge.fixtures
+/// non-finite numbers "nan", "inf", "-inf"). The conformance fixture (`smartposer fixtures
 /// DIR`, `conformance.json`) is one; its other keys are ignored.
 struct ReplayFixture: Decodable {
     var armSpan: Double
