@@ -286,10 +286,12 @@ def arm_sources(
     seed: int = 0,
     all_clips: dict[str, Motion] | None = None,
     fresh: dict[str, Motion] | None = None,
+    real: dict[str, list[Motion]] | None = None,
 ) -> dict[str, list[Motion]]:
     """The motions of every source, by label: the procedural program (plain, extended, wide), the DeepMimic
     training and development clips (motion capture) and the fresh test set's clips (``fresh``, real motion capture
-    from the PyPI sdists) when given. For coverage only: never for choosing a model."""
+    from the PyPI sdists) and the motion library's roles (``real``, ``real_motion.coverage_sources``) when given. For
+    coverage only: never for choosing a model."""
     from .simulator.procedural import procedural_motion
     from .simulator.wearer import Wearer
 
@@ -311,7 +313,7 @@ def arm_sources(
         out["motion capture (DeepMimic development clips)"] = list(dev.values())
     if fresh is not None:
         out["motion capture (the fresh test set, PyPI sdists)"] = list(fresh.values())
-    return out
+    return out | (real or {})
 
 
 def plot_arm_sources(sources: dict[str, list[Motion]], path) -> None:
@@ -321,7 +323,7 @@ def plot_arm_sources(sources: dict[str, list[Motion]], path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 4, figsize=(20, 4))
+    fig, axes = plt.subplots(1, 4, figsize=(20, 4 + 0.15 * len(sources)))
     for k, (label, motions) in enumerate(sources.items()):
         hists, frames = arm_angle_histograms(motions)
         for ax, (name, frac) in zip(axes, hists.items()):

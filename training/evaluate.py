@@ -414,13 +414,17 @@ def run_evaluation(
     runtime: str = "torch",
     sdists: Path | None = None,
     uwb_family: str | None = None,
+    motion_dir: Path | None = None,
+    people: str = "validation",
+    recipe: Path | None = None,
 ) -> EvaluationRun:
     """Evaluate the model (and the IMU-only ablation, when one is available) on ``data`` or the simulated
     test wearers; write the plots and ``evaluation.json`` (through a temporary file) into ``out``.
 
     ``data_set`` "fresh": the fresh test set (``mocap_sets.FRESH_CLIPS``, real motion capture from two PyPI
     sdists in ``sdists``; the model card's protocol). ``uwb_family``: the simulated sets with only this UWB
-    error family switched on (the held-out sensor family check).
+    error family switched on (the held-out sensor family check). ``data_set`` "library": the motion library's
+    ``people`` ("validation" or "test", as ``recipe``'s ``[real]`` splits them) from ``motion_dir``.
 
     ``runtime``: "torch" (the checkpoint's model, batched; ~5x faster here) or "numpy" (runtime_ref, the
     reference); they agree to 1e-7 arm spans, so the tables are the same to the digit."""
@@ -435,6 +439,10 @@ def run_evaluation(
         raise UsageError("--uwb-family sets the simulated sensors of a built-in set: not with --data")
     if (data_set == "fresh") != (sdists is not None) and not data:
         raise UsageError("--set fresh reads the sdists in --sdists DIR (and --sdists needs --set fresh)")
+    if (data_set == "library") != (motion_dir is not None) and not data:
+        raise UsageError("--set library reads the motion library in --motion-dir DIR (and --motion-dir needs it)")
+    if people not in ("validation", "test"):
+        raise UsageError(f"--people {people!r}: validation or test")
     sensors = held_out_family(uwb_family)
     family_note = f"; UWB error family {uwb_family} switched on (never in the recipe's training)" if uwb_family else ""
     if data:
@@ -449,6 +457,16 @@ def run_evaluation(
             f"wearers {mocap_sets.FRESH_SEEDS.start}-{mocap_sets.FRESH_SEEDS.stop - 1}"
         ) + family_note
         recs = processed(mocap_sets.fresh_sessions(sdists, sensors=sensors))
+    elif data_set == "library":
+        from .real_motion import held_out_sessions
+        from .recipe import parse_recipe
+
+        r = parse_recipe(recipe or Path(__file__).parent / "recipes" / "real_motion.toml")
+        if r.real is None:
+            raise UsageError(f"--recipe {r.path}: has no [real] table to split the motion library by")
+        who = r.real.validation_people if people == "validation" else r.real.test_people
+        label = SOURCES["mocap"] + f": the motion library's {people} people ({', '.join(who)}), by source"
+        recs = processed(held_out_sessions(motion_dir, r.real, people))
     elif data_set == "mocap":
         from .simulator import mocap_sets
 
@@ -526,7 +544,10 @@ def training_mean_pose() -> np.ndarray:
 
 
 def _clip_of(wearer: str) -> str:
-    """A test session's clip: its recording id less the trailing ``-seed``."""
+    """A test session's clip: its recording id less the trailing ``-seed``; a motion library session's
+    (``source:person:take#piece``): its source."""
+    if ":" in wearer:
+        return wearer.split(":", 1)[0]
     return wearer.rsplit("-", 1)[0] if "-" in wearer else wearer
 
 

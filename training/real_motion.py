@@ -173,3 +173,24 @@ def _tum_validation(root: str | os.PathLike, bodies: list[Motion]) -> list[Motio
     if not full:
         return []
     return [transplant_arm(full[k % len(full)], a, name=a.name) for k, a in enumerate(arms)]
+
+
+def coverage_sources(root: str | os.PathLike, plan: RealPlan) -> dict[str, list[Motion]]:
+    """The library's motion by role, for coverage plots (``smartposer coverage --motion-dir``): the training
+    people's pieces by source and the TUM-HRC training arms, then each held-out source's validation and test
+    people (their takes as recorded). Never for choosing a model."""
+    from .motion_library import load
+
+    bodies, arms = training_pool(root, plan)
+    out = {f"real motion capture, training people ({s})": v for s, v in bodies.items() if v}
+    if arms:
+        out["real motion capture, training arms (tum_hrc)"] = arms
+    for purpose, people in (("validation", plan.validation_people), ("test", plan.test_people)):
+        if not people:
+            continue
+        by_source: dict[str, list[Motion]] = {}
+        for m, e in load(root, persons=list(people), purpose=purpose):
+            by_source.setdefault(e.source, []).append(lowpass(m, 6.0))
+        for source, motions in by_source.items():
+            out[f"real motion capture, {purpose} people ({source})"] = motions
+    return out

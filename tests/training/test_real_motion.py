@@ -87,3 +87,24 @@ def test_a_recipe_that_needs_the_library_without_it_is_one_line(tmp_path, capsys
     assert main(["train", "--motion-dir", str(tmp_path), "--out", str(tmp_path / "x.pt")]) == EXIT_USAGE
     assert "--motion-dir" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()  # refused before any work
+
+
+@pytest.mark.slow
+def test_evaluate_and_coverage_read_the_held_out_people_by_source(people, tmp_path, capsys, repo):
+    """``evaluate --set library`` scores the recipe's validation people (a table row per source) and
+    ``coverage --motion-dir`` plots the training people against them; through the CLI, on synthetic takes."""
+    text = (repo / RECIPE).read_text()
+    start = text.index("validation_people = ")
+    end = text.index("validation_seed")
+    recipe = tmp_path / "r.toml"
+    recipe.write_text(text[:start] + 'validation_people = ["CMU-91"]\ntest_people = ["CMU-92"]\n' + text[end:])
+    out = tmp_path / "ev"
+    args = ["evaluate", "--set", "library", "--motion-dir", str(people), "--recipe", str(recipe), "--out", str(out)]
+    assert main(args) == 0, capsys.readouterr().err
+    report = capsys.readouterr().out
+    assert "validation people (CMU-91)" in report and "\ncmu " in report
+    assert main(["evaluate", "--set", "library", "--out", str(out)]) == EXIT_USAGE  # no --motion-dir
+    cov = tmp_path / "cov"
+    args = ["coverage", "--no-mocap", "--wearers", "1", "--seconds", "30", "--out", str(cov)]
+    assert main([*args, "--motion-dir", str(people), "--recipe", str(recipe)]) == 0
+    assert (cov / "arm_coverage.png").is_file()
