@@ -466,6 +466,7 @@ def run_evaluation(
             raise UsageError(f"--recipe {r.path}: has no [real] table to split the motion library by")
         who = r.real.validation_people if people == "validation" else r.real.test_people
         label = SOURCES["mocap"] + f": the motion library's {people} people ({', '.join(who)}), by source"
+        assert motion_dir is not None  # checked above: --set library needs --motion-dir
         recs = processed(held_out_sessions(motion_dir, r.real, people))
     elif data_set == "mocap":
         from .simulator import mocap_sets

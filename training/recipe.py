@@ -885,8 +885,9 @@ def run_recipe(
     if not 1 <= data_workers <= 16:
         raise UsageError(f"--data-workers {data_workers}: 1 to 16")
     kinds = [k for k in MODELS if k == "full" or recipe.imu_only]
-    if (recipe.quick_version() if quick else recipe).real is not None and motion_dir is None:
-        _real_sets(recipe, recipe.real, None, 1)  # refuses: before any output or data is made
+    real = (recipe.quick_version() if quick else recipe).real
+    if real is not None and motion_dir is None:
+        _real_sets(recipe, real, None, 1)  # refuses: before any output or data is made
     check_outputs(out_dir, kinds, force)
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
