@@ -191,6 +191,16 @@ def test_a_synthetic_cgspeed_take_reads_in_metres_z_up_with_the_left_arm_on_the_
     assert np.allclose(m.orientations["right_forearm"], M @ F @ M, atol=1e-9)
 
 
+def test_a_segments_rest_back_of_the_hand_turns_as_the_hands_geometry_does(library, monkeypatch):
+    _, files, es = library
+    by_hand = readers.read_entry(es[0], files[es[0].file]).orientations
+    rig = readers.RIGS["cmu_cgspeed"]
+    monkeypatch.setitem(readers.RIGS, "cmu_cgspeed", dataclasses.replace(rig, forearm=("segment", "lHand")))
+    by_segment = readers.read_entry(es[0], files[es[0].file]).orientations
+    for side in ("left_forearm", "right_forearm"):
+        assert np.allclose(by_segment[side], by_hand[side], atol=1e-9)
+
+
 def test_a_mirrored_take_a_glitch_and_a_wrong_unit_are_refused_by_name(library):
     _, _, es = library
     for data, units, what in (

@@ -52,6 +52,7 @@ class Rig:
     replace_offsets: bool = False  # position channels are the whole local position (Blender's exporter)
     arm_only: bool = False
     crown_m: float = 0.25  # the head joint to the crown plus the ankle above the sole (``stature``)
+    back: tuple[float, float, float] = (0.0, 1.0, 0.0)  # a "segment" rig's back of the hand at rest, file axes
 
 
 def _both(left: dict[str, str], swap: tuple[str, str]) -> dict[str, str]:
@@ -141,7 +142,7 @@ def _forearms(rig: Rig, pos: dict, rot: dict, joints: dict, A: np.ndarray) -> di
             w, t, m = (pos[_side(n, rig, side)] @ A.T for n in rig.forearm[1:])
             back = np.cross(t - w, m - w) * (1.0 if side == "left" else -1.0)  # a right hand's cross turns over
         elif kind == "segment":
-            back = np.einsum("tij,j->ti", rot[_side(rig.forearm[1], rig, side)], [0.0, 1.0, 0.0]) @ A.T
+            back = np.einsum("tij,j->ti", rot[_side(rig.forearm[1], rig, side)], A @ rig.back)  # rot: ours already
         else:
             return {}
         if side == "left":
