@@ -25,27 +25,9 @@ USES = ("any", "evaluation", "arm")
 PURPOSES = ("train", "validation", "test")
 #: source name (the archive's stem) -> archive file
 SOURCES = {"reactidle": "reactidle.tar.xz", "cmu": "cmu.tar.xz", "tum_hrc": "tum_hrc.tar.xz", "hdm05": "hdm05.tar.xz"}
-COLUMNS = (
-    "file",
-    "archive",
-    "sha256",
-    "bytes",
-    "repository",
-    "commit",
-    "path",
-    "rig",
-    "units_m",
-    "up",
-    "fps",
-    "skip",
-    "skeleton",
-    "person",
-    "group",
-    "activity",
-    "description",
-    "licence",
-    "use",
-    "excluded",
+COLUMNS = tuple(
+    "file archive sha256 bytes repository commit path rig units_m up fps skip skeleton person group activity "
+    "description licence use excluded".split()
 )
 
 
