@@ -22,7 +22,7 @@ pytest.importorskip("bvh")
 pytest.importorskip("tqdm")
 
 from smartposer.cli import main  # noqa: E402
-from smartposer.runtime_ref.errors import InputError, RecordingError  # noqa: E402
+from smartposer.runtime_ref.errors import InputError, RecordingError, UsageError  # noqa: E402
 from smartposer.training import motion_library as lib  # noqa: E402
 from smartposer.training.motion_library import catalog, readers, store  # noqa: E402
 from smartposer.training.motion_library.fetch import fetch  # noqa: E402
@@ -365,8 +365,15 @@ def test_fetch_downloads_checks_and_resumes(library, server, tmp_path, capsys):
     assert all((to / e.file).read_bytes() == files[e.file] for e in es)
     assert fetch(to, url, bar=False) == {"fetched": 0, "kept": 2}
     (to / es[1].file).unlink()
+    stale = to / Path(es[1].file).parent / ".02.bvh.part-1"  # a killed run's partial download
+    stale.write_bytes(b"HIER")
     assert fetch(to, url, bar=False) == {"fetched": 1, "kept": 1}
-    assert lib.load(to, purpose="validation")[0][1].file == es[0].file
+    assert not stale.exists() and (to / es[1].file).read_bytes() == files[es[1].file]
+    (to / es[0].file).write_bytes(b"not ours")
+    with pytest.raises(UsageError, match="not overwritten"):
+        fetch(to, url, bar=False)
+    assert (to / es[0].file).read_bytes() == b"not ours"
+    assert lib.load(to, purpose="validation", persons=["CMU-91"])[0][1].file == es[1].file
 
 
 def test_fetch_refuses_a_wrong_hash_or_an_oversize_response_and_leaves_nothing(library, server, tmp_path, capsys):

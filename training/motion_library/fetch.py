@@ -89,6 +89,8 @@ def fetch(
             if path.exists() or path.is_symlink():  # not ours (we never leave a partial file at its name)
                 raise UsageError(f"{path}: exists and is not the manifest's file; not overwritten (remove it)")
             path.parent.mkdir(parents=True, exist_ok=True)
+            for stale in path.parent.glob(f".{path.name}.part-*"):  # ours, from a run that was killed
+                stale.unlink()
             tmp = path.with_name(f".{path.name}.part-{os.getpid()}")
             try:
                 _download(f"{base}/{e.url_path}", e, tmp, pbar.update)
