@@ -46,21 +46,22 @@ _SIDES = ("left", "right")
 
 @dataclass(frozen=True)
 class Rig:
-    joints: dict[str, str]  # ours -> the file's joint (BVH) or bone (ASF: its distal end)
+    left: dict[str, str]  # ours -> the file's joint (BVH) or bone (ASF: its distal end), the left side
+    middle: dict[str, str]  # pelvis, neck, head
     forearm: tuple[str, ...]  # ("hand", wrist, thumb, middle) | ("segment", bone) | ("positions",), left side
-    right: dict[str, str]  # the left name's right counterpart, a character substitution
+    right: tuple[str, str]  # a left name -> its right counterpart: the first ``right[0]`` becomes ``right[1]``
     replace_offsets: bool = False  # position channels are the whole local position (Blender's exporter)
     arm_only: bool = False
     crown_m: float = 0.25  # the head joint to the crown plus the ankle above the sole (``stature``)
     back: tuple[float, float, float] = (0.0, 1.0, 0.0)  # a "segment" rig's back of the hand at rest, file axes
 
+    def name(self, left_name: str, side: str) -> str:
+        return left_name if side == "left" else left_name.replace(*self.right, 1)
 
-def _both(left: dict[str, str], swap: tuple[str, str]) -> dict[str, str]:
-    out = dict(left)
-    for ours, theirs in left.items():
-        if ours.startswith("left_"):
-            out["right_" + ours[5:]] = theirs.replace(*swap, 1)
-    return out
+    @property
+    def joints(self) -> dict[str, str]:
+        right = {"right_" + k[5:]: self.name(v, "right") for k, v in self.left.items()}
+        return self.left | right | self.middle
 
 
 _CGSPEED = {"left_hip": "lThigh", "left_knee": "lShin", "left_ankle": "lFoot", "left_shoulder": "lShldr"}
@@ -78,37 +79,25 @@ _ASF |= {"left_elbow": "lhumerus", "left_wrist": "lradius", "left_hand": "lhand"
 
 RIGS: dict[str, Rig] = {
     "cmu_cgspeed": Rig(
-        _both(_CGSPEED, ("l", "r")) | {"pelvis": "hip", "neck": "neck", "head": "head"},
-        ("hand", "lHand", "lThumb1", "lMid1"),
-        {"l": "r"},
+        _CGSPEED, {"pelvis": "hip", "neck": "neck", "head": "head"}, ("hand", "lHand", "lThumb1", "lMid1"), ("l", "r")
     ),
     "cmu_przestr16": Rig(
-        _both(_ASF_BVH, ("l", "r")) | {"pelvis": "hip", "neck": "lowerneck", "head": "head"},
-        ("segment", "lwrist"),
-        {"l": "r"},
+        _ASF_BVH, {"pelvis": "hip", "neck": "lowerneck", "head": "head"}, ("segment", "lwrist"), ("l", "r")
     ),
     "iclone": Rig(
-        _both(_CC, ("_L_", "_R_")) | {"pelvis": "CC_Base_Hip", "neck": "CC_Base_NeckTwist01", "head": "CC_Base_Head"},
+        _CC,
+        {"pelvis": "CC_Base_Hip", "neck": "CC_Base_NeckTwist01", "head": "CC_Base_Head"},
         ("hand", "CC_Base_L_Hand", "CC_Base_L_Thumb1", "CC_Base_L_Mid1"),
-        {"_L_": "_R_"},
+        ("_L_", "_R_"),
     ),
     "reactidle": Rig(
-        _both(_REACT, (".L", ".R")) | {"pelvis": "pelvis", "neck": "neck", "head": "face"},
-        ("segment", "forearm.L"),
-        {".L": ".R"},
-        replace_offsets=True,
+        _REACT, {"pelvis": "pelvis", "neck": "neck", "head": "face"}, ("segment", "forearm.L"), (".L", ".R"), True
     ),
     "tum_hrc": Rig(
-        _both(_TUM, ("left", "right")) | {"pelvis": "hip", "neck": "neck", "head": "head"},
-        ("positions",),
-        {"left": "right"},
-        arm_only=True,
+        _TUM, {"pelvis": "hip", "neck": "neck", "head": "head"}, ("positions",), ("left", "right"), arm_only=True
     ),
-    "hdm05_asf": Rig(
-        _both(_ASF, ("l", "r")) | {"pelvis": "root", "neck": "lowerneck", "head": "head"},
-        ("segment", "lwrist"),
-        {"l": "r"},
-        crown_m=0.08,  # ASF's head bone ends at the crown
+    "hdm05_asf": Rig(  # ASF's head bone ends at the crown
+        _ASF, {"pelvis": "root", "neck": "lowerneck", "head": "head"}, ("segment", "lwrist"), ("l", "r"), crown_m=0.08
     ),
 }
 
@@ -128,10 +117,6 @@ def forearm_frame(elbow: np.ndarray, wrist: np.ndarray, back: np.ndarray) -> np.
 _M = np.diag([1.0, -1.0, 1.0])
 
 
-def _side(name: str, rig: Rig, side: str) -> str:
-    return name if side == "left" else name.replace(*next(iter(rig.right.items())), 1)
-
-
 def _forearms(rig: Rig, pos: dict, rot: dict, joints: dict, A: np.ndarray) -> dict[str, np.ndarray]:
     """``left_forearm`` and ``right_forearm`` (the right by the mirror-image rule, ``M F M``)."""
     out = {}
@@ -139,10 +124,10 @@ def _forearms(rig: Rig, pos: dict, rot: dict, joints: dict, A: np.ndarray) -> di
     for side in _SIDES:
         el, wr = joints[f"{side}_elbow"], joints[f"{side}_wrist"]
         if kind == "hand":
-            w, t, m = (pos[_side(n, rig, side)] @ A.T for n in rig.forearm[1:])
+            w, t, m = (pos[rig.name(n, side)] @ A.T for n in rig.forearm[1:])
             back = np.cross(t - w, m - w) * (1.0 if side == "left" else -1.0)  # a right hand's cross turns over
         elif kind == "segment":
-            back = np.einsum("tij,j->ti", rot[_side(rig.forearm[1], rig, side)], A @ rig.back)  # rot: ours already
+            back = np.einsum("tij,j->ti", rot[rig.name(rig.forearm[1], side)], A @ rig.back)  # rot: ours already
         else:
             return {}
         if side == "left":
@@ -167,12 +152,9 @@ def read_entry(entry: Entry, data: bytes, skeleton: bytes | None = None) -> Moti
     if entry.rig == "hdm05_asf":
         if skeleton is None:
             raise RecordingError(f"{where}: its skeleton {entry.skeleton} was not read")
-        try:
-            asf = parse_asf(skeleton.decode("latin-1"), entry.skeleton)
-            rot: dict[str, np.ndarray] = {}
-            pos = asf_amc_forward_kinematics(asf, parse_amc(data.decode("latin-1"), asf, where), rot)
-        except UnicodeDecodeError as exc:
-            raise RecordingError(f"{where}: not UTF-8 text ({exc.reason})") from None
+        asf = parse_asf(skeleton.decode("latin-1"), entry.skeleton)  # HDM05's comments are Latin-1
+        rot: dict[str, np.ndarray] = {}
+        pos = asf_amc_forward_kinematics(asf, parse_amc(data.decode("latin-1"), asf, where), rot)
         scale = INCH_M / asf["length_unit"]
     else:
         pos, rot, _ = bvh_forward_kinematics(where, data, positions_replace_offsets=rig.replace_offsets)
@@ -182,13 +164,13 @@ def read_entry(entry: Entry, data: bytes, skeleton: bytes | None = None) -> Moti
             pos[name] = pos[base] + np.einsum(
                 "tij,j->ti", rot[base], _end_site(data.decode("utf-8", "replace"), base, where)
             )
-    missing = [t for t in rig.joints.values() if t not in pos and t != "lfingers"]
+    missing = [t for t in rig.joints.values() if t not in pos]
     if missing:
         raise RecordingError(f"{where}: no joint {missing[0]!r} for rig {entry.rig}")
     first = entry.skip
     pos = {k: v[first:] for k, v in pos.items()}
     rot = {k: v[first:] for k, v in rot.items()}
-    joints = {ours: scale * pos[t] @ A.T for ours, t in rig.joints.items() if t in pos}
+    joints = {ours: scale * pos[t] @ A.T for ours, t in rig.joints.items()}
     orient = _forearms(rig, {k: scale * v for k, v in pos.items()}, {k: A @ v @ A.T for k, v in rot.items()}, joints, A)
     if rig.arm_only:
         joints |= _arm_only_legs(joints)
