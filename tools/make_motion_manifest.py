@@ -15,8 +15,7 @@ import sys
 import tarfile
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from training.motion_library.catalog import COLUMNS  # noqa: E402 - a checkout's module, not an installed one
+from smartposer.training.motion_library.catalog import COLUMNS  # an editable install of this checkout
 
 OUT = Path(__file__).resolve().parents[1] / "training" / "motion_library" / "manifest.csv"
 #: repository -> (rig, metres per unit, licence, use); Przestr's subject 16 is another rig (below)
