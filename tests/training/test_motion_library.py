@@ -22,7 +22,7 @@ pytest.importorskip("bvh")
 pytest.importorskip("tqdm")
 
 from smartposer.cli import main  # noqa: E402
-from smartposer.runtime_ref.errors import InputError, RecordingError  # noqa: E402
+from smartposer.runtime_ref.errors import InputError, RecordingError, UsageError  # noqa: E402
 from smartposer.training import motion_library as lib  # noqa: E402
 from smartposer.training.motion_library import catalog, readers, store  # noqa: E402
 from smartposer.training.motion_library.fetch import fetch  # noqa: E402
@@ -191,6 +191,16 @@ def test_a_synthetic_cgspeed_take_reads_in_metres_z_up_with_the_left_arm_on_the_
     assert np.allclose(m.orientations["right_forearm"], M @ F @ M, atol=1e-9)
 
 
+def test_a_segments_rest_back_of_the_hand_turns_as_the_hands_geometry_does(library, monkeypatch):
+    _, files, es = library
+    by_hand = readers.read_entry(es[0], files[es[0].file]).orientations
+    rig = readers.RIGS["cmu_cgspeed"]
+    monkeypatch.setitem(readers.RIGS, "cmu_cgspeed", dataclasses.replace(rig, forearm=("segment", "lHand")))
+    by_segment = readers.read_entry(es[0], files[es[0].file]).orientations
+    for side in ("left_forearm", "right_forearm"):
+        assert np.allclose(by_segment[side], by_hand[side], atol=1e-9)
+
+
 def test_a_mirrored_take_a_glitch_and_a_wrong_unit_are_refused_by_name(library):
     _, _, es = library
     for data, units, what in (
@@ -355,8 +365,15 @@ def test_fetch_downloads_checks_and_resumes(library, server, tmp_path, capsys):
     assert all((to / e.file).read_bytes() == files[e.file] for e in es)
     assert fetch(to, url, bar=False) == {"fetched": 0, "kept": 2}
     (to / es[1].file).unlink()
+    stale = to / Path(es[1].file).parent / ".02.bvh.part-1"  # a killed run's partial download
+    stale.write_bytes(b"HIER")
     assert fetch(to, url, bar=False) == {"fetched": 1, "kept": 1}
-    assert lib.load(to, purpose="validation")[0][1].file == es[0].file
+    assert not stale.exists() and (to / es[1].file).read_bytes() == files[es[1].file]
+    (to / es[0].file).write_bytes(b"not ours")
+    with pytest.raises(UsageError, match="not overwritten"):
+        fetch(to, url, bar=False)
+    assert (to / es[0].file).read_bytes() == b"not ours"
+    assert lib.load(to, purpose="validation", persons=["CMU-91"])[0][1].file == es[1].file
 
 
 def test_fetch_refuses_a_wrong_hash_or_an_oversize_response_and_leaves_nothing(library, server, tmp_path, capsys):
