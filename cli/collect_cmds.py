@@ -1,4 +1,4 @@
-"""``smartposer import``: parse, call ``smartposer.training.session_import``, print."""
+"""``smartposer import``: parse, call ``smartposer.live.session_import``, print."""
 
 from __future__ import annotations
 
@@ -44,7 +44,7 @@ def register(sub, common: argparse.ArgumentParser) -> None:
 
 
 def run_import_cmd(args) -> int:
-    from smartposer.training.session_import import import_session
+    from smartposer.live.session_import import import_session
 
     res = import_session(args.session, args.out, args.mocap, args.wearer, args.family, args.partial, args.force)
     log, rec = res.log, res.recording

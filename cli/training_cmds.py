@@ -451,7 +451,7 @@ def run_average_cmd(args) -> int:
 
 
 def run_evaluate_cmd(args) -> int:
-    from smartposer.training.evaluate import run_evaluation
+    from smartposer.validation.accuracy import run_evaluation
 
     run = run_evaluation(
         args.checkpoint,
@@ -481,7 +481,7 @@ def _out_folder(out: Path) -> Path:
 
 
 def run_check_sensors_cmd(args) -> int:
-    from smartposer.training.real_imu import SIM_SEEDS, run_sensor_check
+    from smartposer.validation.real_imu import SIM_SEEDS, run_sensor_check
 
     check_sim(args.wearers, args.seconds, min_seconds=CHECK_SENSORS_MIN_SECONDS, at_least=True)
     seeds = [SIM_SEEDS[0] + k for k in range(args.wearers)]
@@ -492,8 +492,8 @@ def run_check_sensors_cmd(args) -> int:
 
 
 def run_coverage_cmd(args) -> int:
-    from smartposer.training.coverage import COVERAGE_PNG, check_plot_out, plot_coverage_sources, source_coverage
     from smartposer.training.simulator import mocap_sets as ms
+    from smartposer.validation.coverage import COVERAGE_PNG, check_plot_out, plot_coverage_sources, source_coverage
 
     check_sim(args.wearers, args.seconds)
     path = check_plot_out(_out_folder(args.out) / COVERAGE_PNG)  # a link or a file not ours there: refused first
@@ -503,10 +503,10 @@ def run_coverage_cmd(args) -> int:
     for label, cov in covs.items():
         say(f"== {label}\n{cov.table()}")
     if clips is not None:
-        from smartposer.training.coverage import clip_posture_table
+        from smartposer.validation.coverage import clip_posture_table
 
         say(f"== DeepMimic clips (motion capture), per clip\n{clip_posture_table(clips, ms.TEST_CLIPS)}")
-    from smartposer.training.coverage import arm_sources, plot_arm_sources
+    from smartposer.validation.coverage import arm_sources, plot_arm_sources
 
     fresh = ms.fresh_clips(args.sdists) if args.sdists is not None else None
     real = None

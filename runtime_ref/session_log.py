@@ -1,7 +1,7 @@
 """Session logs: a live session's samples as they arrived, one JSON object per line; written and read here.
 
 Written by ``smartposer serve --record DIR`` (``live.recorder``) and by the Swift package's ``SessionRecorder``
-on a phone; read by ``smartposer import`` (``training.session_import``). UTF-8, ``\\n``-terminated lines::
+on a phone; read by ``smartposer import`` (``live.session_import``). UTF-8, ``\\n``-terminated lines::
 
     {"format": "smartposer-session", "version": 1, "arm_span": 1.72, "start_time": "2025-01-31T10:22:03Z",
      "recorder": "smartposer serve", "wearer": "p01"}                                  the header, first

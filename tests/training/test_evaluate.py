@@ -9,7 +9,7 @@ import json
 import pytest
 
 from smartposer.training.data import write_simulated
-from smartposer.training.evaluate import run_evaluation
+from smartposer.validation.accuracy import run_evaluation
 
 pytestmark = [pytest.mark.slow]
 

@@ -44,8 +44,8 @@ def test_numeric_options_are_bounded_with_a_usage_error(tmp_path, capsys, forbid
     forbid(
         "smartposer.training.data.write_simulated",
         "smartposer.training.data.write_from_motions",
-        "smartposer.training.coverage.source_coverage",
-        "smartposer.training.real_imu.run_sensor_check",
+        "smartposer.validation.coverage.source_coverage",
+        "smartposer.validation.real_imu.run_sensor_check",
         "smartposer.training.averaging.run_average",
     )
     out = ["--out", str(tmp_path / "o")] if args[0] != "average" else []
@@ -229,7 +229,7 @@ def test_coverage_replaces_its_own_plot_but_not_another_file(tmp_path, capsys):
 
 def test_evaluate_out_is_checked_before_evaluating(tmp_path, forbid):
     """`evaluate --out FILE` failed only after the whole evaluation."""
-    from smartposer.training.evaluate import run_evaluation
+    from smartposer.validation.accuracy import run_evaluation
 
     forbid("smartposer.export.checkpoint.load_runtime", "smartposer.training.data.processed")
     file = tmp_path / "results.txt"

@@ -9,7 +9,6 @@ from scipy.spatial.transform import Rotation
 from smartposer.runtime_ref import RecordingError
 from smartposer.runtime_ref.errors import InputError, UsageError
 from smartposer.runtime_ref.recording_pipeline import process_recording
-from smartposer.training.coverage import coverage, plot_coverage
 from smartposer.training.simulator.kinematics import (
     REQUIRED_JOINTS,
     Motion,
@@ -40,6 +39,7 @@ from smartposer.training.simulator.trajectories import (
     forearm_frames,
     thigh_frames,
 )
+from smartposer.validation.coverage import coverage, plot_coverage
 
 
 @pytest.fixture(scope="module")
@@ -165,8 +165,8 @@ def test_transplant_arm_puts_one_clips_arm_on_anothers_body(walk):
 
 
 def test_twist_torso_turns_the_shoulders_about_the_spine_and_leaves_the_hips(walk):
-    from smartposer.training.coverage import clip_postures
     from smartposer.training.simulator.kinematics import twist_torso
+    from smartposer.validation.coverage import clip_postures
 
     out = twist_torso(walk, np.full(walk.n_frames, np.radians(25.0)))
     for k in ("pelvis", "left_hip", "right_hip", "left_knee"):
@@ -210,8 +210,8 @@ def test_extended_procedural_thigh_turns_about_its_axis_as_real_thighs_do(wearer
 
 
 def test_extended_procedural_torso_twists_and_lies_down_with_arms_above_the_floor(wearer):
-    from smartposer.training.coverage import clip_postures
     from smartposer.training.simulator.procedural import FLOOR_CLEARANCE_M, TRUNK_TWIST_MAX_DEG
+    from smartposer.validation.coverage import clip_postures
 
     plain, _ = procedural_motion(np.random.default_rng(9), 60.0, wearer)
     assert clip_postures(plain)["torso_twist_p90_deg"] < 1e-6  # the study's program: shoulders square to the hips
@@ -577,7 +577,7 @@ def test_reading_deepmimic_prints_nothing_of_pybullets_own():
 
 
 def test_clip_postures_reads_thigh_angle_thigh_heading_and_torso_pitch():
-    from smartposer.training.coverage import clip_posture_table, clip_postures
+    from smartposer.validation.coverage import clip_posture_table, clip_postures
 
     m = _standing(50, np.full(50, 30.0), yaw=0.3)
     turned = Rotation.from_euler("z", 0.3 + np.radians(40)).as_matrix()  # the thigh's frame turned 40° off the pelvis

@@ -13,8 +13,9 @@ from scipy.spatial.transform import Rotation
 
 from smartposer.cli import main
 from smartposer.runtime_ref.errors import RecordingError
-from smartposer.training import real_imu
-from smartposer.training.real_imu import (
+from smartposer.training.simulator.procedural import simulate_session
+from smartposer.validation import real_imu
+from smartposer.validation.real_imu import (
     BANDS_HZ,
     PERCENTILES,
     SOURCE_REAL,
@@ -29,7 +30,6 @@ from smartposer.training.real_imu import (
     read_xsens_text,
     simulated_sets,
 )
-from smartposer.training.simulator.procedural import simulate_session
 
 XSENS_HEAD = (
     "// Start Time: 0\n// Sample rate: {rate}Hz\n// Scenario: 5.9\n// Firmware Version: 2.5.1\n"
@@ -205,7 +205,7 @@ def test_coverage_cli_writes_the_plot(tmp_path, capsys):
 
 
 def test_coverage_sources_include_mocap():
-    from smartposer.training.coverage import SOURCE_MOCAP, source_coverage
+    from smartposer.validation.coverage import SOURCE_MOCAP, source_coverage
 
     covs = source_coverage(wearers=1, seconds=20.0)
     assert list(covs)[-1] == SOURCE_MOCAP and covs[SOURCE_MOCAP].thigh_fraction is not None

@@ -15,7 +15,7 @@ from smartposer.export.checkpoint import (
 )
 from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.training.data import processed, simulated
-from smartposer.training.evaluate import constant_pose_baseline, evaluate
+from smartposer.validation.accuracy import constant_pose_baseline, evaluate
 
 pytestmark = [pytest.mark.slow]
 
@@ -101,7 +101,7 @@ def test_shipped_checkpoint_on_held_out_motion_capture():
 
 def test_uwb_gain_is_a_ratio_of_means_binned_by_what_imu_alone_gets_wrong():
     """evaluate's "where UWB helps": 1 - mean(full) / mean(IMU only), overall and per bin (hand-made errors)."""
-    from smartposer.training.evaluate import Evaluation, WearerErrors, uwb_gain
+    from smartposer.validation.accuracy import Evaluation, WearerErrors, uwb_gain
 
     def ev(elbow_wrist_cm, corrected_cm):
         n = len(elbow_wrist_cm)

@@ -495,7 +495,7 @@ clips are whole-body motions, closest to the gross-motor set. The prefix frames 
 def session_motion(motion: Motion, wearer: Wearer) -> tuple[Motion, float]:
     """What ``simulate_motion`` plays for ``wearer``: the motion fitted to them (``retarget``) behind the
     calibration prefix, at ``FS``, and the time its first frame plays. Also the motion-capture take of a
-    simulated session (``training.session_import``'s tests: its body is the take's ground truth)."""
+    simulated session (``live.session_import``'s tests: its body is the take's ground truth)."""
     fitted = complete_orientations(retarget(motion, wearer.arm_span, wearer.upper_arm, wearer.forearm))
     session, start = with_calibration_prefix(fitted)
     return resample(session, FS), start

@@ -22,9 +22,8 @@ import numpy as np
 
 from smartposer.runtime_ref.files import check_fixed_output, matplotlib_png, write_plot
 from smartposer.runtime_ref.recording import Recording
-
-from .simulator.kinematics import Motion, line_heading
-from .simulator.trajectories import body_frame
+from smartposer.training.simulator.kinematics import Motion, line_heading
+from smartposer.training.simulator.trajectories import body_frame
 
 ARM_BINS = np.arange(0.0, 181.0, 10.0)
 THIGH_BINS = np.arange(-60.0, 131.0, 10.0)
@@ -182,8 +181,8 @@ def source_coverage(
     shipped checkpoint was trained, and ``extended``) over ``wearers`` sessions of ``seconds``, and the
     DeepMimic training clips (``mocap_sets.split``; needs pybullet) as recorded. Motions, not recordings,
     so the thigh pitch is there too. ``all_clips``: ``mocap_sets.clips()`` if the caller already read them."""
-    from .simulator.procedural import procedural_motion
-    from .simulator.wearer import Wearer
+    from smartposer.training.simulator.procedural import procedural_motion
+    from smartposer.training.simulator.wearer import Wearer
 
     out: dict[str, Coverage] = {}
     for label, extended in ((SOURCE_PROCEDURAL, False), (SOURCE_PROCEDURAL_EXTENDED, True)):
@@ -193,7 +192,7 @@ def source_coverage(
             motions.append(procedural_motion(rng, seconds, Wearer.random(rng), extended)[0])
         out[label] = coverage(motions)
     if mocap:
-        from .simulator.mocap_sets import clips, split
+        from smartposer.training.simulator.mocap_sets import clips, split
 
         out[SOURCE_MOCAP] = coverage(list(split(all_clips if all_clips is not None else clips())[0].values()))
     return out
@@ -292,8 +291,8 @@ def arm_sources(
     training and development clips (motion capture) and the fresh test set's clips (``fresh``, real motion capture
     from the PyPI sdists) and the motion library's roles (``real``, ``real_motion.coverage_sources``) when given. For
     coverage only: never for choosing a model."""
-    from .simulator.procedural import procedural_motion
-    from .simulator.wearer import Wearer
+    from smartposer.training.simulator.procedural import procedural_motion
+    from smartposer.training.simulator.wearer import Wearer
 
     out: dict[str, list[Motion]] = {}
     for label, ext, wide in (
@@ -306,7 +305,7 @@ def arm_sources(
             rng = np.random.default_rng(seed + k)
             out[label].append(procedural_motion(rng, seconds, Wearer.random(rng), ext, wide)[0])
     if all_clips is not None:
-        from .simulator.mocap_sets import split
+        from smartposer.training.simulator.mocap_sets import split
 
         train, dev = split(all_clips)
         out[SOURCE_MOCAP] = list(train.values())

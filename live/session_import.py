@@ -173,8 +173,13 @@ def read_checked(path: Path, partial: bool = False) -> SessionLog:
 def _devices(take):
     """(phone, watch) world positions (N, 3) on the take's frames, by the simulator's placement, and the body
     frames (N, 3, 3). Slow for a long take (the forearm's frames are derived frame by frame): made once."""
-    from .simulator.kinematics import body_frame
-    from .simulator.trajectories import PHONE_ALONG_THIGH, PHONE_FRONT_M, WATCH_OUT_M, complete_orientations
+    from smartposer.training.simulator.kinematics import body_frame
+    from smartposer.training.simulator.trajectories import (
+        PHONE_ALONG_THIGH,
+        PHONE_FRONT_M,
+        WATCH_OUT_M,
+        complete_orientations,
+    )
 
     m = complete_orientations(take)
     j = m.joints
@@ -200,7 +205,7 @@ def _acc_magnitude(p: np.ndarray, rate: float) -> np.ndarray:
 def take_tpose(take, R_body: np.ndarray) -> tuple[float, float] | None:
     """(start, end) take time of the longest stretch (at least ``TPOSE_MIN_S``) with the left upper arm and
     forearm both within ``TPOSE_MAX_ANGLE_DEG`` of the body's left, or None."""
-    from .simulator.trajectories import body_joints
+    from smartposer.training.simulator.trajectories import body_joints
 
     j = body_joints(take, R_body)
     cos = np.cos(np.radians(TPOSE_MAX_ANGLE_DEG))
@@ -332,7 +337,7 @@ def with_ground_truth(
 ) -> tuple[Recording, float]:
     """The recording with the take's ground truth on every phone sample, cut where the take ends; returns it
     and the seconds cut."""
-    from .simulator.trajectories import body_joints
+    from smartposer.training.simulator.trajectories import body_joints
 
     where = f"{rec.source} against {take.source}"
     phone_w, watch_w, R_body = _devices(take) if devices is None else devices
@@ -389,7 +394,7 @@ def with_ground_truth(
 
 def load_take(path: Path):
     """One take (a ``.bvh`` or ``.npz`` file; ``simulator.mocap``), never a folder."""
-    from .simulator.mocap import load_motions
+    from smartposer.training.simulator.mocap import load_motions
 
     path = Path(path)
     if path.is_dir():

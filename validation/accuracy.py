@@ -389,7 +389,7 @@ def held_out_family(family: str | None):
     """seed -> a ``SensorProfile`` with only ``family`` switched on (its size drawn per session), or None."""
     if family is None:
         return None
-    from .simulator.sensors import UWB_FAMILIES, SensorProfile
+    from smartposer.training.simulator.sensors import UWB_FAMILIES, SensorProfile
 
     if family not in UWB_FAMILIES:
         from smartposer.runtime_ref.errors import UsageError
@@ -429,8 +429,7 @@ def run_evaluation(
     ``runtime``: "torch" (the checkpoint's model, batched; ~5x faster here) or "numpy" (runtime_ref, the
     reference); they agree to 1e-7 arm spans, so the tables are the same to the digit."""
     from smartposer.export.checkpoint import IMU_ONLY_CHECKPOINT, load_runtime
-
-    from .data import SESSION_S, TEST_SEEDS, load_dir, processed
+    from smartposer.training.data import SESSION_S, TEST_SEEDS, load_dir, processed
 
     if source is not None and source not in SOURCES:
         raise UsageError(f"--source {source!r}: choose one of {', '.join(SOURCES)}")
@@ -449,7 +448,7 @@ def run_evaluation(
         label = SOURCES[source] if source else f"recordings in {data} (source not stated: pass --source)"
         recs = processed(load_dir(data))
     elif data_set == "fresh":
-        from .simulator import mocap_sets
+        from smartposer.training.simulator import mocap_sets
 
         label = (
             SOURCES["mocap"] + ": the fresh test set, real motion capture from PyPI sdists "
@@ -458,8 +457,8 @@ def run_evaluation(
         ) + family_note
         recs = processed(mocap_sets.fresh_sessions(sdists, sensors=sensors))
     elif data_set == "library":
-        from .real_motion import held_out_sessions
-        from .recipe import parse_recipe
+        from smartposer.training.real_motion import held_out_sessions
+        from smartposer.training.recipe import parse_recipe
 
         r = parse_recipe(recipe or Path(__file__).parent / "recipes" / "real_motion.toml")
         if r.real is None:
@@ -469,12 +468,12 @@ def run_evaluation(
         assert motion_dir is not None  # checked above: --set library needs --motion-dir
         recs = processed(held_out_sessions(motion_dir, r.real, people))
     elif data_set == "mocap":
-        from .simulator import mocap_sets
+        from smartposer.training.simulator import mocap_sets
 
         label = SOURCES["mocap"] + f": DeepMimic development clips {', '.join(mocap_sets.TEST_CLIPS)}" + family_note
         recs = processed(mocap_sets.test_sessions(sensors=sensors))
     else:
-        from .simulator.procedural import simulate_session
+        from smartposer.training.simulator.procedural import simulate_session
 
         label = SOURCES["procedural"] + f": held-out wearers {TEST_SEEDS.start}-{TEST_SEEDS.stop - 1}" + family_note
         recs = processed(
@@ -537,7 +536,7 @@ def _mean_pose(train: list[ProcessedRecording]) -> np.ndarray:
 def training_mean_pose() -> np.ndarray:
     """The constant pose: the mean (3, 3) joints, arm-span units, of 8 procedural training wearers. Made once per
     process and read-only: simulating the wearers takes longer than scoring most recordings."""
-    from .data import TRAIN_SEEDS, processed, simulated
+    from smartposer.training.data import TRAIN_SEEDS, processed, simulated
 
     mean = _mean_pose(processed(simulated(TRAIN_SEEDS[:8])))
     mean.setflags(write=False)

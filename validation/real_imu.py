@@ -59,12 +59,11 @@ from smartposer.runtime_ref.errors import RecordingError
 from smartposer.runtime_ref.files import check_fixed_output, json_with_keys, matplotlib_png, write_json, write_plot
 from smartposer.runtime_ref.layout import GRAVITY_M_S2, RATE_HZ
 from smartposer.runtime_ref.recording import Recording
-
-from .simulator.phases import FS
-from .simulator.procedural import procedural_motion
-from .simulator.sensors import sensor_streams
-from .simulator.trajectories import device_trajectories
-from .simulator.wearer import Wearer
+from smartposer.training.simulator.phases import FS
+from smartposer.training.simulator.procedural import procedural_motion
+from smartposer.training.simulator.sensors import sensor_streams
+from smartposer.training.simulator.trajectories import device_trajectories
+from smartposer.training.simulator.wearer import Wearer
 
 SOURCE_REAL = "real sensors"
 SOURCE_SIM = "procedural simulation"
