@@ -133,7 +133,7 @@ def run_bundle_cmd(args) -> int:
 
 
 def run_verify_cmd(args) -> int:
-    from smartposer.runtime_ref.manifest import Manifest, verify
+    from smartposer.runtime_ref.manifest import Manifest, rebuild_advice, verify
 
     manifest = Manifest.read(args.dir)
     problems = verify(args.dir, manifest)
@@ -153,11 +153,7 @@ def run_verify_cmd(args) -> int:
     for p in problems:
         say(printable(f"FAIL {p}"))
     if problems:
-        say(
-            printable(
-                f"{args.dir}: {len(problems)} problem(s) in {n} files; re-run `smartposer export --force` to rebuild"
-            )
-        )
+        say(printable(f"{args.dir}: {len(problems)} problem(s) in {n} files; {rebuild_advice(args.dir, problems)}"))
         return EXIT_PARITY
     say(printable(f"{args.dir}: all {n} files match the manifest"))
     return EXIT_OK

@@ -20,7 +20,13 @@ from pathlib import Path
 from smartposer.runtime_ref import SmartPoserRuntime
 from smartposer.runtime_ref.errors import ParityError, UsageError
 from smartposer.runtime_ref.files import atomic_dir, check_replaceable, tree_sha256, tree_size
-from smartposer.runtime_ref.manifest import MANIFEST_FILENAME, MANIFEST_FORMAT, MANIFEST_VERSION, Manifest
+from smartposer.runtime_ref.manifest import (
+    MANIFEST_FILENAME,
+    MANIFEST_FORMAT,
+    MANIFEST_VERSION,
+    Manifest,
+    check_replaceable_folder,
+)
 
 from . import __version__
 from .checkpoint import DEFAULT_CHECKPOINT, LoadedCheckpoint, load_checkpoint, to_bundle
@@ -109,8 +115,9 @@ def check_replaceable_export(out: Path) -> None:
     check_replaceable(
         out,
         True,
-        Manifest.read,
-        "SmartPoser export (--force replaces only an empty folder or an earlier export: choose another --out)",
+        check_replaceable_folder,
+        "SmartPoser export that --force may replace (only an empty folder or an earlier export holding "
+        "nothing but its own files: choose another --out)",
         UsageError,
         folder=True,
     )
@@ -119,6 +126,11 @@ def check_replaceable_export(out: Path) -> None:
 def check_output(out: Path, force: bool) -> Path:
     """Stage 0: the output folder can be made (or replaced, with ``force``) and its parent is writable."""
     out = Path(out)
+    try:
+        out.resolve()
+        out.exists()
+    except (OSError, RuntimeError) as exc:  # RuntimeError: Path.resolve in a symbolic-link loop
+        raise UsageError(f"--out {out}: not a usable path ({getattr(exc, 'strerror', None) or exc})") from None
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out {out}: exists and is not a folder")
     if out.exists() and not force:
@@ -252,8 +264,8 @@ def run_export(
         write_manifest(folder, ckpt_path, ckpt, precision, results, log, identity)
 
     # checked again at the rename: without --force, a folder that appeared meanwhile is kept; with it, the
-    # folder replaced must still be an export of ours (its manifest parses)
-    atomic_dir(out, build, force=force, replaces=Manifest.read)
+    # folder replaced must still be an export of ours, holding only its own files
+    atomic_dir(out, build, force=force, replaces=check_replaceable_folder)
     return ExportResult(out, ckpt, results, time.perf_counter() - t_start, _coreml_checker())
 
 

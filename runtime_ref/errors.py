@@ -135,6 +135,9 @@ EXTRA_OF_MODULE = {
 #: OSError numbers that describe where an output goes, not the program: read-only file system, no space
 #: left, quota exceeded, file too large
 _OUTPUT_ERRNOS = frozenset({errno.EROFS, errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+#: OSError numbers that describe a path the user gave, not the program: a name component over 255 bytes
+#: (or a path over PATH_MAX), a symbolic-link loop
+_PATH_ERRNOS = frozenset({errno.ENAMETOOLONG, errno.ELOOP})
 
 
 def exit_code_of(exc: BaseException) -> int | None:
@@ -148,6 +151,8 @@ def exit_code_of(exc: BaseException) -> int | None:
     if isinstance(exc, (FileNotFoundError, IsADirectoryError, NotADirectoryError)):
         return EXIT_INPUT
     if isinstance(exc, OSError) and exc.errno in _OUTPUT_ERRNOS:  # a disk, not a bug: name it as a usage error
+        return EXIT_USAGE
+    if isinstance(exc, OSError) and exc.errno in _PATH_ERRNOS:  # a path no file system takes: a usage error
         return EXIT_USAGE
     return None
 

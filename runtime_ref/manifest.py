@@ -38,14 +38,27 @@ class VerifyProblem:
         return f"{self.file}: {self.problem}"
 
 
+#: the longest file name a file system takes (a longer one is ENAMETOOLONG at the first look)
+MAX_NAME_BYTES = 255
+
+
+def _name_bytes(name: str) -> int:
+    try:
+        return len(os.fsencode(name))
+    except UnicodeError:  # a lone surrogate no file system can name
+        return MAX_NAME_BYTES + 1
+
+
 def _plain(name: object) -> bool:
     return (
         isinstance(name, str)
         and bool(name)
         and "/" not in name
         and "\\" not in name
+        and "\0" not in name
         and not name.startswith(".")
         and not os.path.isabs(name)
+        and _name_bytes(name) <= MAX_NAME_BYTES
     )
 
 
@@ -259,6 +272,34 @@ def verify(folder: str | os.PathLike, manifest: Manifest | None = None) -> list[
     for extra in sorted(p.name for p in folder.iterdir() if p.name not in listed):
         problems.append(VerifyProblem(extra, "in the folder but not listed in the manifest"))
     return problems
+
+
+def check_replaceable_folder(folder: str | os.PathLike) -> Manifest:
+    """An export folder that ``export --force`` may replace whole: its manifest is ours and every file in it
+    is one the manifest lists (or ``validate``'s reports), present ones unaltered. A genuine manifest copied
+    into a folder of other files, or an export the user added files to or edited, is refused (``ManifestError``
+    naming the first file that is not the export's own): replacing the folder would delete it."""
+    folder = Path(folder)
+    manifest = Manifest.read(folder)
+    foreign = [p for p in verify(folder, manifest) if p.problem != "missing"]
+    if foreign:
+        raise ManifestError(
+            f"{folder}: holds files that are not this export's own ({foreign[0]}"
+            f"{f'; and {len(foreign) - 1} more' if len(foreign) > 1 else ''}); move them out or choose another --out"
+        )
+    return manifest
+
+
+def rebuild_advice(folder: str | os.PathLike, problems: list[VerifyProblem]) -> str:
+    """What ``verify`` tells the user to do about ``problems``: ``export --force`` only when it would replace
+    the folder (nothing in it but the export's files, some missing), else a new folder: never advice that
+    deletes a user's file or is refused."""
+    if all(p.problem == "missing" for p in problems):
+        return "re-run `smartposer export --force` to rebuild it"
+    return (
+        "export into a new --out (`export --force` replaces only a folder holding nothing but the export's own, "
+        "unaltered files)"
+    )
 
 
 def verified_path(folder: str | os.PathLike, file: str, manifest: Manifest | None = None) -> Path:

@@ -177,3 +177,84 @@ def test_fuzzed_checkpoints_load_or_raise_checkpoint_errors(tmp_path, small_chec
         load_checkpoint(path)
     except SmartPoserError:
         pass
+
+
+# -- issue 43: `export --force` replaces only a folder holding nothing but the export's own files --------------
+@pytest.fixture(scope="module")
+def onnx_export(tmp_path_factory, small_checkpoint) -> Path:
+    out = tmp_path_factory.mktemp("exp") / "exp"
+    assert _main("export", "--checkpoint", str(small_checkpoint), "--out", str(out), "--targets", "onnx") == 0
+    return out
+
+
+def _copy_tree(src: Path, dst: Path) -> Path:
+    import shutil
+
+    shutil.copytree(src, dst)
+    return dst
+
+
+def test_force_keeps_an_export_the_user_added_files_to(tmp_path, onnx_export, small_checkpoint, capsys):
+    """`export --out EXP --force` deleted, with the folder, a file the user had put beside the export; `verify`
+    even advised `export --force`."""
+    exp = _copy_tree(onnx_export, tmp_path / "exp")
+    (exp / "notes.txt").write_text("my field notes")
+    before = sorted(p.name for p in exp.iterdir())
+    assert _main("verify", str(exp)) == 1
+    out = capsys.readouterr().out
+    assert "notes.txt" in out and "export --force` to rebuild" not in out and "new --out" in out
+    args = ("export", "--checkpoint", str(small_checkpoint), "--out", str(exp), "--targets", "onnx", "--force")
+    assert _main(*args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "notes.txt" in err, err
+    assert (exp / "notes.txt").read_text() == "my field notes" and sorted(p.name for p in exp.iterdir()) == before
+    (exp / "notes.txt").unlink()  # nothing but the export's own files: replaced
+    assert _main(*args) == 0 and (exp / "manifest.json").is_file()
+
+
+def test_force_keeps_a_folder_a_genuine_manifest_was_copied_into(tmp_path, onnx_export, small_checkpoint, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("chapter 1")
+    (mine / "manifest.json").write_bytes((onnx_export / "manifest.json").read_bytes())
+    args = ("export", "--checkpoint", str(small_checkpoint), "--out", str(mine), "--targets", "onnx", "--force")
+    assert _main(*args) == 2
+    assert "thesis.tex" in capsys.readouterr().err
+    assert (mine / "thesis.tex").read_text() == "chapter 1"
+
+
+def test_force_keeps_an_export_whose_file_the_user_edited(tmp_path, onnx_export, small_checkpoint, capsys):
+    exp = _copy_tree(onnx_export, tmp_path / "exp")
+    (exp / "weights.npz").write_bytes(b"my own weights")
+    args = ("export", "--checkpoint", str(small_checkpoint), "--out", str(exp), "--targets", "onnx", "--force")
+    assert _main(*args) == 2 and "weights.npz" in capsys.readouterr().err
+    assert (exp / "weights.npz").read_bytes() == b"my own weights"
+
+
+def test_force_rebuilds_an_export_with_a_missing_file(tmp_path, onnx_export, small_checkpoint, capsys):
+    exp = _copy_tree(onnx_export, tmp_path / "exp")
+    (exp / "weights.npz").unlink()
+    assert _main("verify", str(exp)) == 1 and "export --force` to rebuild" in capsys.readouterr().out
+    args = ("export", "--checkpoint", str(small_checkpoint), "--out", str(exp), "--targets", "onnx", "--force")
+    assert _main(*args) == 0 and _main("verify", str(exp)) == 0
+
+
+def test_out_in_a_symlink_loop_or_with_a_long_name_is_one_line_exit_2(tmp_path, small_checkpoint, cli):
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    for out in (tmp_path / "a" / "exp", tmp_path / ("x" * 300)):
+        res = cli("export", "--checkpoint", str(small_checkpoint), "--out", str(out), "--targets", "onnx")
+        assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+        assert len(res.stderr.strip().splitlines()) == 1
+
+
+def test_a_manifest_naming_a_file_over_255_bytes_is_a_manifest_error(tmp_path, onnx_export, capsys):
+    exp = _copy_tree(onnx_export, tmp_path / "exp")
+    manifest = json.loads((exp / "manifest.json").read_text())
+    manifest["artifacts"][0]["file"] = "m" * 300 + ".onnx"
+    (exp / "manifest.json").write_text(json.dumps(manifest))
+    code = _main("verify", str(exp))
+    captured = capsys.readouterr()
+    assert code in (1, 3) and "Traceback" not in captured.err, captured
+    assert _main("validate", str(exp)) == 3
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1
