@@ -9,8 +9,11 @@ from pathlib import Path
 from smartposer.runtime_ref.errors import EXIT_OK, UsageError
 from smartposer.runtime_ref.layout import REPORT_ARM_SPAN_M
 
-from .bounds import check_range, check_sim
+from .bounds import MAX_SEED, check_range, check_sim
 from .output import say
+
+#: coverage's second plot (the first is ``training.coverage.COVERAGE_PNG``)
+ARM_COVERAGE_PNG = "arm_coverage.png"
 
 #: check-sensors compares frames after the calibration phases (~9 s) and needs walking among them
 CHECK_SENSORS_MIN_SECONDS = 30.0
@@ -345,6 +348,11 @@ def run_recipe_cmd(args) -> int:
         raise UsageError(f"--recipe declares the whole run: {given[0]} does not apply (edit the recipe instead)")
     check_range(args.seed_offset, "--seed-offset", 0, 1_000_000)
     check_range(args.threads, "--threads", 1, 256)
+    from smartposer.training.outputs import check_recipe_outputs
+    from smartposer.training.recipe import FILES, MODELS, parse_recipe
+
+    recipe = parse_recipe(args.recipe)  # its own errors first; then what it will write, before any work
+    check_recipe_outputs(args.out_dir, [FILES[k] for k in MODELS if k == "full" or recipe.imu_only], force=args.force)
     runs = run_recipe(
         args.recipe,
         args.out_dir,
@@ -372,6 +380,9 @@ def run_train_cmd(args) -> int:
         return run_recipe_cmd(args)
     if args.quick:
         raise UsageError("--quick is the smoke run of a recipe: pass --recipe FILE")
+    check_range(args.seed, "--seed", 0, MAX_SEED)
+    if args.split_seed is not None:
+        check_range(args.split_seed, "--split-seed", 0, MAX_SEED)
 
     cfg = TrainConfig(
         data=args.data,
@@ -414,6 +425,7 @@ def run_train_cmd(args) -> int:
 
 def run_average_cmd(args) -> int:
     check_range(args.threads, "--threads", 1, 256)  # before torch is imported
+    check_range(args.seed, "--seed", 0, MAX_SEED)
     from smartposer.training.averaging import run_average
 
     result = run_average(
@@ -476,6 +488,7 @@ def run_coverage_cmd(args) -> int:
 
     check_sim(args.wearers, args.seconds)
     path = check_plot_out(_out_folder(args.out) / COVERAGE_PNG)  # a link or a file not ours there: refused first
+    arm_path = check_plot_out(args.out / ARM_COVERAGE_PNG)  # both plots, before either is written
     clips = None if args.no_mocap else ms.clips()  # read once: the histograms and the per-clip table
     covs = source_coverage(args.wearers, args.seconds, mocap=not args.no_mocap, all_clips=clips)
     plot_coverage_sources(covs, path)
@@ -488,7 +501,6 @@ def run_coverage_cmd(args) -> int:
     from smartposer.training.coverage import arm_sources, plot_arm_sources
 
     fresh = ms.fresh_clips(args.sdists) if args.sdists is not None else None
-    arm_path = args.out / "arm_coverage.png"
     plot_arm_sources(arm_sources(args.wearers, args.seconds, all_clips=clips, fresh=fresh), arm_path)
     say(f"plot: {path}; {arm_path}")
     return EXIT_OK

@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -41,9 +42,11 @@ from smartposer.runtime_ref.assembler import FrameAssembler, assemble_streams
 from smartposer.runtime_ref.bones import BONE_RANGE_M
 from smartposer.runtime_ref.bundle import WeightsBundle, weights_digest
 from smartposer.runtime_ref.files import (
+    atomic_dir,
     atomic_write,
     check_fixed_output,
     json_with_keys,
+    read_regular_bytes,
     text_starting_with,
     write_json,
 )
@@ -422,7 +425,7 @@ def session_log_fixture(out: Path, seed: int = 4343, duration_s: float = 12.0) -
         atomic_write(
             target,
             lambda t: shutil.copyfile(made, t),
-            replaces=text_starting_with('{"format":"smartposer-session"'),
+            replaces=text_starting_with(SESSION_LOG_PREFIX),
             what="session log fixture",
         )
     first = {
@@ -443,7 +446,13 @@ def session_log_fixture(out: Path, seed: int = 4343, duration_s: float = 12.0) -
     }
     return [
         target,
-        write_json(out / "session_log.json", spec, json_with_keys(*spec), "fixture session_log.json", indent=None),
+        write_json(
+            out / "session_log.json",
+            spec,
+            fixture_recognisers()["session_log.json"],
+            "fixture session_log.json",
+            indent=None,
+        ),
     ]
 
 
@@ -459,10 +468,8 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, load_checkpoint, to_bundle
     from smartposer.training.simulator.procedural import simulate_session
 
-    if out.exists() and not out.is_dir():
-        from smartposer.runtime_ref.errors import UsageError
-
-        raise UsageError(f"{out}: exists and is not a folder")
+    coreml = coreml_runs_here() if with_coreml is None else with_coreml
+    check_fixture_outputs(out, coreml)  # every name this run writes, before any work
     ck = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
     bundle = to_bundle(ck)
     runtime = SmartPoserRuntime(bundle)
@@ -612,21 +619,98 @@ def write_fixtures(out: Path, checkpoint: Path | None = None, with_coreml: bool 
         "poses": poses,
         "tolerance_joints_m": TOLERANCES["joints_span"] * rec.arm_span_m,
     }
-    # an existing file of a fixture's name is replaced only if it is that fixture (a JSON object with its
-    # fields), all checked before the first is written; and again at each rename
-    # (by their first two fields, which every version of the fixtures has written: an older fixture is ours too)
-    recognisers = {name: json_with_keys(*list(data)[:2]) for name, data in files.items()}
-    for name in files:
-        check_fixed_output(out / name, recognisers[name], f"fixture {name}")
+    # an existing file of a fixture's name is replaced only if it is that fixture (checked before any work by
+    # ``check_fixture_outputs``, and again at each rename)
+    recognisers = fixture_recognisers()
     written = []
     for name, data in files.items():
         written.append(write_json(out / name, data, recognisers[name], f"fixture {name}", indent=None))
     written += session_log_fixture(out)
-    if (
-        coreml_runs_here() if with_coreml is None else with_coreml
-    ):  # CoreMLPoseModel on the same stream; converts anywhere
+    if coreml:  # CoreMLPoseModel on the same stream; converts anywhere
         written += write_streaming_coreml(ck, out)
     return written
+
+
+#: each JSON fixture by its first two fields (every version of the fixtures has written them: an older
+#: fixture is ours too); ``session_log.json`` by all of its fields
+FIXTURE_KEYS: dict[str, tuple[str, ...]] = {
+    "weights.json": ("format", "format_version"),
+    "io_spec.json": ("format", "format_version"),
+    "calibration.json": ("still_phone", "still_watch"),
+    "features.json": ("arm_span", "cases"),
+    "assembler.json": ("limits", "events"),
+    "stream.json": ("frames", "outputs"),
+    "layout.json": ("format", "format_version"),
+    "conformance.json": ("format", "format_version"),
+    "session.json": ("arm_span", "calibration_file"),
+    "session_log.json": ("file", "arm_span", "phone", "watch", "uwb", "uwb_missing", "first_phone"),
+}
+SESSION_LOG_FIXTURE = "session_log.jsonl"
+SESSION_LOG_PREFIX = '{"format":"smartposer-session"'
+
+
+def fixture_recognisers() -> dict[str, Callable[[Path], None]]:
+    """name -> the recogniser of an earlier fixture of that name (what may be replaced)."""
+    out: dict[str, Callable[[Path], None]] = {n: json_with_keys(*keys) for n, keys in FIXTURE_KEYS.items()}
+    out[SESSION_LOG_FIXTURE] = text_starting_with(SESSION_LOG_PREFIX)
+    return out
+
+
+def check_fixture_outputs(out: Path, coreml: bool) -> None:
+    """Before any work: ``out`` a folder (or absent), and every file of a fixture's name in it (and, with
+    ``coreml``, each streaming ``.mlpackage``) absent or a fixture written earlier: a run never stops
+    half-way with some fixtures replaced and a user's file refused."""
+    from smartposer.export.config import COREML_STATEFUL, COREML_STATELESS
+    from smartposer.runtime_ref.errors import UsageError
+
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise UsageError(f"{out}: exists and is not a folder")
+    for name, recognise in fixture_recognisers().items():
+        check_fixed_output(out / name, recognise, f"fixture {name}")
+    if coreml:
+        for spec in (COREML_STATEFUL, COREML_STATELESS):
+            target = out / spec.filename
+            if target.is_symlink() or target.exists():
+                check_our_mlpackage(target)
+
+
+#: the files a Core ML package of ours holds (what coremltools writes for an ML program): any other file
+#: in one is someone else's, and the package is not replaced
+MLPACKAGE_FILES = frozenset(
+    {
+        "Manifest.json",
+        "Data/com.apple.CoreML/model.mlmodel",
+        "Data/com.apple.CoreML/weights/weight.bin",
+    }
+)
+
+
+def check_our_mlpackage(target: Path) -> None:
+    """``target`` is a streaming ``.mlpackage`` this command wrote: a folder, not a link, holding only
+    ``MLPACKAGE_FILES`` (and their folders) with a ``Manifest.json`` that is a package manifest; else a
+    ``UsageError`` naming what is not ours."""
+    import json
+
+    from smartposer.runtime_ref.errors import UsageError
+
+    if target.is_symlink() or not target.is_dir():
+        raise UsageError(f"{target}: exists and is not a Core ML package (a link or not a folder); refusing to replace")
+    for sub in sorted(target.rglob("*")):
+        rel = sub.relative_to(target).as_posix()
+        if sub.is_symlink() or not (sub.is_dir() or sub.is_file()):
+            raise UsageError(f"{target}: {rel} is a link or not a regular file; refusing to replace the package")
+        if sub.is_file() and rel not in MLPACKAGE_FILES:
+            raise UsageError(
+                f"{target}: holds {rel}, not a file of a Core ML package this command wrote; refusing to replace it"
+            )
+    try:
+        manifest = json.loads(read_regular_bytes(target / "Manifest.json", ValueError, "file", 1 << 20))
+        if not isinstance(manifest, dict) or "itemInfoEntries" not in manifest:
+            raise ValueError("no itemInfoEntries")
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise UsageError(
+            f"{target}: not a Core ML package written by this command (Manifest.json: {exc}); refusing to replace it"
+        ) from None
 
 
 def write_streaming_coreml(ck, folder: Path) -> list[Path]:
@@ -641,14 +725,19 @@ def write_streaming_coreml(ck, folder: Path) -> list[Path]:
     for spec in (COREML_STATEFUL, COREML_STATELESS):
         target = Path(folder) / spec.filename
         if target.is_symlink() or target.exists():
-            if target.is_symlink() or not (target / "Manifest.json").is_file():
-                from smartposer.runtime_ref.errors import UsageError
+            check_our_mlpackage(target)
+        model = convert_coreml(ck.model, spec, "mixed", ck.sha256)
 
-                raise UsageError(
-                    f"{target}: exists and is not a Core ML package (no Manifest.json); refusing to replace it"
-                )
-            shutil.rmtree(target)
-        written.append(save_coreml(convert_coreml(ck.model, spec, "mixed", ck.sha256), target))
+        def build(tmp: Path, model=model, name=spec.filename) -> None:
+            # saved inside the temporary folder, then its content moved up: coremltools writes the package
+            save_coreml(model, tmp / name)
+            for item in (tmp / name).iterdir():
+                shutil.move(str(item), tmp / item.name)
+            (tmp / name).rmdir()
+
+        # converted first, built beside the target, swapped in only when complete and only over a package of
+        # ours (checked again at that moment): a SIGTERM during conversion leaves the old package as it was
+        written.append(atomic_dir(target, build, force=True, replaces=check_our_mlpackage))
     return written
 
 
