@@ -270,3 +270,118 @@ def test_average_reads_imu_only_strictly_and_counts_the_same_weights_once(tmp_pa
     with pytest.raises(UsageError, match="the same weights as"):
         run_average([a, again], tmp_path / "mean.pt")
     assert not (tmp_path / "mean.pt").exists()
+
+
+# -- issue 43 ------------------------------------------------------------------------------------------------
+def test_coverage_checks_both_plots_before_writing_either(tmp_path, capsys, forbid):
+    forbid("smartposer.training.coverage.source_coverage")
+    out = tmp_path / "cov"
+    out.mkdir()
+    (out / "arm_coverage.png").write_text("my drawing")
+    assert _main("coverage", "--out", str(out), "--wearers", "1", "--seconds", "15", "--no-mocap") == 2
+    assert "arm_coverage.png" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["arm_coverage.png"]
+
+
+@pytest.mark.parametrize(
+    "name, content",
+    [
+        ("recipe_run.json", '{"my": "own run notes"}'),
+        ("smartposer_default.pt", "not a checkpoint"),
+        ("smartposer_imu_only.pt", "not a checkpoint"),
+    ],
+)
+@pytest.mark.parametrize("force", [False, True])
+def test_train_recipe_refuses_a_foreign_output_before_training(tmp_path, capsys, forbid, name, content, force):
+    """Issue 43: `train --recipe --out-dir D` overwrote any recipe_run.json in D without --force, and refused a
+    foreign .pt only after training."""
+    forbid("smartposer.training.recipe.run_recipe", "smartposer.training.recipe.prepare")
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / name).write_text(content)
+    recipe = Path(__file__).resolve().parents[2] / "training" / "recipes" / "default.toml"
+    args = ["train", "--recipe", str(recipe), "--quick", "--out-dir", str(out), *(["--force"] if force else [])]
+    assert _main(*args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and name in err, err
+    assert (out / name).read_text() == content
+
+
+def test_train_recipe_refuses_a_link_at_an_output_before_training(tmp_path, capsys, forbid):
+    forbid("smartposer.training.recipe.run_recipe", "smartposer.training.recipe.prepare")
+    out = tmp_path / "run"
+    out.mkdir()
+    victim = tmp_path / "victim.json"
+    victim.write_text("precious")
+    (out / "recipe_run.json").symlink_to(victim)
+    recipe = Path(__file__).resolve().parents[2] / "training" / "recipes" / "default.toml"
+    assert _main("train", "--recipe", str(recipe), "--quick", "--out-dir", str(out), "--force") == 2
+    assert "symbolic link" in capsys.readouterr().err and victim.read_text() == "precious"
+
+
+def test_recipe_run_json_of_ours_is_recognised():
+    """The recogniser accepts what run_recipe writes (its summary's fields) and nothing else."""
+    import json
+    import tempfile
+
+    from smartposer.training.outputs import recipe_run_of_ours
+
+    with tempfile.TemporaryDirectory() as d:
+        p = Path(d) / "recipe_run.json"
+        p.write_text(json.dumps({"recipe": "r.toml", "recipe_sha256": "ab", "git_commit": "c", "models": []}))
+        recipe_run_of_ours(p)
+        p.write_text(json.dumps({"recipe": "r.toml"}))
+        with pytest.raises(ValueError):
+            recipe_run_of_ours(p)
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("train", "--seed", "-5"),
+        ("train", "--split-seed", "-3"),
+        ("train", "--seed", "100000000000000000000"),
+        ("average", "a.pt", "b.pt", "--out", "c.pt", "--validate", "--seed", "-1"),
+    ],
+)
+def test_train_and_average_seeds_are_bounded(tmp_path, capsys, forbid, args):
+    forbid("smartposer.training.train.run_training", "smartposer.training.averaging.run_average")
+    assert _main(*args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and ("--seed" in err or "--split-seed" in err), err
+
+
+def test_seed_1e20_is_a_usage_error(capsys):
+    with pytest.raises(SystemExit) as exc:
+        _main("train", "--seed", "1e20")
+    assert exc.value.code == 2 and "--seed" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("simulate", "--wearers", "2", "--seconds", "11"),
+        ("coverage", "--wearers", "1", "--seconds", "15", "--no-mocap"),
+    ],
+)
+def test_a_closed_stdout_is_no_traceback_and_the_output_is_complete(tmp_path, args):
+    """Issue 43: `smartposer simulate ... | true` ended in a BrokenPipeError traceback, exit 70 (and `train` died
+    between its checkpoint and recipe_run.json): the reader going away now only silences stdout."""
+    out = tmp_path / "o"
+    read, write = os.pipe()
+    os.close(read)  # the reader has gone before the first line
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-m", "smartposer.cli", *args, "--out", str(out)],
+            stdout=write,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=300,
+        )
+    finally:
+        os.close(write)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr and "BrokenPipe" not in proc.stderr, proc.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert names == (
+        ["wearer_00000.npz", "wearer_00001.npz"] if args[0] == "simulate" else ["arm_coverage.png", "coverage.png"]
+    )
