@@ -67,7 +67,7 @@ def run_validate_cmd(args) -> int:
     from smartposer.export.parity import format_comparisons
     from smartposer.validation.validate import run_validate, summary_table
 
-    rows, out = run_validate(args.dir, log=(lambda s: None) if args.json else print)
+    rows, out = run_validate(args.dir, log=(lambda s: None) if args.json else say)
     failed = [r for r in rows if not r.passed]
     if args.json:
         say(

@@ -186,6 +186,10 @@ def run(
     out_dir = Path(out) if out else DEFAULT_OUT
     check_fixed_output(out_dir / BENCH_JSON, BENCH_RECOGNISER, "bench report")  # before minutes of timing
     check_fixed_output(out_dir / BENCH_PNG, matplotlib_png, "plot")
+    if export_dir:  # a wrong export folder is refused before the minutes of timing too, not after them
+        from smartposer.runtime_ref.manifest import Manifest
+
+        Manifest.read(export_dir)
     torch.set_num_threads(1)
     ckpt = load_checkpoint(checkpoint or DEFAULT_CHECKPOINT)
     t0 = time.perf_counter()

@@ -258,3 +258,10 @@ def test_a_manifest_naming_a_file_over_255_bytes_is_a_manifest_error(tmp_path, o
     assert code in (1, 3) and "Traceback" not in captured.err, captured
     assert _main("validate", str(exp)) == 3
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_bench_refuses_a_wrong_export_folder_before_timing(tmp_path, capsys, forbid):
+    """`bench NOT_AN_EXPORT` timed for minutes before it read the folder."""
+    forbid("smartposer.validation.bench.bench_runtime_ref", "smartposer.export.checkpoint.load_checkpoint")
+    assert _main("bench", str(tmp_path / "nowhere"), "--out", str(tmp_path / "b")) == 3
+    assert "not a folder" in capsys.readouterr().err
