@@ -53,6 +53,7 @@ def run_import_cmd(args) -> int:
     say(
         f"read {args.session}: {len(log.phone)} phone, {len(log.watch)} watch, {len(log.uwb)} UWB samples{dropped}"
         + ("" if log.complete else "; cut short (--partial)")
+        + (f"; {log.over_limit} samples dropped at the recorder's size limit (--partial)" if log.over_limit else "")
     )
     if res.alignment is not None:
         say(f"aligned with {args.mocap}: {res.alignment.describe()}")

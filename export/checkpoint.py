@@ -127,11 +127,33 @@ def _check_meta(meta: Any, path: Path) -> dict[str, Any]:
         return {}
     if not isinstance(meta, dict) or not all(isinstance(k, str) for k in meta):
         raise CheckpointError(f"{path}: field 'meta' must be a mapping with string keys, got {type(meta).__name__}")
+    depth = _depth(meta, MAX_META_DEPTH)
+    if depth > MAX_META_DEPTH:  # json.dumps (and every reader after it) recurses: a RecursionError otherwise
+        raise CheckpointError(f"{path}: field 'meta' is nested deeper than {MAX_META_DEPTH} levels; refused")
     try:
         json.dumps(meta, allow_nan=False)
-    except (TypeError, ValueError) as exc:
-        raise CheckpointError(f"{path}: field 'meta' holds a value that is not plain JSON ({exc})") from None
+    except (TypeError, ValueError, RecursionError) as exc:
+        raise CheckpointError(f"{path}: field 'meta' holds a value that is not plain JSON ({str(exc)[:200]})") from None
     return dict(meta)
+
+
+#: a checkpoint's provenance is flat (strings and numbers, a JSON list of stages): deeper is not ours
+MAX_META_DEPTH = 16
+
+
+def _depth(obj: Any, limit: int) -> int:
+    """Nesting depth of lists, tuples and dicts in ``obj``, walked without recursion and stopping past
+    ``limit`` (a 100 000-deep structure costs nothing beyond ``limit`` levels)."""
+    deepest, stack = 0, [(obj, 1)]
+    while stack:
+        item, d = stack.pop()
+        if not isinstance(item, (dict, list, tuple)):
+            continue
+        deepest = max(deepest, d)
+        if deepest > limit:
+            return deepest
+        stack.extend((v, d + 1) for v in (item.values() if isinstance(item, dict) else item))
+    return deepest
 
 
 def load_checkpoint(

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from . import layout
+from .checks import json_depth
 from .config import ModelConfig
 from .errors import BundleError, SmartPoserError
 from .files import atomic_write, read_npz
@@ -121,41 +122,71 @@ class WeightsBundle:
         return atomic_write(path, write, check=load_bundle, replaces=load_bundle, what="weights bundle")
 
 
+#: the longest text a bundle's meta field may hold (its config JSON is about 300 bytes)
+MAX_META_CHARS = 1 << 16
+MAX_CONFIG_DEPTH = 4
+#: the weight dtypes a bundle holds: what ``save`` writes (float32), and float64; never fp16 (the runtime's
+#: parity bounds assume float32 at least), integers, complex or text
+WEIGHT_DTYPES = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+def _meta_text(data: Mapping[str, np.ndarray], key: str, path: Path) -> str:
+    a = data[key]
+    if a.shape != () or a.dtype.kind != "U" or len(str(a)) > MAX_META_CHARS:
+        raise BundleError(f"{path}: field {key!r} must be one string of at most {MAX_META_CHARS} characters")
+    return str(a)
+
+
 def load_bundle(path: str | os.PathLike) -> WeightsBundle:
-    """Load and check a weights bundle; every problem is a ``BundleError`` naming the file and field."""
+    """Load and check a weights bundle; every problem is a ``BundleError`` naming the file and field.
+
+    Each field by type before its value is used (a bundle whose hashes match its manifest can still be
+    crafted): the meta fields 0-d strings, the version a 0-d integer, the config JSON shallow, every weight
+    a finite float32 or float64 array."""
     path = Path(path)
     data = read_npz(path, BundleError, "weights bundle")
     for key in _META:
         if key not in data:
             raise BundleError(f"{path}: missing field {key!r}; not a SmartPoser weights bundle")
-    if str(data["__format__"]) != BUNDLE_FORMAT:
-        raise BundleError(f"{path}: field '__format__' is {str(data['__format__'])!r}, expected {BUNDLE_FORMAT!r}")
-    if int(data["__format_version__"]) != BUNDLE_FORMAT_VERSION:
-        raise BundleError(
-            f"{path}: bundle format version {int(data['__format_version__'])}, this toolkit reads "
-            f"{BUNDLE_FORMAT_VERSION}"
-        )
+    fmt = data["__format__"]
+    if fmt.shape != () or fmt.dtype.kind != "U" or str(fmt) != BUNDLE_FORMAT:
+        raise BundleError(f"{path}: field '__format__' is {str(fmt)[:40]!r}, expected {BUNDLE_FORMAT!r}")
+    version = data["__format_version__"]
+    if version.shape != () or version.dtype.kind not in "iu":
+        raise BundleError(f"{path}: field '__format_version__' must be an integer, got {str(version)[:40]!r}")
+    if int(version) != BUNDLE_FORMAT_VERSION:
+        raise BundleError(f"{path}: bundle format version {int(version)}, this toolkit reads {BUNDLE_FORMAT_VERSION}")
+    text = _meta_text(data, "__config__", path)
+    if json_depth(text) > MAX_CONFIG_DEPTH:
+        raise BundleError(f"{path}: field '__config__' is nested deeper than {MAX_CONFIG_DEPTH}; not a model config")
     try:
-        config = ModelConfig.from_dict(json.loads(str(data["__config__"])), where=f"{path}: field '__config__'")
-    except json.JSONDecodeError as exc:
-        raise BundleError(f"{path}: field '__config__' is not JSON: {exc}") from None
+        raw = json.loads(text)
+    except (ValueError, RecursionError) as exc:  # ValueError: also an integer of more than 4300 digits
+        raise BundleError(f"{path}: field '__config__' is not JSON we read: {str(exc)[:200]}") from None
+    try:
+        config = ModelConfig.from_dict(raw, where=f"{path}: field '__config__'")
     except SmartPoserError as exc:
-        raise BundleError(str(exc)) from None
+        raise BundleError(str(exc)[:300]) from None
     if config.layout_version != layout.LAYOUT_VERSION:
         raise BundleError(
             f"{path}: feature layout version {config.layout_version}, this toolkit uses {layout.LAYOUT_VERSION}"
         )
+    source = _meta_text(data, "__source_sha256__", path)
+    stored = _meta_text(data, "__weights_digest__", path)
     arrays = {k: v for k, v in data.items() if k not in _META}
+    for name, a in arrays.items():
+        if a.dtype not in WEIGHT_DTYPES:
+            raise BundleError(f"{path}: weight {name!r} has dtype {a.dtype}; a bundle holds float32 (or float64)")
     digest = weights_digest(arrays)
-    if digest != str(data["__weights_digest__"]):
+    if digest != stored:
         raise BundleError(
             f"{path}: weights digest mismatch (file altered or corrupted): stored "
-            f"{str(data['__weights_digest__'])[:12]}..., computed {digest[:12]}..."
+            f"{stored[:12]}..., computed {digest[:12]}..."
         )
     for name, a in arrays.items():
         if not np.isfinite(a).all():
             raise BundleError(f"{path}: weight {name!r} contains NaN or inf")
     try:
-        return WeightsBundle(config=config, arrays=arrays, source_sha256=str(data["__source_sha256__"]))
+        return WeightsBundle(config=config, arrays=arrays, source_sha256=source)
     except BundleError as exc:
         raise BundleError(f"{path}: {exc}") from None

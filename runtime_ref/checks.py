@@ -6,12 +6,27 @@ reported where it entered instead of surfacing as a wrong pose or a numpy traceb
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from . import layout
 from .errors import InputError
+
+
+def as_real(value: Any) -> float | None:
+    """The one rule for a single number read from a file, the wire or a caller: a real number (``int`` or
+    ``float``, Python's or numpy's; never a ``bool``, text, complex or container), finite, and within float64:
+    an integer of 400 digits would overflow ``float()`` (OverflowError, a traceback), so it is refused here
+    like NaN. Returns the value as a float, or None for anything else; the caller names the field and range."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        return None
+    try:
+        x = float(value)
+    except (OverflowError, ValueError):
+        return None
+    return x if math.isfinite(x) else None
 
 
 def _where(field: str, index: int | None) -> str:

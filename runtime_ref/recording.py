@@ -116,6 +116,16 @@ def _arr(data, name, where, shape, dtype=np.float64):
     if a.ndim != len(shape) or any(w is not None and g != w for g, w in zip(a.shape, shape)):
         want = "(" + ", ".join("N" if w is None else str(w) for w in shape) + ")"
         raise RecordingError(f"{where}: array {name!r} has shape {a.shape}, expected {want}")
+    if np.dtype(dtype).kind in "iu" and a.size:  # codes: whole numbers in range, never truncated (3.99 is no 3)
+        if a.dtype.kind == "f":
+            bad = ~np.isfinite(a) | (a != np.round(a)) | (np.abs(a) > 2**31)
+            if bad.any():
+                idx = int(np.argmax(bad.reshape(-1)))
+                raise RecordingError(
+                    f"{where}: array {name!r} holds {a.reshape(-1)[idx]!r} at index {idx}; expected whole numbers"
+                )
+        elif a.dtype.kind == "u" and a.max() > np.iinfo(np.int64).max:
+            raise RecordingError(f"{where}: array {name!r} holds a code beyond int64")
     return a.astype(dtype)
 
 

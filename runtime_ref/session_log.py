@@ -39,7 +39,7 @@ from typing import IO, Any, TypeGuard
 
 import numpy as np
 
-from .checks import check_arm_span, json_depth
+from .checks import as_real, check_arm_span, json_depth
 from .enums import Phase, SampleKind
 from .errors import InputError, SessionLogError
 from .live_session import MAX_ACC_G, MAX_DISTANCE_M, QUAT_NORM_RANGE
@@ -69,7 +69,8 @@ def _loads(line: bytes) -> Any:
 
 
 def _num(v: Any) -> TypeGuard[float]:
-    return not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v)
+    """A finite real within float64 (``checks.as_real``: a 400-digit integer is refused, not overflowed)."""
+    return as_real(v) is not None
 
 
 # --------------------------------------------------------------------------------------------- writing
@@ -230,6 +231,7 @@ class SessionLog:
     complete: bool  # the end line is there
     dropped: Counter[str] = field(default_factory=Counter)  # bad sample lines by reason
     first_bad: str = ""  # "line 12: field 'q' ..." of the first dropped line
+    over_limit: int = 0  # the end line's count of samples the recorder dropped at its size limit
 
     @property
     def arm_span(self) -> float:
@@ -289,7 +291,7 @@ def _sample(obj: Any, cols: dict[str, _Columns]) -> None:
     if not isinstance(obj, dict):
         raise ValueError("not a JSON object")
     kind = obj.get("type")
-    if kind not in cols:
+    if not isinstance(kind, str) or kind not in cols:  # a list or an object is unhashable: not a kind either
         raise ValueError(f"field 'type' is {str(kind)[:20]!r}, not phone, watch, uwb or end")
     t, rx = obj.get("t"), obj.get("rx")
     if not _num(t) or abs(t) > 1e12:
@@ -297,7 +299,7 @@ def _sample(obj: Any, cols: dict[str, _Columns]) -> None:
     if not _num(rx):
         raise ValueError("field 'rx' must be a finite number of seconds")
     phase = obj.get("phase", "live")
-    if phase not in _CODES:
+    if not isinstance(phase, str) or phase not in _CODES:
         raise ValueError(f"field 'phase' is {str(phase)[:20]!r}, not one of {', '.join(PHASES)}")
     c = cols[kind]
     if kind == SampleKind.UWB:
@@ -339,6 +341,7 @@ def read_session_log(path: str | os.PathLike) -> SessionLog:
     first_bad = ""
     header: dict[str, Any] | None = None
     complete = False
+    over_limit = 0
     n = 0
     with open(path, "rb") as fh:
         while True:
@@ -368,6 +371,7 @@ def read_session_log(path: str | os.PathLike) -> SessionLog:
                     if complete:
                         reason = "after the end line"
                     elif isinstance(obj, dict) and obj.get("type") == "end":
+                        over_limit = _end_count(obj)
                         complete = True
                         continue
                     else:
@@ -395,4 +399,14 @@ def read_session_log(path: str | os.PathLike) -> SessionLog:
         complete,
         dropped,
         first_bad,
+        over_limit,
     )
+
+
+def _end_count(obj: dict) -> int:
+    """The end line's ``over_limit``: absent (0) or a whole count; else the line is a bad one."""
+    v = obj.get("over_limit", 0)
+    x = as_real(v)
+    if x is None or isinstance(v, float) and not v.is_integer() or not 0 <= x <= MAX_LOG_BYTES:
+        raise ValueError("end line: field 'over_limit' must be a count of samples")
+    return int(x)

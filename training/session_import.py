@@ -152,6 +152,11 @@ def read_checked(path: Path, partial: bool = False) -> SessionLog:
             f"{path}: truncated after line {log_.lines} (no end line: the recording stopped before the "
             f"session ended); pass --partial to import the {log_.samples} samples before it"
         )
+    if log_.over_limit and not partial:
+        raise SessionLogError(
+            f"{path}: the recorder dropped {log_.over_limit} samples at its size limit (end line's over_limit: "
+            f"the session is cut short); pass --partial to import the {log_.samples} samples before them"
+        )
     bad = sum(log_.dropped.values())
     if bad > MAX_BAD_FRACTION * max(log_.lines, 1):
         raise SessionLogError(

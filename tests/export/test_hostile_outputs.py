@@ -265,3 +265,66 @@ def test_bench_refuses_a_wrong_export_folder_before_timing(tmp_path, capsys, for
     forbid("smartposer.validation.bench.bench_runtime_ref", "smartposer.export.checkpoint.load_checkpoint")
     assert _main("bench", str(tmp_path / "nowhere"), "--out", str(tmp_path / "b")) == 3
     assert "not a folder" in capsys.readouterr().err
+
+
+def test_a_crafted_weights_npz_whose_hashes_match_is_exit_3(tmp_path, onnx_export, capsys):
+    """Issue 43: `validate` on an export whose weights.npz (hashes updated in the manifest) has
+    `__format_version__` "one", or integer weights, exited 70; `from_export` raised a raw ValueError."""
+    import io
+
+    import numpy as np
+
+    from smartposer.runtime_ref import SmartPoserRuntime
+    from smartposer.runtime_ref.bundle import weights_digest
+    from smartposer.runtime_ref.errors import BundleError
+    from smartposer.runtime_ref.files import sha256_file
+
+    for case in ("version", "int_weights"):
+        exp = _copy_tree(onnx_export, tmp_path / case)
+        with np.load(exp / "weights.npz", allow_pickle=False) as npz:
+            fields = {k: npz[k] for k in npz.files}
+        if case == "version":
+            fields["__format_version__"] = np.array("one")
+        else:
+            name = next(k for k in fields if not k.startswith("__"))
+            fields[name] = (fields[name] * 100).astype(np.int32)
+            arrays = {k: v for k, v in fields.items() if not k.startswith("__")}
+            fields["__weights_digest__"] = np.array(weights_digest(arrays))
+        buf = io.BytesIO()
+        np.savez(buf, **fields)
+        (exp / "weights.npz").write_bytes(buf.getvalue())
+        manifest = json.loads((exp / "manifest.json").read_text())
+        manifest["weights"].update(sha256=sha256_file(exp / "weights.npz"), size_bytes=len(buf.getvalue()))
+        (exp / "manifest.json").write_text(json.dumps(manifest))
+        assert _main("verify", str(exp)) == 0  # the hashes match: only the reader can tell
+        capsys.readouterr()
+        assert _main("validate", str(exp)) == 3, case
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "weights.npz" in err, err
+        with pytest.raises(BundleError):
+            SmartPoserRuntime.from_export(exp)
+
+
+def test_a_checkpoint_whose_meta_is_nested_1500_deep_is_exit_3(tmp_path, small_checkpoint, capsys):
+    """Issue 43: a checkpoint `meta` nested 1500 deep was a RecursionError in every command that loads one."""
+    import sys
+
+    obj = torch.load(small_checkpoint, weights_only=True)
+    deep: object = "leaf"
+    for _ in range(1500):
+        deep = {"k": deep}
+    obj["meta"] = {"deep": deep}
+    limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(20_000)  # torch.save pickles recursively; the attacker's tool need not
+    try:
+        torch.save(obj, tmp_path / "deep.pt")
+    finally:
+        sys.setrecursionlimit(limit)
+    for args in (
+        ("bundle", str(tmp_path / "deep.pt"), str(tmp_path / "w.npz")),
+        ("export", "--checkpoint", str(tmp_path / "deep.pt"), "--out", str(tmp_path / "e"), "--targets", "onnx"),
+    ):
+        assert _main(*args) == 3
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "nested deeper" in err, err
+    assert not (tmp_path / "w.npz").exists() and not (tmp_path / "e").exists()

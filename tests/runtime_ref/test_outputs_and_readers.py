@@ -239,6 +239,18 @@ def test_unknown_family_code_is_reported(tmp_path, recording_data, npz_with_chan
         load_recording(path)
 
 
+@pytest.mark.parametrize("code", [3.99, np.nan, 1e300, -0.5])
+def test_a_float_family_code_is_refused_not_truncated(tmp_path, recording_data, npz_with_changes, code):
+    """Issue 43: a float `family` code was truncated (3.99 -> 3, idle) and scored under another activity."""
+    fam = np.ones(len(recording_data["phone_t"]), dtype=np.float64)
+    fam[11] = code
+    path = npz_with_changes(tmp_path / "fam.npz", recording_data, family=fam)
+    with pytest.raises(RecordingError, match="'family' holds .* at index 11; expected whole numbers"):
+        load_recording(path)
+    fam[11] = 3.0  # a whole number stored as a float is the code it says
+    assert load_recording(npz_with_changes(tmp_path / "ok.npz", recording_data, family=fam)).family[11] == 3
+
+
 def test_ground_truth_of_1e308_is_refused(tmp_path, recording_data, npz_with_changes):
     """Ground truth of 1e308 gave a page that never draws and an evaluation.json with NaN/Infinity."""
     gt = np.zeros((len(recording_data["phone_t"]), 3, 3))

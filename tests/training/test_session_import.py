@@ -123,3 +123,58 @@ def test_bad_and_truncated_session_logs_get_one_line_each(cli, session, tmp_path
     assert r.returncode == 0 and "no ground truth" in r.stdout, r.stderr
     again = cli("import", str(tmp_path / "noend.jsonl"), "--partial", "--out", str(tmp_path / "out"))
     assert again.returncode == 2 and "--force" in again.stderr  # never over an earlier recording without --force
+
+
+def test_import_of_hostile_numbers_and_types_is_no_traceback(session, tmp_path, capsys):
+    """Issue 43: an integer over 308 digits in `t`, `rx`, `d`, `q`, `a` or the header's `arm_span`, and a
+    `type` or `phase` that is a list or an object, ended `import` in a traceback (exit 70)."""
+    import json
+
+    from smartposer.cli import main
+
+    _, log, _ = session
+    lines = log.read_bytes().splitlines(keepends=True)
+    head = json.loads(lines[0])
+    bad_head = dict(head, arm_span=10**400)
+    path = tmp_path / "span.jsonl"
+    path.write_bytes(json.dumps(bad_head).encode() + b"\n" + b"".join(lines[1:]))
+    assert main(["import", str(path), "--out", str(tmp_path / "o1")]) == EXIT_INPUT
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "arm_span" in err, err
+    body = []
+    for k, raw in enumerate(lines[1:-1]):  # every 200th sample line spoilt in one field (within the 1 % allowed)
+        obj = json.loads(raw)
+        if k % 200 == 0:
+            field = ["t", "rx", "q", "a", "type", "phase"][(k // 200) % 6]
+            if field in ("q", "a") and field in obj:
+                obj[field] = [10**309] + obj[field][1:]
+            elif field in ("type", "phase"):
+                obj[field] = [obj.get(field)] if k % 400 else {"x": obj.get(field)}
+            else:
+                obj[field] = -(10**400)
+        body.append(json.dumps(obj).encode() + b"\n")
+    path = tmp_path / "fields.jsonl"
+    path.write_bytes(lines[0] + b"".join(body) + lines[-1])
+    assert main(["import", str(path), "--out", str(tmp_path / "o2")]) == 0
+    out = capsys.readouterr().out
+    assert "bad lines dropped" in out and (tmp_path / "o2").is_dir()
+
+
+def test_import_refuses_a_log_the_recorder_cut_at_its_size_limit(session, tmp_path, capsys):
+    """Issue 43: `import` ignored the end line's over_limit (samples the recorder dropped at its size limit)."""
+    import json
+
+    from smartposer.cli import main
+
+    _, log, _ = session
+    lines = log.read_bytes().splitlines(keepends=True)
+    end = json.loads(lines[-1])
+    assert end["type"] == "end"
+    path = tmp_path / "cut.jsonl"
+    path.write_bytes(b"".join(lines[:-1]) + json.dumps(dict(end, over_limit=500)).encode() + b"\n")
+    assert main(["import", str(path), "--out", str(tmp_path / "o")]) == EXIT_INPUT
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "500 samples" in err and "--partial" in err, err
+    assert not (tmp_path / "o").exists()
+    assert main(["import", str(path), "--out", str(tmp_path / "o"), "--partial"]) == 0
+    assert "500 samples dropped at the recorder's size limit" in capsys.readouterr().out
