@@ -588,3 +588,30 @@ def test_clip_postures_reads_thigh_angle_thigh_heading_and_torso_pitch():
     assert clip_postures(twisted)["torso_twist_median_deg"] == pytest.approx(25.0, abs=1e-6)
     table = clip_posture_table({"a": m, "b": m}, held_out=("b",))
     assert table.splitlines()[1].startswith("b (held out)") and len(table.splitlines()) == 3
+
+
+@pytest.mark.parametrize("rate", [1e9, 1e5, 1e-8, 0.5])
+def test_a_motion_rate_outside_mocaps_is_refused(tmp_path, cli, rate):
+    """Issue 43: a 3 kB motion file at 1e9 Hz needed 7.45 GiB, at 1e5 Hz `simulate` ran for minutes, a take
+    at 1e-8 Hz needed 18.6 GiB: rate_hz (and BVH Frame Time) is bounded before any resampling."""
+    np.savez(tmp_path / "m.npz", rate_hz=np.array(rate), **_npz_joints())
+    with pytest.raises(RecordingError, match="rate_hz must be"):
+        read_npz_motion(tmp_path / "m.npz")
+    (tmp_path / "m.bvh").write_text(
+        _bvh_body("0 95 0 " + " ".join(["0"] * 21) + "\n0 95 1 " + " ".join(["0"] * 21) + "\n", 2).replace(
+            "Frame Time: 0.0333333", f"Frame Time: {1 / rate!r}"
+        )
+    )
+    with pytest.raises(RecordingError, match="Frame Time"):
+        read_bvh(tmp_path / "m.bvh")
+    res = cli("simulate", "--motion", str(tmp_path / "m.npz"), "--wearers", "1", "--out", str(tmp_path / "o"))
+    assert res.returncode == 3 and len(res.stderr.strip().splitlines()) == 1 and "rate_hz" in res.stderr
+
+
+def test_a_motion_longer_than_two_hours_is_refused():
+    def still(n):
+        return {k: np.repeat(v[:1], n, axis=0) for k, v in _npz_joints(1).items()}
+
+    with pytest.raises(InputError, match="at most 7200 s"):
+        Motion(joints=still(7300), rate_hz=1.0)
+    assert Motion(joints=still(7000), rate_hz=1.0).duration_s == 6999

@@ -76,17 +76,34 @@ class Motion:
         )
 
 
+#: a motion's frame rate, bounded because every later step (resampling to the simulator's 200 Hz, the
+#: take alignment) allocates by duration or by frames: a 3 kB file claiming 1e9 Hz or 1e-8 Hz asked for
+#: gigabytes. Motion capture runs at 24-960 Hz.
+MIN_RATE_HZ = 1.0
+MAX_RATE_HZ = 2000.0
+#: the longest motion read (two hours; a simulated session is at most one)
+MAX_MOTION_SECONDS = 7200.0
+
+
 def check_motion(m: Motion) -> None:
     """Required joints present, every array (T, 3) / (T, 3, 3) with one T, finite; ``InputError`` otherwise."""
     where = m.source if not m.name else f"{m.source} ({m.name})"
-    if not (np.isfinite(m.rate_hz) and m.rate_hz > 0):
-        raise InputError(f"{where}: rate_hz must be a positive number, got {m.rate_hz!r}")
+    if not (np.isfinite(m.rate_hz) and MIN_RATE_HZ <= m.rate_hz <= MAX_RATE_HZ):
+        raise InputError(
+            f"{where}: rate_hz must be {MIN_RATE_HZ:g} to {MAX_RATE_HZ:g} Hz (a BVH Frame Time of "
+            f"{1 / MAX_RATE_HZ:g} to {1 / MIN_RATE_HZ:g} s), got {m.rate_hz!r}"
+        )
     missing = [j for j in REQUIRED_JOINTS if j not in m.joints]
     if missing:
         raise InputError(f"{where}: missing joint(s) {', '.join(missing)} (required: {', '.join(REQUIRED_JOINTS)})")
     n = len(np.asarray(m.joints["pelvis"]))
     if n < 2:
         raise InputError(f"{where}: a motion needs at least 2 frames, got {n}")
+    if (n - 1) / m.rate_hz > MAX_MOTION_SECONDS:
+        raise InputError(
+            f"{where}: {n} frames at {m.rate_hz:g} Hz is {(n - 1) / m.rate_hz:.0f} s of motion (at most "
+            f"{MAX_MOTION_SECONDS:.0f} s); refused before it is resampled"
+        )
     for name, a in list(m.joints.items()):
         a = np.asarray(a, dtype=np.float64)
         if a.shape != (n, 3):

@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation, RotationSpline
 from smartposer.runtime_ref.errors import InputError, RecordingError
 from smartposer.runtime_ref.files import read_npz, read_regular_bytes
 
-from .kinematics import REQUIRED_JOINTS, Motion
+from .kinematics import MAX_MOTION_SECONDS, MAX_RATE_HZ, MIN_RATE_HZ, REQUIRED_JOINTS, Motion
 
 #: DeepMimic's Y-up frame (x forward, y up, z to the body's right) -> ours (x forward, y left, z up).
 DEEPMIMIC_TO_OURS = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
@@ -311,6 +311,8 @@ def bvh_forward_kinematics(path: str | os.PathLike) -> tuple[dict[str, np.ndarra
         raise RecordingError(f"{where}: BVH frames are not rows of numbers of one length")
     if n < 2 or table.shape[0] != n or not np.isfinite(table).all() or not dt > 0:
         raise RecordingError(f"{where}: BVH needs >= 2 frames of finite numbers and a positive Frame Time")
+    if not 1 / MAX_RATE_HZ <= dt <= 1 / MIN_RATE_HZ:  # before the kinematics: every later step scales with 1/dt
+        raise RecordingError(f"{where}: BVH Frame Time {dt!r} s is outside {1 / MAX_RATE_HZ:g}-{1 / MIN_RATE_HZ:g} s")
     try:
         pos, rot = _bvh_kinematics(doc, names, table, n)
     except (ValueError, IndexError, LookupError, AttributeError, TypeError) as exc:
@@ -539,8 +541,9 @@ def parse_asf(text: str, where: str) -> dict:
     }
 
 
-def parse_amc(text: str, skeleton: dict, where: str) -> dict[str, np.ndarray]:
-    """An AMC motion -> bone name -> (T, k) values in its dof order (root: six, in ``root_order``)."""
+def parse_amc(text: str, skeleton: dict, where: str, max_frames: int = MAX_AMC_FRAMES) -> dict[str, np.ndarray]:
+    """An AMC motion -> bone name -> (T, k) values in its dof order (root: six, in ``root_order``); at most
+    ``max_frames`` frames, counted as they are read (a bomb is refused before it is held)."""
     dofs = {name: len(b["dof"]) for name, b in skeleton["bones"].items()} | {"root": 6}
     frames: list[dict[str, list[float]]] = []
     for n, raw in enumerate(text.splitlines(), 1):
@@ -550,8 +553,8 @@ def parse_amc(text: str, skeleton: dict, where: str) -> dict[str, np.ndarray]:
         tok = line.split()
         at = f"{where}:{n}"
         if len(tok) == 1 and tok[0].isdigit():
-            if len(frames) >= MAX_AMC_FRAMES:
-                raise RecordingError(f"{where}: more than {MAX_AMC_FRAMES:,} frames")
+            if len(frames) >= max_frames:
+                raise RecordingError(f"{where}: more than {max_frames:,} frames")
             frames.append({})
             continue
         if not frames:
@@ -633,7 +636,9 @@ def read_asf_amc(
         raise RecordingError(f"{amc_path}: rate_hz must be from 1 to 10000, got {rate_hz!r}")
     A = _bvh_axes(up_axis, str(asf_path))
     skeleton = parse_asf(_read_text(asf_path, MAX_ASF_BYTES, "ASF skeleton"), str(asf_path))
-    motion = parse_amc(_read_text(amc_path, MAX_AMC_BYTES, "AMC motion"), skeleton, str(amc_path))
+    # frames bounded by the longest motion at this rate too (kinematics.MAX_MOTION_SECONDS), while parsing
+    frames = min(MAX_AMC_FRAMES, int(rate_hz * MAX_MOTION_SECONDS) + 1)
+    motion = parse_amc(_read_text(amc_path, MAX_AMC_BYTES, "AMC motion"), skeleton, str(amc_path), frames)
     try:
         pos = asf_amc_forward_kinematics(skeleton, motion)
     except RecordingError as exc:
