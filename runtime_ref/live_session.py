@@ -47,6 +47,7 @@ import numpy as np
 from . import layout
 from .assembler import AssembledFrame, FrameAssembler
 from .calibration import Calibration, calibrate
+from .checks import as_real
 from .enums import CALIBRATION_PHASES, Phase, SampleKind
 from .errors import CalibrationError, SmartPoserError
 from .recording_pipeline import frame_features
@@ -117,11 +118,16 @@ class SessionStats:
 
 
 def _finite_vec(v: Any, n: int) -> np.ndarray | None:
+    """``n`` finite real numbers (numpy's or Python's, as a list or an array), or None: by type first, so
+    text ("1") and booleans are refused, not converted, and an integer beyond float64 (an object array) too."""
     try:
-        arr = np.asarray(v, dtype=np.float64)
+        arr = np.asarray(v)
     except (TypeError, ValueError, OverflowError):
         return None
-    if arr.shape != (n,) or not np.isfinite(arr).all():
+    if arr.dtype.kind not in "fiu" or arr.shape != (n,):
+        return None
+    arr = arr.astype(np.float64)
+    if not np.isfinite(arr).all():
         return None
     return arr
 
@@ -216,18 +222,16 @@ class SmartPoserSession:
             return self._drop("unknown_kind")
         if not isinstance(phase, str) or phase not in PHASES:
             return self._drop("unknown_phase")
-        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or abs(t) > 1e12:
+        # numbers by the one rule (``checks.as_real``): numpy scalars (np.float32, np.int64) are numbers too,
+        # and a 400-digit integer is a bad sample, not an OverflowError
+        t = as_real(t)
+        if t is None or abs(t) > 1e12:
             return self._drop("bad_timestamp")
-        t = float(t)
         if kind == "uwb":
-            if d is not None and (
-                isinstance(d, bool)
-                or not isinstance(d, (int, float))
-                or not math.isfinite(d)
-                or not 0.0 <= d <= MAX_DISTANCE_M
-            ):
+            dv = None if d is None else as_real(d)
+            if d is not None and (dv is None or not 0.0 <= dv <= MAX_DISTANCE_M):
                 return self._drop("bad_distance")
-            sample: tuple[Any, ...] = (t, None if d is None else float(d))
+            sample: tuple[Any, ...] = (t, dv)
         else:
             qv, av = _finite_vec(q, 4), _finite_vec(a, 3)
             if qv is None or not QUAT_NORM_RANGE[0] <= float(np.linalg.norm(qv)) <= QUAT_NORM_RANGE[1]:

@@ -448,3 +448,33 @@ def test_fuzzed_wire_lines_never_escape_and_always_add_up(line_server, lines):
     stats = conn.stats()
     assert stats["lines"] == stats["hello"] + stats["accepted"] + stats["dropped_total"], stats
     assert len(conn.session.poses) <= conn.session.poses.maxlen
+
+
+def test_a_session_takes_numpy_scalars_as_numbers(shipped_runtime):
+    """Issue 43: `SmartPoserSession` dropped numpy scalars (an np.float32 distance, an np.int64 time) as bad
+    samples: 0 poses from an app that hands over numpy values."""
+    from smartposer.runtime_ref.live_session import SmartPoserSession
+    from smartposer.runtime_ref.recording_pipeline import recording_events
+    from smartposer.training.simulator.procedural import simulate_session
+
+    rec = simulate_session(21, 18.0)
+    events = recording_events(rec)
+
+    def run(as_numpy: bool) -> SmartPoserSession:
+        sess = SmartPoserSession(shipped_runtime, rec.arm_span_m)
+        for e in events:
+            d = e.distance_m
+            q = e.quat
+            if as_numpy:
+                d = None if d is None else np.float32(d)
+                q = None if q is None else q.astype(np.float32)
+            sess.push(e.kind, np.float64(e.t), q, e.acc_g, d, e.phase)
+        sess.finish()
+        return sess
+
+    plain, numpy_ = run(False), run(True)
+    assert plain.stats.poses > 200 and numpy_.stats.poses >= 0.95 * plain.stats.poses, numpy_.stats.dropped
+    assert not numpy_.stats.dropped, numpy_.stats.dropped
+    sess = SmartPoserSession(shipped_runtime, rec.arm_span_m)
+    sess.push("uwb", np.int64(3), d=np.float32(0.5), phase="still")
+    assert sess.stats.accepted == 1 and not sess.stats.dropped

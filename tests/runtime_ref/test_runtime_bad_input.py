@@ -57,3 +57,26 @@ def test_stream_arm_span_checked(runtime):
         StreamingPoser(runtime, 0.4)
     with pytest.raises(InputError, match="arm_span"):
         StreamingPoser(runtime, "tall")
+
+
+@pytest.mark.parametrize(
+    "t, d, q, reason",
+    [
+        (np.int64(5), 0.5, None, None),
+        (10**400, 0.5, None, "bad_timestamp"),
+        (1.0, 10**400, None, "bad_distance"),
+        (1.0, np.bool_(True), None, "bad_distance"),
+        (1.0, None, ["0", "0", "0", "1"], "bad_quaternion"),
+        (1.0, None, [0, 0, 0, 10**400], "bad_quaternion"),
+        (1.0, None, np.array([0, 0, 0, 1], dtype=np.float32), None),
+    ],
+)
+def test_session_numbers_follow_the_one_rule(runtime, t, d, q, reason):
+    from smartposer.runtime_ref.live_session import SmartPoserSession
+
+    sess = SmartPoserSession(runtime, 1.7)
+    if q is None:
+        sess.push("uwb", t, d=d, phase="still")
+    else:
+        sess.push("phone", t, q, [0.0, 0.0, 0.0], phase="still")
+    assert (dict(sess.stats.dropped) == {reason: 1}) if reason else (not sess.stats.dropped and sess.stats.accepted)
