@@ -9,7 +9,9 @@ bench), ``training_cmds`` (simulate, train, evaluate, check-sensors, coverage), 
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
+import threading
 import traceback
 
 from smartposer.runtime_ref.errors import EXIT_INTERNAL, EXIT_INTERRUPTED, exit_code_of, install_hint
@@ -80,6 +82,7 @@ def main(argv: list[str] | None = None, prog: str = "smartposer") -> int:
         pass
     else:
         configure(verbose=args.verbose)
+    previous = _sigterm_interrupts()
     try:
         return args.func(args)
     except KeyboardInterrupt as exc:
@@ -98,3 +101,19 @@ def main(argv: list[str] | None = None, prog: str = "smartposer") -> int:
         hint = f"; install it: {install_hint(exc)}" if isinstance(exc, ModuleNotFoundError) else ""
         print(printable(f"error: {exc}{hint}", keep_newlines=True), file=sys.stderr)
         return code
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt("terminated (SIGTERM)")
+
+
+def _sigterm_interrupts() -> object:
+    """SIGTERM, anywhere in a command, ends it as an interrupt does: ``finally`` clauses run (child processes
+    stopped, temporaries removed), the last line says what was written, the exit code is the documented 130
+    (not 143, a kill the command never saw). Returns the previous handler, restored when the command ends."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    return signal.signal(signal.SIGTERM, _on_sigterm)

@@ -76,6 +76,8 @@ def register(sub, common: argparse.ArgumentParser) -> None:
 
 TOKEN_ENV = "SMARTPOSER_TOKEN"
 SHORT_TOKEN = 12  # characters; a shorter token is easy to guess
+#: the length of the token serve makes (``live.receiver``: 16 random bytes as hexadecimal)
+DEFAULT_TOKEN_CHARS = 32
 
 
 def _register_bench(sub, common: argparse.ArgumentParser) -> None:
@@ -197,6 +199,8 @@ def run_serve_cmd(args) -> int:
         server = LiveServer(runtime, args.host, args.port, token=token, recorder=recorder).start()
     except OSError as exc:
         raise UsageError(f"--host {args.host} --port {args.port}: cannot listen ({exc.strerror or exc})") from None
+    if args.token is not None:
+        say(f"note: --token is visible to every user of this machine (ps); prefer {TOKEN_ENV}", file=sys.stderr)
     if recorder is not None:
         say(f"record:  each session to a new session log in {args.record}")
     say(f"samples: {server.sample_url} (JSON lines: smartposer/live/wire.py)")
@@ -208,7 +212,7 @@ def run_serve_cmd(args) -> int:
     if len(server.token) < SHORT_TOKEN:
         say(
             f"note:    a token of {len(server.token)} characters is easy to guess; anyone who can reach the port "
-            f"may try (the default is 22 random characters)"
+            f"may try (the default is {DEFAULT_TOKEN_CHARS} random hexadecimal characters)"
         )
     say(f"page:    {server.page_url}", flush=True)
     try:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,13 +29,31 @@ GOAL_FRACTION = 0.9
 GOAL_P99_S = 0.2
 
 
-def _spin() -> None:  # a busy loop: one core's worth of competition
-    while True:
-        pass
+def _child_signals() -> None:
+    """In a child: Ctrl-C (sent to the whole process group) and SIGTERM are the parent's to handle (it stops
+    its children in its ``finally``): no second traceback from each child."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _spin(parent: int) -> None:
+    """A busy loop: one core's worth of competition, ending when ``parent`` (its pid, given by the parent: a
+    child that starts after its parent died sees the re-parenting at once) is gone, even by SIGKILL."""
+    _child_signals()
+    while os.getppid() == parent:
+        for _ in range(200_000):
+            pass
 
 
 def _send(recording: str, port: int, token: str) -> None:
-    replay(Path(recording), "127.0.0.1", port, 1.0, token=token)
+    _child_signals()
+    try:
+        replay(Path(recording), "127.0.0.1", port, 1.0, token=token)
+    except (OSError, ValueError) as exc:  # the receiver went away (the parent stopped): one line, exit 1
+        print(f"bench-live sender: {exc}", file=sys.stderr)
+        sys.exit(1)
 
 
 def live_latency(runtime: Any, seconds: float = 40.0, busy: int | None = None, seed: int = 0) -> dict[str, Any]:
@@ -50,7 +69,8 @@ def live_latency(runtime: Any, seconds: float = 40.0, busy: int | None = None, s
     with tempfile.TemporaryDirectory(prefix="smartposer-bench-live-") as tmp:
         rec = simulate_session(seed, seconds).save(Path(tmp) / "session.npz")
         server = LiveServer(runtime, "127.0.0.1", 0, http_port=0).start()
-        spinners = [ctx.Process(target=_spin, daemon=True) for _ in range(busy)]
+        spinners = [ctx.Process(target=_spin, args=(os.getpid(),), daemon=True) for _ in range(busy)]
+        sender = None
         try:
             for p in spinners:
                 p.start()
@@ -70,11 +90,15 @@ def live_latency(runtime: Any, seconds: float = 40.0, busy: int | None = None, s
             conn.drained.wait()
             wall = time.perf_counter() - t0
             stats = conn.stats()
-        finally:
-            for p in spinners:
+        finally:  # also on Ctrl-C and SIGTERM (cli.main turns it into an interrupt): no process left behind
+            children = [p for p in [*spinners, sender] if p is not None and p.pid is not None]
+            for p in children:
                 p.terminate()
-            for p in spinners:
-                p.join()
+            for p in children:
+                p.join(timeout=10)
+                if p.is_alive():
+                    p.kill()
+                    p.join()
             server.stop()
     due = stats["windows_due"]
     fraction = stats["poses"] / due if due else 0.0

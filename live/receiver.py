@@ -224,6 +224,7 @@ class Connection:
         self.hello = 0
         self.dropped: Counter = Counter()  # line-level: malformed, oversized, blank, unauthenticated, ...
         self.session: SmartPoserSession | None = None
+        self.bones: tuple[float | None, float | None] = (None, None)  # the hello's upper_arm, forearm (m)
         self.last_seen = time.monotonic()
         self.done = threading.Event()  # the sender is gone: the session slot is free
         self.drained = threading.Event()  # and every pending prediction is made
@@ -415,7 +416,7 @@ class LiveServer:
             conn.dropped["internal_error"] += 1
             logger.exception("a sample the session could not take")
         if self.recorder is not None:
-            self.recorder.accepted(conn, conn.session.arm_span, msg)
+            self.recorder.accepted(conn, conn.session.arm_span, msg, *conn.bones)
         return True
 
     def _hello(self, conn: Connection, msg: Hello) -> bool:
@@ -437,6 +438,7 @@ class LiveServer:
             self.refused["busy"] += 1
             return False
         conn.session = session
+        conn.bones = (msg.upper_arm, msg.forearm)
         conn.hello += 1
         return True
 

@@ -17,6 +17,7 @@ import time
 from collections.abc import Hashable
 from pathlib import Path
 
+from smartposer.runtime_ref.files import WRITTEN
 from smartposer.runtime_ref.session_log import MAX_LOG_BYTES, SessionLogWriter, sample_line, session_header
 
 log = logging.getLogger(__name__)
@@ -37,8 +38,12 @@ class SessionRecorder:
         self._lock = threading.Lock()
         self._stopped = False
 
-    def accepted(self, key: Hashable, arm_span: float, msg) -> None:
-        """A sample (``live.wire.Sample``) the session ``key`` accepted; its log is opened at the first."""
+    def accepted(
+        self, key: Hashable, arm_span: float, msg, upper_arm: float | None = None, forearm: float | None = None
+    ) -> None:
+        """A sample (``live.wire.Sample``) the session ``key`` accepted; its log is opened at the first, with
+        the hello's arm span and measured bone lengths (``upper_arm``, ``forearm``, when it gave them) in its
+        header, so an import decodes on the same bones as the live session."""
         rx = time.monotonic()
         with self._lock:
             if self._stopped:
@@ -47,7 +52,9 @@ class SessionRecorder:
                 try:
                     self.folder.mkdir(parents=True, exist_ok=True)
                     writer = SessionLogWriter(
-                        self.folder, session_header(arm_span, recorder=self.recorder), self.max_bytes
+                        self.folder,
+                        session_header(arm_span, recorder=self.recorder, upper_arm=upper_arm, forearm=forearm),
+                        self.max_bytes,
                     )
                 except (OSError, ValueError) as exc:
                     log.warning("recording: cannot start a session log in %s: %s", self.folder, exc)
@@ -84,6 +91,8 @@ class SessionRecorder:
                 writer.close()
             except OSError as exc:
                 log.warning("recording: %s could not be closed: %s", writer.path, exc)
+            # a kept output: an interrupted serve's last line names it (``files.WRITTEN``), not "nothing written"
+            WRITTEN.append(writer.path)
 
     def ended(self, key: Hashable) -> None:
         """The session ``key`` ended: its log gets its end line and is closed."""

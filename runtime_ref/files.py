@@ -425,11 +425,18 @@ def atomic_dir(
             _place_dir(tmp, path, force, replaces)
         except BaseException as exc:
             shutil.rmtree(tmp, ignore_errors=True)
+            _forget_inside(tmp)  # what the build wrote in the temporary folder is gone with it: not "kept"
             if isinstance(exc, OSError) and not isinstance(exc, FileExistsError):
                 raise cannot_write(path, exc) from None
             raise
+    _forget_inside(tmp)  # moved into place as part of ``path``
     WRITTEN.append(path)
     return path
+
+
+def _forget_inside(folder: Path) -> None:
+    """Drop from ``WRITTEN`` the paths inside ``folder`` (a temporary build folder)."""
+    WRITTEN[:] = [p for p in WRITTEN if folder not in p.parents]
 
 
 def _place_dir(tmp: Path, path: Path, force: bool, replaces: Callable[[Path], object] | None) -> None:

@@ -478,3 +478,83 @@ def test_a_session_takes_numpy_scalars_as_numbers(shipped_runtime):
     sess = SmartPoserSession(shipped_runtime, rec.arm_span_m)
     sess.push("uwb", np.int64(3), d=np.float32(0.5), phase="still")
     assert sess.stats.accepted == 1 and not sess.stats.dropped
+
+
+def _children_of(pid: int) -> set[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    from pathlib import Path
+
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    from pathlib import Path
+
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_an_interrupted_bench_live_leaves_no_process_behind(sig):
+    """Issue 43: SIGTERM to `bench-live` left its busy-loop processes spinning forever (and exited 143); Ctrl-C
+    printed a child's traceback."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "smartposer.cli", "bench-live", "--seconds", "15", "--busy", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = proc.stdout.readline()  # logged once the spinners are started
+        assert "busy process" in line, line
+        children = _children_of(proc.pid)
+        assert len(children) >= 2, children
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "terminated (SIGTERM)" in err if sig == signal.SIGTERM else "interrupted" in err
+    for _ in range(1000):  # each child is joined before the parent exits: this only waits out /proc's update
+        if not any(_alive(c) for c in children):
+            break
+        import time
+
+        time.sleep(0.01)
+    assert not any(_alive(c) for c in children), [c for c in children if _alive(c)]
+
+
+def test_a_spinner_stops_when_its_parent_is_killed():
+    """Even a SIGKILLed bench-live (no finally runs) leaves no spinner: each watches its parent."""
+    code = (
+        "import multiprocessing, os\n"
+        "from smartposer.live.latency import _spin\n"
+        "if __name__ == '__main__':\n"
+        "    p = multiprocessing.get_context('spawn').Process(target=_spin, args=(os.getpid(),), daemon=True)\n"
+        "    p.start(); print(p.pid, flush=True); p.join()\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    spinner = int(parent.stdout.readline())
+    assert _alive(spinner)
+    parent.kill()
+    parent.wait(30)
+    import time
+
+    for _ in range(3000):  # the spinner checks its parent every 200 000 iterations (well under a second)
+        if not _alive(spinner):
+            break
+        time.sleep(0.01)
+    assert not _alive(spinner)

@@ -166,6 +166,25 @@ def test_the_interrupted_line_says_what_was_written(tmp_path):
     WRITTEN.clear()
 
 
+def test_files_written_inside_a_deleted_build_folder_are_not_said_to_be_kept(tmp_path):
+    """Issue 43: an interrupted export said a file in its (deleted) temporary folder was kept."""
+    from smartposer.cli import interrupted_line
+    from smartposer.runtime_ref.files import atomic_dir
+
+    WRITTEN.clear()
+
+    def build(folder):
+        atomic_write(folder / "weights.npz", _text)  # a part of the output, written inside the build folder
+        raise KeyboardInterrupt("terminated (SIGTERM)")
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_dir(tmp_path / "exp", build)
+    assert interrupted_line(KeyboardInterrupt("terminated (SIGTERM)")) == "terminated (SIGTERM); nothing was written"
+    atomic_dir(tmp_path / "exp", lambda f: atomic_write(f / "weights.npz", _text))
+    assert WRITTEN == [tmp_path / "exp"]  # the folder, not its part at a temporary path
+    WRITTEN.clear()
+
+
 def test_write_json_is_strict(tmp_path):
     with pytest.raises(InputError, match="NaN or infinity"):
         write_json(tmp_path / "e.json", {"x": float("inf")}, json_with_keys("x"), "summary")

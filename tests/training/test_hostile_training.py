@@ -385,3 +385,12 @@ def test_a_closed_stdout_is_no_traceback_and_the_output_is_complete(tmp_path, ar
     assert names == (
         ["wearer_00000.npz", "wearer_00001.npz"] if args[0] == "simulate" else ["arm_coverage.png", "coverage.png"]
     )
+
+
+def test_sigterm_ends_a_command_with_the_documented_130_and_a_true_line(tmp_path):
+    """Issue 43: a SIGTERM outside a write ended the command with 143 (a kill it never saw), not 130."""
+    proc, out = _simulate_until_first(tmp_path)
+    proc.terminate()
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130 and "terminated (SIGTERM)" in err and "wearer_00000.npz" in err, err
+    assert len(err.strip().splitlines()) == 1 and not list(out.glob(".tmp-*"))
