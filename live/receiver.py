@@ -10,14 +10,17 @@ rule: nothing a peer without the token sends can keep the phone out):
 * HTTP requests whose ``Host`` is neither the bound address nor ``localhost`` / ``127.0.0.1`` / ``[::1]``
   are refused (DNS rebinding: a web page cannot talk to the receiver through a name it controls).
 * A connection must send a valid ``hello`` as its first line, within ``HELLO_TIMEOUT_S`` of connecting
-  (however slowly it drips bytes); anything else closes it. Until then it holds no session slot, and at
-  most ``MAX_CONNECTIONS`` such connections are kept: one more evicts the oldest. Idle or garbage
-  connections cannot lock the phone out; the listen backlog is ``BACKLOG``.
+  (however slowly it drips bytes); anything else closes it. Until then it waits, without a thread, in the
+  accept loop's selector (``_Capped``: at most ``MAX_WAITING``, one more closes the oldest silent one) and
+  is admitted the moment its hello arrives; then at most ``MAX_CONNECTIONS`` admitted connections without
+  a session are kept. Idle, garbage or flooding connections (tens of thousands a second) cannot lock the
+  phone out; the listen backlog is ``BACKLOG``.
 * One session at a time: a second authenticated sender is refused while the first is active, unless the
   first has sent nothing for ``SESSION_IDLE_S``. A session ends when its sender disconnects (or is silent
   for ``IDLE_TIMEOUT_S``); ``/stats`` shows the current session's counters, or the last one's once it ended.
-* HTTP: at most ``MAX_CONNECTIONS`` connections, counted at accept (before a thread exists); one more
-  evicts the oldest. A client that hangs up early is not an error.
+* HTTP: a connection waits thread-less until its first byte, then at most ``MAX_CONNECTIONS`` connections,
+  counted before a thread exists; one more evicts the oldest (counted once). A client that hangs up early
+  is not an error. The page runs only its own script (CSP by its sha256).
 * Lines are bounded (``wire.MAX_LINE``), parsed with a depth limit, and every one is counted once whatever
   its bytes; the session (``runtime_ref.live_session``) bounds its own memory.
 
@@ -51,11 +54,16 @@ from .wire import MAX_LINE, Hello, parse_line
 logger = logging.getLogger(__name__)
 
 MAX_CONNECTIONS = 8  # connections without a session (TCP), and HTTP connections; one more evicts the oldest
+#: connections that have sent no complete first line (TCP) or no byte (HTTP) yet, held without a thread in
+#: the accept loop's selector; one more closes the oldest silent one. Large, because a connect flood (tens of
+#: thousands a second, none sending) must not evict the phone in the moment between its connect and its hello
+MAX_WAITING = 512
+ACCEPT_BATCH = 256  # connections accepted per wake of the accept loop (a flood is drained, not queued)
 MAX_THREADS = 4 * MAX_CONNECTIONS  # hard cap on each server's handler threads (evicted ones still exiting)
 HELLO_TIMEOUT_S = 5.0
 IDLE_TIMEOUT_S = 30.0
 SESSION_IDLE_S = 10.0
-BACKLOG = 64
+BACKLOG = 1024  # the kernel caps it (somaxconn); a flood's burst waits here, not in SYN retries
 OVERSIZED = b"\0oversized"  # the line reader's marker for a line longer than MAX_LINE
 
 
@@ -79,9 +87,9 @@ class LineReader:
     """Lines from a socket, at most ``MAX_LINE`` bytes each, with a deadline as well as an idle timeout (a
     sender that drips one byte at a time still meets the deadline)."""
 
-    def __init__(self, sock: socket.socket) -> None:
+    def __init__(self, sock: socket.socket, initial: bytes = b"") -> None:
         self.sock = sock
-        self._buf = bytearray()
+        self._buf = bytearray(initial)  # bytes the accept loop already read (the first line)
         self._pos = 0
         self._skipping = False
 
@@ -181,13 +189,145 @@ def _shutdown(sock: socket.socket) -> None:
         pass
 
 
+class _Waiting:
+    """A connection in the accept loop's lobby: accepted, no thread yet, its first bytes being gathered."""
+
+    __slots__ = ("sock", "addr", "since", "buf")
+
+    def __init__(self, sock: socket.socket, addr: Any, since: float) -> None:
+        self.sock, self.addr, self.since, self.buf = sock, addr, since, bytearray()
+
+
 class _Capped:
-    """Server mixin: ``Slots`` at accept (before a handler thread exists); errors logged, never printed."""
+    """Server mixin: a connection gets a handler thread (and a ``Slots`` place, counted at admission) only once
+    it has sent something; until then it waits, thread-less, in the accept loop's own selector.
+
+    Why: a connect flood from a peer without the token (tens of thousands of connections a second that never
+    send) used to take a thread and an evictable slot each, so it evicted the phone's connection before its
+    hello was read and its burst filled the listen backlog. Now the loop accepts in batches (``ACCEPT_BATCH``)
+    from a deep backlog, holds silent connections (at most ``MAX_WAITING``; one more closes the oldest
+    silent one, ``evicted``; ``HELLO_TIMEOUT_S`` closes one that stays silent, ``hello_timeout``), and admits a
+    connection the moment its first bytes arrive: the TCP server when its first line is complete (checked
+    here: anything but a hello with the token is refused here, counted as the handler would, without a
+    thread), the HTTP server at its first byte. A flood thus only ever evicts its own connections.
+    Errors logged, never printed."""
 
     slots: Slots
+    #: "tcp": admit on a complete first line that is a hello with the token; "http": on the first byte
+    lobby_kind = "http"
+    owner: Any = None  # the LiveServer (TCP: the first line's checks and counters)
+
+    def serve_forever(self, poll_interval: float = 0.25) -> None:
+        import selectors
+
+        self._quit = False
+        self._done = threading.Event()
+        self.initial: dict[int, bytes] = {}  # TCP: a socket's bytes read here (its first line), for its handler
+        sel = selectors.DefaultSelector()
+        waiting: OrderedDict[int, _Waiting] = OrderedDict()
+        listener: socket.socket = self.socket  # type: ignore[attr-defined]
+        listener.setblocking(False)
+        sel.register(listener, selectors.EVENT_READ, None)
+        try:
+            while not self._quit:
+                for key, _ in sel.select(poll_interval):
+                    if key.data is None:
+                        self._accept_batch(listener, sel, waiting)
+                    else:
+                        self._first_bytes(key.data, sel, waiting)
+                self._expire(sel, waiting)
+        finally:
+            for w in waiting.values():
+                w.sock.close()
+            sel.close()
+            self._done.set()
+
+    def shutdown(self) -> None:
+        if getattr(self, "_done", None) is None:
+            return  # never served
+        self._quit = True
+        self._done.wait()
+
+    def _accept_batch(self, listener: socket.socket, sel: Any, waiting: OrderedDict) -> None:
+        import selectors
+
+        now = time.monotonic()
+        for _ in range(ACCEPT_BATCH):
+            try:
+                sock, addr = listener.accept()
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError as exc:  # out of descriptors (EMFILE), or the peer gave up (ECONNABORTED)
+                logger.debug("accept: %s", exc)
+                self.slots.refused[f"{self.slots.name}accept_failed"] += 1
+                return
+            sock.setblocking(False)
+            w = _Waiting(sock, addr, now)
+            if self._read_some(w, sel, waiting, registered=False):
+                continue  # admitted, refused or closed at once: its bytes were already there
+            while len(waiting) >= MAX_WAITING:  # the oldest silent one makes room (a flood evicts itself)
+                victim = next((k for k, v in waiting.items() if not v.buf), next(iter(waiting)))
+                old = waiting.pop(victim)
+                sel.unregister(old.sock)
+                old.sock.close()
+                self.slots.refused[f"{self.slots.name}evicted"] += 1
+            waiting[sock.fileno()] = w
+            sel.register(sock, selectors.EVENT_READ, w)
+
+    def _first_bytes(self, w: _Waiting, sel: Any, waiting: OrderedDict) -> None:
+        self._read_some(w, sel, waiting, registered=True)
+
+    def _leave(self, w: _Waiting, sel: Any, waiting: OrderedDict, registered: bool) -> None:
+        if registered:
+            waiting.pop(w.sock.fileno(), None)
+            sel.unregister(w.sock)
+
+    def _read_some(self, w: _Waiting, sel: Any, waiting: OrderedDict, registered: bool) -> bool:
+        """Read what ``w`` has sent (HTTP: peek, the handler reads the request); True when it left the lobby
+        (admitted, refused or closed)."""
+        tcp = self.lobby_kind == "tcp"
+        try:
+            chunk = w.sock.recv(65536) if tcp else w.sock.recv(1, socket.MSG_PEEK)
+        except (BlockingIOError, InterruptedError):
+            return False
+        except OSError:
+            chunk = b""  # reset: as a hang-up
+        if not chunk:  # it hung up before a first line: a TCP intruder is counted, an HTTP client is not
+            self._leave(w, sel, waiting, registered)
+            w.sock.close()
+            if tcp:
+                self.owner._no_hello_counted()
+            return True
+        if tcp:
+            w.buf += chunk
+            end = w.buf.find(b"\n")
+            if end < 0 and len(w.buf) <= MAX_LINE:
+                return False  # a first line still coming
+            line = OVERSIZED if end < 0 or end > MAX_LINE else bytes(w.buf[:end]).strip()
+            if not self.owner._first_line_ok(line):  # counted there, as the handler counts a first line
+                self._leave(w, sel, waiting, registered)
+                w.sock.close()
+                return True
+            self.initial[id(w.sock)] = bytes(w.buf)
+        self._leave(w, sel, waiting, registered)
+        w.sock.setblocking(True)
+        self.process_request(w.sock, w.addr)
+        return True
+
+    def _expire(self, sel: Any, waiting: OrderedDict) -> None:
+        limit = time.monotonic() - HELLO_TIMEOUT_S
+        while waiting:
+            w = next(iter(waiting.values()))
+            if w.since > limit:
+                return
+            self._leave(w, sel, waiting, registered=True)
+            w.sock.close()
+            if self.lobby_kind == "tcp":
+                self.slots.refused["hello_timeout"] += 1  # as the handler's hello deadline counts it
 
     def process_request(self, request, client_address) -> None:
         if not self.slots.admit(request):
+            getattr(self, "initial", {}).pop(id(request), None)
             self.shutdown_request(request)  # type: ignore[attr-defined]
             return
         try:
@@ -283,6 +423,8 @@ class LiveServer:
                 server._serve(self.request)
 
         class Threaded(_Capped, socketserver.ThreadingMixIn, socketserver.TCPServer):
+            lobby_kind = "tcp"
+            owner = server
             address_family = family
             allow_reuse_address = True
             daemon_threads = True
@@ -325,9 +467,26 @@ class LiveServer:
             self.current = conn
             return True
 
+    def _first_line_ok(self, line: bytes) -> bool:
+        """The accept loop's check of a connection's first line (stripped; ``OVERSIZED``): True for a hello
+        with the token (the handler takes it from there: the session, its limits, a busy slot); anything else
+        is counted as the handler would count it (``_line``) and the connection closed without a thread."""
+        if line and line != OVERSIZED:
+            try:
+                msg = parse_line(line)
+            except WireError:
+                pass
+            else:
+                if isinstance(msg, Hello) and same_token(msg.token, self.token):
+                    return True
+        return self._line(Connection(None), line)
+
+    def _no_hello_counted(self) -> None:
+        self.refused["no_hello"] += 1
+
     def _serve(self, sock: socket.socket) -> None:
         conn = Connection(sock)
-        reader = LineReader(sock)
+        reader = LineReader(sock, getattr(self.tcp, "initial", {}).pop(id(sock), b""))
         deadline = time.monotonic() + HELLO_TIMEOUT_S
         try:
             while True:
@@ -479,7 +638,8 @@ class LiveServer:
                 self.send_header("Cache-Control", "no-store")
                 self.send_header(
                     "Content-Security-Policy",
-                    "default-src 'none'; script-src 'unsafe-inline'; connect-src 'self'; style-src 'unsafe-inline'",
+                    f"default-src 'none'; script-src '{LIVE_PAGE_SCRIPT_HASH}'; connect-src 'self'; "
+                    "style-src 'unsafe-inline'",
                 )
                 self.end_headers()
                 self.wfile.write(body)
@@ -492,6 +652,8 @@ class LiveServer:
                 return same_token(given, server.token)
 
             def do_GET(self) -> None:
+                if server.http_slots.evicted(self.request):  # counted once, as evicted: not also as bad_token
+                    return
                 if self.headers.get("Host", "") not in server._allowed_hosts():
                     server.refused["bad_host"] += 1
                     self._send(403, b"forbidden host\n", "text/plain")
@@ -572,3 +734,16 @@ async function tick() {
 setInterval(tick, 40);
 </script></body></html>
 """
+
+
+def _script_hash(page: str) -> str:
+    """The CSP source of the page's one inline script (``sha256-...`` of its text): the page runs its own
+    script and nothing else, not any inline script ('unsafe-inline') an injected tag would bring."""
+    import base64
+    import hashlib
+
+    script = page.split("<script>", 1)[1].split("</script>", 1)[0]
+    return "sha256-" + base64.b64encode(hashlib.sha256(script.encode()).digest()).decode()
+
+
+LIVE_PAGE_SCRIPT_HASH = _script_hash(LIVE_PAGE)

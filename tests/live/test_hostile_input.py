@@ -357,11 +357,11 @@ def test_session_memory_is_bounded(shipped_runtime):
 def test_connections_without_a_hello_are_capped_by_evicting_the_oldest(server):
     from smartposer.live import receiver
 
-    n = receiver.MAX_CONNECTIONS + 3
+    n = receiver.MAX_WAITING + 3  # silent connections wait thread-less in the accept loop (issue 43)
     idle = [socket.create_connection(("127.0.0.1", server.port), timeout=30) for _ in range(n)]
     for s in idle[:3]:  # the three oldest make room for the newest
         assert s.recv(10) == b""
-    assert server.refused["evicted"] == 3 and server.tcp_slots.threads <= receiver.MAX_CONNECTIONS + 3
+    assert server.refused["evicted"] == 3 and server.tcp_slots.threads == 0
     for s in idle:
         s.close()
 

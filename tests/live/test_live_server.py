@@ -356,3 +356,121 @@ def test_calibration_rejects_outliers_and_fails_only_when_the_device_moved():
     with pytest.raises(CalibrationError, match="moved during the side-by-side") as info:
         calibrate(shaken, np.zeros((n, 3)), q, np.zeros((n, 3)), q, q)
     assert info.value.phase == "still"
+
+
+#: a connect flood as an unauthenticated peer on the same machine makes one: non-blocking connects as fast as
+#: one process can (tens of thousands a second), to the sample port and the page's, never sending a byte;
+#: at most ``window`` of its own sockets open at once. Self-stopping: when its stdin closes (the test ends,
+#: or dies), or after ``guard`` seconds whatever happens. Prints its count of connects when it stops.
+FLOODER = """
+import os, socket, sys, threading, time
+host, ports, window, guard = sys.argv[1], [int(p) for p in sys.argv[2].split(",")], 4000, float(sys.argv[3])
+stop = threading.Event()
+threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
+print("flooding", flush=True)
+opened, n, end = [], 0, time.monotonic() + guard
+while not stop.is_set() and time.monotonic() < end:
+    for port in ports:
+        s = socket.socket()
+        s.setblocking(False)
+        s.connect_ex((host, port))
+        opened.append(s)
+        n += 1
+    if len(opened) > window:
+        for s in opened[:1000]:
+            s.close()
+        del opened[:1000]
+print(n, flush=True)
+"""
+
+
+def test_a_connect_flood_does_not_keep_the_phone_or_the_page_out(serve, recording_file, cli, repo):
+    """Issue 43: a connect flood (about 30k/s) from a peer without the token timed out 3 of 5 phone connections
+    and 3 of 4 page polls. Silent connections now wait thread-less in the accept loop and a connection is
+    admitted the moment its hello arrives: a session replayed at 25 Hz under the flood gets at least 90 % of
+    the poses the same session gets alone (counted, never timed)."""
+    import subprocess
+    import sys
+
+    from smartposer.runtime_ref.live_session import SmartPoserSession
+    from smartposer.runtime_ref.recording import load_recording
+    from smartposer.runtime_ref.recording_pipeline import recording_events
+
+    rec = load_recording(recording_file)
+    alone = SmartPoserSession(SmartPoserRuntime.from_bundle(dtype="float32"), rec.arm_span_m)
+    for e in recording_events(rec):
+        alone.push(e.kind, e.t, e.quat, e.acc_g, e.distance_m, e.phase)
+    alone.finish()
+    expected = alone.stats.poses
+    assert expected > 200
+
+    served = serve()
+    flood = subprocess.Popen(
+        [sys.executable, "-c", FLOODER, served.host, f"{served.port},{served.http_port}", "300"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert flood.stdout.readline().strip() == "flooding"
+        polls: list[int] = []
+
+        def poll_page() -> None:  # the page's polls, while the phone streams
+            for _ in range(4):
+                polls.append(served.get("/pose")[0])
+
+        poller = threading.Thread(target=poll_page)
+        poller.start()
+        res = _replay(cli, served, recording_file, speed=1.0)  # real time: 25 Hz
+        poller.join()
+        n = _sent(res)
+        stats = served.wait_for(_ended(n), "the phone's session under the flood")
+    finally:
+        flood.stdin.close()  # the flooder stops
+        connects = int(flood.stdout.read().split()[-1])
+        flood.wait(60)
+    session = stats["session"]
+    assert connects > 10_000, connects  # a flood indeed
+    assert session["hello"] == 1 and session["lines"] == n, session
+    assert session["poses"] >= 0.9 * expected, (session["poses"], expected, stats["refused"])
+    assert polls == [200] * 4, polls
+    refused = stats["refused"]
+    assert refused.get("evicted", 0) + refused.get("http_evicted", 0) > 0 and "bad_token" not in refused, refused
+
+
+def test_an_evicted_page_client_is_counted_once_and_the_page_runs_only_its_own_script(tmp_path):
+    """Issue 43: each evicted HTTP client was counted twice (`http_evicted` and `bad_token`); the page's CSP was
+    `script-src 'unsafe-inline'` where the docs say only its own script."""
+    import base64
+    import hashlib
+    import urllib.request
+
+    from smartposer.live import receiver
+    from smartposer.live.receiver import LIVE_PAGE, LiveServer
+
+    srv = LiveServer(SmartPoserRuntime.from_bundle(), "127.0.0.1", 0, http_port=0)
+    pairs = [socket.socketpair() for _ in range(receiver.MAX_CONNECTIONS + 1)]
+    try:
+        oldest, peer = pairs[0]
+        peer.sendall(b"GET /pose?token=wrong HTTP/1.1\r\nHost: 127.0.0.1\r\n\r\n")  # read after its eviction
+        for a, _ in pairs:
+            assert srv.http_slots.admit(a)
+        assert srv.http_slots.evicted(oldest) and srv.refused["http_evicted"] == 1
+        srv.http.RequestHandlerClass(oldest, ("127.0.0.1", 1), srv.http)
+        assert dict(srv.refused) == {"http_evicted": 1}
+    finally:
+        for a, b in pairs:
+            a.close()
+            b.close()
+        srv.http.server_close()
+        srv.tcp.server_close()
+    srv = LiveServer(SmartPoserRuntime.from_bundle(), "127.0.0.1", 0, http_port=0).start()
+    try:
+        with urllib.request.urlopen(srv.page_url, timeout=30) as r:
+            csp, page = r.headers["Content-Security-Policy"], r.read().decode()
+    finally:
+        srv.stop()
+    script = page.split("<script>", 1)[1].split("</script>", 1)[0]
+    digest = base64.b64encode(hashlib.sha256(script.encode()).digest()).decode()
+    policy = dict(part.strip().split(" ", 1) for part in csp.split(";"))
+    assert policy["script-src"] == f"'sha256-{digest}'" and page == LIVE_PAGE, csp
