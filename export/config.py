@@ -110,8 +110,13 @@ class ArtifactIdentity:
             value = getattr(self, name)
             if not isinstance(value, str) or not value.strip() or len(value) > 200 or not value.isprintable():
                 raise UsageError(f"--{name.replace('_', '-')} {value!r}: expected printable text of 1-200 characters")
-        if not re.fullmatch(r"\d{1,4}(\.\d{1,4}){0,2}", self.model_version):
-            raise UsageError(f"--model-version {self.model_version!r}: expected MAJOR[.MINOR[.PATCH]], e.g. 1.2.0")
+        # ASCII digits only (\d takes any script's: "١.٢"), MINOR and PATCH at most 999: ONNX's integer is
+        # MAJOR * 10^6 + MINOR * 10^3 + PATCH, and 0.1000.0 would be 1.0.0's 1000000
+        if not re.fullmatch(r"[0-9]{1,4}(\.[0-9]{1,3}){0,2}", self.model_version):
+            raise UsageError(
+                f"--model-version {self.model_version!r}: expected MAJOR[.MINOR[.PATCH]] in ASCII digits, MINOR and "
+                "PATCH at most 999, e.g. 1.2.0"
+            )
 
     @property
     def onnx_model_version(self) -> int:

@@ -218,3 +218,18 @@ def test_a_team_ships_the_export_as_its_own(cli, tmp_path, small_checkpoint):
     assert Manifest.read(tmp_path / "ours")["identity"]["author"] == "Lab X"
     bad = cli("export", "--out", str(tmp_path / "x"), "--targets", "onnx", "--model-version", "v2!")
     assert bad.returncode == 2 and "--model-version" in bad.stderr
+
+
+@pytest.mark.parametrize("version", ["0.1000.0", "1.0.1000", "\u0661.\u0662", "１.２.３", "1.2.3.4"])
+def test_a_model_version_that_onnx_cannot_tell_apart_is_refused(version):
+    """Issue 43: ONNX's model_version collided ("0.1000.0" and "1.0.0" both 1000000) and non-ASCII digits were
+    accepted."""
+    from smartposer.export.config import ArtifactIdentity
+    from smartposer.runtime_ref.errors import UsageError
+
+    with pytest.raises(UsageError, match="--model-version"):
+        ArtifactIdentity(model_version=version)
+    assert (
+        ArtifactIdentity(model_version="0.999.999").onnx_model_version
+        < ArtifactIdentity(model_version="1.0.0").onnx_model_version
+    )
