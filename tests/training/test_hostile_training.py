@@ -394,3 +394,32 @@ def test_sigterm_ends_a_command_with_the_documented_130_and_a_true_line(tmp_path
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == 130 and "terminated (SIGTERM)" in err and "wearer_00000.npz" in err, err
     assert len(err.strip().splitlines()) == 1 and not list(out.glob(".tmp-*"))
+
+
+LONG = "x" * 300  # one path component over the 255 bytes every file system takes
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("verify", LONG),
+        ("validate", LONG),
+        ("bench", LONG),
+        ("simulate", "--out", LONG, "--wearers", "1", "--seconds", "11"),
+        ("simulate", "--out", "o", "--motion", LONG, "--wearers", "1", "--seconds", "11"),
+        ("train", "--data", LONG, "--epochs", "1"),
+        ("evaluate", "--out", LONG),
+        ("coverage", "--out", LONG, "--no-mocap"),
+        ("import", LONG, "--out", "o"),
+        ("fixtures", LONG, "--no-coreml"),
+        ("average", LONG, "b.pt", "--out", "c.pt"),
+        ("train", "--recipe", LONG),
+    ],
+)
+def test_a_path_component_over_255_bytes_is_one_line_exit_2(tmp_path, monkeypatch, capsys, args):
+    """Issue 43: a path component over 255 bytes (ENAMETOOLONG) was a traceback, exit 70, in every command."""
+    monkeypatch.chdir(tmp_path)
+    assert _main(*args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err and "too long" in err.lower(), err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
