@@ -9,8 +9,11 @@ from pathlib import Path
 from smartposer.runtime_ref.errors import EXIT_OK, UsageError
 from smartposer.runtime_ref.layout import REPORT_ARM_SPAN_M
 
-from .bounds import check_range, check_sim
+from .bounds import MAX_SEED, check_range, check_sim
 from .output import say
+
+#: coverage's second plot (the first is ``training.coverage.COVERAGE_PNG``)
+ARM_COVERAGE_PNG = "arm_coverage.png"
 
 #: check-sensors compares frames after the calibration phases (~9 s) and needs walking among them
 CHECK_SENSORS_MIN_SECONDS = 30.0
@@ -392,6 +395,9 @@ def run_train_cmd(args) -> int:
         raise UsageError("--quick is the smoke run of a recipe: pass --recipe FILE")
     if args.motion_dir is not None:
         raise UsageError("--motion-dir is a recipe's motion library: pass --recipe FILE (or simulate the folder first)")
+    check_range(args.seed, "--seed", 0, MAX_SEED)
+    if args.split_seed is not None:
+        check_range(args.split_seed, "--split-seed", 0, MAX_SEED)
 
     cfg = TrainConfig(
         data=args.data,
@@ -432,6 +438,7 @@ def run_train_cmd(args) -> int:
 
 def run_average_cmd(args) -> int:
     check_range(args.threads, "--threads", 1, 256)  # before torch is imported
+    check_range(args.seed, "--seed", 0, MAX_SEED)
     from smartposer.training.averaging import run_average
 
     result = run_average(
@@ -497,6 +504,7 @@ def run_coverage_cmd(args) -> int:
 
     check_sim(args.wearers, args.seconds)
     path = check_plot_out(_out_folder(args.out) / COVERAGE_PNG)  # a link or a file not ours there: refused first
+    arm_path = check_plot_out(args.out / ARM_COVERAGE_PNG)  # both plots, before either is written
     clips = None if args.no_mocap else ms.clips()  # read once: the histograms and the per-clip table
     covs = source_coverage(args.wearers, args.seconds, mocap=not args.no_mocap, all_clips=clips)
     plot_coverage_sources(covs, path)
@@ -518,7 +526,6 @@ def run_coverage_cmd(args) -> int:
         if recipe.real is None:
             raise UsageError(f"--recipe {args.recipe}: has no [real] table to split the motion library by")
         real = coverage_sources(args.motion_dir, recipe.real)
-    arm_path = args.out / "arm_coverage.png"
     plot_arm_sources(arm_sources(args.wearers, args.seconds, all_clips=clips, fresh=fresh, real=real), arm_path)
     say(f"plot: {path}; {arm_path}")
     return EXIT_OK

@@ -103,7 +103,7 @@ def run_validate_cmd(args) -> int:
         raise UsageError(f"{'--checkpoint' if args.checkpoint is not None else '--choices'} goes with --precision")
     if args.dir is None:
         raise UsageError("validate: give an export folder (DIR), or --precision to measure a checkpoint's Core ML")
-    rows, out = run_validate(args.dir, log=(lambda s: None) if args.json else print)
+    rows, out = run_validate(args.dir, log=(lambda s: None) if args.json else say)
     failed = [r for r in rows if not r.passed]
     if args.json:
         say(

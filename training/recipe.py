@@ -847,7 +847,7 @@ def _job(args: tuple) -> ModelRun:
     )
 
 
-def _is_run_summary(path: Path) -> None:
+def is_run_summary(path: Path) -> None:
     """Accepts a ``recipe_run.json`` this command wrote (a JSON object with its keys); raises on anything else."""
     json_with_keys("recipe", "recipe_sha256", "models", max_bytes=1 << 20)(path)
 
@@ -861,7 +861,7 @@ def check_outputs(out_dir: Path, kinds: list[str], force: bool) -> None:
         raise UsageError(f"--out-dir {out_dir}: exists and is not a folder")
     for k in kinds:
         check_replaceable(out_dir / FILES[k], force, load_checkpoint, "checkpoint", UsageError)
-    check_replaceable(out_dir / RUN_SUMMARY, force, _is_run_summary, "recipe run summary", UsageError)
+    check_replaceable(out_dir / RUN_SUMMARY, force, is_run_summary, "recipe run summary", UsageError)
 
 
 def run_recipe(
@@ -929,7 +929,7 @@ def run_recipe(
     atomic_write(
         out_dir / RUN_SUMMARY,
         lambda tmp: tmp.write_text(json.dumps(summary, indent=2)),
-        replaces=_is_run_summary,
+        replaces=is_run_summary,
         what="recipe run summary",
     )
     return runs

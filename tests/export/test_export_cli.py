@@ -274,3 +274,18 @@ def test_validate_precision_options_and_its_table(capsys, monkeypatch, tmp_path)
     mixed = "SmartPoser.mlpackage mixed fp32 96.5 0.004 0.001 0.017/0.005 0.002 0.000 0.010/0.003"
     assert lines[2].split() == mixed.split()
     assert lines[3].split() == "SmartPoser.mlpackage fp16 heads fp32 96.5 0.004 0.001 0.002 0.000".split()
+
+
+@pytest.mark.parametrize("version", ["0.1000.0", "1.0.1000", "\u0661.\u0662", "１.２.３", "1.2.3.4"])
+def test_a_model_version_that_onnx_cannot_tell_apart_is_refused(version):
+    """Issue 43: ONNX's model_version collided ("0.1000.0" and "1.0.0" both 1000000) and non-ASCII digits were
+    accepted."""
+    from smartposer.export.config import ArtifactIdentity
+    from smartposer.runtime_ref.errors import UsageError
+
+    with pytest.raises(UsageError, match="--model-version"):
+        ArtifactIdentity(model_version=version)
+    assert (
+        ArtifactIdentity(model_version="0.999.999").onnx_model_version
+        < ArtifactIdentity(model_version="1.0.0").onnx_model_version
+    )

@@ -357,11 +357,11 @@ def test_session_memory_is_bounded(shipped_runtime):
 def test_connections_without_a_hello_are_capped_by_evicting_the_oldest(server):
     from smartposer.live import receiver
 
-    n = receiver.MAX_CONNECTIONS + 3
+    n = receiver.MAX_WAITING + 3  # silent connections wait thread-less in the accept loop (issue 43)
     idle = [socket.create_connection(("127.0.0.1", server.port), timeout=30) for _ in range(n)]
     for s in idle[:3]:  # the three oldest make room for the newest
         assert s.recv(10) == b""
-    assert server.refused["evicted"] == 3 and server.tcp_slots.threads <= receiver.MAX_CONNECTIONS + 3
+    assert server.refused["evicted"] == 3 and server.tcp_slots.threads == 0
     for s in idle:
         s.close()
 
@@ -448,3 +448,113 @@ def test_fuzzed_wire_lines_never_escape_and_always_add_up(line_server, lines):
     stats = conn.stats()
     assert stats["lines"] == stats["hello"] + stats["accepted"] + stats["dropped_total"], stats
     assert len(conn.session.poses) <= conn.session.poses.maxlen
+
+
+def test_a_session_takes_numpy_scalars_as_numbers(shipped_runtime):
+    """Issue 43: `SmartPoserSession` dropped numpy scalars (an np.float32 distance, an np.int64 time) as bad
+    samples: 0 poses from an app that hands over numpy values."""
+    from smartposer.runtime_ref.live_session import SmartPoserSession
+    from smartposer.runtime_ref.recording_pipeline import recording_events
+    from smartposer.training.simulator.procedural import simulate_session
+
+    rec = simulate_session(21, 18.0)
+    events = recording_events(rec)
+
+    def run(as_numpy: bool) -> SmartPoserSession:
+        sess = SmartPoserSession(shipped_runtime, rec.arm_span_m)
+        for e in events:
+            d = e.distance_m
+            q = e.quat
+            if as_numpy:
+                d = None if d is None else np.float32(d)
+                q = None if q is None else q.astype(np.float32)
+            sess.push(e.kind, np.float64(e.t), q, e.acc_g, d, e.phase)
+        sess.finish()
+        return sess
+
+    plain, numpy_ = run(False), run(True)
+    assert plain.stats.poses > 200 and numpy_.stats.poses >= 0.95 * plain.stats.poses, numpy_.stats.dropped
+    assert not numpy_.stats.dropped, numpy_.stats.dropped
+    sess = SmartPoserSession(shipped_runtime, rec.arm_span_m)
+    sess.push("uwb", np.int64(3), d=np.float32(0.5), phase="still")
+    assert sess.stats.accepted == 1 and not sess.stats.dropped
+
+
+def _children_of(pid: int) -> set[int]:
+    """Processes whose parent is ``pid`` (from /proc)."""
+    from pathlib import Path
+
+    out = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.add(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    from pathlib import Path
+
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_an_interrupted_bench_live_leaves_no_process_behind(sig):
+    """Issue 43: SIGTERM to `bench-live` left its busy-loop processes spinning forever (and exited 143); Ctrl-C
+    printed a child's traceback."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "smartposer.cli", "bench-live", "--seconds", "15", "--busy", "2"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = proc.stdout.readline()  # logged once the spinners are started
+        assert "busy process" in line, line
+        children = _children_of(proc.pid)
+        assert len(children) >= 2, children
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err, err
+    assert "terminated (SIGTERM)" in err if sig == signal.SIGTERM else "interrupted" in err
+    for _ in range(1000):  # each child is joined before the parent exits: this only waits out /proc's update
+        if not any(_alive(c) for c in children):
+            break
+        import time
+
+        time.sleep(0.01)
+    assert not any(_alive(c) for c in children), [c for c in children if _alive(c)]
+
+
+def test_a_spinner_stops_when_its_parent_is_killed():
+    """Even a SIGKILLed bench-live (no finally runs) leaves no spinner: each watches its parent."""
+    code = (
+        "import multiprocessing, os\n"
+        "from smartposer.live.latency import _spin\n"
+        "if __name__ == '__main__':\n"
+        "    p = multiprocessing.get_context('spawn').Process(target=_spin, args=(os.getpid(),), daemon=True)\n"
+        "    p.start(); print(p.pid, flush=True); p.join()\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    spinner = int(parent.stdout.readline())
+    assert _alive(spinner)
+    parent.kill()
+    parent.wait(30)
+    import time
+
+    for _ in range(3000):  # the spinner checks its parent every 200 000 iterations (well under a second)
+        if not _alive(spinner):
+            break
+        time.sleep(0.01)
+    assert not _alive(spinner)

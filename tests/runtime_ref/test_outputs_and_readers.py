@@ -166,6 +166,25 @@ def test_the_interrupted_line_says_what_was_written(tmp_path):
     WRITTEN.clear()
 
 
+def test_files_written_inside_a_deleted_build_folder_are_not_said_to_be_kept(tmp_path):
+    """Issue 43: an interrupted export said a file in its (deleted) temporary folder was kept."""
+    from smartposer.cli import interrupted_line
+    from smartposer.runtime_ref.files import atomic_dir
+
+    WRITTEN.clear()
+
+    def build(folder):
+        atomic_write(folder / "weights.npz", _text)  # a part of the output, written inside the build folder
+        raise KeyboardInterrupt("terminated (SIGTERM)")
+
+    with pytest.raises(KeyboardInterrupt):
+        atomic_dir(tmp_path / "exp", build)
+    assert interrupted_line(KeyboardInterrupt("terminated (SIGTERM)")) == "terminated (SIGTERM); nothing was written"
+    atomic_dir(tmp_path / "exp", lambda f: atomic_write(f / "weights.npz", _text))
+    assert WRITTEN == [tmp_path / "exp"]  # the folder, not its part at a temporary path
+    WRITTEN.clear()
+
+
 def test_write_json_is_strict(tmp_path):
     with pytest.raises(InputError, match="NaN or infinity"):
         write_json(tmp_path / "e.json", {"x": float("inf")}, json_with_keys("x"), "summary")
@@ -237,6 +256,18 @@ def test_unknown_family_code_is_reported(tmp_path, recording_data, npz_with_chan
     path = npz_with_changes(tmp_path / "fam.npz", recording_data, family=fam)
     with pytest.raises(RecordingError, match="unknown code 9 at index 7"):
         load_recording(path)
+
+
+@pytest.mark.parametrize("code", [3.99, np.nan, 1e300, -0.5])
+def test_a_float_family_code_is_refused_not_truncated(tmp_path, recording_data, npz_with_changes, code):
+    """Issue 43: a float `family` code was truncated (3.99 -> 3, idle) and scored under another activity."""
+    fam = np.ones(len(recording_data["phone_t"]), dtype=np.float64)
+    fam[11] = code
+    path = npz_with_changes(tmp_path / "fam.npz", recording_data, family=fam)
+    with pytest.raises(RecordingError, match="'family' holds .* at index 11; expected whole numbers"):
+        load_recording(path)
+    fam[11] = 3.0  # a whole number stored as a float is the code it says
+    assert load_recording(npz_with_changes(tmp_path / "ok.npz", recording_data, family=fam)).family[11] == 3
 
 
 def test_ground_truth_of_1e308_is_refused(tmp_path, recording_data, npz_with_changes):
