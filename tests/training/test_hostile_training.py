@@ -274,7 +274,7 @@ def test_average_reads_imu_only_strictly_and_counts_the_same_weights_once(tmp_pa
 
 # -- issue 43 ------------------------------------------------------------------------------------------------
 def test_coverage_checks_both_plots_before_writing_either(tmp_path, capsys, forbid):
-    forbid("smartposer.training.coverage.source_coverage")
+    forbid("smartposer.validation.coverage.source_coverage")
     out = tmp_path / "cov"
     out.mkdir()
     (out / "arm_coverage.png").write_text("my drawing")
@@ -295,7 +295,7 @@ def test_coverage_checks_both_plots_before_writing_either(tmp_path, capsys, forb
 def test_train_recipe_refuses_a_foreign_output_before_training(tmp_path, capsys, forbid, name, content, force):
     """Issue 43: `train --recipe --out-dir D` overwrote any recipe_run.json in D without --force, and refused a
     foreign .pt only after training."""
-    forbid("smartposer.training.recipe.run_recipe", "smartposer.training.recipe.prepare")
+    forbid("smartposer.training.recipe.prepare")  # run_recipe checks its outputs before it makes data
     out = tmp_path / "run"
     out.mkdir()
     (out / name).write_text(content)
@@ -308,7 +308,7 @@ def test_train_recipe_refuses_a_foreign_output_before_training(tmp_path, capsys,
 
 
 def test_train_recipe_refuses_a_link_at_an_output_before_training(tmp_path, capsys, forbid):
-    forbid("smartposer.training.recipe.run_recipe", "smartposer.training.recipe.prepare")
+    forbid("smartposer.training.recipe.prepare")  # run_recipe checks its outputs before it makes data
     out = tmp_path / "run"
     out.mkdir()
     victim = tmp_path / "victim.json"
