@@ -534,3 +534,25 @@ def test_fresh_sdists_are_checked_by_sha256(tmp_path, capsys):
     )
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "sha256" in err, err
+
+
+@pytest.mark.parametrize(
+    "old, new",
+    [
+        ("sensor_seed = 26", "sensor_seed = 1" + "0" * 5000),
+        ("transplant = 0.5", "transplant = 9223372036854775808"),
+        ("version = 2", "version = 2.0"),
+        ('name = "default"', 'name = "de\\u0007fault"'),
+        ("version = 2", "version = 2\nx = " + "[" * 20_000 + "]" * 20_000),
+        ("validation_procedural_seeds = [2000, 2001]", "validation_procedural_seeds = [3000, 3002]"),
+    ],
+)
+def test_hostile_recipes_are_one_line_exit_2_through_the_cli(capsys, repo, tmp_path, old, new):
+    """Issue 43's recipe defects, as a user meets them: one line, exit 2, nothing written."""
+    from smartposer.cli import main
+
+    recipe = _variant(tmp_path, repo, old, new, RECIPE)
+    assert main(["train", "--recipe", str(recipe), "--quick", "--out-dir", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "r.toml" in err, err
+    assert not (tmp_path / "o").exists()
