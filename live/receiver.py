@@ -58,6 +58,11 @@ MAX_CONNECTIONS = 8  # connections without a session (TCP), and HTTP connections
 #: the accept loop's selector; one more closes the oldest silent one. Large, because a connect flood (tens of
 #: thousands a second, none sending) must not evict the phone in the moment between its connect and its hello
 MAX_WAITING = 512
+DEFER_ACCEPT_S = 2  # Linux's TCP_DEFER_ACCEPT: how long the kernel holds a silent connection before accept
+BUSY_ACCEPT_RATE = 100.0  # TCP connections a second accepted while a session streams
+PAGE_ACCEPT_RATE = 400.0  # HTTP connections a second accepted while a session streams (the page polls at 25 Hz)
+FLOOD_BATCH = 8  # connections in one wake of the accept loop that mean a flood: it then pauses
+ACCEPT_PAUSE_S = 0.01  # between a flood's batches (a phone's connect waits at most this long more)
 ACCEPT_BATCH = 256  # connections accepted per wake of the accept loop (a flood is drained, not queued)
 MAX_THREADS = 4 * MAX_CONNECTIONS  # hard cap on each server's handler threads (evicted ones still exiting)
 HELLO_TIMEOUT_S = 5.0
@@ -192,10 +197,12 @@ def _shutdown(sock: socket.socket) -> None:
 class _Waiting:
     """A connection in the accept loop's lobby: accepted, no thread yet, its first bytes being gathered."""
 
-    __slots__ = ("sock", "addr", "since", "buf")
+    __slots__ = ("sock", "addr", "since", "buf", "fd", "gone")
 
     def __init__(self, sock: socket.socket, addr: Any, since: float) -> None:
         self.sock, self.addr, self.since, self.buf = sock, addr, since, bytearray()
+        self.fd = sock.fileno()  # kept: a closed socket's fileno() is -1, and its number is soon reused
+        self.gone = False  # left the lobby (admitted, refused, evicted): a later event of the same select is stale
 
 
 class _Capped:
@@ -227,15 +234,36 @@ class _Capped:
         waiting: OrderedDict[int, _Waiting] = OrderedDict()
         listener: socket.socket = self.socket  # type: ignore[attr-defined]
         listener.setblocking(False)
+        if hasattr(socket, "TCP_DEFER_ACCEPT"):  # Linux: a connection reaches the accept queue with its first
+            try:  # bytes (a silent one only after DEFER_ACCEPT_S), so a flood of silent ones queues in the kernel
+                listener.setsockopt(socket.IPPROTO_TCP, socket.TCP_DEFER_ACCEPT, DEFER_ACCEPT_S)
+            except OSError:
+                pass
         sel.register(listener, selectors.EVENT_READ, None)
         try:
+            tokens, last = float(ACCEPT_BATCH), time.monotonic()
             while not self._quit:
+                accepted = 0
+                now = time.monotonic()
+                rate = self.owner._accept_rate(self.lobby_kind) if self.owner is not None else float("inf")
+                tokens, last = min(float(ACCEPT_BATCH), tokens + (now - last) * rate), now
                 for key, _ in sel.select(poll_interval):
-                    if key.data is None:
-                        self._accept_batch(listener, sel, waiting)
-                    else:
-                        self._first_bytes(key.data, sel, waiting)
+                    try:
+                        if key.data is None:
+                            if tokens < 1:  # over the rate: the backlog holds (or the kernel drops) the rest
+                                time.sleep(min(ACCEPT_PAUSE_S * 5, 1.0 / rate))
+                                continue
+                            n = self._accept_batch(listener, sel, waiting, int(tokens))
+                            accepted += n
+                            tokens -= n
+                        elif not key.data.gone:
+                            self._first_bytes(key.data, sel, waiting)
+                    except Exception:  # noqa: BLE001 - the accept loop must outlive any one connection
+                        logger.warning("accept loop: a connection could not be handled (a bug; -v: traceback)")
+                        logger.debug("traceback", exc_info=True)
                 self._expire(sel, waiting)
+                if accepted >= FLOOD_BATCH:  # a flood: take its connections in batches, not one wake each,
+                    time.sleep(ACCEPT_PAUSE_S)  # so it costs the session's threads little CPU (and GIL)
         finally:
             for w in waiting.values():
                 w.sock.close()
@@ -248,39 +276,41 @@ class _Capped:
         self._quit = True
         self._done.wait()
 
-    def _accept_batch(self, listener: socket.socket, sel: Any, waiting: OrderedDict) -> None:
+    def _accept_batch(self, listener: socket.socket, sel: Any, waiting: OrderedDict, most: int) -> int:
         import selectors
 
         now = time.monotonic()
-        for _ in range(ACCEPT_BATCH):
+        for n in range(min(ACCEPT_BATCH, most)):
             try:
                 sock, addr = listener.accept()
             except (BlockingIOError, InterruptedError):
-                return
+                return n
             except OSError as exc:  # out of descriptors (EMFILE), or the peer gave up (ECONNABORTED)
                 logger.debug("accept: %s", exc)
                 self.slots.refused[f"{self.slots.name}accept_failed"] += 1
-                return
+                return n
             sock.setblocking(False)
             w = _Waiting(sock, addr, now)
             if self._read_some(w, sel, waiting, registered=False):
                 continue  # admitted, refused or closed at once: its bytes were already there
             while len(waiting) >= MAX_WAITING:  # the oldest silent one makes room (a flood evicts itself)
                 victim = next((k for k, v in waiting.items() if not v.buf), next(iter(waiting)))
-                old = waiting.pop(victim)
-                sel.unregister(old.sock)
+                old = waiting[victim]
+                self._leave(old, sel, waiting, registered=True)
                 old.sock.close()
                 self.slots.refused[f"{self.slots.name}evicted"] += 1
-            waiting[sock.fileno()] = w
-            sel.register(sock, selectors.EVENT_READ, w)
+            waiting[w.fd] = w
+            sel.register(w.fd, selectors.EVENT_READ, w)
+        return min(ACCEPT_BATCH, most)
 
     def _first_bytes(self, w: _Waiting, sel: Any, waiting: OrderedDict) -> None:
         self._read_some(w, sel, waiting, registered=True)
 
     def _leave(self, w: _Waiting, sel: Any, waiting: OrderedDict, registered: bool) -> None:
+        w.gone = True
         if registered:
-            waiting.pop(w.sock.fileno(), None)
-            sel.unregister(w.sock)
+            waiting.pop(w.fd, None)
+            sel.unregister(w.fd)
 
     def _read_some(self, w: _Waiting, sel: Any, waiting: OrderedDict, registered: bool) -> bool:
         """Read what ``w`` has sent (HTTP: peek, the handler reads the request); True when it left the lobby
@@ -432,6 +462,7 @@ class LiveServer:
             request_queue_size = BACKLOG
 
         class HttpThreaded(_Capped, ThreadingHTTPServer):
+            owner = server
             address_family = family
             block_on_close = False
             request_queue_size = BACKLOG
@@ -480,6 +511,16 @@ class LiveServer:
                 if isinstance(msg, Hello) and same_token(msg.token, self.token):
                     return True
         return self._line(Connection(None), line)
+
+    def _accept_rate(self, kind: str) -> float:
+        """Connections a second each accept loop takes: any number without a session; while one streams,
+        a few (``BUSY_ACCEPT_RATE``): a second sender can only be told ``busy`` then, and the page polls
+        ``PAGE_ACCEPT_RATE`` times at most, so a connect flood during the session costs it little CPU (the
+        kernel drops the excess at the backlog, at the flood's own expense)."""
+        cur = self.current
+        if cur is None or cur.done.is_set() or time.monotonic() - cur.last_seen >= SESSION_IDLE_S:
+            return float("inf")
+        return BUSY_ACCEPT_RATE if kind == "tcp" else PAGE_ACCEPT_RATE
 
     def _no_hello_counted(self) -> None:
         self.refused["no_hello"] += 1

@@ -430,12 +430,14 @@ def test_a_connect_flood_does_not_keep_the_phone_or_the_page_out(serve, recordin
         connects = int(flood.stdout.read().split()[-1])
         flood.wait(60)
     session = stats["session"]
+    print(f"flood: {connects} connects; {session['poses']} poses of {expected} alone; refused {stats['refused']}")
     assert connects > 10_000, connects  # a flood indeed
     assert session["hello"] == 1 and session["lines"] == n, session
     assert session["poses"] >= 0.9 * expected, (session["poses"], expected, stats["refused"])
     assert polls == [200] * 4, polls
     refused = stats["refused"]
-    assert refused.get("evicted", 0) + refused.get("http_evicted", 0) > 0 and "bad_token" not in refused, refused
+    assert sum(refused.get(k, 0) for k in ("evicted", "http_evicted", "no_hello")) > 0, refused  # the flood's
+    assert "bad_token" not in refused and "busy" not in refused, refused  # ...each counted once, by its reason
 
 
 def test_an_evicted_page_client_is_counted_once_and_the_page_runs_only_its_own_script(tmp_path):
