@@ -9,6 +9,7 @@ bench), ``training_cmds`` (simulate, train, evaluate, check-sensors, coverage), 
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
@@ -106,7 +107,14 @@ def main(argv: list[str] | None = None, prog: str = "smartposer") -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+_MAIN_PID: list[int] = []  # the process whose command SIGTERM interrupts
+
+
 def _on_sigterm(signum: int, frame: object) -> None:
+    if _MAIN_PID and os.getpid() != _MAIN_PID[0]:  # a forked worker (a Pool's, terminated): die as it would have
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGTERM)
+        return
     raise KeyboardInterrupt("terminated (SIGTERM)")
 
 
@@ -116,4 +124,5 @@ def _sigterm_interrupts() -> object:
     (not 143, a kill the command never saw). Returns the previous handler, restored when the command ends."""
     if threading.current_thread() is not threading.main_thread():
         return None
+    _MAIN_PID[:] = [os.getpid()]
     return signal.signal(signal.SIGTERM, _on_sigterm)

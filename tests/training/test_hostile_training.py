@@ -423,3 +423,19 @@ def test_a_path_component_over_255_bytes_is_one_line_exit_2(tmp_path, monkeypatc
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "Traceback" not in err and "too long" in err.lower(), err
     assert sorted(p.name for p in tmp_path.iterdir()) == []
+
+
+def test_forked_pool_workers_still_end_quietly_under_the_sigterm_handler():
+    """The command's SIGTERM handler (an interrupt, exit 130) is inherited by forked workers: a Pool's
+    terminate() at its end must still end them as SIGTERM does, without a KeyboardInterrupt traceback each."""
+    code = (
+        "import multiprocessing as mp\n"
+        "from smartposer.cli import _sigterm_interrupts\n"
+        "def sq(x):\n    return x * x\n"
+        "if __name__ == '__main__':\n"
+        "    _sigterm_interrupts()\n"
+        "    with mp.get_context('fork').Pool(2) as pool:\n"
+        "        print(pool.map(sq, range(4)))\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0 and res.stdout.strip() == "[0, 1, 4, 9]" and "Traceback" not in res.stderr, res.stderr
