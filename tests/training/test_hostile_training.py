@@ -425,17 +425,21 @@ def test_a_path_component_over_255_bytes_is_one_line_exit_2(tmp_path, monkeypatc
     assert sorted(p.name for p in tmp_path.iterdir()) == []
 
 
-def test_forked_pool_workers_still_end_quietly_under_the_sigterm_handler():
-    """The command's SIGTERM handler (an interrupt, exit 130) is inherited by forked workers: a Pool's
-    terminate() at its end must still end them as SIGTERM does, without a KeyboardInterrupt traceback each."""
+def test_forked_workers_still_end_quietly_under_the_sigterm_handler():
+    """The command's SIGTERM handler (an interrupt, exit 130) is inherited by forked workers (a Pool's, which
+    terminate() ends by SIGTERM): a worker must still end as SIGTERM ends it, without a traceback."""
     code = (
-        "import multiprocessing as mp\n"
+        "import multiprocessing as mp, os, signal, time\n"
         "from smartposer.cli import _sigterm_interrupts\n"
-        "def sq(x):\n    return x * x\n"
+        "def idle(ready):\n    ready.set()\n    time.sleep(60)\n"
         "if __name__ == '__main__':\n"
         "    _sigterm_interrupts()\n"
-        "    with mp.get_context('fork').Pool(2) as pool:\n"
-        "        print(pool.map(sq, range(4)))\n"
+        "    ctx = mp.get_context('fork')\n"
+        "    ready = ctx.Event()\n"
+        "    p = ctx.Process(target=idle, args=(ready,))\n"
+        "    p.start(); ready.wait(60); os.kill(p.pid, signal.SIGTERM); p.join(60)\n"
+        "    print(p.exitcode)\n"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert res.returncode == 0 and res.stdout.strip() == "[0, 1, 4, 9]" and "Traceback" not in res.stderr, res.stderr
+    assert res.returncode == 0 and res.stdout.strip() == str(-signal.SIGTERM), (res.stdout, res.stderr)
+    assert "Traceback" not in res.stderr, res.stderr
