@@ -840,7 +840,7 @@ def _job(args: tuple) -> ModelRun:
         quick,
         seed_offset,
         threads,
-        log=lambda m: print(time.strftime("%H:%M:%S"), m, flush=True),
+        log=lambda m: logger.info("%s %s", time.strftime("%H:%M:%S"), m),  # the CLI's pipe-safe handler, forked
         commit=commit,
         data=_SHARED["data"],
         motion_dir=motion_dir,
