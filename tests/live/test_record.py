@@ -110,7 +110,8 @@ def test_an_interrupted_serve_record_names_its_logs(serve, tmp_path, hello):
         for line in _lines(12):
             s.sendall(line + b"\n")
     served.wait_for(
-        lambda st: st.get("session", {}).get("accepted", 0) >= 12 and not st["session"]["active"], "the session ended"
+        lambda st: (st.get("session") or {}).get("accepted", 0) >= 12 and not st["session"]["active"],
+        "the session ended",
     )
     out = served.stop()
     (log,) = rec.glob("*.jsonl")
