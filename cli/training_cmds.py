@@ -321,9 +321,9 @@ def register(sub, common: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--recipe",
         type=Path,
-        default=Path("training/recipes/real_motion.toml"),
-        help="with --motion-dir: the recipe whose [real] split the plot follows (default "
-        "training/recipes/real_motion.toml)",
+        default=None,
+        help="with --motion-dir: the recipe whose [real] split the plot follows (default: the shipped "
+        "real_motion.toml)",
     )
     p.set_defaults(func=run_coverage_cmd)
 
@@ -519,10 +519,10 @@ def run_coverage_cmd(args) -> int:
     fresh = ms.fresh_clips(args.sdists) if args.sdists is not None else None
     real = None
     if args.motion_dir is not None:
-        from smartposer.training.real_motion import coverage_sources
+        from smartposer.training.real_motion import REAL_RECIPE, coverage_sources
         from smartposer.training.recipe import parse_recipe
 
-        recipe = parse_recipe(args.recipe)
+        recipe = parse_recipe(args.recipe or REAL_RECIPE)
         if recipe.real is None:
             raise UsageError(f"--recipe {args.recipe}: has no [real] table to split the motion library by")
         real = coverage_sources(args.motion_dir, recipe.real)

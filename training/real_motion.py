@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -26,6 +27,8 @@ from .simulator.kinematics import Motion, lowpass
 from .simulator.mocap_sets import _session
 from .simulator.sensors import SensorProfile
 
+#: the shipped recipe with a ``[real]`` table: what ``evaluate --set library`` and ``coverage --motion-dir`` split by
+REAL_RECIPE = Path(__file__).parent / "recipes" / "real_motion.toml"
 #: takes are cut into pieces of at most this long: a session chains several, a validation piece is a session
 PIECE_S = 12.0
 VALIDATION_PIECE_S = 40.0

@@ -457,10 +457,10 @@ def run_evaluation(
         ) + family_note
         recs = processed(mocap_sets.fresh_sessions(sdists, sensors=sensors))
     elif data_set == "library":
-        from smartposer.training.real_motion import held_out_sessions
+        from smartposer.training.real_motion import REAL_RECIPE, held_out_sessions
         from smartposer.training.recipe import parse_recipe
 
-        r = parse_recipe(recipe or Path(__file__).parent / "recipes" / "real_motion.toml")
+        r = parse_recipe(recipe or REAL_RECIPE)
         if r.real is None:
             raise UsageError(f"--recipe {r.path}: has no [real] table to split the motion library by")
         who = r.real.validation_people if people == "validation" else r.real.test_people

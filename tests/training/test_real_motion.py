@@ -67,6 +67,7 @@ def test_a_person_named_twice_or_unknown_is_refused(people):
 
 
 def test_the_real_motion_recipe_parses_and_its_split_is_the_model_cards(repo):
+    assert real_motion.REAL_RECIPE.samefile(repo / RECIPE)  # the default of evaluate --set library and coverage
     r = parse_recipe(RECIPE)
     assert r.real is not None and r.quick_version().real is None  # the smoke run needs no library
     assert {"HDM05-bd", "HDM05-bk", "HDM05-dg"} <= set(r.real.test_people)
