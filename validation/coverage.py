@@ -331,7 +331,7 @@ def plot_arm_sources(sources: dict[str, list[Motion]], path) -> None:
                 edges,
                 np.append(frac, frac[-1]) * 100,
                 where="post",
-                color=f"C{k}",
+                color=plt.get_cmap("tab20")(k % 20),
                 lw=1.6,
                 label=f"{label} ({frames} frames)",
             )
