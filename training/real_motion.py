@@ -32,6 +32,8 @@ REAL_RECIPE = Path(__file__).parent / "recipes" / "real_motion.toml"
 #: takes are cut into pieces of at most this long: a session chains several, a validation piece is a session
 PIECE_S = 12.0
 VALIDATION_PIECE_S = 40.0
+#: a held-out piece shorter than this would leave less than one 5 s window to score: left out
+MIN_HELD_OUT_S = 6.0
 #: TUM-HRC has one unnamed person: every this-th take (in the manifest's order) validates
 TUM_VALIDATION_EVERY = 6
 BODY_SOURCES = ("reactidle", "cmu")
@@ -155,7 +157,7 @@ def held_out_sessions(root: str | os.PathLike, plan: RealPlan, purpose: str) -> 
     if not people:
         return []
     takes = load(root, persons=list(people), purpose=purpose)
-    pieces = [p for m, e in takes for p in _pieces(m, VALIDATION_PIECE_S, _name(e))]
+    pieces = [p for m, e in takes for p in _pieces(m, VALIDATION_PIECE_S, _name(e)) if p.duration_s >= MIN_HELD_OUT_S]
     if purpose == "validation":
         pieces += _tum_validation(root, pieces)
     seeds = np.random.default_rng(plan.validation_seed if purpose == "validation" else plan.validation_seed + 1)

@@ -479,6 +479,12 @@ def run_evaluation(
         recs = processed(
             [simulate_session(int(s), SESSION_S, sensors=sensors(s) if sensors else None) for s in TEST_SEEDS]
         )
+    short = [r.wearer for r in recs if len(r.t) < layout.WINDOW]
+    if short:  # a recording shorter than one window has no frame the streaming protocol scores: counted, left out
+        recs = [r for r in recs if len(r.t) >= layout.WINDOW]
+        label += f"; {len(short)} recording(s) shorter than a {layout.WINDOW}-frame window left out ({short[0]}, ...)"
+    if not recs:
+        raise UsageError(f"{label}: no recording holds a whole {layout.WINDOW}-frame window to score")
     full = evaluate(
         load_runtime(checkpoint, backend=runtime), recs, "UWB+IMU", source=label, measured_bones=measured_bones
     )
