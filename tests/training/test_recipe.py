@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from smartposer.runtime_ref import RecordingError
 from smartposer.runtime_ref.errors import UsageError
@@ -556,3 +558,50 @@ def test_hostile_recipes_are_one_line_exit_2_through_the_cli(capsys, repo, tmp_p
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "r.toml" in err, err
     assert not (tmp_path / "o").exists()
+
+
+_HOSTILE_VALUES = st.sampled_from(
+    [
+        "nan",
+        "inf",
+        "-inf",
+        "-1",
+        "0",
+        "1e308",
+        "2.0",
+        "true",
+        '"x"',
+        '""',
+        "[]",
+        "[1]",
+        "[1, 2, 3]",
+        "{}",
+        "{ a = 1 }",
+        "1" + "0" * 40,
+        "-" + "9" * 30,
+        '"\\u0000"',
+        "[[[[[]]]]]",
+        "0.5",
+        "3000",
+        "[3000, 3002]",
+    ]
+)
+
+
+@pytest.mark.parametrize("recipe", [RECIPE, RECIPE.parent / "real_motion.toml"])
+@given(data=st.data())
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+def test_fuzzed_recipes_parse_or_raise_one_usage_error(repo, tmp_path, recipe, data):
+    """Any value of the default recipe replaced by a hostile one (a type, a size, a nesting, a range): the parser
+    returns a recipe or raises one one-line ``UsageError``, never another exception (issue 43)."""
+    lines = (repo / recipe).read_text().splitlines()
+    keyed = [k for k, line in enumerate(lines) if "=" in line and not line.lstrip().startswith("#")]
+    for k in data.draw(st.lists(st.sampled_from(keyed), min_size=1, max_size=3)):
+        key = lines[k].split("=", 1)[0]
+        lines[k] = f"{key}= {data.draw(_HOSTILE_VALUES)}"
+    path = tmp_path / "fuzz.toml"
+    path.write_text("\n".join(lines) + "\n")
+    try:
+        parse_recipe(path)
+    except UsageError as exc:
+        assert "\n" not in str(exc) and "fuzz.toml" in str(exc), str(exc)
