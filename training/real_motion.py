@@ -168,16 +168,15 @@ def _tum_validation(root: str | os.PathLike, bodies: list[Motion]) -> list[Motio
     """The held-out TUM-HRC takes, each as an arm on a validation body piece (in turn)."""
     from .simulator.kinematics import transplant_arm
 
-    full = [b for b in bodies if not b.name.startswith("tum_hrc")]
     arms = [
         p
         for k, (m, e) in enumerate(_arm_takes(root, "validation"))
         if k % TUM_VALIDATION_EVERY == 0
         for p in _pieces(m, VALIDATION_PIECE_S, _name(e))
     ]
-    if not full:
+    if not bodies:
         return []
-    return [transplant_arm(full[k % len(full)], a, name=a.name) for k, a in enumerate(arms)]
+    return [transplant_arm(bodies[k % len(bodies)], a, name=a.name) for k, a in enumerate(arms)]
 
 
 def coverage_sources(root: str | os.PathLike, plan: RealPlan) -> dict[str, list[Motion]]:

@@ -626,11 +626,11 @@ def _real_sets(recipe: Recipe, plan: RealPlan, motion_dir: Path | None, workers:
 
     train = _parallel([one(s) for s in plan.train_seeds], workers)
     val = real_motion.held_out_sessions(motion_dir, plan, "validation")
-    pieces = {k: sum(len(v) for v in bodies.values()) if k == "body" else len(arms) for k in ("body", "arm")}
+    n_bodies = sum(len(v) for v in bodies.values())
     note = (
         f"; motion capture with simulated sensors, real people (motion library): sessions {_span(plan.train_seeds)} "
-        f"({plan.seconds:g} s) of {pieces['body']} pieces of the training people's takes (weights {plan.weights}), "
-        f"{plan.arm_transplant:g} of them with a TUM-HRC arm ({pieces['arm']} pieces); validation people "
+        f"({plan.seconds:g} s) of {n_bodies} pieces of the training people's takes (weights {plan.weights}), "
+        f"{plan.arm_transplant:g} of them with a TUM-HRC arm ({len(arms)} pieces); validation people "
         f"{', '.join(plan.validation_people)} and every {real_motion.TUM_VALIDATION_EVERY}th TUM-HRC take; test "
         f"people (never trained on or chosen by) {', '.join(plan.test_people)}"
     )
