@@ -12,8 +12,10 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import signal
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -29,11 +31,33 @@ GOAL_FRACTION = 0.9
 GOAL_P99_S = 0.2
 
 
+def _start_held(process: Any) -> None:
+    """``process.start()`` with SIGINT and SIGTERM held back until it returns, then delivered. A spawned child
+    reads its start-up data from a pipe that ``start`` writes; an interrupt raised in the middle of that write
+    left the child reading half of it (``EOFError`` and a traceback on the shared stderr) and, its pid not yet
+    known, outside the ``finally`` that stops the children. Python runs signal handlers in the main thread only,
+    so this holds them there; elsewhere it just starts."""
+    if threading.current_thread() is not threading.main_thread():
+        process.start()
+        return
+    held: list[int] = []
+
+    def hold(signum: int, _frame: object) -> None:
+        held.append(signum)
+
+    previous = {sig: signal.signal(sig, hold) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        process.start()
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for signum in dict.fromkeys(held):  # each once, in the order they came: the restored handler acts on it
+            signal.raise_signal(signum)
+
+
 def _child_signals() -> None:
     """In a child: Ctrl-C (sent to the whole process group) and SIGTERM are the parent's to handle (it stops
     its children in its ``finally``): no second traceback from each child."""
-    import signal
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
@@ -73,7 +97,7 @@ def live_latency(runtime: Any, seconds: float = 40.0, busy: int | None = None, s
         sender = None
         try:
             for p in spinners:
-                p.start()
+                _start_held(p)
             logger.info(
                 "streaming %.0f s at 25 Hz over loopback with %d busy process(es) on %d core(s)",
                 seconds,
@@ -82,7 +106,7 @@ def live_latency(runtime: Any, seconds: float = 40.0, busy: int | None = None, s
             )
             t0 = time.perf_counter()
             sender = ctx.Process(target=_send, args=(str(rec), server.port, server.token))
-            sender.start()
+            _start_held(sender)
             sender.join()
             conn = server.current
             if sender.exitcode != 0 or conn is None:

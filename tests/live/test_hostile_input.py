@@ -505,6 +505,44 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+class _Stop(Exception):
+    pass
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_an_interrupt_while_a_child_starts_lands_after_the_start(sig):
+    """`bench-live` interrupted while starting its sender printed the child's EOFError traceback: the interrupt
+    was raised in the middle of ``start``'s write of the child's start-up data. ``_start_held`` lets ``start``
+    finish and then delivers the signal to the handler that was there (once), which the caller's ``finally``
+    sees with the child's pid known; afterwards the handlers are as they were."""
+    from smartposer.live.latency import _start_held
+
+    class Child:
+        started = False
+
+        def start(self):
+            signal.raise_signal(sig)  # a handler that ran here would cut the start short
+            signal.raise_signal(sig)
+            self.started = True
+
+    calls = []
+
+    def stop(signum, _frame):
+        calls.append(signum)
+        raise _Stop
+
+    before = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        child = Child()
+        with pytest.raises(_Stop):
+            _start_held(child)
+        assert child.started and calls == [sig]
+        assert signal.getsignal(signal.SIGINT) is stop and signal.getsignal(signal.SIGTERM) is stop
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_an_interrupted_bench_live_leaves_no_process_behind(sig):
     """Issue 43: SIGTERM to `bench-live` left its busy-loop processes spinning forever (and exited 143); Ctrl-C
