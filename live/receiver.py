@@ -297,8 +297,8 @@ class _Capped:
                 victim = next((k for k, v in waiting.items() if not v.buf), next(iter(waiting)))
                 old = waiting[victim]
                 self._leave(old, sel, waiting, registered=True)
+                self.slots.refused[f"{self.slots.name}evicted"] += 1  # counted before the peer can see it closed
                 old.sock.close()
-                self.slots.refused[f"{self.slots.name}evicted"] += 1
             waiting[w.fd] = w
             sel.register(w.fd, selectors.EVENT_READ, w)
         return min(ACCEPT_BATCH, most)
@@ -324,9 +324,9 @@ class _Capped:
             chunk = b""  # reset: as a hang-up
         if not chunk:  # it hung up before a first line: a TCP intruder is counted, an HTTP client is not
             self._leave(w, sel, waiting, registered)
-            w.sock.close()
             if tcp:
                 self.owner._no_hello_counted()
+            w.sock.close()
             return True
         if tcp:
             w.buf += chunk
@@ -351,9 +351,9 @@ class _Capped:
             if w.since > limit:
                 return
             self._leave(w, sel, waiting, registered=True)
-            w.sock.close()
-            if self.lobby_kind == "tcp":
+            if self.lobby_kind == "tcp":  # counted before the close, so /stats never lags what the peer saw
                 self.slots.refused["hello_timeout"] += 1  # as the handler's hello deadline counts it
+            w.sock.close()
 
     def process_request(self, request, client_address) -> None:
         if not self.slots.admit(request):
