@@ -5,17 +5,33 @@ when used."""
 
 from __future__ import annotations
 
+import os
 import shutil
+import signal
 import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import pytest
+# One BLAS thread per process: pytest runs one worker per core, and OpenBLAS's spinning helper threads on an
+# oversubscribed machine make the reference runtime's small matmuls several times slower (the parity file: 60 s
+# against 19 s, run serially beside one busy process; the whole suite on 2 idle cores 309 s against 259-268 s).
+# Set before numpy is first imported, here and in every subprocess the tests start (they inherit it); a value
+# the caller set wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from smartposer.runtime_ref.synthetic import random_windows
+# The tests that interrupt a command send it SIGINT and expect exit 130; a child inherits an *ignored* SIGINT
+# across exec (a shell starts a background job that way: `nohup pytest &`), and then Python never raises
+# KeyboardInterrupt in it. A handled SIGINT is reset to the default in the child, so handle it here.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from smartposer.runtime_ref.synthetic import random_windows  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -26,8 +42,6 @@ def run_cli(
     """``smartposer ARGS`` as a shell runs it: a new interpreter through ``python -m smartposer.cli``, in
     ``cwd`` (default: the repository), killed after ``timeout`` seconds so a hang fails instead of stalling;
     ``env``: variables set on top of this process's environment."""
-    import os
-
     return subprocess.run(
         [sys.executable, "-m", "smartposer.cli", *args],
         capture_output=True,
