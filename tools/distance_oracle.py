@@ -2,10 +2,12 @@
 distance kept, replaced by the true phone-watch distance (an oracle corrector) or by the raw UWB reading (no
 corrector), beside the IMU-only ablation.
 
-``python tools/distance_oracle.py [--recipe R] [--checkpoint C ...] [--ablation-checkpoint A ...]`` builds
-the recipe's validation set (procedural wearers in its first block's program with randomised sensors, in the
-study's plain program with the fixed ones, and the DeepMimic development clips; a few minutes) and prints
-validation MPJPE (1.7 m span) per part, with the corrector's and the raw reading's mean distance error. Every
+``python tools/distance_oracle.py [--recipe R] [--checkpoint C ...] [--ablation-checkpoint A ...] [--motion-dir
+DIR]`` builds the recipe's validation set (procedural wearers in its first block's program with randomised
+sensors, in the study's plain program with the fixed ones, and the DeepMimic development clips; a few minutes)
+and prints validation MPJPE (1.7 m span) per part, with the corrector's and the raw reading's mean distance
+error. With ``--motion-dir`` (the motion library's folder) it adds the ``[real]`` validation people, one part per
+source, as ``smartposer evaluate --set library --people validation`` simulates them (never the test people). Every
 figure is a development figure: the recipe chooses its epochs on this set. Where the true distance does not
 beat the corrected one, a better corrector cannot help; the pose network is what does not use the distance.
 Several checkpoints (one per seed) are scored as their ensemble, the mean of their outputs (``MeanOf``): whether
@@ -95,6 +97,20 @@ def oracle_rows(full: Any, imu_only: Any, recs: list, window: int = layout.WINDO
         }
 
 
+def library_parts(recipe: Any, motion_dir: Path) -> dict[str, list]:
+    """The recipe's ``[real]`` validation people's recordings (``held_out_sessions``, fixed sensor models), processed
+    and split by source (the recording id's first field), in the order the sources first appear."""
+    from smartposer.training.data import processed
+    from smartposer.training.real_motion import held_out_sessions
+
+    if recipe.real is None:
+        return {}
+    parts: dict[str, list] = {}
+    for rec in processed(held_out_sessions(motion_dir, recipe.real, "validation")):
+        parts.setdefault(f"validation people, {rec.wearer.split(':', 1)[0]}", []).append(rec)
+    return parts
+
+
 def main(argv: list[str] | None = None) -> int:
     from smartposer.export.checkpoint import DEFAULT_CHECKPOINT, IMU_ONLY_CHECKPOINT, load_checkpoint
     from smartposer.training.recipe import parse_recipe, validation_parts
@@ -103,6 +119,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--recipe", type=Path, default=Path("training/recipes/default.toml"))
     p.add_argument("--checkpoint", type=Path, nargs="+", default=[DEFAULT_CHECKPOINT])
     p.add_argument("--ablation-checkpoint", type=Path, nargs="+", default=[IMU_ONLY_CHECKPOINT])
+    p.add_argument("--motion-dir", type=Path, help="the motion library's folder: add the validation people")
     args = p.parse_args(argv)
     full = MeanOf([load_checkpoint(c).model for c in args.checkpoint])
     imu = MeanOf([load_checkpoint(c).model for c in args.ablation_checkpoint])
@@ -110,7 +127,11 @@ def main(argv: list[str] | None = None) -> int:
     names = ", ".join(str(c) for c in args.checkpoint)
     print(f"validation MPJPE (cm, 1.7 m span), development figures; {names}")
     print(f"{'part':<40}" + "".join(f"{k:>17}" for k in ROWS) + f"{'dist. err corr/raw':>22}")
-    for name, recs in validation_parts(parse_recipe(args.recipe)).items():
+    recipe = parse_recipe(args.recipe)
+    parts = validation_parts(recipe)
+    if args.motion_dir is not None:
+        parts |= library_parts(recipe, args.motion_dir)
+    for name, recs in parts.items():
         row = oracle_rows(full, imu, recs)
         cells = "".join(f"{row[k] * cm:17.2f}" for k in ROWS)
         errs = f"{row['corrected distance error'] * cm:.2f} / {row['raw distance error'] * cm:.2f}"

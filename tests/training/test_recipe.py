@@ -536,6 +536,34 @@ def test_the_geometric_ceiling_moves_only_the_wrist_onto_the_distance(perturbed_
     assert blind["IMU-only"] == row["IMU-only"]
 
 
+def test_the_oracles_library_parts_are_the_validation_people_by_source(repo, monkeypatch):
+    """``--motion-dir`` adds the ``[real]`` validation people (asked for as validation, never test), one part per
+    source (the recording id's first field) in the order the sources first appear; a recipe without ``[real]``
+    adds nothing."""
+    import dataclasses
+
+    from smartposer.training import real_motion
+    from smartposer.training.data import simulated
+    from smartposer.training.recipe import parse_recipe
+
+    tool = _tool(repo, "distance_oracle")
+    ids = ["cmu:06:a#0", "reactidle:P013:b#0", "cmu:13:c#1"]
+    recs = [dataclasses.replace(r, wearer=w) for r, w in zip(simulated([4303, 4304, 4305], duration_s=10.0), ids)]
+    asked = []
+
+    def held_out(root, plan, purpose, sensors=None):
+        asked.append((root, purpose))
+        return recs
+
+    monkeypatch.setattr(real_motion, "held_out_sessions", held_out)
+    recipe = parse_recipe(repo / "training" / "recipes" / "default.toml")
+    parts = tool.library_parts(recipe, Path("lib"))
+    assert asked == [(Path("lib"), "validation")]
+    assert list(parts) == ["validation people, cmu", "validation people, reactidle"]
+    assert [r.wearer for r in parts["validation people, cmu"]] == ["cmu:06:a#0", "cmu:13:c#1"]
+    assert tool.library_parts(dataclasses.replace(recipe, real=None), Path("lib")) == {}
+
+
 def test_an_amc_longer_than_the_longest_motion_is_refused_while_parsing(tmp_path, monkeypatch):
     """Issue 43: an ASF/AMC bomb (2 M frames in a 5 MB sdist) needed about 50 GB: the frames are bounded by the
     longest motion at the take's rate, counted while the AMC is read."""
