@@ -50,6 +50,7 @@ class RealPlan:
     validation_people: tuple[str, ...]
     test_people: tuple[str, ...]
     validation_seed: int
+    realistic_imu: float | None = None  # share of the random profiles with realistic IMU errors (None: [data]'s)
 
     def check_people(self) -> None:
         from .motion_library import entries

@@ -340,6 +340,7 @@ REAL = {
     "validation_people": (People, ()),
     "test_people": (People, ()),
     "validation_seed": (Int(0, MAX_SEED), 0),
+    "realistic_imu": (Num(0.0, 1.0), None),
 }
 
 
@@ -493,9 +494,10 @@ def _check_seeds(recipe: Recipe, w: str) -> None:
 # ---------------------------------------------------------------------------------------------- data
 
 
-def sensor_profile_for(recipe: Recipe, seed: int, share: float | None = None):
+def sensor_profile_for(recipe: Recipe, seed: int, share: float | None = None, realistic: float | None = None):
     """The ``SensorProfile`` of training session ``seed`` (None: the fixed models), from its own stream;
-    ``share``: the chance of a random profile (a procedural block's; default the recipe's)."""
+    ``share``: the chance of a random profile (a procedural block's; default the recipe's); ``realistic``: the
+    chance that a random profile takes realistic IMU errors (``[real]``'s own; default ``[data].realistic_imu``)."""
     from smartposer.training.simulator.sensors import SensorProfile
 
     rng = np.random.default_rng([recipe.sensor_seed, int(seed)])
@@ -504,7 +506,8 @@ def sensor_profile_for(recipe: Recipe, seed: int, share: float | None = None):
     exclude = (recipe.held_out_uwb_family,) if recipe.held_out_uwb_family else ()
     profile = SensorProfile.random(rng, exclude=exclude)
     # drawn after random's own draws, so a recipe without the key makes the same profiles as before it existed
-    if recipe.realistic_imu and rng.random() < recipe.realistic_imu:
+    realistic = recipe.realistic_imu if realistic is None else realistic
+    if realistic and rng.random() < realistic:
         profile = profile.with_realistic_imu(rng)
     return profile
 
@@ -643,7 +646,7 @@ def _real_sets(recipe: Recipe, plan: RealPlan, motion_dir: Path | None, workers:
 
     def one(seed: int) -> Callable[[], Any]:
         plan_one = replace(plan, train_seeds=range(seed, seed + 1))
-        return lambda: real_motion.training_sessions(bodies, arms, plan_one, lambda x: sensor_profile_for(recipe, x))[0]
+        return lambda: real_motion.training_sessions(bodies, arms, plan_one, lambda x: real_profile_for(recipe, x))[0]
 
     train = _parallel([one(s) for s in plan.train_seeds], workers)
     val = real_motion.held_out_sessions(motion_dir, plan, "validation")
@@ -654,8 +657,15 @@ def _real_sets(recipe: Recipe, plan: RealPlan, motion_dir: Path | None, workers:
         f"{plan.arm_transplant:g} of them with a TUM-HRC arm ({len(arms)} pieces); validation people "
         f"{', '.join(plan.validation_people)} and every {real_motion.TUM_VALIDATION_EVERY}th TUM-HRC take; test "
         f"people (never trained on or chosen by) {', '.join(plan.test_people)}"
+        + (f"; {plan.realistic_imu:.0%} of their randomised with realistic IMU errors" if plan.realistic_imu else "")
     )
     return train, val, note
+
+
+def real_profile_for(recipe: Recipe, seed: int):
+    """The ``SensorProfile`` of ``[real]`` training session ``seed``: ``sensor_profile_for``'s, with the table's own
+    ``realistic_imu`` share where it sets one (a recipe without the key makes the same profiles as before it)."""
+    return sensor_profile_for(recipe, seed, realistic=recipe.real.realistic_imu if recipe.real else None)
 
 
 def validation_parts(recipe: Recipe) -> dict[str, list]:

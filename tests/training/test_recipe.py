@@ -419,6 +419,51 @@ def test_realistic_imu_share_draws_published_imu_errors_and_leaves_other_profile
         parse_recipe(bad)
 
 
+def test_real_tables_realistic_imu_applies_to_the_real_sessions_only(tmp_path, repo, monkeypatch):
+    """``[real].realistic_imu``: the real people's training sessions draw realistic IMU errors at that share (here
+    every randomised one), the procedural and DeepMimic sessions keep ``[data]``'s profiles, and a recipe without
+    the key gives the real sessions the same profiles as before it existed; ``_real_sets`` uses them."""
+    import dataclasses
+
+    from smartposer.training import real_motion
+    from smartposer.training import recipe as recipe_mod
+    from smartposer.training.recipe import real_profile_for, sensor_profile_for
+
+    text = (repo / RECIPE).read_text()
+    assert text.count("arm_transplant = 0.4\n") == 1
+    base = parse_recipe(repo / RECIPE)
+    p = tmp_path / "real_realistic.toml"
+    p.write_text(text.replace("arm_transplant = 0.4\n", "arm_transplant = 0.4\nrealistic_imu = 1.0\n", 1))
+    r = parse_recipe(p)
+    assert r.real.realistic_imu == 1.0 and base.real.realistic_imu is None and r.realistic_imu == 0.0
+    seeds = range(8000, 8100)
+    assert [real_profile_for(base, s) for s in seeds] == [sensor_profile_for(base, s) for s in seeds]
+    procedural = range(1000, 1100)
+    assert [sensor_profile_for(r, s) for s in procedural] == [sensor_profile_for(base, s) for s in procedural]
+    before, after = [real_profile_for(base, s) for s in seeds], [real_profile_for(r, s) for s in seeds]
+    assert [a is None for a in after] == [b is None for b in before] and any(a is not None for a in after)
+    for b, a in zip(before, after):
+        if a is not None:
+            assert a.families == b.families and a.filter_tau_s > 0 and a.strap_slip_deg > 0 and b.filter_tau_s == 0
+
+    seen = []
+
+    def sessions(bodies, arms, plan, sensors):
+        seen.append([sensors(s) for s in plan.train_seeds])
+        return ["session"]
+
+    monkeypatch.setattr(real_motion, "training_pool", lambda root, plan: ({}, []))
+    monkeypatch.setattr(real_motion, "training_sessions", sessions)
+    monkeypatch.setattr(real_motion, "held_out_sessions", lambda root, plan, purpose: [])
+    short = dataclasses.replace(r, real=dataclasses.replace(r.real, train_seeds=range(8000, 8003)))
+    recipe_mod._real_sets(short, short.real, Path("lib"), 1)
+    assert seen == [[real_profile_for(r, s)] for s in range(8000, 8003)]
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("arm_transplant = 0.4\n", "arm_transplant = 0.4\nrealistic_imu = -1\n", 1))
+    with pytest.raises(UsageError, match="realistic_imu"):
+        parse_recipe(bad)
+
+
 def test_a_finished_pool_ends_its_workers_before_terminate(monkeypatch):
     """A finished pool's workers have exited on their own when the ``with`` block's ``terminate`` runs: a worker
     that inherited the CLI's SIGTERM handler may never run it (the signal lands on another of its threads while the
