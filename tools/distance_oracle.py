@@ -99,15 +99,16 @@ def oracle_rows(full: Any, imu_only: Any, recs: list, window: int = layout.WINDO
 
 def library_parts(recipe: Any, motion_dir: Path) -> dict[str, list]:
     """The recipe's ``[real]`` validation people's recordings (``held_out_sessions``, fixed sensor models), processed
-    and split by source (the recording id's first field), in the order the sources first appear."""
+    and split by source as ``smartposer evaluate`` splits them (``clip_of``), in the order the sources first appear."""
     from smartposer.training.data import processed
     from smartposer.training.real_motion import held_out_sessions
+    from smartposer.validation.accuracy import clip_of
 
     if recipe.real is None:
         return {}
     parts: dict[str, list] = {}
     for rec in processed(held_out_sessions(motion_dir, recipe.real, "validation")):
-        parts.setdefault(f"validation people, {rec.wearer.split(':', 1)[0]}", []).append(rec)
+        parts.setdefault(f"validation people, {clip_of(rec.wearer)}", []).append(rec)
     return parts
 
 

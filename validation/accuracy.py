@@ -566,7 +566,7 @@ def training_mean_pose() -> np.ndarray:
     return mean
 
 
-def _clip_of(wearer: str) -> str:
+def clip_of(wearer: str) -> str:
     """A test session's clip: its recording id less the trailing ``-seed``; a motion library session's
     (``source:person:take#piece``): its source."""
     if ":" in wearer:
@@ -585,7 +585,7 @@ def by_source_table(
     and the UWB gain by the mean."""
     groups: dict[str, list[int]] = {}
     for k, w in enumerate(full.wearers):
-        groups.setdefault(_clip_of(w.wearer), []).append(k)
+        groups.setdefault(clip_of(w.wearer), []).append(k)
     lines = [
         f"{'by clip (elbow+wrist, cm)':<28}{'median':>8}{'mean':>8}{'IMU med':>9}{'IMU mean':>9}{'const':>8}{'gain':>8}"
     ]
