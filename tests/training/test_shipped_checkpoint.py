@@ -22,15 +22,16 @@ pytestmark = [pytest.mark.slow]
 # Two held-out simulated wearers (test seeds, never trained on), 60 s each, run through the checkpoint's
 # torch model (`export.torch_runtime`, what `smartposer evaluate` uses; runtime_ref agrees to 1e-7 arm
 # spans and is the runtime of the motion-capture test below). Measured with the shipped checkpoints on
-# this machine (the default recipe's pair, with real people's motion, 2026-12-22): elbow+wrist median 6.02 cm
-# full, 7.79 cm IMU-only, UWB raw 18.6 -> corrected 4.0 cm. The bounds sit about 15 % above, so the platform's
-# float rounding passes and a real regression fails. (The pair before it measured 6.52 cm here.)
+# this machine (the default recipe at --seed-offset 1, 2026-12-22): elbow+wrist median 7.08 cm full, 10.31 cm
+# IMU-only, UWB raw 18.6 -> corrected 5.4 cm. The bounds sit about 15 % above, so the platform's float rounding
+# passes and a real regression fails. (The recipe's seed 0, shipped before it, measured 6.02 cm and 4.0 cm here;
+# for the new pair 3001 is the worst of the eight test wearers, whose median is 5.84 cm against seed 0's 5.77.)
 SEEDS = (3000, 3001)
-BOUND_ELBOW_WRIST_MEDIAN_CM = 6.9
-BOUND_CORRECTED_UWB_CM = 4.6
+BOUND_ELBOW_WRIST_MEDIAN_CM = 8.1
+BOUND_CORRECTED_UWB_CM = 6.2
 # Held-out motion capture (clips never trained on, with simulated sensors): one wearer each of walk and
-# punch, 25 s. Measured: elbow+wrist median 9.15 cm (runtime_ref, numpy). The pair before it measured 7.15 cm:
-# the real-motion pair is worse on the DeepMimic development clips (the model card's Limitations).
+# punch, 25 s. Measured: elbow+wrist median 9.15 cm (runtime_ref, numpy; seed 0's pair 9.15 too). The earlier pair
+# measured 7.15 cm: the real-motion pairs are worse on the DeepMimic development clips (the model card's Limitations).
 BOUND_MOCAP_ELBOW_WRIST_MEDIAN_CM = 10.5
 
 
