@@ -24,8 +24,8 @@ pytestmark = [pytest.mark.slow]
 # spans and is the runtime of the motion-capture test below). Measured with the shipped checkpoints on
 # this machine (the default recipe at --seed-offset 1, 2026-12-22): elbow+wrist median 7.08 cm full, 10.31 cm
 # IMU-only, UWB raw 18.6 -> corrected 5.4 cm. The bounds sit about 15 % above, so the platform's float rounding
-# passes and a real regression fails. (The recipe's seed 0, shipped before it, measured 6.02 cm and 4.0 cm here;
-# for the new pair 3001 is the worst of the eight test wearers, whose median is 5.84 cm against seed 0's 5.77.)
+# passes and a real regression fails. (Wearer 3001 is this pair's worst of the eight test wearers, whose median is
+# 5.84 cm: these two sit above it.)
 SEEDS = (3000, 3001)
 BOUND_ELBOW_WRIST_MEDIAN_CM = 8.1
 BOUND_CORRECTED_UWB_CM = 6.2
