@@ -51,23 +51,6 @@ class RealPlan:
     test_people: tuple[str, ...]
     validation_seed: int
     realistic_imu: float | None = None  # share of the random profiles with realistic IMU errors (None: [data]'s)
-    person_power: float = 1.0  # a person's share of a source's draws grows as their minutes to this power
-
-    def piece_p(self, pieces: list[Motion]) -> np.ndarray | None:
-        """Draw probabilities of one source's training pieces: a person's share grows as their minutes to
-        ``person_power`` (1: by minutes, every piece alike, None; 0: every person alike), so two salsa dancers'
-        15 minutes need not be most of what CMU teaches."""
-        if self.person_power == 1.0:
-            return None
-        person = [m.name.split(":")[1] for m in pieces]
-        seconds: dict[str, float] = {}
-        count: dict[str, int] = {}
-        for who, m in zip(person, pieces, strict=True):
-            seconds[who] = seconds.get(who, 0.0) + m.duration_s
-            count[who] = count.get(who, 0) + 1
-        share = {who: s**self.person_power for who, s in seconds.items()}
-        w = np.array([share[who] / count[who] for who in person])
-        return w / w.sum()
 
     def check_people(self) -> None:
         from .motion_library import entries
@@ -150,12 +133,11 @@ def training_sessions(
 
     sources = [s for s in plan.weights if bodies.get(s)]
     p = np.array([plan.weights[s] for s in sources])
-    draw = {s: plan.piece_p(bodies[s]) for s in sources}
     recs = []
     for seed in plan.train_seeds:
         rng = np.random.default_rng([int(seed), 42])
         source = sources[int(rng.choice(len(sources), p=p / p.sum()))]
-        motion = _session(bodies[source], rng, plan.seconds, augment=True, name=f"real-train-{seed}", p=draw[source])
+        motion = _session(bodies[source], rng, plan.seconds, augment=True, name=f"real-train-{seed}")
         arm_rng = np.random.default_rng([int(seed), 43])
         if arms and arm_rng.random() < plan.arm_transplant:
             arm = _session(arms, arm_rng, plan.seconds, augment=True, name=f"real-arm-{seed}")

@@ -341,7 +341,6 @@ REAL = {
     "test_people": (People, ()),
     "validation_seed": (Int(0, MAX_SEED), 0),
     "realistic_imu": (Num(0.0, 1.0), None),
-    "person_power": (Num(0.0, 1.0), 1.0),
 }
 
 
@@ -659,7 +658,6 @@ def _real_sets(recipe: Recipe, plan: RealPlan, motion_dir: Path | None, workers:
         f"{', '.join(plan.validation_people)} and every {real_motion.TUM_VALIDATION_EVERY}th TUM-HRC take; test "
         f"people (never trained on or chosen by) {', '.join(plan.test_people)}"
         + (f"; {plan.realistic_imu:.0%} of their randomised with realistic IMU errors" if plan.realistic_imu else "")
-        + (f"; a person's share of the draws as their minutes^{plan.person_power:g}" if plan.person_power != 1 else "")
     )
     return train, val, note
 

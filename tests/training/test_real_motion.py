@@ -7,7 +7,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
 import pytest
 from test_motion_library import _bvh, _entry  # the sibling test module (pytest puts tests/training on the path)
 
@@ -110,33 +109,3 @@ def test_evaluate_and_coverage_read_the_held_out_people_by_source(people, tmp_pa
     args = ["coverage", "--no-mocap", "--wearers", "1", "--seconds", "30", "--out", str(cov)]
     assert main([*args, "--motion-dir", str(people), "--recipe", str(recipe)]) == 0
     assert (cov / "arm_coverage.png").is_file()
-
-
-def test_person_power_shares_the_draws_between_people_not_minutes(people, tmp_path, capsys, repo):
-    plan = _plan()
-    bodies, _ = real_motion.training_pool(people, plan)
-    a = bodies["cmu"][0]
-    b = a.replace(  # another person's piece: the same take backwards, so a session shows which was drawn
-        joints={j: v[::-1] for j, v in a.joints.items()},
-        orientations={j: v[::-1] for j, v in a.orientations.items()},
-        name="cmu:CMU-93:t.bvh#0",
-    )
-    pieces = [a.replace(name=f"cmu:CMU-90:t{k}.bvh#0") for k in range(3)] + [b]
-    assert plan.piece_p(pieces) is None  # 1: every piece alike, the draws of the recipes before the key
-    assert _plan(person_power=0.0).piece_p(pieces) == pytest.approx([1 / 6, 1 / 6, 1 / 6, 1 / 2])
-    half = _plan(person_power=0.5).piece_p(pieces)
-    assert half is not None and half[:3].sum() == pytest.approx(3**0.5 / (3**0.5 + 1))
-    one = {"cmu": pieces}
-    by_minutes = real_motion.training_sessions(one, [], plan, lambda _s: None)
-    by_person = real_motion.training_sessions(one, [], _plan(person_power=0.0), lambda _s: None)
-    assert [r.wearer for r in by_person] == [r.wearer for r in by_minutes]
-    assert any(not np.array_equal(x.gt_joints_m, y.gt_joints_m) for x, y in zip(by_person, by_minutes, strict=True))
-    text = (repo / RECIPE).read_text().replace("validation_seed = 8500", "validation_seed = 8500\nperson_power = 1.5")
-    recipe = tmp_path / "r.toml"
-    recipe.write_text(text)
-    assert (
-        main(["train", "--recipe", str(recipe), "--motion-dir", str(people), "--out-dir", str(tmp_path / "o")])
-        == EXIT_USAGE
-    )
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "person_power" in err[0], err

@@ -86,19 +86,11 @@ def split_validation(
     return ({k: v for k, v in train_clips.items() if k not in val_clips}, {k: train_clips[k] for k in val_clips})
 
 
-def _session(
-    parts: list[Motion],
-    rng: np.random.Generator,
-    duration_s: float,
-    augment: bool,
-    name: str,
-    p: np.ndarray | None = None,
-) -> Motion:
-    """``parts`` chained (each drawn with probability ``p``, every part alike when None) to ``duration_s``."""
+def _session(parts: list[Motion], rng: np.random.Generator, duration_s: float, augment: bool, name: str) -> Motion:
     chosen: list[Motion] = []
     total = 0.0
     while total < duration_s:
-        m = parts[int(rng.integers(len(parts)) if p is None else rng.choice(len(parts), p=p))]
+        m = parts[int(rng.integers(len(parts)))]
         if augment:
             m = time_warp(m, float(rng.uniform(0.8, 1.25)))
             if rng.random() < 0.5:
